@@ -1,0 +1,634 @@
+//! Linear analysis of the closed loop at its fixed point (thesis chapters 4–9, done exactly):
+//! eigenvalues, the characteristic polynomial, exact stability intervals in a gain by
+//! D-decomposition checked with Liénard–Chipart and eigenvalues, the exact delay margin of the
+//! loop with the delay on the controller output, and the Hopf point.
+//!
+//! Everything is computed from the model's Jacobian, for any parameter set; the thesis
+//! numbers appear only in tests.
+
+use crate::model::{Model, INT};
+use crate::poly::Poly;
+use nalgebra::{Complex, DMatrix, DVector};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::f64::consts::PI;
+
+/// Why an analysis cannot be done.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum AnalysisError {
+    /// `rigid-fixed-current` has no voltage input, hence no gains.
+    #[error(
+        "model `{kind}` has no voltage input; use `rigid` or `coupled` for controller analysis"
+    )]
+    NoInput {
+        /// Model kind name.
+        kind: &'static str,
+    },
+    /// The closed loop is unstable without delay, so a delay margin is meaningless.
+    #[error("the closed loop is unstable without delay (K_p = {kp}, K_d = {kd}); no delay margin")]
+    UnstableWithoutDelay {
+        /// K_p.
+        kp: f64,
+        /// K_d.
+        kd: f64,
+    },
+}
+
+/// Controller gains.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Gains {
+    /// K_p  [V/m].
+    pub kp: f64,
+    /// K_d  [V·s/m].
+    pub kd: f64,
+    /// K_i  [V/(m·s)].
+    pub ki: f64,
+}
+
+impl Gains {
+    /// The gains of a model.
+    pub fn of(m: &Model) -> Self {
+        Self {
+            kp: m.pid.kp,
+            kd: m.pid.kd,
+            ki: m.pid.ki,
+        }
+    }
+}
+
+/// The loop linearised at the fixed point, on the model's active states:
+/// ẋ = A₀x + b·u, u = K_p kₚᵀx + K_d k_dᵀx + K_i k_iᵀx.
+#[derive(Debug, Clone)]
+pub struct Linear {
+    /// Open-loop matrix (voltage held).
+    pub a0: DMatrix<f64>,
+    /// Input column ∂f/∂u.
+    pub b: DVector<f64>,
+    /// ∂e/∂x.
+    pub kp_row: DVector<f64>,
+    /// ∂ė/∂x.
+    pub kd_row: DVector<f64>,
+    /// ∂(∫e)/∂x.
+    pub ki_row: DVector<f64>,
+    /// Full-state indices of the rows.
+    pub states: Vec<usize>,
+    /// Whether there is a voltage input at all.
+    pub has_input: bool,
+    open: Poly,
+    adj: Vec<DMatrix<f64>>,
+}
+
+impl Linear {
+    /// Linearises a model at its equilibrium.
+    pub fn of(model: &Model) -> Self {
+        let x = model.equilibrium();
+        let ol = model.open_loop_jacobian(&x);
+        let st = model.active();
+        let n = st.len();
+        let a0 = DMatrix::from_fn(n, n, |i, j| ol.a[(st[i], st[j])]);
+        let b = DVector::from_fn(n, |i, _| ol.b[st[i]]);
+        let kp_row = DVector::from_fn(n, |i, _| ol.de[st[i]]);
+        let kd_row = DVector::from_fn(n, |i, _| ol.dedot[st[i]]);
+        let ki_row = DVector::from_fn(n, |i, _| if st[i] == INT { 1.0 } else { 0.0 });
+        let (open, adj) = faddeev_leverrier(&a0);
+        Self {
+            a0,
+            b,
+            kp_row,
+            kd_row,
+            ki_row,
+            states: st,
+            has_input: model.has_input(),
+            open,
+            adj,
+        }
+    }
+
+    fn gain_row(&self, g: Gains) -> DVector<f64> {
+        &self.kp_row * g.kp + &self.kd_row * g.kd + &self.ki_row * g.ki
+    }
+
+    /// Closed-loop matrix A₀ + b Kᵀ.
+    pub fn closed_matrix(&self, g: Gains) -> DMatrix<f64> {
+        if !self.has_input {
+            return self.a0.clone();
+        }
+        &self.a0 + &self.b * self.gain_row(g).transpose()
+    }
+
+    /// det(sI − A₀).
+    pub fn open_poly(&self) -> Poly {
+        self.open.clone()
+    }
+
+    /// n(s) = Kᵀ adj(sI − A₀) b, so that det(sI − A₀ − bKᵀ) = det(sI − A₀) − n(s).
+    pub fn loop_poly(&self, g: Gains) -> Poly {
+        let n = self.a0.nrows();
+        let mut c = vec![0.0; n];
+        if self.has_input {
+            let k = self.gain_row(g);
+            // adj(sI − A) = Σ_{j=1..n} M_j s^{n−j}
+            for (j, m) in self.adj.iter().enumerate() {
+                c[n - 1 - j] = k.dot(&(m * &self.b));
+            }
+        }
+        Poly(c)
+    }
+
+    /// Closed-loop characteristic polynomial.
+    pub fn closed_poly(&self, g: Gains) -> Poly {
+        Poly::axpy(&self.open, -1.0, &self.loop_poly(g))
+    }
+}
+
+/// Faddeev–LeVerrier: det(sI − A) and the matrices M_j of adj(sI − A) = Σ M_j s^{n−j}.
+fn faddeev_leverrier(a: &DMatrix<f64>) -> (Poly, Vec<DMatrix<f64>>) {
+    let n = a.nrows();
+    let mut c = vec![0.0; n + 1];
+    c[n] = 1.0;
+    let mut ms = Vec::with_capacity(n);
+    let mut m = DMatrix::<f64>::identity(n, n);
+    for k in 1..=n {
+        let am = a * &m;
+        c[n - k] = -am.trace() / k as f64;
+        ms.push(m.clone());
+        m = am + DMatrix::<f64>::identity(n, n) * c[n - k];
+    }
+    (Poly(c), ms)
+}
+
+/// Eigenvalues sorted by real part, then imaginary part.
+pub fn eigenvalues(m: &DMatrix<f64>) -> Vec<Complex<f64>> {
+    let mut v: Vec<Complex<f64>> = m.complex_eigenvalues().iter().copied().collect();
+    v.sort_by(|a, b| a.re.total_cmp(&b.re).then(a.im.total_cmp(&b.im)));
+    v
+}
+
+/// Largest real part.
+pub fn spectral_abscissa(m: &DMatrix<f64>) -> f64 {
+    m.complex_eigenvalues()
+        .iter()
+        .map(|c| c.re)
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
+/// Where a stability boundary is crossed along a parameter λ.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Crossing {
+    /// λ at the boundary.
+    pub value: f64,
+    /// Frequency of the crossing root pair  [rad/s]: 0 for a real root through s = 0 (the
+    /// left boundary), > 0 for a complex pair (a Hopf point), ∞ for a root through infinity.
+    pub omega_rad_s: f64,
+}
+
+impl Crossing {
+    /// Whether a complex pair crosses here (a Hopf bifurcation of the nonlinear model).
+    pub fn is_hopf(&self) -> bool {
+        self.omega_rad_s > 0.0 && self.omega_rad_s.is_finite()
+    }
+}
+
+/// A maximal interval of λ on which a + λb is Hurwitz; `None` ends are unbounded.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Interval {
+    /// Lower end.
+    pub lo: Option<Crossing>,
+    /// Upper end.
+    pub hi: Option<Crossing>,
+}
+
+impl Interval {
+    /// Whether λ lies strictly inside.
+    pub fn contains(&self, x: f64) -> bool {
+        self.lo.is_none_or(|c| x > c.value) && self.hi.is_none_or(|c| x < c.value)
+    }
+
+    /// A point well inside.
+    pub fn interior(&self) -> f64 {
+        match (self.lo, self.hi) {
+            (Some(l), Some(h)) => 0.5 * (l.value + h.value),
+            (Some(l), None) => l.value + l.value.abs().max(1.0),
+            (None, Some(h)) => h.value - h.value.abs().max(1.0),
+            (None, None) => 0.0,
+        }
+    }
+}
+
+/// All λ where a root of a + λb can cross the imaginary axis (D-decomposition): s = 0,
+/// s = ±jω with Im(a(jω)·conj b(jω)) = 0, and a vanishing leading coefficient.
+pub fn crossings(a: &Poly, b: &Poly) -> Vec<Crossing> {
+    let mut out = Vec::new();
+    if b.coeff(0) != 0.0 {
+        out.push(Crossing {
+            value: -a.coeff(0) / b.coeff(0),
+            omega_rad_s: 0.0,
+        });
+    }
+    let n = a.degree().max(b.degree());
+    if b.coeff(n) != 0.0 {
+        let v = -a.coeff(n) / b.coeff(n);
+        if v.is_finite() {
+            out.push(Crossing {
+                value: v,
+                omega_rad_s: f64::INFINITY,
+            });
+        }
+    }
+    let (ar, ai) = a.on_imaginary_axis();
+    let (br, bi) = b.on_imaginary_axis();
+    // Im(A·conj B) = Ai·Br − Ar·Bi: odd in ω, so ω·q(ω²).
+    let g = Poly::axpy(&ai.mul(&br), -1.0, &ar.mul(&bi));
+    let q = g.odd_part_in_square();
+    if q.0.iter().any(|&c| c != 0.0) {
+        for nu in q.positive_real_roots() {
+            let w = nu.sqrt();
+            let s = Complex::new(0.0, w);
+            let (av, bv) = (a.eval(s), b.eval(s));
+            let bb = bv.norm_sqr();
+            if bb == 0.0 || bb < 1e-24 * av.norm_sqr() {
+                continue;
+            }
+            let lam = -(av * bv.conj()).re / bb;
+            if lam.is_finite() {
+                out.push(Crossing {
+                    value: lam,
+                    omega_rad_s: w,
+                });
+            }
+        }
+    }
+    out.sort_by(|x, y| x.value.total_cmp(&y.value));
+    out
+}
+
+/// The maximal λ-intervals on which a + λb is Hurwitz (Liénard–Chipart between crossings).
+pub fn stable_intervals(a: &Poly, b: &Poly) -> Vec<Interval> {
+    let cand = crossings(a, b);
+    let test = |x: f64| Poly::axpy(a, x, b).is_hurwitz();
+    let mut pieces: Vec<(Option<Crossing>, Option<Crossing>, bool)> = Vec::new();
+    if cand.is_empty() {
+        return if test(0.0) {
+            vec![Interval { lo: None, hi: None }]
+        } else {
+            vec![]
+        };
+    }
+    let first = cand[0].value;
+    pieces.push((None, Some(cand[0]), test(first - first.abs().max(1.0))));
+    for w in cand.windows(2) {
+        let (l, h) = (w[0], w[1]);
+        if h.value - l.value <= 1e-12 * l.value.abs().max(h.value.abs()) {
+            continue;
+        }
+        pieces.push((Some(l), Some(h), test(0.5 * (l.value + h.value))));
+    }
+    let last = cand[cand.len() - 1];
+    pieces.push((
+        Some(last),
+        None,
+        test(last.value + last.value.abs().max(1.0)),
+    ));
+    // Merge neighbouring stable pieces (a candidate inside a stable stretch is no boundary).
+    let mut out: Vec<Interval> = Vec::new();
+    let mut open: Option<Interval> = None;
+    for (lo, hi, stable) in pieces {
+        match (stable, open.as_mut()) {
+            (true, Some(iv)) => iv.hi = hi,
+            (true, None) => open = Some(Interval { lo, hi }),
+            (false, Some(_)) => out.extend(open.take()),
+            (false, None) => {}
+        }
+    }
+    out.extend(open);
+    out
+}
+
+/// The stable K_p intervals at fixed K_d and K_i.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct KpStability {
+    /// K_d of the line.
+    pub kd: f64,
+    /// K_i of the line.
+    pub ki: f64,
+    /// Stable K_p intervals, ascending.
+    pub intervals: Vec<Interval>,
+    /// Eigenvalues of the closed-loop matrix agree: stable inside each interval, unstable just
+    /// outside each finite end.
+    pub confirmed_by_eigenvalues: bool,
+}
+
+impl KpStability {
+    /// The interval with the largest finite lower end (the usual single PD region).
+    pub fn main(&self) -> Option<&Interval> {
+        self.intervals.first()
+    }
+}
+
+/// Exact stability interval(s) in K_p at a given K_d, K_i.
+pub fn kp_stability(lin: &Linear, kd: f64, ki: f64) -> Result<KpStability, AnalysisError> {
+    if !lin.has_input {
+        return Err(AnalysisError::NoInput {
+            kind: "rigid-fixed-current",
+        });
+    }
+    let base = Gains { kp: 0.0, kd, ki };
+    let a = lin.closed_poly(base);
+    let unit = lin.loop_poly(Gains {
+        kp: 1.0,
+        kd: 0.0,
+        ki: 0.0,
+    });
+    let b = Poly(unit.0.iter().map(|c| -c).collect());
+    let intervals = stable_intervals(&a, &b);
+    let abscissa = |kp: f64| spectral_abscissa(&lin.closed_matrix(Gains { kp, kd, ki }));
+    let mut ok = true;
+    for iv in &intervals {
+        ok &= abscissa(iv.interior()) < 0.0;
+        for end in [iv.lo, iv.hi].into_iter().flatten() {
+            if !end.omega_rad_s.is_finite() {
+                continue;
+            }
+            let d = 1e-4 * end.value.abs().max(1.0);
+            let outside = if Some(end) == iv.lo {
+                end.value - d
+            } else {
+                end.value + d
+            };
+            let inside = if Some(end) == iv.lo {
+                end.value + d
+            } else {
+                end.value - d
+            };
+            ok &= abscissa(outside) > 0.0 && abscissa(inside) < 0.0;
+        }
+    }
+    Ok(KpStability {
+        kd,
+        ki,
+        intervals,
+        confirmed_by_eigenvalues: ok,
+    })
+}
+
+/// Delay margins of the linearised loop with a dead time τ on the controller output.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct DelayMargin {
+    /// Smallest τ at which a root reaches the imaginary axis of p(s) − e^{−sτ} n(s)  [s];
+    /// `None` when no delay destabilises the loop.
+    pub delay_margin_s: Option<f64>,
+    /// Frequency of that crossing  [rad/s].
+    pub crossover_rad_s: Option<f64>,
+    /// The thesis's chapter-9 figure: the same with e^{−sτ} ≈ 1 − sτ  [s].
+    pub taylor_delay_margin_s: Option<f64>,
+}
+
+/// Exact delay margin: the roots of |p(jω)|² = |n(jω)|² are the only frequencies where a
+/// root can cross; at each, e^{−jωτ} = p(jω)/n(jω) fixes the smallest positive τ.
+pub fn delay_margin(lin: &Linear, g: Gains) -> Result<DelayMargin, AnalysisError> {
+    if !lin.has_input {
+        return Err(AnalysisError::NoInput {
+            kind: "rigid-fixed-current",
+        });
+    }
+    let p = lin.open_poly();
+    let n = lin.loop_poly(g);
+    let closed = Poly::axpy(&p, -1.0, &n);
+    if !closed.is_hurwitz() {
+        return Err(AnalysisError::UnstableWithoutDelay { kp: g.kp, kd: g.kd });
+    }
+    let (pr, pi) = p.on_imaginary_axis();
+    let (nr, ni) = n.on_imaginary_axis();
+    let mag = Poly::axpy(
+        &Poly::axpy(&pr.mul(&pr), 1.0, &pi.mul(&pi)),
+        -1.0,
+        &Poly::axpy(&nr.mul(&nr), 1.0, &ni.mul(&ni)),
+    );
+    let f = mag.even_part_in_square();
+    let mut best: Option<(f64, f64)> = None;
+    for nu in f.positive_real_roots() {
+        let w = nu.sqrt();
+        let s = Complex::new(0.0, w);
+        let ratio = p.eval(s) / n.eval(s);
+        let mut phase = (-ratio.arg()).rem_euclid(2.0 * PI);
+        if phase <= 0.0 {
+            phase += 2.0 * PI;
+        }
+        let tau = phase / w;
+        if best.is_none_or(|(t, _)| tau < t) {
+            best = Some((tau, w));
+        }
+    }
+    // Taylor: p − (1 − sτ) n = closed + τ·s·n.
+    let taylor = stable_intervals(&closed, &n.shift())
+        .into_iter()
+        .find(|iv| iv.contains(0.0))
+        .and_then(|iv| iv.hi.map(|c| c.value));
+    Ok(DelayMargin {
+        delay_margin_s: best.map(|b| b.0),
+        crossover_rad_s: best.map(|b| b.1),
+        taylor_delay_margin_s: taylor,
+    })
+}
+
+/// The Hopf point on a K_d line: the end of the stable K_p interval where a complex pair
+/// crosses.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct HopfPoint {
+    /// K_d of the line.
+    pub kd: f64,
+    /// K_p at the crossing.
+    pub kp: f64,
+    /// Crossing frequency  [rad/s].
+    pub omega_rad_s: f64,
+}
+
+/// The Hopf points on the upper ends of the stable intervals at K_d.
+pub fn hopf_points(lin: &Linear, kd: f64, ki: f64) -> Result<Vec<HopfPoint>, AnalysisError> {
+    let st = kp_stability(lin, kd, ki)?;
+    Ok(st
+        .intervals
+        .iter()
+        .flat_map(|iv| [iv.lo, iv.hi])
+        .flatten()
+        .filter(|c| c.is_hopf())
+        .map(|c| HopfPoint {
+            kd,
+            kp: c.value,
+            omega_rad_s: c.omega_rad_s,
+        })
+        .collect())
+}
+
+/// One grid point of a stability map.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MapCell {
+    /// K_p.
+    pub kp: f64,
+    /// K_d.
+    pub kd: f64,
+    /// Liénard–Chipart verdict.
+    pub stable: bool,
+    /// Largest real part of the closed-loop eigenvalues  [1/s].
+    pub spectral_abscissa: f64,
+}
+
+/// A K_p–K_d stability map with its exact boundaries.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StabilityMap {
+    /// Grid points, K_d-major.
+    pub cells: Vec<MapCell>,
+    /// Exact K_p intervals along each boundary line of K_d.
+    pub boundaries: Vec<KpStability>,
+    /// Cells where Liénard–Chipart and the eigenvalues disagree (should be none).
+    pub disagreements: usize,
+}
+
+/// An inclusive range `A:B:N` of N points.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct GridRange {
+    /// First value.
+    pub start: f64,
+    /// Last value.
+    pub end: f64,
+    /// Number of points (≥ 1).
+    pub n: usize,
+}
+
+impl GridRange {
+    /// The k-th value.
+    pub fn at(&self, k: usize) -> f64 {
+        if self.n <= 1 {
+            self.start
+        } else {
+            self.start + (self.end - self.start) * k as f64 / (self.n - 1) as f64
+        }
+    }
+
+    /// All values.
+    pub fn values(&self) -> Vec<f64> {
+        (0..self.n).map(|k| self.at(k)).collect()
+    }
+}
+
+impl std::str::FromStr for GridRange {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let parts: Vec<&str> = s.split(':').collect();
+        let [a, b, n] = parts.as_slice() else {
+            return Err(format!("`{s}`: expected START:END:N"));
+        };
+        let num = |t: &str| {
+            t.trim()
+                .parse::<f64>()
+                .map_err(|_| format!("`{s}`: `{t}` is not a number"))
+        };
+        let (start, end) = (num(a)?, num(b)?);
+        let n: usize = n
+            .trim()
+            .parse()
+            .map_err(|_| format!("`{s}`: N = `{n}` is not a whole number"))?;
+        if !start.is_finite() || !end.is_finite() {
+            return Err(format!("`{s}`: ends must be finite"));
+        }
+        if n == 0 || n > 100_000 {
+            return Err(format!("`{s}`: N must be between 1 and 100000"));
+        }
+        Ok(Self { start, end, n })
+    }
+}
+
+/// Computes the stability map over a grid, in parallel, with exact boundaries on
+/// `boundary_lines` values of K_d spread over the K_d range.
+pub fn stability_map(
+    lin: &Linear,
+    kp: GridRange,
+    kd: GridRange,
+    ki: f64,
+    boundary_lines: usize,
+) -> Result<StabilityMap, AnalysisError> {
+    if !lin.has_input {
+        return Err(AnalysisError::NoInput {
+            kind: "rigid-fixed-current",
+        });
+    }
+    let rows: Vec<Vec<MapCell>> = (0..kd.n)
+        .into_par_iter()
+        .map(|j| {
+            let d = kd.at(j);
+            (0..kp.n)
+                .map(|i| {
+                    let p = kp.at(i);
+                    let g = Gains { kp: p, kd: d, ki };
+                    MapCell {
+                        kp: p,
+                        kd: d,
+                        stable: lin.closed_poly(g).is_hurwitz(),
+                        spectral_abscissa: spectral_abscissa(&lin.closed_matrix(g)),
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    let cells: Vec<MapCell> = rows.into_iter().flatten().collect();
+    // Cells within a hair of the boundary can disagree by rounding; count clear cases only.
+    let disagreements = cells
+        .iter()
+        .filter(|c| c.spectral_abscissa.abs() > 1e-6 && c.stable != (c.spectral_abscissa < 0.0))
+        .count();
+    let lines = GridRange {
+        start: kd.start,
+        end: kd.end,
+        n: boundary_lines.max(1),
+    };
+    let boundaries = (0..lines.n)
+        .into_par_iter()
+        .map(|j| kp_stability(lin, lines.at(j), ki))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(StabilityMap {
+        cells,
+        boundaries,
+        disagreements,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Scenario;
+
+    fn lin(o: &[&str]) -> (Model, Linear) {
+        let o: Vec<String> = o.iter().map(|s| s.to_string()).collect();
+        let s = Scenario::from_toml_str("", "t", &o).unwrap();
+        let m = Model::from_scenario(&s);
+        let l = Linear::of(&m);
+        (m, l)
+    }
+
+    #[test]
+    fn characteristic_polynomial_roots_are_the_eigenvalues() {
+        for kind in ["rigid", "coupled"] {
+            let (m, l) = lin(&[&format!("model.kind={kind}"), "controller.ki=900"]);
+            let g = Gains::of(&m);
+            let mut r = l.closed_poly(g).roots();
+            r.sort_by(|a, b| a.re.total_cmp(&b.re).then(a.im.total_cmp(&b.im)));
+            let e = eigenvalues(&l.closed_matrix(g));
+            assert_eq!(r.len(), e.len());
+            for (a, b) in r.iter().zip(&e) {
+                assert!(
+                    (a - b).norm() < 1e-6 * b.norm().max(1.0),
+                    "{kind}: {a} vs {b}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn grid_range_parses_and_refuses() {
+        let g: GridRange = "0:10:11".parse().unwrap();
+        assert_eq!(g.at(3), 3.0);
+        assert!("0:10".parse::<GridRange>().is_err());
+        assert!("0:x:3".parse::<GridRange>().is_err());
+        assert!("0:1:0".parse::<GridRange>().is_err());
+    }
+}

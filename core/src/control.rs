@@ -1,0 +1,228 @@
+//! The voltage controller: u = u₀ + K_p e + K_d ė + K_i ∫e dt (thesis eq. 6.1, 9.2).
+//!
+//! [`Pid`] is the law itself, shared by the continuous reference model and the discrete
+//! controller node. [`ControllerStep`] is the node's pure step logic: it knows nothing of the
+//! runtime (copper-rs `cu_pid` style) and is driven one tick at a time.
+
+use crate::model::SensorSample;
+use crate::scenario::{Feedback, ModelKind, Scenario};
+
+/// Gains, set point and output limit of the voltage law.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pid {
+    /// Proportional gain K_p  [V/m].
+    pub kp: f64,
+    /// Derivative gain K_d  [V·s/m].
+    pub kd: f64,
+    /// Integral gain K_i  [V/(m·s)].
+    pub ki: f64,
+    /// Bias voltage u₀ = R i₀  [V].
+    pub u0: f64,
+    /// Symmetric output limit |u| ≤ limit  [V].
+    pub limit: Option<f64>,
+}
+
+/// The output of one evaluation of the law, with its parts for the record.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PidOutput {
+    /// Applied voltage after the limit  [V].
+    pub voltage_v: f64,
+    /// Voltage before the limit  [V].
+    pub unlimited_v: f64,
+    /// Error e  [m].
+    pub error_m: f64,
+    /// K_p e  [V].
+    pub p_v: f64,
+    /// K_d ė  [V].
+    pub d_v: f64,
+    /// K_i ∫e  [V].
+    pub i_v: f64,
+}
+
+impl Pid {
+    /// Builds the law of a scenario.
+    pub fn from_scenario(s: &Scenario) -> Self {
+        Self {
+            kp: s.controller.kp,
+            kd: s.controller.kd,
+            ki: s.controller.ki,
+            u0: s.params().eq_voltage_v(),
+            limit: s.controller.voltage_limit_v,
+        }
+    }
+
+    /// u = clamp(u₀ + K_p e + K_d ė + K_i I, ±limit)  [V].
+    pub fn output(&self, e: f64, edot: f64, integral: f64) -> PidOutput {
+        let p_v = self.kp * e;
+        let d_v = self.kd * edot;
+        let i_v = self.ki * integral;
+        let unlimited_v = self.u0 + p_v + d_v + i_v;
+        let voltage_v = match self.limit {
+            Some(l) => unlimited_v.clamp(-l, l),
+            None => unlimited_v,
+        };
+        PidOutput {
+            voltage_v,
+            unlimited_v,
+            error_m: e,
+            p_v,
+            d_v,
+            i_v,
+        }
+    }
+
+    /// Whether the limit holds the output at `out`.
+    pub fn saturated(&self, out: &PidOutput) -> bool {
+        out.voltage_v != out.unlimited_v
+    }
+
+    /// dI/dt: the error, except while the limit holds the output and integrating would push it
+    /// further into the limit (conditional-integration anti-windup).
+    pub fn integrand(&self, e: f64, out: &PidOutput) -> f64 {
+        if self.saturated(out) && (out.unlimited_v - out.voltage_v) * self.ki * e > 0.0 {
+            0.0
+        } else {
+            e
+        }
+    }
+}
+
+/// Maps measured signals to the error and its rate for a feedback choice.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ErrorSignal {
+    /// Measured signal.
+    pub feedback: Feedback,
+    /// Target gap δ₀  [m].
+    pub target_gap_m: f64,
+    /// Equilibrium vehicle position z*  [m].
+    pub target_position_m: f64,
+}
+
+impl ErrorSignal {
+    /// The error definition of a scenario.
+    pub fn from_scenario(s: &Scenario) -> Self {
+        let p = s.params();
+        let w = if s.model.kind == ModelKind::Coupled {
+            p.eq_deflection_m()
+        } else {
+            0.0
+        };
+        Self {
+            feedback: s.controller.feedback,
+            target_gap_m: p.target_gap_m,
+            target_position_m: p.target_gap_m + w,
+        }
+    }
+
+    /// (e, ė) from gap, gap rate, position and velocity.
+    pub fn error(&self, gap: f64, gap_rate: f64, z: f64, zdot: f64) -> (f64, f64) {
+        match self.feedback {
+            Feedback::Gap => (gap - self.target_gap_m, gap_rate),
+            Feedback::Vehicle => (z - self.target_position_m, zdot),
+        }
+    }
+}
+
+/// The controller node's logic: a Mealy machine u_k = f(y_k) with a rectangle-rule integrator
+/// I_{k+1} = I_k + h e_k (the integral used at tick k holds the errors of ticks before k).
+#[derive(Debug, Clone)]
+pub struct ControllerStep {
+    /// The law.
+    pub pid: Pid,
+    /// The error definition.
+    pub signal: ErrorSignal,
+    /// Tick h  [s].
+    pub tick_s: f64,
+    /// ∫e dt so far  [m·s].
+    pub integral: f64,
+}
+
+impl ControllerStep {
+    /// A controller at rest for a scenario.
+    pub fn new(s: &Scenario) -> Self {
+        Self {
+            pid: Pid::from_scenario(s),
+            signal: ErrorSignal::from_scenario(s),
+            tick_s: s.sim.tick_s,
+            integral: 0.0,
+        }
+    }
+
+    /// Computes u_k from y_k and advances the integrator to tick k + 1.
+    pub fn step(&mut self, y: &SensorSample) -> PidOutput {
+        let (e, edot) = self
+            .signal
+            .error(y.gap_m, y.gap_rate_m_s, y.position_m, y.velocity_m_s);
+        let out = self.pid.output(e, edot, self.integral);
+        self.integral += self.tick_s * self.pid.integrand(e, &out);
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pid(limit: Option<f64>) -> Pid {
+        Pid {
+            kp: 1000.0,
+            kd: 10.0,
+            ki: 50.0,
+            u0: 100.0,
+            limit,
+        }
+    }
+
+    #[test]
+    fn law_adds_its_parts() {
+        let o = pid(None).output(0.01, -0.5, 0.2);
+        assert_eq!(o.p_v, 10.0);
+        assert_eq!(o.d_v, -5.0);
+        assert_eq!(o.i_v, 10.0);
+        assert_eq!(o.voltage_v, 115.0);
+    }
+
+    #[test]
+    fn limit_clamps_and_stops_windup_only_in_the_saturating_direction() {
+        let p = pid(Some(105.0));
+        let o = p.output(0.01, 0.0, 0.0);
+        assert_eq!(o.voltage_v, 105.0);
+        assert_eq!(
+            p.integrand(0.01, &o),
+            0.0,
+            "positive error would wind up further"
+        );
+        let o = p.output(0.01, 0.0, 0.0);
+        assert_eq!(p.integrand(-0.01, &o), -0.01, "negative error unwinds");
+        let o = p.output(-0.5, 0.0, 0.0);
+        assert_eq!(o.voltage_v, -105.0);
+        assert_eq!(p.integrand(-0.5, &o), 0.0);
+    }
+
+    #[test]
+    fn discrete_integrator_uses_errors_of_earlier_ticks() {
+        let s = Scenario::from_toml_str(
+            "",
+            "t",
+            &[
+                "controller.ki=100".into(),
+                "controller.kp=0".into(),
+                "controller.kd=0".into(),
+            ],
+        )
+        .unwrap();
+        let mut c = ControllerStep::new(&s);
+        let y = SensorSample {
+            gap_m: s.magnet.target_gap_m + 0.001,
+            ..Default::default()
+        };
+        let u0 = c.pid.u0;
+        assert_eq!(c.step(&y).voltage_v, u0);
+        let second = c.step(&y).voltage_v;
+        approx::assert_relative_eq!(
+            second - u0,
+            100.0 * 0.001 * s.sim.tick_s,
+            max_relative = 1e-8
+        );
+    }
+}

@@ -1,0 +1,665 @@
+//! The scenario file: one TOML document into typed sections, with `--set section.key=value`
+//! overrides merged into the same document before the one validation every input goes through.
+//!
+//! Keys carry their unit in the name (`mass_kg`, `tick_s`). Unknown keys, wrong types,
+//! non-finite and non-physical values are all [`ConfigError`]s naming the key, the value and
+//! the reason, so a binary can print one line and exit with status 2.
+
+use crate::params::Params;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Why a scenario or an override was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read scenario {path}: {source}")]
+    Read {
+        /// The path given.
+        path: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The text is not TOML.
+    #[error("scenario {origin} is not valid TOML: {message}")]
+    Syntax {
+        /// File name or `--set`.
+        origin: String,
+        /// The parser's message.
+        message: String,
+    },
+    /// An override is not of the form `section.key=value`.
+    #[error("override `{text}`: {reason}")]
+    Override {
+        /// The override as given.
+        text: String,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// A key is unknown or its value has the wrong type.
+    #[error("{key}: {reason}")]
+    Schema {
+        /// Dotted key path (`controller.kp`).
+        key: String,
+        /// Serde's reason (unknown field, invalid type, …).
+        reason: String,
+    },
+    /// A value has the right type but is not physical.
+    #[error("{key} = {value}: {reason}")]
+    Invalid {
+        /// Dotted key path.
+        key: String,
+        /// The offending value as text.
+        value: String,
+        /// Why it is refused.
+        reason: String,
+    },
+}
+
+/// Which equations are simulated (MODEL.md, "Coordinates and states").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum ModelKind {
+    /// z, ż with the current fixed at its initial value (thesis §4.1).
+    RigidFixedCurrent,
+    /// z, ż, i on a rigid rail (thesis §4.2–7).
+    #[default]
+    Rigid,
+    /// z, ż, w, ẇ, i with the rail as an SDOF beam (thesis §8).
+    Coupled,
+}
+
+impl ModelKind {
+    /// The name used in scenario files and JSON output.
+    pub fn name(self) -> &'static str {
+        match self {
+            ModelKind::RigidFixedCurrent => "rigid-fixed-current",
+            ModelKind::Rigid => "rigid",
+            ModelKind::Coupled => "coupled",
+        }
+    }
+}
+
+/// What the controller measures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Feedback {
+    /// The air gap δ = z − w and its rate (the default; MODEL.md explains why).
+    #[default]
+    Gap,
+    /// The vehicle position z − z* and ż (thesis chapter 8 as written).
+    Vehicle,
+}
+
+/// `[model]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ModelSection {
+    /// Model kind (default `rigid`).
+    pub kind: ModelKind,
+    /// Chapter-7 force switch i_e = max(i, 0) (default false).
+    pub force_switch: bool,
+}
+
+impl Default for ModelSection {
+    fn default() -> Self {
+        Self {
+            kind: ModelKind::Rigid,
+            force_switch: false,
+        }
+    }
+}
+
+/// `[vehicle]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VehicleSection {
+    /// Lumped oscillator mass m  [kg] (default 15 300).
+    pub mass_kg: f64,
+}
+
+impl Default for VehicleSection {
+    fn default() -> Self {
+        Self { mass_kg: 15_300.0 }
+    }
+}
+
+/// `[magnet]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MagnetSection {
+    /// Coil turns N (default 800).
+    pub turns: f64,
+    /// Pole area A_m  [m²] (default 0.25).
+    pub pole_area_m2: f64,
+    /// Coil resistance R  [Ω] (default 9.71).
+    pub resistance_ohm: f64,
+    /// Target air gap δ₀  [m] (default 0.015).
+    pub target_gap_m: f64,
+}
+
+impl Default for MagnetSection {
+    fn default() -> Self {
+        Self {
+            turns: 800.0,
+            pole_area_m2: 0.25,
+            resistance_ohm: 9.71,
+            target_gap_m: 0.015,
+        }
+    }
+}
+
+/// `[track]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrackSection {
+    /// Equivalent beam mass M  [kg] (default 1941.7).
+    pub mass_kg: f64,
+    /// Equivalent stiffness k  [N/m] (default 1.2892·10⁸).
+    pub stiffness_n_per_m: f64,
+    /// Damping ratio ξ (default 0.01).
+    pub damping_ratio: f64,
+}
+
+impl Default for TrackSection {
+    fn default() -> Self {
+        Self {
+            mass_kg: 1941.7,
+            stiffness_n_per_m: 1.2892e8,
+            damping_ratio: 0.01,
+        }
+    }
+}
+
+/// `[controller]`: u = u₀ + K_p e + K_d ė + K_i ∫e dt.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerSection {
+    /// Proportional gain K_p  [V/m] (default 20 000).
+    pub kp: f64,
+    /// Derivative gain K_d  [V·s/m] (default 28 000).
+    pub kd: f64,
+    /// Integral gain K_i  [V/(m·s)] (default 0).
+    pub ki: f64,
+    /// Measured signal (default `gap`).
+    pub feedback: Feedback,
+    /// Optional symmetric limit |u| ≤ voltage_limit_v  [V]; the integrator stops winding up
+    /// while the limit holds the output.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub voltage_limit_v: Option<f64>,
+}
+
+impl Default for ControllerSection {
+    fn default() -> Self {
+        Self {
+            kp: 20_000.0,
+            kd: 28_000.0,
+            ki: 0.0,
+            feedback: Feedback::Gap,
+            voltage_limit_v: None,
+        }
+    }
+}
+
+/// `[initial]`: the state at t = 0; every key defaults to the equilibrium.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct InitialSection {
+    /// Air gap δ(0)  [m] (default δ₀).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gap_m: Option<f64>,
+    /// Gap rate δ̇(0)  [m/s] (default 0).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gap_rate_m_s: Option<f64>,
+    /// Coil current i(0)  [A] (default i₀).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub current_a: Option<f64>,
+    /// Beam deflection w(0)  [m] (coupled only; default w*).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub deflection_m: Option<f64>,
+    /// Beam deflection rate ẇ(0)  [m/s] (coupled only; default 0).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub deflection_rate_m_s: Option<f64>,
+}
+
+/// `[sim]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimSection {
+    /// Co-simulation tick h  [s] (default 10 µs).
+    pub tick_s: f64,
+    /// Simulated duration  [s] (default 10).
+    pub duration_s: f64,
+    /// Gravity g  [m/s²] (default 9.81).
+    pub gravity_m_s2: f64,
+    /// RK4 substeps per tick in the plant and track (default 1).
+    pub substeps: u32,
+    /// Gap beyond which the vehicle counts as fallen away  [m] (default 4 δ₀).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gap_limit_m: Option<f64>,
+    /// Relative tolerance of the reference integrator (default 1e-10).
+    pub rtol: f64,
+    /// Seed for everything random in a run (default 0).
+    pub seed: u64,
+}
+
+impl Default for SimSection {
+    fn default() -> Self {
+        Self {
+            tick_s: 1e-5,
+            duration_s: 10.0,
+            gravity_m_s2: 9.81,
+            substeps: 1,
+            gap_limit_m: None,
+            rtol: 1e-10,
+            seed: 0,
+        }
+    }
+}
+
+/// A whole scenario. `Scenario::default()` is the thesis case of chapter 6 (K_p 20 000,
+/// K_d 28 000, rigid rail, equilibrium start).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scenario {
+    /// `[model]`
+    pub model: ModelSection,
+    /// `[vehicle]`
+    pub vehicle: VehicleSection,
+    /// `[magnet]`
+    pub magnet: MagnetSection,
+    /// `[track]`
+    pub track: TrackSection,
+    /// `[controller]`
+    pub controller: ControllerSection,
+    /// `[initial]`
+    pub initial: InitialSection,
+    /// `[sim]`
+    pub sim: SimSection,
+}
+
+/// Sections an override may name; anything else is refused before deserialising.
+const SECTIONS: &[&str] = &[
+    "model",
+    "vehicle",
+    "magnet",
+    "track",
+    "controller",
+    "initial",
+    "sim",
+];
+
+impl Scenario {
+    /// Reads a scenario file (or the defaults when `path` is `None`) and applies overrides.
+    pub fn load(path: Option<&Path>, overrides: &[String]) -> Result<Self, ConfigError> {
+        let (text, origin) = match path {
+            Some(p) => (
+                std::fs::read_to_string(p).map_err(|source| ConfigError::Read {
+                    path: p.display().to_string(),
+                    source,
+                })?,
+                p.display().to_string(),
+            ),
+            None => (String::new(), "(defaults)".to_string()),
+        };
+        Self::from_toml_str(&text, &origin, overrides)
+    }
+
+    /// Parses TOML text, merges overrides, deserialises and validates.
+    pub fn from_toml_str(
+        text: &str,
+        origin: &str,
+        overrides: &[String],
+    ) -> Result<Self, ConfigError> {
+        let mut table: toml::Table =
+            text.parse()
+                .map_err(|e: toml::de::Error| ConfigError::Syntax {
+                    origin: origin.to_string(),
+                    message: e.message().to_string(),
+                })?;
+        for o in overrides {
+            apply_override(&mut table, o)?;
+        }
+        let scenario: Scenario = serde_path_to_error::deserialize(toml::Value::Table(table))
+            .map_err(|e| {
+                let key = e.path().to_string();
+                ConfigError::Schema {
+                    key: if key == "." {
+                        "(top level)".into()
+                    } else {
+                        key
+                    },
+                    reason: e.inner().message().to_string(),
+                }
+            })?;
+        scenario.validate()?;
+        Ok(scenario)
+    }
+
+    /// The scenario as TOML text (for logs' metadata and `--print-scenario`).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_else(|e| format!("# cannot serialise scenario: {e}\n"))
+    }
+
+    /// Checks every value for finiteness and physical sense.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let positive = [
+            ("vehicle.mass_kg", self.vehicle.mass_kg),
+            ("magnet.turns", self.magnet.turns),
+            ("magnet.pole_area_m2", self.magnet.pole_area_m2),
+            ("magnet.resistance_ohm", self.magnet.resistance_ohm),
+            ("magnet.target_gap_m", self.magnet.target_gap_m),
+            ("track.mass_kg", self.track.mass_kg),
+            ("track.stiffness_n_per_m", self.track.stiffness_n_per_m),
+            ("sim.tick_s", self.sim.tick_s),
+            ("sim.duration_s", self.sim.duration_s),
+            ("sim.gravity_m_s2", self.sim.gravity_m_s2),
+            ("sim.rtol", self.sim.rtol),
+        ];
+        for (key, v) in positive {
+            finite(key, v)?;
+            if v <= 0.0 {
+                return Err(invalid(key, v, "must be greater than zero"));
+            }
+        }
+        let any_finite = [
+            ("track.damping_ratio", self.track.damping_ratio),
+            ("controller.kp", self.controller.kp),
+            ("controller.kd", self.controller.kd),
+            ("controller.ki", self.controller.ki),
+        ];
+        for (key, v) in any_finite {
+            finite(key, v)?;
+        }
+        if self.track.damping_ratio < 0.0 {
+            return Err(invalid(
+                "track.damping_ratio",
+                self.track.damping_ratio,
+                "must not be negative",
+            ));
+        }
+        if let Some(v) = self.controller.voltage_limit_v {
+            finite("controller.voltage_limit_v", v)?;
+            if v <= 0.0 {
+                return Err(invalid(
+                    "controller.voltage_limit_v",
+                    v,
+                    "must be greater than zero",
+                ));
+            }
+            let u0 = self.params().eq_voltage_v();
+            if v <= u0 {
+                return Err(invalid(
+                    "controller.voltage_limit_v",
+                    v,
+                    &format!("must exceed the equilibrium voltage u0 = {u0:.4} V, or the vehicle cannot be held"),
+                ));
+            }
+        }
+        if let Some(v) = self.initial.gap_m {
+            finite("initial.gap_m", v)?;
+            if v <= 0.0 {
+                return Err(invalid(
+                    "initial.gap_m",
+                    v,
+                    "must be greater than zero (gap 0 is rail contact)",
+                ));
+            }
+        }
+        for (key, v) in [
+            ("initial.gap_rate_m_s", self.initial.gap_rate_m_s),
+            ("initial.current_a", self.initial.current_a),
+            ("initial.deflection_m", self.initial.deflection_m),
+            (
+                "initial.deflection_rate_m_s",
+                self.initial.deflection_rate_m_s,
+            ),
+        ] {
+            if let Some(v) = v {
+                finite(key, v)?;
+            }
+        }
+        if self.sim.substeps == 0 {
+            return Err(invalid("sim.substeps", 0.0, "must be at least 1"));
+        }
+        if self.sim.tick_s > self.sim.duration_s {
+            return Err(invalid(
+                "sim.tick_s",
+                self.sim.tick_s,
+                "must not exceed sim.duration_s",
+            ));
+        }
+        if self.sim.tick_s < 1e-9 {
+            return Err(invalid(
+                "sim.tick_s",
+                self.sim.tick_s,
+                "must be at least 1 ns (time is kept in integer nanoseconds)",
+            ));
+        }
+        let tick_ns = self.sim.tick_s * 1e9;
+        if (tick_ns - tick_ns.round()).abs() > 1e-6 * tick_ns.max(1.0) {
+            return Err(invalid(
+                "sim.tick_s",
+                self.sim.tick_s,
+                "must be a whole number of nanoseconds",
+            ));
+        }
+        if self.sim.duration_s / self.sim.tick_s > 1e10 {
+            return Err(invalid(
+                "sim.duration_s",
+                self.sim.duration_s,
+                "more than 1e10 ticks",
+            ));
+        }
+        if self.sim.rtol >= 1e-2 {
+            return Err(invalid("sim.rtol", self.sim.rtol, "must be below 1e-2"));
+        }
+        if let Some(v) = self.sim.gap_limit_m {
+            finite("sim.gap_limit_m", v)?;
+            if v <= self.magnet.target_gap_m {
+                return Err(invalid(
+                    "sim.gap_limit_m",
+                    v,
+                    "must exceed magnet.target_gap_m",
+                ));
+            }
+        }
+        if let Some(g) = self.initial.gap_m {
+            if g >= self.gap_limit_m() {
+                return Err(invalid("initial.gap_m", g, "must be below sim.gap_limit_m"));
+            }
+        }
+        Ok(())
+    }
+
+    /// The physical parameters.
+    pub fn params(&self) -> Params {
+        Params {
+            mass_kg: self.vehicle.mass_kg,
+            gravity_m_s2: self.sim.gravity_m_s2,
+            resistance_ohm: self.magnet.resistance_ohm,
+            turns: self.magnet.turns,
+            pole_area_m2: self.magnet.pole_area_m2,
+            target_gap_m: self.magnet.target_gap_m,
+            beam_mass_kg: self.track.mass_kg,
+            beam_stiffness_n_per_m: self.track.stiffness_n_per_m,
+            beam_damping_ratio: self.track.damping_ratio,
+        }
+    }
+
+    /// The gap beyond which the vehicle has fallen away  [m].
+    pub fn gap_limit_m(&self) -> f64 {
+        self.sim
+            .gap_limit_m
+            .unwrap_or(4.0 * self.magnet.target_gap_m)
+    }
+
+    /// Tick in integer nanoseconds.
+    pub fn tick_ns(&self) -> u64 {
+        (self.sim.tick_s * 1e9).round() as u64
+    }
+
+    /// Number of ticks in the run, ⌈duration / tick⌉.
+    pub fn ticks(&self) -> u64 {
+        let n = self.sim.duration_s / self.sim.tick_s;
+        let r = n.round();
+        if (n - r).abs() < 1e-9 * n.max(1.0) {
+            r as u64
+        } else {
+            n.ceil() as u64
+        }
+    }
+}
+
+fn finite(key: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(invalid(key, v, "must be a finite number"))
+    }
+}
+
+fn invalid(key: &str, v: f64, reason: &str) -> ConfigError {
+    ConfigError::Invalid {
+        key: key.to_string(),
+        value: format!("{v}"),
+        reason: reason.to_string(),
+    }
+}
+
+/// Applies one `section.key=value` override to the TOML tree. The value is parsed as a TOML
+/// value (`12000`, `1.5e-5`, `true`, `"gap"`); a bare word that is not TOML is taken as a
+/// string, so `--set model.kind=coupled` works without quotes.
+fn apply_override(table: &mut toml::Table, text: &str) -> Result<(), ConfigError> {
+    let bad = |reason: &str| ConfigError::Override {
+        text: text.to_string(),
+        reason: reason.to_string(),
+    };
+    let (path, raw) = text
+        .split_once('=')
+        .ok_or_else(|| bad("expected section.key=value"))?;
+    let path = path.trim();
+    let (section, key) = path
+        .split_once('.')
+        .ok_or_else(|| bad("expected section.key=value"))?;
+    if key.is_empty() || key.contains('.') {
+        return Err(bad("expected exactly one section and one key"));
+    }
+    if !SECTIONS.contains(&section) {
+        return Err(ConfigError::Schema {
+            key: path.to_string(),
+            reason: format!(
+                "unknown section `{section}`, expected one of {}",
+                SECTIONS.join(", ")
+            ),
+        });
+    }
+    let raw = raw.trim();
+    let value = match format!("v = {raw}").parse::<toml::Table>() {
+        Ok(mut t) => t.remove("v").ok_or_else(|| bad("empty value"))?,
+        Err(_) if !raw.is_empty() => toml::Value::String(raw.to_string()),
+        Err(_) => return Err(bad("empty value")),
+    };
+    let entry = table
+        .entry(section.to_string())
+        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+    let sec = entry.as_table_mut().ok_or_else(|| ConfigError::Schema {
+        key: section.to_string(),
+        reason: "is not a table".into(),
+    })?;
+    sec.insert(key.to_string(), value);
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn load(text: &str, overrides: &[&str]) -> Result<Scenario, ConfigError> {
+        let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+        Scenario::from_toml_str(text, "test.toml", &o)
+    }
+
+    #[test]
+    fn empty_file_is_the_thesis_defaults() {
+        assert_eq!(load("", &[]).unwrap(), Scenario::default());
+    }
+
+    #[test]
+    fn overrides_go_through_the_same_types() {
+        let s = load(
+            "[controller]\nkp = 1.0\n",
+            &[
+                "vehicle.mass_kg=12000",
+                "controller.kd=30000",
+                "model.kind=coupled",
+            ],
+        )
+        .unwrap();
+        assert_eq!(s.vehicle.mass_kg, 12000.0);
+        assert_eq!(s.controller.kd, 30000.0);
+        assert_eq!(s.controller.kp, 1.0);
+        assert_eq!(s.model.kind, ModelKind::Coupled);
+    }
+
+    #[test]
+    fn unknown_key_is_named() {
+        let e = load("[vehicle]\nmas_kg = 3\n", &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("vehicle.mas_kg") && e.contains("unknown field"),
+            "{e}"
+        );
+        let e = load("", &["vehicle.mas_kg=3"]).unwrap_err().to_string();
+        assert!(e.contains("vehicle.mas_kg"), "{e}");
+        let e = load("", &["vehicl.mass_kg=3"]).unwrap_err().to_string();
+        assert!(e.contains("unknown section"), "{e}");
+    }
+
+    #[test]
+    fn wrong_type_is_named() {
+        let e = load("", &["controller.kp=fast"]).unwrap_err().to_string();
+        assert!(e.starts_with("controller.kp"), "{e}");
+        let e = load("", &["model.kind=flying"]).unwrap_err().to_string();
+        assert!(e.contains("model.kind") && e.contains("flying"), "{e}");
+    }
+
+    #[test]
+    fn non_physical_values_are_refused_with_key_value_reason() {
+        for (o, key) in [
+            ("vehicle.mass_kg=0", "vehicle.mass_kg = 0"),
+            ("vehicle.mass_kg=-5", "vehicle.mass_kg = -5"),
+            ("sim.tick_s=0", "sim.tick_s = 0"),
+            ("initial.gap_m=-0.001", "initial.gap_m = -0.001"),
+            ("controller.kp=nan", "controller.kp = NaN"),
+            ("magnet.resistance_ohm=inf", "magnet.resistance_ohm = inf"),
+            (
+                "controller.voltage_limit_v=100",
+                "controller.voltage_limit_v = 100",
+            ),
+        ] {
+            let e = load("", &[o]).unwrap_err();
+            assert!(matches!(e, ConfigError::Invalid { .. }), "{o}: {e}");
+            assert!(e.to_string().starts_with(key), "{o}: {e}");
+        }
+    }
+
+    #[test]
+    fn scenario_round_trips_through_toml() {
+        let s = load(
+            "",
+            &["controller.voltage_limit_v=400", "initial.gap_m=0.0175"],
+        )
+        .unwrap();
+        let back = load(&s.to_toml(), &[]).unwrap();
+        assert_eq!(s, back);
+    }
+
+    #[test]
+    fn tick_count_is_exact_for_decimal_ticks() {
+        let s = load("", &["sim.tick_s=1e-5", "sim.duration_s=1"]).unwrap();
+        assert_eq!(s.ticks(), 100_000);
+        assert_eq!(s.tick_ns(), 10_000);
+    }
+}

@@ -1,0 +1,541 @@
+//! The monolithic simulator: the whole scenario in one process, either with the adaptive
+//! reference integrator on the continuous closed loop (`Engine::Reference`) or with the
+//! co-simulation's own fixed tick, zero-order holds and node step logic but no IPC
+//! (`Engine::Tick`). The reference is what the co-simulation must converge to.
+
+use crate::control::ControllerStep;
+use crate::integrate::{Dopri5, IntegrateError, Tolerances};
+use crate::model::{Model, PlantStep, State, TrackStep, I, W, WD, Z, ZD};
+use crate::scenario::{ModelKind, Scenario};
+use serde::Serialize;
+use std::collections::VecDeque;
+
+/// Which solver runs the scenario.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Engine {
+    /// Dormand–Prince 5(4) on the continuous loop, metrics on the tick grid by dense output.
+    #[default]
+    Reference,
+    /// Fixed tick, Moore plant and track, Mealy controller, zero-order holds.
+    Tick,
+}
+
+/// Options beyond the scenario.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimOptions {
+    /// Solver.
+    pub engine: Engine,
+    /// Keep a sample every this many seconds (rounded to whole ticks); `None` keeps none.
+    pub sample_s: Option<f64>,
+    /// Tick engine only: the plant applies the controller output of tick k − d.
+    pub actuator_delay_ticks: u64,
+}
+
+impl Default for SimOptions {
+    fn default() -> Self {
+        Self {
+            engine: Engine::Reference,
+            sample_s: Some(1e-3),
+            actuator_delay_ticks: 0,
+        }
+    }
+}
+
+/// One recorded instant.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct Sample {
+    /// Simulated time  [s].
+    pub t_s: f64,
+    /// Vehicle position z  [m].
+    pub z_m: f64,
+    /// ż  [m/s].
+    pub zdot_m_s: f64,
+    /// Rail deflection w  [m].
+    pub w_m: f64,
+    /// ẇ  [m/s].
+    pub wdot_m_s: f64,
+    /// Coil current  [A].
+    pub current_a: f64,
+    /// Coil voltage  [V].
+    pub voltage_v: f64,
+    /// Air gap  [m].
+    pub gap_m: f64,
+    /// Magnet force  [N].
+    pub force_n: f64,
+}
+
+/// What stops a simulation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EventKind {
+    /// Gap ≤ 0: the magnet touches the rail.
+    RailContact,
+    /// Gap beyond `sim.gap_limit_m`: the vehicle fell away.
+    FellAway,
+}
+
+/// A physical event.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Event {
+    /// Kind.
+    pub kind: EventKind,
+    /// Simulated time  [s].
+    pub t_s: f64,
+}
+
+/// Why a simulation failed (physical events are not failures).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SimError {
+    /// The reference integrator failed.
+    #[error(transparent)]
+    Integrate(#[from] IntegrateError),
+    /// The tick engine produced NaN or infinity.
+    #[error("non-finite {what} at tick {tick}")]
+    NonFinite {
+        /// Tick.
+        tick: u64,
+        /// Which quantity.
+        what: &'static str,
+    },
+}
+
+/// Summary of a run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    /// Engine used.
+    pub engine: Engine,
+    /// Model kind.
+    pub model: &'static str,
+    /// Ticks simulated.
+    pub ticks: u64,
+    /// Final state.
+    #[serde(rename = "final")]
+    pub last: Sample,
+    /// max |δ − δ₀|  [m].
+    pub max_gap_deviation_m: f64,
+    /// Smallest gap  [m].
+    pub min_gap_m: f64,
+    /// Largest gap  [m].
+    pub max_gap_m: f64,
+    /// Time after which |δ − δ₀| stays within the band (`None`: still outside at the end)  [s].
+    pub settling_time_s: Option<f64>,
+    /// The settling band: 2 % of max |δ − δ₀|  [m].
+    pub settle_band_m: f64,
+    /// Largest current  [A].
+    pub peak_current_a: f64,
+    /// Smallest current  [A].
+    pub min_current_a: f64,
+    /// Physical events (the run stops at the first).
+    pub events: Vec<Event>,
+    /// Reference engine: accepted and rejected steps.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub solver_steps: Option<(u64, u64)>,
+}
+
+/// Result of a run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimResult {
+    /// Recorded samples.
+    pub samples: Vec<Sample>,
+    /// Summary.
+    pub summary: Summary,
+}
+
+/// Running metrics on the tick grid, with bounded memory for the settling time: the maximum
+/// deviation is kept per block of ticks (at most ~100 000 blocks).
+struct Metrics {
+    target: f64,
+    max_dev: f64,
+    min_gap: f64,
+    max_gap: f64,
+    peak_i: f64,
+    min_i: f64,
+    block_len: u64,
+    in_block: u64,
+    block_max: f64,
+    blocks: Vec<(f64, f64)>,
+}
+
+impl Metrics {
+    fn new(target: f64, ticks: u64) -> Self {
+        Self {
+            target,
+            max_dev: 0.0,
+            min_gap: f64::INFINITY,
+            max_gap: f64::NEG_INFINITY,
+            peak_i: f64::NEG_INFINITY,
+            min_i: f64::INFINITY,
+            block_len: (ticks / 100_000).max(1),
+            in_block: 0,
+            block_max: 0.0,
+            blocks: Vec::new(),
+        }
+    }
+
+    fn push(&mut self, t: f64, gap: f64, i: f64) {
+        let dev = (gap - self.target).abs();
+        self.max_dev = self.max_dev.max(dev);
+        self.min_gap = self.min_gap.min(gap);
+        self.max_gap = self.max_gap.max(gap);
+        self.peak_i = self.peak_i.max(i);
+        self.min_i = self.min_i.min(i);
+        self.block_max = self.block_max.max(dev);
+        self.in_block += 1;
+        if self.in_block == self.block_len {
+            self.blocks.push((t, self.block_max));
+            self.in_block = 0;
+            self.block_max = 0.0;
+        }
+    }
+
+    /// (settling time, band).
+    fn settling(&mut self, t_end: f64) -> (Option<f64>, f64) {
+        if self.in_block > 0 {
+            self.blocks.push((t_end, self.block_max));
+            self.in_block = 0;
+        }
+        let band = 0.02 * self.max_dev;
+        if self.max_dev == 0.0 {
+            return (Some(0.0), 0.0);
+        }
+        match self.blocks.iter().rposition(|&(_, m)| m > band) {
+            None => (Some(0.0), band),
+            Some(k) if k + 1 == self.blocks.len() => (None, band),
+            Some(k) => (Some(self.blocks[k].0), band),
+        }
+    }
+}
+
+fn sample_of(model: &Model, t: f64, x: &State) -> Sample {
+    let (gap, _) = model.gap(x);
+    Sample {
+        t_s: t,
+        z_m: x[Z],
+        zdot_m_s: x[ZD],
+        w_m: x[W],
+        wdot_m_s: x[WD],
+        current_a: x[I],
+        voltage_v: model.voltage(x),
+        gap_m: gap,
+        force_n: model.force(x),
+    }
+}
+
+fn classify(gap: f64, limit: f64) -> Option<EventKind> {
+    if gap <= 0.0 {
+        Some(EventKind::RailContact)
+    } else if gap >= limit {
+        Some(EventKind::FellAway)
+    } else {
+        None
+    }
+}
+
+/// Runs a scenario. `progress` is called now and then with the simulated time reached.
+pub fn simulate(
+    s: &Scenario,
+    opts: &SimOptions,
+    progress: &mut dyn FnMut(f64),
+) -> Result<SimResult, SimError> {
+    match opts.engine {
+        Engine::Reference => simulate_reference(s, opts, progress),
+        Engine::Tick => simulate_tick(s, opts, progress),
+    }
+}
+
+fn sample_every(s: &Scenario, opts: &SimOptions) -> Option<u64> {
+    opts.sample_s
+        .map(|d| ((d / s.sim.tick_s).round() as u64).max(1))
+}
+
+/// Absolute tolerances from the physical scales of each state.
+pub fn reference_tolerances(model: &Model, rtol: f64) -> Tolerances<6> {
+    let p = &model.params;
+    let d0 = p.target_gap_m;
+    let w_ref = (2.0 * p.gravity_m_s2 / d0).sqrt();
+    let atol =
+        State::from_column_slice(&[d0, d0 * w_ref, d0, d0 * w_ref, p.eq_current_a(), d0]) * rtol;
+    Tolerances {
+        rtol,
+        atol,
+        h_max: 1e-3,
+    }
+}
+
+fn simulate_reference(
+    s: &Scenario,
+    opts: &SimOptions,
+    progress: &mut dyn FnMut(f64),
+) -> Result<SimResult, SimError> {
+    let model = Model::from_scenario(s);
+    let x0 = model.initial_state(s);
+    let ticks = s.ticks();
+    let h_ns = s.tick_ns();
+    let t_of = |k: u64| (k * h_ns) as f64 * 1e-9;
+    let t_end = t_of(ticks);
+    let limit = s.gap_limit_m();
+    let every = sample_every(s, opts);
+    let mut metrics = Metrics::new(model.params.target_gap_m, ticks);
+    let mut samples = Vec::new();
+    let mut events = Vec::new();
+    let m2 = model.clone();
+    let mut solver = Dopri5::new(
+        move |t, x: &State, dx: &mut State| m2.rhs(t, x, dx),
+        0.0,
+        x0,
+        reference_tolerances(&model, s.sim.rtol),
+    );
+    let mut k: u64 = 0;
+    let mut last = sample_of(&model, 0.0, &x0);
+    let mut prev_t: f64 = 0.0;
+    'outer: while k <= ticks {
+        let dense = solver.step(t_end)?;
+        while k <= ticks && t_of(k) <= dense.t1() {
+            let t = t_of(k);
+            let x = if k == 0 { x0 } else { dense.eval(t) };
+            let smp = sample_of(&model, t, &x);
+            if let Some(kind) = classify(smp.gap_m, limit) {
+                // Locate the crossing inside (prev_t, t] on the dense output.
+                let g = |tt: f64| model.gap(&dense.eval(tt)).0;
+                let f = |gap: f64| {
+                    if kind == EventKind::RailContact {
+                        gap
+                    } else {
+                        gap - limit
+                    }
+                };
+                let (mut lo, mut hi) = (prev_t.max(dense.t0), t);
+                for _ in 0..60 {
+                    let mid = 0.5 * (lo + hi);
+                    if (f(g(mid)) > 0.0) == (kind == EventKind::RailContact) {
+                        lo = mid;
+                    } else {
+                        hi = mid;
+                    }
+                }
+                events.push(Event { kind, t_s: hi });
+                metrics.push(t, smp.gap_m, smp.current_a);
+                last = smp;
+                k += 1;
+                break 'outer;
+            }
+            metrics.push(t, smp.gap_m, smp.current_a);
+            if every.is_some_and(|e| k.is_multiple_of(e)) {
+                samples.push(smp);
+            }
+            last = smp;
+            prev_t = t;
+            k += 1;
+        }
+        progress(dense.t1());
+    }
+    if every.is_some() && samples.last() != Some(&last) {
+        samples.push(last);
+    }
+    let (settling_time_s, settle_band_m) = metrics.settling(last.t_s);
+    Ok(SimResult {
+        samples,
+        summary: Summary {
+            engine: Engine::Reference,
+            model: s.model.kind.name(),
+            ticks: k.saturating_sub(1),
+            last,
+            max_gap_deviation_m: metrics.max_dev,
+            min_gap_m: metrics.min_gap,
+            max_gap_m: metrics.max_gap,
+            settling_time_s,
+            settle_band_m,
+            peak_current_a: metrics.peak_i,
+            min_current_a: metrics.min_i,
+            events,
+            solver_steps: Some((solver.accepted, solver.rejected)),
+        },
+    })
+}
+
+/// The tick engine: exactly the co-simulation's semantics in one thread.
+pub struct TickLoop {
+    /// Plant logic.
+    pub plant: PlantStep,
+    /// Track logic (coupled only).
+    pub track: Option<TrackStep>,
+    /// Controller logic.
+    pub controller: ControllerStep,
+    delay: VecDeque<f64>,
+    delay_ticks: u64,
+    tick_s: f64,
+    fixed_current: bool,
+    u0: f64,
+}
+
+/// Everything one tick produced.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TickOutput {
+    /// Deflection sample (w, ẇ).
+    pub deflection: (f64, f64),
+    /// Plant sensor sample.
+    pub sensor: crate::model::SensorSample,
+    /// Controller output of this tick.
+    pub control: crate::control::PidOutput,
+    /// Voltage the plant applies over this tick (after the actuator delay).
+    pub applied_v: f64,
+}
+
+impl TickLoop {
+    /// All nodes at the scenario's initial state.
+    pub fn new(s: &Scenario, actuator_delay_ticks: u64) -> Self {
+        Self {
+            plant: PlantStep::new(s),
+            track: (s.model.kind == ModelKind::Coupled).then(|| TrackStep::new(s)),
+            controller: ControllerStep::new(s),
+            delay: VecDeque::with_capacity(actuator_delay_ticks as usize + 1),
+            delay_ticks: actuator_delay_ticks,
+            tick_s: s.sim.tick_s,
+            fixed_current: s.model.kind == ModelKind::RigidFixedCurrent,
+            u0: s.params().eq_voltage_v(),
+        }
+    }
+
+    /// The outputs of the current tick (track, plant, controller), without advancing.
+    pub fn outputs(&mut self) -> TickOutput {
+        let deflection = self.track.as_ref().map_or((0.0, 0.0), |t| t.output());
+        let sensor = self.plant.output(deflection.0, deflection.1);
+        let control = if self.fixed_current {
+            crate::control::PidOutput {
+                voltage_v: self.u0,
+                unlimited_v: self.u0,
+                ..Default::default()
+            }
+        } else {
+            self.controller.step(&sensor)
+        };
+        // u_{k−d}, with samples before tick 0 equal to the tick-0 sample.
+        if self.delay.is_empty() {
+            for _ in 0..self.delay_ticks {
+                self.delay.push_back(control.voltage_v);
+            }
+        }
+        self.delay.push_back(control.voltage_v);
+        let applied_v = self.delay.pop_front().unwrap_or(control.voltage_v);
+        TickOutput {
+            deflection,
+            sensor,
+            control,
+            applied_v,
+        }
+    }
+
+    /// Advances plant and track over one tick with the holds of `out`.
+    pub fn advance(&mut self, out: &TickOutput) {
+        let (w, wd) = out.deflection;
+        self.plant.advance(out.applied_v, w, wd, self.tick_s);
+        if let Some(t) = self.track.as_mut() {
+            t.advance(out.sensor.force_n, self.tick_s);
+        }
+    }
+}
+
+fn simulate_tick(
+    s: &Scenario,
+    opts: &SimOptions,
+    progress: &mut dyn FnMut(f64),
+) -> Result<SimResult, SimError> {
+    let ticks = s.ticks();
+    let h_ns = s.tick_ns();
+    let limit = s.gap_limit_m();
+    let every = sample_every(s, opts);
+    let mut lp = TickLoop::new(s, opts.actuator_delay_ticks);
+    let mut metrics = Metrics::new(s.magnet.target_gap_m, ticks);
+    let mut samples = Vec::new();
+    let mut events = Vec::new();
+    let mut last = Sample::default();
+    let mut k = 0;
+    let report_every = (ticks / 200).max(1);
+    while k <= ticks {
+        let t = (k * h_ns) as f64 * 1e-9;
+        let out = lp.outputs();
+        let y = out.sensor;
+        let (w, wd) = out.deflection;
+        let smp = Sample {
+            t_s: t,
+            z_m: y.position_m,
+            zdot_m_s: y.velocity_m_s,
+            w_m: w,
+            wdot_m_s: wd,
+            current_a: y.current_a,
+            voltage_v: out.applied_v,
+            gap_m: y.gap_m,
+            force_n: y.force_n,
+        };
+        if !(y.gap_m.is_finite() && y.current_a.is_finite() && y.velocity_m_s.is_finite()) {
+            return Err(SimError::NonFinite {
+                tick: k,
+                what: "plant state",
+            });
+        }
+        metrics.push(t, y.gap_m, y.current_a);
+        last = smp;
+        if let Some(kind) = classify(y.gap_m, limit) {
+            events.push(Event { kind, t_s: t });
+            break;
+        }
+        if every.is_some_and(|e| k.is_multiple_of(e)) {
+            samples.push(smp);
+        }
+        if k == ticks {
+            break;
+        }
+        lp.advance(&out);
+        k += 1;
+        if k.is_multiple_of(report_every) {
+            progress(t);
+        }
+    }
+    if every.is_some() && samples.last() != Some(&last) {
+        samples.push(last);
+    }
+    let (settling_time_s, settle_band_m) = metrics.settling(last.t_s);
+    Ok(SimResult {
+        samples,
+        summary: Summary {
+            engine: Engine::Tick,
+            model: s.model.kind.name(),
+            ticks: k,
+            last,
+            max_gap_deviation_m: metrics.max_dev,
+            min_gap_m: metrics.min_gap,
+            max_gap_m: metrics.max_gap,
+            settling_time_s,
+            settle_band_m,
+            peak_current_a: metrics.peak_i,
+            min_current_a: metrics.min_i,
+            events,
+            solver_steps: None,
+        },
+    })
+}
+
+/// Writes samples as CSV: t, z, ż, w, ẇ, i, u, gap, force.
+pub fn write_csv<W: std::io::Write>(mut w: W, samples: &[Sample]) -> std::io::Result<()> {
+    writeln!(
+        w,
+        "t_s,z_m,zdot_m_s,w_m,wdot_m_s,current_a,voltage_v,gap_m,force_n"
+    )?;
+    for s in samples {
+        writeln!(
+            w,
+            "{},{},{},{},{},{},{},{},{}",
+            s.t_s,
+            s.z_m,
+            s.zdot_m_s,
+            s.w_m,
+            s.wdot_m_s,
+            s.current_a,
+            s.voltage_v,
+            s.gap_m,
+            s.force_n
+        )?;
+    }
+    w.flush()
+}
