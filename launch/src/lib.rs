@@ -1,1 +1,609 @@
-//! placeholder
+//! The `emslev` front door: argument parsing, progress and output formatting over
+//! `emslev-core`. What a command computes lives in the core library.
+
+pub mod plot;
+
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use emslev_core::analysis::{self, Gains, GridRange, Interval, Linear};
+use emslev_core::model::Model;
+use emslev_core::sim::{self, Engine, SimOptions, Summary};
+use emslev_core::{ConfigError, Scenario};
+use serde_json::{json, Value};
+use std::path::PathBuf;
+
+/// Electromagnetic-suspension (EMS) levitation of a Hyperloop vehicle: analysis and simulation
+/// of the magnet, vehicle and flexible track under PD/PID voltage control.
+#[derive(Debug, Parser)]
+#[command(name = "emslev", version, about)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Linear analysis at the fixed point: equilibrium, eigenvalues, stability, delay, Hopf.
+    Analyze {
+        /// Which analysis.
+        #[command(subcommand)]
+        what: Analyze,
+    },
+    /// Run a scenario in one process (reference integrator or the co-simulation's tick).
+    Simulate(SimulateArgs),
+}
+
+/// The scenario and its overrides, common to every command.
+#[derive(Debug, Clone, Args)]
+pub struct ScenarioArgs {
+    /// Scenario TOML file; without one, the thesis defaults (rigid rail, K_p 20000, K_d 28000).
+    #[arg(value_name = "SCENARIO")]
+    pub scenario: Option<PathBuf>,
+    /// Override one scenario value, validated like the file (repeatable), e.g.
+    /// `--set vehicle.mass_kg=12000 --set model.kind=coupled`.
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl ScenarioArgs {
+    /// Loads and validates the scenario.
+    pub fn load(&self) -> Result<Scenario, ConfigError> {
+        Scenario::load(self.scenario.as_deref(), &self.set)
+    }
+}
+
+/// `emslev analyze …`
+#[derive(Debug, Subcommand)]
+pub enum Analyze {
+    /// The fixed point: gap, current, voltage, beam deflection, vehicle position.
+    Equilibrium(ScenarioArgs),
+    /// Eigenvalues of the loop linearised at the fixed point, at the scenario's gains.
+    Eigen {
+        /// Scenario.
+        #[command(flatten)]
+        s: ScenarioArgs,
+        /// Open loop: the voltage held at u₀ (gains ignored).
+        #[arg(long)]
+        open_loop: bool,
+    },
+    /// The exact stable K_p interval at a K_d (Routh–Hurwitz/Liénard–Chipart, checked by
+    /// eigenvalues).
+    Stability {
+        /// Scenario.
+        #[command(flatten)]
+        s: ScenarioArgs,
+        /// K_d of the line [V·s/m] (default: the scenario's).
+        #[arg(long)]
+        kd: Option<f64>,
+    },
+    /// Stability over a K_p–K_d grid with the exact boundaries and Hopf markers.
+    StabilityMap {
+        /// Scenario.
+        #[command(flatten)]
+        s: ScenarioArgs,
+        /// K_p grid START:END:N.
+        #[arg(long, value_name = "A:B:N", default_value = "0:120000:121")]
+        kp: GridRange,
+        /// K_d grid START:END:N.
+        #[arg(long, value_name = "A:B:N", default_value = "0:100000:101")]
+        kd: GridRange,
+        /// Number of K_d lines on which the boundary is computed exactly (default: the K_d
+        /// grid's N, at least 200).
+        #[arg(long)]
+        lines: Option<usize>,
+        /// Write the grid as CSV (kp, kd, stable, spectral_abscissa).
+        #[arg(long, value_name = "FILE")]
+        csv: Option<PathBuf>,
+        /// Write the map as PNG.
+        #[arg(long, value_name = "FILE")]
+        png: Option<PathBuf>,
+    },
+    /// Exact delay margin of the linearised loop with the delay on the controller output,
+    /// beside the chapter-9 Taylor approximation.
+    DelayMargin(ScenarioArgs),
+    /// The Hopf point on a K_d line and the limit cycle just past it (nonlinear simulation).
+    Hopf {
+        /// Scenario.
+        #[command(flatten)]
+        s: ScenarioArgs,
+        /// K_d of the line [V·s/m] (default: the scenario's).
+        #[arg(long)]
+        kd: Option<f64>,
+        /// Simulate at K_p = K_p,Hopf · (1 + PAST).
+        #[arg(long, default_value_t = 0.01)]
+        past: f64,
+        /// Longest simulated time [s].
+        #[arg(long, default_value_t = 2000.0)]
+        max_duration_s: f64,
+    },
+}
+
+/// Engine names on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum EngineArg {
+    /// Adaptive Dormand–Prince 5(4), continuous controller.
+    Reference,
+    /// Fixed tick, zero-order holds, the nodes' step logic, no IPC.
+    Tick,
+}
+
+/// `emslev simulate`
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    /// Scenario.
+    #[command(flatten)]
+    pub s: ScenarioArgs,
+    /// Solver.
+    #[arg(long, value_enum, default_value_t = EngineArg::Reference)]
+    pub engine: EngineArg,
+    /// Write t, z, ż, w, ẇ, i, u, gap, force as CSV.
+    #[arg(long, value_name = "FILE")]
+    pub csv: Option<PathBuf>,
+    /// CSV sample interval [s] (rounded to whole ticks).
+    #[arg(long, default_value_t = 1e-3)]
+    pub sample_s: f64,
+}
+
+/// Input the user must fix: reported in one line, exit status 2.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct UsageError(pub String);
+
+fn usage(e: impl std::fmt::Display) -> anyhow::Error {
+    anyhow::Error::new(UsageError(e.to_string()))
+}
+
+/// Exit status for an error: 2 for bad input, 1 otherwise.
+pub fn exit_code(e: &anyhow::Error) -> i32 {
+    if e.downcast_ref::<UsageError>().is_some() {
+        2
+    } else {
+        1
+    }
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Analyze { what } => analyze(what),
+        Command::Simulate(a) => simulate(a),
+    }
+}
+
+fn print(json_mode: bool, v: &Value, text: impl FnOnce() -> String) -> Result<()> {
+    if json_mode {
+        println!("{}", serde_json::to_string_pretty(v)?);
+    } else {
+        print!("{}", text());
+    }
+    Ok(())
+}
+
+fn load(s: &ScenarioArgs) -> Result<Scenario> {
+    s.load().map_err(usage)
+}
+
+fn controlled(s: &Scenario) -> Result<()> {
+    if s.model.kind == emslev_core::ModelKind::RigidFixedCurrent {
+        return Err(usage(analysis::AnalysisError::NoInput {
+            kind: "rigid-fixed-current",
+        }));
+    }
+    Ok(())
+}
+
+fn finite_arg(name: &str, v: f64) -> Result<f64> {
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(usage(format!("--{name} = {v}: must be a finite number")))
+    }
+}
+
+fn crossing_json(c: Option<analysis::Crossing>) -> Value {
+    match c {
+        None => Value::Null,
+        Some(c) => json!({
+            "kp": c.value,
+            "omega_rad_s": if c.omega_rad_s.is_finite() { json!(c.omega_rad_s) } else { Value::Null },
+            "kind": if c.omega_rad_s == 0.0 { "real" } else if c.is_hopf() { "hopf" } else { "infinite" },
+        }),
+    }
+}
+
+fn interval_json(iv: &Interval) -> Value {
+    json!({"lo": crossing_json(iv.lo), "hi": crossing_json(iv.hi)})
+}
+
+fn fmt_opt(v: Option<f64>, unit: &str) -> String {
+    v.map_or("none".to_string(), |x| format!("{x:.6} {unit}"))
+}
+
+fn analyze(what: Analyze) -> Result<()> {
+    match what {
+        Analyze::Equilibrium(a) => {
+            let s = load(&a)?;
+            let m = Model::from_scenario(&s);
+            let x = m.equilibrium();
+            let p = &m.params;
+            let v = json!({
+                "model": s.model.kind.name(),
+                "gap_m": p.target_gap_m,
+                "current_a": x[emslev_core::model::I],
+                "voltage_v": p.eq_voltage_v(),
+                "beam_deflection_m": x[emslev_core::model::W],
+                "vehicle_position_m": x[emslev_core::model::Z],
+                "magnet_constant_h_m": p.magnet_constant(),
+                "force_n": m.force(&x),
+            });
+            print(a.json, &v, || {
+                format!(
+                    "equilibrium of the {} model\n  gap              {:.6} m\n  current          {:.6} A\n  voltage          {:.6} V\n  beam deflection  {:.6e} m\n  vehicle position {:.6} m\n  magnet constant  {:.6e} H·m\n  force            {:.3} N (= m g)\n",
+                    s.model.kind.name(), p.target_gap_m, x[emslev_core::model::I], p.eq_voltage_v(),
+                    x[emslev_core::model::W], x[emslev_core::model::Z], p.magnet_constant(), m.force(&x)
+                )
+            })
+        }
+        Analyze::Eigen { s: a, open_loop } => {
+            let s = load(&a)?;
+            let m = Model::from_scenario(&s);
+            let l = Linear::of(&m);
+            let g = if open_loop {
+                Gains {
+                    kp: 0.0,
+                    kd: 0.0,
+                    ki: 0.0,
+                }
+            } else {
+                Gains::of(&m)
+            };
+            let e = analysis::eigenvalues(&l.closed_matrix(g));
+            let stable = e.iter().all(|c| c.re < 0.0);
+            let v = json!({
+                "model": s.model.kind.name(),
+                "open_loop": open_loop || !m.has_input(),
+                "kp": g.kp, "kd": g.kd, "ki": g.ki,
+                "eigenvalues": e.iter().map(|c| [c.re, c.im]).collect::<Vec<_>>(),
+                "stable": stable,
+            });
+            print(a.json, &v, || {
+                let mut t = format!(
+                    "eigenvalues of the {} model{} (K_p {}, K_d {}, K_i {})\n",
+                    s.model.kind.name(),
+                    if open_loop || !m.has_input() {
+                        ", open loop"
+                    } else {
+                        ""
+                    },
+                    g.kp,
+                    g.kd,
+                    g.ki
+                );
+                for c in &e {
+                    t += &format!("  {:+.6} {:+.6}j\n", c.re, c.im);
+                }
+                t += &format!("  {}\n", if stable { "stable" } else { "unstable" });
+                t
+            })
+        }
+        Analyze::Stability { s: a, kd } => {
+            let s = load(&a)?;
+            controlled(&s)?;
+            let kd = finite_arg("kd", kd.unwrap_or(s.controller.kd))?;
+            let l = Linear::of(&Model::from_scenario(&s));
+            let st = analysis::kp_stability(&l, kd, s.controller.ki)?;
+            let main = st.main();
+            let kp_min = main.and_then(|iv| iv.lo.map(|c| c.value));
+            let kp_max = main.and_then(|iv| iv.hi.map(|c| c.value));
+            let hopf = main.and_then(|iv| iv.hi).filter(|c| c.is_hopf());
+            let v = json!({
+                "model": s.model.kind.name(),
+                "kd": kd,
+                "ki": s.controller.ki,
+                "kp_min": kp_min,
+                "kp_max": kp_max,
+                "hopf_kp": hopf.map(|c| c.value),
+                "hopf_omega_rad_s": hopf.map(|c| c.omega_rad_s),
+                "intervals": st.intervals.iter().map(interval_json).collect::<Vec<_>>(),
+                "confirmed_by_eigenvalues": st.confirmed_by_eigenvalues,
+            });
+            print(a.json, &v, || {
+                let mut t = format!(
+                    "stable K_p at K_d = {kd} ({} model, K_i {}):\n",
+                    s.model.kind.name(),
+                    s.controller.ki
+                );
+                if st.intervals.is_empty() {
+                    t += "  none: no K_p stabilises the loop at this K_d\n";
+                }
+                for iv in &st.intervals {
+                    let end = |c: Option<analysis::Crossing>, inf: &str| match c {
+                        None => inf.to_string(),
+                        Some(c) if c.is_hopf() => {
+                            format!("{:.4} (Hopf, ω = {:.4} rad/s)", c.value, c.omega_rad_s)
+                        }
+                        Some(c) if c.omega_rad_s == 0.0 => {
+                            format!("{:.4} (real root through 0)", c.value)
+                        }
+                        Some(c) => format!("{:.4}", c.value),
+                    };
+                    t += &format!("  {} < K_p < {}\n", end(iv.lo, "-inf"), end(iv.hi, "+inf"));
+                }
+                t += &format!(
+                    "  eigenvalue check: {}\n",
+                    if st.confirmed_by_eigenvalues {
+                        "agrees"
+                    } else {
+                        "DISAGREES"
+                    }
+                );
+                t
+            })
+        }
+        Analyze::StabilityMap {
+            s: a,
+            kp,
+            kd,
+            lines,
+            csv,
+            png,
+        } => {
+            let s = load(&a)?;
+            controlled(&s)?;
+            let l = Linear::of(&Model::from_scenario(&s));
+            let lines = lines.unwrap_or(kd.n.max(200));
+            let map = analysis::stability_map(&l, kp, kd, s.controller.ki, lines)?;
+            if let Some(p) = &csv {
+                let mut w = std::io::BufWriter::new(
+                    std::fs::File::create(p)
+                        .with_context(|| format!("creating {}", p.display()))?,
+                );
+                use std::io::Write;
+                writeln!(w, "kp,kd,stable,spectral_abscissa")?;
+                for c in &map.cells {
+                    writeln!(
+                        w,
+                        "{},{},{},{}",
+                        c.kp,
+                        c.kd,
+                        u8::from(c.stable),
+                        c.spectral_abscissa
+                    )?;
+                }
+                w.flush()?;
+            }
+            if let Some(p) = &png {
+                plot::stability_map_png(&map, s.model.kind.name(), p)?;
+            }
+            let stable = map.cells.iter().filter(|c| c.stable).count();
+            let v = json!({
+                "model": s.model.kind.name(),
+                "cells": map.cells.len(),
+                "stable_cells": stable,
+                "disagreements": map.disagreements,
+                "boundaries": map.boundaries.iter().map(|b| json!({
+                    "kd": b.kd,
+                    "intervals": b.intervals.iter().map(interval_json).collect::<Vec<_>>(),
+                })).collect::<Vec<_>>(),
+                "csv": csv.as_ref().map(|p| p.display().to_string()),
+                "png": png.as_ref().map(|p| p.display().to_string()),
+            });
+            print(a.json, &v, || {
+                let mut t = format!(
+                    "stability map of the {} model: {} of {} grid points stable; Liénard–Chipart and eigenvalues disagree on {}\n",
+                    s.model.kind.name(), stable, map.cells.len(), map.disagreements
+                );
+                let n = map.boundaries.len();
+                for b in map.boundaries.iter().step_by((n / 8).max(1)) {
+                    let iv = b.intervals.first();
+                    t += &format!(
+                        "  K_d {:>10.1}: K_p from {} to {}\n",
+                        b.kd,
+                        iv.and_then(|i| i.lo)
+                            .map_or("-".into(), |c| format!("{:.1}", c.value)),
+                        iv.and_then(|i| i.hi).map_or("-".into(), |c| format!(
+                            "{:.1}{}",
+                            c.value,
+                            if c.is_hopf() { " (Hopf)" } else { "" }
+                        )),
+                    );
+                }
+                if let Some(p) = &csv {
+                    t += &format!("  grid written to {}\n", p.display());
+                }
+                if let Some(p) = &png {
+                    t += &format!("  map drawn to {}\n", p.display());
+                }
+                t
+            })
+        }
+        Analyze::DelayMargin(a) => {
+            let s = load(&a)?;
+            controlled(&s)?;
+            let m = Model::from_scenario(&s);
+            let l = Linear::of(&m);
+            let g = Gains::of(&m);
+            let d = analysis::delay_margin(&l, g).map_err(usage)?;
+            let v = json!({
+                "model": s.model.kind.name(),
+                "kp": g.kp, "kd": g.kd, "ki": g.ki,
+                "delay_margin_s": d.delay_margin_s,
+                "crossover_rad_s": d.crossover_rad_s,
+                "taylor_delay_margin_s": d.taylor_delay_margin_s,
+                "tick_s": s.sim.tick_s,
+                "delay_margin_ticks": d.delay_margin_s.map(|t| t / s.sim.tick_s),
+            });
+            print(a.json, &v, || {
+                format!(
+                    "delay margin of the {} loop (K_p {}, K_d {}, K_i {}), dead time on the controller output:\n  exact            {}\n  crossover        {}\n  Taylor (ch. 9)   {}\n  in ticks of {} s: {}\n",
+                    s.model.kind.name(), g.kp, g.kd, g.ki,
+                    d.delay_margin_s.map_or("none (no delay destabilises)".into(), |t| format!("{:.3} µs", t * 1e6)),
+                    fmt_opt(d.crossover_rad_s, "rad/s"),
+                    d.taylor_delay_margin_s.map_or("none".into(), |t| format!("{:.3} µs", t * 1e6)),
+                    s.sim.tick_s,
+                    d.delay_margin_s.map_or("-".into(), |t| format!("{:.2}", t / s.sim.tick_s)),
+                )
+            })
+        }
+        Analyze::Hopf {
+            s: a,
+            kd,
+            past,
+            max_duration_s,
+        } => {
+            let s = load(&a)?;
+            controlled(&s)?;
+            let kd = finite_arg("kd", kd.unwrap_or(s.controller.kd))?;
+            if !(past.is_finite() && past > 0.0 && past < 1.0) {
+                return Err(usage(format!("--past = {past}: must be between 0 and 1")));
+            }
+            if !(max_duration_s.is_finite() && max_duration_s > 0.0) {
+                return Err(usage(format!(
+                    "--max-duration-s = {max_duration_s}: must be positive"
+                )));
+            }
+            let h =
+                emslev_core::study::hopf_study(&s, kd, past, max_duration_s).map_err(
+                    |e| match e {
+                        emslev_core::study::StudyError::NoHopf { .. } => usage(e),
+                        other => anyhow::Error::new(other),
+                    },
+                )?;
+            let v = serde_json::to_value(&h)?;
+            print(a.json, &v, || {
+                let mut t = format!(
+                    "Hopf point at K_d = {} ({} model):\n  K_p,Hopf         {:.4}\n  crossing         {:.4} rad/s ({:.4} Hz)\n  simulated at     K_p = {:.4} (linear growth {:.4} 1/s) for {:.1} s\n",
+                    h.kd, s.model.kind.name(), h.kp_hopf, h.omega_rad_s, h.frequency_hz, h.kp_simulated, h.linear_growth_rate_per_s, h.duration_s
+                );
+                match (&h.limit_cycle, &h.event) {
+                    (_, Some(e)) => {
+                        t += &format!("  no bounded cycle: {:?} at t = {:.4} s\n", e.kind, e.t_s)
+                    }
+                    (Some(c), None) => {
+                        t += &format!(
+                            "  limit cycle      gap amplitude {:.4} mm, period {} ({})\n",
+                            c.amplitude_m * 1e3,
+                            c.period_s.map_or("-".into(), |p| format!("{p:.4} s")),
+                            if c.settled {
+                                "settled"
+                            } else {
+                                "still changing: raise --max-duration-s"
+                            }
+                        )
+                    }
+                    (None, None) => t += "  run too short to measure a cycle\n",
+                }
+                t
+            })
+        }
+    }
+}
+
+#[allow(clippy::disallowed_methods)] // wall clock only for when to show the progress bar
+fn progress_bar(total_s: f64) -> impl FnMut(f64) {
+    let start = std::time::Instant::now();
+    let bar = indicatif::ProgressBar::with_draw_target(
+        Some(1000),
+        indicatif::ProgressDrawTarget::hidden(),
+    );
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} [{bar:40}] {percent:>3}% sim {msg} eta {eta}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    let mut shown = false;
+    move |t: f64| {
+        if !shown && start.elapsed().as_secs_f64() > 1.0 {
+            bar.set_draw_target(indicatif::ProgressDrawTarget::stderr());
+            shown = true;
+        }
+        bar.set_position((1000.0 * t / total_s).clamp(0.0, 1000.0) as u64);
+        bar.set_message(format!("{t:.2}/{total_s:.2} s"));
+        if t >= total_s {
+            bar.finish_and_clear();
+        }
+    }
+}
+
+/// Text form of a run summary (shared with `emslev run` later).
+pub fn summary_text(s: &Summary, target_gap_m: f64) -> String {
+    let l = &s.last;
+    let mut t = format!(
+        "{} model, {} engine, {} ticks, t = {:.6} s\n  final   gap {:.6} mm (target {:.3}), gap rate {:.3e} m/s, current {:.4} A, voltage {:.3} V, force {:.1} N\n          z {:.6} mm, w {:.6} mm\n  max |gap - target| {:.6} mm (gap {:.6} .. {:.6} mm)\n  settling time      {} (band ±{:.4} µm = 2 % of max deviation)\n  current            peak {:.4} A, min {:.4} A\n",
+        s.model,
+        match s.engine { Engine::Reference => "reference", Engine::Tick => "tick" },
+        s.ticks,
+        l.t_s,
+        l.gap_m * 1e3,
+        target_gap_m * 1e3,
+        l.zdot_m_s - l.wdot_m_s,
+        l.current_a,
+        l.voltage_v,
+        l.force_n,
+        l.z_m * 1e3,
+        l.w_m * 1e3,
+        s.max_gap_deviation_m * 1e3,
+        s.min_gap_m * 1e3,
+        s.max_gap_m * 1e3,
+        s.settling_time_s.map_or("not settled".into(), |v| format!("{v:.4} s")),
+        s.settle_band_m * 1e6,
+        s.peak_current_a,
+        s.min_current_a,
+    );
+    if s.events.is_empty() {
+        t += "  events             none\n";
+    }
+    for e in &s.events {
+        t += &format!("  event              {:?} at t = {:.6} s\n", e.kind, e.t_s);
+    }
+    t
+}
+
+fn simulate(a: SimulateArgs) -> Result<()> {
+    let s = load(&a.s)?;
+    if !(a.sample_s.is_finite() && a.sample_s > 0.0) {
+        return Err(usage(format!(
+            "--sample-s = {}: must be positive",
+            a.sample_s
+        )));
+    }
+    let engine = match a.engine {
+        EngineArg::Reference => Engine::Reference,
+        EngineArg::Tick => Engine::Tick,
+    };
+    let opts = SimOptions {
+        engine,
+        sample_s: a.csv.as_ref().map(|_| a.sample_s),
+        actuator_delay_ticks: 0,
+    };
+    let mut progress = progress_bar(s.sim.duration_s);
+    let res = sim::simulate(&s, &opts, &mut progress)?;
+    progress(s.sim.duration_s);
+    if let Some(p) = &a.csv {
+        let f = std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?;
+        sim::write_csv(std::io::BufWriter::new(f), &res.samples)
+            .with_context(|| format!("writing {}", p.display()))?;
+    }
+    let mut v = serde_json::to_value(&res.summary)?;
+    if let Some(p) = &a.csv {
+        v["csv"] = json!(p.display().to_string());
+    }
+    print(a.s.json, &v, || {
+        let mut t = summary_text(&res.summary, s.magnet.target_gap_m);
+        if let Some(p) = &a.csv {
+            t += &format!(
+                "  csv                {} ({} rows)\n",
+                p.display(),
+                res.samples.len()
+            );
+        }
+        t
+    })
+}

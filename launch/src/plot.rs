@@ -1,0 +1,157 @@
+//! PNG rendering with plotters and an embedded font, so plots draw on a machine without
+//! system fonts (CI included).
+
+use anyhow::{anyhow, Context, Result};
+use emslev_core::analysis::StabilityMap;
+use plotters::prelude::*;
+use std::path::Path;
+use std::sync::Once;
+
+static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
+static REGISTER: Once = Once::new();
+
+/// Registers the embedded font as plotters' "sans-serif".
+pub fn register_font() {
+    REGISTER.call_once(|| {
+        // The font is a valid TTF compiled into the binary; failure would be a build defect.
+        if plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_err() {
+            tracing::warn!("embedded font could not be registered; plots will have no text");
+        }
+    });
+}
+
+fn draw_err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
+    anyhow!("drawing failed: {e:?}")
+}
+
+/// Draws the K_p–K_d stability map: stable cells shaded, the exact left and right boundaries
+/// as lines, and a marker wherever the boundary is a Hopf crossing (complex pair).
+pub fn stability_map_png(map: &StabilityMap, model: &str, path: &Path) -> Result<()> {
+    register_font();
+    let kp_lo = map.cells.iter().map(|c| c.kp).fold(f64::INFINITY, f64::min);
+    let kp_hi = map
+        .cells
+        .iter()
+        .map(|c| c.kp)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let kd_lo = map.cells.iter().map(|c| c.kd).fold(f64::INFINITY, f64::min);
+    let kd_hi = map
+        .cells
+        .iter()
+        .map(|c| c.kd)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let (kp_hi, kd_hi) = (
+        if kp_hi > kp_lo { kp_hi } else { kp_lo + 1.0 },
+        if kd_hi > kd_lo { kd_hi } else { kd_lo + 1.0 },
+    );
+    let mut kps: Vec<f64> = map.cells.iter().map(|c| c.kp).collect();
+    kps.sort_by(f64::total_cmp);
+    kps.dedup();
+    let mut kds: Vec<f64> = map.cells.iter().map(|c| c.kd).collect();
+    kds.sort_by(f64::total_cmp);
+    kds.dedup();
+    let dkp = if kps.len() > 1 {
+        (kp_hi - kp_lo) / (kps.len() - 1) as f64
+    } else {
+        kp_hi - kp_lo
+    };
+    let dkd = if kds.len() > 1 {
+        (kd_hi - kd_lo) / (kds.len() - 1) as f64
+    } else {
+        kd_hi - kd_lo
+    };
+
+    let root = BitMapBackend::new(path, (900, 700)).into_drawing_area();
+    root.fill(&WHITE).map_err(draw_err)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!("Stability map, {model} model (exact boundaries)"),
+            ("sans-serif", 24),
+        )
+        .margin(15)
+        .x_label_area_size(50)
+        .y_label_area_size(80)
+        .build_cartesian_2d(
+            kp_lo - dkp / 2.0..kp_hi + dkp / 2.0,
+            kd_lo - dkd / 2.0..kd_hi + dkd / 2.0,
+        )
+        .map_err(draw_err)?;
+    chart
+        .configure_mesh()
+        .x_desc("K_p  [V/m]")
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_formatter(&|v| format!("{v:.0}"))
+        .y_desc("K_d  [V·s/m]")
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 16))
+        .draw()
+        .map_err(draw_err)?;
+    let stable = RGBColor(170, 220, 170);
+    chart
+        .draw_series(map.cells.iter().filter(|c| c.stable).map(|c| {
+            Rectangle::new(
+                [
+                    (c.kp - dkp / 2.0, c.kd - dkd / 2.0),
+                    (c.kp + dkp / 2.0, c.kd + dkd / 2.0),
+                ],
+                stable.filled(),
+            )
+        }))
+        .map_err(draw_err)?
+        .label("stable (Liénard–Chipart)")
+        .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], stable.filled()));
+    let mut left = Vec::new();
+    let mut right = Vec::new();
+    let mut hopf = Vec::new();
+    for b in &map.boundaries {
+        if let Some(iv) = b.intervals.first() {
+            if let Some(l) = iv.lo {
+                left.push((l.value, b.kd));
+            }
+            if let Some(h) = b.intervals.last().and_then(|iv| iv.hi) {
+                right.push((h.value, b.kd));
+                if h.is_hopf() {
+                    hopf.push((h.value, b.kd));
+                }
+            }
+        }
+    }
+    let clip = |v: &Vec<(f64, f64)>| -> Vec<(f64, f64)> {
+        v.iter()
+            .copied()
+            .filter(|(kp, _)| *kp >= kp_lo - dkp && *kp <= kp_hi + dkp)
+            .collect()
+    };
+    chart
+        .draw_series(LineSeries::new(clip(&left), BLUE.stroke_width(2)))
+        .map_err(draw_err)?
+        .label("left boundary (real root through 0)")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], BLUE.stroke_width(2)));
+    chart
+        .draw_series(LineSeries::new(clip(&right), RED.stroke_width(2)))
+        .map_err(draw_err)?
+        .label("right boundary")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], RED.stroke_width(2)));
+    let step = (hopf.len() / 12).max(1);
+    chart
+        .draw_series(
+            clip(&hopf)
+                .into_iter()
+                .step_by(step)
+                .map(|p| Circle::new(p, 4, BLACK.filled())),
+        )
+        .map_err(draw_err)?
+        .label("Hopf point (complex pair crosses)")
+        .legend(|(x, y)| Circle::new((x + 7, y), 4, BLACK.filled()));
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .position(SeriesLabelPosition::UpperLeft)
+        .draw()
+        .map_err(draw_err)?;
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
