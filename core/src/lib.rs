@@ -3,14 +3,20 @@
 #![warn(missing_docs)]
 
 pub mod analysis;
+pub mod codec;
 pub mod control;
 pub mod integrate;
+pub mod log;
 pub mod model;
+pub mod msg;
+pub mod node;
+pub mod pacing;
 pub mod params;
 pub mod poly;
 pub mod scenario;
 pub mod sim;
 pub mod study;
+pub mod transport;
 
 pub use scenario::{ConfigError, Feedback, ModelKind, Scenario};
 #[cfg(test)]

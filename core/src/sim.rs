@@ -19,6 +19,8 @@ pub enum Engine {
     Reference,
     /// Fixed tick, Moore plant and track, Mealy controller, zero-order holds.
     Tick,
+    /// The multi-process co-simulation (same semantics as `Tick`; summaries of recorded runs).
+    Cosim,
 }
 
 /// Options beyond the scenario.
@@ -240,7 +242,7 @@ pub fn simulate(
 ) -> Result<SimResult, SimError> {
     match opts.engine {
         Engine::Reference => simulate_reference(s, opts, progress),
-        Engine::Tick => simulate_tick(s, opts, progress),
+        Engine::Tick | Engine::Cosim => simulate_tick(s, opts, progress),
     }
 }
 
@@ -538,4 +540,29 @@ pub fn write_csv<W: std::io::Write>(mut w: W, samples: &[Sample]) -> std::io::Re
         )?;
     }
     w.flush()
+}
+
+/// The summary of a recorded trajectory (one sample per tick), as `simulate` prints it.
+pub fn summarize(samples: &[Sample], engine: Engine, s: &Scenario, events: Vec<Event>) -> Summary {
+    let mut metrics = Metrics::new(s.magnet.target_gap_m, samples.len() as u64);
+    for smp in samples {
+        metrics.push(smp.t_s, smp.gap_m, smp.current_a);
+    }
+    let last = samples.last().copied().unwrap_or_default();
+    let (settling_time_s, settle_band_m) = metrics.settling(last.t_s);
+    Summary {
+        engine,
+        model: s.model.kind.name(),
+        ticks: samples.len().saturating_sub(1) as u64,
+        last,
+        max_gap_deviation_m: metrics.max_dev,
+        min_gap_m: metrics.min_gap,
+        max_gap_m: metrics.max_gap,
+        settling_time_s,
+        settle_band_m,
+        peak_current_a: metrics.peak_i,
+        min_current_a: metrics.min_i,
+        events,
+        solver_steps: None,
+    }
 }

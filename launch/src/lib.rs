@@ -2,6 +2,7 @@
 //! `emslev-core`. What a command computes lives in the core library.
 
 pub mod plot;
+pub mod run;
 
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
@@ -33,6 +34,9 @@ pub enum Command {
     },
     /// Run a scenario in one process (reference integrator or the co-simulation's tick).
     Simulate(SimulateArgs),
+    /// The co-simulation: plant, track, controller and recorder as processes over iceoryx2
+    /// shared memory, in lockstep at the scenario's tick; records MCAP, prints the summary.
+    Run(run::RunArgs),
 }
 
 /// The scenario and its overrides, common to every command.
@@ -154,7 +158,7 @@ pub struct SimulateArgs {
 #[error("{0}")]
 pub struct UsageError(pub String);
 
-fn usage(e: impl std::fmt::Display) -> anyhow::Error {
+pub(crate) fn usage(e: impl std::fmt::Display) -> anyhow::Error {
     anyhow::Error::new(UsageError(e.to_string()))
 }
 
@@ -167,11 +171,12 @@ pub fn exit_code(e: &anyhow::Error) -> i32 {
     }
 }
 
-/// Runs a parsed command line.
-pub fn run(cli: Cli) -> Result<()> {
+/// Runs a parsed command line; returns the exit code.
+pub fn run(cli: Cli) -> Result<i32> {
     match cli.command {
-        Command::Analyze { what } => analyze(what),
-        Command::Simulate(a) => simulate(a),
+        Command::Analyze { what } => analyze(what).map(|_| 0),
+        Command::Simulate(a) => simulate(a).map(|_| 0),
+        Command::Run(a) => run::run(a),
     }
 }
 
@@ -538,7 +543,7 @@ pub fn summary_text(s: &Summary, target_gap_m: f64) -> String {
     let mut t = format!(
         "{} model, {} engine, {} ticks, t = {:.6} s\n  final   gap {:.6} mm (target {:.3}), gap rate {:.3e} m/s, current {:.4} A, voltage {:.3} V, force {:.1} N\n          z {:.6} mm, w {:.6} mm\n  max |gap - target| {:.6} mm (gap {:.6} .. {:.6} mm)\n  settling time      {} (band ±{:.4} µm = 2 % of max deviation)\n  current            peak {:.4} A, min {:.4} A\n",
         s.model,
-        match s.engine { Engine::Reference => "reference", Engine::Tick => "tick" },
+        match s.engine { Engine::Reference => "reference", Engine::Tick => "tick", Engine::Cosim => "co-simulation" },
         s.ticks,
         l.t_s,
         l.gap_m * 1e3,

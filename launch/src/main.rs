@@ -4,8 +4,11 @@ use clap::Parser;
 
 fn main() {
     let cli = emslev_launch::Cli::parse();
-    if let Err(e) = emslev_launch::run(cli) {
-        eprintln!("error: {e:#}");
-        std::process::exit(emslev_launch::exit_code(&e));
+    match emslev_launch::run(cli) {
+        Ok(code) => std::process::exit(code),
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::exit(emslev_launch::exit_code(&e));
+        }
     }
 }

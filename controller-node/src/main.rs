@@ -1,0 +1,22 @@
+//! `controller-node`: the voltage controller as a process of an emslev run.
+
+use clap::Parser;
+
+/// Controller node of an emslev co-simulation (PD/PID on the coil voltage). Subscribes to
+/// /plant/sensor, publishes /controller/voltage. Start it with the same scenario and run id as
+/// the others.
+#[derive(Debug, Parser)]
+#[command(name = "controller-node", version)]
+struct Cli {
+    #[command(flatten)]
+    node: emslev_core::node::NodeArgs,
+}
+
+fn main() {
+    let cli = Cli::parse();
+    std::process::exit(emslev_core::node::node_main(
+        emslev_core::node::Role::Controller,
+        &cli.node,
+        controller_node::run,
+    ));
+}

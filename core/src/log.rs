@@ -1,0 +1,361 @@
+//! The record: MCAP files written by the recorder and read back by `emslev run`'s summary (and
+//! replay). log_time and publish_time are simulated time in ns from 0; one channel per topic,
+//! named as the topic; chunks zstd-compressed and sized to a span of simulated time.
+
+use crate::codec::{self, Encoding};
+use crate::msg::{
+    DeflectionMsg, EventMsg, ForceMsg, Message, PlantStateMsg, SensorMsg, VoltageMsg,
+};
+use std::borrow::Cow;
+use std::collections::{BTreeMap, HashMap};
+use std::io::{Seek, Write};
+use std::path::Path;
+
+/// Record failures.
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    /// File system.
+    #[error("{path}: {source}")]
+    Io {
+        /// File.
+        path: String,
+        /// Error.
+        source: std::io::Error,
+    },
+    /// MCAP library.
+    #[error("{path}: MCAP: {source}")]
+    Mcap {
+        /// File.
+        path: String,
+        /// Error.
+        source: mcap::McapError,
+    },
+    /// Payload.
+    #[error("{path}: {source}")]
+    Codec {
+        /// File.
+        path: String,
+        /// Error.
+        source: codec::CodecError,
+    },
+    /// Not an emslev recording.
+    #[error("{path}: {reason}")]
+    Content {
+        /// File.
+        path: String,
+        /// What is missing.
+        reason: String,
+    },
+}
+
+/// Writes messages of the known topics into an MCAP file.
+pub struct McapSink<W: Write + Seek> {
+    w: mcap::Writer<W>,
+    path: String,
+    enc: Encoding,
+    channels: HashMap<&'static str, u16>,
+    seq: HashMap<u16, u32>,
+    buf: Vec<u8>,
+    /// Messages written so far.
+    pub written: u64,
+}
+
+/// Approximate bytes one tick adds to the record (all channels, with record overhead), for
+/// sizing chunks to a span of simulated time.
+pub const BYTES_PER_TICK: u64 = 6 * (64 + 31);
+
+impl McapSink<std::io::BufWriter<std::fs::File>> {
+    /// Creates `path`; chunks hold about `chunk_ticks` ticks.
+    pub fn create(path: &Path, enc: Encoding, chunk_ticks: u64) -> Result<Self, LogError> {
+        let p = path.display().to_string();
+        let f = std::fs::File::create(path).map_err(|source| LogError::Io {
+            path: p.clone(),
+            source,
+        })?;
+        let opts = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .chunk_size(Some((chunk_ticks.max(1) * BYTES_PER_TICK).max(4096)))
+            .profile("")
+            .library(format!("emslev {}", env!("CARGO_PKG_VERSION")));
+        let w = mcap::Writer::with_options(std::io::BufWriter::new(f), opts).map_err(|source| {
+            LogError::Mcap {
+                path: p.clone(),
+                source,
+            }
+        })?;
+        Ok(Self {
+            w,
+            path: p,
+            enc,
+            channels: HashMap::new(),
+            seq: HashMap::new(),
+            buf: Vec::with_capacity(128),
+            written: 0,
+        })
+    }
+}
+
+impl<W: Write + Seek> McapSink<W> {
+    fn mcap_err(&self, source: mcap::McapError) -> LogError {
+        LogError::Mcap {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    /// Declares the channel of `M` (once; before its first message).
+    pub fn add_channel<M: Message>(&mut self) -> Result<(), LogError> {
+        if self.channels.contains_key(M::TOPIC) {
+            return Ok(());
+        }
+        let schema_data: &[u8] = match self.enc {
+            Encoding::Cdr => M::ROS2MSG.as_bytes(),
+            Encoding::Bincode => b"",
+        };
+        let sid = self
+            .w
+            .add_schema(M::SCHEMA, self.enc.schema_encoding(), schema_data)
+            .map_err(|e| self.mcap_err(e))?;
+        let cid = self
+            .w
+            .add_channel(sid, M::TOPIC, self.enc.message_encoding(), &BTreeMap::new())
+            .map_err(|e| self.mcap_err(e))?;
+        self.channels.insert(M::TOPIC, cid);
+        Ok(())
+    }
+
+    /// Writes one message at its simulated time.
+    pub fn write<M: Message>(&mut self, m: &M) -> Result<(), LogError> {
+        let Some(&cid) = self.channels.get(M::TOPIC) else {
+            return Err(LogError::Content {
+                path: self.path.clone(),
+                reason: format!("channel {} not declared", M::TOPIC),
+            });
+        };
+        codec::encode(self.enc, m, &mut self.buf);
+        let seq = self.seq.entry(cid).or_insert(0);
+        let t = m.header().time_ns;
+        let header = mcap::records::MessageHeader {
+            channel_id: cid,
+            sequence: *seq,
+            log_time: t,
+            publish_time: t,
+        };
+        *seq += 1;
+        let r = self.w.write_to_known_channel(&header, &self.buf);
+        r.map_err(|e| self.mcap_err(e))?;
+        self.written += 1;
+        Ok(())
+    }
+
+    /// A metadata record.
+    pub fn metadata(&mut self, name: &str, map: BTreeMap<String, String>) -> Result<(), LogError> {
+        let r = self.w.write_metadata(&mcap::records::Metadata {
+            name: name.to_string(),
+            metadata: map,
+        });
+        r.map_err(|e| self.mcap_err(e))
+    }
+
+    /// An attachment.
+    pub fn attach(&mut self, name: &str, media_type: &str, data: &[u8]) -> Result<(), LogError> {
+        let a = mcap::Attachment {
+            log_time: 0,
+            create_time: 0,
+            name: name.to_string(),
+            media_type: media_type.to_string(),
+            data: Cow::Borrowed(data),
+        };
+        let r = self.w.attach(&a);
+        r.map_err(|e| self.mcap_err(e))
+    }
+
+    /// Finishes the file (summary, footer) and flushes it.
+    pub fn finish(mut self) -> Result<u64, LogError> {
+        self.w.finish().map_err(|e| LogError::Mcap {
+            path: self.path.clone(),
+            source: e,
+        })?;
+        let mut inner = self.w.into_inner();
+        inner.flush().map_err(|source| LogError::Io {
+            path: self.path.clone(),
+            source,
+        })?;
+        Ok(self.written)
+    }
+}
+
+/// One channel of a recording, read back.
+#[derive(Debug, Clone, Default)]
+pub struct ChannelData {
+    /// Message encoding.
+    pub encoding: String,
+    /// Schema name.
+    pub schema: String,
+    /// (log_time, payload) in file order.
+    pub messages: Vec<(u64, Vec<u8>)>,
+}
+
+/// A recording read back.
+#[derive(Debug, Clone, Default)]
+pub struct Recording {
+    /// File.
+    pub path: String,
+    /// Channels by topic.
+    pub channels: BTreeMap<String, ChannelData>,
+    /// Metadata records by name.
+    pub metadata: BTreeMap<String, BTreeMap<String, String>>,
+    /// Attachment names and sizes.
+    pub attachments: Vec<(String, usize)>,
+    /// The file was cut short (no valid end); `channels` holds what could be read.
+    pub recovered: bool,
+}
+
+impl Recording {
+    /// Reads a file; a file cut off mid-chunk (killed recorder) is read up to its last
+    /// complete record and marked `recovered`.
+    pub fn read(path: &Path) -> Result<Self, LogError> {
+        let p = path.display().to_string();
+        let bytes = std::fs::read(path).map_err(|source| LogError::Io {
+            path: p.clone(),
+            source,
+        })?;
+        let mut rec = Recording {
+            path: p.clone(),
+            ..Default::default()
+        };
+        let complete = bytes.len() >= 16 && bytes[bytes.len() - 8..] == mcap::MAGIC[..];
+        rec.recovered = !complete;
+        let opts: enumset::EnumSet<mcap::read::Options> = if complete {
+            enumset::EnumSet::empty()
+        } else {
+            mcap::read::Options::IgnoreEndMagic.into()
+        };
+        let stream =
+            mcap::read::ChunkFlattener::new_with_options(&bytes, opts).map_err(|source| {
+                LogError::Mcap {
+                    path: p.clone(),
+                    source,
+                }
+            })?;
+        let mut schemas: HashMap<u16, String> = HashMap::new();
+        let mut chans: HashMap<u16, String> = HashMap::new();
+        for r in stream {
+            let r = match r {
+                Ok(r) => r,
+                Err(e) => {
+                    if complete {
+                        return Err(LogError::Mcap { path: p, source: e });
+                    }
+                    break;
+                }
+            };
+            use mcap::records::Record;
+            match r {
+                Record::Schema { header, .. } => {
+                    schemas.insert(header.id, header.name.clone());
+                }
+                Record::Channel(c) => {
+                    chans.insert(c.id, c.topic.clone());
+                    let e = rec.channels.entry(c.topic.clone()).or_default();
+                    e.encoding = c.message_encoding.clone();
+                    e.schema = schemas.get(&c.schema_id).cloned().unwrap_or_default();
+                }
+                Record::Message { header, data } => {
+                    if let Some(c) = chans
+                        .get(&header.channel_id)
+                        .and_then(|t| rec.channels.get_mut(t))
+                    {
+                        c.messages.push((header.log_time, data.into_owned()));
+                    }
+                }
+                Record::Metadata(m) => {
+                    rec.metadata.insert(m.name.clone(), m.metadata.clone());
+                }
+                Record::Attachment { header, data, .. } => {
+                    rec.attachments.push((header.name.clone(), data.len()))
+                }
+                _ => {}
+            }
+        }
+        Ok(rec)
+    }
+
+    /// Decodes every message of `M`'s channel.
+    pub fn decode<M: Message>(&self) -> Result<Vec<M>, LogError> {
+        let Some(c) = self.channels.get(M::TOPIC) else {
+            return Ok(Vec::new());
+        };
+        let enc =
+            Encoding::from_message_encoding(&c.encoding).ok_or_else(|| LogError::Content {
+                path: self.path.clone(),
+                reason: format!("{}: unknown encoding {}", M::TOPIC, c.encoding),
+            })?;
+        c.messages
+            .iter()
+            .map(|(_, d)| {
+                codec::decode::<M>(enc, d).map_err(|source| LogError::Codec {
+                    path: self.path.clone(),
+                    source,
+                })
+            })
+            .collect()
+    }
+
+    /// Messages per channel.
+    pub fn counts(&self) -> BTreeMap<String, usize> {
+        self.channels
+            .iter()
+            .map(|(k, v)| (k.clone(), v.messages.len()))
+            .collect()
+    }
+
+    /// The time series of the plant state as simulator samples.
+    pub fn samples(&self) -> Result<Vec<crate::sim::Sample>, LogError> {
+        let states = self.decode::<PlantStateMsg>()?;
+        let defl: HashMap<u64, DeflectionMsg> = self
+            .decode::<DeflectionMsg>()?
+            .into_iter()
+            .map(|d| (d.header.tick, d))
+            .collect();
+        Ok(states
+            .iter()
+            .map(|s| {
+                let d = defl.get(&s.header.tick).copied().unwrap_or_default();
+                crate::sim::Sample {
+                    t_s: s.header.time_ns as f64 * 1e-9,
+                    z_m: s.position_m,
+                    zdot_m_s: s.velocity_m_s,
+                    w_m: d.deflection_m,
+                    wdot_m_s: d.deflection_rate_m_s,
+                    current_a: s.current_a,
+                    voltage_v: s.voltage_v,
+                    gap_m: s.gap_m,
+                    force_n: s.force_n,
+                }
+            })
+            .collect())
+    }
+
+    /// Checks that all per-tick channels are present for the model kind.
+    pub fn expect_channels(&self, coupled: bool) -> Result<(), LogError> {
+        let mut need = vec![
+            SensorMsg::TOPIC,
+            PlantStateMsg::TOPIC,
+            VoltageMsg::TOPIC,
+            EventMsg::TOPIC,
+        ];
+        if coupled {
+            need.extend([ForceMsg::TOPIC, DeflectionMsg::TOPIC]);
+        }
+        for t in need {
+            if !self.channels.contains_key(t) {
+                return Err(LogError::Content {
+                    path: self.path.clone(),
+                    reason: format!("channel {t} missing"),
+                });
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,169 @@
+//! In-process backend: every node a thread, every subscription a bounded queue with condition
+//! variables. A real transport with the same semantics as iceoryx2 (lossless back-pressure,
+//! latest-only progress), not a mock.
+
+use super::{
+    lossless, Publish, Receive, StopFlag, Transport, TransportError, WaitStrategy, QUEUE_DEPTH,
+};
+use crate::msg::Message;
+use std::any::Any;
+use std::collections::{HashMap, VecDeque};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::time::Duration;
+
+struct Chan<M> {
+    q: Mutex<VecDeque<M>>,
+    data: Condvar,
+    space: Condvar,
+    cap: usize,
+    lossless: bool,
+}
+
+struct Topic<M> {
+    subs: Mutex<Vec<Arc<Chan<M>>>>,
+}
+
+/// The shared bus of one in-process run.
+#[derive(Default)]
+pub struct Bus {
+    topics: Mutex<HashMap<&'static str, Arc<dyn Any + Send + Sync>>>,
+}
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+impl Bus {
+    fn topic<M: Message>(&self) -> Arc<Topic<M>> {
+        let mut t = lock(&self.topics);
+        let e = t
+            .entry(M::TOPIC)
+            .or_insert_with(|| {
+                Arc::new(Topic::<M> {
+                    subs: Mutex::new(Vec::new()),
+                }) as Arc<dyn Any + Send + Sync>
+            })
+            .clone();
+        // One type per topic name: the message types define their topics.
+        e.downcast::<Topic<M>>()
+            .unwrap_or_else(|_| panic!("topic {} used with two types", M::TOPIC))
+    }
+}
+
+/// A node's handle on an in-process bus.
+#[derive(Clone)]
+pub struct InProcess {
+    bus: Arc<Bus>,
+    stop: StopFlag,
+    strategy: WaitStrategy,
+}
+
+impl InProcess {
+    /// A new bus.
+    pub fn new(stop: StopFlag) -> Self {
+        Self {
+            bus: Arc::new(Bus::default()),
+            stop,
+            strategy: WaitStrategy::Sleep,
+        }
+    }
+
+    /// With a wait strategy (the default sleeps on condition variables at once).
+    pub fn with_strategy(mut self, s: WaitStrategy) -> Self {
+        self.strategy = s;
+        self
+    }
+}
+
+/// Publisher port.
+pub struct InPub<M> {
+    topic: Arc<Topic<M>>,
+    stop: StopFlag,
+}
+
+/// Subscriber port.
+pub struct InSub<M> {
+    chan: Arc<Chan<M>>,
+}
+
+impl<M: Message> Publish<M> for InPub<M> {
+    fn send(&mut self, m: &M) -> Result<(), TransportError> {
+        let subs: Vec<Arc<Chan<M>>> = lock(&self.topic.subs).clone();
+        for c in subs {
+            let mut q = lock(&c.q);
+            if c.lossless {
+                while q.len() >= c.cap {
+                    if self.stop.is_set() {
+                        return Err(TransportError::Stopped);
+                    }
+                    q = c
+                        .space
+                        .wait_timeout(q, Duration::from_millis(50))
+                        .unwrap_or_else(|p| p.into_inner())
+                        .0;
+                }
+            } else if q.len() >= c.cap {
+                q.pop_front();
+            }
+            q.push_back(*m);
+            drop(q);
+            c.data.notify_all();
+        }
+        Ok(())
+    }
+
+    fn subscribers(&self) -> usize {
+        lock(&self.topic.subs).len()
+    }
+}
+
+impl<M: Message> Receive<M> for InSub<M> {
+    fn try_recv(&mut self) -> Result<Option<M>, TransportError> {
+        let m = lock(&self.chan.q).pop_front();
+        if m.is_some() {
+            self.chan.space.notify_all();
+        }
+        Ok(m)
+    }
+
+    fn sleep(&mut self, timeout: Duration) -> Result<(), TransportError> {
+        let q = lock(&self.chan.q);
+        if q.is_empty() {
+            let _ = self.chan.data.wait_timeout(q, timeout);
+        }
+        Ok(())
+    }
+}
+
+impl Transport for InProcess {
+    type Pub<M: Message> = InPub<M>;
+    type Sub<M: Message> = InSub<M>;
+
+    fn publisher<M: Message>(&self) -> Result<InPub<M>, TransportError> {
+        Ok(InPub {
+            topic: self.bus.topic::<M>(),
+            stop: self.stop.clone(),
+        })
+    }
+
+    fn subscriber<M: Message>(&self) -> Result<InSub<M>, TransportError> {
+        let lossless = lossless(M::TOPIC);
+        let chan = Arc::new(Chan {
+            q: Mutex::new(VecDeque::new()),
+            data: Condvar::new(),
+            space: Condvar::new(),
+            cap: if lossless { QUEUE_DEPTH } else { 16 },
+            lossless,
+        });
+        lock(&self.bus.topic::<M>().subs).push(chan.clone());
+        Ok(InSub { chan })
+    }
+
+    fn stop(&self) -> &StopFlag {
+        &self.stop
+    }
+
+    fn strategy(&self) -> WaitStrategy {
+        self.strategy
+    }
+}

@@ -1,0 +1,308 @@
+//! iceoryx2 backend: zero-copy shared memory between processes. Each topic is a
+//! publish-subscribe service paired with an event service of the same name; a publisher
+//! notifies after every send so that sleeping receivers wake. Every service is built by
+//! [`pubsub_service`] / [`event_service`] so that whichever node creates it first creates it
+//! with the same settings. A run's services live under their own iceoryx2 prefix
+//! (`emslev_<run id>_`), so concurrent runs never see each other.
+
+use super::{
+    lossless, Publish, Receive, StopFlag, Transport, TransportError, WaitStrategy, QUEUE_DEPTH,
+};
+use crate::msg::Message;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
+use iceoryx2::service::port_factory::PortFactory as _;
+use std::time::Duration;
+
+fn err(what: &'static str, topic: &str, e: impl std::fmt::Debug) -> TransportError {
+    TransportError::Backend {
+        what,
+        topic: topic.to_string(),
+        detail: format!("{e:?}"),
+    }
+}
+
+/// Checks a run id: 1–40 characters of `[A-Za-z0-9_-]`.
+pub fn validate_run_id(id: &str) -> Result<(), String> {
+    if id.is_empty()
+        || id.len() > 40
+        || !id
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+    {
+        return Err(format!(
+            "run id `{id}`: use 1 to 40 characters of A-Z a-z 0-9 _ -"
+        ));
+    }
+    Ok(())
+}
+
+/// The iceoryx2 file prefix of a run.
+pub fn prefix(run_id: &str) -> String {
+    format!("emslev_{run_id}_")
+}
+
+/// The iceoryx2 configuration of a run: its own prefix.
+pub fn config(run_id: &str) -> Result<Config, TransportError> {
+    let mut c = Config::default();
+    c.global.prefix =
+        FileName::new(prefix(run_id).as_bytes()).map_err(|e| err("prefix", run_id, e))?;
+    Ok(c)
+}
+
+/// Silences iceoryx2's "No config file was loaded" and other info output unless IOX2_LOG_LEVEL
+/// asks for it.
+pub fn quiet_logs() {
+    set_log_level_from_env_or(LogLevel::Warn);
+}
+
+/// Service name of a topic.
+fn service_name(topic: &str) -> Result<ServiceName, TransportError> {
+    ServiceName::new(&format!("emslev{topic}")).map_err(|e| err("service name", topic, e))
+}
+
+/// The one place that creates or opens a topic's publish-subscribe service.
+pub fn pubsub_service<M: Message>(
+    node: &Node<ipc::Service>,
+) -> Result<PortFactory<ipc::Service, M, ()>, TransportError> {
+    let lossless = lossless(M::TOPIC);
+    node.service_builder(&service_name(M::TOPIC)?)
+        .publish_subscribe::<M>()
+        .enable_safe_overflow(!lossless)
+        .subscriber_max_buffer_size(if lossless { QUEUE_DEPTH } else { 16 })
+        .history_size(0)
+        .max_publishers(8)
+        .max_subscribers(8)
+        .max_nodes(16)
+        .open_or_create()
+        .map_err(|e| err("open pub/sub service", M::TOPIC, e))
+}
+
+/// The one place that creates or opens a topic's wake-up event service.
+pub fn event_service(
+    node: &Node<ipc::Service>,
+    topic: &str,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, TransportError> {
+    node.service_builder(&service_name(topic)?)
+        .event()
+        .max_notifiers(8)
+        .max_listeners(8)
+        .max_nodes(16)
+        .open_or_create()
+        .map_err(|e| err("open event service", topic, e))
+}
+
+/// A node's handle on the shared-memory bus of one run.
+pub struct Iceoryx2 {
+    node: Node<ipc::Service>,
+    stop: StopFlag,
+    strategy: WaitStrategy,
+}
+
+impl Iceoryx2 {
+    /// Creates the iceoryx2 node `name` in the run `run_id`.
+    pub fn new(
+        run_id: &str,
+        name: &str,
+        stop: StopFlag,
+        strategy: WaitStrategy,
+    ) -> Result<Self, TransportError> {
+        validate_run_id(run_id).map_err(|e| err("run id", run_id, e))?;
+        quiet_logs();
+        let cfg = config(run_id)?;
+        let node = NodeBuilder::new()
+            .name(&NodeName::new(name).map_err(|e| err("node name", name, e))?)
+            .config(&cfg)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| err("create node", name, e))?;
+        Ok(Self {
+            node,
+            stop,
+            strategy,
+        })
+    }
+
+    /// The underlying iceoryx2 node.
+    pub fn node(&self) -> &Node<ipc::Service> {
+        &self.node
+    }
+}
+
+/// Publisher port: the sample goes out zero-copy, then the wake-up.
+pub struct IoxPub<M: Message> {
+    service: PortFactory<ipc::Service, M, ()>,
+    publisher: Publisher<ipc::Service, M, ()>,
+    notifier: Notifier<ipc::Service>,
+}
+
+/// Subscriber port with its wake-up listener.
+pub struct IoxSub<M: Message> {
+    subscriber: Subscriber<ipc::Service, M, ()>,
+    listener: Listener<ipc::Service>,
+}
+
+impl<M: Message> Publish<M> for IoxPub<M> {
+    fn send(&mut self, m: &M) -> Result<(), TransportError> {
+        let s = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| err("loan", M::TOPIC, e))?;
+        let s = s.write_payload(*m);
+        s.send().map_err(|e| err("send", M::TOPIC, e))?;
+        self.notifier
+            .notify()
+            .map_err(|e| err("notify", M::TOPIC, e))?;
+        Ok(())
+    }
+
+    fn subscribers(&self) -> usize {
+        self.service.dynamic_config().number_of_subscribers()
+    }
+}
+
+impl<M: Message> Receive<M> for IoxSub<M> {
+    fn try_recv(&mut self) -> Result<Option<M>, TransportError> {
+        match self
+            .subscriber
+            .receive()
+            .map_err(|e| err("receive", M::TOPIC, e))?
+        {
+            Some(s) => Ok(Some(*s)),
+            None => Ok(None),
+        }
+    }
+
+    fn sleep(&mut self, timeout: Duration) -> Result<(), TransportError> {
+        self.listener
+            .timed_wait(|_| {}, timeout)
+            .map_err(|e| err("wait", M::TOPIC, e))?;
+        Ok(())
+    }
+}
+
+impl Transport for Iceoryx2 {
+    type Pub<M: Message> = IoxPub<M>;
+    type Sub<M: Message> = IoxSub<M>;
+
+    fn publisher<M: Message>(&self) -> Result<IoxPub<M>, TransportError> {
+        let service = pubsub_service::<M>(&self.node)?;
+        let strategy = if lossless(M::TOPIC) {
+            BackpressureStrategy::RetryUntilDelivered
+        } else {
+            BackpressureStrategy::DiscardData
+        };
+        let publisher = service
+            .publisher_builder()
+            .backpressure_strategy(strategy)
+            .max_loaned_samples(4)
+            .create()
+            .map_err(|e| err("create publisher", M::TOPIC, e))?;
+        let notifier = event_service(&self.node, M::TOPIC)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| err("create notifier", M::TOPIC, e))?;
+        Ok(IoxPub {
+            service,
+            publisher,
+            notifier,
+        })
+    }
+
+    fn subscriber<M: Message>(&self) -> Result<IoxSub<M>, TransportError> {
+        let service = pubsub_service::<M>(&self.node)?;
+        let lossless = lossless(M::TOPIC);
+        let subscriber = service
+            .subscriber_builder()
+            .buffer_size(if lossless { QUEUE_DEPTH } else { 16 })
+            .create()
+            .map_err(|e| err("create subscriber", M::TOPIC, e))?;
+        let listener = event_service(&self.node, M::TOPIC)?
+            .listener_builder()
+            .create()
+            .map_err(|e| err("create listener", M::TOPIC, e))?;
+        Ok(IoxSub {
+            subscriber,
+            listener,
+        })
+    }
+
+    fn stop(&self) -> &StopFlag {
+        &self.stop
+    }
+
+    fn strategy(&self) -> WaitStrategy {
+        self.strategy
+    }
+}
+
+/// Removes what a finished run left in shared memory and iceoryx2's directories: every file
+/// whose name starts with the run's prefix (iceoryx2 keeps one `…global_mgmt` file per prefix).
+/// Returns the paths removed. Call only when no process of the run is alive.
+pub fn remove_run_files(run_id: &str) -> std::io::Result<Vec<std::path::PathBuf>> {
+    let prefix = prefix(run_id);
+    let mut removed = Vec::new();
+    let root = std::path::PathBuf::from(
+        config(run_id)
+            .map(|c| c.global.root_path().to_string())
+            .unwrap_or_else(|_| "/tmp/iceoryx2".into()),
+    );
+    for dir in [std::path::PathBuf::from("/dev/shm"), root] {
+        walk_remove(&dir, &prefix, &mut removed)?;
+    }
+    Ok(removed)
+}
+
+fn walk_remove(
+    dir: &std::path::Path,
+    prefix: &str,
+    removed: &mut Vec<std::path::PathBuf>,
+) -> std::io::Result<()> {
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return Ok(());
+    };
+    for e in rd.flatten() {
+        let p = e.path();
+        let name = e.file_name().to_string_lossy().to_string();
+        let ft = e.file_type()?;
+        if ft.is_dir() {
+            walk_remove(&p, prefix, removed)?;
+        } else if name.starts_with(prefix) && std::fs::remove_file(&p).is_ok() {
+            removed.push(p);
+        }
+    }
+    Ok(())
+}
+
+/// Files of a run still present (for tests and the launcher's final check).
+pub fn run_files(run_id: &str) -> Vec<std::path::PathBuf> {
+    let prefix = prefix(run_id);
+    let mut found = Vec::new();
+    let root = std::path::PathBuf::from(
+        config(run_id)
+            .map(|c| c.global.root_path().to_string())
+            .unwrap_or_else(|_| "/tmp/iceoryx2".into()),
+    );
+    for dir in [std::path::PathBuf::from("/dev/shm"), root] {
+        collect(&dir, &prefix, &mut found);
+    }
+    found
+}
+
+fn collect(dir: &std::path::Path, prefix: &str, found: &mut Vec<std::path::PathBuf>) {
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in rd.flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            collect(&p, prefix, found);
+        } else if e.file_name().to_string_lossy().starts_with(prefix) {
+            found.push(p);
+        }
+    }
+}

@@ -1,0 +1,290 @@
+//! How nodes exchange messages. Nodes are generic over [`Transport`]; the two backends are
+//! [`inproc::InProcess`] (threads and real queues, always compiled) and [`iox::Iceoryx2`]
+//! (zero-copy shared memory between processes). One conformance suite runs on both.
+//!
+//! Every topic is lossless (a full queue back-pressures the publisher) except `/progress`,
+//! which keeps the latest samples only. A receiver waits with a [`WaitStrategy`]: a bounded
+//! phase of polling with `sched_yield` between polls, then sleeping on a wake-up the publisher
+//! sends after every sample.
+
+pub mod inproc;
+pub mod iox;
+
+use crate::msg::{Header, Message, ProgressMsg};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Transport failures.
+#[derive(Debug, thiserror::Error)]
+pub enum TransportError {
+    /// The backend refused (iceoryx2 error text).
+    #[error("{what} on {topic}: {detail}")]
+    Backend {
+        /// Operation.
+        what: &'static str,
+        /// Topic.
+        topic: String,
+        /// Backend message.
+        detail: String,
+    },
+    /// A stop was requested (SIGTERM/SIGINT or in-process stop).
+    #[error("stop requested")]
+    Stopped,
+    /// No sample arrived in time.
+    #[error("no sample on {topic} for tick {tick} within {timeout_s} s")]
+    Timeout {
+        /// Topic.
+        topic: &'static str,
+        /// Tick waited for.
+        tick: u64,
+        /// Timeout  [s].
+        timeout_s: f64,
+    },
+    /// A sample of another tick arrived: lockstep is broken.
+    #[error("{topic}: expected tick {expected}, got tick {got}")]
+    WrongTick {
+        /// Topic.
+        topic: &'static str,
+        /// Tick expected.
+        expected: u64,
+        /// Tick received.
+        got: u64,
+    },
+    /// The producer ended its run (FINAL) before the tick waited for.
+    #[error("{topic}: producer ended at tick {last}, waiting for tick {tick}")]
+    Ended {
+        /// Topic.
+        topic: &'static str,
+        /// Producer's last tick.
+        last: u64,
+        /// Tick waited for.
+        tick: u64,
+    },
+}
+
+/// How a receiver waits for its next sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WaitStrategy {
+    /// Poll with `sched_yield` for up to `spin_us` µs, then sleep on the publisher's wake-up.
+    YieldThenSleep {
+        /// Polling budget before sleeping  [µs].
+        spin_us: u64,
+    },
+    /// Sleep on the wake-up at once (lowest CPU use, highest latency).
+    Sleep,
+    /// Poll without yielding or sleeping (only for as many processes as cores).
+    BusyPoll,
+}
+
+impl Default for WaitStrategy {
+    fn default() -> Self {
+        WaitStrategy::YieldThenSleep { spin_us: 200 }
+    }
+}
+
+impl std::str::FromStr for WaitStrategy {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "sleep" => Ok(Self::Sleep),
+            "busy" => Ok(Self::BusyPoll),
+            "yield" => Ok(Self::default()),
+            other => match other.strip_prefix("yield:") {
+                Some(us) => us
+                    .parse()
+                    .map(|spin_us| Self::YieldThenSleep { spin_us })
+                    .map_err(|_| format!("`{s}`: expected yield:MICROSECONDS")),
+                None => Err(format!(
+                    "`{s}`: expected sleep, busy, yield or yield:MICROSECONDS"
+                )),
+            },
+        }
+    }
+}
+
+/// A stop flag shared by a node's loops; set by a signal handler or the in-process runner.
+#[derive(Debug, Clone, Default)]
+pub struct StopFlag(Arc<AtomicBool>);
+
+impl StopFlag {
+    /// A flag that is not set.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// A flag set by SIGTERM and SIGINT.
+    pub fn on_signals() -> std::io::Result<Self> {
+        let f = Self::new();
+        signal_hook::flag::register(signal_hook::consts::SIGTERM, f.0.clone())?;
+        signal_hook::flag::register(signal_hook::consts::SIGINT, f.0.clone())?;
+        Ok(f)
+    }
+
+    /// Requests the stop.
+    pub fn set(&self) {
+        self.0.store(true, Ordering::SeqCst);
+    }
+
+    /// Whether a stop was requested.
+    pub fn is_set(&self) -> bool {
+        self.0.load(Ordering::Relaxed)
+    }
+}
+
+/// Sending side of a topic.
+pub trait Publish<M: Message> {
+    /// Sends one sample (blocks while a lossless subscriber's queue is full).
+    fn send(&mut self, m: &M) -> Result<(), TransportError>;
+    /// Subscribers currently connected.
+    fn subscribers(&self) -> usize;
+}
+
+/// Receiving side of a topic.
+pub trait Receive<M: Message> {
+    /// The next sample if one is there.
+    fn try_recv(&mut self) -> Result<Option<M>, TransportError>;
+    /// Blocks up to `timeout` for the publisher's wake-up (may wake spuriously).
+    fn sleep(&mut self, timeout: Duration) -> Result<(), TransportError>;
+}
+
+/// A message bus: creates the ports of one run.
+pub trait Transport {
+    /// Publisher port type.
+    type Pub<M: Message>: Publish<M>;
+    /// Subscriber port type.
+    type Sub<M: Message>: Receive<M>;
+    /// A publisher on `M::TOPIC`.
+    fn publisher<M: Message>(&self) -> Result<Self::Pub<M>, TransportError>;
+    /// A subscriber on `M::TOPIC`.
+    fn subscriber<M: Message>(&self) -> Result<Self::Sub<M>, TransportError>;
+    /// The stop flag of this node.
+    fn stop(&self) -> &StopFlag;
+    /// How receivers wait.
+    fn strategy(&self) -> WaitStrategy;
+}
+
+/// Whether a topic is lossless (everything but progress).
+pub fn lossless(topic: &str) -> bool {
+    topic != ProgressMsg::TOPIC
+}
+
+/// Queue depth of lossless subscriptions: enough for the lockstep (a few samples in flight)
+/// and for the recorder to lag a little before it back-pressures the run.
+pub const QUEUE_DEPTH: usize = 1024;
+
+/// Receives the next sample of `sub`, waiting by `strategy`, until `timeout` passes.
+pub fn recv_wait<M: Message, R: Receive<M>>(
+    sub: &mut R,
+    strategy: WaitStrategy,
+    stop: &StopFlag,
+    timeout: Duration,
+    tick_for_errors: u64,
+) -> Result<M, TransportError> {
+    if let Some(m) = sub.try_recv()? {
+        return Ok(m);
+    }
+    let mut clock = crate::pacing::Stopwatch::start();
+    let timeout_s = timeout.as_secs_f64();
+    let timed_out = |clock: &mut crate::pacing::Stopwatch| clock.elapsed_s() > timeout_s;
+    if let WaitStrategy::YieldThenSleep { .. } | WaitStrategy::BusyPoll = strategy {
+        let budget = match strategy {
+            WaitStrategy::YieldThenSleep { spin_us } => spin_us as f64 * 1e-6,
+            _ => timeout_s,
+        };
+        let yield_between = !matches!(strategy, WaitStrategy::BusyPoll);
+        let mut n: u32 = 0;
+        loop {
+            if let Some(m) = sub.try_recv()? {
+                return Ok(m);
+            }
+            n = n.wrapping_add(1);
+            if n.is_multiple_of(64) {
+                if stop.is_set() {
+                    return Err(TransportError::Stopped);
+                }
+                let e = clock.elapsed_s();
+                if e > budget {
+                    break;
+                }
+            }
+            if yield_between {
+                std::thread::yield_now();
+            } else {
+                std::hint::spin_loop();
+            }
+        }
+    }
+    loop {
+        if stop.is_set() {
+            return Err(TransportError::Stopped);
+        }
+        if let Some(m) = sub.try_recv()? {
+            return Ok(m);
+        }
+        if timed_out(&mut clock) {
+            return Err(TransportError::Timeout {
+                topic: M::TOPIC,
+                tick: tick_for_errors,
+                timeout_s,
+            });
+        }
+        sub.sleep(Duration::from_millis(50))?;
+    }
+}
+
+/// Receives the sample of exactly tick `k`; anything else is a lockstep error.
+pub fn recv_tick<M: Message, R: Receive<M>>(
+    sub: &mut R,
+    strategy: WaitStrategy,
+    stop: &StopFlag,
+    timeout: Duration,
+    k: u64,
+) -> Result<M, TransportError> {
+    let m = recv_wait(sub, strategy, stop, timeout, k)?;
+    let h: &Header = m.header();
+    if h.tick != k {
+        if h.tick < k && h.is_final() {
+            return Err(TransportError::Ended {
+                topic: M::TOPIC,
+                last: h.tick,
+                tick: k,
+            });
+        }
+        return Err(TransportError::WrongTick {
+            topic: M::TOPIC,
+            expected: k,
+            got: h.tick,
+        });
+    }
+    Ok(m)
+}
+
+/// Waits until a publisher has `n` subscribers (the start barrier: samples sent before a
+/// subscriber connects would never reach it).
+pub fn await_subscribers<M: Message, P: Publish<M>>(
+    p: &P,
+    n: usize,
+    stop: &StopFlag,
+    timeout: Duration,
+) -> Result<(), TransportError> {
+    let mut clock = crate::pacing::Stopwatch::start();
+    while p.subscribers() < n {
+        if stop.is_set() {
+            return Err(TransportError::Stopped);
+        }
+        if clock.elapsed_s() > timeout.as_secs_f64() {
+            return Err(TransportError::Backend {
+                what: "start barrier",
+                topic: M::TOPIC.to_string(),
+                detail: format!(
+                    "{} of {n} subscribers connected after {:?}",
+                    p.subscribers(),
+                    timeout
+                ),
+            });
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    Ok(())
+}

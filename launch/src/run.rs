@@ -1,0 +1,615 @@
+//! `emslev run`: starts the node processes of one co-simulation run, supervises them, shows
+//! progress, and prints the summary from the recorded MCAP. Every run has its own run id and
+//! iceoryx2 prefix; whatever it put in /dev/shm or iceoryx2's directories is removed at the end,
+//! whether the run succeeded or not.
+
+use crate::{summary_text, usage, ScenarioArgs};
+use anyhow::{anyhow, bail, Context, Result};
+use emslev_core::codec::Encoding;
+use emslev_core::log::Recording;
+use emslev_core::msg::{EventKindCode, EventMsg, Header, ProgressMsg};
+use emslev_core::node::Role;
+use emslev_core::sim::{self, Engine, Event, EventKind};
+use emslev_core::transport::iox::{remove_run_files, run_files, validate_run_id, Iceoryx2};
+use emslev_core::transport::{Receive, StopFlag, Transport, WaitStrategy};
+use emslev_core::{ModelKind, Scenario};
+use nix::sys::signal::{kill, Signal};
+use nix::unistd::Pid;
+use serde_json::json;
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::process::Stdio;
+use std::time::Duration;
+use tokio::io::AsyncBufReadExt;
+
+/// `emslev run`
+#[derive(Debug, clap::Args)]
+pub struct RunArgs {
+    /// Scenario.
+    #[command(flatten)]
+    pub s: ScenarioArgs,
+    /// MCAP file to record to.
+    #[arg(long, default_value = "run.mcap", value_name = "FILE")]
+    pub out: PathBuf,
+    /// Run id (default: a fresh one); runs with different ids never see each other.
+    #[arg(long, value_name = "ID")]
+    pub run_id: Option<String>,
+    /// Recorded payload encoding: cdr (Foxglove, ROS 2 tools) or bincode (compact).
+    #[arg(long, default_value = "cdr")]
+    pub encoding: Encoding,
+    /// Pace ticks to the wall clock; overruns are counted and reported.
+    #[arg(long)]
+    pub realtime: bool,
+    /// Stop the run when no tick progress is seen for this long [s].
+    #[arg(long, default_value_t = 10.0, value_name = "SECONDS")]
+    pub hang_timeout_s: f64,
+    /// How nodes wait for input (see `plant-node --help`).
+    #[arg(long, default_value = "yield:200", value_name = "STRATEGY")]
+    pub wait: WaitStrategy,
+    /// `iceoryx2`: one process per node over shared memory (the product); `inproc`: the same
+    /// nodes as threads of this process over in-process queues (for comparison and tests).
+    #[arg(long, default_value = "iceoryx2", value_name = "TRANSPORT")]
+    pub transport: TransportArg,
+}
+
+/// Transport choice.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum TransportArg {
+    /// Processes over iceoryx2 shared memory.
+    Iceoryx2,
+    /// Threads over in-process queues.
+    Inproc,
+}
+
+/// Runs all nodes of a scenario as threads over the in-process transport and records to
+/// `out`. The same node code as the processes; used to check the transports agree.
+pub fn run_inprocess(
+    s: &Scenario,
+    out: &std::path::Path,
+    encoding: Encoding,
+    run_id: &str,
+) -> Result<f64> {
+    use emslev_core::node::NodeOptions;
+    use emslev_core::transport::inproc::InProcess;
+    let stop = StopFlag::new();
+    let bus = InProcess::new(stop.clone());
+    let o = NodeOptions::default();
+    let coupled = s.model.kind == ModelKind::Coupled;
+    let ro = recorder::RecorderOptions {
+        out: out.to_path_buf(),
+        encoding,
+        chunk_s: 0.1,
+        run_id: run_id.to_string(),
+        scenario_text: None,
+    };
+    let start = now();
+    let results: Vec<(
+        &str,
+        Result<emslev_core::node::NodeReport, emslev_core::node::NodeError>,
+    )> = std::thread::scope(|sc| {
+        let mut hs = Vec::new();
+        let (b, st) = (bus.clone(), stop.clone());
+        let ro = &ro;
+        hs.push((
+            "recorder",
+            sc.spawn(move || {
+                let r = recorder::run(&b, s, &o, ro);
+                if r.is_err() {
+                    st.set()
+                }
+                r
+            }),
+        ));
+        if coupled {
+            let (b, st) = (bus.clone(), stop.clone());
+            hs.push((
+                "track",
+                sc.spawn(move || {
+                    let r = track_node::run(&b, s, &o);
+                    if r.is_err() {
+                        st.set()
+                    }
+                    r
+                }),
+            ));
+        }
+        let (b, st) = (bus.clone(), stop.clone());
+        hs.push((
+            "controller",
+            sc.spawn(move || {
+                let r = controller_node::run(&b, s, &o);
+                if r.is_err() {
+                    st.set()
+                }
+                r
+            }),
+        ));
+        let (b, st) = (bus.clone(), stop.clone());
+        hs.push((
+            "plant",
+            sc.spawn(move || {
+                let r = plant_node::run(&b, s, &o);
+                if r.is_err() {
+                    st.set()
+                }
+                r
+            }),
+        ));
+        hs.into_iter()
+            .map(|(n, h)| {
+                (
+                    n,
+                    h.join().unwrap_or_else(|_| {
+                        Err(emslev_core::node::NodeError::NonFinite {
+                            role: "thread",
+                            what: "panic",
+                            tick: 0,
+                        })
+                    }),
+                )
+            })
+            .collect()
+    });
+    for (n, r) in results {
+        if let Err(e) = r {
+            bail!("in-process {n} failed: {e}");
+        }
+    }
+    Ok(start.elapsed().as_secs_f64())
+}
+
+#[allow(clippy::disallowed_methods)] // wall clock for supervision time-outs and ticks/s
+fn now() -> std::time::Instant {
+    std::time::Instant::now()
+}
+
+fn fresh_run_id() -> String {
+    let mut b = [0u8; 6];
+    if let Ok(mut f) = std::fs::File::open("/dev/urandom") {
+        use std::io::Read;
+        let _ = f.read_exact(&mut b);
+    }
+    let hex: String = b.iter().map(|x| format!("{x:02x}")).collect();
+    format!("r{}_{hex}", std::process::id())
+}
+
+struct ChildState {
+    role: Role,
+    bin: &'static str,
+    pid: i32,
+    child: tokio::process::Child,
+    status: Option<std::process::ExitStatus>,
+    exited_at: Option<std::time::Instant>,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Progress {
+    tick: u64,
+    done: bool,
+    waiting_since: Option<std::time::Instant>,
+    updated: Option<std::time::Instant>,
+    overruns: u64,
+    written: u64,
+}
+
+/// How a run ended.
+#[derive(Debug)]
+enum Outcome {
+    Completed,
+    Failed(String),
+    Interrupted,
+}
+
+fn describe(status: &std::process::ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (status.code(), status.signal()) {
+        (Some(c), _) => format!("exit status {c}"),
+        (None, Some(s)) => format!("signal {s}{}", if s == 9 { " (SIGKILL)" } else { "" }),
+        _ => "unknown status".into(),
+    }
+}
+
+/// Runs the co-simulation; returns the process exit code.
+pub fn run(a: RunArgs) -> Result<i32> {
+    let s = a.s.load().map_err(usage)?;
+    if !(a.hang_timeout_s.is_finite() && a.hang_timeout_s > 0.0) {
+        return Err(usage(format!(
+            "--hang-timeout-s = {}: must be positive",
+            a.hang_timeout_s
+        )));
+    }
+    let run_id = a.run_id.clone().unwrap_or_else(fresh_run_id);
+    validate_run_id(&run_id).map_err(usage)?;
+    if a.transport == TransportArg::Inproc {
+        if a.realtime {
+            return Err(usage("--realtime needs --transport iceoryx2"));
+        }
+        let wall = run_inprocess(&s, &a.out, a.encoding, &run_id)?;
+        return report(&a, &s, &run_id, Outcome::Completed, wall, 0);
+    }
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    let work = std::env::temp_dir().join(format!("emslev-{run_id}"));
+    std::fs::create_dir_all(&work).with_context(|| format!("creating {}", work.display()))?;
+    let resolved = work.join("scenario.toml");
+    std::fs::write(&resolved, s.to_toml())?;
+    let result = rt.block_on(supervise(&a, &s, &run_id, &resolved));
+    // Clean up, success or not: nothing of this run stays in /dev/shm or iceoryx2's dirs.
+    let removed = remove_run_files(&run_id).unwrap_or_default();
+    let left = run_files(&run_id);
+    let _ = std::fs::remove_dir_all(&work);
+    if !left.is_empty() {
+        eprintln!(
+            "[launch] warning: could not remove {} file(s) of run {run_id}: {:?}",
+            left.len(),
+            left
+        );
+    }
+    tracing::debug!("removed {} file(s) of run {run_id}", removed.len());
+    let (outcome, wall_s, overruns) = result?;
+    report(&a, &s, &run_id, outcome, wall_s, overruns)
+}
+
+async fn supervise(
+    a: &RunArgs,
+    s: &Scenario,
+    run_id: &str,
+    resolved: &std::path::Path,
+) -> Result<(Outcome, f64, u64)> {
+    let exe = std::env::current_exe()?;
+    let dir = exe
+        .parent()
+        .ok_or_else(|| anyhow!("no directory of {}", exe.display()))?
+        .to_path_buf();
+    let coupled = s.model.kind == ModelKind::Coupled;
+    let mut roles = vec![(Role::Recorder, "recorder")];
+    if coupled {
+        roles.push((Role::Track, "track-node"));
+    }
+    roles.push((Role::Controller, "controller-node"));
+    roles.push((Role::Plant, "plant-node"));
+
+    // The launcher is an iceoryx2 node too: it watches /progress.
+    let stop = StopFlag::new();
+    let bus = Iceoryx2::new(run_id, "launch", stop.clone(), WaitStrategy::Sleep)
+        .map_err(|e| anyhow!("{e}"))?;
+    let mut progress_sub = bus
+        .subscriber::<ProgressMsg>()
+        .map_err(|e| anyhow!("{e}"))?;
+
+    let mut children: Vec<ChildState> = Vec::new();
+    let wait = match a.wait {
+        WaitStrategy::Sleep => "sleep".to_string(),
+        WaitStrategy::BusyPoll => "busy".to_string(),
+        WaitStrategy::YieldThenSleep { spin_us } => format!("yield:{spin_us}"),
+    };
+    for (role, bin) in &roles {
+        let path = dir.join(bin);
+        if !path.exists() {
+            bail!(
+                "{} not found next to {} (build the workspace: cargo build --release --workspace)",
+                path.display(),
+                exe.display()
+            );
+        }
+        let mut cmd = tokio::process::Command::new(&path);
+        cmd.arg("--scenario")
+            .arg(resolved)
+            .args(["--run-id", run_id, "--wait", &wait]);
+        cmd.args([
+            "--input-timeout-s",
+            &format!("{}", (a.hang_timeout_s * 3.0).max(30.0)),
+        ]);
+        if *role == Role::Recorder {
+            cmd.arg("--out")
+                .arg(&a.out)
+                .args(["--encoding", a.encoding.message_encoding()]);
+            if let Some(p) = &a.s.scenario {
+                cmd.arg("--attach").arg(p);
+            }
+        }
+        if *role == Role::Plant && a.realtime {
+            cmd.arg("--realtime");
+        }
+        cmd.stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .kill_on_drop(true);
+        let mut child = cmd
+            .spawn()
+            .with_context(|| format!("starting {}", path.display()))?;
+        let pid = child.id().map(|p| p as i32).unwrap_or(-1);
+        eprintln!("[launch] started {bin} pid {pid} (run {run_id})");
+        if let Some(err) = child.stderr.take() {
+            let name = role.name();
+            tokio::spawn(async move {
+                let mut lines = tokio::io::BufReader::new(err).lines();
+                while let Ok(Some(l)) = lines.next_line().await {
+                    eprintln!("[{name}] {l}");
+                }
+            });
+        }
+        children.push(ChildState {
+            role: *role,
+            bin,
+            pid,
+            child,
+            status: None,
+            exited_at: None,
+        });
+    }
+
+    let start = now();
+    let mut prog: HashMap<u64, Progress> = HashMap::new();
+    let mut last_advance = now();
+    let mut max_tick: u64 = 0;
+    let mut last_print = now();
+    let mut rate_mark = (now(), 0u64);
+    let mut rate = 0.0;
+    let total = s.ticks();
+    let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let mut ctrl_c = Box::pin(tokio::signal::ctrl_c());
+    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
+    let mut interval = tokio::time::interval(Duration::from_millis(50));
+    let mut outcome: Option<Outcome> = None;
+    loop {
+        tokio::select! {
+            _ = &mut ctrl_c => { outcome.get_or_insert(Outcome::Interrupted); }
+            _ = term.recv() => { outcome.get_or_insert(Outcome::Interrupted); }
+            _ = interval.tick() => {}
+        }
+        while let Ok(Some(p)) = progress_sub.try_recv() {
+            let e = prog.entry(p.node).or_default();
+            let t = now();
+            if p.header.flags & Header::WAITING != 0 {
+                e.waiting_since.get_or_insert(t);
+            } else {
+                e.waiting_since = None;
+                e.tick = e.tick.max(p.header.tick);
+            }
+            e.done |= p.header.is_final();
+            e.updated = Some(t);
+            e.overruns = e.overruns.max(p.overruns);
+            e.written = e.written.max(p.written);
+            if p.header.tick > max_tick && p.header.flags & Header::WAITING == 0 {
+                max_tick = p.header.tick;
+                last_advance = t;
+            }
+        }
+        for c in children.iter_mut().filter(|c| c.status.is_none()) {
+            if let Ok(Some(st)) = c.child.try_wait() {
+                c.status = Some(st);
+                c.exited_at = Some(now());
+                if outcome.is_none() && !st.success() {
+                    let tick = prog
+                        .get(&(c.role as u64))
+                        .map_or(max_tick, |p| p.tick)
+                        .max(max_tick);
+                    outcome = Some(Outcome::Failed(format!(
+                        "{} {} ({}) near tick {tick} (t = {:.6} s)",
+                        c.bin,
+                        if st.code() == Some(3) {
+                            "was stopped"
+                        } else {
+                            "failed"
+                        },
+                        describe(&st),
+                        tick as f64 * s.sim.tick_s
+                    )));
+                }
+            }
+        }
+        if children.iter().all(|c| c.status.is_some()) {
+            break;
+        }
+        if outcome.is_none() && last_advance.elapsed().as_secs_f64() > a.hang_timeout_s {
+            // Blame a node that exited early, else a running one that is not waiting for input.
+            let early = children.iter().find(|c| {
+                c.status.is_some_and(|st| st.success())
+                    && !prog.get(&(c.role as u64)).is_some_and(|p| p.done)
+            });
+            let msg = if let Some(c) = early {
+                format!(
+                    "{} exited early (exit status 0) at tick {}; the run stalled",
+                    c.bin,
+                    prog.get(&(c.role as u64)).map_or(0, |p| p.tick)
+                )
+            } else {
+                let running: Vec<&ChildState> =
+                    children.iter().filter(|c| c.status.is_none()).collect();
+                let stuck = running
+                    .iter()
+                    .find(|c| {
+                        prog.get(&(c.role as u64))
+                            .is_none_or(|p| p.waiting_since.is_none())
+                    })
+                    .or(running.first());
+                match stuck {
+                    Some(c) => format!(
+                        "{} hung: no tick progress for {:.1} s (last tick {max_tick}, t = {:.6} s)",
+                        c.bin,
+                        a.hang_timeout_s,
+                        max_tick as f64 * s.sim.tick_s
+                    ),
+                    None => format!(
+                        "no tick progress for {:.1} s at tick {max_tick}",
+                        a.hang_timeout_s
+                    ),
+                }
+            };
+            outcome = Some(Outcome::Failed(msg));
+        }
+        if let Some(o) = &outcome {
+            if !matches!(o, Outcome::Completed) {
+                stop_all(&mut children).await;
+                break;
+            }
+        }
+        // Progress on stderr: simulated time, ticks/s, ETA.
+        if rate_mark.0.elapsed().as_secs_f64() >= 1.0 {
+            rate =
+                (max_tick.saturating_sub(rate_mark.1)) as f64 / rate_mark.0.elapsed().as_secs_f64();
+            rate_mark = (now(), max_tick);
+        }
+        let every = if tty { 0.2 } else { 5.0 };
+        if last_print.elapsed().as_secs_f64() >= every && start.elapsed().as_secs_f64() > 1.0 {
+            last_print = now();
+            let eta = if rate > 0.0 {
+                format!("{:.0} s", total.saturating_sub(max_tick) as f64 / rate)
+            } else {
+                "-".into()
+            };
+            let line = format!(
+                "[launch] sim {:.3}/{:.3} s | {:.0} ticks/s | ETA {eta}",
+                max_tick as f64 * s.sim.tick_s,
+                total as f64 * s.sim.tick_s,
+                rate
+            );
+            if tty {
+                eprint!("\r{line}   ");
+            } else {
+                eprintln!("{line}");
+            }
+        }
+    }
+    if tty {
+        eprintln!();
+    }
+    // Let the log forwarders drain.
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    let wall = start.elapsed().as_secs_f64();
+    let overruns = prog.get(&(Role::Plant as u64)).map_or(0, |p| p.overruns);
+    drop(progress_sub);
+    drop(bus);
+    let outcome = match outcome {
+        Some(o) => o,
+        None => {
+            let failed: Vec<String> = children
+                .iter()
+                .filter(|c| !c.status.is_some_and(|st| st.success()))
+                .map(|c| {
+                    format!(
+                        "{} ({})",
+                        c.bin,
+                        c.status.as_ref().map_or("running".into(), describe)
+                    )
+                })
+                .collect();
+            if failed.is_empty() {
+                Outcome::Completed
+            } else {
+                Outcome::Failed(failed.join(", "))
+            }
+        }
+    };
+    Ok((outcome, wall, overruns))
+}
+
+/// SIGTERM to every running node (the recorder closes its file), SIGKILL after 5 s.
+async fn stop_all(children: &mut [ChildState]) {
+    for c in children.iter().filter(|c| c.status.is_none()) {
+        let _ = kill(Pid::from_raw(c.pid), Signal::SIGTERM);
+    }
+    let deadline = now() + Duration::from_secs(5);
+    loop {
+        for c in children.iter_mut().filter(|c| c.status.is_none()) {
+            if let Ok(Some(st)) = c.child.try_wait() {
+                c.status = Some(st);
+            }
+        }
+        if children.iter().all(|c| c.status.is_some()) {
+            return;
+        }
+        if now() > deadline {
+            for c in children.iter_mut().filter(|c| c.status.is_none()) {
+                eprintln!("[launch] {} did not stop on SIGTERM; killing it", c.bin);
+                let _ = c.child.start_kill();
+                let _ = c.child.wait().await;
+            }
+            return;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+}
+
+fn report(
+    a: &RunArgs,
+    s: &Scenario,
+    run_id: &str,
+    outcome: Outcome,
+    wall_s: f64,
+    overruns: u64,
+) -> Result<i32> {
+    let rec = Recording::read(&a.out);
+    let mut v = json!({"run_id": run_id, "mcap": a.out.display().to_string(), "wall_s": wall_s});
+    let mut text = String::new();
+    match &rec {
+        Ok(r) => {
+            let samples = r.samples().map_err(|e| anyhow!("{e}"))?;
+            let events: Vec<Event> = r
+                .decode::<EventMsg>()
+                .map_err(|e| anyhow!("{e}"))?
+                .iter()
+                .filter_map(|e| match EventKindCode::from_u64(e.kind) {
+                    Some(EventKindCode::RailContact) => Some(Event {
+                        kind: EventKind::RailContact,
+                        t_s: e.header.time_ns as f64 * 1e-9,
+                    }),
+                    Some(EventKindCode::FellAway) => Some(Event {
+                        kind: EventKind::FellAway,
+                        t_s: e.header.time_ns as f64 * 1e-9,
+                    }),
+                    _ => None,
+                })
+                .collect();
+            let summary = sim::summarize(&samples, Engine::Cosim, s, events);
+            let ticks = samples.len() as f64;
+            text += &summary_text(&summary, s.magnet.target_gap_m);
+            text += &format!("  run                {run_id}: {} ticks in {:.3} s wall = {:.0} ticks/s ({:.3}× real time)\n", samples.len(), wall_s, ticks / wall_s, ticks * s.sim.tick_s / wall_s);
+            if a.realtime {
+                text += &format!("  realtime overruns  {overruns}\n");
+            }
+            text += &format!(
+                "  record             {}{}\n",
+                a.out.display(),
+                if r.recovered {
+                    " (recovered: file was cut short)"
+                } else {
+                    ""
+                }
+            );
+            for (topic, n) in r.counts() {
+                text += &format!("    {topic:<22} {n} messages\n");
+            }
+            v["summary"] = serde_json::to_value(&summary)?;
+            v["counts"] = serde_json::to_value(r.counts())?;
+            v["ticks_per_s"] = json!(ticks / wall_s);
+            v["overruns"] = json!(overruns);
+        }
+        Err(e) => text += &format!("  no record: {e}\n"),
+    }
+    let code = match &outcome {
+        Outcome::Completed => 0,
+        Outcome::Failed(_) => 1,
+        Outcome::Interrupted => 130,
+    };
+    v["outcome"] = json!(match &outcome {
+        Outcome::Completed => "completed".to_string(),
+        Outcome::Failed(m) => format!("failed: {m}"),
+        Outcome::Interrupted => "interrupted".to_string(),
+    });
+    if a.s.json {
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        print!("{text}");
+    }
+    match outcome {
+        Outcome::Completed => {}
+        Outcome::Failed(m) => eprintln!("error: run {run_id} failed: {m}"),
+        Outcome::Interrupted => eprintln!(
+            "error: run {run_id} interrupted; the record holds everything received so far"
+        ),
+    }
+    Ok(code)
+}

@@ -1,0 +1,48 @@
+//! `recorder`: writes every sample of an emslev run to MCAP.
+
+use clap::Parser;
+use std::path::PathBuf;
+
+/// Recorder node of an emslev co-simulation: subscribes to /track/deflection, /plant/sensor,
+/// /plant/state, /plant/force, /controller/voltage and /events and writes them, losslessly, to
+/// an MCAP file (open it in Foxglove; `cdr` channels decode there and in ROS 2 tools).
+#[derive(Debug, Parser)]
+#[command(name = "recorder", version)]
+struct Cli {
+    #[command(flatten)]
+    node: emslev_core::node::NodeArgs,
+    /// Output MCAP file.
+    #[arg(long, value_name = "FILE", default_value = "run.mcap")]
+    out: PathBuf,
+    /// Payload encoding: cdr (ros2msg schemas; Foxglove, ROS 2, mcap-ros2-support) or bincode.
+    #[arg(long, default_value = "cdr")]
+    encoding: emslev_core::codec::Encoding,
+    /// File to attach as `scenario.toml` (default: the --scenario file).
+    #[arg(long, value_name = "FILE")]
+    attach: Option<PathBuf>,
+    /// Simulated time per MCAP chunk [s]: a killed recorder loses at most this much.
+    #[arg(long, default_value_t = 0.1)]
+    chunk_s: f64,
+}
+
+fn main() {
+    let cli = Cli::parse();
+    if !(cli.chunk_s.is_finite() && cli.chunk_s > 0.0) {
+        eprintln!("error: --chunk-s = {}: must be positive", cli.chunk_s);
+        std::process::exit(emslev_core::node::exit::USAGE);
+    }
+    let ro = recorder::RecorderOptions {
+        out: cli.out.clone(),
+        encoding: cli.encoding,
+        chunk_s: cli.chunk_s,
+        run_id: cli.node.run_id.clone(),
+        scenario_text: recorder::scenario_text(
+            cli.attach.as_deref().or(cli.node.scenario.as_deref()),
+        ),
+    };
+    std::process::exit(emslev_core::node::node_main(
+        emslev_core::node::Role::Recorder,
+        &cli.node,
+        |t, s, o| recorder::run(t, s, o, &ro),
+    ));
+}

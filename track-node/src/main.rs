@@ -1,0 +1,22 @@
+//! `track-node`: the flexible rail as a process of an emslev run.
+
+use clap::Parser;
+
+/// Track node of an emslev co-simulation (SDOF beam, coupled model only). Subscribes to
+/// /plant/force, publishes /track/deflection. Start it with the same scenario and run id as the
+/// others.
+#[derive(Debug, Parser)]
+#[command(name = "track-node", version)]
+struct Cli {
+    #[command(flatten)]
+    node: emslev_core::node::NodeArgs,
+}
+
+fn main() {
+    let cli = Cli::parse();
+    std::process::exit(emslev_core::node::node_main(
+        emslev_core::node::Role::Track,
+        &cli.node,
+        track_node::run,
+    ));
+}
