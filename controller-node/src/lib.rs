@@ -4,8 +4,8 @@
 
 use emslev_core::msg::{Header, ProgressMsg, SensorMsg, VoltageMsg};
 use emslev_core::node::{
-    at, report, wait_input, NodeError, NodeOptions, NodeReport, Role, BARRIER_TIMEOUT,
-    PROGRESS_EVERY,
+    at, report, wait_input, Credits, NodeError, NodeOptions, NodeReport, Role, BARRIER_TIMEOUT,
+    LINGER_TIMEOUT, PROGRESS_EVERY,
 };
 use emslev_core::transport::{await_subscribers, Publish, Transport};
 use emslev_core::Scenario;
@@ -18,6 +18,11 @@ pub fn run<T: Transport>(t: &T, s: &Scenario, o: &NodeOptions) -> Result<NodeRep
     let mut sensor = t.subscriber::<SensorMsg>().map_err(at(R, 0))?;
     let mut volt = t.publisher::<VoltageMsg>().map_err(at(R, 0))?;
     let mut progress = t.publisher::<ProgressMsg>().map_err(at(R, 0))?;
+    let mut credits = Credits::new(if o.recorder {
+        Some(t.subscriber::<ProgressMsg>().map_err(at(R, 0))?)
+    } else {
+        None
+    });
     let stop = t.stop();
     await_subscribers(&volt, 1 + usize::from(o.recorder), stop, BARRIER_TIMEOUT)
         .map_err(at(R, 0))?;
@@ -49,6 +54,7 @@ pub fn run<T: Transport>(t: &T, s: &Scenario, o: &NodeOptions) -> Result<NodeRep
             report(&mut progress, R, header, 0, 0);
         }
         if last {
+            credits.linger(stop, LINGER_TIMEOUT);
             return Ok(NodeReport {
                 last_tick: k,
                 ..Default::default()

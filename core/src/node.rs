@@ -1,7 +1,7 @@
 //! What every node runner shares: options, errors, the start barrier counts, and progress
 //! reports. The runners themselves live in the node crates, generic over the transport.
 
-use crate::msg::{Header, ProgressMsg};
+use crate::msg::{Header, Message, ProgressMsg};
 use crate::transport::{Publish, TransportError, WaitStrategy};
 use std::time::Duration;
 
@@ -131,8 +131,8 @@ pub fn at(role: Role, tick: u64) -> impl Fn(TransportError) -> NodeError {
     }
 }
 
-/// Progress reports every this many ticks.
-pub const PROGRESS_EVERY: u64 = 2048;
+/// Progress reports every this many ticks (the recorder's reports are the plant's credits).
+pub const PROGRESS_EVERY: u64 = 512;
 
 /// Sends a progress report (lossy topic: never blocks the run).
 pub fn report<P: Publish<ProgressMsg>>(
@@ -314,3 +314,101 @@ where
         }
     }
 }
+
+/// Flow control against the recorder over `/progress`: the recorder reports the last tick it
+/// wrote; the plant waits while it is more than [`crate::transport::CREDIT_WINDOW`] ticks
+/// ahead, and every node waits for the recorder's final report before dropping its ports
+/// (iceoryx2 drops samples not yet taken when their publisher goes away).
+pub struct Credits<S: crate::transport::Receive<ProgressMsg>> {
+    sub: Option<S>,
+    written: Option<u64>,
+    done: bool,
+}
+
+impl<S: crate::transport::Receive<ProgressMsg>> Credits<S> {
+    /// Credits from a `/progress` subscription; `None` when there is no recorder.
+    pub fn new(sub: Option<S>) -> Self {
+        Self {
+            sub,
+            written: None,
+            done: false,
+        }
+    }
+
+    fn poll(&mut self) -> Result<(), TransportError> {
+        if let Some(s) = self.sub.as_mut() {
+            while let Some(p) = s.try_recv()? {
+                if p.node == Role::Recorder as u64 && p.header.flags & Header::WAITING == 0 {
+                    self.written =
+                        Some(self.written.map_or(p.header.tick, |w| w.max(p.header.tick)));
+                    self.done |= p.header.is_final();
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Blocks while tick `k` is beyond the recorder's window.
+    pub fn wait_for(
+        &mut self,
+        k: u64,
+        stop: &crate::transport::StopFlag,
+        timeout: Duration,
+    ) -> Result<(), TransportError> {
+        if self.sub.is_none() || k < crate::transport::CREDIT_WINDOW {
+            return Ok(());
+        }
+        if !k.is_multiple_of(64)
+            && self
+                .written
+                .is_some_and(|w| k <= w + crate::transport::CREDIT_WINDOW / 2)
+        {
+            return Ok(());
+        }
+        let mut clock = crate::pacing::Stopwatch::start();
+        loop {
+            self.poll()?;
+            if self.done
+                || self
+                    .written
+                    .is_some_and(|w| k <= w + crate::transport::CREDIT_WINDOW)
+            {
+                return Ok(());
+            }
+            if stop.is_set() {
+                return Err(TransportError::Stopped);
+            }
+            if clock.elapsed_s() > timeout.as_secs_f64() {
+                return Err(TransportError::Timeout {
+                    topic: ProgressMsg::TOPIC,
+                    tick: k,
+                    timeout_s: timeout.as_secs_f64(),
+                });
+            }
+            if let Some(s) = self.sub.as_mut() {
+                s.sleep(Duration::from_micros(200))?;
+            }
+        }
+    }
+
+    /// Waits (up to `timeout`) for the recorder's final report; without a recorder, a short
+    /// grace period for the lockstep partner to take the last sample.
+    pub fn linger(&mut self, stop: &crate::transport::StopFlag, timeout: Duration) {
+        if self.sub.is_none() {
+            std::thread::sleep(Duration::from_millis(200));
+            return;
+        }
+        let mut clock = crate::pacing::Stopwatch::start();
+        while !self.done && !stop.is_set() && clock.elapsed_s() < timeout.as_secs_f64() {
+            if self.poll().is_err() {
+                return;
+            }
+            if let Some(s) = self.sub.as_mut() {
+                let _ = s.sleep(Duration::from_millis(5));
+            }
+        }
+    }
+}
+
+/// Longest wait for the recorder at the end of a run.
+pub const LINGER_TIMEOUT: Duration = Duration::from_secs(20);

@@ -37,6 +37,13 @@ pub enum Command {
     /// The co-simulation: plant, track, controller and recorder as processes over iceoryx2
     /// shared memory, in lockstep at the scenario's tick; records MCAP, prints the summary.
     Run(run::RunArgs),
+    /// Remove what a run left in /dev/shm and iceoryx2's directories (for nodes started by
+    /// hand; `emslev run` cleans up by itself). Refuses while a node of the run is alive.
+    Clean {
+        /// The run id given to the nodes.
+        #[arg(long, value_name = "ID")]
+        run_id: String,
+    },
 }
 
 /// The scenario and its overrides, common to every command.
@@ -177,6 +184,7 @@ pub fn run(cli: Cli) -> Result<i32> {
         Command::Analyze { what } => analyze(what).map(|_| 0),
         Command::Simulate(a) => simulate(a).map(|_| 0),
         Command::Run(a) => run::run(a),
+        Command::Clean { run_id } => run::clean(&run_id).map(|_| 0),
     }
 }
 

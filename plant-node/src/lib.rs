@@ -11,8 +11,8 @@ use emslev_core::msg::{
     SensorMsg, VoltageMsg,
 };
 use emslev_core::node::{
-    at, report, wait_input, NodeError, NodeOptions, NodeReport, Role, BARRIER_TIMEOUT,
-    PROGRESS_EVERY,
+    at, report, wait_input, Credits, NodeError, NodeOptions, NodeReport, Role, BARRIER_TIMEOUT,
+    LINGER_TIMEOUT, PROGRESS_EVERY,
 };
 use emslev_core::pacing::Pacer;
 use emslev_core::transport::{await_subscribers, Publish, Transport};
@@ -42,6 +42,11 @@ pub fn run<T: Transport>(t: &T, s: &Scenario, o: &NodeOptions) -> Result<NodeRep
     let mut state = t.publisher::<PlantStateMsg>().map_err(at(R, 0))?;
     let mut events = t.publisher::<EventMsg>().map_err(at(R, 0))?;
     let mut progress = t.publisher::<ProgressMsg>().map_err(at(R, 0))?;
+    let mut credits = Credits::new(if o.recorder {
+        Some(t.subscriber::<ProgressMsg>().map_err(at(R, 0))?)
+    } else {
+        None
+    });
     let stop = t.stop();
     await_subscribers(&sensor, 1 + rec, stop, BARRIER_TIMEOUT).map_err(at(R, 0))?;
     if let Some(f) = &force {
@@ -60,6 +65,9 @@ pub fn run<T: Transport>(t: &T, s: &Scenario, o: &NodeOptions) -> Result<NodeRep
         if let Some(p) = pacer.as_mut() {
             p.wait_for(k);
         }
+        credits
+            .wait_for(k, stop, o.input_timeout)
+            .map_err(at(R, k))?;
         let (w, wd) = match defl.as_mut() {
             Some(d) => {
                 let m: DeflectionMsg = wait_input(d, &mut progress, t, o, R, tick_ns, k)?;
@@ -141,6 +149,7 @@ pub fn run<T: Transport>(t: &T, s: &Scenario, o: &NodeOptions) -> Result<NodeRep
         let overruns = pacer.as_ref().map_or(0, |p| p.overruns);
         if event.is_some() {
             report(&mut progress, R, header, overruns, 0);
+            credits.linger(stop, LINGER_TIMEOUT);
             return Ok(NodeReport {
                 last_tick: k,
                 overruns,

@@ -1,3 +1,4 @@
+#![allow(clippy::unwrap_used, clippy::disallowed_methods)] // tests: panics are failures; wall clock only for time-outs
 //! End-to-end tests: start the real `emslev` binary (built next to this test executable) and
 //! check what a user sees. Reference values are computed here from the formulas of MODEL.md,
 //! independently of the library, or taken from the thesis.
@@ -260,4 +261,424 @@ fn text_output_is_readable() {
         t.contains("Hopf") && t.contains("real root through 0"),
         "{t}"
     );
+}
+
+// ---------------------------------------------------------------------------------------
+// Co-simulation (issue 3): real processes over iceoryx2, checked through the MCAP record.
+
+use emslev_core::log::Recording;
+use emslev_core::msg::{
+    DeflectionMsg, EventMsg, ForceMsg, Message, PlantStateMsg, SensorMsg, VoltageMsg,
+};
+use harness::{leftovers, signal, RunningRun};
+use std::path::Path;
+
+fn run_ok(args: &[&str]) -> serde_json::Value {
+    let mut a = vec!["run"];
+    a.extend_from_slice(args);
+    a.push("--json");
+    let out = emslev(&a);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "emslev {a:?}: {err}");
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&out.stdout)));
+    let id = v["run_id"].as_str().unwrap().to_string();
+    assert!(
+        leftovers(&id).is_empty(),
+        "run {id} left {:?}",
+        leftovers(&id)
+    );
+    v
+}
+
+fn reference_csv(dir: &TempDir, args: &[&str]) -> Vec<Vec<f64>> {
+    let csv = dir.path("ref.csv");
+    let mut a = vec!["simulate"];
+    a.extend_from_slice(args);
+    a.extend_from_slice(&["--csv", &csv, "--sample-s", "1e-3"]);
+    let out = emslev(&a);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    std::fs::read_to_string(&csv)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect()
+}
+
+/// Both bundled scenarios, shortened: every channel holds one message per tick, the record
+/// decodes, and the gap follows the reference integrator to within the hold's first-order
+/// error; the tick engine (same semantics, one thread) agrees bit for bit.
+#[test]
+fn cosim_rigid_and_coupled_match_the_reference() {
+    for (name, coupled) in [("ch6-pd.toml", false), ("ch8-coupled.toml", true)] {
+        let dir = TempDir::new(&format!("cosim-{coupled}"));
+        let mcap = dir.path("run.mcap");
+        let sc = scenario(name);
+        let v = run_ok(&[&sc, "--set", "sim.duration_s=1", "--out", &mcap]);
+        let ticks = 100_001;
+        let counts = &v["counts"];
+        for t in [SensorMsg::TOPIC, PlantStateMsg::TOPIC, VoltageMsg::TOPIC] {
+            assert_eq!(counts[t], ticks, "{name} {t}: {counts}");
+        }
+        if coupled {
+            assert_eq!(counts["/plant/force"], ticks);
+            assert_eq!(counts["/track/deflection"], ticks);
+        } else {
+            assert!(counts.get("/track/deflection").is_none());
+        }
+        assert_eq!(counts["/events"], 2, "run-started and run-completed");
+        let rec = Recording::read(Path::new(&mcap)).unwrap();
+        assert!(!rec.recovered);
+        rec.expect_channels(coupled).unwrap();
+        assert!(rec.metadata["scenario"]["toml"].contains("[controller]"));
+        assert_eq!(rec.metadata["result"]["complete"], "true");
+        assert!(rec
+            .attachments
+            .iter()
+            .any(|(n, len)| n == "scenario.toml" && *len > 0));
+        for (t, c) in &rec.channels {
+            assert_eq!(c.encoding, "cdr", "{t}");
+        }
+        let ev = rec.decode::<EventMsg>().unwrap();
+        assert_eq!(ev.len(), 2);
+        let samples = rec.samples().unwrap();
+        // Reference at the same parameters (1 ms samples = every 100th tick).
+        let r = reference_csv(&dir, &[&sc, "--set", "sim.duration_s=1"]);
+        let mut worst: f64 = 0.0;
+        let mut swing: f64 = 0.0;
+        for row in &r {
+            let k = (row[0] / 1e-5).round() as usize;
+            worst = worst.max((samples[k].gap_m - row[7]).abs());
+            swing = swing.max((row[7] - 0.015).abs());
+        }
+        // The zero-order hold adds h/2 = 5 µs of loop delay, ~2 % of the delay margin: the
+        // gap may differ by up to ~1 % of its swing (measured: 0.2 % for ch6, see
+        // tick_engine_converges_to_the_reference for the first-order rate).
+        assert!(
+            worst < 0.01 * swing,
+            "{name}: co-simulation vs reference gap error {worst} (swing {swing})"
+        );
+        // The tick engine in one thread gives the same numbers exactly.
+        let csv = dir.path("tick.csv");
+        let out = emslev(&[
+            "simulate",
+            &sc,
+            "--set",
+            "sim.duration_s=1",
+            "--engine",
+            "tick",
+            "--csv",
+            &csv,
+            "--sample-s",
+            "1e-3",
+        ]);
+        assert!(out.status.success());
+        for l in std::fs::read_to_string(&csv).unwrap().lines().skip(1) {
+            let f: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+            let k = (f[0] / 1e-5).round() as usize;
+            assert_eq!(samples[k].gap_m, f[7], "{name} tick {k}");
+            assert_eq!(samples[k].current_a, f[5], "{name} tick {k}");
+        }
+    }
+}
+
+#[test]
+fn cosim_holds_the_equilibrium_exactly() {
+    let dir = TempDir::new("cosim-eq");
+    let mcap = dir.path("eq.mcap");
+    run_ok(&[
+        &scenario("ch8-coupled.toml"),
+        "--set",
+        "initial.gap_m=0.015",
+        "--set",
+        "sim.duration_s=0.2",
+        "--out",
+        &mcap,
+    ]);
+    let rec = Recording::read(Path::new(&mcap)).unwrap();
+    for s in rec.samples().unwrap() {
+        assert!((s.gap_m - 0.015).abs() < 1e-12, "{s:?}");
+    }
+    let d = rec.decode::<DeflectionMsg>().unwrap();
+    let w_star = (1941.7 + 15300.0) * 9.81 / 1.2892e8;
+    assert!(d.iter().all(|m| (m.deflection_m - w_star).abs() < 1e-12));
+}
+
+fn payloads(path: &str) -> std::collections::BTreeMap<String, Vec<Vec<u8>>> {
+    Recording::read(Path::new(path))
+        .unwrap()
+        .channels
+        .into_iter()
+        .map(|(k, v)| (k, v.messages.into_iter().map(|m| m.1).collect()))
+        .collect()
+}
+
+/// Same scenario twice → byte-identical payloads; threads over in-process queues give the same
+/// bytes as processes over iceoryx2.
+#[test]
+fn cosim_is_deterministic_across_runs_and_transports() {
+    let dir = TempDir::new("det");
+    let (a, b, c) = (dir.path("a.mcap"), dir.path("b.mcap"), dir.path("c.mcap"));
+    let sc = scenario("ch8-coupled.toml");
+    let base = [
+        "--set",
+        "sim.duration_s=0.3",
+        "--set",
+        "initial.gap_m=0.0162",
+    ];
+    let mut args = vec![sc.as_str()];
+    args.extend_from_slice(&base);
+    for out in [&a, &b] {
+        let mut x = args.clone();
+        x.extend_from_slice(&["--out", out]);
+        run_ok(&x);
+    }
+    let mut x = args.clone();
+    x.extend_from_slice(&["--out", &c, "--transport", "inproc"]);
+    run_ok(&x);
+    let (pa, pb, pc) = (payloads(&a), payloads(&b), payloads(&c));
+    assert_eq!(pa.len(), 6);
+    assert!(pa == pb, "two iceoryx2 runs differ");
+    assert!(pa == pc, "in-process and iceoryx2 differ");
+    // bincode is the compact option and decodes to the same values.
+    let d = dir.path("d.mcap");
+    let mut x = args.clone();
+    x.extend_from_slice(&["--out", &d, "--encoding", "bincode"]);
+    run_ok(&x);
+    let (ra, rd) = (
+        Recording::read(Path::new(&a)).unwrap(),
+        Recording::read(Path::new(&d)).unwrap(),
+    );
+    assert_eq!(
+        ra.decode::<ForceMsg>().unwrap(),
+        rd.decode::<ForceMsg>().unwrap()
+    );
+    assert_eq!(rd.channels["/plant/force"].encoding, "bincode");
+}
+
+/// As the tick shrinks the co-simulation converges at first order to the reference.
+#[test]
+fn cosim_converges_as_the_tick_shrinks() {
+    let dir = TempDir::new("conv");
+    let sc = scenario("ch6-pd.toml");
+    let r = reference_csv(
+        &dir,
+        &[
+            &sc,
+            "--set",
+            "sim.duration_s=1",
+            "--set",
+            "initial.gap_m=0.016",
+        ],
+    );
+    let mut errs = Vec::new();
+    for tick in ["4e-4", "2e-4", "1e-4"] {
+        let mcap = dir.path(&format!("h{tick}.mcap"));
+        let set = format!("sim.tick_s={tick}");
+        run_ok(&[
+            &sc,
+            "--set",
+            "sim.duration_s=1",
+            "--set",
+            "initial.gap_m=0.016",
+            "--set",
+            &set,
+            "--out",
+            &mcap,
+        ]);
+        let samples = Recording::read(Path::new(&mcap))
+            .unwrap()
+            .samples()
+            .unwrap();
+        let h: f64 = tick.parse().unwrap();
+        let mut worst: f64 = 0.0;
+        for row in r
+            .iter()
+            .filter(|row| ((row[0] / h).round() * h - row[0]).abs() < 1e-9)
+        {
+            let k = (row[0] / h).round() as usize;
+            worst = worst.max((samples[k].gap_m - row[7]).abs());
+        }
+        errs.push(worst);
+    }
+    assert!(
+        errs[0] / errs[1] > 1.8 && errs[1] / errs[2] > 1.8,
+        "errors {errs:?}"
+    );
+}
+
+/// A node killed with SIGKILL mid-run stops the run within seconds: non-zero exit naming the
+/// node and the tick, a readable record of what was received, nothing left in /dev/shm.
+#[test]
+fn killed_node_stops_the_run() {
+    let dir = TempDir::new("kill");
+    let mcap = dir.path("k.mcap");
+    let mut r = RunningRun::start(&[
+        &scenario("ch8-coupled.toml"),
+        "--set",
+        "sim.duration_s=200",
+        "--out",
+        &mcap,
+    ]);
+    let id = r.run_id();
+    let pid = r.pid_of("controller-node");
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    signal(pid, "KILL");
+    let t0 = std::time::Instant::now();
+    let (code, _out, err) = r.finish(30.0);
+    assert!(t0.elapsed().as_secs_f64() < 10.0, "took {:?}", t0.elapsed());
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("controller-node failed (signal 9 (SIGKILL)) near tick"),
+        "{err}"
+    );
+    let rec = Recording::read(Path::new(&mcap)).unwrap();
+    assert!(rec.counts()["/plant/state"] > 1000, "{:?}", rec.counts());
+    assert_eq!(rec.metadata["result"]["complete"], "false");
+    assert!(leftovers(&id).is_empty(), "{:?}", leftovers(&id));
+}
+
+/// A node that stops making progress (SIGSTOP) is found by the hang timeout and named.
+#[test]
+fn hung_node_is_detected_and_named() {
+    let dir = TempDir::new("hang");
+    let mcap = dir.path("h.mcap");
+    let mut r = RunningRun::start(&[
+        &scenario("ch6-pd.toml"),
+        "--set",
+        "sim.duration_s=200",
+        "--out",
+        &mcap,
+        "--hang-timeout-s",
+        "2",
+    ]);
+    let id = r.run_id();
+    let pid = r.pid_of("plant-node");
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    signal(pid, "STOP");
+    let (code, _out, err) = r.finish(30.0);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("plant-node hung: no tick progress for 2.0 s"),
+        "{err}"
+    );
+    assert!(Recording::read(Path::new(&mcap)).unwrap().counts()["/plant/state"] > 1000);
+    assert!(leftovers(&id).is_empty(), "{:?}", leftovers(&id));
+}
+
+/// Ctrl-C: the same orderly stop; the MCAP is complete and valid afterwards.
+#[test]
+fn ctrl_c_stops_in_order_and_keeps_a_valid_record() {
+    let dir = TempDir::new("int");
+    let mcap = dir.path("i.mcap");
+    let mut r = RunningRun::start(&[
+        &scenario("ch6-pd.toml"),
+        "--set",
+        "sim.duration_s=200",
+        "--out",
+        &mcap,
+    ]);
+    let id = r.run_id();
+    r.pid_of("plant-node");
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    signal(r.child.id() as i32, "INT");
+    let (code, out, err) = r.finish(30.0);
+    assert_eq!(code, Some(130), "{err}");
+    assert!(err.contains("interrupted"), "{err}");
+    let rec = Recording::read(Path::new(&mcap)).unwrap();
+    assert!(!rec.recovered, "the recorder finished the file");
+    let n = rec.counts()["/plant/state"];
+    assert!(n > 1000);
+    // Every tick written is complete: the channels hold the same ticks.
+    assert_eq!(rec.counts()["/plant/sensor"], n);
+    assert!(out.contains("/plant/state"), "summary printed: {out}");
+    assert!(leftovers(&id).is_empty(), "{:?}", leftovers(&id));
+}
+
+/// Two runs at once on one machine do not see each other.
+#[test]
+fn two_concurrent_runs_are_isolated() {
+    let dir = TempDir::new("two");
+    let (a, b) = (dir.path("a.mcap"), dir.path("b.mcap"));
+    let ra = RunningRun::start(&[
+        &scenario("ch6-pd.toml"),
+        "--set",
+        "sim.duration_s=1",
+        "--out",
+        &a,
+    ]);
+    let rb = RunningRun::start(&[
+        &scenario("ch8-coupled.toml"),
+        "--set",
+        "sim.duration_s=1",
+        "--set",
+        "controller.kp=30000",
+        "--out",
+        &b,
+    ]);
+    let (ca, _, ea) = ra.finish(120.0);
+    let (cb, _, eb) = rb.finish(120.0);
+    assert_eq!(ca, Some(0), "{ea}");
+    assert_eq!(cb, Some(0), "{eb}");
+    let (x, y) = (
+        Recording::read(Path::new(&a)).unwrap(),
+        Recording::read(Path::new(&b)).unwrap(),
+    );
+    assert_eq!(x.counts()["/plant/state"], 100_001);
+    assert_eq!(y.counts()["/plant/state"], 100_001);
+    assert!(!x.channels.contains_key("/track/deflection"));
+    assert!(y.metadata["scenario"]["toml"].contains("kp = 30000"));
+}
+
+/// The four nodes started by hand give the same record as `emslev run`.
+#[test]
+fn nodes_started_by_hand_match_emslev_run() {
+    let dir = TempDir::new("hand");
+    let (a, b) = (dir.path("a.mcap"), dir.path("b.mcap"));
+    let sc = scenario("ch8-coupled.toml");
+    run_ok(&[&sc, "--set", "sim.duration_s=0.2", "--out", &a]);
+    let id = format!("hand{}", std::process::id());
+    let common = [
+        "--scenario",
+        sc.as_str(),
+        "--set",
+        "sim.duration_s=0.2",
+        "--run-id",
+        id.as_str(),
+    ];
+    let mut kids = Vec::new();
+    for (bin_name, extra) in [
+        ("recorder", vec!["--out", b.as_str()]),
+        ("track-node", vec![]),
+        ("controller-node", vec![]),
+        ("plant-node", vec![]),
+    ] {
+        kids.push(
+            std::process::Command::new(harness::bin(bin_name))
+                .args(common)
+                .args(extra)
+                .stderr(std::process::Stdio::null())
+                .spawn()
+                .unwrap(),
+        );
+    }
+    for mut k in kids {
+        assert!(k.wait().unwrap().success());
+    }
+    assert!(
+        payloads(&a) == payloads(&b),
+        "by hand and by emslev run differ"
+    );
+    let out = emslev(&["clean", "--run-id", &id]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(leftovers(&id).is_empty(), "{:?}", leftovers(&id));
 }

@@ -5,8 +5,8 @@
 
 use emslev_core::msg::{DeflectionMsg, ForceMsg, Header, ProgressMsg};
 use emslev_core::node::{
-    at, report, wait_input, NodeError, NodeOptions, NodeReport, Role, BARRIER_TIMEOUT,
-    PROGRESS_EVERY,
+    at, report, wait_input, Credits, NodeError, NodeOptions, NodeReport, Role, BARRIER_TIMEOUT,
+    LINGER_TIMEOUT, PROGRESS_EVERY,
 };
 use emslev_core::transport::{await_subscribers, Publish, Transport};
 use emslev_core::Scenario;
@@ -19,6 +19,11 @@ pub fn run<T: Transport>(t: &T, s: &Scenario, o: &NodeOptions) -> Result<NodeRep
     let mut force = t.subscriber::<ForceMsg>().map_err(at(R, 0))?;
     let mut defl = t.publisher::<DeflectionMsg>().map_err(at(R, 0))?;
     let mut progress = t.publisher::<ProgressMsg>().map_err(at(R, 0))?;
+    let mut credits = Credits::new(if o.recorder {
+        Some(t.subscriber::<ProgressMsg>().map_err(at(R, 0))?)
+    } else {
+        None
+    });
     let stop = t.stop();
     await_subscribers(&defl, 1 + usize::from(o.recorder), stop, BARRIER_TIMEOUT)
         .map_err(at(R, 0))?;
@@ -43,6 +48,7 @@ pub fn run<T: Transport>(t: &T, s: &Scenario, o: &NodeOptions) -> Result<NodeRep
         .map_err(at(R, k))?;
         if k == n {
             report(&mut progress, R, header, 0, 0);
+            credits.linger(stop, LINGER_TIMEOUT);
             return Ok(NodeReport {
                 last_tick: k,
                 ..Default::default()
@@ -51,6 +57,7 @@ pub fn run<T: Transport>(t: &T, s: &Scenario, o: &NodeOptions) -> Result<NodeRep
         let f: ForceMsg = wait_input(&mut force, &mut progress, t, o, R, tick_ns, k)?;
         if f.header.is_final() {
             report(&mut progress, R, Header::new(k, tick_ns, true), 0, 0);
+            credits.linger(stop, LINGER_TIMEOUT);
             return Ok(NodeReport {
                 last_tick: k,
                 ..Default::default()

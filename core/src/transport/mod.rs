@@ -2,8 +2,13 @@
 //! [`inproc::InProcess`] (threads and real queues, always compiled) and [`iox::Iceoryx2`]
 //! (zero-copy shared memory between processes). One conformance suite runs on both.
 //!
-//! Every topic is lossless (a full queue back-pressures the publisher) except `/progress`,
-//! which keeps the latest samples only. A receiver waits with a [`WaitStrategy`]: a bounded
+//! Every topic is lossless except `/progress`, which keeps the latest samples only. iceoryx2
+//! 0.10 does not block a publisher on a full subscriber queue (measured: with safe overflow off
+//! and `RetryUntilDelivered` the sample reaches 0 recipients), and it drops samples a
+//! subscriber has not taken yet when their publisher goes away. So losslessness is kept one
+//! level up, in [`crate::node::Credits`]: the plant, which paces the loop, never runs more
+//! than [`CREDIT_WINDOW`] ticks ahead of what the recorder has written, and no node drops its
+//! ports before the recorder reports it is done. A receiver waits with a [`WaitStrategy`]: a bounded
 //! phase of polling with `sched_yield` between polls, then sleeping on a wake-up the publisher
 //! sends after every sample.
 
@@ -169,9 +174,12 @@ pub fn lossless(topic: &str) -> bool {
     topic != ProgressMsg::TOPIC
 }
 
-/// Queue depth of lossless subscriptions: enough for the lockstep (a few samples in flight)
-/// and for the recorder to lag a little before it back-pressures the run.
-pub const QUEUE_DEPTH: usize = 1024;
+/// Queue depth of lossless subscriptions: the lockstep needs a few samples in flight, the
+/// recorder may lag by up to [`CREDIT_WINDOW`] plus one progress interval.
+pub const QUEUE_DEPTH: usize = 8192;
+
+/// How many ticks the plant may run ahead of the recorder's last reported tick.
+pub const CREDIT_WINDOW: u64 = 4096;
 
 /// Receives the next sample of `sub`, waiting by `strategy`, until `timeout` passes.
 pub fn recv_wait<M: Message, R: Receive<M>>(
@@ -288,3 +296,6 @@ pub fn await_subscribers<M: Message, P: Publish<M>>(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod conformance;

@@ -75,3 +75,142 @@ impl Drop for TempDir {
         let _ = std::fs::remove_dir_all(&self.0);
     }
 }
+
+/// A co-simulation run started in the background, its stderr collected line by line.
+pub struct RunningRun {
+    /// The `emslev run` process.
+    pub child: std::process::Child,
+    lines: std::sync::mpsc::Receiver<String>,
+    /// Lines seen so far.
+    pub seen: Vec<String>,
+}
+
+impl RunningRun {
+    /// Starts `emslev run` with arguments.
+    pub fn start(args: &[&str]) -> Self {
+        let mut child = Command::new(bin("emslev"))
+            .arg("run")
+            .args(args)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .expect("start emslev run");
+        let err = child.stderr.take().expect("stderr");
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            use std::io::BufRead;
+            for l in std::io::BufReader::new(err).lines().map_while(Result::ok) {
+                let _ = tx.send(l);
+            }
+        });
+        Self {
+            child,
+            lines: rx,
+            seen: Vec::new(),
+        }
+    }
+
+    /// Waits (up to `secs`) for a stderr line containing `needle`; returns it.
+    pub fn wait_line(&mut self, needle: &str, secs: f64) -> String {
+        let deadline = std::time::Duration::from_secs_f64(secs);
+        let start = std::time::Instant::now();
+        if let Some(l) = self.seen.iter().find(|l| l.contains(needle)) {
+            return l.clone();
+        }
+        while start.elapsed() < deadline {
+            if let Ok(l) = self
+                .lines
+                .recv_timeout(std::time::Duration::from_millis(50))
+            {
+                self.seen.push(l.clone());
+                if l.contains(needle) {
+                    return l;
+                }
+            }
+        }
+        panic!(
+            "no stderr line with `{needle}` within {secs} s; got:\n{}",
+            self.seen.join("\n")
+        );
+    }
+
+    /// Pid of a node from the launcher's "started NAME pid N" line.
+    pub fn pid_of(&mut self, bin_name: &str) -> i32 {
+        let l = self.wait_line(&format!("started {bin_name} pid "), 20.0);
+        l.split("pid ")
+            .nth(1)
+            .and_then(|r| r.split_whitespace().next())
+            .and_then(|p| p.parse().ok())
+            .expect("pid")
+    }
+
+    /// The run id from the launcher's start lines.
+    pub fn run_id(&mut self) -> String {
+        let l = self.wait_line("(run ", 20.0);
+        l.split("(run ")
+            .nth(1)
+            .map(|r| r.trim_end_matches(')').to_string())
+            .expect("run id")
+    }
+
+    /// Waits for the exit (up to `secs`), draining stderr; returns (exit code, stdout, stderr).
+    pub fn finish(mut self, secs: f64) -> (Option<i32>, String, String) {
+        let start = std::time::Instant::now();
+        loop {
+            while let Ok(l) = self.lines.try_recv() {
+                self.seen.push(l);
+            }
+            if let Some(st) = self.child.try_wait().expect("wait") {
+                std::thread::sleep(std::time::Duration::from_millis(100));
+                while let Ok(l) = self.lines.try_recv() {
+                    self.seen.push(l);
+                }
+                let mut out = String::new();
+                if let Some(mut o) = self.child.stdout.take() {
+                    use std::io::Read;
+                    let _ = o.read_to_string(&mut out);
+                }
+                return (st.code(), out, self.seen.join("\n"));
+            }
+            if start.elapsed().as_secs_f64() > secs {
+                let _ = self.child.kill();
+                panic!(
+                    "emslev run did not end within {secs} s; stderr:\n{}",
+                    self.seen.join("\n")
+                );
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+    }
+}
+
+/// Sends a signal to a process.
+pub fn signal(pid: i32, sig: &str) {
+    let st = Command::new("kill")
+        .args([&format!("-{sig}"), &pid.to_string()])
+        .status()
+        .expect("kill");
+    assert!(st.success(), "kill -{sig} {pid}");
+}
+
+/// Files of a run left in /dev/shm or iceoryx2's directory.
+pub fn leftovers(run_id: &str) -> Vec<String> {
+    let prefix = format!("emslev_{run_id}_");
+    let mut v = Vec::new();
+    for dir in ["/dev/shm", "/tmp/iceoryx2/services", "/tmp/iceoryx2/nodes"] {
+        let mut stack = vec![PathBuf::from(dir)];
+        while let Some(d) = stack.pop() {
+            if let Ok(rd) = std::fs::read_dir(&d) {
+                for e in rd.flatten() {
+                    let p = e.path();
+                    if p.is_dir() {
+                        stack.push(p);
+                    } else if e.file_name().to_string_lossy().starts_with(&prefix) {
+                        v.push(p.display().to_string());
+                    }
+                }
+            }
+        }
+    }
+    v
+}
