@@ -1,0 +1,34 @@
+"""Reads an emslev MCAP with the standard Python tools (mcap + mcap-ros2-support), a client
+none of us wrote, and decodes every message of every channel.
+
+usage: python3 .ci/check_mcap.py FILE EXPECTED_TICKS
+"""
+import sys
+from collections import Counter
+
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+path, ticks = sys.argv[1], int(sys.argv[2])
+counts = Counter()
+first = {}
+with open(path, "rb") as f:
+    reader = make_reader(f, decoder_factories=[DecoderFactory()])
+    for schema, channel, message, decoded in reader.iter_decoded_messages():
+        assert channel.message_encoding == "cdr", channel.message_encoding
+        assert schema.encoding == "ros2msg", schema.encoding
+        assert decoded.time_ns == message.log_time, (channel.topic, decoded.time_ns, message.log_time)
+        counts[channel.topic] += 1
+        first.setdefault(channel.topic, decoded)
+    meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+    attachments = [a.name for a in reader.iter_attachments()]
+
+per_tick = ["/plant/sensor", "/plant/state", "/controller/voltage", "/plant/force", "/track/deflection"]
+for topic in per_tick:
+    assert counts[topic] == ticks, (topic, counts[topic], ticks)
+assert counts["/events"] == 2, counts
+assert abs(first["/plant/state"].gap_m - 0.0151) < 1e-12, first["/plant/state"]
+assert first["/track/deflection"].deflection_m > 0
+assert "toml" in meta["scenario"] and meta["result"]["complete"] == "true", meta
+assert "scenario.toml" in attachments, attachments
+print(f"python mcap check: {sum(counts.values())} messages on {len(counts)} channels decoded: {dict(counts)}")

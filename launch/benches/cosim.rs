@@ -1,0 +1,164 @@
+//! Bench binary for the co-simulation: ticks per second for the in-process transport, for
+//! three node processes over iceoryx2, and for three nodes plus the recorder, each for the
+//! rigid and the coupled model; plus the iceoryx2 round-trip latency between two processes
+//! for each wait strategy, measured with the same transport the nodes use.
+//!
+//! `cargo build --release --workspace && cargo bench -p emslev --bench cosim`
+#![allow(clippy::disallowed_methods, clippy::unwrap_used)] // a benchmark reads the wall clock
+
+use emslev_core::msg::{Header, SensorMsg, VoltageMsg};
+use emslev_core::transport::iox::{remove_run_files, Iceoryx2};
+use emslev_core::transport::{
+    await_subscribers, recv_tick, Publish, StopFlag, Transport, WaitStrategy,
+};
+use emslev_core::Scenario;
+use std::path::PathBuf;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+fn bins() -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    let dir = exe.parent().and_then(|d| d.parent()).unwrap().to_path_buf();
+    assert!(
+        dir.join("plant-node").exists(),
+        "build first: cargo build --release --workspace"
+    );
+    dir
+}
+
+fn scenario(kind: &str, seconds: f64) -> (Scenario, Vec<String>) {
+    let set = vec![
+        format!("model.kind={kind}"),
+        format!("sim.duration_s={seconds}"),
+        "initial.gap_m=0.0151".to_string(),
+    ];
+    let mut s = Scenario::from_toml_str("", "bench", &set).unwrap();
+    if kind == "coupled" {
+        s.controller.kp = 40_000.0;
+        s.controller.kd = 56_000.0;
+    }
+    let mut sets = set.clone();
+    sets.push(format!("controller.kp={}", s.controller.kp));
+    sets.push(format!("controller.kd={}", s.controller.kd));
+    (s, sets)
+}
+
+/// Starts the node processes by hand (like a user in four shells) and times them.
+fn processes(kind: &str, seconds: f64, recorder: bool, wait: &str) -> f64 {
+    let (s, sets) = scenario(kind, seconds);
+    let dir = bins();
+    let id = format!("bench{}_{kind}_{recorder}", std::process::id());
+    let out = std::env::temp_dir().join(format!("{id}.mcap"));
+    let mut names = vec!["controller-node", "plant-node"];
+    if kind == "coupled" {
+        names.insert(0, "track-node");
+    }
+    if recorder {
+        names.insert(0, "recorder");
+    }
+    let start = Instant::now();
+    let mut kids = Vec::new();
+    for n in names {
+        let mut c = Command::new(dir.join(n));
+        c.args(["--run-id", &id, "--wait", wait]);
+        for x in &sets {
+            c.args(["--set", x]);
+        }
+        if !recorder {
+            c.arg("--no-recorder");
+        }
+        if n == "recorder" {
+            c.arg("--out").arg(&out);
+        }
+        kids.push(c.stderr(std::process::Stdio::null()).spawn().unwrap());
+    }
+    for mut k in kids {
+        assert!(k.wait().unwrap().success());
+    }
+    let wall = start.elapsed().as_secs_f64();
+    let _ = std::fs::remove_file(&out);
+    remove_run_files(&id).unwrap();
+    (s.ticks() + 1) as f64 / wall
+}
+
+fn inprocess(kind: &str, seconds: f64) -> f64 {
+    let (s, _) = scenario(kind, seconds);
+    let out = std::env::temp_dir().join(format!("bench-inproc-{}.mcap", std::process::id()));
+    let wall =
+        emslev_launch::run::run_inprocess(&s, &out, emslev_core::codec::Encoding::Cdr, "bench")
+            .unwrap();
+    let _ = std::fs::remove_file(&out);
+    (s.ticks() + 1) as f64 / wall
+}
+
+const ROUNDS: u64 = 20_000;
+
+/// The pong side, in a child process: echo every sensor sample as a voltage sample.
+fn pong(id: &str, wait: WaitStrategy) {
+    let t = Iceoryx2::new(id, "pong", StopFlag::new(), wait).unwrap();
+    let mut sub = t.subscriber::<SensorMsg>().unwrap();
+    let mut publ = t.publisher::<VoltageMsg>().unwrap();
+    await_subscribers(&publ, 1, t.stop(), Duration::from_secs(10)).unwrap();
+    for k in 0..ROUNDS {
+        let m = recv_tick(&mut sub, wait, t.stop(), Duration::from_secs(10), k).unwrap();
+        publ.send(&VoltageMsg {
+            header: m.header,
+            ..Default::default()
+        })
+        .unwrap();
+    }
+    std::thread::sleep(Duration::from_millis(200));
+}
+
+/// Round trip through iceoryx2 between two processes with a wait strategy: median and p99.
+fn roundtrip(wait: &str) -> (f64, f64) {
+    let strategy: WaitStrategy = wait.parse().unwrap();
+    let id = format!("rtt{}", std::process::id());
+    let t = Iceoryx2::new(&id, "ping", StopFlag::new(), strategy).unwrap();
+    let mut sub = t.subscriber::<VoltageMsg>().unwrap();
+    let mut publ = t.publisher::<SensorMsg>().unwrap();
+    let mut child = Command::new(std::env::current_exe().unwrap())
+        .args(["pong", &id, wait])
+        .spawn()
+        .unwrap();
+    await_subscribers(&publ, 1, t.stop(), Duration::from_secs(10)).unwrap();
+    let mut rtt = Vec::with_capacity(ROUNDS as usize);
+    for k in 0..ROUNDS {
+        let s = Instant::now();
+        publ.send(&SensorMsg {
+            header: Header::new(k, 1, false),
+            ..Default::default()
+        })
+        .unwrap();
+        recv_tick(&mut sub, strategy, t.stop(), Duration::from_secs(10), k).unwrap();
+        rtt.push(s.elapsed().as_secs_f64() * 1e6);
+    }
+    child.wait().unwrap();
+    drop((sub, publ, t));
+    remove_run_files(&id).unwrap();
+    rtt.sort_by(f64::total_cmp);
+    (rtt[rtt.len() / 2], rtt[rtt.len() * 99 / 100])
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    if args.len() >= 4 && args[1] == "pong" {
+        pong(&args[2], args[3].parse().unwrap());
+        return;
+    }
+    emslev_core::transport::iox::quiet_logs();
+    println!("## iceoryx2 round trip, 2 processes, 64-byte samples, {ROUNDS} rounds");
+    for w in ["busy", "yield:200", "sleep"] {
+        let (med, p99) = roundtrip(w);
+        println!("{w:<10} median {med:>7.1} µs   p99 {p99:>7.1} µs");
+    }
+    println!("\n## ticks per second (10 µs tick, 5 s simulated = 500 001 ticks; best of 3)");
+    for kind in ["rigid", "coupled"] {
+        let best = |f: &dyn Fn() -> f64| (0..3).map(|_| f()).fold(0.0, f64::max);
+        let a = best(&|| inprocess(kind, 5.0));
+        let b = best(&|| processes(kind, 5.0, false, "yield:200"));
+        let c = best(&|| processes(kind, 5.0, true, "yield:200"));
+        let d = best(&|| processes(kind, 5.0, true, "sleep"));
+        println!("{kind:<8} in-process {a:>9.0}   iceoryx2 nodes {b:>9.0}   + recorder {c:>9.0}   + recorder, wait=sleep {d:>9.0}");
+    }
+}
