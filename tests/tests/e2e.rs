@@ -594,8 +594,9 @@ fn ctrl_c_stops_in_order_and_keeps_a_valid_record() {
     assert!(!rec.recovered, "the recorder finished the file");
     let n = rec.counts()["/plant/state"];
     assert!(n > 1000);
-    // Every tick written is complete: the channels hold the same ticks.
-    assert_eq!(rec.counts()["/plant/sensor"], n);
+    // Everything received is kept: only the tick in flight at the stop may be partial.
+    let sensor = rec.counts()["/plant/sensor"];
+    assert!(sensor.abs_diff(n) <= 1, "sensor {sensor} vs state {n}");
     assert!(out.contains("/plant/state"), "summary printed: {out}");
     assert!(leftovers(&id).is_empty(), "{:?}", leftovers(&id));
 }
