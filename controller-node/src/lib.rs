@@ -2,6 +2,7 @@
 //! `emslev_core::control::ControllerStep`, a Mealy machine u_k = f(y_k); this crate runs it in
 //! lockstep over any transport: receive y_k → publish u_k, until the plant's FINAL sample.
 
+use emslev_core::latency::{noisy, DelayLine, LatencyPlan};
 use emslev_core::msg::{Header, ProgressMsg, SensorMsg, VoltageMsg};
 use emslev_core::node::{
     at, report, wait_input, Credits, NodeError, NodeOptions, NodeReport, Role, BARRIER_TIMEOUT,
@@ -27,10 +28,13 @@ pub fn run<T: Transport>(t: &T, s: &Scenario, o: &NodeOptions) -> Result<NodeRep
     await_subscribers(&volt, 1 + usize::from(o.recorder), stop, BARRIER_TIMEOUT)
         .map_err(at(R, 0))?;
     let mut c = ControllerStep::new(s);
+    let plan = LatencyPlan::of(s).sensor;
+    let mut line = DelayLine::<SensorMsg>::new(plan);
     let tick_ns = s.tick_ns();
     let mut k = 0;
     loop {
-        let y: SensorMsg = wait_input(&mut sensor, &mut progress, t, o, R, tick_ns, k)?;
+        let raw: SensorMsg = wait_input(&mut sensor, &mut progress, t, o, R, tick_ns, k)?;
+        let y = noisy(&plan, line.push(raw));
         let out = c.step(&emslev_core::model::SensorSample {
             gap_m: y.gap_m,
             gap_rate_m_s: y.gap_rate_m_s,
@@ -39,7 +43,7 @@ pub fn run<T: Transport>(t: &T, s: &Scenario, o: &NodeOptions) -> Result<NodeRep
             velocity_m_s: y.velocity_m_s,
             force_n: 0.0,
         });
-        let last = y.header.is_final();
+        let last = raw.header.is_final();
         let header = Header::new(k, tick_ns, last);
         volt.send(&VoltageMsg {
             header,

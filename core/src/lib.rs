@@ -6,6 +6,7 @@ pub mod analysis;
 pub mod codec;
 pub mod control;
 pub mod integrate;
+pub mod latency;
 pub mod log;
 pub mod model;
 pub mod msg;

@@ -257,6 +257,58 @@ impl Default for SimSection {
     }
 }
 
+/// `[latency]`: injected latency per link (see `latency`). A delay is given in ticks
+/// (`actuator_ticks`) or in seconds that must be a whole number of ticks (`actuator_s`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct LatencySection {
+    /// plant → controller delay  [ticks].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sensor_ticks: Option<u64>,
+    /// plant → controller delay  [s].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sensor_s: Option<f64>,
+    /// plant → controller jitter: extra 0..=J ticks, order preserved.
+    pub sensor_jitter_ticks: u64,
+    /// plant → controller drop probability.
+    pub sensor_drop: f64,
+    /// Standard deviation of Gaussian noise on the measured gap  [m].
+    pub sensor_noise_m: f64,
+    /// controller → plant delay  [ticks].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub actuator_ticks: Option<u64>,
+    /// controller → plant delay  [s].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub actuator_s: Option<f64>,
+    /// controller → plant jitter  [ticks].
+    pub actuator_jitter_ticks: u64,
+    /// controller → plant drop probability.
+    pub actuator_drop: f64,
+    /// plant → track delay  [ticks].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub force_ticks: Option<u64>,
+    /// plant → track delay  [s].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub force_s: Option<f64>,
+    /// plant → track jitter  [ticks].
+    pub force_jitter_ticks: u64,
+    /// plant → track drop probability.
+    pub force_drop: f64,
+    /// track → plant delay  [ticks].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub deflection_ticks: Option<u64>,
+    /// track → plant delay  [s].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub deflection_s: Option<f64>,
+    /// track → plant jitter  [ticks].
+    pub deflection_jitter_ticks: u64,
+    /// track → plant drop probability.
+    pub deflection_drop: f64,
+}
+
+/// Largest delay + jitter of a link  [ticks].
+pub const MAX_LATENCY_TICKS: u64 = 1_000_000;
+
 /// A whole scenario. `Scenario::default()` is the thesis case of chapter 6 (K_p 20 000,
 /// K_d 28 000, rigid rail, equilibrium start).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -276,6 +328,8 @@ pub struct Scenario {
     pub initial: InitialSection,
     /// `[sim]`
     pub sim: SimSection,
+    /// `[latency]`
+    pub latency: LatencySection,
 }
 
 /// Sections an override may name; anything else is refused before deserialising.
@@ -287,6 +341,7 @@ const SECTIONS: &[&str] = &[
     "controller",
     "initial",
     "sim",
+    "latency",
 ];
 
 impl Scenario {
@@ -468,6 +523,83 @@ impl Scenario {
             if g >= self.gap_limit_m() {
                 return Err(invalid("initial.gap_m", g, "must be below sim.gap_limit_m"));
             }
+        }
+        self.validate_latency()
+    }
+
+    fn validate_latency(&self) -> Result<(), ConfigError> {
+        let l = &self.latency;
+        let h = self.sim.tick_s;
+        for (name, ticks, secs, jitter, drop) in [
+            (
+                "sensor",
+                l.sensor_ticks,
+                l.sensor_s,
+                l.sensor_jitter_ticks,
+                l.sensor_drop,
+            ),
+            (
+                "actuator",
+                l.actuator_ticks,
+                l.actuator_s,
+                l.actuator_jitter_ticks,
+                l.actuator_drop,
+            ),
+            (
+                "force",
+                l.force_ticks,
+                l.force_s,
+                l.force_jitter_ticks,
+                l.force_drop,
+            ),
+            (
+                "deflection",
+                l.deflection_ticks,
+                l.deflection_s,
+                l.deflection_jitter_ticks,
+                l.deflection_drop,
+            ),
+        ] {
+            if ticks.is_some() && secs.is_some() {
+                return Err(ConfigError::Invalid {
+                    key: format!("latency.{name}_s"),
+                    value: format!("{}", secs.unwrap_or_default()),
+                    reason: format!("give latency.{name}_ticks or latency.{name}_s, not both"),
+                });
+            }
+            let mut d = ticks.unwrap_or(0);
+            if let Some(s) = secs {
+                let key = format!("latency.{name}_s");
+                finite(&key, s)?;
+                if s < 0.0 {
+                    return Err(invalid(&key, s, "must not be negative"));
+                }
+                let n = s / h;
+                if (n - n.round()).abs() > 1e-6 * n.max(1.0) {
+                    return Err(invalid(&key, s, &format!("is not a whole number of ticks (sim.tick_s = {h} s gives {n:.4} ticks)")));
+                }
+                d = n.round() as u64;
+            }
+            let key = format!("latency.{name}_drop");
+            finite(&key, drop)?;
+            if !(0.0..1.0).contains(&drop) {
+                return Err(invalid(&key, drop, "must be a probability in [0, 1)"));
+            }
+            if d + jitter > MAX_LATENCY_TICKS {
+                return Err(invalid(
+                    &format!("latency.{name}_ticks"),
+                    d as f64,
+                    &format!("delay + jitter must not exceed {MAX_LATENCY_TICKS} ticks"),
+                ));
+            }
+        }
+        finite("latency.sensor_noise_m", l.sensor_noise_m)?;
+        if l.sensor_noise_m < 0.0 {
+            return Err(invalid(
+                "latency.sensor_noise_m",
+                l.sensor_noise_m,
+                "must not be negative",
+            ));
         }
         Ok(())
     }

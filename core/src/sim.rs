@@ -5,10 +5,11 @@
 
 use crate::control::ControllerStep;
 use crate::integrate::{Dopri5, IntegrateError, Tolerances};
+use crate::latency::{DelayLine, LatencyPlan, LinkPlan};
 use crate::model::{Model, PlantStep, State, TrackStep, I, W, WD, Z, ZD};
+use crate::msg::{DeflectionMsg, ForceMsg, Header, SensorMsg, VoltageMsg};
 use crate::scenario::{ModelKind, Scenario};
 use serde::Serialize;
-use std::collections::VecDeque;
 
 /// Which solver runs the scenario.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Default)]
@@ -356,7 +357,7 @@ fn simulate_reference(
     })
 }
 
-/// The tick engine: exactly the co-simulation's semantics in one thread.
+/// The tick engine: exactly the co-simulation's semantics in one thread, latency included.
 pub struct TickLoop {
     /// Plant logic.
     pub plant: PlantStep,
@@ -364,36 +365,58 @@ pub struct TickLoop {
     pub track: Option<TrackStep>,
     /// Controller logic.
     pub controller: ControllerStep,
-    delay: VecDeque<f64>,
-    delay_ticks: u64,
+    lines: Lines,
     tick_s: f64,
+    tick_ns: u64,
+    k: u64,
     fixed_current: bool,
     u0: f64,
+}
+
+/// The four consumer-side delay lines, as the nodes hold them.
+struct Lines {
+    sensor_plan: LinkPlan,
+    sensor: DelayLine<SensorMsg>,
+    actuator: DelayLine<VoltageMsg>,
+    force: DelayLine<ForceMsg>,
+    deflection: DelayLine<DeflectionMsg>,
 }
 
 /// Everything one tick produced.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct TickOutput {
-    /// Deflection sample (w, ẇ).
+    /// Deflection sample (w, ẇ) the plant uses this tick (after its link's latency).
     pub deflection: (f64, f64),
     /// Plant sensor sample.
     pub sensor: crate::model::SensorSample,
     /// Controller output of this tick.
     pub control: crate::control::PidOutput,
-    /// Voltage the plant applies over this tick (after the actuator delay).
+    /// Voltage the plant applies over this tick (after the actuator link's latency).
     pub applied_v: f64,
+    /// Force the track holds over this tick (after the force link's latency)  [N].
+    pub track_force_n: f64,
 }
 
 impl TickLoop {
-    /// All nodes at the scenario's initial state.
-    pub fn new(s: &Scenario, actuator_delay_ticks: u64) -> Self {
+    /// All nodes at the scenario's initial state; `extra_actuator_delay_ticks` is added to the
+    /// scenario's actuator latency.
+    pub fn new(s: &Scenario, extra_actuator_delay_ticks: u64) -> Self {
+        let mut plan = LatencyPlan::of(s);
+        plan.actuator.delay_ticks += extra_actuator_delay_ticks;
         Self {
             plant: PlantStep::new(s),
             track: (s.model.kind == ModelKind::Coupled).then(|| TrackStep::new(s)),
             controller: ControllerStep::new(s),
-            delay: VecDeque::with_capacity(actuator_delay_ticks as usize + 1),
-            delay_ticks: actuator_delay_ticks,
+            lines: Lines {
+                sensor_plan: plan.sensor,
+                sensor: DelayLine::new(plan.sensor),
+                actuator: DelayLine::new(plan.actuator),
+                force: DelayLine::new(plan.force),
+                deflection: DelayLine::new(plan.deflection),
+            },
             tick_s: s.sim.tick_s,
+            tick_ns: s.tick_ns(),
+            k: 0,
             fixed_current: s.model.kind == ModelKind::RigidFixedCurrent,
             u0: s.params().eq_voltage_v(),
         }
@@ -401,30 +424,58 @@ impl TickLoop {
 
     /// The outputs of the current tick (track, plant, controller), without advancing.
     pub fn outputs(&mut self) -> TickOutput {
-        let deflection = self.track.as_ref().map_or((0.0, 0.0), |t| t.output());
-        let sensor = self.plant.output(deflection.0, deflection.1);
-        let control = if self.fixed_current {
-            crate::control::PidOutput {
-                voltage_v: self.u0,
-                unlimited_v: self.u0,
-                ..Default::default()
+        let h = Header::new(self.k, self.tick_ns, false);
+        let deflection = match self.track.as_ref() {
+            Some(t) => {
+                let (w, wd) = t.output();
+                let d = self.lines.deflection.push(DeflectionMsg {
+                    header: h,
+                    deflection_m: w,
+                    deflection_rate_m_s: wd,
+                });
+                (d.deflection_m, d.deflection_rate_m_s)
             }
-        } else {
-            self.controller.step(&sensor)
+            None => (0.0, 0.0),
         };
-        // u_{k−d}, with samples before tick 0 equal to the tick-0 sample.
-        if self.delay.is_empty() {
-            for _ in 0..self.delay_ticks {
-                self.delay.push_back(control.voltage_v);
-            }
-        }
-        self.delay.push_back(control.voltage_v);
-        let applied_v = self.delay.pop_front().unwrap_or(control.voltage_v);
+        let y = self.plant.output(deflection.0, deflection.1);
+        let raw = SensorMsg {
+            header: h,
+            gap_m: y.gap_m,
+            gap_rate_m_s: y.gap_rate_m_s,
+            current_a: y.current_a,
+            position_m: y.position_m,
+            velocity_m_s: y.velocity_m_s,
+        };
+        let seen = crate::latency::noisy(&self.lines.sensor_plan, self.lines.sensor.push(raw));
+        let control = self.controller.step(&crate::model::SensorSample {
+            gap_m: seen.gap_m,
+            gap_rate_m_s: seen.gap_rate_m_s,
+            current_a: seen.current_a,
+            position_m: seen.position_m,
+            velocity_m_s: seen.velocity_m_s,
+            force_n: 0.0,
+        });
+        let v = VoltageMsg {
+            header: h,
+            voltage_v: control.voltage_v,
+            ..Default::default()
+        };
+        let applied = self.lines.actuator.push(v).voltage_v;
+        let applied_v = if self.fixed_current { self.u0 } else { applied };
+        let track_force_n = self
+            .lines
+            .force
+            .push(ForceMsg {
+                header: h,
+                force_n: y.force_n,
+            })
+            .force_n;
         TickOutput {
             deflection,
-            sensor,
+            sensor: y,
             control,
             applied_v,
+            track_force_n,
         }
     }
 
@@ -433,8 +484,9 @@ impl TickLoop {
         let (w, wd) = out.deflection;
         self.plant.advance(out.applied_v, w, wd, self.tick_s);
         if let Some(t) = self.track.as_mut() {
-            t.advance(out.sensor.force_n, self.tick_s);
+            t.advance(out.track_force_n, self.tick_s);
         }
+        self.k += 1;
     }
 }
 

@@ -561,3 +561,32 @@ fn tick_engine_converges_to_the_reference() {
         assert!(e < 1e-5, "{kind}: error at 10 µs: {e}");
     }
 }
+
+/// `study delay` against `analyze delay-margin`: the critical actuator delay found from runs
+/// (10 µs tick) agrees with the exact margin to within two ticks once the hold's h/2 is
+/// counted — at the chapter-6 gains and at a pair near the left boundary; the sensor link
+/// (the same loop) gives the same tick.
+#[test]
+fn issue_4_critical_delay_from_runs_matches_the_exact_margin() {
+    use crate::study::{delay_study, DelayLink};
+    for (kp, kd) in [(20_000.0, 28_000.0), (17_200.0, 28_000.0)] {
+        let kps = format!("controller.kp={kp}");
+        let kds = format!("controller.kd={kd}");
+        let s = scenario(&[&kps, &kds, "initial.gap_m=0.0151"]);
+        let d = delay_study(&s, DelayLink::Actuator, 30.0).unwrap();
+        let (loop_s, exact) = (d.loop_delay_s.unwrap(), d.analytic_delay_margin_s.unwrap());
+        assert!(
+            (loop_s - exact).abs() <= 2.0 * s.sim.tick_s,
+            "kp {kp}: critical loop delay {loop_s} vs exact {exact}: {:?}",
+            d.growth_rate_per_delay
+        );
+        let c = d.critical_delay_ticks.unwrap();
+        let rates: std::collections::HashMap<u64, f64> =
+            d.growth_rate_per_delay.iter().copied().collect();
+        assert!(rates[&c] > 0.0 && rates[&(c - 1)] < 0.0);
+        if kp == 20_000.0 {
+            let sensor = delay_study(&s, DelayLink::Sensor, 30.0).unwrap();
+            assert_eq!(sensor.critical_delay_ticks, Some(c));
+        }
+    }
+}

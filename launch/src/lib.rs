@@ -37,6 +37,12 @@ pub enum Command {
     /// The co-simulation: plant, track, controller and recorder as processes over iceoryx2
     /// shared memory, in lockstep at the scenario's tick; records MCAP, prints the summary.
     Run(run::RunArgs),
+    /// Studies built on co-simulation runs: the critical delay.
+    Study {
+        /// Which study.
+        #[command(subcommand)]
+        what: Study,
+    },
     /// Remove what a run left in /dev/shm and iceoryx2's directories (for nodes started by
     /// hand; `emslev run` cleans up by itself). Refuses while a node of the run is alive.
     Clean {
@@ -134,6 +140,28 @@ pub enum Analyze {
     },
 }
 
+/// `emslev study …`
+#[derive(Debug, Subcommand)]
+pub enum Study {
+    /// Critical injected latency by bisection over co-simulation runs (tick engine, the
+    /// co-simulation's exact semantics), each judged by the growth of its gap oscillation;
+    /// compared with the exact delay margin of the linearised loop.
+    Delay {
+        /// Scenario.
+        #[command(flatten)]
+        s: ScenarioArgs,
+        /// Which link gets the delay: actuator, sensor or both.
+        #[arg(long, default_value = "actuator")]
+        link: emslev_core::study::DelayLink,
+        /// Simulated time per run [s] (growth rates near the margin are small).
+        #[arg(long, default_value_t = 30.0)]
+        duration_s: f64,
+        /// Draw growth rate against delay with the margins marked.
+        #[arg(long, value_name = "FILE")]
+        png: Option<PathBuf>,
+    },
+}
+
 /// Engine names on the command line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum EngineArg {
@@ -185,6 +213,7 @@ pub fn run(cli: Cli) -> Result<i32> {
         Command::Simulate(a) => simulate(a).map(|_| 0),
         Command::Run(a) => run::run(a),
         Command::Clean { run_id } => run::clean(&run_id).map(|_| 0),
+        Command::Study { what } => study(what).map(|_| 0),
     }
 }
 
@@ -619,4 +648,60 @@ fn simulate(a: SimulateArgs) -> Result<()> {
         }
         t
     })
+}
+
+fn study(what: Study) -> Result<()> {
+    match what {
+        Study::Delay {
+            s: a,
+            link,
+            duration_s,
+            png,
+        } => {
+            let s = load(&a)?;
+            controlled(&s)?;
+            if !(duration_s.is_finite() && duration_s > 0.0) {
+                return Err(usage(format!(
+                    "--duration-s = {duration_s}: must be positive"
+                )));
+            }
+            let d = emslev_core::study::delay_study(&s, link, duration_s).map_err(|e| match e {
+                emslev_core::study::StudyError::Analysis(x) => usage(x),
+                other => anyhow::Error::new(other),
+            })?;
+            if let Some(p) = &png {
+                plot::delay_study_png(&d, p)?;
+            }
+            let mut v = serde_json::to_value(&d)?;
+            v["growth_rate_per_delay"] = json!(d
+                .growth_rate_per_delay
+                .iter()
+                .map(|(k, g)| json!([
+                    k,
+                    if g.is_finite() {
+                        json!(g)
+                    } else {
+                        json!("inf")
+                    }
+                ]))
+                .collect::<Vec<_>>());
+            print(a.json, &v, || {
+                let us =
+                    |x: Option<f64>| x.map_or("none".to_string(), |t| format!("{:.3} µs", t * 1e6));
+                let mut t = format!(
+                    "delay study, {:?} link, tick {} µs, {} s per run:\n  critical injected delay  {} ticks ({})\n  loop delay at critical   {} (injected + h/2)\n  exact delay margin       {}\n  Taylor (ch. 9)           {}\n  runs (ticks: growth 1/s):",
+                    d.link, d.tick_s * 1e6, d.duration_s,
+                    d.critical_delay_ticks.map_or("-".into(), |c| c.to_string()), us(d.critical_delay_s), us(d.loop_delay_s), us(d.analytic_delay_margin_s), us(d.taylor_delay_margin_s)
+                );
+                for (k, g) in &d.growth_rate_per_delay {
+                    t += &format!(" {k}: {g:+.4}");
+                }
+                t += "\n";
+                if let Some(p) = &png {
+                    t += &format!("  plot                     {}\n", p.display());
+                }
+                t
+            })
+        }
+    }
 }

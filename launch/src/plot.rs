@@ -155,3 +155,106 @@ pub fn stability_map_png(map: &StabilityMap, model: &str, path: &Path) -> Result
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }
+
+/// Growth rate of the gap oscillation against the injected delay, with the exact delay margin
+/// (and the Taylor figure) marked.
+pub fn delay_study_png(d: &emslev_core::study::DelayStudy, path: &Path) -> Result<()> {
+    register_font();
+    let per = if d.link == emslev_core::study::DelayLink::Both {
+        2.0
+    } else {
+        1.0
+    };
+    let base = d
+        .loop_delay_s
+        .zip(d.critical_delay_s)
+        .map_or(0.5 * d.tick_s, |(l, c)| l - per * c);
+    let pts: Vec<(f64, f64)> = d
+        .growth_rate_per_delay
+        .iter()
+        .map(|&(k, g)| {
+            (
+                (base + per * k as f64 * d.tick_s) * 1e6,
+                if g.is_finite() { g } else { f64::NAN },
+            )
+        })
+        .collect();
+    let finite: Vec<(f64, f64)> = pts.iter().copied().filter(|p| p.1.is_finite()).collect();
+    let x_hi = pts.iter().map(|p| p.0).fold(1.0f64, f64::max) * 1.05;
+    let (y_lo, y_hi) = finite
+        .iter()
+        .fold((-0.1f64, 0.1f64), |(l, h), p| (l.min(p.1), h.max(p.1)));
+    let pad = 0.1 * (y_hi - y_lo);
+    let root = BitMapBackend::new(path, (900, 600)).into_drawing_area();
+    root.fill(&WHITE).map_err(draw_err)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!(
+                "Delay study ({:?} link): growth rate of the gap oscillation",
+                d.link
+            ),
+            ("sans-serif", 22),
+        )
+        .margin(15)
+        .x_label_area_size(50)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..x_hi, (y_lo - pad)..(y_hi + pad))
+        .map_err(draw_err)?;
+    chart
+        .configure_mesh()
+        .x_desc("total loop delay (injected + h/2)  [µs]")
+        .y_desc("envelope growth rate  [1/s]")
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 16))
+        .draw()
+        .map_err(draw_err)?;
+    chart
+        .draw_series(LineSeries::new(
+            vec![(0.0, 0.0), (x_hi, 0.0)],
+            BLACK.mix(0.4),
+        ))
+        .map_err(draw_err)?;
+    chart
+        .draw_series(LineSeries::new(finite.clone(), BLUE.stroke_width(2)))
+        .map_err(draw_err)?
+        .label("co-simulation runs")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], BLUE.stroke_width(2)));
+    chart
+        .draw_series(finite.iter().map(|p| Circle::new(*p, 3, BLUE.filled())))
+        .map_err(draw_err)?;
+    if let Some(m) = d.analytic_delay_margin_s {
+        let x = m * 1e6;
+        chart
+            .draw_series(LineSeries::new(
+                vec![(x, y_lo - pad), (x, y_hi + pad)],
+                RED.stroke_width(2),
+            ))
+            .map_err(draw_err)?
+            .label(format!("exact delay margin {x:.1} µs"))
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], RED.stroke_width(2)));
+    }
+    if let Some(m) = d.taylor_delay_margin_s {
+        let x = m * 1e6;
+        chart
+            .draw_series(DashedLineSeries::new(
+                vec![(x, y_lo - pad), (x, y_hi + pad)],
+                6,
+                4,
+                GREEN.stroke_width(1),
+            ))
+            .map_err(draw_err)?
+            .label(format!("Taylor (ch. 9) {x:.1} µs"))
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], GREEN.stroke_width(1)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .position(SeriesLabelPosition::UpperLeft)
+        .draw()
+        .map_err(draw_err)?;
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}

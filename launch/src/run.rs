@@ -566,6 +566,10 @@ fn report(
             let summary = sim::summarize(&samples, Engine::Cosim, s, events);
             let ticks = samples.len() as f64;
             text += &summary_text(&summary, s.magnet.target_gap_m);
+            text += &format!(
+                "  latency            {}\n",
+                emslev_core::latency::LatencyPlan::of(s).describe(s.sim.tick_s)
+            );
             text += &format!("  run                {run_id}: {} ticks in {:.3} s wall = {:.0} ticks/s ({:.3}× real time)\n", samples.len(), wall_s, ticks / wall_s, ticks * s.sim.tick_s / wall_s);
             if a.realtime {
                 text += &format!("  realtime overruns  {overruns}\n");
@@ -586,6 +590,8 @@ fn report(
             v["counts"] = serde_json::to_value(r.counts())?;
             v["ticks_per_s"] = json!(ticks / wall_s);
             v["overruns"] = json!(overruns);
+            v["loop_delay_s"] =
+                json!(emslev_core::latency::LatencyPlan::of(s).loop_delay_s(s.sim.tick_s));
         }
         Err(e) => text += &format!("  no record: {e}\n"),
     }

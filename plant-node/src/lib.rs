@@ -6,6 +6,7 @@
 //! [t_k, t_{k+1}] holding u_k, w_k, ẇ_k. Ticks run 0..=N; the samples of the last tick carry
 //! the FINAL flag, and so do those of a tick where the gap leaves (0, gap limit).
 
+use emslev_core::latency::{DelayLine, LatencyPlan};
 use emslev_core::msg::{
     DeflectionMsg, EventKindCode, EventMsg, ForceMsg, Header, Message, PlantStateMsg, ProgressMsg,
     SensorMsg, VoltageMsg,
@@ -56,6 +57,9 @@ pub fn run<T: Transport>(t: &T, s: &Scenario, o: &NodeOptions) -> Result<NodeRep
     await_subscribers(&events, rec, stop, BARRIER_TIMEOUT).map_err(at(R, 0))?;
 
     let mut plant = PlantStep::new(s);
+    let plan = LatencyPlan::of(s);
+    let mut defl_line = DelayLine::<DeflectionMsg>::new(plan.deflection);
+    let mut volt_line = DelayLine::<VoltageMsg>::new(plan.actuator);
     let n = s.ticks();
     let tick_ns = s.tick_ns();
     let h = s.sim.tick_s;
@@ -70,7 +74,8 @@ pub fn run<T: Transport>(t: &T, s: &Scenario, o: &NodeOptions) -> Result<NodeRep
             .map_err(at(R, k))?;
         let (w, wd) = match defl.as_mut() {
             Some(d) => {
-                let m: DeflectionMsg = wait_input(d, &mut progress, t, o, R, tick_ns, k)?;
+                let raw: DeflectionMsg = wait_input(d, &mut progress, t, o, R, tick_ns, k)?;
+                let m = defl_line.push(raw);
                 (m.deflection_m, m.deflection_rate_m_s)
             }
             None => (0.0, 0.0),
@@ -119,7 +124,8 @@ pub fn run<T: Transport>(t: &T, s: &Scenario, o: &NodeOptions) -> Result<NodeRep
                 })
                 .map_err(at(R, k))?;
         }
-        let v: VoltageMsg = wait_input(&mut volt, &mut progress, t, o, R, tick_ns, k)?;
+        let raw: VoltageMsg = wait_input(&mut volt, &mut progress, t, o, R, tick_ns, k)?;
+        let v = volt_line.push(raw);
         let applied = if fixed_current { u0 } else { v.voltage_v };
         if let Some(e) = event {
             let value = if e == EventKindCode::RunCompleted {

@@ -116,6 +116,31 @@ fn header_records<W: std::io::Write + std::io::Seek>(
         ]),
     )
     .map_err(log_err)?;
+    let plan = emslev_core::latency::LatencyPlan::of(s);
+    let mut lat = BTreeMap::from([
+        ("plan".to_string(), plan.describe(s.sim.tick_s)),
+        (
+            "loop_delay_s".to_string(),
+            format!("{}", plan.loop_delay_s(s.sim.tick_s)),
+        ),
+    ]);
+    for l in emslev_core::latency::Link::ALL {
+        let p = plan.link(l);
+        lat.insert(
+            format!("{}_delay_ticks", l.name()),
+            p.delay_ticks.to_string(),
+        );
+        lat.insert(
+            format!("{}_jitter_ticks", l.name()),
+            p.jitter_ticks.to_string(),
+        );
+        lat.insert(format!("{}_drop", l.name()), p.drop_probability.to_string());
+    }
+    lat.insert(
+        "sensor_noise_m".to_string(),
+        plan.sensor.noise_m.to_string(),
+    );
+    sink.metadata("latency", lat).map_err(log_err)?;
     let text = ro.scenario_text.clone().unwrap_or(toml);
     sink.attach("scenario.toml", "application/toml", text.as_bytes())
         .map_err(log_err)

@@ -683,3 +683,108 @@ fn nodes_started_by_hand_match_emslev_run() {
     );
     assert!(leftovers(&id).is_empty(), "{:?}", leftovers(&id));
 }
+
+// ---------------------------------------------------------------------------------------
+// Latency injection and the delay study (issue 4).
+
+/// Fixed delay, jitter, drops and gap noise act identically over iceoryx2 and in-process,
+/// match the tick engine bit for bit, and are written to the record's metadata.
+#[test]
+fn issue_4_latency_is_identical_on_both_transports_and_recorded() {
+    let dir = TempDir::new("lat");
+    let (a, b) = (dir.path("a.mcap"), dir.path("b.mcap"));
+    let sc = scenario("ch8-coupled.toml");
+    let lat = [
+        "--set",
+        "sim.duration_s=0.3",
+        "--set",
+        "latency.actuator_ticks=7",
+        "--set",
+        "latency.sensor_jitter_ticks=4",
+        "--set",
+        "latency.force_drop=0.1",
+        "--set",
+        "latency.deflection_ticks=2",
+        "--set",
+        "latency.sensor_noise_m=1e-6",
+        "--set",
+        "sim.seed=11",
+    ];
+    let mut x = vec![sc.as_str()];
+    x.extend_from_slice(&lat);
+    let mut xa = x.clone();
+    xa.extend_from_slice(&["--out", &a]);
+    let v = run_ok(&xa);
+    assert!(
+        (v["loop_delay_s"].as_f64().unwrap() - 7.5e-5).abs() < 1e-12,
+        "{v}"
+    );
+    let mut xb = x.clone();
+    xb.extend_from_slice(&["--out", &b, "--transport", "inproc"]);
+    run_ok(&xb);
+    assert!(
+        payloads(&a) == payloads(&b),
+        "transports differ under latency"
+    );
+    let rec = Recording::read(Path::new(&a)).unwrap();
+    let meta = &rec.metadata["latency"];
+    assert_eq!(meta["actuator_delay_ticks"], "7");
+    assert_eq!(meta["sensor_jitter_ticks"], "4");
+    assert!(meta["plan"].contains("loop delay 75.000 µs"), "{meta:?}");
+    // The tick engine has the same latency semantics.
+    let csv = dir.path("tick.csv");
+    let mut xs = vec![
+        "simulate",
+        sc.as_str(),
+        "--engine",
+        "tick",
+        "--csv",
+        csv.as_str(),
+        "--sample-s",
+        "1e-3",
+    ];
+    xs.extend_from_slice(&lat);
+    assert!(emslev(&xs).status.success());
+    let samples = rec.samples().unwrap();
+    for l in std::fs::read_to_string(&csv).unwrap().lines().skip(1) {
+        let f: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+        let k = (f[0] / 1e-5).round() as usize;
+        assert_eq!(samples[k].gap_m, f[7], "tick {k}");
+    }
+    // A delay in seconds must be a whole number of ticks.
+    let out = emslev(&["run", &sc, "--set", "latency.actuator_s=2.5e-5"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr)
+        .contains("latency.actuator_s = 0.000025: is not a whole number of ticks"));
+}
+
+#[test]
+fn issue_4_study_delay_json_and_png() {
+    let dir = TempDir::new("study");
+    let png = dir.path("d.png");
+    let v = emslev_json(&[
+        "study",
+        "delay",
+        &scenario("ch6-pd.toml"),
+        "--png",
+        &png,
+        "--duration-s",
+        "20",
+    ]);
+    for k in [
+        "critical_delay_ticks",
+        "critical_delay_s",
+        "loop_delay_s",
+        "analytic_delay_margin_s",
+        "taylor_delay_margin_s",
+        "growth_rate_per_delay",
+    ] {
+        assert!(!v[k].is_null(), "{k}: {v}");
+    }
+    let (l, m) = (
+        v["loop_delay_s"].as_f64().unwrap(),
+        v["analytic_delay_margin_s"].as_f64().unwrap(),
+    );
+    assert!((l - m).abs() <= 2e-5, "{v}");
+    assert_eq!(&std::fs::read(&png).unwrap()[..4], b"\x89PNG");
+}

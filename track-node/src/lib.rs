@@ -3,6 +3,7 @@
 //! w_k, ẇ_k → receive F_k → advance over [t_k, t_{k+1}] holding F_k, until the plant's FINAL
 //! force sample or the last tick.
 
+use emslev_core::latency::{DelayLine, LatencyPlan};
 use emslev_core::msg::{DeflectionMsg, ForceMsg, Header, ProgressMsg};
 use emslev_core::node::{
     at, report, wait_input, Credits, NodeError, NodeOptions, NodeReport, Role, BARRIER_TIMEOUT,
@@ -28,6 +29,7 @@ pub fn run<T: Transport>(t: &T, s: &Scenario, o: &NodeOptions) -> Result<NodeRep
     await_subscribers(&defl, 1 + usize::from(o.recorder), stop, BARRIER_TIMEOUT)
         .map_err(at(R, 0))?;
     let mut beam = TrackStep::new(s);
+    let mut line = DelayLine::<ForceMsg>::new(LatencyPlan::of(s).force);
     let n = s.ticks();
     let tick_ns = s.tick_ns();
     for k in 0..=n {
@@ -54,8 +56,9 @@ pub fn run<T: Transport>(t: &T, s: &Scenario, o: &NodeOptions) -> Result<NodeRep
                 ..Default::default()
             });
         }
-        let f: ForceMsg = wait_input(&mut force, &mut progress, t, o, R, tick_ns, k)?;
-        if f.header.is_final() {
+        let raw: ForceMsg = wait_input(&mut force, &mut progress, t, o, R, tick_ns, k)?;
+        let f = line.push(raw);
+        if raw.header.is_final() {
             report(&mut progress, R, Header::new(k, tick_ns, true), 0, 0);
             credits.linger(stop, LINGER_TIMEOUT);
             return Ok(NodeReport {
