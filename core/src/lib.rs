@@ -14,6 +14,7 @@ pub mod node;
 pub mod pacing;
 pub mod params;
 pub mod poly;
+pub mod replay;
 pub mod scenario;
 pub mod sim;
 pub mod study;

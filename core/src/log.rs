@@ -170,6 +170,35 @@ impl<W: Write + Seek> McapSink<W> {
         r.map_err(|e| self.mcap_err(e))
     }
 
+    /// Declares a channel from a recording's description (for rewriting files).
+    pub fn add_raw_channel(&mut self, topic: &str, c: &ChannelData) -> Result<u16, LogError> {
+        let sid = self
+            .w
+            .add_schema(&c.schema, &c.schema_encoding, &c.schema_data)
+            .map_err(|e| self.mcap_err(e))?;
+        let cid = self
+            .w
+            .add_channel(sid, topic, &c.encoding, &BTreeMap::new())
+            .map_err(|e| self.mcap_err(e))?;
+        Ok(cid)
+    }
+
+    /// Writes an already encoded message.
+    pub fn write_raw(&mut self, channel: u16, log_time: u64, data: &[u8]) -> Result<(), LogError> {
+        let seq = self.seq.entry(channel).or_insert(0);
+        let header = mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: *seq,
+            log_time,
+            publish_time: log_time,
+        };
+        *seq += 1;
+        let r = self.w.write_to_known_channel(&header, data);
+        r.map_err(|e| self.mcap_err(e))?;
+        self.written += 1;
+        Ok(())
+    }
+
     /// Finishes the file (summary, footer) and flushes it.
     pub fn finish(mut self) -> Result<u64, LogError> {
         self.w.finish().map_err(|e| LogError::Mcap {
@@ -192,6 +221,10 @@ pub struct ChannelData {
     pub encoding: String,
     /// Schema name.
     pub schema: String,
+    /// Schema encoding.
+    pub schema_encoding: String,
+    /// Schema text.
+    pub schema_data: Vec<u8>,
     /// (log_time, payload) in file order.
     pub messages: Vec<(u64, Vec<u8>)>,
 }
@@ -207,6 +240,8 @@ pub struct Recording {
     pub metadata: BTreeMap<String, BTreeMap<String, String>>,
     /// Attachment names and sizes.
     pub attachments: Vec<(String, usize)>,
+    /// Attachments (name, media type, bytes).
+    pub attachment_data: Vec<(String, String, Vec<u8>)>,
     /// The file was cut short (no valid end); `channels` holds what could be read.
     pub recovered: bool,
 }
@@ -238,7 +273,7 @@ impl Recording {
                     source,
                 }
             })?;
-        let mut schemas: HashMap<u16, String> = HashMap::new();
+        let mut schemas: HashMap<u16, (String, String, Vec<u8>)> = HashMap::new();
         let mut chans: HashMap<u16, String> = HashMap::new();
         for r in stream {
             let r = match r {
@@ -252,14 +287,25 @@ impl Recording {
             };
             use mcap::records::Record;
             match r {
-                Record::Schema { header, .. } => {
-                    schemas.insert(header.id, header.name.clone());
+                Record::Schema { header, data } => {
+                    schemas.insert(
+                        header.id,
+                        (
+                            header.name.clone(),
+                            header.encoding.clone(),
+                            data.into_owned(),
+                        ),
+                    );
                 }
                 Record::Channel(c) => {
                     chans.insert(c.id, c.topic.clone());
                     let e = rec.channels.entry(c.topic.clone()).or_default();
                     e.encoding = c.message_encoding.clone();
-                    e.schema = schemas.get(&c.schema_id).cloned().unwrap_or_default();
+                    if let Some((n, enc, d)) = schemas.get(&c.schema_id) {
+                        e.schema = n.clone();
+                        e.schema_encoding = enc.clone();
+                        e.schema_data = d.clone();
+                    }
                 }
                 Record::Message { header, data } => {
                     if let Some(c) = chans

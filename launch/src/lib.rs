@@ -43,6 +43,21 @@ pub enum Command {
         #[command(subcommand)]
         what: Study,
     },
+    /// Replay recorded MCAP runs: summary, recover, export, drive one node, re-simulate.
+    Replay {
+        /// Which verb.
+        #[command(subcommand)]
+        what: Replay,
+    },
+    /// Draw a recorded run: gap, current, voltage, force, beam deflection against time with
+    /// the equilibrium marked, and the phase portrait gap vs gap rate.
+    Plot {
+        /// Recorded MCAP file.
+        mcap: PathBuf,
+        /// Output PNG.
+        #[arg(long, value_name = "FILE", default_value = "run.png")]
+        out: PathBuf,
+    },
     /// Remove what a run left in /dev/shm and iceoryx2's directories (for nodes started by
     /// hand; `emslev run` cleans up by itself). Refuses while a node of the run is alive.
     Clean {
@@ -162,6 +177,68 @@ pub enum Study {
     },
 }
 
+/// `emslev replay …`
+#[derive(Debug, Subcommand)]
+pub enum Replay {
+    /// Channels, counts, duration, scenario, latency plan, events, metrics; also for a file
+    /// cut short by a crash (reports what it recovered).
+    Summary {
+        /// Recorded MCAP file.
+        mcap: PathBuf,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Rewrite a file cut short by a crash as a valid MCAP.
+    Recover {
+        /// Damaged file.
+        input: PathBuf,
+        /// New file.
+        output: PathBuf,
+    },
+    /// The plant trajectory as CSV (t, z, ż, w, ẇ, i, u, gap, force per tick).
+    Export {
+        /// Recorded MCAP file.
+        mcap: PathBuf,
+        /// CSV file.
+        #[arg(long, value_name = "FILE")]
+        csv: PathBuf,
+    },
+    /// Run one node open loop on its recorded inputs and compare its outputs with the
+    /// recorded ones (bit for bit with the recorded settings).
+    Drive {
+        /// Recorded MCAP file.
+        mcap: PathBuf,
+        /// controller (on /plant/sensor) or track (on /plant/force).
+        #[arg(long, value_enum)]
+        node: DriveArg,
+        /// Override the recorded scenario (e.g. --set controller.kp=21000).
+        #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+        set: Vec<String>,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Re-run the whole scenario from the file's metadata (all nodes, in-process) and confirm
+    /// the new run is identical, or name the first tick and channel that differ.
+    Resim {
+        /// Recorded MCAP file.
+        mcap: PathBuf,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// Nodes `replay drive` can run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum DriveArg {
+    /// The controller.
+    Controller,
+    /// The track.
+    Track,
+}
+
 /// Engine names on the command line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum EngineArg {
@@ -214,6 +291,19 @@ pub fn run(cli: Cli) -> Result<i32> {
         Command::Run(a) => run::run(a),
         Command::Clean { run_id } => run::clean(&run_id).map(|_| 0),
         Command::Study { what } => study(what).map(|_| 0),
+        Command::Replay { what } => replay(what),
+        Command::Plot { mcap, out } => {
+            let rec = emslev_core::log::Recording::read(&mcap).map_err(usage)?;
+            let s = emslev_core::replay::scenario_of(&rec, &[]).map_err(usage)?;
+            plot::run_png(&rec, &s, &out)?;
+            println!(
+                "{} drawn from {} ({} ticks)",
+                out.display(),
+                mcap.display(),
+                rec.counts().get("/plant/state").copied().unwrap_or(0)
+            );
+            Ok(0)
+        }
     }
 }
 
@@ -702,6 +792,130 @@ fn study(what: Study) -> Result<()> {
                 }
                 t
             })
+        }
+    }
+}
+
+fn replay(what: Replay) -> Result<i32> {
+    use emslev_core::replay as rp;
+    let read_err = |e: rp::ReplayError| match e {
+        rp::ReplayError::Log(emslev_core::log::LogError::Io { .. })
+        | rp::ReplayError::Config(_)
+        | rp::ReplayError::Missing(_) => usage(e),
+        other => anyhow::Error::new(other),
+    };
+    match what {
+        Replay::Summary { mcap, json } => {
+            let r = rp::summary(&mcap).map_err(read_err)?;
+            let v = serde_json::to_value(&r)?;
+            print(json, &v, || {
+                let mut t = format!(
+                    "{}: {} messages, {:.6} s simulated{}\n",
+                    r.path,
+                    r.messages,
+                    r.duration_s,
+                    if r.recovered {
+                        " — RECOVERED: the file was cut short; this is what could be read"
+                    } else {
+                        ""
+                    }
+                );
+                for (c, n) in &r.channels {
+                    t += &format!("  {c:<22} {n}\n");
+                }
+                for (k, v) in &r.run {
+                    t += &format!("  run.{k} = {v}\n");
+                }
+                t += &format!(
+                    "  latency: {}\n",
+                    r.latency.as_deref().unwrap_or("(not recorded)")
+                );
+                t += &format!(
+                    "  complete: {}\n",
+                    r.complete
+                        .map_or("unknown (no result record)".into(), |c| c.to_string())
+                );
+                if let Some(m) = &r.metrics {
+                    t += &summary_text(m, r.target_gap_m.unwrap_or(f64::NAN));
+                }
+                t
+            })?;
+            Ok(0)
+        }
+        Replay::Recover { input, output } => {
+            let n = rp::recover(&input, &output).map_err(read_err)?;
+            println!(
+                "{}: {n} messages rewritten as a valid MCAP",
+                output.display()
+            );
+            Ok(0)
+        }
+        Replay::Export { mcap, csv } => {
+            let n = rp::export_csv(&mcap, &csv).map_err(read_err)?;
+            println!("{}: {n} rows", csv.display());
+            Ok(0)
+        }
+        Replay::Drive {
+            mcap,
+            node,
+            set,
+            json,
+        } => {
+            let node = match node {
+                DriveArg::Controller => rp::DriveNode::Controller,
+                DriveArg::Track => rp::DriveNode::Track,
+            };
+            let r = rp::drive(&mcap, node, &set).map_err(read_err)?;
+            print(json, &serde_json::to_value(&r)?, || {
+                format!(
+                    "{:?} driven on the recorded inputs: {} samples, {}\n",
+                    r.node,
+                    r.samples,
+                    if r.identical {
+                        "identical to the record, bit for bit".to_string()
+                    } else {
+                        format!(
+                            "{} differ, first at tick {}, max |difference| {:.6e}",
+                            r.differing_samples,
+                            r.first_divergent_tick.map_or("-".into(), |t| t.to_string()),
+                            r.max_abs_difference
+                        )
+                    }
+                )
+            })?;
+            Ok(0)
+        }
+        Replay::Resim { mcap, json } => {
+            let rec = emslev_core::log::Recording::read(&mcap).map_err(usage)?;
+            let s = rp::scenario_of(&rec, &[]).map_err(read_err)?;
+            let tmp =
+                std::env::temp_dir().join(format!("emslev-resim-{}.mcap", std::process::id()));
+            let enc = rec
+                .channels
+                .values()
+                .next()
+                .and_then(|c| emslev_core::codec::Encoding::from_message_encoding(&c.encoding))
+                .unwrap_or_default();
+            let run_id = rec
+                .metadata
+                .get("run")
+                .and_then(|m| m.get("run_id"))
+                .cloned()
+                .unwrap_or_default();
+            run::run_inprocess(&s, &tmp, enc, &run_id)?;
+            let again = emslev_core::log::Recording::read(&tmp)?;
+            let _ = std::fs::remove_file(&tmp);
+            let c = rp::compare(&rec, &again);
+            print(json, &serde_json::to_value(&c)?, || {
+                match &c.first_difference {
+                    None => format!(
+                        "re-simulated from the record's metadata: identical ({} messages)\n",
+                        c.messages
+                    ),
+                    Some((ch, k)) => format!("re-simulation differs: first at tick {k} on {ch}\n"),
+                }
+            })?;
+            Ok(if c.identical { 0 } else { 1 })
         }
     }
 }

@@ -258,3 +258,142 @@ pub fn delay_study_png(d: &emslev_core::study::DelayStudy, path: &Path) -> Resul
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }
+
+/// A recorded run: five time series (gap, current, voltage, force, beam deflection) with the
+/// equilibrium dashed, and the phase portrait gap vs gap rate (thesis Fig. 6.8 style).
+pub fn run_png(
+    rec: &emslev_core::log::Recording,
+    s: &emslev_core::Scenario,
+    path: &Path,
+) -> Result<()> {
+    use emslev_core::msg::SensorMsg;
+    register_font();
+    let samples = rec.samples().map_err(|e| anyhow!("{e}"))?;
+    if samples.is_empty() {
+        return Err(anyhow!("{}: no /plant/state samples to draw", rec.path));
+    }
+    let sensor = rec.decode::<SensorMsg>().map_err(|e| anyhow!("{e}"))?;
+    let step = (samples.len() / 4000).max(1);
+    let p = s.params();
+    let m = emslev_core::model::Model::from_scenario(s);
+    let eq = m.equilibrium();
+    let w_star = m.eq_deflection_m();
+    type Getter = fn(&emslev_core::sim::Sample) -> f64;
+    let series: [(&str, Getter, f64, f64); 5] = [
+        ("gap [mm]", |x| x.gap_m, 1e3, p.target_gap_m),
+        (
+            "current [A]",
+            |x| x.current_a,
+            1.0,
+            eq[emslev_core::model::I],
+        ),
+        ("voltage [V]", |x| x.voltage_v, 1.0, p.eq_voltage_v()),
+        (
+            "force [kN]",
+            |x| x.force_n,
+            1e-3,
+            p.mass_kg * p.gravity_m_s2,
+        ),
+        ("beam deflection [mm]", |x| x.w_m, 1e3, w_star),
+    ];
+    let root = BitMapBackend::new(path, (1200, 1000)).into_drawing_area();
+    root.fill(&WHITE).map_err(draw_err)?;
+    let root = root
+        .titled(
+            &format!(
+                "{} — {} model, K_p {}, K_d {}",
+                rec.path,
+                s.model.kind.name(),
+                s.controller.kp,
+                s.controller.kd
+            ),
+            ("sans-serif", 20),
+        )
+        .map_err(draw_err)?;
+    let (left, right) = root.split_horizontally(760);
+    let panels = left.split_evenly((5, 1));
+    let t_end = samples.last().map_or(1.0, |x| x.t_s).max(1e-9);
+    for (area, (name, get, scale, eqv)) in panels.iter().zip(series) {
+        let pts: Vec<(f64, f64)> = samples
+            .iter()
+            .step_by(step)
+            .map(|x| (x.t_s, get(x) * scale))
+            .collect();
+        let (lo, hi) = pts.iter().fold((eqv * scale, eqv * scale), |(l, h), p| {
+            (l.min(p.1), h.max(p.1))
+        });
+        let pad = ((hi - lo) * 0.08).max(1e-9 * (hi.abs() + 1.0));
+        let mut c = ChartBuilder::on(area)
+            .margin(6)
+            .x_label_area_size(22)
+            .y_label_area_size(70)
+            .build_cartesian_2d(0.0..t_end, (lo - pad)..(hi + pad))
+            .map_err(draw_err)?;
+        c.configure_mesh()
+            .y_desc(name)
+            .x_labels(6)
+            .y_labels(4)
+            .label_style(("sans-serif", 12))
+            .axis_desc_style(("sans-serif", 13))
+            .draw()
+            .map_err(draw_err)?;
+        c.draw_series(DashedLineSeries::new(
+            vec![(0.0, eqv * scale), (t_end, eqv * scale)],
+            6,
+            4,
+            RED.stroke_width(1),
+        ))
+        .map_err(draw_err)?;
+        c.draw_series(LineSeries::new(pts, BLUE.stroke_width(1)))
+            .map_err(draw_err)?;
+    }
+    // Phase portrait: gap [mm] vs gap rate [mm/s].
+    let pts: Vec<(f64, f64)> = sensor
+        .iter()
+        .step_by(step)
+        .map(|m| (m.gap_m * 1e3, m.gap_rate_m_s * 1e3))
+        .collect();
+    let (xl, xh) = pts
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| {
+            (l.min(p.0), h.max(p.0))
+        });
+    let (yl, yh) = pts
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| {
+            (l.min(p.1), h.max(p.1))
+        });
+    let (px, py) = (((xh - xl) * 0.08).max(1e-6), ((yh - yl) * 0.08).max(1e-6));
+    let mut c = ChartBuilder::on(&right)
+        .caption("phase portrait", ("sans-serif", 16))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d((xl - px)..(xh + px), (yl - py)..(yh + py))
+        .map_err(draw_err)?;
+    c.configure_mesh()
+        .x_desc("gap [mm]")
+        .y_desc("gap rate [mm/s]")
+        .label_style(("sans-serif", 12))
+        .draw()
+        .map_err(draw_err)?;
+    c.draw_series(LineSeries::new(pts.clone(), BLUE.stroke_width(1)))
+        .map_err(draw_err)?;
+    if let Some(first) = pts.first() {
+        c.draw_series(std::iter::once(Circle::new(
+            *first,
+            5,
+            BLACK.stroke_width(2),
+        )))
+        .map_err(draw_err)?;
+    }
+    c.draw_series(std::iter::once(Cross::new(
+        (p.target_gap_m * 1e3, 0.0),
+        6,
+        RED.stroke_width(2),
+    )))
+    .map_err(draw_err)?;
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}

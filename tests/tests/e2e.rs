@@ -788,3 +788,168 @@ fn issue_4_study_delay_json_and_png() {
     assert!((l - m).abs() <= 2e-5, "{v}");
     assert_eq!(&std::fs::read(&png).unwrap()[..4], b"\x89PNG");
 }
+
+// ---------------------------------------------------------------------------------------
+// Replay and plots (issue 4).
+
+fn recorded(dir: &TempDir, name: &str, extra: &[&str]) -> String {
+    let mcap = dir.path(name);
+    let sc = scenario("ch8-coupled.toml");
+    let mut a = vec![
+        sc.as_str(),
+        "--set",
+        "sim.duration_s=0.5",
+        "--out",
+        mcap.as_str(),
+    ];
+    a.extend_from_slice(extra);
+    run_ok(&a);
+    mcap
+}
+
+#[test]
+fn issue_4_replay_summary_export_and_a_truncated_file() {
+    let dir = TempDir::new("replay");
+    let mcap = recorded(&dir, "r.mcap", &["--set", "latency.actuator_ticks=3"]);
+    let v = emslev_json(&["replay", "summary", &mcap]);
+    assert_eq!(v["messages"], 5 * 50_001 + 2);
+    assert_eq!(v["recovered"], false);
+    assert!((v["duration_s"].as_f64().unwrap() - 0.5).abs() < 1e-12);
+    assert_eq!(v["channels"]["/track/deflection"], 50_001);
+    assert!(v["latency"].as_str().unwrap().contains("actuator 3 ticks"));
+    assert_eq!(v["metrics"]["ticks"], 50_000);
+    // Export: one CSV row per tick, equal to the recorded state.
+    let csv = dir.path("r.csv");
+    assert!(emslev(&["replay", "export", &mcap, "--csv", &csv])
+        .status
+        .success());
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert_eq!(text.lines().count(), 1 + 50_001);
+    // A file cut off mid-chunk (as a killed recorder leaves it).
+    let bytes = std::fs::read(&mcap).unwrap();
+    let cut = dir.path("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+    let v = emslev_json(&["replay", "summary", &cut]);
+    assert_eq!(v["recovered"], true);
+    let n = v["messages"].as_u64().unwrap();
+    assert!(n > 1000 && n < 5 * 50_001, "{v}");
+    let fixed = dir.path("fixed.mcap");
+    assert!(emslev(&["replay", "recover", &cut, &fixed])
+        .status
+        .success());
+    let w = emslev_json(&["replay", "summary", &fixed]);
+    assert_eq!(w["recovered"], false);
+    assert_eq!(w["messages"], n);
+    assert_eq!(w["complete"], false);
+    let out = emslev(&["replay", "summary", &dir.path("nope.mcap")]);
+    assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn issue_4_drive_is_bit_exact_with_the_recorded_settings() {
+    let dir = TempDir::new("drive");
+    let mcap = recorded(
+        &dir,
+        "d.mcap",
+        &[
+            "--set",
+            "latency.sensor_ticks=2",
+            "--set",
+            "latency.sensor_noise_m=1e-6",
+            "--set",
+            "latency.force_jitter_ticks=2",
+        ],
+    );
+    for node in ["controller", "track"] {
+        let v = emslev_json(&["replay", "drive", &mcap, "--node", node]);
+        assert_eq!(v["identical"], true, "{node}: {v}");
+        assert_eq!(v["differing_samples"], 0);
+        assert!(v["first_divergent_tick"].is_null());
+    }
+    let v = emslev_json(&[
+        "replay",
+        "drive",
+        &mcap,
+        "--node",
+        "controller",
+        "--set",
+        "controller.kd=56001",
+    ]);
+    assert_eq!(v["identical"], false);
+    // The first tick's gap rate is 0, so the K_d change shows once the gap moves.
+    assert!(v["first_divergent_tick"].as_u64().unwrap() <= 3, "{v}");
+    let v = emslev_json(&[
+        "replay",
+        "drive",
+        &mcap,
+        "--node",
+        "track",
+        "--set",
+        "track.stiffness_n_per_m=1.3e8",
+    ]);
+    assert_eq!(v["identical"], false);
+    assert_eq!(v["first_divergent_tick"], 0, "w* changes at once: {v}");
+}
+
+#[test]
+fn issue_4_resim_confirms_or_names_the_difference() {
+    let dir = TempDir::new("resim");
+    let mcap = recorded(
+        &dir,
+        "s.mcap",
+        &[
+            "--set",
+            "latency.actuator_jitter_ticks=5",
+            "--set",
+            "sim.seed=4",
+        ],
+    );
+    let v = emslev_json(&["replay", "resim", &mcap]);
+    assert_eq!(v["identical"], true, "{v}");
+    // Tamper with one payload byte of the sensor channel in a rewritten copy: resim names it.
+    let rec = Recording::read(Path::new(&mcap)).unwrap();
+    let mut sink = emslev_core::log::McapSink::create(
+        Path::new(&dir.path("t.mcap")),
+        emslev_core::codec::Encoding::Cdr,
+        10_000,
+    )
+    .unwrap();
+    let mut ids = std::collections::BTreeMap::new();
+    for (t, c) in &rec.channels {
+        ids.insert(t.clone(), sink.add_raw_channel(t, c).unwrap());
+    }
+    for (n, m) in &rec.metadata {
+        sink.metadata(n, m.clone()).unwrap();
+    }
+    for (t, c) in &rec.channels {
+        for (i, (lt, d)) in c.messages.iter().enumerate() {
+            let mut d = d.clone();
+            if t == "/plant/sensor" && i == 777 {
+                d[40] ^= 1;
+            }
+            sink.write_raw(ids[t], *lt, &d).unwrap();
+        }
+    }
+    sink.finish().unwrap();
+    let out = emslev(&["replay", "resim", &dir.path("t.mcap"), "--json"]);
+    assert_eq!(out.status.code(), Some(1));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["first_difference"][0], "/plant/sensor", "{v}");
+    assert_eq!(v["first_difference"][1], 777, "{v}");
+}
+
+#[test]
+fn issue_4_plot_renders_without_system_fonts() {
+    let dir = TempDir::new("plot");
+    let mcap = recorded(&dir, "p.mcap", &[]);
+    let png = dir.path("p.png");
+    let out = emslev(&["plot", &mcap, "--out", &png]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let b = std::fs::read(&png).unwrap();
+    assert_eq!(&b[..4], b"\x89PNG");
+    assert!(b.len() > 30_000);
+}
