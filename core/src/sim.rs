@@ -76,6 +76,9 @@ pub enum EventKind {
     RailContact,
     /// Gap beyond `sim.gap_limit_m`: the vehicle fell away.
     FellAway,
+    /// The state ran away faster than the solver can follow (finite-time blow-up, e.g. the
+    /// negative-current runaway without the force switch) or became non-finite.
+    Diverged,
 }
 
 /// A physical event.
@@ -293,7 +296,16 @@ fn simulate_reference(
     let mut last = sample_of(&model, 0.0, &x0);
     let mut prev_t: f64 = 0.0;
     'outer: while k <= ticks {
-        let dense = solver.step(t_end)?;
+        let dense = match solver.step(t_end) {
+            Ok(d) => d,
+            Err(IntegrateError::StepUnderflow { t } | IntegrateError::NonFinite { t }) => {
+                events.push(Event {
+                    kind: EventKind::Diverged,
+                    t_s: t,
+                });
+                break 'outer;
+            }
+        };
         while k <= ticks && t_of(k) <= dense.t1() {
             let t = t_of(k);
             let x = if k == 0 { x0 } else { dense.eval(t) };

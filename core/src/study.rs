@@ -361,3 +361,223 @@ pub fn delay_study(
         duration_s,
     })
 }
+
+/// One axis of a sweep: a scenario key and its values.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SweepAxis {
+    /// Dotted scenario key (`controller.kp`).
+    pub key: String,
+    /// Values.
+    pub range: crate::analysis::GridRange,
+}
+
+impl std::str::FromStr for SweepAxis {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (key, r) = s
+            .split_once('=')
+            .ok_or_else(|| format!("`{s}`: expected section.key=START:END:N"))?;
+        if !key.contains('.') {
+            return Err(format!("`{s}`: expected section.key=START:END:N"));
+        }
+        Ok(Self {
+            key: key.trim().to_string(),
+            range: r.parse()?,
+        })
+    }
+}
+
+/// Metrics of one sweep point.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SweepRow {
+    /// Point index in the full grid (row-major over the axes as given).
+    pub index: usize,
+    /// Axis values.
+    pub values: Vec<f64>,
+    /// No event, and the oscillation decays over the second half of the run.
+    pub stable: bool,
+    /// Settling time (2 % band)  [s].
+    pub settling_time_s: Option<f64>,
+    /// Peak current  [A].
+    pub peak_current_a: f64,
+    /// Half range of the gap over the last fifth of the run  [m].
+    pub limit_cycle_amplitude_m: f64,
+    /// Event that ended the run, if any.
+    pub event: Option<&'static str>,
+    /// Loop stable by eigenvalues (linearised) at this point.
+    pub linear_stable: bool,
+}
+
+/// The scenario of sweep point `index` (overrides validated like `--set`).
+pub fn sweep_point(
+    base_text: &str,
+    origin: &str,
+    extra: &[String],
+    axes: &[SweepAxis],
+    index: usize,
+) -> Result<(Scenario, Vec<f64>), crate::ConfigError> {
+    let mut rem = index;
+    let mut vals = vec![0.0; axes.len()];
+    for (i, a) in axes.iter().enumerate().rev() {
+        vals[i] = a.range.at(rem % a.range.n);
+        rem /= a.range.n;
+    }
+    let mut o = extra.to_vec();
+    o.extend(
+        axes.iter()
+            .zip(&vals)
+            .map(|(a, v)| format!("{}={v:?}", a.key)),
+    );
+    Ok((Scenario::from_toml_str(base_text, origin, &o)?, vals))
+}
+
+/// Simulates one sweep point.
+pub fn sweep_run(
+    s: &Scenario,
+    engine: Engine,
+    index: usize,
+    values: Vec<f64>,
+) -> Result<SweepRow, StudyError> {
+    let model = Model::from_scenario(s);
+    let linear_stable = model.has_input() && {
+        let lin = Linear::of(&model);
+        spectral_abscissa(&lin.closed_matrix(Gains::of(&model))) < 0.0
+    };
+    let sample = (s.sim.duration_s / 20_000.0).max(s.sim.tick_s);
+    let r = simulate(
+        s,
+        &SimOptions {
+            engine,
+            sample_s: Some(sample),
+            actuator_delay_ticks: 0,
+        },
+        &mut |_| {},
+    )?;
+    let t_end = r.samples.last().map_or(0.0, |x| x.t_s);
+    let half_range = |a: f64, b: f64| {
+        let (lo, hi) = r
+            .samples
+            .iter()
+            .filter(|x| x.t_s >= a && x.t_s <= b)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), x| {
+                (l.min(x.gap_m), h.max(x.gap_m))
+            });
+        if hi >= lo {
+            0.5 * (hi - lo)
+        } else {
+            0.0
+        }
+    };
+    let amp = half_range(0.8 * t_end, t_end);
+    let event = r.summary.events.first().map(|e| match e.kind {
+        crate::sim::EventKind::RailContact => "rail-contact",
+        crate::sim::EventKind::FellAway => "fell-away",
+        crate::sim::EventKind::Diverged => "diverged",
+    });
+    let stable = event.is_none() && amp <= half_range(0.6 * t_end, 0.8 * t_end) * 1.0001 + 1e-12;
+    Ok(SweepRow {
+        index,
+        values,
+        stable,
+        settling_time_s: r.summary.settling_time_s,
+        peak_current_a: r.summary.peak_current_a,
+        limit_cycle_amplitude_m: amp,
+        event,
+        linear_stable,
+    })
+}
+
+/// Initial conditions from which the vehicle is caught and held (thesis Fig. 6.27/6.28, 7.3).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Basin {
+    /// Initial gaps  [m].
+    pub gaps_m: Vec<f64>,
+    /// Initial gap rates  [m/s].
+    pub gap_rates_m_s: Vec<f64>,
+    /// caught[i_rate][i_gap].
+    pub caught: Vec<Vec<bool>>,
+    /// Number of caught points.
+    pub caught_count: usize,
+    /// Force switch on.
+    pub force_switch: bool,
+    /// Points where the solver gave up (counted as not caught).
+    pub solver_failures: usize,
+}
+
+/// Caught and held: no event, the gap ends within 5 % of δ₀, and its oscillation decays (the
+/// half range over the last quarter of the run is below that of the quarter before).
+pub fn basin(
+    s: &Scenario,
+    gaps: crate::analysis::GridRange,
+    rates: crate::analysis::GridRange,
+    engine: Engine,
+) -> Result<Basin, StudyError> {
+    use rayon::prelude::*;
+    let pts: Vec<(usize, usize)> = (0..rates.n)
+        .flat_map(|j| (0..gaps.n).map(move |i| (j, i)))
+        .collect();
+    let res: Vec<((usize, usize), Option<bool>)> = pts
+        .par_iter()
+        .map(|&(j, i)| {
+            let mut sc = s.clone();
+            sc.initial.gap_m = Some(gaps.at(i));
+            sc.initial.gap_rate_m_s = Some(rates.at(j));
+            sc.initial.current_a = None;
+            if sc.validate().is_err() {
+                return Ok(((j, i), Some(false)));
+            }
+            // A solver failure (step underflow as the gap closes and the force ~ 1/δ² blows
+            // up) counts as not caught; such points are reported.
+            let sample = (sc.sim.duration_s / 2000.0).max(sc.sim.tick_s);
+            let r = match simulate(
+                &sc,
+                &SimOptions {
+                    engine,
+                    sample_s: Some(sample),
+                    actuator_delay_ticks: 0,
+                },
+                &mut |_| {},
+            ) {
+                Ok(r) => r,
+                Err(_) => return Ok(((j, i), None)),
+            };
+            let l = r.summary.last;
+            let t_end = l.t_s;
+            let half_range = |a: f64, b: f64| {
+                let (lo, hi) = r
+                    .samples
+                    .iter()
+                    .filter(|x| x.t_s >= a && x.t_s <= b)
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+                        (lo.min(x.gap_m), hi.max(x.gap_m))
+                    });
+                if hi >= lo {
+                    0.5 * (hi - lo)
+                } else {
+                    0.0
+                }
+            };
+            let decaying = half_range(0.75 * t_end, t_end) < half_range(0.5 * t_end, 0.75 * t_end)
+                || half_range(0.75 * t_end, t_end) < 1e-9;
+            let held = r.summary.events.is_empty()
+                && (l.gap_m - s.magnet.target_gap_m).abs() < 0.05 * s.magnet.target_gap_m
+                && decaying;
+            Ok(((j, i), Some(held)))
+        })
+        .collect::<Result<_, StudyError>>()?;
+    let mut caught = vec![vec![false; gaps.n]; rates.n];
+    let mut solver_failures = 0;
+    for ((j, i), c) in res {
+        caught[j][i] = c.unwrap_or(false);
+        solver_failures += usize::from(c.is_none());
+    }
+    let caught_count = caught.iter().flatten().filter(|c| **c).count();
+    Ok(Basin {
+        gaps_m: gaps.values(),
+        gap_rates_m_s: rates.values(),
+        caught,
+        caught_count,
+        force_switch: s.model.force_switch,
+        solver_failures,
+    })
+}

@@ -590,3 +590,53 @@ fn issue_4_critical_delay_from_runs_matches_the_exact_margin() {
         }
     }
 }
+
+/// Thesis chapter 7: the force switch enlarges the region of initial conditions from which
+/// the vehicle is caught, at K_p = 60000, K_d = 100000 (Fig. 7.3 against Fig. 6.27/6.28).
+#[test]
+fn issue_4_force_switch_enlarges_the_basin() {
+    use crate::analysis::GridRange;
+    let gaps = GridRange {
+        start: 0.003,
+        end: 0.035,
+        n: 17,
+    };
+    let rates = GridRange {
+        start: -1.2,
+        end: 1.2,
+        n: 13,
+    };
+    let count = |sw: bool| {
+        let s = scenario(&[
+            "controller.kp=60000",
+            "controller.kd=100000",
+            &format!("model.force_switch={sw}"),
+            "sim.duration_s=8",
+        ]);
+        crate::study::basin(&s, gaps, rates, crate::sim::Engine::Reference).unwrap()
+    };
+    let (off, on) = (count(false), count(true));
+    eprintln!(
+        "caught without switch {} with switch {} (solver failures {} / {})",
+        off.caught_count, on.caught_count, off.solver_failures, on.solver_failures
+    );
+    for b in [&off, &on] {
+        for row in b.caught.iter().rev() {
+            eprintln!(
+                "{}",
+                row.iter()
+                    .map(|c| if *c { '#' } else { '.' })
+                    .collect::<String>()
+            );
+        }
+        eprintln!();
+    }
+    assert!(
+        on.caught_count > off.caught_count,
+        "switch {} vs none {}",
+        on.caught_count,
+        off.caught_count
+    );
+    // The equilibrium start (gap 0.015 = index 6, rate 0 = index 6) is caught.
+    assert!(on.caught[6][6] && off.caught[6][6]);
+}

@@ -175,6 +175,49 @@ pub enum Study {
         #[arg(long, value_name = "FILE")]
         png: Option<PathBuf>,
     },
+    /// Region of initial conditions (gap, gap rate) from which the vehicle is caught and held
+    /// (thesis Fig. 6.27/6.28/7.3), computed in parallel in-process.
+    Basin {
+        /// Scenario.
+        #[command(flatten)]
+        s: ScenarioArgs,
+        /// Initial gaps START:END:N [m].
+        #[arg(long, value_name = "A:B:N", default_value = "0.003:0.035:33")]
+        gap: GridRange,
+        /// Initial gap rates START:END:N [m/s] (negative start: --gap-rate=-1.2:1.2:25).
+        #[arg(
+            long,
+            value_name = "A:B:N",
+            default_value = "-1.2:1.2:25",
+            allow_hyphen_values = true
+        )]
+        gap_rate: GridRange,
+        /// Solver.
+        #[arg(long, value_enum, default_value_t = EngineArg::Reference)]
+        engine: EngineArg,
+        /// Draw the map with its outer boundary.
+        #[arg(long, value_name = "FILE")]
+        png: Option<PathBuf>,
+    },
+    /// Batch runs over a grid of any scenario keys; one CSV row of metrics per point.
+    /// Resumable (points already in the CSV are skipped) and shardable for a batch scheduler.
+    Sweep {
+        /// Scenario.
+        #[command(flatten)]
+        s: ScenarioArgs,
+        /// An axis KEY=START:END:N (repeatable), e.g. --grid controller.kp=17000:24000:20.
+        #[arg(long, value_name = "KEY=A:B:N", required = true)]
+        grid: Vec<emslev_core::study::SweepAxis>,
+        /// CSV file (appended to; existing points are skipped).
+        #[arg(long, value_name = "FILE")]
+        csv: PathBuf,
+        /// Run only the points with index % N == I.
+        #[arg(long, value_name = "I/N")]
+        shard: Option<String>,
+        /// Solver.
+        #[arg(long, value_enum, default_value_t = EngineArg::Reference)]
+        engine: EngineArg,
+    },
 }
 
 /// `emslev replay …`
@@ -740,8 +783,58 @@ fn simulate(a: SimulateArgs) -> Result<()> {
     })
 }
 
+fn engine_of(e: EngineArg) -> Engine {
+    match e {
+        EngineArg::Reference => Engine::Reference,
+        EngineArg::Tick => Engine::Tick,
+    }
+}
+
 fn study(what: Study) -> Result<()> {
     match what {
+        Study::Basin {
+            s: a,
+            gap,
+            gap_rate,
+            engine,
+            png,
+        } => {
+            let s = load(&a)?;
+            controlled(&s)?;
+            let b = emslev_core::study::basin(&s, gap, gap_rate, engine_of(engine))?;
+            if let Some(p) = &png {
+                plot::basin_png(&b, &s, p)?;
+            }
+            print(a.json, &serde_json::to_value(&b)?, || {
+                let mut t = format!(
+                    "basin of attraction ({} model, K_p {}, K_d {}, force switch {}): {} of {} starts caught and held{}\n",
+                    s.model.kind.name(), s.controller.kp, s.controller.kd, if s.model.force_switch { "on" } else { "off" },
+                    b.caught_count, b.gaps_m.len() * b.gap_rates_m_s.len(),
+                    if b.solver_failures > 0 { format!(" ({} solver failures counted as not caught)", b.solver_failures) } else { String::new() }
+                );
+                t += "  gap rate [m/s] ↓  gap [mm] → (# caught)\n";
+                for (j, row) in b.caught.iter().enumerate().rev() {
+                    t += &format!(
+                        "  {:>+7.3} {}\n",
+                        b.gap_rates_m_s[j],
+                        row.iter()
+                            .map(|c| if *c { '#' } else { '.' })
+                            .collect::<String>()
+                    );
+                }
+                if let Some(p) = &png {
+                    t += &format!("  map drawn to {}\n", p.display());
+                }
+                t
+            })
+        }
+        Study::Sweep {
+            s: a,
+            grid,
+            csv,
+            shard,
+            engine,
+        } => sweep(&a, &grid, &csv, shard.as_deref(), engine_of(engine)),
         Study::Delay {
             s: a,
             link,
@@ -918,4 +1011,115 @@ fn replay(what: Replay) -> Result<i32> {
             Ok(if c.identical { 0 } else { 1 })
         }
     }
+}
+
+fn sweep(
+    a: &ScenarioArgs,
+    axes: &[emslev_core::study::SweepAxis],
+    csv: &std::path::Path,
+    shard: Option<&str>,
+    engine: Engine,
+) -> Result<()> {
+    use rayon::prelude::*;
+    use std::io::Write;
+    let base = load(a)?;
+    let text = base.to_toml();
+    let (si, sn) = match shard {
+        None => (0, 1),
+        Some(t) => {
+            let bad = || usage(format!("--shard {t}: expected I/N with 0 <= I < N"));
+            let (i, n) = t.split_once('/').ok_or_else(bad)?;
+            let (i, n): (usize, usize) =
+                (i.parse().map_err(|_| bad())?, n.parse().map_err(|_| bad())?);
+            if n == 0 || i >= n {
+                return Err(bad());
+            }
+            (i, n)
+        }
+    };
+    let total: usize = axes.iter().map(|x| x.range.n).product();
+    // Validate every point before running any (bad keys fail fast, exit 2).
+    for idx in [0, total.saturating_sub(1)] {
+        emslev_core::study::sweep_point(&text, "sweep", &[], axes, idx).map_err(usage)?;
+    }
+    let header = format!(
+        "index,{},stable,settling_time_s,peak_current_a,limit_cycle_amplitude_m,event,linear_stable",
+        axes.iter().map(|x| x.key.as_str()).collect::<Vec<_>>().join(",")
+    );
+    let mut done = std::collections::HashSet::new();
+    if let Ok(existing) = std::fs::read_to_string(csv) {
+        let mut lines = existing.lines();
+        if let Some(h) = lines.next() {
+            if h != header {
+                return Err(usage(format!(
+                    "{}: exists with other columns ({h}); use another file",
+                    csv.display()
+                )));
+            }
+        }
+        for l in lines {
+            if let Some(i) = l.split(',').next().and_then(|x| x.parse::<usize>().ok()) {
+                done.insert(i);
+            }
+        }
+    }
+    let todo: Vec<usize> = (0..total)
+        .filter(|i| i % sn == si && !done.contains(i))
+        .collect();
+    let new_file = !csv.exists();
+    let f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(csv)
+        .with_context(|| format!("opening {}", csv.display()))?;
+    let w = std::sync::Mutex::new(std::io::BufWriter::new(f));
+    if new_file {
+        let mut g = w.lock().map_err(|_| anyhow::anyhow!("lock"))?;
+        writeln!(g, "{header}")?;
+        g.flush()?;
+    }
+    eprintln!(
+        "sweep: {total} points, shard {si}/{sn}: {} to run, {} already in {}",
+        todo.len(),
+        done.len(),
+        csv.display()
+    );
+    let counter = std::sync::atomic::AtomicUsize::new(0);
+    let n_todo = todo.len();
+    todo.par_iter().try_for_each(|&idx| -> Result<()> {
+        let (s, vals) =
+            emslev_core::study::sweep_point(&text, "sweep", &[], axes, idx).map_err(usage)?;
+        let r = emslev_core::study::sweep_run(&s, engine, idx, vals)?;
+        let row = format!(
+            "{},{},{},{},{},{},{},{}",
+            r.index,
+            r.values
+                .iter()
+                .map(|v| format!("{v}"))
+                .collect::<Vec<_>>()
+                .join(","),
+            u8::from(r.stable),
+            r.settling_time_s.map_or(String::new(), |v| format!("{v}")),
+            r.peak_current_a,
+            r.limit_cycle_amplitude_m,
+            r.event.unwrap_or(""),
+            u8::from(r.linear_stable)
+        );
+        let mut g = w.lock().map_err(|_| anyhow::anyhow!("lock"))?;
+        writeln!(g, "{row}")?;
+        g.flush()?;
+        let c = counter.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
+        if c.is_multiple_of(50) || c == n_todo {
+            eprintln!("sweep: {c}/{n_todo}");
+        }
+        Ok(())
+    })?;
+    let v = json!({"points": total, "ran": n_todo, "skipped": done.len(), "csv": csv.display().to_string(), "shard": format!("{si}/{sn}")});
+    print(a.json, &v, || {
+        format!(
+            "sweep: ran {n_todo} of {total} points ({} already done) into {}\n",
+            done.len(),
+            csv.display()
+        )
+    })
 }

@@ -397,3 +397,119 @@ pub fn run_png(
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }
+
+/// The basin of attraction: caught starts shaded, the outer boundary drawn along the cell
+/// edges between caught and not caught, the equilibrium marked.
+pub fn basin_png(
+    b: &emslev_core::study::Basin,
+    s: &emslev_core::Scenario,
+    path: &Path,
+) -> Result<()> {
+    register_font();
+    let (g, r) = (&b.gaps_m, &b.gap_rates_m_s);
+    let dg = if g.len() > 1 {
+        (g[g.len() - 1] - g[0]) / (g.len() - 1) as f64
+    } else {
+        1e-3
+    } * 1e3;
+    let dr = if r.len() > 1 {
+        (r[r.len() - 1] - r[0]) / (r.len() - 1) as f64
+    } else {
+        0.1
+    };
+    let root = BitMapBackend::new(path, (900, 700)).into_drawing_area();
+    root.fill(&WHITE).map_err(draw_err)?;
+    let mut c = ChartBuilder::on(&root)
+        .caption(
+            format!(
+                "Caught and held: K_p {}, K_d {}, force switch {}",
+                s.controller.kp,
+                s.controller.kd,
+                if s.model.force_switch { "on" } else { "off" }
+            ),
+            ("sans-serif", 22),
+        )
+        .margin(15)
+        .x_label_area_size(50)
+        .y_label_area_size(70)
+        .build_cartesian_2d(
+            (g[0] * 1e3 - dg / 2.0)..(g[g.len() - 1] * 1e3 + dg / 2.0),
+            (r[0] - dr / 2.0)..(r[r.len() - 1] + dr / 2.0),
+        )
+        .map_err(draw_err)?;
+    c.configure_mesh()
+        .x_desc("initial gap  [mm]")
+        .y_desc("initial gap rate  [m/s]")
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 16))
+        .draw()
+        .map_err(draw_err)?;
+    let green = RGBColor(170, 220, 170);
+    let mut cells = Vec::new();
+    let mut edges = Vec::new();
+    for (j, row) in b.caught.iter().enumerate() {
+        for (i, &ok) in row.iter().enumerate() {
+            let (x, y) = (g[i] * 1e3, r[j]);
+            if ok {
+                cells.push(Rectangle::new(
+                    [(x - dg / 2.0, y - dr / 2.0), (x + dg / 2.0, y + dr / 2.0)],
+                    green.filled(),
+                ));
+            }
+            // Edges to the right and above where the classification changes (or at the border).
+            let right = row.get(i + 1).copied().unwrap_or(false);
+            if ok != right {
+                edges.push(vec![
+                    (x + dg / 2.0, y - dr / 2.0),
+                    (x + dg / 2.0, y + dr / 2.0),
+                ]);
+            }
+            let up = b.caught.get(j + 1).is_some_and(|rw| rw[i]);
+            if ok != up {
+                edges.push(vec![
+                    (x - dg / 2.0, y + dr / 2.0),
+                    (x + dg / 2.0, y + dr / 2.0),
+                ]);
+            }
+            if i == 0 && ok {
+                edges.push(vec![
+                    (x - dg / 2.0, y - dr / 2.0),
+                    (x - dg / 2.0, y + dr / 2.0),
+                ]);
+            }
+            if j == 0 && ok {
+                edges.push(vec![
+                    (x - dg / 2.0, y - dr / 2.0),
+                    (x + dg / 2.0, y - dr / 2.0),
+                ]);
+            }
+        }
+    }
+    c.draw_series(cells)
+        .map_err(draw_err)?
+        .label("caught and held")
+        .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], green.filled()));
+    c.draw_series(
+        edges
+            .into_iter()
+            .map(|e| PathElement::new(e, BLACK.stroke_width(2))),
+    )
+    .map_err(draw_err)?;
+    c.draw_series(std::iter::once(Cross::new(
+        (s.magnet.target_gap_m * 1e3, 0.0),
+        7,
+        RED.stroke_width(2),
+    )))
+    .map_err(draw_err)?
+    .label("equilibrium")
+    .legend(|(x, y)| Cross::new((x + 7, y), 5, RED.stroke_width(2)));
+    c.configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(draw_err)?;
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}

@@ -953,3 +953,83 @@ fn issue_4_plot_renders_without_system_fonts() {
     assert_eq!(&b[..4], b"\x89PNG");
     assert!(b.len() > 30_000);
 }
+
+#[test]
+fn issue_4_sweep_is_resumable_and_shardable() {
+    let dir = TempDir::new("sweep");
+    let csv = dir.path("s.csv");
+    let base = [
+        scenario("ch6-pd.toml"),
+        "--grid".into(),
+        "controller.kp=16000:25000:5".into(),
+        "--grid".into(),
+        "controller.kd=20000:40000:4".into(),
+        "--csv".into(),
+        csv.clone(),
+        "--set".into(),
+        "sim.duration_s=5".into(),
+    ];
+    let mut a: Vec<&str> = vec!["study", "sweep"];
+    a.extend(base.iter().map(String::as_str));
+    let mut s0 = a.clone();
+    s0.extend(["--shard", "0/2"]);
+    assert!(emslev(&s0).status.success());
+    let after_half = std::fs::read_to_string(&csv).unwrap().lines().count() - 1;
+    assert_eq!(after_half, 10, "shard 0/2 of 20 points");
+    let v = emslev_json(&a);
+    assert_eq!(v["ran"], 10, "the other half only: {v}");
+    assert_eq!(v["skipped"], 10);
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut idx: Vec<usize> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap().parse().unwrap())
+        .collect();
+    idx.sort_unstable();
+    assert_eq!(idx, (0..20).collect::<Vec<_>>());
+    assert!(text.starts_with("index,controller.kp,controller.kd,stable,settling_time_s,peak_current_a,limit_cycle_amplitude_m,event,linear_stable"));
+    // A point in the middle of the stable region is stable in both senses.
+    let row = text.lines().find(|l| l.starts_with("10,")).unwrap();
+    let f: Vec<&str> = row.split(',').collect();
+    assert_eq!((f[1], f[2]), ("20500", "33333.333333333336"), "{row}");
+    assert_eq!((f[3], f[8]), ("1", "1"), "{row}");
+    let bad = emslev(&[
+        "study",
+        "sweep",
+        "--grid",
+        "controller.kq=1:2:2",
+        "--csv",
+        &dir.path("x.csv"),
+    ]);
+    assert_eq!(bad.status.code(), Some(2));
+}
+
+#[test]
+fn issue_4_basin_cli_and_png() {
+    let dir = TempDir::new("basin");
+    let png = dir.path("b.png");
+    let v = emslev_json(&[
+        "study",
+        "basin",
+        "--set",
+        "controller.kp=60000",
+        "--set",
+        "controller.kd=100000",
+        "--set",
+        "model.force_switch=true",
+        "--set",
+        "sim.duration_s=8",
+        "--gap",
+        "0.003:0.035:9",
+        "--gap-rate=-1.2:1.2:7",
+        "--png",
+        &png,
+    ]);
+    let n = v["caught_count"].as_u64().unwrap();
+    assert!(n > 5 && n < 63, "{v}");
+    assert_eq!(
+        v["caught"][3][3], true,
+        "the equilibrium start (0.015 m, 0 m/s)"
+    );
+    assert_eq!(&std::fs::read(&png).unwrap()[..4], b"\x89PNG");
+}
