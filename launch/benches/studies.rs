@@ -9,14 +9,29 @@ use rayon::prelude::*;
 use std::time::Instant;
 
 fn main() {
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/ch6-pd.toml")).unwrap();
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../scenarios/ch6-pd.toml"
+    ))
+    .unwrap();
     let s = Scenario::from_toml_str(&text, "ch6-pd.toml", &[]).unwrap();
     for _ in 0..3 {
         let t = Instant::now();
         let d = delay_study(&s, DelayLink::Actuator, 30.0).unwrap();
-        println!("study delay ch6-pd (30 s runs, 10 µs tick): {:.3} s wall, {} runs, critical {} ticks", t.elapsed().as_secs_f64(), d.growth_rate_per_delay.len(), d.critical_delay_ticks.unwrap());
+        println!(
+            "study delay ch6-pd (30 s runs, 10 µs tick): {:.3} s wall, {} runs, critical {} ticks",
+            t.elapsed().as_secs_f64(),
+            d.growth_rate_per_delay.len(),
+            d.critical_delay_ticks.unwrap()
+        );
     }
-    let axes: Vec<SweepAxis> = ["controller.kp=16000:25000:20", "controller.kd=20000:40000:20"].iter().map(|a| a.parse().unwrap()).collect();
+    let axes: Vec<SweepAxis> = [
+        "controller.kp=16000:25000:20",
+        "controller.kd=20000:40000:20",
+    ]
+    .iter()
+    .map(|a| a.parse().unwrap())
+    .collect();
     for engine in [Engine::Reference, Engine::Tick] {
         let t = Instant::now();
         let rows: Vec<_> = (0..400)

@@ -175,6 +175,20 @@ pub enum Study {
         #[arg(long, value_name = "FILE")]
         png: Option<PathBuf>,
     },
+    /// The coupled model's vehicle–track interplay from a run: gap vs vehicle displacement vs
+    /// beam deflection, force on the beam, dominant frequencies (FFT), and the difference
+    /// from the same gains on a rigid track.
+    Interaction {
+        /// Scenario (run as coupled and as rigid).
+        #[command(flatten)]
+        s: ScenarioArgs,
+        /// Sample interval of the analysed signals [s].
+        #[arg(long, default_value_t = 1e-3)]
+        sample_s: f64,
+        /// Draw the time series.
+        #[arg(long, value_name = "FILE")]
+        png: Option<PathBuf>,
+    },
     /// Region of initial conditions (gap, gap rate) from which the vehicle is caught and held
     /// (thesis Fig. 6.27/6.28/7.3), computed in parallel in-process.
     Basin {
@@ -824,6 +838,57 @@ fn study(what: Study) -> Result<()> {
                 }
                 if let Some(p) = &png {
                     t += &format!("  map drawn to {}\n", p.display());
+                }
+                t
+            })
+        }
+        Study::Interaction {
+            s: a,
+            sample_s,
+            png,
+        } => {
+            let s = load(&a)?;
+            controlled(&s)?;
+            if !(sample_s.is_finite() && sample_s >= s.sim.tick_s) {
+                return Err(usage(format!(
+                    "--sample-s = {sample_s}: must be at least sim.tick_s"
+                )));
+            }
+            let r = emslev_core::study::interaction(&s, sample_s)?;
+            if let Some(p) = &png {
+                plot::interaction_png(&r, &s, p)?;
+            }
+            print(a.json, &serde_json::to_value(&r)?, || {
+                let hz = |v: &[f64]| {
+                    v.iter()
+                        .map(|f| format!("{f:.2}"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                };
+                let mut t = format!(
+                    "vehicle–track interaction (K_p {}, K_d {}, {} s):\n",
+                    s.controller.kp, s.controller.kd, s.sim.duration_s
+                );
+                for (name, st, unit, sc) in [
+                    ("gap δ−δ₀", &r.gap, "µm", 1e6),
+                    ("vehicle z−z*", &r.vehicle, "µm", 1e6),
+                    ("beam w−w*", &r.beam, "µm", 1e6),
+                    ("force F−mg", &r.force, "N", 1.0),
+                    ("rigid-track gap", &r.rigid_gap, "µm", 1e6),
+                ] {
+                    t += &format!(
+                        "  {name:<16} rms {:>10.4} {unit}  peak {:>10.4} {unit}  dominant {} Hz\n",
+                        st.rms * sc,
+                        st.peak * sc,
+                        hz(&st.dominant_hz)
+                    );
+                }
+                t += &format!("  beam natural frequency {:.2} Hz\n  coupled/rigid gap rms  {:.4}\n  settling time          coupled {} / rigid {}\n  max |δ−δ₀|             coupled {:.4} µm / rigid {:.4} µm\n",
+                    r.beam_natural_frequency_hz, r.gap_rms_ratio,
+                    r.settling_time_s.0.map_or("-".into(), |v| format!("{v:.3} s")), r.settling_time_s.1.map_or("-".into(), |v| format!("{v:.3} s")),
+                    r.max_gap_deviation_m.0 * 1e6, r.max_gap_deviation_m.1 * 1e6);
+                if let Some(p) = &png {
+                    t += &format!("  plot {}\n", p.display());
                 }
                 t
             })

@@ -513,3 +513,103 @@ pub fn basin_png(
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }
+
+/// The interaction study: gap (coupled and rigid), vehicle displacement, beam deflection and
+/// force on the beam against time.
+pub fn interaction_png(
+    r: &emslev_core::study::Interaction,
+    s: &emslev_core::Scenario,
+    path: &Path,
+) -> Result<()> {
+    register_font();
+    let p = s.params();
+    let mut c = s.clone();
+    c.model.kind = emslev_core::ModelKind::Coupled;
+    let eq = emslev_core::model::Model::from_scenario(&c).equilibrium();
+    let root = BitMapBackend::new(path, (1000, 900)).into_drawing_area();
+    root.fill(&WHITE).map_err(draw_err)?;
+    let root = root
+        .titled(
+            &format!(
+                "Vehicle–track interaction, K_p {}, K_d {}",
+                s.controller.kp, s.controller.kd
+            ),
+            ("sans-serif", 20),
+        )
+        .map_err(draw_err)?;
+    let panels = root.split_evenly((4, 1));
+    let t_end = r.coupled.last().map_or(1.0, |x| x.t_s).max(1e-9);
+    type G = fn(&emslev_core::sim::Sample, f64) -> f64;
+    let rows: [(&str, G, f64, bool); 4] = [
+        (
+            "gap − δ₀ [µm]",
+            |x, e| (x.gap_m - e) * 1e6,
+            p.target_gap_m,
+            true,
+        ),
+        (
+            "vehicle z − z* [µm]",
+            |x, e| (x.z_m - e) * 1e6,
+            eq[emslev_core::model::Z],
+            false,
+        ),
+        (
+            "beam w − w* [µm]",
+            |x, e| (x.w_m - e) * 1e6,
+            eq[emslev_core::model::W],
+            false,
+        ),
+        (
+            "force − m g [N]",
+            |x, e| x.force_n - e,
+            p.mass_kg * p.gravity_m_s2,
+            false,
+        ),
+    ];
+    for (area, (name, get, eqv, with_rigid)) in panels.iter().zip(rows) {
+        let pc: Vec<(f64, f64)> = r.coupled.iter().map(|x| (x.t_s, get(x, eqv))).collect();
+        let pr: Vec<(f64, f64)> = if with_rigid {
+            r.rigid.iter().map(|x| (x.t_s, get(x, eqv))).collect()
+        } else {
+            Vec::new()
+        };
+        let (lo, hi) = pc
+            .iter()
+            .chain(&pr)
+            .fold((0.0f64, 0.0f64), |(l, h), q| (l.min(q.1), h.max(q.1)));
+        let pad = ((hi - lo) * 0.08).max(1e-9);
+        let mut ch = ChartBuilder::on(area)
+            .margin(8)
+            .x_label_area_size(22)
+            .y_label_area_size(75)
+            .build_cartesian_2d(0.0..t_end, (lo - pad)..(hi + pad))
+            .map_err(draw_err)?;
+        ch.configure_mesh()
+            .y_desc(name)
+            .x_labels(8)
+            .y_labels(4)
+            .label_style(("sans-serif", 12))
+            .axis_desc_style(("sans-serif", 13))
+            .draw()
+            .map_err(draw_err)?;
+        ch.draw_series(LineSeries::new(pc, BLUE.stroke_width(1)))
+            .map_err(draw_err)?
+            .label("coupled")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], BLUE));
+        if with_rigid {
+            ch.draw_series(LineSeries::new(pr, RED.stroke_width(1)))
+                .map_err(draw_err)?
+                .label("rigid track")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], RED));
+            ch.configure_series_labels()
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 12))
+                .draw()
+                .map_err(draw_err)?;
+        }
+    }
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}

@@ -1033,3 +1033,57 @@ fn issue_4_basin_cli_and_png() {
     );
     assert_eq!(&std::fs::read(&png).unwrap()[..4], b"\x89PNG");
 }
+
+/// The interaction study's spectra against the eigenvalues (an independent computation): the
+/// beam and vehicle oscillation frequencies show up as dominant peaks.
+#[test]
+fn issue_4_interaction_spectra_match_the_eigenfrequencies() {
+    let dir = TempDir::new("inter");
+    let png = dir.path("i.png");
+    let sc = scenario("ch8-coupled.toml");
+    let v = emslev_json(&[
+        "study",
+        "interaction",
+        &sc,
+        "--sample-s",
+        "2e-4",
+        "--png",
+        &png,
+    ]);
+    let e = emslev_json(&["analyze", "eigen", &sc]);
+    let mut freqs: Vec<f64> = e["eigenvalues"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c[1].as_f64().unwrap() / (2.0 * std::f64::consts::PI))
+        .filter(|f| *f > 0.5)
+        .collect();
+    freqs.sort_by(f64::total_cmp);
+    assert_eq!(freqs.len(), 2, "{e}");
+    let (vehicle_hz, beam_hz) = (freqs[0], freqs[1]);
+    let has = |sig: &str, f: f64| {
+        v[sig]["dominant_hz"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|x| (x.as_f64().unwrap() - f).abs() < 0.3)
+    };
+    assert!(
+        has("gap", vehicle_hz),
+        "gap spectrum lacks {vehicle_hz} Hz: {v}"
+    );
+    assert!(
+        has("beam", beam_hz),
+        "beam spectrum lacks {beam_hz} Hz: {v}"
+    );
+    assert!(
+        v["beam"]["rms"].as_f64().unwrap() > 0.0 && v["rigid_gap"]["rms"].as_f64().unwrap() > 0.0
+    );
+    assert!(
+        (v["beam_natural_frequency_hz"].as_f64().unwrap()
+            - (1.2892e8f64 / 1941.7).sqrt() / (2.0 * std::f64::consts::PI))
+            .abs()
+            < 1e-9
+    );
+    assert_eq!(&std::fs::read(&png).unwrap()[..4], b"\x89PNG");
+}
