@@ -46,6 +46,10 @@ pub struct RunArgs {
     /// How nodes wait for input (see `plant-node --help`).
     #[arg(long, default_value = "yield:200", value_name = "STRATEGY")]
     pub wait: WaitStrategy,
+    /// Do not start this node: an external process takes its place (e.g.
+    /// examples/python/pd_controller.py for `controller`).
+    #[arg(long, value_name = "NODE", value_parser = ["controller"])]
+    pub external: Option<String>,
     /// `iceoryx2`: one process per node over shared memory (the product); `inproc`: the same
     /// nodes as threads of this process over in-process queues (for comparison and tests).
     #[arg(long, default_value = "iceoryx2", value_name = "TRANSPORT")]
@@ -221,6 +225,9 @@ pub fn run(a: RunArgs) -> Result<i32> {
     let run_id = a.run_id.clone().unwrap_or_else(fresh_run_id);
     validate_run_id(&run_id).map_err(usage)?;
     if a.transport == TransportArg::Inproc {
+        if a.external.is_some() {
+            return Err(usage("--external needs --transport iceoryx2"));
+        }
         if a.realtime {
             return Err(usage("--realtime needs --transport iceoryx2"));
         }
@@ -267,7 +274,14 @@ async fn supervise(
     if coupled {
         roles.push((Role::Track, "track-node"));
     }
-    roles.push((Role::Controller, "controller-node"));
+    if a.external.is_none() {
+        roles.push((Role::Controller, "controller-node"));
+    } else {
+        eprintln!(
+            "[launch] waiting for the external controller: python3 examples/python/pd_controller.py --run-id {run_id} --scenario {}",
+            resolved.display()
+        );
+    }
     roles.push((Role::Plant, "plant-node"));
 
     // The launcher is an iceoryx2 node too: it watches /progress.
