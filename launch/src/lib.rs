@@ -246,6 +246,24 @@ pub enum Replay {
         #[arg(long)]
         json: bool,
     },
+    /// Publish the recorded samples on iceoryx2 under a new run id at the recorded cadence
+    /// (times --speed), or as fast as possible (--max), for an external process to consume.
+    Republish {
+        /// Recorded MCAP file.
+        mcap: PathBuf,
+        /// Run id to publish under (default: a fresh one, printed).
+        #[arg(long, value_name = "ID")]
+        run_id: Option<String>,
+        /// Multiple of the recorded cadence.
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+        /// As fast as possible (a consumer must keep within the 8192-sample queues).
+        #[arg(long)]
+        max: bool,
+        /// Wait for this many subscribers on /plant/state before the first sample.
+        #[arg(long, default_value_t = 0)]
+        wait_subscribers: usize,
+    },
     /// Rewrite a file cut short by a crash as a valid MCAP.
     Recover {
         /// Damaged file.
@@ -998,6 +1016,16 @@ fn replay(what: Replay) -> Result<i32> {
                 }
                 t
             })?;
+            Ok(0)
+        }
+        Replay::Republish {
+            mcap,
+            run_id,
+            speed,
+            max,
+            wait_subscribers,
+        } => {
+            run::republish(&mcap, run_id, speed, max, wait_subscribers)?;
             Ok(0)
         }
         Replay::Recover { input, output } => {

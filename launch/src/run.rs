@@ -671,3 +671,131 @@ pub fn clean(run_id: &str) -> Result<()> {
     }
     Ok(())
 }
+
+/// `emslev replay republish`: publishes the recorded samples on iceoryx2 under a (new) run id,
+/// at the recorded cadence times `speed`, or as fast as possible with `max`.
+pub fn republish(
+    mcap: &std::path::Path,
+    run_id: Option<String>,
+    speed: f64,
+    max: bool,
+    wait_subscribers: usize,
+) -> Result<()> {
+    use emslev_core::msg::{
+        DeflectionMsg, ForceMsg, Message, PlantStateMsg, SensorMsg, VoltageMsg,
+    };
+    use emslev_core::transport::{await_subscribers, Publish};
+    let rec = Recording::read(mcap).map_err(usage)?;
+    if !(speed.is_finite() && speed > 0.0) {
+        return Err(usage(format!("--speed = {speed}: must be positive")));
+    }
+    let run_id = run_id.unwrap_or_else(fresh_run_id);
+    validate_run_id(&run_id).map_err(usage)?;
+    #[derive(Clone, Copy)]
+    enum Any {
+        D(DeflectionMsg),
+        S(SensorMsg),
+        P(PlantStateMsg),
+        F(ForceMsg),
+        V(VoltageMsg),
+        E(EventMsg),
+    }
+    let mut all: Vec<(u64, usize, Any)> = Vec::new();
+    let e = |x: emslev_core::log::LogError| anyhow!("{x}");
+    all.extend(
+        rec.decode::<DeflectionMsg>()
+            .map_err(e)?
+            .into_iter()
+            .map(|m| (m.header.time_ns, 0, Any::D(m))),
+    );
+    all.extend(
+        rec.decode::<SensorMsg>()
+            .map_err(e)?
+            .into_iter()
+            .map(|m| (m.header.time_ns, 1, Any::S(m))),
+    );
+    all.extend(
+        rec.decode::<PlantStateMsg>()
+            .map_err(e)?
+            .into_iter()
+            .map(|m| (m.header.time_ns, 2, Any::P(m))),
+    );
+    all.extend(
+        rec.decode::<ForceMsg>()
+            .map_err(e)?
+            .into_iter()
+            .map(|m| (m.header.time_ns, 3, Any::F(m))),
+    );
+    all.extend(
+        rec.decode::<VoltageMsg>()
+            .map_err(e)?
+            .into_iter()
+            .map(|m| (m.header.time_ns, 4, Any::V(m))),
+    );
+    all.extend(
+        rec.decode::<EventMsg>()
+            .map_err(e)?
+            .into_iter()
+            .map(|m| (m.header.time_ns, 5, Any::E(m))),
+    );
+    all.sort_by_key(|m| (m.0, m.1));
+    let stop = StopFlag::on_signals()?;
+    let bus = Iceoryx2::new(&run_id, "republish", stop.clone(), WaitStrategy::Sleep)
+        .map_err(|x| anyhow!("{x}"))?;
+    let err = |x: emslev_core::transport::TransportError| anyhow!("{x}");
+    let mut pd = bus.publisher::<DeflectionMsg>().map_err(err)?;
+    let mut ps = bus.publisher::<SensorMsg>().map_err(err)?;
+    let mut pp = bus.publisher::<PlantStateMsg>().map_err(err)?;
+    let mut pf = bus.publisher::<ForceMsg>().map_err(err)?;
+    let mut pv = bus.publisher::<VoltageMsg>().map_err(err)?;
+    let mut pe = bus.publisher::<EventMsg>().map_err(err)?;
+    eprintln!(
+        "[republish] {} messages from {} on run id {run_id} ({})",
+        all.len(),
+        mcap.display(),
+        if max {
+            "as fast as possible".to_string()
+        } else {
+            format!("{speed}× recorded cadence")
+        }
+    );
+    if wait_subscribers > 0 {
+        eprintln!(
+            "[republish] waiting for {wait_subscribers} subscriber(s) on {}",
+            PlantStateMsg::TOPIC
+        );
+        await_subscribers(&pp, wait_subscribers, &stop, Duration::from_secs(600)).map_err(err)?;
+    }
+    let start = now();
+    for (t, _, m) in &all {
+        if stop.is_set() {
+            break;
+        }
+        if !max {
+            let due = start + Duration::from_secs_f64(*t as f64 * 1e-9 / speed);
+            let n = now();
+            if due > n {
+                std::thread::sleep(due - n);
+            }
+        }
+        match m {
+            Any::D(x) => pd.send(x),
+            Any::S(x) => ps.send(x),
+            Any::P(x) => pp.send(x),
+            Any::F(x) => pf.send(x),
+            Any::V(x) => pv.send(x),
+            Any::E(x) => pe.send(x),
+        }
+        .map_err(err)?;
+    }
+    // Give subscribers time to take the last samples before the publishers go away.
+    std::thread::sleep(Duration::from_millis(500));
+    println!(
+        "republished {} messages in {:.3} s on run id {run_id}",
+        all.len(),
+        start.elapsed().as_secs_f64()
+    );
+    drop((pd, ps, pp, pf, pv, pe, bus));
+    let _ = clean(&run_id);
+    Ok(())
+}

@@ -1087,3 +1087,61 @@ fn issue_4_interaction_spectra_match_the_eigenfrequencies() {
     );
     assert_eq!(&std::fs::read(&png).unwrap()[..4], b"\x89PNG");
 }
+
+/// An external process subscribes under a new run id and receives every recorded sample.
+#[test]
+fn issue_4_republish_reaches_an_external_subscriber() {
+    use emslev_core::transport::iox::{remove_run_files, Iceoryx2};
+    use emslev_core::transport::{recv_tick, StopFlag, Transport, WaitStrategy};
+    let dir = TempDir::new("repub");
+    let mcap = dir.path("r.mcap");
+    run_ok(&[
+        &scenario("ch6-pd.toml"),
+        "--set",
+        "sim.duration_s=0.05",
+        "--out",
+        &mcap,
+    ]);
+    let recorded = Recording::read(Path::new(&mcap))
+        .unwrap()
+        .decode::<PlantStateMsg>()
+        .unwrap();
+    let id = format!("repub{}", std::process::id());
+    let bus = Iceoryx2::new(&id, "external", StopFlag::new(), WaitStrategy::default()).unwrap();
+    let mut sub = bus.subscriber::<PlantStateMsg>().unwrap();
+    let child = std::process::Command::new(harness::bin("emslev"))
+        .args([
+            "replay",
+            "republish",
+            &mcap,
+            "--run-id",
+            &id,
+            "--max",
+            "--wait-subscribers",
+            "1",
+        ])
+        .stderr(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stop = StopFlag::new();
+    for (k, want) in recorded.iter().enumerate() {
+        let got = recv_tick(
+            &mut sub,
+            WaitStrategy::default(),
+            &stop,
+            std::time::Duration::from_secs(20),
+            k as u64,
+        )
+        .unwrap();
+        assert_eq!(&got, want, "tick {k}");
+    }
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stdout)
+        .contains(&format!("republished {} messages", 3 * 5001 + 2)));
+    drop(sub);
+    drop(bus);
+    remove_run_files(&id).unwrap();
+    assert!(leftovers(&id).is_empty());
+}
