@@ -195,6 +195,34 @@ impl Metrics {
         }
     }
 
+    /// The summary of a finished run.
+    fn summary(
+        mut self,
+        engine: Engine,
+        s: &Scenario,
+        ticks: u64,
+        last: Sample,
+        events: Vec<Event>,
+        solver_steps: Option<(u64, u64)>,
+    ) -> Summary {
+        let (settling_time_s, settle_band_m) = self.settling(last.t_s);
+        Summary {
+            engine,
+            model: s.model.kind.name(),
+            ticks,
+            last,
+            max_gap_deviation_m: self.max_dev,
+            min_gap_m: self.min_gap,
+            max_gap_m: self.max_gap,
+            settling_time_s,
+            settle_band_m,
+            peak_current_a: self.peak_i,
+            min_current_a: self.min_i,
+            events,
+            solver_steps,
+        }
+    }
+
     /// (settling time, band).
     fn settling(&mut self, t_end: f64) -> (Option<f64>, f64) {
         if self.in_block > 0 {
@@ -348,24 +376,17 @@ fn simulate_reference(
     if every.is_some() && samples.last() != Some(&last) {
         samples.push(last);
     }
-    let (settling_time_s, settle_band_m) = metrics.settling(last.t_s);
+    let steps = Some((solver.accepted, solver.rejected));
     Ok(SimResult {
         samples,
-        summary: Summary {
-            engine: Engine::Reference,
-            model: s.model.kind.name(),
-            ticks: k.saturating_sub(1),
+        summary: metrics.summary(
+            Engine::Reference,
+            s,
+            k.saturating_sub(1),
             last,
-            max_gap_deviation_m: metrics.max_dev,
-            min_gap_m: metrics.min_gap,
-            max_gap_m: metrics.max_gap,
-            settling_time_s,
-            settle_band_m,
-            peak_current_a: metrics.peak_i,
-            min_current_a: metrics.min_i,
             events,
-            solver_steps: Some((solver.accepted, solver.rejected)),
-        },
+            steps,
+        ),
     })
 }
 
@@ -561,24 +582,9 @@ fn simulate_tick(
     if every.is_some() && samples.last() != Some(&last) {
         samples.push(last);
     }
-    let (settling_time_s, settle_band_m) = metrics.settling(last.t_s);
     Ok(SimResult {
         samples,
-        summary: Summary {
-            engine: Engine::Tick,
-            model: s.model.kind.name(),
-            ticks: k,
-            last,
-            max_gap_deviation_m: metrics.max_dev,
-            min_gap_m: metrics.min_gap,
-            max_gap_m: metrics.max_gap,
-            settling_time_s,
-            settle_band_m,
-            peak_current_a: metrics.peak_i,
-            min_current_a: metrics.min_i,
-            events,
-            solver_steps: None,
-        },
+        summary: metrics.summary(Engine::Tick, s, k, last, events, None),
     })
 }
 
@@ -613,20 +619,12 @@ pub fn summarize(samples: &[Sample], engine: Engine, s: &Scenario, events: Vec<E
         metrics.push(smp.t_s, smp.gap_m, smp.current_a);
     }
     let last = samples.last().copied().unwrap_or_default();
-    let (settling_time_s, settle_band_m) = metrics.settling(last.t_s);
-    Summary {
+    metrics.summary(
         engine,
-        model: s.model.kind.name(),
-        ticks: samples.len().saturating_sub(1) as u64,
+        s,
+        samples.len().saturating_sub(1) as u64,
         last,
-        max_gap_deviation_m: metrics.max_dev,
-        min_gap_m: metrics.min_gap,
-        max_gap_m: metrics.max_gap,
-        settling_time_s,
-        settle_band_m,
-        peak_current_a: metrics.peak_i,
-        min_current_a: metrics.min_i,
         events,
-        solver_steps: None,
-    }
+        None,
+    )
 }
