@@ -1145,3 +1145,55 @@ fn issue_4_republish_reaches_an_external_subscriber() {
     remove_run_files(&id).unwrap();
     assert!(leftovers(&id).is_empty());
 }
+
+/// A node that leaves early (SIGTERM to it alone: it stops with exit status 3) fails the run,
+/// named, and the others are stopped.
+#[test]
+fn node_exiting_early_stops_the_run() {
+    let dir = TempDir::new("early");
+    let mcap = dir.path("e.mcap");
+    let mut r = RunningRun::start(&[
+        &scenario("ch8-coupled.toml"),
+        "--set",
+        "sim.duration_s=200",
+        "--out",
+        &mcap,
+    ]);
+    let id = r.run_id();
+    let pid = r.pid_of("track-node");
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    signal(pid, "TERM");
+    let (code, _out, err) = r.finish(30.0);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("track-node was stopped (exit status 3) near tick"),
+        "{err}"
+    );
+    assert!(Recording::read(Path::new(&mcap)).unwrap().counts()["/plant/state"] > 1000);
+    assert!(leftovers(&id).is_empty(), "{:?}", leftovers(&id));
+}
+
+/// --realtime paces ticks to the wall clock and reports overruns.
+#[test]
+fn realtime_run_takes_its_simulated_time() {
+    let dir = TempDir::new("rt");
+    let mcap = dir.path("rt.mcap");
+    let t0 = std::time::Instant::now();
+    let v = run_ok(&[
+        &scenario("ch6-pd.toml"),
+        "--set",
+        "sim.duration_s=0.5",
+        "--set",
+        "sim.tick_s=1e-4",
+        "--realtime",
+        "--out",
+        &mcap,
+    ]);
+    let wall = t0.elapsed().as_secs_f64();
+    assert!(
+        wall >= 0.5,
+        "a 0.5 s run paced to the wall clock took {wall} s"
+    );
+    assert!(v["overruns"].is_u64(), "{v}");
+    assert!(v["wall_s"].as_f64().unwrap() >= 0.5);
+}
