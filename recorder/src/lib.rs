@@ -172,8 +172,7 @@ pub fn run<T: Transport>(
     let mut progress = t.publisher::<ProgressMsg>().map_err(tx(0))?;
     let chunk_ticks = ((ro.chunk_s / s.sim.tick_s).round() as u64).max(1);
     let mut sink = McapSink::create(&ro.out, ro.encoding, chunk_ticks).map_err(log_err)?;
-    if let Some(c) = &defl {
-        let _ = c;
+    if defl.is_some() {
         sink.add_channel::<DeflectionMsg>().map_err(log_err)?;
     }
     sink.add_channel::<SensorMsg>().map_err(log_err)?;
@@ -242,13 +241,20 @@ pub fn run<T: Transport>(
             next += 1;
         }
         // A sample ahead of `next` on a channel whose `next` is missing means a lost sample.
-        for (topic, front, waiting) in [
-            (SensorMsg::TOPIC, sensor.front_tick(), sensor.ready(next)),
-            (PlantStateMsg::TOPIC, state.front_tick(), state.ready(next)),
-            (VoltageMsg::TOPIC, volt.front_tick(), volt.ready(next)),
+        for (topic, front) in [
+            (
+                DeflectionMsg::TOPIC,
+                defl.as_ref().and_then(|c| c.front_tick()),
+            ),
+            (SensorMsg::TOPIC, sensor.front_tick()),
+            (PlantStateMsg::TOPIC, state.front_tick()),
+            (ForceMsg::TOPIC, force.as_ref().and_then(|c| c.front_tick())),
+            (VoltageMsg::TOPIC, volt.front_tick()),
         ] {
             if let Some(f) = front {
-                if f < next || (f > next && !waiting && f > next + 1_000_000) {
+                // Each channel delivers its ticks in order: a front other than `next` means a
+                // lost or repeated sample.
+                if f != next {
                     outcome = Err(tx(next)(TransportError::WrongTick {
                         topic,
                         expected: next,
