@@ -417,7 +417,14 @@ async fn supervise(
         if children.iter().all(|c| c.status.is_some()) {
             break;
         }
-        if outcome.is_none() && last_advance.elapsed().as_secs_f64() > a.hang_timeout_s {
+        // Before the first progress report the nodes are still starting (and waiting for each
+        // other at the start barrier): allow at least 30 s for that.
+        let limit = if max_tick == 0 {
+            a.hang_timeout_s.max(30.0)
+        } else {
+            a.hang_timeout_s
+        };
+        if outcome.is_none() && last_advance.elapsed().as_secs_f64() > limit {
             // Blame a node that exited early, else a running one that is not waiting for input.
             let early = children.iter().find(|c| {
                 c.status.is_some_and(|st| st.success())
@@ -443,13 +450,10 @@ async fn supervise(
                     Some(c) => format!(
                         "{} hung: no tick progress for {:.1} s (last tick {max_tick}, t = {:.6} s)",
                         c.bin,
-                        a.hang_timeout_s,
+                        limit,
                         max_tick as f64 * s.sim.tick_s
                     ),
-                    None => format!(
-                        "no tick progress for {:.1} s at tick {max_tick}",
-                        a.hang_timeout_s
-                    ),
+                    None => format!("no tick progress for {:.1} s at tick {max_tick}", limit),
                 }
             };
             outcome = Some(Outcome::Failed(msg));

@@ -527,7 +527,7 @@ fn killed_node_stops_the_run() {
     ]);
     let id = r.run_id();
     let pid = r.pid_of("controller-node");
-    std::thread::sleep(std::time::Duration::from_millis(1500));
+    harness::wait_for_record(&mcap, 20_000, 60.0);
     signal(pid, "KILL");
     let t0 = std::time::Instant::now();
     let (code, _out, err) = r.finish(30.0);
@@ -559,7 +559,7 @@ fn hung_node_is_detected_and_named() {
     ]);
     let id = r.run_id();
     let pid = r.pid_of("plant-node");
-    std::thread::sleep(std::time::Duration::from_millis(1500));
+    harness::wait_for_record(&mcap, 20_000, 60.0);
     signal(pid, "STOP");
     let (code, _out, err) = r.finish(30.0);
     assert_eq!(code, Some(1), "{err}");
@@ -585,7 +585,7 @@ fn ctrl_c_stops_in_order_and_keeps_a_valid_record() {
     ]);
     let id = r.run_id();
     r.pid_of("plant-node");
-    std::thread::sleep(std::time::Duration::from_millis(1500));
+    harness::wait_for_record(&mcap, 20_000, 60.0);
     signal(r.child.id() as i32, "INT");
     let (code, out, err) = r.finish(30.0);
     assert_eq!(code, Some(130), "{err}");
@@ -1161,7 +1161,7 @@ fn node_exiting_early_stops_the_run() {
     ]);
     let id = r.run_id();
     let pid = r.pid_of("track-node");
-    std::thread::sleep(std::time::Duration::from_millis(1500));
+    harness::wait_for_record(&mcap, 20_000, 60.0);
     signal(pid, "TERM");
     let (code, _out, err) = r.finish(30.0);
     assert_eq!(code, Some(1), "{err}");

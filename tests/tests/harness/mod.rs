@@ -214,3 +214,16 @@ pub fn leftovers(run_id: &str) -> Vec<String> {
     }
     v
 }
+
+/// Waits (up to `secs`) until `path` holds more than `min_bytes` — the recorder has written
+/// its first chunk, i.e. the run is well under way whatever the machine's load.
+pub fn wait_for_record(path: &str, min_bytes: u64, secs: f64) {
+    let start = std::time::Instant::now();
+    while start.elapsed().as_secs_f64() < secs {
+        if std::fs::metadata(path).map(|m| m.len()).unwrap_or(0) > min_bytes {
+            return;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    panic!("{path} did not grow past {min_bytes} bytes within {secs} s");
+}
