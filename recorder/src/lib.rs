@@ -333,13 +333,18 @@ pub fn run<T: Transport>(
     .map_err(log_err)?;
     let written = sink.written;
     sink.finish().map_err(log_err)?;
-    report(
-        &mut progress,
-        Role::Recorder,
-        Header::new(next.saturating_sub(1), tick_ns, true),
-        0,
-        written,
-    );
+    // iceoryx2 drops samples a subscriber has not taken when their publisher goes away: repeat
+    // the final report for a moment so that lingering nodes and the launcher see it.
+    for _ in 0..25 {
+        report(
+            &mut progress,
+            Role::Recorder,
+            Header::new(next.saturating_sub(1), tick_ns, true),
+            0,
+            written,
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
     outcome.map(|_| NodeReport {
         last_tick: next.saturating_sub(1),
         overruns: 0,

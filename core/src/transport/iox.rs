@@ -178,10 +178,12 @@ impl<M: Message> Receive<M> for IoxSub<M> {
     }
 
     fn sleep(&mut self, timeout: Duration) -> Result<(), TransportError> {
-        self.listener
-            .timed_wait(|_| {}, timeout)
-            .map_err(|e| err("wait", M::TOPIC, e))?;
-        Ok(())
+        match self.listener.timed_wait(|_| {}, timeout) {
+            // A signal (SIGTERM/SIGINT) interrupts the wait: a wake-up like any other; the
+            // caller then sees its stop flag.
+            Ok(_) | Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(()),
+            Err(e) => Err(err("wait", M::TOPIC, e)),
+        }
     }
 }
 
