@@ -225,8 +225,12 @@ pub struct ChannelData {
     pub schema_encoding: String,
     /// Schema text.
     pub schema_data: Vec<u8>,
-    /// (log_time, payload) in file order.
+    /// (log_time, payload) in file order (empty for channels a filtered read skipped).
     pub messages: Vec<(u64, Vec<u8>)>,
+    /// Messages in the file on this channel (also for skipped channels).
+    pub count: usize,
+    /// log_time of the channel's last message  [ns].
+    pub last_log_time: Option<u64>,
 }
 
 /// A recording read back.
@@ -250,6 +254,12 @@ impl Recording {
     /// Reads a file; a file cut off mid-chunk (killed recorder) is read up to its last
     /// complete record and marked `recovered`.
     pub fn read(path: &Path) -> Result<Self, LogError> {
+        Self::read_topics(path, None)
+    }
+
+    /// Like [`Recording::read`], but keeps the payloads of the listed topics only (the others
+    /// are counted): a summary of a long run needs three channels, not all of them in memory.
+    pub fn read_topics(path: &Path, keep: Option<&[&str]>) -> Result<Self, LogError> {
         let p = path.display().to_string();
         let bytes = std::fs::read(path).map_err(|source| LogError::Io {
             path: p.clone(),
@@ -308,11 +318,15 @@ impl Recording {
                     }
                 }
                 Record::Message { header, data } => {
-                    if let Some(c) = chans
-                        .get(&header.channel_id)
-                        .and_then(|t| rec.channels.get_mut(t))
-                    {
-                        c.messages.push((header.log_time, data.into_owned()));
+                    if let Some(t) = chans.get(&header.channel_id) {
+                        let wanted = keep.is_none_or(|k| k.contains(&t.as_str()));
+                        if let Some(c) = rec.channels.get_mut(t) {
+                            c.count += 1;
+                            c.last_log_time = Some(header.log_time);
+                            if wanted {
+                                c.messages.push((header.log_time, data.into_owned()));
+                            }
+                        }
                     }
                 }
                 Record::Metadata(m) => {
@@ -352,7 +366,7 @@ impl Recording {
     pub fn counts(&self) -> BTreeMap<String, usize> {
         self.channels
             .iter()
-            .map(|(k, v)| (k.clone(), v.messages.len()))
+            .map(|(k, v)| (k.clone(), v.count))
             .collect()
     }
 

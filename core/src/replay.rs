@@ -6,6 +6,7 @@ use crate::control::ControllerStep;
 use crate::latency::{noisy, DelayLine, LatencyPlan};
 use crate::log::{LogError, McapSink, Recording};
 use crate::model::{SensorSample, TrackStep};
+use crate::msg::PlantStateMsg;
 use crate::msg::{
     DeflectionMsg, EventKindCode, EventMsg, ForceMsg, Message, SensorMsg, VoltageMsg,
 };
@@ -47,6 +48,9 @@ pub fn scenario_of(rec: &Recording, overrides: &[String]) -> Result<Scenario, Re
         overrides,
     )?)
 }
+
+/// The channels a summary decodes.
+pub const SUMMARY_TOPICS: [&str; 3] = [PlantStateMsg::TOPIC, DeflectionMsg::TOPIC, EventMsg::TOPIC];
 
 /// `replay summary`.
 #[derive(Debug, Clone, Serialize)]
@@ -95,12 +99,12 @@ fn events_of(rec: &Recording) -> Result<Vec<Event>, LogError> {
 
 /// Summarises a recording (also one cut short by a crash).
 pub fn summary(path: &Path) -> Result<RecordSummary, ReplayError> {
-    let rec = Recording::read(path)?;
+    let rec = Recording::read_topics(path, Some(&SUMMARY_TOPICS))?;
     let channels = rec.counts();
     let last_ns = rec
         .channels
         .values()
-        .filter_map(|c| c.messages.last().map(|m| m.0))
+        .filter_map(|c| c.last_log_time)
         .max()
         .unwrap_or(0);
     let samples = rec.samples()?;

@@ -559,7 +559,7 @@ fn report(
     wall_s: f64,
     overruns: u64,
 ) -> Result<i32> {
-    let rec = Recording::read(&a.out);
+    let rec = Recording::read_topics(&a.out, Some(&emslev_core::replay::SUMMARY_TOPICS));
     let mut v = json!({"run_id": run_id, "mcap": a.out.display().to_string(), "wall_s": wall_s});
     let mut text = String::new();
     match &rec {
