@@ -67,6 +67,10 @@ impl<M: Message, S: Receive<M>> Chan<M, S> {
     fn front_tick(&self) -> Option<u64> {
         self.q.front().map(|m| m.header().tick)
     }
+
+    fn back_tick(&self) -> Option<u64> {
+        self.q.back().map(|m| m.header().tick)
+    }
 }
 
 fn log_err(e: emslev_core::log::LogError) -> NodeError {
@@ -154,34 +158,11 @@ pub fn run<T: Transport>(
     o: &NodeOptions,
     ro: &RecorderOptions,
 ) -> Result<NodeReport, NodeError> {
-    let coupled = s.model.kind == ModelKind::Coupled;
-    let mut defl = if coupled {
-        Some(Chan::new(t.subscriber::<DeflectionMsg>().map_err(tx(0))?))
-    } else {
-        None
-    };
-    let mut sensor = Chan::new(t.subscriber::<SensorMsg>().map_err(tx(0))?);
-    let mut state = Chan::new(t.subscriber::<PlantStateMsg>().map_err(tx(0))?);
-    let mut force = if coupled {
-        Some(Chan::new(t.subscriber::<ForceMsg>().map_err(tx(0))?))
-    } else {
-        None
-    };
-    let mut volt = Chan::new(t.subscriber::<VoltageMsg>().map_err(tx(0))?);
-    let mut events = Chan::new(t.subscriber::<EventMsg>().map_err(tx(0))?);
+    let mut ch = Channels::new(t, s.model.kind == ModelKind::Coupled).map_err(tx(0))?;
     let mut progress = t.publisher::<ProgressMsg>().map_err(tx(0))?;
     let chunk_ticks = ((ro.chunk_s / s.sim.tick_s).round() as u64).max(1);
     let mut sink = McapSink::create(&ro.out, ro.encoding, chunk_ticks).map_err(log_err)?;
-    if defl.is_some() {
-        sink.add_channel::<DeflectionMsg>().map_err(log_err)?;
-    }
-    sink.add_channel::<SensorMsg>().map_err(log_err)?;
-    sink.add_channel::<PlantStateMsg>().map_err(log_err)?;
-    if force.is_some() {
-        sink.add_channel::<ForceMsg>().map_err(log_err)?;
-    }
-    sink.add_channel::<VoltageMsg>().map_err(log_err)?;
-    sink.add_channel::<EventMsg>().map_err(log_err)?;
+    ch.declare(&mut sink)?;
     header_records(&mut sink, s, ro)?;
 
     let tick_ns = s.tick_ns();
@@ -191,44 +172,16 @@ pub fn run<T: Transport>(
     let mut last_wait_report = 0.0;
     let mut outcome: Result<(), NodeError> = Ok(());
     loop {
-        let mut got = false;
-        let polled: Result<(), TransportError> = (|| {
-            if let Some(c) = defl.as_mut() {
-                got |= c.poll()?;
-            }
-            got |= sensor.poll()?;
-            got |= state.poll()?;
-            if let Some(c) = force.as_mut() {
-                got |= c.poll()?;
-            }
-            got |= volt.poll()?;
-            got |= events.poll()?;
-            Ok(())
-        })();
-        if let Err(e) = polled {
-            outcome = Err(tx(next)(e));
-            break;
-        }
-        // Write every complete tick, in channel order, then that tick's events.
-        loop {
-            let ready = defl.as_ref().is_none_or(|c| c.ready(next))
-                && sensor.ready(next)
-                && state.ready(next)
-                && force.as_ref().is_none_or(|c| c.ready(next))
-                && volt.ready(next);
-            if !ready {
+        let got = match ch.poll() {
+            Ok(g) => g,
+            Err(e) => {
+                outcome = Err(tx(next)(e));
                 break;
             }
-            write_tick(
-                &mut sink,
-                &mut defl,
-                &mut sensor,
-                &mut state,
-                &mut force,
-                &mut volt,
-                &mut events,
-                next,
-            )?;
+        };
+        // Write every complete tick, in channel order, then that tick's events.
+        while ch.complete(next) {
+            ch.write_tick(&mut sink, next)?;
             if next.is_multiple_of(PROGRESS_EVERY) {
                 report(
                     &mut progress,
@@ -240,39 +193,14 @@ pub fn run<T: Transport>(
             }
             next += 1;
         }
-        // A sample ahead of `next` on a channel whose `next` is missing means a lost sample.
-        for (topic, front) in [
-            (
-                DeflectionMsg::TOPIC,
-                defl.as_ref().and_then(|c| c.front_tick()),
-            ),
-            (SensorMsg::TOPIC, sensor.front_tick()),
-            (PlantStateMsg::TOPIC, state.front_tick()),
-            (ForceMsg::TOPIC, force.as_ref().and_then(|c| c.front_tick())),
-            (VoltageMsg::TOPIC, volt.front_tick()),
-        ] {
-            if let Some(f) = front {
-                // Each channel delivers its ticks in order: a front other than `next` means a
-                // lost or repeated sample.
-                if f != next {
-                    outcome = Err(tx(next)(TransportError::WrongTick {
-                        topic,
-                        expected: next,
-                        got: f,
-                    }));
-                }
-            }
-        }
-        if outcome.is_err() {
+        if let Err(e) = ch.check_order(next) {
+            outcome = Err(tx(next)(e));
             break;
         }
-        let done = state.last_final.is_some_and(|f| next > f);
-        if done {
+        if ch.state.last_final.is_some_and(|f| next > f) {
             // The plant sends its last event before its last state sample.
-            let _ = events.poll();
-            while let Some(e) = events.q.pop_front() {
-                sink.write(&e).map_err(log_err)?;
-            }
+            let _ = ch.events.poll();
+            ch.drain_events(&mut sink)?;
             break;
         }
         if stop.is_set() {
@@ -298,20 +226,19 @@ pub fn run<T: Transport>(
                 }));
                 break;
             }
-            let _ = state.sub.sleep(Duration::from_millis(2));
+            let _ = ch.state.sub.sleep(Duration::from_millis(2));
         }
     }
-    // Stopped or failed: keep everything received so far, in tick order.
+    // Stopped or failed: keep everything received so far, in tick order (the tick in flight
+    // may be partial).
     if outcome.is_err() {
-        flush_partial(
-            &mut sink,
-            &mut defl,
-            &mut sensor,
-            &mut state,
-            &mut force,
-            &mut volt,
-            &mut events,
-        )?;
+        let _ = ch.poll();
+        if let Some((first, last)) = ch.span() {
+            for k in first..=last {
+                ch.write_tick(&mut sink, k)?;
+            }
+        }
+        ch.drain_events(&mut sink)?;
     }
     let complete = outcome.is_ok();
     sink.metadata(
@@ -352,137 +279,172 @@ pub fn run<T: Transport>(
     })
 }
 
-#[allow(clippy::too_many_arguments)]
-fn write_tick<W, SD, SS, SP, SF, SV, SE>(
+/// The recorder's subscriptions, in recording order (`msg::TOPICS`); deflection and force
+/// only for the coupled model.
+struct Channels<T: Transport> {
+    defl: Option<Chan<DeflectionMsg, T::Sub<DeflectionMsg>>>,
+    sensor: Chan<SensorMsg, T::Sub<SensorMsg>>,
+    state: Chan<PlantStateMsg, T::Sub<PlantStateMsg>>,
+    force: Option<Chan<ForceMsg, T::Sub<ForceMsg>>>,
+    volt: Chan<VoltageMsg, T::Sub<VoltageMsg>>,
+    events: Chan<EventMsg, T::Sub<EventMsg>>,
+}
+
+/// Writes the front sample of a channel if it belongs to tick k.
+fn write_front<M: Message, S: Receive<M>, W: std::io::Write + std::io::Seek>(
+    c: &mut Chan<M, S>,
     sink: &mut McapSink<W>,
-    defl: &mut Option<Chan<DeflectionMsg, SD>>,
-    sensor: &mut Chan<SensorMsg, SS>,
-    state: &mut Chan<PlantStateMsg, SP>,
-    force: &mut Option<Chan<ForceMsg, SF>>,
-    volt: &mut Chan<VoltageMsg, SV>,
-    events: &mut Chan<EventMsg, SE>,
     k: u64,
-) -> Result<(), NodeError>
-where
-    W: std::io::Write + std::io::Seek,
-    SD: Receive<DeflectionMsg>,
-    SS: Receive<SensorMsg>,
-    SP: Receive<PlantStateMsg>,
-    SF: Receive<ForceMsg>,
-    SV: Receive<VoltageMsg>,
-    SE: Receive<EventMsg>,
-{
-    if let Some(c) = defl.as_mut() {
+) -> Result<(), NodeError> {
+    if c.ready(k) {
         if let Some(m) = c.q.pop_front() {
             sink.write(&m).map_err(log_err)?;
-        }
-    }
-    if let Some(m) = sensor.q.pop_front() {
-        sink.write(&m).map_err(log_err)?;
-    }
-    if let Some(m) = state.q.pop_front() {
-        sink.write(&m).map_err(log_err)?;
-    }
-    if let Some(c) = force.as_mut() {
-        if let Some(m) = c.q.pop_front() {
-            sink.write(&m).map_err(log_err)?;
-        }
-    }
-    if let Some(m) = volt.q.pop_front() {
-        sink.write(&m).map_err(log_err)?;
-    }
-    while events.q.front().is_some_and(|e| e.header.tick <= k) {
-        if let Some(e) = events.q.pop_front() {
-            sink.write(&e).map_err(log_err)?;
         }
     }
     Ok(())
 }
 
-#[allow(clippy::too_many_arguments)]
-fn flush_partial<W, SD, SS, SP, SF, SV, SE>(
-    sink: &mut McapSink<W>,
-    defl: &mut Option<Chan<DeflectionMsg, SD>>,
-    sensor: &mut Chan<SensorMsg, SS>,
-    state: &mut Chan<PlantStateMsg, SP>,
-    force: &mut Option<Chan<ForceMsg, SF>>,
-    volt: &mut Chan<VoltageMsg, SV>,
-    events: &mut Chan<EventMsg, SE>,
-) -> Result<(), NodeError>
-where
-    W: std::io::Write + std::io::Seek,
-    SD: Receive<DeflectionMsg>,
-    SS: Receive<SensorMsg>,
-    SP: Receive<PlantStateMsg>,
-    SF: Receive<ForceMsg>,
-    SV: Receive<VoltageMsg>,
-    SE: Receive<EventMsg>,
-{
-    let _ = defl.as_mut().map(|c| c.poll());
-    let _ = sensor.poll();
-    let _ = state.poll();
-    let _ = force.as_mut().map(|c| c.poll());
-    let _ = volt.poll();
-    let _ = events.poll();
-    let max_tick = [
-        defl.as_ref()
-            .and_then(|c| c.q.back().map(|m| m.header.tick)),
-        sensor.q.back().map(|m| m.header.tick),
-        state.q.back().map(|m| m.header.tick),
-        force
-            .as_ref()
-            .and_then(|c| c.q.back().map(|m| m.header.tick)),
-        volt.q.back().map(|m| m.header.tick),
-    ]
-    .into_iter()
-    .flatten()
-    .max();
-    let Some(max_tick) = max_tick else {
-        while let Some(e) = events.q.pop_front() {
-            sink.write(&e).map_err(log_err)?;
+impl<T: Transport> Channels<T> {
+    fn new(t: &T, coupled: bool) -> Result<Self, TransportError> {
+        Ok(Self {
+            defl: if coupled {
+                Some(Chan::new(t.subscriber()?))
+            } else {
+                None
+            },
+            sensor: Chan::new(t.subscriber()?),
+            state: Chan::new(t.subscriber()?),
+            force: if coupled {
+                Some(Chan::new(t.subscriber()?))
+            } else {
+                None
+            },
+            volt: Chan::new(t.subscriber()?),
+            events: Chan::new(t.subscriber()?),
+        })
+    }
+
+    fn declare<W: std::io::Write + std::io::Seek>(
+        &self,
+        sink: &mut McapSink<W>,
+    ) -> Result<(), NodeError> {
+        if self.defl.is_some() {
+            sink.add_channel::<DeflectionMsg>().map_err(log_err)?;
         }
-        return Ok(());
-    };
-    let start = [
-        defl.as_ref().and_then(|c| c.front_tick()),
-        sensor.front_tick(),
-        state.front_tick(),
-        force.as_ref().and_then(|c| c.front_tick()),
-        volt.front_tick(),
-    ]
-    .into_iter()
-    .flatten()
-    .min()
-    .unwrap_or(0);
-    for k in start..=max_tick {
-        macro_rules! take {
-            ($c:expr) => {
-                if $c.ready(k) {
-                    if let Some(m) = $c.q.pop_front() {
-                        sink.write(&m).map_err(log_err)?;
-                    }
-                }
-            };
+        sink.add_channel::<SensorMsg>().map_err(log_err)?;
+        sink.add_channel::<PlantStateMsg>().map_err(log_err)?;
+        if self.force.is_some() {
+            sink.add_channel::<ForceMsg>().map_err(log_err)?;
         }
-        if let Some(c) = defl.as_mut() {
-            take!(c);
+        sink.add_channel::<VoltageMsg>().map_err(log_err)?;
+        sink.add_channel::<EventMsg>().map_err(log_err)
+    }
+
+    /// Takes everything that arrived; whether anything did.
+    fn poll(&mut self) -> Result<bool, TransportError> {
+        let mut got = false;
+        if let Some(c) = self.defl.as_mut() {
+            got |= c.poll()?;
         }
-        take!(sensor);
-        take!(state);
-        if let Some(c) = force.as_mut() {
-            take!(c);
+        got |= self.sensor.poll()?;
+        got |= self.state.poll()?;
+        if let Some(c) = self.force.as_mut() {
+            got |= c.poll()?;
         }
-        take!(volt);
-        while events.q.front().is_some_and(|e| e.header.tick <= k) {
-            if let Some(e) = events.q.pop_front() {
+        got |= self.volt.poll()?;
+        got |= self.events.poll()?;
+        Ok(got)
+    }
+
+    /// Every per-tick channel holds its sample of tick k.
+    fn complete(&self, k: u64) -> bool {
+        self.defl.as_ref().is_none_or(|c| c.ready(k))
+            && self.sensor.ready(k)
+            && self.state.ready(k)
+            && self.force.as_ref().is_none_or(|c| c.ready(k))
+            && self.volt.ready(k)
+    }
+
+    /// Writes the samples of tick k that are there, in channel order, then its events.
+    fn write_tick<W: std::io::Write + std::io::Seek>(
+        &mut self,
+        sink: &mut McapSink<W>,
+        k: u64,
+    ) -> Result<(), NodeError> {
+        if let Some(c) = self.defl.as_mut() {
+            write_front(c, sink, k)?;
+        }
+        write_front(&mut self.sensor, sink, k)?;
+        write_front(&mut self.state, sink, k)?;
+        if let Some(c) = self.force.as_mut() {
+            write_front(c, sink, k)?;
+        }
+        write_front(&mut self.volt, sink, k)?;
+        while self.events.q.front().is_some_and(|e| e.header.tick <= k) {
+            if let Some(e) = self.events.q.pop_front() {
                 sink.write(&e).map_err(log_err)?;
             }
         }
+        Ok(())
     }
-    while let Some(e) = events.q.pop_front() {
-        sink.write(&e).map_err(log_err)?;
+
+    fn drain_events<W: std::io::Write + std::io::Seek>(
+        &mut self,
+        sink: &mut McapSink<W>,
+    ) -> Result<(), NodeError> {
+        while let Some(e) = self.events.q.pop_front() {
+            sink.write(&e).map_err(log_err)?;
+        }
+        Ok(())
     }
-    Ok(())
+
+    /// (topic, front tick) of every per-tick channel.
+    fn fronts(&self) -> [(&'static str, Option<u64>); 5] {
+        [
+            (
+                DeflectionMsg::TOPIC,
+                self.defl.as_ref().and_then(|c| c.front_tick()),
+            ),
+            (SensorMsg::TOPIC, self.sensor.front_tick()),
+            (PlantStateMsg::TOPIC, self.state.front_tick()),
+            (
+                ForceMsg::TOPIC,
+                self.force.as_ref().and_then(|c| c.front_tick()),
+            ),
+            (VoltageMsg::TOPIC, self.volt.front_tick()),
+        ]
+    }
+
+    /// Each channel delivers its ticks in order: a front other than `next` means a lost or
+    /// repeated sample.
+    fn check_order(&self, next: u64) -> Result<(), TransportError> {
+        for (topic, front) in self.fronts() {
+            if let Some(f) = front.filter(|f| *f != next) {
+                return Err(TransportError::WrongTick {
+                    topic,
+                    expected: next,
+                    got: f,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// First and last tick buffered on any per-tick channel.
+    fn span(&self) -> Option<(u64, u64)> {
+        let first = self.fronts().iter().filter_map(|f| f.1).min()?;
+        let last = [
+            self.defl.as_ref().and_then(|c| c.back_tick()),
+            self.sensor.back_tick(),
+            self.state.back_tick(),
+            self.force.as_ref().and_then(|c| c.back_tick()),
+            self.volt.back_tick(),
+        ]
+        .into_iter()
+        .flatten()
+        .max()?;
+        Some((first, last))
+    }
 }
 
 /// Reads the scenario file text for the attachment.
