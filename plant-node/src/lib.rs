@@ -8,7 +8,7 @@
 
 use emslev_core::latency::{DelayLine, LatencyPlan};
 use emslev_core::msg::{
-    DeflectionMsg, EventKindCode, EventMsg, ForceMsg, Header, Message, PlantStateMsg, ProgressMsg,
+    DeflectionMsg, EventKindCode, EventMsg, ForceMsg, Header, PlantStateMsg, ProgressMsg,
     SensorMsg, VoltageMsg,
 };
 use emslev_core::node::{
@@ -178,11 +178,3 @@ fn unreachable_end(n: u64) -> Result<NodeReport, NodeError> {
         written: 0,
     })
 }
-
-/// Topics the plant publishes.
-pub const TOPICS_OUT: [&str; 4] = [
-    SensorMsg::TOPIC,
-    ForceMsg::TOPIC,
-    PlantStateMsg::TOPIC,
-    EventMsg::TOPIC,
-];

@@ -1,32 +1,5 @@
 //! The `recorder` binary as a user meets it when starting nodes by hand.
 
-use std::process::Command;
+include!("../../tests/shared/node_cli.rs");
 
-fn node(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_recorder"))
-        .args(args)
-        .output()
-        .expect("start recorder")
-}
-
-#[test]
-fn help_names_its_topics_and_options() {
-    let out = node(&["--help"]);
-    assert!(out.status.success());
-    let text = String::from_utf8_lossy(&out.stdout);
-    for needle in ["/plant/state", "--run-id", "--scenario", "--set", "--wait"] {
-        assert!(text.contains(needle), "{needle}: {text}");
-    }
-}
-
-#[test]
-fn bad_input_exits_2_before_touching_shared_memory() {
-    let out = node(&["--run-id", "bad id!"]);
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("run id"));
-    let out = node(&["--run-id", "cli_test", "--set", "vehicle.mass_kg=-1"]);
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("vehicle.mass_kg = -1"));
-    let out = node(&["--scenario"]);
-    assert_eq!(out.status.code(), Some(2));
-}
+node_cli_tests!(env!("CARGO_BIN_EXE_recorder"), "recorder", "/plant/state");
