@@ -270,7 +270,7 @@ use emslev_core::log::Recording;
 use emslev_core::msg::{
     DeflectionMsg, EventMsg, ForceMsg, Message, PlantStateMsg, SensorMsg, VoltageMsg,
 };
-use harness::{leftovers, signal, RunningRun};
+use harness::{leftovers, signal, LongRun, RunningRun};
 use std::path::Path;
 
 fn run_ok(args: &[&str]) -> serde_json::Value {
@@ -516,81 +516,51 @@ fn cosim_converges_as_the_tick_shrinks() {
 /// node and the tick, a readable record of what was received, nothing left in /dev/shm.
 #[test]
 fn killed_node_stops_the_run() {
-    let dir = TempDir::new("kill");
-    let mcap = dir.path("k.mcap");
-    let mut r = RunningRun::start(&[
-        &scenario("ch8-coupled.toml"),
-        "--set",
-        "sim.duration_s=200",
-        "--out",
-        &mcap,
-    ]);
-    let id = r.run_id();
-    let pid = r.pid_of("controller-node");
-    harness::wait_for_record(&mcap, 20_000, 60.0);
-    signal(pid, "KILL");
+    let l = LongRun::start("kill", "ch8-coupled.toml", "controller-node", &[]);
+    signal(l.pid, "KILL");
     let t0 = std::time::Instant::now();
-    let (code, _out, err) = r.finish(30.0);
+    let (code, _out, err) = l.run.finish(30.0);
     assert!(t0.elapsed().as_secs_f64() < 10.0, "took {:?}", t0.elapsed());
     assert_eq!(code, Some(1), "{err}");
     assert!(
         err.contains("controller-node failed (signal 9 (SIGKILL)) near tick"),
         "{err}"
     );
-    let rec = Recording::read(Path::new(&mcap)).unwrap();
+    let rec = Recording::read(Path::new(&l.mcap)).unwrap();
     assert!(rec.counts()["/plant/state"] > 1000, "{:?}", rec.counts());
     assert_eq!(rec.metadata["result"]["complete"], "false");
-    assert!(leftovers(&id).is_empty(), "{:?}", leftovers(&id));
+    assert!(leftovers(&l.id).is_empty(), "{:?}", leftovers(&l.id));
 }
 
 /// A node that stops making progress (SIGSTOP) is found by the hang timeout and named.
 #[test]
 fn hung_node_is_detected_and_named() {
-    let dir = TempDir::new("hang");
-    let mcap = dir.path("h.mcap");
-    let mut r = RunningRun::start(&[
-        &scenario("ch6-pd.toml"),
-        "--set",
-        "sim.duration_s=200",
-        "--out",
-        &mcap,
-        "--hang-timeout-s",
-        "2",
-    ]);
-    let id = r.run_id();
-    let pid = r.pid_of("plant-node");
-    harness::wait_for_record(&mcap, 20_000, 60.0);
-    signal(pid, "STOP");
-    let (code, _out, err) = r.finish(30.0);
+    let l = LongRun::start(
+        "hang",
+        "ch6-pd.toml",
+        "plant-node",
+        &["--hang-timeout-s", "2"],
+    );
+    signal(l.pid, "STOP");
+    let (code, _out, err) = l.run.finish(30.0);
     assert_eq!(code, Some(1), "{err}");
     assert!(
         err.contains("plant-node hung: no tick progress for 2.0 s"),
         "{err}"
     );
-    assert!(Recording::read(Path::new(&mcap)).unwrap().counts()["/plant/state"] > 1000);
-    assert!(leftovers(&id).is_empty(), "{:?}", leftovers(&id));
+    assert!(Recording::read(Path::new(&l.mcap)).unwrap().counts()["/plant/state"] > 1000);
+    assert!(leftovers(&l.id).is_empty(), "{:?}", leftovers(&l.id));
 }
 
 /// Ctrl-C: the same orderly stop; the MCAP is complete and valid afterwards.
 #[test]
 fn ctrl_c_stops_in_order_and_keeps_a_valid_record() {
-    let dir = TempDir::new("int");
-    let mcap = dir.path("i.mcap");
-    let mut r = RunningRun::start(&[
-        &scenario("ch6-pd.toml"),
-        "--set",
-        "sim.duration_s=200",
-        "--out",
-        &mcap,
-    ]);
-    let id = r.run_id();
-    r.pid_of("plant-node");
-    harness::wait_for_record(&mcap, 20_000, 60.0);
-    signal(r.child.id() as i32, "INT");
-    let (code, out, err) = r.finish(30.0);
+    let l = LongRun::start("int", "ch6-pd.toml", "plant-node", &[]);
+    signal(l.run.child.id() as i32, "INT");
+    let (code, out, err) = l.run.finish(30.0);
     assert_eq!(code, Some(130), "{err}");
     assert!(err.contains("interrupted"), "{err}");
-    let rec = Recording::read(Path::new(&mcap)).unwrap();
+    let rec = Recording::read(Path::new(&l.mcap)).unwrap();
     assert!(!rec.recovered, "the recorder finished the file");
     let n = rec.counts()["/plant/state"];
     assert!(n > 1000);
@@ -601,7 +571,7 @@ fn ctrl_c_stops_in_order_and_keeps_a_valid_record() {
     assert!(sensor.abs_diff(n) <= 200, "sensor {sensor} vs state {n}");
     assert_eq!(rec.metadata["result"]["complete"], "false");
     assert!(out.contains("/plant/state"), "summary printed: {out}");
-    assert!(leftovers(&id).is_empty(), "{:?}", leftovers(&id));
+    assert!(leftovers(&l.id).is_empty(), "{:?}", leftovers(&l.id));
 }
 
 /// Two runs at once on one machine do not see each other.
@@ -1153,27 +1123,16 @@ fn issue_4_republish_reaches_an_external_subscriber() {
 /// named, and the others are stopped.
 #[test]
 fn node_exiting_early_stops_the_run() {
-    let dir = TempDir::new("early");
-    let mcap = dir.path("e.mcap");
-    let mut r = RunningRun::start(&[
-        &scenario("ch8-coupled.toml"),
-        "--set",
-        "sim.duration_s=200",
-        "--out",
-        &mcap,
-    ]);
-    let id = r.run_id();
-    let pid = r.pid_of("track-node");
-    harness::wait_for_record(&mcap, 20_000, 60.0);
-    signal(pid, "TERM");
-    let (code, _out, err) = r.finish(30.0);
+    let l = LongRun::start("early", "ch8-coupled.toml", "track-node", &[]);
+    signal(l.pid, "TERM");
+    let (code, _out, err) = l.run.finish(30.0);
     assert_eq!(code, Some(1), "{err}");
     assert!(
         err.contains("track-node was stopped (exit status 3) near tick"),
         "{err}"
     );
-    assert!(Recording::read(Path::new(&mcap)).unwrap().counts()["/plant/state"] > 1000);
-    assert!(leftovers(&id).is_empty(), "{:?}", leftovers(&id));
+    assert!(Recording::read(Path::new(&l.mcap)).unwrap().counts()["/plant/state"] > 1000);
+    assert!(leftovers(&l.id).is_empty(), "{:?}", leftovers(&l.id));
 }
 
 /// --realtime paces ticks to the wall clock and reports overruns.

@@ -227,3 +227,40 @@ pub fn wait_for_record(path: &str, min_bytes: u64, secs: f64) {
     }
     panic!("{path} did not grow past {min_bytes} bytes within {secs} s");
 }
+
+/// A 200 s run of a bundled scenario that is well under way (its record has grown past its
+/// first chunk): the starting point of the tests that disturb a run.
+pub struct LongRun {
+    /// The `emslev run` process.
+    pub run: RunningRun,
+    /// Its run id.
+    pub id: String,
+    /// Pid of the node named at the start.
+    pub pid: i32,
+    /// The record being written.
+    pub mcap: String,
+    _dir: TempDir,
+}
+
+impl LongRun {
+    /// Starts `emslev run SCENARIO --set sim.duration_s=200 --out … EXTRA` and waits for the
+    /// record to grow; `node` is the binary whose pid is wanted.
+    pub fn start(tag: &str, scenario_file: &str, node: &str, extra: &[&str]) -> Self {
+        let dir = TempDir::new(tag);
+        let mcap = dir.path(&format!("{tag}.mcap"));
+        let sc = scenario(scenario_file);
+        let mut args = vec![sc.as_str(), "--set", "sim.duration_s=200", "--out", &mcap];
+        args.extend_from_slice(extra);
+        let mut run = RunningRun::start(&args);
+        let id = run.run_id();
+        let pid = run.pid_of(node);
+        wait_for_record(&mcap, 20_000, 60.0);
+        Self {
+            run,
+            id,
+            pid,
+            mcap,
+            _dir: dir,
+        }
+    }
+}
