@@ -257,12 +257,17 @@ pub enum Replay {
         /// Multiple of the recorded cadence.
         #[arg(long, default_value_t = 1.0)]
         speed: f64,
-        /// As fast as possible (a consumer must keep within the 8192-sample queues).
+        /// As fast as the subscribers take the samples (a full 8192-sample queue holds the
+        /// publisher back).
         #[arg(long)]
         max: bool,
         /// Wait for this many subscribers on /plant/state before the first sample.
         #[arg(long, default_value_t = 0)]
         wait_subscribers: usize,
+        /// After the last sample, wait up to this long for the subscribers to leave (samples
+        /// not yet taken are lost when the publisher goes away).
+        #[arg(long, value_name = "S", default_value_t = 10.0)]
+        linger_s: f64,
     },
     /// Rewrite a file cut short by a crash as a valid MCAP.
     Recover {
@@ -1024,10 +1029,8 @@ fn replay(what: Replay) -> Result<i32> {
             speed,
             max,
             wait_subscribers,
-        } => {
-            run::republish(&mcap, run_id, speed, max, wait_subscribers)?;
-            Ok(0)
-        }
+            linger_s,
+        } => run::republish(&mcap, run_id, speed, max, wait_subscribers, linger_s),
         Replay::Recover { input, output } => {
             let n = rp::recover(&input, &output).map_err(read_err)?;
             println!(

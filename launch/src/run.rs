@@ -684,7 +684,8 @@ pub fn republish(
     speed: f64,
     max: bool,
     wait_subscribers: usize,
-) -> Result<()> {
+    linger_s: f64,
+) -> Result<i32> {
     use emslev_core::msg::{
         DeflectionMsg, ForceMsg, Message, PlantStateMsg, SensorMsg, VoltageMsg,
     };
@@ -692,6 +693,11 @@ pub fn republish(
     let rec = Recording::read(mcap).map_err(usage)?;
     if !(speed.is_finite() && speed > 0.0) {
         return Err(usage(format!("--speed = {speed}: must be positive")));
+    }
+    if !(linger_s.is_finite() && linger_s >= 0.0) {
+        return Err(usage(format!(
+            "--linger-s = {linger_s}: must be zero or positive"
+        )));
     }
     let run_id = run_id.unwrap_or_else(fresh_run_id);
     validate_run_id(&run_id).map_err(usage)?;
@@ -771,6 +777,7 @@ pub fn republish(
         await_subscribers(&pp, wait_subscribers, &stop, Duration::from_secs(600)).map_err(err)?;
     }
     let start = now();
+    let mut sent = 0usize;
     for (t, _, m) in &all {
         if stop.is_set() {
             break;
@@ -782,24 +789,51 @@ pub fn republish(
                 std::thread::sleep(due - n);
             }
         }
-        match m {
+        let r = match m {
             Any::D(x) => pd.send(x),
             Any::S(x) => ps.send(x),
             Any::P(x) => pp.send(x),
             Any::F(x) => pf.send(x),
             Any::V(x) => pv.send(x),
             Any::E(x) => pe.send(x),
+        };
+        match r {
+            Ok(()) => sent += 1,
+            // A send blocked on a full queue is released by Ctrl-C.
+            Err(emslev_core::transport::TransportError::Stopped) => break,
+            Err(x) => return Err(err(x)),
         }
-        .map_err(err)?;
     }
-    // Give subscribers time to take the last samples before the publishers go away.
-    std::thread::sleep(Duration::from_millis(500));
+    let elapsed = start.elapsed().as_secs_f64();
+    // iceoryx2 drops the samples a subscriber has not taken when their publisher goes away:
+    // stay until every subscriber has left (it has taken the FINAL sample), or `linger_s`.
+    let subscribed = |ps: [usize; 6]| ps.iter().sum::<usize>();
+    let counts = || {
+        [
+            pd.subscribers(),
+            ps.subscribers(),
+            pp.subscribers(),
+            pf.subscribers(),
+            pv.subscribers(),
+            pe.subscribers(),
+        ]
+    };
+    if subscribed(counts()) > 0 && !stop.is_set() {
+        eprintln!(
+            "[republish] all sent; waiting up to {linger_s} s for the subscribers to take the last samples and leave (--linger-s)"
+        );
+        let t0 = now();
+        while subscribed(counts()) > 0 && !stop.is_set() && t0.elapsed().as_secs_f64() < linger_s {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+    let interrupted = sent < all.len();
     println!(
-        "republished {} messages in {:.3} s on run id {run_id}",
+        "republished {sent} of {} messages in {elapsed:.3} s on run id {run_id}{}",
         all.len(),
-        start.elapsed().as_secs_f64()
+        if interrupted { " (interrupted)" } else { "" }
     );
     drop((pd, ps, pp, pf, pv, pe, bus));
     let _ = clean(&run_id);
-    Ok(())
+    Ok(if interrupted { 130 } else { 0 })
 }

@@ -1061,17 +1061,20 @@ fn issue_4_interaction_spectra_match_the_eigenfrequencies() {
     assert_eq!(&std::fs::read(&png).unwrap()[..4], b"\x89PNG");
 }
 
-/// An external process subscribes under a new run id and receives every recorded sample.
+/// An external process subscribes under a new run id and receives every recorded sample,
+/// also when it falls behind by more than a queue (`--max` goes as fast as it takes them);
+/// republish stays until it has left; Ctrl-C releases a republish held back by a stalled
+/// subscriber.
 #[test]
 fn issue_4_republish_reaches_an_external_subscriber() {
     use emslev_core::transport::iox::{remove_run_files, Iceoryx2};
-    use emslev_core::transport::{recv_tick, StopFlag, Transport, WaitStrategy};
+    use emslev_core::transport::{recv_tick, StopFlag, Transport, WaitStrategy, QUEUE_DEPTH};
     let dir = TempDir::new("repub");
     let mcap = dir.path("r.mcap");
     run_ok(&[
         &scenario("ch6-pd.toml"),
         "--set",
-        "sim.duration_s=0.05",
+        "sim.duration_s=0.2",
         "--out",
         &mcap,
     ]);
@@ -1079,40 +1082,80 @@ fn issue_4_republish_reaches_an_external_subscriber() {
         .unwrap()
         .decode::<PlantStateMsg>()
         .unwrap();
-    let id = format!("repub{}", std::process::id());
-    let bus = Iceoryx2::new(&id, "external", StopFlag::new(), WaitStrategy::default()).unwrap();
-    let mut sub = bus.subscriber::<PlantStateMsg>().unwrap();
-    let child = std::process::Command::new(harness::bin("emslev"))
-        .args([
-            "replay",
-            "republish",
-            &mcap,
-            "--run-id",
-            &id,
-            "--max",
-            "--wait-subscribers",
-            "1",
-        ])
-        .stderr(std::process::Stdio::null())
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    assert!(recorded.len() > 2 * QUEUE_DEPTH);
+    let republish = |id: &str| {
+        std::process::Command::new(harness::bin("emslev"))
+            .args([
+                "replay",
+                "republish",
+                &mcap,
+                "--run-id",
+                id,
+                "--max",
+                "--wait-subscribers",
+                "1",
+            ])
+            .stderr(std::process::Stdio::null())
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
     let stop = StopFlag::new();
-    for (k, want) in recorded.iter().enumerate() {
-        let got = recv_tick(
-            &mut sub,
+    let recv = |sub: &mut _, k: usize| {
+        recv_tick(
+            sub,
             WaitStrategy::default(),
             &stop,
             std::time::Duration::from_secs(20),
             k as u64,
         )
-        .unwrap();
-        assert_eq!(&got, want, "tick {k}");
+        .unwrap()
+    };
+
+    let id = format!("repub{}", std::process::id());
+    let bus = Iceoryx2::new(&id, "external", StopFlag::new(), WaitStrategy::default()).unwrap();
+    let mut sub = bus.subscriber::<PlantStateMsg>().unwrap();
+    let child = republish(&id);
+    assert_eq!(recv(&mut sub, 0), recorded[0]);
+    // Fall behind: the queue fills and holds the publisher back instead of dropping.
+    std::thread::sleep(std::time::Duration::from_secs(1));
+    for (k, want) in recorded.iter().enumerate().skip(1) {
+        assert_eq!(&recv(&mut sub, k), want, "tick {k}");
     }
+    // republish lingers while we are subscribed, and ends when we leave.
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    drop(sub);
+    let t0 = std::time::Instant::now();
     let out = child.wait_with_output().unwrap();
+    assert!(t0.elapsed().as_secs_f64() < 8.0, "{:?}", t0.elapsed());
     assert!(out.status.success());
-    assert!(String::from_utf8_lossy(&out.stdout)
-        .contains(&format!("republished {} messages", 3 * 5001 + 2)));
+    let n = 3 * recorded.len() + 2;
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains(&format!("republished {n} of {n} messages")),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    drop(bus);
+    remove_run_files(&id).unwrap();
+    assert!(leftovers(&id).is_empty());
+
+    // A subscriber that stops taking samples holds republish back until Ctrl-C.
+    let id = format!("repubint{}", std::process::id());
+    let bus = Iceoryx2::new(&id, "stalled", StopFlag::new(), WaitStrategy::default()).unwrap();
+    let mut sub = bus.subscriber::<PlantStateMsg>().unwrap();
+    let mut child = republish(&id);
+    assert_eq!(recv(&mut sub, 0), recorded[0]);
+    std::thread::sleep(std::time::Duration::from_millis(800));
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "republish did not wait"
+    );
+    signal(child.id() as i32, "INT");
+    let t0 = std::time::Instant::now();
+    let out = child.wait_with_output().unwrap();
+    assert!(t0.elapsed().as_secs_f64() < 5.0, "{:?}", t0.elapsed());
+    assert_eq!(out.status.code(), Some(130));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("(interrupted)"));
     drop(sub);
     drop(bus);
     remove_run_files(&id).unwrap();

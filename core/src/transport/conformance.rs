@@ -75,21 +75,48 @@ fn ordering_within_the_queue_depth<B: Backend>(b: &B) {
     });
 }
 
-/// The in-process backend is stronger: a full queue blocks the publisher.
-fn inprocess_blocks_on_a_full_queue(b: &InBackend) {
+/// Lets a subscriber attach to a publisher that has appeared: iceoryx2 connects the receiving
+/// side when the subscriber next polls, and until then a full queue drops instead of blocking.
+fn attach<M: Message, S: Receive<M>>(sub: &mut S, ready: &AtomicU64) {
+    while ready.load(Ordering::SeqCst) == 0 {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    assert!(sub.try_recv().unwrap().is_none());
+    ready.store(2, Ordering::SeqCst);
+}
+
+fn await_attach(ready: &AtomicU64) {
+    ready.store(1, Ordering::SeqCst);
+    while ready.load(Ordering::SeqCst) != 2 {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+/// A full lossless queue blocks the publisher until the subscriber takes samples; nothing is
+/// lost or reordered on the way.
+fn full_queue_blocks_the_publisher<B: Backend>(b: &B) {
     let n = (QUEUE_DEPTH + 500) as u64;
     let sent = AtomicU64::new(0);
-    let rx = b.node("rx");
+    let received = AtomicU64::new(0);
+    let ready = AtomicU64::new(0);
+    let rx = b.node("rx3");
     let mut sub = rx.subscriber::<SensorMsg>().unwrap();
     std::thread::scope(|s| {
         s.spawn(|| {
-            let mut p = b.node("tx").publisher::<SensorMsg>().unwrap();
+            let tx = b.node("tx3");
+            let mut p = tx.publisher::<SensorMsg>().unwrap();
+            await_subscribers(&p, 1, tx.stop(), Duration::from_secs(5)).unwrap();
+            await_attach(&ready);
             for k in 0..n {
                 p.send(&sensor(k)).unwrap();
                 sent.store(k + 1, Ordering::SeqCst);
             }
+            while received.load(Ordering::SeqCst) < n {
+                std::thread::sleep(Duration::from_millis(1));
+            }
         });
-        std::thread::sleep(Duration::from_millis(200));
+        attach(&mut sub, &ready);
+        std::thread::sleep(Duration::from_millis(300));
         assert_eq!(
             sent.load(Ordering::SeqCst),
             QUEUE_DEPTH as u64,
@@ -97,19 +124,50 @@ fn inprocess_blocks_on_a_full_queue(b: &InBackend) {
         );
         let stop = StopFlag::new();
         for k in 0..n {
-            assert_eq!(
-                recv_tick(
-                    &mut sub,
-                    WaitStrategy::default(),
-                    &stop,
-                    Duration::from_secs(5),
-                    k
-                )
-                .unwrap(),
-                sensor(k)
-            );
+            let m = recv_tick(
+                &mut sub,
+                WaitStrategy::default(),
+                &stop,
+                Duration::from_secs(5),
+                k,
+            )
+            .unwrap();
+            assert_eq!(m, sensor(k), "sample {k}");
+            received.store(k + 1, Ordering::SeqCst);
         }
     });
+}
+
+/// A publisher blocked on a consumer that never takes anything returns `Stopped` once the
+/// stop flag is set (Ctrl-C must reach it). Sets the backend's stop flag: run it last.
+fn stop_releases_a_blocked_publisher<B: Backend>(b: &B) {
+    let rx = b.node("rx4");
+    let mut sub = rx.subscriber::<SensorMsg>().unwrap();
+    let tx = b.node("tx4");
+    let mut p = tx.publisher::<SensorMsg>().unwrap();
+    await_subscribers(&p, 1, tx.stop(), Duration::from_secs(5)).unwrap();
+    let ready = AtomicU64::new(1);
+    attach(&mut sub, &ready);
+    for k in 0..QUEUE_DEPTH as u64 {
+        p.send(&sensor(k)).unwrap();
+    }
+    let mut t0 = crate::pacing::Stopwatch::start();
+    let flag = tx.stop().clone();
+    std::thread::scope(|s| {
+        s.spawn(move || {
+            std::thread::sleep(Duration::from_millis(200));
+            flag.set();
+        });
+        match p.send(&sensor(QUEUE_DEPTH as u64)) {
+            Err(TransportError::Stopped) => {}
+            other => panic!("blocked send not released by the stop flag: {other:?}"),
+        }
+    });
+    let waited = t0.elapsed_s();
+    assert!(
+        waited >= 0.15,
+        "the send did not block on the full queue ({waited} s)"
+    );
 }
 
 fn lockstep_checks<B: Backend>(b: &B) {
@@ -182,7 +240,8 @@ fn inprocess_backend_conforms() {
     let b = InBackend(InProcess::new(StopFlag::new()));
     ordering_within_the_queue_depth(&b);
     lockstep_checks(&b);
-    inprocess_blocks_on_a_full_queue(&InBackend(InProcess::new(StopFlag::new())));
+    full_queue_blocks_the_publisher(&b);
+    stop_releases_a_blocked_publisher(&b);
 }
 
 #[test]
@@ -199,6 +258,8 @@ fn iceoryx2_backend_conforms_and_cleans_up() {
         let b = IoxBackend(id.clone(), StopFlag::new());
         ordering_within_the_queue_depth(&b);
         lockstep_checks(&b);
+        full_queue_blocks_the_publisher(&b);
+        stop_releases_a_blocked_publisher(&b);
     }
     remove_run_files(&id).unwrap();
     assert!(run_files(&id).is_empty(), "{:?}", run_files(&id));

@@ -17,6 +17,9 @@ struct Chan<M> {
     space: Condvar,
     cap: usize,
     lossless: bool,
+    /// Set when the subscriber goes away: a publisher no longer waits for it (as iceoryx2
+    /// skips a disconnected receiver).
+    closed: std::sync::atomic::AtomicBool,
 }
 
 struct Topic<M> {
@@ -81,9 +84,20 @@ pub struct InPub<M> {
     stop: StopFlag,
 }
 
-/// Subscriber port.
+/// Subscriber port; dropping it unsubscribes.
 pub struct InSub<M> {
     chan: Arc<Chan<M>>,
+    topic: Arc<Topic<M>>,
+}
+
+impl<M> Drop for InSub<M> {
+    fn drop(&mut self) {
+        self.chan
+            .closed
+            .store(true, std::sync::atomic::Ordering::SeqCst);
+        lock(&self.topic.subs).retain(|c| !Arc::ptr_eq(c, &self.chan));
+        self.chan.space.notify_all();
+    }
 }
 
 impl<M: Message> Publish<M> for InPub<M> {
@@ -92,7 +106,7 @@ impl<M: Message> Publish<M> for InPub<M> {
         for c in subs {
             let mut q = lock(&c.q);
             if c.lossless {
-                while q.len() >= c.cap {
+                while q.len() >= c.cap && !c.closed.load(std::sync::atomic::Ordering::SeqCst) {
                     if self.stop.is_set() {
                         return Err(TransportError::Stopped);
                     }
@@ -154,9 +168,11 @@ impl Transport for InProcess {
             space: Condvar::new(),
             cap: if lossless { QUEUE_DEPTH } else { 16 },
             lossless,
+            closed: std::sync::atomic::AtomicBool::new(false),
         });
-        lock(&self.bus.topic::<M>().subs).push(chan.clone());
-        Ok(InSub { chan })
+        let topic = self.bus.topic::<M>();
+        lock(&topic.subs).push(chan.clone());
+        Ok(InSub { chan, topic })
     }
 
     fn stop(&self) -> &StopFlag {

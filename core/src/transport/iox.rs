@@ -13,6 +13,7 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::{BackpressureAction, BackpressureInfo};
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 use iceoryx2::service::port_factory::PortFactory as _;
@@ -135,6 +136,7 @@ impl Iceoryx2 {
 
 /// Publisher port: the sample goes out zero-copy, then the wake-up.
 pub struct IoxPub<M: Message> {
+    stop: StopFlag,
     service: PortFactory<ipc::Service, M, ()>,
     publisher: Publisher<ipc::Service, M, ()>,
     notifier: Notifier<ipc::Service>,
@@ -153,7 +155,13 @@ impl<M: Message> Publish<M> for IoxPub<M> {
             .loan_uninit()
             .map_err(|e| err("loan", M::TOPIC, e))?;
         let s = s.write_payload(*m);
-        s.send().map_err(|e| err("send", M::TOPIC, e))?;
+        s.send().map_err(|e| {
+            if self.stop.is_set() {
+                TransportError::Stopped
+            } else {
+                err("send", M::TOPIC, e)
+            }
+        })?;
         self.notifier
             .notify()
             .map_err(|e| err("notify", M::TOPIC, e))?;
@@ -198,9 +206,25 @@ impl Transport for Iceoryx2 {
         } else {
             BackpressureStrategy::DiscardData
         };
+        // A full lossless queue blocks the send (iceoryx2 retries while the subscriber is
+        // connected); the handler ends the wait when a stop is requested, so a stalled
+        // consumer cannot make a node or `replay republish` deaf to Ctrl-C.
+        // (The handler must answer `Retry` itself: after `FollowBackpressureyStrategy`
+        // iceoryx2 stops asking it.)
+        let stop = self.stop.clone();
+        let keep = lossless(M::TOPIC);
         let publisher = service
             .publisher_builder()
             .backpressure_strategy(strategy)
+            .set_backpressure_handler(move |_: &BackpressureInfo| {
+                if stop.is_set() {
+                    BackpressureAction::DiscardDataAndFail
+                } else if keep {
+                    BackpressureAction::Retry
+                } else {
+                    BackpressureAction::DiscardData
+                }
+            })
             .max_loaned_samples(4)
             .create()
             .map_err(|e| err("create publisher", M::TOPIC, e))?;
@@ -209,6 +233,7 @@ impl Transport for Iceoryx2 {
             .create()
             .map_err(|e| err("create notifier", M::TOPIC, e))?;
         Ok(IoxPub {
+            stop: self.stop.clone(),
             service,
             publisher,
             notifier,

@@ -2,10 +2,12 @@
 //! [`inproc::InProcess`] (threads and real queues, always compiled) and [`iox::Iceoryx2`]
 //! (zero-copy shared memory between processes). One conformance suite runs on both.
 //!
-//! Every topic is lossless except `/progress`, which keeps the latest samples only. iceoryx2
-//! 0.10 does not block a publisher on a full subscriber queue (measured: with safe overflow off
-//! and `RetryUntilDelivered` the sample reaches 0 recipients), and it drops samples a
-//! subscriber has not taken yet when their publisher goes away. So losslessness is kept one
+//! Every topic is lossless except `/progress`, which keeps the latest samples only. With safe
+//! overflow off, iceoryx2 0.10 blocks a publisher on a full subscriber queue only once that
+//! subscriber has attached to the publisher (it does so when it next polls after the publisher
+//! appeared); until then a full queue drops the sample, and samples a subscriber has not taken
+//! yet are dropped when their publisher goes away. A blocked send ends with
+//! [`TransportError::Stopped`] when the stop flag is set. So losslessness is also kept one
 //! level up, in [`crate::node::Credits`]: the plant, which paces the loop, never runs more
 //! than [`CREDIT_WINDOW`] ticks ahead of what the recorder has written, and no node drops its
 //! ports before the recorder reports it is done. A receiver waits with a [`WaitStrategy`]: a bounded
