@@ -38,6 +38,23 @@ impl Backend for IoxBackend {
     }
 }
 
+/// Receives ticks 0..n in order and unchanged, counting them in `received`.
+fn take_in_order<S: Receive<SensorMsg>>(sub: &mut S, n: u64, received: &AtomicU64) {
+    let stop = StopFlag::new();
+    for k in 0..n {
+        let m = recv_tick(
+            sub,
+            WaitStrategy::default(),
+            &stop,
+            Duration::from_secs(5),
+            k,
+        )
+        .unwrap();
+        assert_eq!(m, sensor(k), "sample {k} changed in transit");
+        received.store(k + 1, Ordering::SeqCst);
+    }
+}
+
 fn ordering_within_the_queue_depth<B: Backend>(b: &B) {
     let n = (QUEUE_DEPTH - 8) as u64;
     let rx = b.node("rx");
@@ -59,19 +76,7 @@ fn ordering_within_the_queue_depth<B: Backend>(b: &B) {
         });
         // Nobody receives for a while: everything within the queue depth must wait for us.
         std::thread::sleep(Duration::from_millis(200));
-        let stop = StopFlag::new();
-        for k in 0..n {
-            let m = recv_tick(
-                &mut sub,
-                WaitStrategy::default(),
-                &stop,
-                Duration::from_secs(5),
-                k,
-            )
-            .unwrap();
-            assert_eq!(m, sensor(k), "sample {k} changed in transit");
-            received.store(k + 1, Ordering::SeqCst);
-        }
+        take_in_order(&mut sub, n, &received);
     });
 }
 
@@ -122,19 +127,7 @@ fn full_queue_blocks_the_publisher<B: Backend>(b: &B) {
             QUEUE_DEPTH as u64,
             "publisher must stop at a full queue"
         );
-        let stop = StopFlag::new();
-        for k in 0..n {
-            let m = recv_tick(
-                &mut sub,
-                WaitStrategy::default(),
-                &stop,
-                Duration::from_secs(5),
-                k,
-            )
-            .unwrap();
-            assert_eq!(m, sensor(k), "sample {k}");
-            received.store(k + 1, Ordering::SeqCst);
-        }
+        take_in_order(&mut sub, n, &received);
     });
 }
 
