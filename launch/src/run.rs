@@ -764,7 +764,7 @@ pub fn republish(
         all.len(),
         mcap.display(),
         if max {
-            "as fast as possible".to_string()
+            "as fast as the subscribers take them".to_string()
         } else {
             format!("{speed}× recorded cadence")
         }
@@ -807,23 +807,20 @@ pub fn republish(
     let elapsed = start.elapsed().as_secs_f64();
     // iceoryx2 drops the samples a subscriber has not taken when their publisher goes away:
     // stay until every subscriber has left (it has taken the FINAL sample), or `linger_s`.
-    let subscribed = |ps: [usize; 6]| ps.iter().sum::<usize>();
-    let counts = || {
-        [
-            pd.subscribers(),
-            ps.subscribers(),
-            pp.subscribers(),
-            pf.subscribers(),
-            pv.subscribers(),
-            pe.subscribers(),
-        ]
+    let subscribed = || {
+        pd.subscribers()
+            + ps.subscribers()
+            + pp.subscribers()
+            + pf.subscribers()
+            + pv.subscribers()
+            + pe.subscribers()
     };
-    if subscribed(counts()) > 0 && !stop.is_set() {
+    if subscribed() > 0 && !stop.is_set() {
         eprintln!(
             "[republish] all sent; waiting up to {linger_s} s for the subscribers to take the last samples and leave (--linger-s)"
         );
         let t0 = now();
-        while subscribed(counts()) > 0 && !stop.is_set() && t0.elapsed().as_secs_f64() < linger_s {
+        while subscribed() > 0 && !stop.is_set() && t0.elapsed().as_secs_f64() < linger_s {
             std::thread::sleep(Duration::from_millis(10));
         }
     }

@@ -307,18 +307,10 @@ fn write_front<M: Message, S: Receive<M>, W: std::io::Write + std::io::Seek>(
 impl<T: Transport> Channels<T> {
     fn new(t: &T, coupled: bool) -> Result<Self, TransportError> {
         Ok(Self {
-            defl: if coupled {
-                Some(Chan::new(t.subscriber()?))
-            } else {
-                None
-            },
+            defl: coupled.then(|| t.subscriber().map(Chan::new)).transpose()?,
             sensor: Chan::new(t.subscriber()?),
             state: Chan::new(t.subscriber()?),
-            force: if coupled {
-                Some(Chan::new(t.subscriber()?))
-            } else {
-                None
-            },
+            force: coupled.then(|| t.subscriber().map(Chan::new)).transpose()?,
             volt: Chan::new(t.subscriber()?),
             events: Chan::new(t.subscriber()?),
         })

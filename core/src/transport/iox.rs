@@ -201,7 +201,8 @@ impl Transport for Iceoryx2 {
 
     fn publisher<M: Message>(&self) -> Result<IoxPub<M>, TransportError> {
         let service = pubsub_service::<M>(&self.node)?;
-        let strategy = if lossless(M::TOPIC) {
+        let keep = lossless(M::TOPIC);
+        let strategy = if keep {
             BackpressureStrategy::RetryUntilDelivered
         } else {
             BackpressureStrategy::DiscardData
@@ -212,7 +213,6 @@ impl Transport for Iceoryx2 {
         // (The handler must answer `Retry` itself: after `FollowBackpressureyStrategy`
         // iceoryx2 stops asking it.)
         let stop = self.stop.clone();
-        let keep = lossless(M::TOPIC);
         let publisher = service
             .publisher_builder()
             .backpressure_strategy(strategy)
