@@ -131,6 +131,43 @@ fn full_queue_blocks_the_publisher<B: Backend>(b: &B) {
     });
 }
 
+/// A subscriber that exists before the publisher but polls only late (it has not attached
+/// yet) still gets every sample: the publisher holds at a full queue instead of skipping it
+/// (`replay republish --max` to an external subscriber once lost everything past the queue
+/// depth this way).
+fn late_attaching_subscriber_loses_nothing<B: Backend>(b: &B) {
+    let n = (QUEUE_DEPTH + 500) as u64;
+    let sent = AtomicU64::new(0);
+    let received = AtomicU64::new(0);
+    let rx = b.node("rx5");
+    let mut sub = rx.subscriber::<SensorMsg>().unwrap();
+    std::thread::scope(|s| {
+        s.spawn(|| {
+            let tx = b.node("tx5");
+            let mut p = tx.publisher::<SensorMsg>().unwrap();
+            await_subscribers(&p, 1, tx.stop(), Duration::from_secs(5)).unwrap();
+            for k in 0..n {
+                p.send(&sensor(k)).unwrap();
+                sent.store(k + 1, Ordering::SeqCst);
+            }
+            while received.load(Ordering::SeqCst) < n {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        });
+        // No poll at all until the publisher has long filled the queue.
+        while sent.load(Ordering::SeqCst) < QUEUE_DEPTH as u64 {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        std::thread::sleep(Duration::from_millis(300));
+        assert_eq!(
+            sent.load(Ordering::SeqCst),
+            QUEUE_DEPTH as u64,
+            "publisher must hold at the full queue of a subscriber that has not attached"
+        );
+        take_in_order(&mut sub, n, &received);
+    });
+}
+
 /// A publisher blocked on a consumer that never takes anything returns `Stopped` once the
 /// stop flag is set (Ctrl-C must reach it). Sets the backend's stop flag: run it last.
 fn stop_releases_a_blocked_publisher<B: Backend>(b: &B) {
@@ -234,6 +271,7 @@ fn inprocess_backend_conforms() {
     ordering_within_the_queue_depth(&b);
     lockstep_checks(&b);
     full_queue_blocks_the_publisher(&b);
+    late_attaching_subscriber_loses_nothing(&b);
     stop_releases_a_blocked_publisher(&b);
 }
 
@@ -252,6 +290,7 @@ fn iceoryx2_backend_conforms_and_cleans_up() {
         ordering_within_the_queue_depth(&b);
         lockstep_checks(&b);
         full_queue_blocks_the_publisher(&b);
+        late_attaching_subscriber_loses_nothing(&b);
         stop_releases_a_blocked_publisher(&b);
     }
     remove_run_files(&id).unwrap();

@@ -137,6 +137,7 @@ impl Iceoryx2 {
 /// Publisher port: the sample goes out zero-copy, then the wake-up.
 pub struct IoxPub<M: Message> {
     stop: StopFlag,
+    lossless: bool,
     service: PortFactory<ipc::Service, M, ()>,
     publisher: Publisher<ipc::Service, M, ()>,
     notifier: Notifier<ipc::Service>,
@@ -148,14 +149,15 @@ pub struct IoxSub<M: Message> {
     listener: Listener<ipc::Service>,
 }
 
-impl<M: Message> Publish<M> for IoxPub<M> {
-    fn send(&mut self, m: &M) -> Result<(), TransportError> {
+impl<M: Message> IoxPub<M> {
+    /// One zero-copy send and its wake-up; returns how many subscribers took the sample.
+    fn send_once(&mut self, m: &M) -> Result<usize, TransportError> {
         let s = self
             .publisher
             .loan_uninit()
             .map_err(|e| err("loan", M::TOPIC, e))?;
         let s = s.write_payload(*m);
-        s.send().map_err(|e| {
+        let delivered = s.send().map_err(|e| {
             if self.stop.is_set() {
                 TransportError::Stopped
             } else {
@@ -165,6 +167,42 @@ impl<M: Message> Publish<M> for IoxPub<M> {
         self.notifier
             .notify()
             .map_err(|e| err("notify", M::TOPIC, e))?;
+        Ok(delivered)
+    }
+}
+
+impl<M: Message> Publish<M> for IoxPub<M> {
+    /// Lossless topics: a subscriber that has not attached yet (it attaches on its first poll
+    /// after this publisher appeared) gets samples into its queue until the queue is full, and
+    /// then iceoryx2 0.10 skips it without an error, counting it out of the recipients. A send
+    /// that reached none of the connected subscribers is therefore repeated until the
+    /// subscriber has attached and made room (nobody got it, so nobody gets it twice); one
+    /// that reached only some of them is an error, never a silent loss.
+    fn send(&mut self, m: &M) -> Result<(), TransportError> {
+        let delivered = self.send_once(m)?;
+        if !self.lossless {
+            return Ok(());
+        }
+        if delivered == 0 {
+            let mut pause = Duration::from_micros(50);
+            while self.subscribers() > 0 && self.send_once(m)? == 0 {
+                if self.stop.is_set() {
+                    return Err(TransportError::Stopped);
+                }
+                std::thread::sleep(pause);
+                pause = (pause * 2).min(Duration::from_millis(5));
+            }
+            return Ok(());
+        }
+        let subscribers = self.subscribers();
+        if delivered < subscribers {
+            return Err(TransportError::Undelivered {
+                topic: M::TOPIC.to_string(),
+                tick: m.header().tick,
+                delivered,
+                subscribers,
+            });
+        }
         Ok(())
     }
 
@@ -234,6 +272,7 @@ impl Transport for Iceoryx2 {
             .map_err(|e| err("create notifier", M::TOPIC, e))?;
         Ok(IoxPub {
             stop: self.stop.clone(),
+            lossless: keep,
             service,
             publisher,
             notifier,

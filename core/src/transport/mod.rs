@@ -58,6 +58,19 @@ pub enum TransportError {
         /// Tick received.
         got: u64,
     },
+    /// A lossless sample reached only some of the connected subscribers (one attached late
+    /// and its queue had overflowed meanwhile).
+    #[error("{topic}: sample of tick {tick} reached {delivered} of {subscribers} subscribers")]
+    Undelivered {
+        /// Topic.
+        topic: String,
+        /// Tick of the sample.
+        tick: u64,
+        /// Subscribers that took it.
+        delivered: usize,
+        /// Subscribers connected.
+        subscribers: usize,
+    },
     /// The producer ended its run (FINAL) before the tick waited for.
     #[error("{topic}: producer ended at tick {last}, waiting for tick {tick}")]
     Ended {
