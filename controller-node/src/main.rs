@@ -15,7 +15,7 @@ struct Cli {
 fn main() {
     let cli = Cli::parse();
     std::process::exit(emslev_core::node::node_main(
-        emslev_core::node::Role::Controller,
+        Some("controller"),
         &cli.node,
         controller_node::run,
     ));

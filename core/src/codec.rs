@@ -5,8 +5,10 @@
 //!   Python `mcap-ros2-support` package decode it.
 //! - `bincode`: bincode 2 with the standard configuration (little-endian, varint integers),
 //!   compact and native, no schema; Foxglove shows it as unsupported.
+//!
+//! Encoding writes into a buffer the caller keeps, so recording allocates nothing per message.
 
-use crate::msg::{Message, Value};
+use crate::msg::{AnyMsg, KindVisitor, Message, MsgKind};
 use serde::{Deserialize, Serialize};
 
 /// A message encoding of the recorder.
@@ -67,28 +69,20 @@ pub enum CodecError {
     },
 }
 
-/// Encodes a message.
+/// CDR encapsulation header: plain CDR, little-endian.
+const CDR_LE: [u8; 4] = [0, 1, 0, 0];
+
+/// Encodes a message into `out` (cleared first; no allocation once `out` has grown).
 pub fn encode<M: Message>(enc: Encoding, m: &M, out: &mut Vec<u8>) {
     out.clear();
     match enc {
         Encoding::Cdr => {
-            out.extend_from_slice(&[0, 1, 0, 0]);
-            let h = m.header();
-            for v in [h.tick, h.time_ns, h.flags] {
-                out.extend_from_slice(&v.to_le_bytes());
-            }
-            for v in m.values() {
-                match v {
-                    Value::U64(x) => out.extend_from_slice(&x.to_le_bytes()),
-                    Value::F64(x) => out.extend_from_slice(&x.to_le_bytes()),
-                }
-            }
+            out.extend_from_slice(&CDR_LE);
+            m.write_le(out);
         }
         Encoding::Bincode => {
             // Serialising a plain struct of numbers into a Vec cannot fail.
-            if let Ok(v) = bincode::serde::encode_to_vec(m, bincode::config::standard()) {
-                out.extend_from_slice(&v);
-            }
+            let _ = bincode::serde::encode_into_std_write(m, out, bincode::config::standard());
         }
     }
 }
@@ -109,17 +103,10 @@ pub fn decode<M: Message>(enc: Encoding, data: &[u8]) -> Result<M, CodecError> {
                     4 + n
                 )));
             }
-            if data[..4] != [0, 1, 0, 0] {
+            if data[..4] != CDR_LE {
                 return Err(bad("not little-endian plain CDR".into()));
             }
-            // The struct is repr(C) of 8-byte numbers in schema order: read them back through
-            // a little-endian bincode fixint view of the same sequence.
-            let cfg = bincode::config::standard()
-                .with_fixed_int_encoding()
-                .with_little_endian();
-            bincode::serde::decode_from_slice::<M, _>(&data[4..], cfg)
-                .map(|(m, _)| m)
-                .map_err(|e| bad(e.to_string()))
+            M::read_le(&data[4..]).ok_or_else(|| bad("wrong size".into()))
         }
         Encoding::Bincode => {
             bincode::serde::decode_from_slice::<M, _>(data, bincode::config::standard())
@@ -127,6 +114,32 @@ pub fn decode<M: Message>(enc: Encoding, data: &[u8]) -> Result<M, CodecError> {
                 .map_err(|e| bad(e.to_string()))
         }
     }
+}
+
+/// Encodes a message of any kind.
+pub fn encode_any(enc: Encoding, m: &AnyMsg, out: &mut Vec<u8>) {
+    struct Enc<'a>(Encoding, &'a AnyMsg, &'a mut Vec<u8>);
+    impl KindVisitor for Enc<'_> {
+        type Out = ();
+        fn visit<M: Message>(self) {
+            if let Some(m) = M::from_any(self.1) {
+                encode(self.0, &m, self.2);
+            }
+        }
+    }
+    m.kind().visit(Enc(enc, m, out));
+}
+
+/// Decodes a message of a known kind.
+pub fn decode_any(enc: Encoding, kind: MsgKind, data: &[u8]) -> Result<AnyMsg, CodecError> {
+    struct Dec<'a>(Encoding, &'a [u8]);
+    impl KindVisitor for Dec<'_> {
+        type Out = Result<AnyMsg, CodecError>;
+        fn visit<M: Message>(self) -> Self::Out {
+            decode::<M>(self.0, self.1).map(Into::into)
+        }
+    }
+    kind.visit(Dec(enc, data))
 }
 
 #[cfg(test)]
@@ -155,8 +168,27 @@ mod tests {
         assert_eq!(u64::from_le_bytes(b[4..12].try_into().unwrap()), 7);
         assert_eq!(f64::from_le_bytes(b[28..36].try_into().unwrap()), 0.015);
         assert_eq!(decode::<SensorMsg>(Encoding::Cdr, &b).unwrap(), m);
+        let any = decode_any(Encoding::Cdr, MsgKind::SensorMsg, &b).unwrap();
+        let mut again = Vec::new();
+        encode_any(Encoding::Cdr, &any, &mut again);
+        assert_eq!(again, b);
         encode(Encoding::Bincode, &m, &mut b);
         assert_eq!(decode::<SensorMsg>(Encoding::Bincode, &b).unwrap(), m);
         assert!(decode::<SensorMsg>(Encoding::Cdr, &b[..10]).is_err());
+    }
+
+    /// The recorder's hot path: once the buffer has grown, encoding allocates nothing.
+    #[test]
+    fn encoding_reuses_the_buffer() {
+        let m = SensorMsg::default();
+        for enc in [Encoding::Cdr, Encoding::Bincode] {
+            let mut b = Vec::with_capacity(256);
+            let p = b.as_ptr();
+            for _ in 0..1000 {
+                encode(enc, &m, &mut b);
+            }
+            assert_eq!(b.as_ptr(), p, "{enc:?} reallocated");
+            assert!(b.capacity() == 256);
+        }
     }
 }

@@ -4,7 +4,6 @@
 //! controller node. [`ControllerStep`] is the node's pure step logic: it knows nothing of the
 //! runtime (copper-rs `cu_pid` style) and is driven one tick at a time.
 
-use crate::model::SensorSample;
 use crate::scenario::{Feedback, ModelKind, Scenario};
 
 /// Gains, set point and output limit of the voltage law.
@@ -123,6 +122,21 @@ impl ErrorSignal {
     }
 }
 
+/// What the controller measures at tick k (its input; the plant's output is
+/// [`crate::model::SensorSample`], a separate type, so that control does not depend on the
+/// plant model).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Measurement {
+    /// Air gap δ  [m].
+    pub gap_m: f64,
+    /// Gap rate δ̇  [m/s].
+    pub gap_rate_m_s: f64,
+    /// Vehicle position z  [m].
+    pub position_m: f64,
+    /// Vehicle velocity ż  [m/s].
+    pub velocity_m_s: f64,
+}
+
 /// The controller node's logic: a Mealy machine u_k = f(y_k) with a rectangle-rule integrator
 /// I_{k+1} = I_k + h e_k (the integral used at tick k holds the errors of ticks before k).
 #[derive(Debug, Clone)]
@@ -149,7 +163,7 @@ impl ControllerStep {
     }
 
     /// Computes u_k from y_k and advances the integrator to tick k + 1.
-    pub fn step(&mut self, y: &SensorSample) -> PidOutput {
+    pub fn step(&mut self, y: &Measurement) -> PidOutput {
         let (e, edot) = self
             .signal
             .error(y.gap_m, y.gap_rate_m_s, y.position_m, y.velocity_m_s);
@@ -212,7 +226,7 @@ mod tests {
         )
         .unwrap();
         let mut c = ControllerStep::new(&s);
-        let y = SensorSample {
+        let y = Measurement {
             gap_m: s.magnet.target_gap_m + 0.001,
             ..Default::default()
         };

@@ -9,7 +9,7 @@
 //! history a consumer needs. Everything is a function of (seed, link, tick), so runs are
 //! deterministic and the in-process and iceoryx2 transports agree.
 
-use crate::msg::{Message, SensorMsg};
+use crate::msg::{AnyMsg, SensorMsg, Stamped};
 use crate::scenario::LatencySection;
 use serde::Serialize;
 use std::collections::VecDeque;
@@ -31,6 +31,17 @@ pub enum Link {
 impl Link {
     /// All links.
     pub const ALL: [Link; 4] = [Link::Sensor, Link::Actuator, Link::Force, Link::Deflection];
+
+    /// (consumer block, topic) of the link in the thesis's graph.
+    pub fn endpoint(self) -> (&'static str, &'static str) {
+        use crate::msg::names;
+        match self {
+            Link::Sensor => ("controller", names::SENSOR),
+            Link::Actuator => ("plant", names::VOLTAGE),
+            Link::Force => ("track", names::FORCE),
+            Link::Deflection => ("plant", names::DEFLECTION),
+        }
+    }
 
     /// Name in scenario keys.
     pub fn name(self) -> &'static str {
@@ -59,6 +70,39 @@ pub struct LinkPlan {
 }
 
 impl LinkPlan {
+    /// The plan of a `[[latency.link]]` entry (already validated), the `index`-th.
+    pub fn of_entry(
+        e: &crate::scenario::LinkLatency,
+        tick_s: f64,
+        seed: u64,
+        index: usize,
+    ) -> Self {
+        LinkPlan {
+            delay_ticks: e
+                .delay_ticks
+                .unwrap_or_else(|| e.delay_s.map_or(0, |s| (s / tick_s).round() as u64)),
+            jitter_ticks: e.jitter_ticks,
+            drop_probability: e.drop,
+            noise_m: e.noise_m,
+            seed: splitmix(seed ^ (0x9e37_79b9_7f4a_7c15u64.wrapping_mul(index as u64 + 101))),
+        }
+    }
+
+    /// "NAME d ticks + 0..J jitter, drop p, gap noise σ" (what is set).
+    pub fn describe(&self, name: &str) -> String {
+        let mut t = format!("{name} {} ticks", self.delay_ticks);
+        if self.jitter_ticks > 0 {
+            t += &format!(" + 0..{} jitter", self.jitter_ticks);
+        }
+        if self.drop_probability > 0.0 {
+            t += &format!(", drop {}", self.drop_probability);
+        }
+        if self.noise_m > 0.0 {
+            t += &format!(", gap noise σ {} m", self.noise_m);
+        }
+        t
+    }
+
     /// Whether the link changes nothing.
     pub fn is_identity(&self) -> bool {
         self.delay_ticks == 0
@@ -158,24 +202,11 @@ impl LatencyPlan {
 
     /// A one-line description.
     pub fn describe(&self, tick_s: f64) -> String {
-        let mut parts = Vec::new();
-        for l in Link::ALL {
-            let p = self.link(l);
-            if p.is_identity() {
-                continue;
-            }
-            let mut t = format!("{} {} ticks", l.name(), p.delay_ticks);
-            if p.jitter_ticks > 0 {
-                t += &format!(" + 0..{} jitter", p.jitter_ticks);
-            }
-            if p.drop_probability > 0.0 {
-                t += &format!(", drop {}", p.drop_probability);
-            }
-            if p.noise_m > 0.0 {
-                t += &format!(", gap noise σ {} m", p.noise_m);
-            }
-            parts.push(t);
-        }
+        let parts: Vec<String> = Link::ALL
+            .iter()
+            .filter(|l| !self.link(**l).is_identity())
+            .map(|l| self.link(*l).describe(l.name()))
+            .collect();
         let injected = if parts.is_empty() {
             "none injected".to_string()
         } else {
@@ -270,12 +301,12 @@ impl SourceTicks {
 
 /// The consumer-side history of one link.
 #[derive(Debug, Clone)]
-pub struct DelayLine<M: Message> {
+pub struct DelayLine<M: Stamped> {
     src: SourceTicks,
     hist: VecDeque<M>,
 }
 
-impl<M: Message> DelayLine<M> {
+impl<M: Stamped> DelayLine<M> {
     /// For a link plan.
     pub fn new(plan: LinkPlan) -> Self {
         Self {
@@ -302,6 +333,14 @@ pub fn noisy(plan: &LinkPlan, mut m: SensorMsg) -> SensorMsg {
         m.gap_m += plan.noise_m * gaussian(plan.seed, m.header.tick);
     }
     m
+}
+
+/// [`noisy`] for a message of any kind: gap noise acts on sensor samples only.
+pub fn noisy_any(plan: &LinkPlan, m: AnyMsg) -> AnyMsg {
+    match m {
+        AnyMsg::SensorMsg(s) if plan.noise_m > 0.0 => AnyMsg::SensorMsg(noisy(plan, s)),
+        other => other,
+    }
 }
 
 #[cfg(test)]

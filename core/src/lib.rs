@@ -3,8 +3,10 @@
 #![warn(missing_docs)]
 
 pub mod analysis;
+pub mod block;
 pub mod codec;
 pub mod control;
+pub mod graph;
 pub mod integrate;
 pub mod latency;
 pub mod log;
@@ -15,6 +17,7 @@ pub mod pacing;
 pub mod params;
 pub mod poly;
 pub mod replay;
+pub mod runner;
 pub mod scenario;
 pub mod sim;
 pub mod study;

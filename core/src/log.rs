@@ -3,9 +3,7 @@
 //! named as the topic; chunks zstd-compressed and sized to a span of simulated time.
 
 use crate::codec::{self, Encoding};
-use crate::msg::{
-    DeflectionMsg, EventMsg, ForceMsg, Message, PlantStateMsg, SensorMsg, VoltageMsg,
-};
+use crate::msg::{names, AnyMsg, DeflectionMsg, KindVisitor, Message, MsgKind, PlantStateMsg};
 use std::borrow::Cow;
 use std::collections::{BTreeMap, HashMap};
 use std::io::{Seek, Write};
@@ -48,25 +46,26 @@ pub enum LogError {
     },
 }
 
-/// Writes messages of the known topics into an MCAP file.
+/// Writes messages into an MCAP file, on channels declared up front.
 pub struct McapSink<W: Write + Seek> {
     w: mcap::Writer<W>,
     path: String,
     enc: Encoding,
-    channels: HashMap<&'static str, u16>,
-    seq: HashMap<u16, u32>,
+    /// MCAP channel id and next sequence number of each declared channel.
+    channels: Vec<(u16, u32)>,
+    raw_seq: HashMap<u16, u32>,
     buf: Vec<u8>,
     /// Messages written so far.
     pub written: u64,
 }
 
-/// Approximate bytes one tick adds to the record (all channels, with record overhead), for
-/// sizing chunks to a span of simulated time.
-pub const BYTES_PER_TICK: u64 = 6 * (64 + 31);
+/// Approximate bytes one message adds to the record (payload and record overhead), for sizing
+/// chunks to a span of simulated time.
+pub const BYTES_PER_MESSAGE: u64 = 64 + 31;
 
 impl McapSink<std::io::BufWriter<std::fs::File>> {
-    /// Creates `path`; chunks hold about `chunk_ticks` ticks.
-    pub fn create(path: &Path, enc: Encoding, chunk_ticks: u64) -> Result<Self, LogError> {
+    /// Creates `path`; chunks hold about `chunk_messages` messages.
+    pub fn create(path: &Path, enc: Encoding, chunk_messages: u64) -> Result<Self, LogError> {
         let p = path.display().to_string();
         let f = std::fs::File::create(path).map_err(|source| LogError::Io {
             path: p.clone(),
@@ -74,7 +73,7 @@ impl McapSink<std::io::BufWriter<std::fs::File>> {
         })?;
         let opts = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
-            .chunk_size(Some((chunk_ticks.max(1) * BYTES_PER_TICK).max(4096)))
+            .chunk_size(Some((chunk_messages.max(1) * BYTES_PER_MESSAGE).max(4096)))
             .profile("")
             .library(format!("emslev {}", env!("CARGO_PKG_VERSION")));
         let w = mcap::Writer::with_options(std::io::BufWriter::new(f), opts).map_err(|source| {
@@ -87,8 +86,8 @@ impl McapSink<std::io::BufWriter<std::fs::File>> {
             w,
             path: p,
             enc,
-            channels: HashMap::new(),
-            seq: HashMap::new(),
+            channels: Vec::new(),
+            raw_seq: HashMap::new(),
             buf: Vec::with_capacity(128),
             written: 0,
         })
@@ -103,45 +102,51 @@ impl<W: Write + Seek> McapSink<W> {
         }
     }
 
-    /// Declares the channel of `M` (once; before its first message).
-    pub fn add_channel<M: Message>(&mut self) -> Result<(), LogError> {
-        if self.channels.contains_key(M::TOPIC) {
-            return Ok(());
+    /// Declares a channel for messages of `kind` on `topic`; returns its index for
+    /// [`McapSink::write`].
+    pub fn add_channel(&mut self, topic: &str, kind: MsgKind) -> Result<usize, LogError> {
+        struct Schema;
+        impl KindVisitor for Schema {
+            type Out = (&'static str, &'static str);
+            fn visit<M: Message>(self) -> Self::Out {
+                (M::SCHEMA, M::ROS2MSG)
+            }
         }
+        let (schema, ros2msg) = kind.visit(Schema);
         let schema_data: &[u8] = match self.enc {
-            Encoding::Cdr => M::ROS2MSG.as_bytes(),
+            Encoding::Cdr => ros2msg.as_bytes(),
             Encoding::Bincode => b"",
         };
         let sid = self
             .w
-            .add_schema(M::SCHEMA, self.enc.schema_encoding(), schema_data)
+            .add_schema(schema, self.enc.schema_encoding(), schema_data)
             .map_err(|e| self.mcap_err(e))?;
         let cid = self
             .w
-            .add_channel(sid, M::TOPIC, self.enc.message_encoding(), &BTreeMap::new())
+            .add_channel(sid, topic, self.enc.message_encoding(), &BTreeMap::new())
             .map_err(|e| self.mcap_err(e))?;
-        self.channels.insert(M::TOPIC, cid);
-        Ok(())
+        self.channels.push((cid, 0));
+        Ok(self.channels.len() - 1)
     }
 
-    /// Writes one message at its simulated time.
-    pub fn write<M: Message>(&mut self, m: &M) -> Result<(), LogError> {
-        let Some(&cid) = self.channels.get(M::TOPIC) else {
+    /// Writes one message on a declared channel at its simulated time (no allocation).
+    pub fn write(&mut self, channel: usize, m: &AnyMsg) -> Result<(), LogError> {
+        use crate::msg::Stamped;
+        let Some(&(cid, seq)) = self.channels.get(channel) else {
             return Err(LogError::Content {
                 path: self.path.clone(),
-                reason: format!("channel {} not declared", M::TOPIC),
+                reason: format!("channel {channel} not declared"),
             });
         };
-        codec::encode(self.enc, m, &mut self.buf);
-        let seq = self.seq.entry(cid).or_insert(0);
+        codec::encode_any(self.enc, m, &mut self.buf);
         let t = m.header().time_ns;
         let header = mcap::records::MessageHeader {
             channel_id: cid,
-            sequence: *seq,
+            sequence: seq,
             log_time: t,
             publish_time: t,
         };
-        *seq += 1;
+        self.channels[channel].1 = seq.wrapping_add(1);
         let r = self.w.write_to_known_channel(&header, &self.buf);
         r.map_err(|e| self.mcap_err(e))?;
         self.written += 1;
@@ -185,7 +190,7 @@ impl<W: Write + Seek> McapSink<W> {
 
     /// Writes an already encoded message.
     pub fn write_raw(&mut self, channel: u16, log_time: u64, data: &[u8]) -> Result<(), LogError> {
-        let seq = self.seq.entry(channel).or_insert(0);
+        let seq = self.raw_seq.entry(channel).or_insert(0);
         let header = mcap::records::MessageHeader {
             channel_id: channel,
             sequence: *seq,
@@ -341,15 +346,15 @@ impl Recording {
         Ok(rec)
     }
 
-    /// Decodes every message of `M`'s channel.
-    pub fn decode<M: Message>(&self) -> Result<Vec<M>, LogError> {
-        let Some(c) = self.channels.get(M::TOPIC) else {
+    /// Decodes every message of the channel `topic` as `M` (none if the channel is absent).
+    pub fn decode<M: Message>(&self, topic: &str) -> Result<Vec<M>, LogError> {
+        let Some(c) = self.channels.get(topic) else {
             return Ok(Vec::new());
         };
         let enc =
             Encoding::from_message_encoding(&c.encoding).ok_or_else(|| LogError::Content {
                 path: self.path.clone(),
-                reason: format!("{}: unknown encoding {}", M::TOPIC, c.encoding),
+                reason: format!("{topic}: unknown encoding {}", c.encoding),
             })?;
         c.messages
             .iter()
@@ -372,9 +377,9 @@ impl Recording {
 
     /// The time series of the plant state as simulator samples.
     pub fn samples(&self) -> Result<Vec<crate::sim::Sample>, LogError> {
-        let states = self.decode::<PlantStateMsg>()?;
+        let states = self.decode::<PlantStateMsg>(names::STATE)?;
         let defl: HashMap<u64, DeflectionMsg> = self
-            .decode::<DeflectionMsg>()?
+            .decode::<DeflectionMsg>(names::DEFLECTION)?
             .into_iter()
             .map(|d| (d.header.tick, d))
             .collect();
@@ -397,25 +402,21 @@ impl Recording {
             .collect())
     }
 
-    /// Checks that all per-tick channels are present for the model kind.
-    pub fn expect_channels(&self, coupled: bool) -> Result<(), LogError> {
-        let mut need = vec![
-            SensorMsg::TOPIC,
-            PlantStateMsg::TOPIC,
-            VoltageMsg::TOPIC,
-            EventMsg::TOPIC,
-        ];
-        if coupled {
-            need.extend([ForceMsg::TOPIC, DeflectionMsg::TOPIC]);
+    /// Checks that every channel of a graph is present.
+    pub fn expect_channels(&self, g: &crate::graph::Graph) -> Result<(), LogError> {
+        let missing: Vec<&str> = g
+            .channels
+            .iter()
+            .map(|c| c.topic.as_str())
+            .filter(|t| !self.channels.contains_key(*t))
+            .collect();
+        if missing.is_empty() {
+            Ok(())
+        } else {
+            Err(LogError::Content {
+                path: self.path.clone(),
+                reason: format!("channel(s) {} missing", missing.join(", ")),
+            })
         }
-        for t in need {
-            if !self.channels.contains_key(t) {
-                return Err(LogError::Content {
-                    path: self.path.clone(),
-                    reason: format!("channel {t} missing"),
-                });
-            }
-        }
-        Ok(())
     }
 }

@@ -1,45 +1,10 @@
-//! What every node runner shares: options, errors, the start barrier counts, and progress
-//! reports. The runners themselves live in the node crates, generic over the transport.
+//! What every node process shares: options, errors, progress reports, the recorder's flow
+//! control and acknowledgement, the end-of-run protocol, and the body of every node binary.
+//! The per-tick logic is [`crate::runner::run_node`].
 
-use crate::msg::{Header, Message, ProgressMsg};
-use crate::transport::{Publish, TransportError, WaitStrategy};
+use crate::msg::{AnyMsg, Header, ProgressMsg, Stamped, RECORDER_NODE};
+use crate::transport::{AnyPub, Publish, Receive, StopFlag, TransportError, WaitStrategy};
 use std::time::Duration;
-
-/// Node roles, also the `node` field of [`ProgressMsg`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Role {
-    /// Vehicle + magnet.
-    Plant = 0,
-    /// Beam.
-    Track = 1,
-    /// Voltage controller.
-    Controller = 2,
-    /// MCAP recorder.
-    Recorder = 3,
-}
-
-impl Role {
-    /// Name (also the iceoryx2 node name and the log prefix).
-    pub fn name(self) -> &'static str {
-        match self {
-            Role::Plant => "plant",
-            Role::Track => "track",
-            Role::Controller => "controller",
-            Role::Recorder => "recorder",
-        }
-    }
-
-    /// From the progress code.
-    pub fn from_code(c: u64) -> Option<Self> {
-        Some(match c {
-            0 => Role::Plant,
-            1 => Role::Track,
-            2 => Role::Controller,
-            3 => Role::Recorder,
-            _ => return None,
-        })
-    }
-}
 
 /// Options of a node run beyond the scenario.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -48,7 +13,7 @@ pub struct NodeOptions {
     pub recorder: bool,
     /// Longest wait for any one input  [s]; beyond it the node fails naming topic and tick.
     pub input_timeout: Duration,
-    /// Pace ticks to the wall clock (plant only; the others follow).
+    /// Pace ticks to the wall clock (the launcher asks this of the plant; the others follow).
     pub realtime: bool,
     /// How receivers wait.
     pub strategy: WaitStrategy,
@@ -80,32 +45,31 @@ pub struct NodeReport {
 #[derive(Debug, thiserror::Error)]
 pub enum NodeError {
     /// Transport.
-    #[error("{role} at tick {tick}: {source}")]
+    #[error("{node} at tick {tick}: {source}")]
     Transport {
-        /// Node.
-        role: &'static str,
+        /// Node (instance name).
+        node: String,
         /// Tick.
         tick: u64,
         /// Error.
         source: TransportError,
     },
     /// Record.
-    #[error("{role}: {source}")]
+    #[error("{node}: {source}")]
     Log {
         /// Node.
-        role: &'static str,
+        node: String,
         /// Error.
         source: crate::log::LogError,
     },
-    /// The state became NaN or infinite.
-    #[error("{role}: non-finite {what} at tick {tick}")]
-    NonFinite {
+    /// The graph or the block set cannot run.
+    #[error("{0}")]
+    Graph(#[from] crate::graph::GraphError),
+    /// A block thread panicked (in-process runs).
+    #[error("{node}: panicked")]
+    Panicked {
         /// Node.
-        role: &'static str,
-        /// Quantity.
-        what: &'static str,
-        /// Tick.
-        tick: u64,
+        node: String,
     },
 }
 
@@ -122,29 +86,30 @@ impl NodeError {
     }
 }
 
-/// Shorthand to attach role and tick to a transport error.
-pub fn at(role: Role, tick: u64) -> impl Fn(TransportError) -> NodeError {
+/// Shorthand to attach node and tick to a transport error.
+pub fn at(node: &str, tick: u64) -> impl Fn(TransportError) -> NodeError + '_ {
     move |source| NodeError::Transport {
-        role: role.name(),
+        node: node.to_string(),
         tick,
         source,
     }
 }
 
-/// Progress reports every this many ticks (the recorder's reports are the plant's credits).
+/// Progress reports every this many ticks (the recorder's reports are the nodes' credits).
 pub const PROGRESS_EVERY: u64 = 512;
 
-/// Sends a progress report (lossy topic: never blocks the run).
-pub fn report<P: Publish<ProgressMsg>>(
+/// Sends a progress report (lossy topic: never blocks the run). `node` is the graph index or
+/// [`RECORDER_NODE`].
+pub fn report<P: Publish<ProgressMsg> + ?Sized>(
     p: &mut P,
-    role: Role,
+    node: u64,
     header: Header,
     overruns: u64,
     written: u64,
 ) {
     let _ = p.send(&ProgressMsg {
         header,
-        node: role as u64,
+        node,
         overruns,
         written,
     });
@@ -165,10 +130,14 @@ pub struct NodeArgs {
     /// Run id: nodes with the same id find each other (iceoryx2 prefix `emslev_<ID>_`).
     #[arg(long, value_name = "ID")]
     pub run_id: String,
+    /// Which instance of this node type to run, by its name in the graph (default: the only
+    /// one).
+    #[arg(long, value_name = "NAME")]
+    pub instance: Option<String>,
     /// Run without a recorder (publishers do not wait for one).
     #[arg(long)]
     pub no_recorder: bool,
-    /// Pace ticks to the wall clock (plant; the others follow).
+    /// Pace ticks to the wall clock (the others follow).
     #[arg(long)]
     pub realtime: bool,
     /// How to wait for input: `yield:MICROSECONDS` (poll with sched_yield, then sleep on the
@@ -204,16 +173,8 @@ pub mod exit {
     pub const STOPPED: i32 = 3;
 }
 
-/// The body of every node binary: logs to stderr, scenario, signals, iceoryx2 node, run,
-/// exit code. Returns the process exit code.
-pub fn node_main<F>(role: Role, args: &NodeArgs, body: F) -> i32
-where
-    F: FnOnce(
-        &crate::transport::iox::Iceoryx2,
-        &crate::Scenario,
-        &NodeOptions,
-    ) -> Result<NodeReport, NodeError>,
-{
+/// Sets up logging to stderr (`EMSLEV_LOG` filter, default info).
+pub fn init_logs() {
     let _ = tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
         .with_target(false)
@@ -223,6 +184,26 @@ where
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
         )
         .try_init();
+}
+
+/// The body of every node binary: logs to stderr, scenario and graph, signals, iceoryx2 node
+/// named after the instance, run, exit code. `body` gets the graph and the instance index;
+/// `kind` is the block type this binary runs (`None`: the recorder). Returns the exit code.
+pub fn node_main<F>(kind: Option<&str>, args: &NodeArgs, body: F) -> i32
+where
+    F: FnOnce(
+        &crate::transport::iox::Iceoryx2,
+        &crate::Scenario,
+        &crate::graph::Graph,
+        usize,
+        &NodeOptions,
+    ) -> Result<NodeReport, NodeError>,
+{
+    init_logs();
+    if let Err(e) = crate::transport::iox::validate_run_id(&args.run_id) {
+        eprintln!("error: {e}");
+        return exit::USAGE;
+    }
     let scenario = match crate::Scenario::load(args.scenario.as_deref(), &args.set) {
         Ok(s) => s,
         Err(e) => {
@@ -230,10 +211,23 @@ where
             return exit::USAGE;
         }
     };
-    if let Err(e) = crate::transport::iox::validate_run_id(&args.run_id) {
-        eprintln!("error: {e}");
-        return exit::USAGE;
-    }
+    let graph = match crate::graph::Graph::of(&scenario) {
+        Ok(g) => g,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return exit::USAGE;
+        }
+    };
+    let (index, name) = match kind {
+        None => (graph.blocks.len(), "recorder".to_string()),
+        Some(kind) => match pick_instance(&graph, kind, args.instance.as_deref()) {
+            Ok(i) => (i, graph.blocks[i].name.clone()),
+            Err(e) => {
+                eprintln!("error: {e}");
+                return exit::USAGE;
+            }
+        },
+    };
     let stop = match crate::transport::StopFlag::on_signals() {
         Ok(s) => s,
         Err(e) => {
@@ -242,20 +236,17 @@ where
         }
     };
     let opts = args.options();
-    let t = match crate::transport::iox::Iceoryx2::new(
-        &args.run_id,
-        role.name(),
-        stop,
-        opts.strategy,
-    ) {
-        Ok(t) => t,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return exit::FAILED;
-        }
-    };
-    tracing::debug!(run_id = %args.run_id, "{} node up", role.name());
-    match body(&t, &scenario, &opts) {
+    let node_name = name.replace('/', "_");
+    let t =
+        match crate::transport::iox::Iceoryx2::new(&args.run_id, &node_name, stop, opts.strategy) {
+            Ok(t) => t,
+            Err(e) => {
+                eprintln!("error: {e}");
+                return exit::FAILED;
+            }
+        };
+    tracing::debug!(run_id = %args.run_id, "{name} node up");
+    match body(&t, &scenario, &graph, index, &opts) {
         Ok(r) => {
             tracing::info!(
                 last_tick = r.last_tick,
@@ -276,20 +267,53 @@ where
     }
 }
 
+/// The instance of block type `kind` to run: the one named, or the only one.
+pub fn pick_instance(
+    g: &crate::graph::Graph,
+    kind: &str,
+    name: Option<&str>,
+) -> Result<usize, String> {
+    let all: Vec<usize> = g.instances_of(kind).collect();
+    match name {
+        Some(n) => all
+            .iter()
+            .copied()
+            .find(|&i| g.blocks[i].name == n)
+            .ok_or_else(|| {
+                format!(
+                    "--instance {n}: the scenario's graph has no {kind} of that name (it has: {})",
+                    all.iter()
+                        .map(|&i| g.blocks[i].name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                )
+            }),
+        None => match all[..] {
+            [i] => Ok(i),
+            [] => Err(format!("the scenario's graph has no {kind} block")),
+            _ => Err(format!(
+                "the scenario's graph has {} {kind} blocks: choose one with --instance",
+                all.len()
+            )),
+        },
+    }
+}
+
 /// Receives the sample of tick `k`, reporting `WAITING` progress every second it waits, and
 /// failing after the node's input timeout.
-pub fn wait_input<M, S, P>(
+#[allow(clippy::too_many_arguments)]
+pub fn wait_input<S, P>(
     sub: &mut S,
     progress: &mut P,
     t: &impl crate::transport::Transport,
     o: &NodeOptions,
-    role: Role,
+    node: &str,
+    code: u64,
     tick_ns: u64,
     k: u64,
-) -> Result<M, NodeError>
+) -> Result<AnyMsg, NodeError>
 where
-    M: crate::msg::Message,
-    S: crate::transport::Receive<M>,
+    S: Receive<AnyMsg> + ?Sized,
     P: Publish<ProgressMsg>,
 {
     let step = Duration::from_secs(1).min(o.input_timeout);
@@ -300,32 +324,33 @@ where
             Err(TransportError::Timeout { .. }) => {
                 waited += step;
                 if waited >= o.input_timeout {
-                    return Err(at(role, k)(TransportError::Timeout {
-                        topic: M::TOPIC,
+                    return Err(at(node, k)(TransportError::Timeout {
+                        topic: sub.topic().to_string(),
                         tick: k,
                         timeout_s: o.input_timeout.as_secs_f64(),
                     }));
                 }
                 let mut h = Header::new(k, tick_ns, false);
                 h.flags |= Header::WAITING;
-                report(progress, role, h, 0, 0);
+                report(progress, code, h, 0, 0);
             }
-            Err(e) => return Err(at(role, k)(e)),
+            Err(e) => return Err(at(node, k)(e)),
         }
     }
 }
 
 /// Flow control against the recorder over `/progress`: the recorder reports the last tick it
-/// wrote; the plant waits while it is more than [`crate::transport::CREDIT_WINDOW`] ticks
-/// ahead, and every node waits for the recorder's final report before dropping its ports
-/// (iceoryx2 drops samples not yet taken when their publisher goes away).
-pub struct Credits<S: crate::transport::Receive<ProgressMsg>> {
+/// wrote; a node waits while it is more than [`crate::transport::CREDIT_WINDOW`] ticks ahead.
+/// The recorder's final report is its acknowledgement of the run: a node keeps its ports until
+/// it has seen it (iceoryx2 drops the samples a subscriber has not taken when their publisher
+/// goes away), and the recorder keeps its own until every node has left.
+pub struct Credits<S: Receive<ProgressMsg>> {
     sub: Option<S>,
     written: Option<u64>,
     done: bool,
 }
 
-impl<S: crate::transport::Receive<ProgressMsg>> Credits<S> {
+impl<S: Receive<ProgressMsg>> Credits<S> {
     /// Credits from a `/progress` subscription; `None` when there is no recorder.
     pub fn new(sub: Option<S>) -> Self {
         Self {
@@ -338,7 +363,7 @@ impl<S: crate::transport::Receive<ProgressMsg>> Credits<S> {
     fn poll(&mut self) -> Result<(), TransportError> {
         if let Some(s) = self.sub.as_mut() {
             while let Some(p) = s.try_recv()? {
-                if p.node == Role::Recorder as u64 && p.header.flags & Header::WAITING == 0 {
+                if p.node == RECORDER_NODE && p.header.flags & Header::WAITING == 0 {
                     self.written =
                         Some(self.written.map_or(p.header.tick, |w| w.max(p.header.tick)));
                     self.done |= p.header.is_final();
@@ -352,7 +377,7 @@ impl<S: crate::transport::Receive<ProgressMsg>> Credits<S> {
     pub fn wait_for(
         &mut self,
         k: u64,
-        stop: &crate::transport::StopFlag,
+        stop: &StopFlag,
         timeout: Duration,
     ) -> Result<(), TransportError> {
         if self.sub.is_none() || k < crate::transport::CREDIT_WINDOW {
@@ -380,7 +405,7 @@ impl<S: crate::transport::Receive<ProgressMsg>> Credits<S> {
             }
             if clock.elapsed_s() > timeout.as_secs_f64() {
                 return Err(TransportError::Timeout {
-                    topic: ProgressMsg::TOPIC,
+                    topic: crate::msg::names::PROGRESS.to_string(),
                     tick: k,
                     timeout_s: timeout.as_secs_f64(),
                 });
@@ -391,13 +416,8 @@ impl<S: crate::transport::Receive<ProgressMsg>> Credits<S> {
         }
     }
 
-    /// Waits (up to `timeout`) for the recorder's final report; without a recorder, a short
-    /// grace period for the lockstep partner to take the last sample.
-    pub fn linger(&mut self, stop: &crate::transport::StopFlag, timeout: Duration) {
-        if self.sub.is_none() {
-            std::thread::sleep(Duration::from_millis(200));
-            return;
-        }
+    /// Waits (up to `timeout`) for the recorder's acknowledgement, its final report.
+    pub fn linger(&mut self, stop: &StopFlag, timeout: Duration) {
         let mut clock = crate::pacing::Stopwatch::start();
         while !self.done && !stop.is_set() && clock.elapsed_s() < timeout.as_secs_f64() {
             if self.poll().is_err() {
@@ -405,10 +425,40 @@ impl<S: crate::transport::Receive<ProgressMsg>> Credits<S> {
             }
             if let Some(s) = self.sub.as_mut() {
                 let _ = s.sleep(Duration::from_millis(5));
+            } else {
+                return;
             }
         }
     }
 }
 
-/// Longest wait for the recorder at the end of a run.
+/// The end of a run without a recorder: waits (up to `timeout`) until no consumer is left on
+/// any of a node's lossless outputs — each has taken its last sample and gone.
+pub fn await_consumers_gone(pubs: &[AnyPub], stop: &StopFlag, timeout: Duration) {
+    let mut clock = crate::pacing::Stopwatch::start();
+    while pubs.iter().any(|p| p.subscribers() > 0)
+        && !stop.is_set()
+        && clock.elapsed_s() < timeout.as_secs_f64()
+    {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+/// The recorder's side of the end: after its final report, waits (up to `timeout`) until no
+/// publisher is left on any recorded topic — every node has seen the acknowledgement and gone.
+pub fn await_producers_gone<M: Stamped>(
+    subs: &[&dyn Receive<M>],
+    stop: &StopFlag,
+    timeout: Duration,
+) {
+    let mut clock = crate::pacing::Stopwatch::start();
+    while subs.iter().any(|s| s.publishers() > 0)
+        && !stop.is_set()
+        && clock.elapsed_s() < timeout.as_secs_f64()
+    {
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+/// Longest wait for the recorder, or for consumers, at the end of a run.
 pub const LINGER_TIMEOUT: Duration = Duration::from_secs(20);

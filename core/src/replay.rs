@@ -2,15 +2,11 @@
 //! node on its recorded inputs (open loop) and comparing its outputs bit for bit, and
 //! re-simulation comparison.
 
-use crate::control::ControllerStep;
-use crate::latency::{noisy, DelayLine, LatencyPlan};
+use crate::graph::Graph;
 use crate::log::{LogError, McapSink, Recording};
-use crate::model::{SensorSample, TrackStep};
-use crate::msg::PlantStateMsg;
-use crate::msg::{
-    DeflectionMsg, EventKindCode, EventMsg, ForceMsg, Message, SensorMsg, VoltageMsg,
-};
-use crate::sim::{summarize, Engine, Event, EventKind, Summary};
+use crate::msg::{names, AnyMsg, EventMsg, Stamped};
+use crate::runner::{BlockRun, Clock};
+use crate::sim::{event_kind, summarize, Engine, Event, Summary};
 use crate::{ConfigError, Scenario};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -50,7 +46,7 @@ pub fn scenario_of(rec: &Recording, overrides: &[String]) -> Result<Scenario, Re
 }
 
 /// The channels a summary decodes.
-pub const SUMMARY_TOPICS: [&str; 3] = [PlantStateMsg::TOPIC, DeflectionMsg::TOPIC, EventMsg::TOPIC];
+pub const SUMMARY_TOPICS: [&str; 3] = [names::STATE, names::DEFLECTION, names::EVENTS];
 
 /// `replay summary`.
 #[derive(Debug, Clone, Serialize)]
@@ -79,18 +75,14 @@ pub struct RecordSummary {
     pub target_gap_m: Option<f64>,
 }
 
-fn events_of(rec: &Recording) -> Result<Vec<Event>, LogError> {
+/// The physical events of a recording.
+pub fn events_of(rec: &Recording) -> Result<Vec<Event>, LogError> {
     Ok(rec
-        .decode::<EventMsg>()?
+        .decode::<EventMsg>(names::EVENTS)?
         .iter()
         .filter_map(|e| {
-            let kind = match EventKindCode::from_u64(e.kind)? {
-                EventKindCode::RailContact => EventKind::RailContact,
-                EventKindCode::FellAway => EventKind::FellAway,
-                _ => return None,
-            };
             Some(Event {
-                kind,
+                kind: event_kind(e.kind)?,
                 t_s: e.header.time_ns as f64 * 1e-9,
             })
         })
@@ -173,12 +165,18 @@ pub fn recover(input: &Path, output: &Path) -> Result<u64, ReplayError> {
     for (name, media, data) in &rec.attachment_data {
         sink.attach(name, media, data)?;
     }
-    // Messages in log-time order, channels in recording order within a tick.
+    // Messages in log-time order, channels in the graph's recording order within a tick.
     let mut all: Vec<(u64, usize, u16, &[u8])> = Vec::new();
-    let order: BTreeMap<&str, usize> = crate::msg::TOPICS
+    let graph = scenario_of(&rec, &[]).ok().and_then(|s| Graph::of(&s).ok());
+    let order: BTreeMap<&str, usize> = graph
         .iter()
-        .enumerate()
-        .map(|(i, t)| (*t, i))
+        .flat_map(|g| g.channels.iter().enumerate())
+        .map(|(i, c)| {
+            (
+                c.topic.as_str(),
+                if c.per_tick { i } else { usize::MAX - 1 },
+            )
+        })
         .collect();
     for (topic, c) in &rec.channels {
         let ord = order.get(topic.as_str()).copied().unwrap_or(usize::MAX);
@@ -208,126 +206,177 @@ pub fn export_csv(path: &Path, out: &Path) -> Result<usize, ReplayError> {
     Ok(samples.len())
 }
 
-/// The node `drive` re-runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum DriveNode {
-    /// Controller on the recorded `/plant/sensor`, compared with `/controller/voltage`.
-    Controller,
-    /// Track on the recorded `/plant/force`, compared with `/track/deflection`.
-    Track,
-}
-
 /// Result of `replay drive`.
 #[derive(Debug, Clone, Serialize)]
 pub struct DriveReport {
-    /// Node re-run.
-    pub node: DriveNode,
-    /// Samples compared.
+    /// Block instance re-run.
+    pub node: String,
+    /// Its block type.
+    pub kind: String,
+    /// Ticks driven.
     pub samples: usize,
     /// Every output equals the recorded one bit for bit.
     pub identical: bool,
-    /// Outputs that differ.
+    /// Output samples that differ (or are missing on one side).
     pub differing_samples: usize,
     /// First tick whose output differs.
     pub first_divergent_tick: Option<u64>,
-    /// Largest difference of the main output (voltage [V] or deflection [m]).
+    /// Largest difference of the main output (the first field of its first per-tick output:
+    /// gap [m], voltage [V] or deflection [m]).
     pub max_abs_difference: f64,
-    /// The re-run outputs (tick, value) — for plots and exports.
+    /// The re-run main output (tick, value) — for plots and exports.
     #[serde(skip)]
     pub outputs: Vec<(u64, f64)>,
 }
 
-/// Runs one node open loop on its recorded inputs (with the record's scenario plus overrides,
-/// latency included) and compares its outputs with the recorded ones.
-pub fn drive(
-    path: &Path,
-    node: DriveNode,
-    overrides: &[String],
-) -> Result<DriveReport, ReplayError> {
-    let rec = Recording::read(path)?;
-    let s = scenario_of(&rec, overrides)?;
-    let plan = LatencyPlan::of(&s);
-    let mut outputs = Vec::new();
-    let mut differing = 0;
-    let mut first = None;
-    let mut max_diff: f64 = 0.0;
-    let mut compare = |k: u64, mine: &[u64], theirs: &[u64], main: (f64, f64)| {
-        if mine != theirs {
-            differing += 1;
-            first.get_or_insert(k);
-        }
-        max_diff = max_diff.max((main.0 - main.1).abs());
-    };
-    match node {
-        DriveNode::Controller => {
-            let sensor = rec.decode::<SensorMsg>()?;
-            let volt = rec.decode::<VoltageMsg>()?;
-            if sensor.is_empty() {
-                return Err(ReplayError::Missing(format!(
-                    "{}: no {} channel",
-                    rec.path,
-                    SensorMsg::TOPIC
-                )));
-            }
-            let mut c = ControllerStep::new(&s);
-            let mut line = DelayLine::<SensorMsg>::new(plan.sensor);
-            for (raw, rv) in sensor.iter().zip(&volt) {
-                let y = noisy(&plan.sensor, line.push(*raw));
-                let out = c.step(&SensorSample {
-                    gap_m: y.gap_m,
-                    gap_rate_m_s: y.gap_rate_m_s,
-                    current_a: y.current_a,
-                    position_m: y.position_m,
-                    velocity_m_s: y.velocity_m_s,
-                    force_n: 0.0,
-                });
-                let k = raw.header.tick;
-                let mine = VoltageMsg {
-                    header: rv.header,
-                    voltage_v: out.voltage_v,
-                    error_m: out.error_m,
-                    p_v: out.p_v,
-                    d_v: out.d_v,
-                    i_v: out.i_v,
-                };
-                let bits = |m: &VoltageMsg| {
-                    [m.voltage_v, m.error_m, m.p_v, m.d_v, m.i_v].map(f64::to_bits)
-                };
-                compare(k, &bits(&mine), &bits(rv), (mine.voltage_v, rv.voltage_v));
-                outputs.push((k, out.voltage_v));
-            }
-            differing += sensor.len().abs_diff(volt.len());
-        }
-        DriveNode::Track => {
-            let force = rec.decode::<ForceMsg>()?;
-            let defl = rec.decode::<DeflectionMsg>()?;
-            if force.is_empty() || defl.is_empty() {
-                return Err(ReplayError::Missing(format!(
-                    "{}: no track channels (not a coupled run)",
-                    rec.path
-                )));
-            }
-            let mut beam = TrackStep::new(&s);
-            let mut line = DelayLine::<ForceMsg>::new(plan.force);
-            for (k, rd) in defl.iter().enumerate() {
-                let (w, wd) = beam.output();
-                compare(
-                    rd.header.tick,
-                    &[w.to_bits(), wd.to_bits()],
-                    &[rd.deflection_m.to_bits(), rd.deflection_rate_m_s.to_bits()],
-                    (w, rd.deflection_m),
-                );
-                outputs.push((rd.header.tick, w));
-                if let Some(f) = force.get(k) {
-                    beam.advance(line.push(*f).force_n, s.sim.tick_s);
-                }
+fn bits(m: &AnyMsg) -> Vec<u8> {
+    let mut b = Vec::with_capacity(80);
+    crate::codec::encode_any(crate::codec::Encoding::Cdr, m, &mut b);
+    b
+}
+
+fn main_value(m: &AnyMsg) -> f64 {
+    struct First<'a>(&'a AnyMsg);
+    impl crate::msg::KindVisitor for First<'_> {
+        type Out = f64;
+        fn visit<M: crate::msg::Message>(self) -> f64 {
+            match M::from_any(self.0).map(|m| m.value(0)) {
+                Some(crate::msg::Value::F64(x)) => x,
+                Some(crate::msg::Value::U64(x)) => x as f64,
+                None => f64::NAN,
             }
         }
     }
+    m.kind().visit(First(m))
+}
+
+/// Runs one block instance open loop on its recorded inputs (with the record's scenario plus
+/// overrides, latency included) — the same [`BlockRun`] the other runners use — and compares
+/// every output with the recorded one. `node` is an instance name or a block type with one
+/// instance (`plant`, `controller`, `track`).
+pub fn drive(path: &Path, node: &str, overrides: &[String]) -> Result<DriveReport, ReplayError> {
+    let rec = Recording::read(path)?;
+    let s = scenario_of(&rec, overrides)?;
+    let g = Graph::of(&s).map_err(|e| ReplayError::Missing(e.to_string()))?;
+    let b = g
+        .block(node)
+        .or_else(|| crate::node::pick_instance(&g, node, None).ok())
+        .ok_or_else(|| {
+            ReplayError::Missing(format!(
+                "no node `{node}` in the record's graph (it has: {})",
+                g.blocks
+                    .iter()
+                    .map(|b| b.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ))
+        })?;
+    let spec = g.blocks[b].clone();
+    let decode = |topic: &str, kind| -> Result<Vec<AnyMsg>, ReplayError> {
+        let c = rec
+            .channels
+            .get(topic)
+            .ok_or_else(|| ReplayError::Missing(format!("{}: no {topic} channel", rec.path)))?;
+        let enc = crate::codec::Encoding::from_message_encoding(&c.encoding).ok_or_else(|| {
+            ReplayError::Missing(format!("{topic}: unknown encoding {}", c.encoding))
+        })?;
+        c.messages
+            .iter()
+            .map(|(_, d)| {
+                crate::codec::decode_any(enc, kind, d).map_err(|source| {
+                    ReplayError::Log(LogError::Codec {
+                        path: rec.path.clone(),
+                        source,
+                    })
+                })
+            })
+            .collect()
+    };
+    let inputs: Vec<Vec<AnyMsg>> = spec
+        .inputs
+        .iter()
+        .map(|p| decode(&p.topic, p.kind))
+        .collect::<Result<_, _>>()?;
+    let recorded: Vec<Vec<AnyMsg>> = spec
+        .outputs
+        .iter()
+        .map(|p| decode(&p.topic, p.kind))
+        .collect::<Result<_, _>>()?;
+    let block = crate::block::standard(&spec, &s)
+        .ok_or_else(|| ReplayError::Missing(format!("no block type `{}`", spec.kind)))?;
+    let mut run = BlockRun::new(block, Clock::of(&s));
+    let main_port = spec.outputs.iter().position(|p| p.per_tick).unwrap_or(0);
+    let mut produced: Vec<Vec<AnyMsg>> = vec![Vec::new(); spec.outputs.len()];
+    let ticks = recorded
+        .iter()
+        .zip(&spec.outputs)
+        .filter(|(_, p)| p.per_tick)
+        .map(|(r, _)| r.len())
+        .max()
+        .unwrap_or(0);
+    let mut n = 0;
+    for k in 0..ticks as u64 {
+        let mut short = false;
+        for j in 0..run.output_inputs().len() {
+            let i = run.output_inputs()[j];
+            match inputs[i].get(k as usize) {
+                Some(m) => run.feed(i, *m),
+                None => short = true,
+            }
+        }
+        if short {
+            break;
+        }
+        for (port, m) in run.output(k) {
+            produced[*port].push(*m);
+        }
+        for j in 0..run.advance_inputs().len() {
+            let i = run.advance_inputs()[j];
+            match inputs[i].get(k as usize) {
+                Some(m) => run.feed(i, *m),
+                None => short = true,
+            }
+        }
+        n += 1;
+        if short {
+            break;
+        }
+        for (port, m) in run.hold(k) {
+            produced[*port].push(*m);
+        }
+        if run.is_last() {
+            break;
+        }
+        run.advance(k);
+    }
+    let mut differing = 0;
+    let mut first: Option<u64> = None;
+    let mut max_diff: f64 = 0.0;
+    for (port, (mine, theirs)) in produced.iter().zip(&recorded).enumerate() {
+        for (a, b) in mine.iter().zip(theirs) {
+            if bits(a) != bits(b) {
+                differing += 1;
+                let t = a.header().tick;
+                first = Some(first.map_or(t, |f| f.min(t)));
+            }
+            if port == main_port {
+                max_diff = max_diff.max((main_value(a) - main_value(b)).abs());
+            }
+        }
+        if mine.len() != theirs.len() {
+            differing += mine.len().abs_diff(theirs.len());
+            let t = mine.len().min(theirs.len()) as u64;
+            first = Some(first.map_or(t, |f| f.min(t)));
+        }
+    }
+    let outputs = produced
+        .get(main_port)
+        .map(|v| v.iter().map(|m| (m.header().tick, main_value(m))).collect())
+        .unwrap_or_default();
     Ok(DriveReport {
-        node,
-        samples: outputs.len(),
+        node: spec.name.clone(),
+        kind: spec.kind.clone(),
+        samples: n,
         identical: differing == 0,
         differing_samples: differing,
         first_divergent_tick: first,

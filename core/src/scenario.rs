@@ -304,6 +304,32 @@ pub struct LatencySection {
     pub deflection_jitter_ticks: u64,
     /// track → plant drop probability.
     pub deflection_drop: f64,
+    /// Latency on any link of the graph, by consumer and topic (`[[latency.link]]`); an entry
+    /// replaces what the named keys above set on the same link.
+    #[serde(rename = "link", skip_serializing_if = "Vec::is_empty")]
+    pub links: Vec<LinkLatency>,
+}
+
+/// One `[[latency.link]]` entry: the latency on the link into block `to` on `topic`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct LinkLatency {
+    /// Consuming block instance (`controller`, `plant`, `track`, …).
+    pub to: String,
+    /// Topic of the link (`/plant/sensor`, …).
+    pub topic: String,
+    /// Fixed delay  [ticks].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub delay_ticks: Option<u64>,
+    /// Fixed delay  [s] (a whole number of ticks).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub delay_s: Option<f64>,
+    /// Extra random delay 0..=J  [ticks], order preserved.
+    pub jitter_ticks: u64,
+    /// Drop probability (the consumer holds the last sample).
+    pub drop: f64,
+    /// Standard deviation of Gaussian noise on the gap (sensor samples only)  [m].
+    pub noise_m: f64,
 }
 
 /// Largest delay + jitter of a link  [ticks].
@@ -524,7 +550,13 @@ impl Scenario {
                 return Err(invalid("initial.gap_m", g, "must be below sim.gap_limit_m"));
             }
         }
-        self.validate_latency()
+        self.validate_latency()?;
+        // The graph the scenario describes must run (latency links name real links).
+        crate::graph::Graph::of(self).map_err(|e| ConfigError::Schema {
+            key: "latency.link".into(),
+            reason: e.to_string(),
+        })?;
+        Ok(())
     }
 
     fn validate_latency(&self) -> Result<(), ConfigError> {
@@ -560,37 +592,39 @@ impl Scenario {
                 l.deflection_drop,
             ),
         ] {
-            if ticks.is_some() && secs.is_some() {
+            check_link(
+                &format!("latency.{name}_ticks"),
+                &format!("latency.{name}_s"),
+                &format!("latency.{name}_drop"),
+                ticks,
+                secs,
+                jitter,
+                drop,
+                h,
+            )?;
+        }
+        for (i, e) in l.links.iter().enumerate() {
+            let key = |k: &str| format!("latency.link[{i}].{k}");
+            if e.to.is_empty() || e.topic.is_empty() {
                 return Err(ConfigError::Invalid {
-                    key: format!("latency.{name}_s"),
-                    value: format!("{}", secs.unwrap_or_default()),
-                    reason: format!("give latency.{name}_ticks or latency.{name}_s, not both"),
+                    key: key("to"),
+                    value: format!("{:?} {:?}", e.to, e.topic),
+                    reason: "every [[latency.link]] needs `to` (a block) and `topic`".into(),
                 });
             }
-            let mut d = ticks.unwrap_or(0);
-            if let Some(s) = secs {
-                let key = format!("latency.{name}_s");
-                finite(&key, s)?;
-                if s < 0.0 {
-                    return Err(invalid(&key, s, "must not be negative"));
-                }
-                let n = s / h;
-                if (n - n.round()).abs() > 1e-6 * n.max(1.0) {
-                    return Err(invalid(&key, s, &format!("is not a whole number of ticks (sim.tick_s = {h} s gives {n:.4} ticks)")));
-                }
-                d = n.round() as u64;
-            }
-            let key = format!("latency.{name}_drop");
-            finite(&key, drop)?;
-            if !(0.0..1.0).contains(&drop) {
-                return Err(invalid(&key, drop, "must be a probability in [0, 1)"));
-            }
-            if d + jitter > MAX_LATENCY_TICKS {
-                return Err(invalid(
-                    &format!("latency.{name}_ticks"),
-                    d as f64,
-                    &format!("delay + jitter must not exceed {MAX_LATENCY_TICKS} ticks"),
-                ));
+            check_link(
+                &key("delay_ticks"),
+                &key("delay_s"),
+                &key("drop"),
+                e.delay_ticks,
+                e.delay_s,
+                e.jitter_ticks,
+                e.drop,
+                h,
+            )?;
+            finite(&key("noise_m"), e.noise_m)?;
+            if e.noise_m < 0.0 {
+                return Err(invalid(&key("noise_m"), e.noise_m, "must not be negative"));
             }
         }
         finite("latency.sensor_noise_m", l.sensor_noise_m)?;
@@ -641,6 +675,65 @@ impl Scenario {
             n.ceil() as u64
         }
     }
+}
+
+/// Checks one link's delay (ticks or whole-tick seconds, not both), jitter and drop
+/// probability; returns the delay in ticks.
+#[allow(clippy::too_many_arguments)]
+fn check_link(
+    ticks_key: &str,
+    secs_key: &str,
+    drop_key: &str,
+    ticks: Option<u64>,
+    secs: Option<f64>,
+    jitter: u64,
+    drop: f64,
+    h: f64,
+) -> Result<u64, ConfigError> {
+    if let (Some(_), Some(s)) = (ticks, secs) {
+        return Err(invalid(
+            secs_key,
+            s,
+            &format!("give {ticks_key} or {secs_key}, not both"),
+        ));
+    }
+    let mut d = ticks.unwrap_or(0);
+    if let Some(s) = secs {
+        finite(secs_key, s)?;
+        if s < 0.0 {
+            return Err(invalid(secs_key, s, "must not be negative"));
+        }
+        let n = s / h;
+        if n > MAX_LATENCY_TICKS as f64 {
+            return Err(invalid(
+                secs_key,
+                s,
+                &format!(
+                    "is {n:.3e} ticks; delay + jitter must not exceed {MAX_LATENCY_TICKS} ticks"
+                ),
+            ));
+        }
+        if (n - n.round()).abs() > 1e-6 * n.max(1.0) {
+            return Err(invalid(
+                secs_key,
+                s,
+                &format!("is not a whole number of ticks (sim.tick_s = {h} s gives {n:.4} ticks)"),
+            ));
+        }
+        d = n.round() as u64;
+    }
+    finite(drop_key, drop)?;
+    if !(0.0..1.0).contains(&drop) {
+        return Err(invalid(drop_key, drop, "must be a probability in [0, 1)"));
+    }
+    if d.saturating_add(jitter) > MAX_LATENCY_TICKS {
+        return Err(invalid(
+            ticks_key,
+            d as f64,
+            &format!("delay + jitter must not exceed {MAX_LATENCY_TICKS} ticks"),
+        ));
+    }
+    Ok(d)
 }
 
 fn finite(key: &str, v: f64) -> Result<(), ConfigError> {

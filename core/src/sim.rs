@@ -3,12 +3,10 @@
 //! co-simulation's own fixed tick, zero-order holds and node step logic but no IPC
 //! (`Engine::Tick`). The reference is what the co-simulation must converge to.
 
-use crate::control::ControllerStep;
 use crate::integrate::{Dopri5, IntegrateError, Tolerances};
-use crate::latency::{DelayLine, LatencyPlan, LinkPlan};
-use crate::model::{Model, PlantStep, State, TrackStep, I, W, WD, Z, ZD};
-use crate::msg::{DeflectionMsg, ForceMsg, Header, SensorMsg, VoltageMsg};
-use crate::scenario::{ModelKind, Scenario};
+use crate::model::{Model, State, I, W, WD, Z, ZD};
+use crate::msg::{names, DeflectionMsg, EventMsg, PlantStateMsg};
+use crate::scenario::Scenario;
 use serde::Serialize;
 
 /// Which solver runs the scenario.
@@ -96,14 +94,9 @@ pub enum SimError {
     /// The reference integrator failed.
     #[error(transparent)]
     Integrate(#[from] IntegrateError),
-    /// The tick engine produced NaN or infinity.
-    #[error("non-finite {what} at tick {tick}")]
-    NonFinite {
-        /// Tick.
-        tick: u64,
-        /// Which quantity.
-        what: &'static str,
-    },
+    /// The scenario's graph cannot run.
+    #[error(transparent)]
+    Graph(#[from] crate::graph::GraphError),
 }
 
 /// Summary of a run.
@@ -390,191 +383,64 @@ fn simulate_reference(
     })
 }
 
-/// The tick engine: exactly the co-simulation's semantics in one thread, latency included.
-pub struct TickLoop {
-    /// Plant logic.
-    pub plant: PlantStep,
-    /// Track logic (coupled only).
-    pub track: Option<TrackStep>,
-    /// Controller logic.
-    pub controller: ControllerStep,
-    lines: Lines,
-    tick_s: f64,
-    tick_ns: u64,
-    k: u64,
-    fixed_current: bool,
-    u0: f64,
-}
-
-/// The four consumer-side delay lines, as the nodes hold them.
-struct Lines {
-    sensor_plan: LinkPlan,
-    sensor: DelayLine<SensorMsg>,
-    actuator: DelayLine<VoltageMsg>,
-    force: DelayLine<ForceMsg>,
-    deflection: DelayLine<DeflectionMsg>,
-}
-
-/// Everything one tick produced.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct TickOutput {
-    /// Deflection sample (w, ẇ) the plant uses this tick (after its link's latency).
-    pub deflection: (f64, f64),
-    /// Plant sensor sample.
-    pub sensor: crate::model::SensorSample,
-    /// Controller output of this tick.
-    pub control: crate::control::PidOutput,
-    /// Voltage the plant applies over this tick (after the actuator link's latency).
-    pub applied_v: f64,
-    /// Force the track holds over this tick (after the force link's latency)  [N].
-    pub track_force_n: f64,
-}
-
-impl TickLoop {
-    /// All nodes at the scenario's initial state; `extra_actuator_delay_ticks` is added to the
-    /// scenario's actuator latency.
-    pub fn new(s: &Scenario, extra_actuator_delay_ticks: u64) -> Self {
-        let mut plan = LatencyPlan::of(s);
-        plan.actuator.delay_ticks += extra_actuator_delay_ticks;
-        Self {
-            plant: PlantStep::new(s),
-            track: (s.model.kind == ModelKind::Coupled).then(|| TrackStep::new(s)),
-            controller: ControllerStep::new(s),
-            lines: Lines {
-                sensor_plan: plan.sensor,
-                sensor: DelayLine::new(plan.sensor),
-                actuator: DelayLine::new(plan.actuator),
-                force: DelayLine::new(plan.force),
-                deflection: DelayLine::new(plan.deflection),
-            },
-            tick_s: s.sim.tick_s,
-            tick_ns: s.tick_ns(),
-            k: 0,
-            fixed_current: s.model.kind == ModelKind::RigidFixedCurrent,
-            u0: s.params().eq_voltage_v(),
-        }
-    }
-
-    /// The outputs of the current tick (track, plant, controller), without advancing.
-    pub fn outputs(&mut self) -> TickOutput {
-        let h = Header::new(self.k, self.tick_ns, false);
-        let deflection = match self.track.as_ref() {
-            Some(t) => {
-                let (w, wd) = t.output();
-                let d = self.lines.deflection.push(DeflectionMsg {
-                    header: h,
-                    deflection_m: w,
-                    deflection_rate_m_s: wd,
-                });
-                (d.deflection_m, d.deflection_rate_m_s)
-            }
-            None => (0.0, 0.0),
-        };
-        let y = self.plant.output(deflection.0, deflection.1);
-        let raw = SensorMsg {
-            header: h,
-            gap_m: y.gap_m,
-            gap_rate_m_s: y.gap_rate_m_s,
-            current_a: y.current_a,
-            position_m: y.position_m,
-            velocity_m_s: y.velocity_m_s,
-        };
-        let seen = crate::latency::noisy(&self.lines.sensor_plan, self.lines.sensor.push(raw));
-        let control = self.controller.step(&crate::model::SensorSample {
-            gap_m: seen.gap_m,
-            gap_rate_m_s: seen.gap_rate_m_s,
-            current_a: seen.current_a,
-            position_m: seen.position_m,
-            velocity_m_s: seen.velocity_m_s,
-            force_n: 0.0,
-        });
-        let v = VoltageMsg {
-            header: h,
-            voltage_v: control.voltage_v,
-            ..Default::default()
-        };
-        let applied = self.lines.actuator.push(v).voltage_v;
-        let applied_v = if self.fixed_current { self.u0 } else { applied };
-        let track_force_n = self
-            .lines
-            .force
-            .push(ForceMsg {
-                header: h,
-                force_n: y.force_n,
-            })
-            .force_n;
-        TickOutput {
-            deflection,
-            sensor: y,
-            control,
-            applied_v,
-            track_force_n,
-        }
-    }
-
-    /// Advances plant and track over one tick with the holds of `out`.
-    pub fn advance(&mut self, out: &TickOutput) {
-        let (w, wd) = out.deflection;
-        self.plant.advance(out.applied_v, w, wd, self.tick_s);
-        if let Some(t) = self.track.as_mut() {
-            t.advance(out.track_force_n, self.tick_s);
-        }
-        self.k += 1;
-    }
-}
-
+/// The tick engine: exactly the co-simulation's semantics in one thread, latency included
+/// ([`crate::runner::TickEngine`] over the scenario's graph). A non-finite state ends the run
+/// with a [`EventKind::Diverged`] event, as in every engine.
 fn simulate_tick(
     s: &Scenario,
     opts: &SimOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<SimResult, SimError> {
     let ticks = s.ticks();
-    let h_ns = s.tick_ns();
-    let limit = s.gap_limit_m();
     let every = sample_every(s, opts);
-    let mut lp = TickLoop::new(s, opts.actuator_delay_ticks);
+    let mut eng = crate::runner::TickEngine::of(s, opts.actuator_delay_ticks)?;
+    let g = eng.graph.clone();
+    let state = g.channel(names::STATE);
+    let defl = g.channel(names::DEFLECTION);
+    let ev = g.channel(names::EVENTS);
     let mut metrics = Metrics::new(s.magnet.target_gap_m, ticks);
     let mut samples = Vec::new();
     let mut events = Vec::new();
     let mut last = Sample::default();
     let mut k = 0;
     let report_every = (ticks / 200).max(1);
-    while k <= ticks {
-        let t = (k * h_ns) as f64 * 1e-9;
-        let out = lp.outputs();
-        let y = out.sensor;
-        let (w, wd) = out.deflection;
+    while let Some(view) = eng.tick() {
+        k = view.k;
+        let st: PlantStateMsg = state
+            .and_then(|c| view.channels[c].first())
+            .and_then(|m| m.get())
+            .unwrap_or_default();
+        let d: DeflectionMsg = defl
+            .and_then(|c| view.channels[c].first())
+            .and_then(|m| m.get())
+            .unwrap_or_default();
+        let t = st.header.time_ns as f64 * 1e-9;
         let smp = Sample {
             t_s: t,
-            z_m: y.position_m,
-            zdot_m_s: y.velocity_m_s,
-            w_m: w,
-            wdot_m_s: wd,
-            current_a: y.current_a,
-            voltage_v: out.applied_v,
-            gap_m: y.gap_m,
-            force_n: y.force_n,
+            z_m: st.position_m,
+            zdot_m_s: st.velocity_m_s,
+            w_m: d.deflection_m,
+            wdot_m_s: d.deflection_rate_m_s,
+            current_a: st.current_a,
+            voltage_v: st.voltage_v,
+            gap_m: st.gap_m,
+            force_n: st.force_n,
         };
-        if !(y.gap_m.is_finite() && y.current_a.is_finite() && y.velocity_m_s.is_finite()) {
-            return Err(SimError::NonFinite {
-                tick: k,
-                what: "plant state",
-            });
+        for e in ev.map_or(&[][..], |c| &view.channels[c][..]) {
+            if let Some(kind) = e.get::<EventMsg>().and_then(|e| event_kind(e.kind)) {
+                events.push(Event { kind, t_s: t });
+            }
         }
-        metrics.push(t, y.gap_m, y.current_a);
+        if smp.gap_m.is_finite() && smp.current_a.is_finite() {
+            metrics.push(t, smp.gap_m, smp.current_a);
+        }
         last = smp;
-        if let Some(kind) = classify(y.gap_m, limit) {
-            events.push(Event { kind, t_s: t });
-            break;
-        }
-        if every.is_some_and(|e| k.is_multiple_of(e)) {
+        if every.is_some_and(|e| k.is_multiple_of(e)) && !view.last {
             samples.push(smp);
         }
-        if k == ticks {
+        if view.last {
             break;
         }
-        lp.advance(&out);
-        k += 1;
         if k.is_multiple_of(report_every) {
             progress(t);
         }
@@ -586,6 +452,16 @@ fn simulate_tick(
         samples,
         summary: metrics.summary(Engine::Tick, s, k, last, events, None),
     })
+}
+
+/// The physical event of a recorded event code (start and completion are not events).
+pub fn event_kind(code: u64) -> Option<EventKind> {
+    match crate::msg::EventKindCode::from_u64(code)? {
+        crate::msg::EventKindCode::RailContact => Some(EventKind::RailContact),
+        crate::msg::EventKindCode::FellAway => Some(EventKind::FellAway),
+        crate::msg::EventKindCode::Diverged => Some(EventKind::Diverged),
+        _ => None,
+    }
 }
 
 /// Writes samples as CSV: t, z, ż, w, ẇ, i, u, gap, force.

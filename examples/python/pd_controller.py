@@ -25,7 +25,7 @@ import iceoryx2 as iox
 
 QUEUE_DEPTH = 8192  # must equal emslev's transport::QUEUE_DEPTH (first creator decides)
 FINAL = 1
-RECORDER = 3
+RECORDER = 1 << 32  # progress `node` code of the recorder (nodes send their graph index)
 
 
 class SensorMsg(ctypes.Structure):

@@ -6,7 +6,7 @@
 //! `cargo build --release --workspace && cargo bench -p emslev --bench cosim`
 #![allow(clippy::disallowed_methods, clippy::unwrap_used)] // a benchmark reads the wall clock
 
-use emslev_core::msg::{Header, SensorMsg, VoltageMsg};
+use emslev_core::msg::{names, Header, SensorMsg, Topic, VoltageMsg};
 use emslev_core::transport::iox::{remove_run_files, Iceoryx2};
 use emslev_core::transport::{
     await_subscribers, recv_tick, Publish, StopFlag, Transport, WaitStrategy,
@@ -96,8 +96,12 @@ const ROUNDS: u64 = 20_000;
 /// The pong side, in a child process: echo every sensor sample as a voltage sample.
 fn pong(id: &str, wait: WaitStrategy) {
     let t = Iceoryx2::new(id, "pong", StopFlag::new(), wait).unwrap();
-    let mut sub = t.subscriber::<SensorMsg>().unwrap();
-    let mut publ = t.publisher::<VoltageMsg>().unwrap();
+    let mut sub = t
+        .subscriber(&Topic::<SensorMsg>::new(names::SENSOR))
+        .unwrap();
+    let mut publ = t
+        .publisher(&Topic::<VoltageMsg>::new(names::VOLTAGE))
+        .unwrap();
     await_subscribers(&publ, 1, t.stop(), Duration::from_secs(10)).unwrap();
     for k in 0..ROUNDS {
         let m = recv_tick(&mut sub, wait, t.stop(), Duration::from_secs(10), k).unwrap();
@@ -115,8 +119,12 @@ fn roundtrip(wait: &str) -> (f64, f64) {
     let strategy: WaitStrategy = wait.parse().unwrap();
     let id = format!("rtt{}", std::process::id());
     let t = Iceoryx2::new(&id, "ping", StopFlag::new(), strategy).unwrap();
-    let mut sub = t.subscriber::<VoltageMsg>().unwrap();
-    let mut publ = t.publisher::<SensorMsg>().unwrap();
+    let mut sub = t
+        .subscriber(&Topic::<VoltageMsg>::new(names::VOLTAGE))
+        .unwrap();
+    let mut publ = t
+        .publisher(&Topic::<SensorMsg>::new(names::SENSOR))
+        .unwrap();
     let mut child = Command::new(std::env::current_exe().unwrap())
         .args(["pong", &id, wait])
         .spawn()

@@ -289,9 +289,10 @@ pub enum Replay {
     Drive {
         /// Recorded MCAP file.
         mcap: PathBuf,
-        /// controller (on /plant/sensor) or track (on /plant/force).
-        #[arg(long, value_enum)]
-        node: DriveArg,
+        /// The node to re-run: an instance name of the record's graph, or a type with one
+        /// instance (plant, controller, track).
+        #[arg(long, value_name = "NODE")]
+        node: String,
         /// Override the recorded scenario (e.g. --set controller.kp=21000).
         #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
         set: Vec<String>,
@@ -308,15 +309,6 @@ pub enum Replay {
         #[arg(long)]
         json: bool,
     },
-}
-
-/// Nodes `replay drive` can run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum DriveArg {
-    /// The controller.
-    Controller,
-    /// The track.
-    Track,
 }
 
 /// Engine names on the command line.
@@ -1050,15 +1042,12 @@ fn replay(what: Replay) -> Result<i32> {
             set,
             json,
         } => {
-            let node = match node {
-                DriveArg::Controller => rp::DriveNode::Controller,
-                DriveArg::Track => rp::DriveNode::Track,
-            };
-            let r = rp::drive(&mcap, node, &set).map_err(read_err)?;
+            let r = rp::drive(&mcap, &node, &set).map_err(read_err)?;
             print(json, &serde_json::to_value(&r)?, || {
                 format!(
-                    "{:?} driven on the recorded inputs: {} samples, {}\n",
+                    "{} ({}) driven on the recorded inputs: {} ticks, {}\n",
                     r.node,
+                    r.kind,
                     r.samples,
                     if r.identical {
                         "identical to the record, bit for bit".to_string()

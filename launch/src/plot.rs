@@ -272,7 +272,9 @@ pub fn run_png(
     if samples.is_empty() {
         return Err(anyhow!("{}: no /plant/state samples to draw", rec.path));
     }
-    let sensor = rec.decode::<SensorMsg>().map_err(|e| anyhow!("{e}"))?;
+    let sensor = rec
+        .decode::<SensorMsg>(emslev_core::msg::names::SENSOR)
+        .map_err(|e| anyhow!("{e}"))?;
     let step = (samples.len() / 4000).max(1);
     let p = s.params();
     let m = emslev_core::model::Model::from_scenario(s);

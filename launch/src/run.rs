@@ -6,13 +6,13 @@
 use crate::{summary_text, usage, ScenarioArgs};
 use anyhow::{anyhow, bail, Context, Result};
 use emslev_core::codec::Encoding;
+use emslev_core::graph::Graph;
 use emslev_core::log::Recording;
-use emslev_core::msg::{EventKindCode, EventMsg, Header, ProgressMsg};
-use emslev_core::node::Role;
-use emslev_core::sim::{self, Engine, Event, EventKind};
+use emslev_core::msg::{progress_topic, Header, RECORDER_NODE};
+use emslev_core::sim::{self, Engine};
 use emslev_core::transport::iox::{remove_run_files, run_files, validate_run_id, Iceoryx2};
 use emslev_core::transport::{Receive, StopFlag, Transport, WaitStrategy};
-use emslev_core::{ModelKind, Scenario};
+use emslev_core::Scenario;
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 use serde_json::json;
@@ -65,20 +65,23 @@ pub enum TransportArg {
     Inproc,
 }
 
-/// Runs all nodes of a scenario as threads over the in-process transport and records to
-/// `out`. The same node code as the processes; used to check the transports agree.
+/// Runs every block of a scenario's graph as a thread over the in-process transport, with
+/// the recorder, and records to `out`: the same blocks and the same per-block runner as the
+/// processes. Returns the wall time.
 pub fn run_inprocess(
     s: &Scenario,
     out: &std::path::Path,
     encoding: Encoding,
     run_id: &str,
 ) -> Result<f64> {
-    use emslev_core::node::NodeOptions;
+    use emslev_core::node::{NodeError, NodeOptions, NodeReport};
+    use emslev_core::runner::{run_node, standard_blocks, Clock};
     use emslev_core::transport::inproc::InProcess;
+    let g = Graph::of(s).map_err(usage)?;
+    let blocks = standard_blocks(&g, s).map_err(usage)?;
     let stop = StopFlag::new();
     let bus = InProcess::new(stop.clone());
     let o = NodeOptions::default();
-    let coupled = s.model.kind == ModelKind::Coupled;
     let ro = recorder::RecorderOptions {
         out: out.to_path_buf(),
         encoding,
@@ -87,29 +90,28 @@ pub fn run_inprocess(
         scenario_text: None,
     };
     let start = now();
-    let results: Vec<(
-        &str,
-        Result<emslev_core::node::NodeReport, emslev_core::node::NodeError>,
-    )> = std::thread::scope(|sc| {
+    let clock = Clock::of(s);
+    let results: Vec<(String, Result<NodeReport, NodeError>)> = std::thread::scope(|sc| {
+        let g = &g;
+        let ro = &ro;
         let mut hs = Vec::new();
         let (b, st) = (bus.clone(), stop.clone());
-        let ro = &ro;
         hs.push((
-            "recorder",
+            "recorder".to_string(),
             sc.spawn(move || {
-                let r = recorder::run(&b, s, &o, ro);
+                let r = recorder::run(&b, s, g, &o, ro);
                 if r.is_err() {
                     st.set()
                 }
                 r
             }),
         ));
-        if coupled {
+        for (i, block) in blocks.into_iter().enumerate() {
             let (b, st) = (bus.clone(), stop.clone());
             hs.push((
-                "track",
+                g.blocks[i].name.clone(),
                 sc.spawn(move || {
-                    let r = track_node::run(&b, s, &o);
+                    let r = run_node(&b, g, i, block, clock, &o);
                     if r.is_err() {
                         st.set()
                     }
@@ -117,47 +119,26 @@ pub fn run_inprocess(
                 }),
             ));
         }
-        let (b, st) = (bus.clone(), stop.clone());
-        hs.push((
-            "controller",
-            sc.spawn(move || {
-                let r = controller_node::run(&b, s, &o);
-                if r.is_err() {
-                    st.set()
-                }
-                r
-            }),
-        ));
-        let (b, st) = (bus.clone(), stop.clone());
-        hs.push((
-            "plant",
-            sc.spawn(move || {
-                let r = plant_node::run(&b, s, &o);
-                if r.is_err() {
-                    st.set()
-                }
-                r
-            }),
-        ));
         hs.into_iter()
             .map(|(n, h)| {
-                (
-                    n,
-                    h.join().unwrap_or_else(|_| {
-                        Err(emslev_core::node::NodeError::NonFinite {
-                            role: "thread",
-                            what: "panic",
-                            tick: 0,
-                        })
-                    }),
-                )
+                let r = h
+                    .join()
+                    .unwrap_or_else(|_| Err(NodeError::Panicked { node: n.clone() }));
+                (n, r)
             })
             .collect()
     });
-    for (n, r) in results {
-        if let Err(e) = r {
-            bail!("in-process {n} failed: {e}");
-        }
+    // The first failure is the cause; the others were stopped because of it.
+    if let Some((n, e)) = results
+        .iter()
+        .find_map(|(n, r)| r.as_ref().err().filter(|e| !e.is_stop()).map(|e| (n, e)))
+        .or_else(|| {
+            results
+                .iter()
+                .find_map(|(n, r)| r.as_ref().err().map(|e| (n, e)))
+        })
+    {
+        bail!("in-process {n} failed: {e}");
     }
     Ok(start.elapsed().as_secs_f64())
 }
@@ -178,8 +159,9 @@ fn fresh_run_id() -> String {
 }
 
 struct ChildState {
-    role: Role,
-    bin: &'static str,
+    /// Progress code: graph index or RECORDER_NODE.
+    code: u64,
+    bin: String,
     pid: i32,
     child: tokio::process::Child,
     status: Option<std::process::ExitStatus>,
@@ -269,27 +251,29 @@ async fn supervise(
         .parent()
         .ok_or_else(|| anyhow!("no directory of {}", exe.display()))?
         .to_path_buf();
-    let coupled = s.model.kind == ModelKind::Coupled;
-    let mut roles = vec![(Role::Recorder, "recorder")];
-    if coupled {
-        roles.push((Role::Track, "track-node"));
+    let g = Graph::of(s).map_err(usage)?;
+    // (progress code, instance, binary): the recorder first, then every block of the graph.
+    let mut roles: Vec<(u64, String, String)> =
+        vec![(RECORDER_NODE, "recorder".into(), "recorder".into())];
+    for (i, b) in g.blocks.iter().enumerate() {
+        if a.external.as_deref() == Some(b.kind.as_str()) {
+            eprintln!(
+                "[launch] waiting for the external {}: python3 examples/python/pd_controller.py --run-id {run_id} --scenario {}",
+                b.kind,
+                resolved.display()
+            );
+            continue;
+        }
+        roles.push((i as u64, b.name.clone(), format!("{}-node", b.kind)));
     }
-    if a.external.is_none() {
-        roles.push((Role::Controller, "controller-node"));
-    } else {
-        eprintln!(
-            "[launch] waiting for the external controller: python3 examples/python/pd_controller.py --run-id {run_id} --scenario {}",
-            resolved.display()
-        );
-    }
-    roles.push((Role::Plant, "plant-node"));
+    let paced = g.instances_of("plant").next().map(|i| i as u64);
 
     // The launcher is an iceoryx2 node too: it watches /progress.
     let stop = StopFlag::new();
     let bus = Iceoryx2::new(run_id, "launch", stop.clone(), WaitStrategy::Sleep)
         .map_err(|e| anyhow!("{e}"))?;
     let mut progress_sub = bus
-        .subscriber::<ProgressMsg>()
+        .subscriber(&progress_topic())
         .map_err(|e| anyhow!("{e}"))?;
 
     let mut children: Vec<ChildState> = Vec::new();
@@ -298,7 +282,7 @@ async fn supervise(
         WaitStrategy::BusyPoll => "busy".to_string(),
         WaitStrategy::YieldThenSleep { spin_us } => format!("yield:{spin_us}"),
     };
-    for (role, bin) in &roles {
+    for (code, name, bin) in &roles {
         let path = dir.join(bin);
         if !path.exists() {
             bail!(
@@ -315,7 +299,10 @@ async fn supervise(
             "--input-timeout-s",
             &format!("{}", (a.hang_timeout_s * 3.0).max(30.0)),
         ]);
-        if *role == Role::Recorder {
+        if *code != RECORDER_NODE {
+            cmd.args(["--instance", name]);
+        }
+        if *code == RECORDER_NODE {
             cmd.arg("--out")
                 .arg(&a.out)
                 .args(["--encoding", a.encoding.message_encoding()]);
@@ -323,7 +310,7 @@ async fn supervise(
                 cmd.arg("--attach").arg(p);
             }
         }
-        if *role == Role::Plant && a.realtime {
+        if Some(*code) == paced && a.realtime {
             cmd.arg("--realtime");
         }
         cmd.stdin(Stdio::null())
@@ -336,7 +323,7 @@ async fn supervise(
         let pid = child.id().map(|p| p as i32).unwrap_or(-1);
         eprintln!("[launch] started {bin} pid {pid} (run {run_id})");
         if let Some(err) = child.stderr.take() {
-            let name = role.name();
+            let name = name.clone();
             tokio::spawn(async move {
                 let mut lines = tokio::io::BufReader::new(err).lines();
                 while let Ok(Some(l)) = lines.next_line().await {
@@ -345,8 +332,8 @@ async fn supervise(
             });
         }
         children.push(ChildState {
-            role: *role,
-            bin,
+            code: *code,
+            bin: bin.clone(),
             pid,
             child,
             status: None,
@@ -396,10 +383,7 @@ async fn supervise(
                 c.status = Some(st);
                 c.exited_at = Some(now());
                 if outcome.is_none() && !st.success() {
-                    let tick = prog
-                        .get(&(c.role as u64))
-                        .map_or(max_tick, |p| p.tick)
-                        .max(max_tick);
+                    let tick = prog.get(&c.code).map_or(max_tick, |p| p.tick).max(max_tick);
                     outcome = Some(Outcome::Failed(format!(
                         "{} {} ({}) near tick {tick} (t = {:.6} s)",
                         c.bin,
@@ -428,23 +412,20 @@ async fn supervise(
             // Blame a node that exited early, else a running one that is not waiting for input.
             let early = children.iter().find(|c| {
                 c.status.is_some_and(|st| st.success())
-                    && !prog.get(&(c.role as u64)).is_some_and(|p| p.done)
+                    && !prog.get(&c.code).is_some_and(|p| p.done)
             });
             let msg = if let Some(c) = early {
                 format!(
                     "{} exited early (exit status 0) at tick {}; the run stalled",
                     c.bin,
-                    prog.get(&(c.role as u64)).map_or(0, |p| p.tick)
+                    prog.get(&c.code).map_or(0, |p| p.tick)
                 )
             } else {
                 let running: Vec<&ChildState> =
                     children.iter().filter(|c| c.status.is_none()).collect();
                 let stuck = running
                     .iter()
-                    .find(|c| {
-                        prog.get(&(c.role as u64))
-                            .is_none_or(|p| p.waiting_since.is_none())
-                    })
+                    .find(|c| prog.get(&c.code).is_none_or(|p| p.waiting_since.is_none()))
                     .or(running.first());
                 match stuck {
                     Some(c) => format!(
@@ -497,7 +478,7 @@ async fn supervise(
     // Let the log forwarders drain.
     tokio::time::sleep(Duration::from_millis(50)).await;
     let wall = start.elapsed().as_secs_f64();
-    let overruns = prog.get(&(Role::Plant as u64)).map_or(0, |p| p.overruns);
+    let overruns = paced.and_then(|p| prog.get(&p)).map_or(0, |p| p.overruns);
     drop(progress_sub);
     drop(bus);
     let outcome = match outcome {
@@ -565,28 +546,14 @@ fn report(
     match &rec {
         Ok(r) => {
             let samples = r.samples().map_err(|e| anyhow!("{e}"))?;
-            let events: Vec<Event> = r
-                .decode::<EventMsg>()
-                .map_err(|e| anyhow!("{e}"))?
-                .iter()
-                .filter_map(|e| match EventKindCode::from_u64(e.kind) {
-                    Some(EventKindCode::RailContact) => Some(Event {
-                        kind: EventKind::RailContact,
-                        t_s: e.header.time_ns as f64 * 1e-9,
-                    }),
-                    Some(EventKindCode::FellAway) => Some(Event {
-                        kind: EventKind::FellAway,
-                        t_s: e.header.time_ns as f64 * 1e-9,
-                    }),
-                    _ => None,
-                })
-                .collect();
+            let events = emslev_core::replay::events_of(r).map_err(|e| anyhow!("{e}"))?;
             let summary = sim::summarize(&samples, Engine::Cosim, s, events);
             let ticks = samples.len() as f64;
             text += &summary_text(&summary, s.magnet.target_gap_m);
+            let g = Graph::of(s).map_err(usage)?;
             text += &format!(
                 "  latency            {}\n",
-                emslev_core::latency::LatencyPlan::of(s).describe(s.sim.tick_s)
+                g.describe_latency(s.sim.tick_s)
             );
             text += &format!("  run                {run_id}: {} ticks in {:.3} s wall = {:.0} ticks/s ({:.3}× real time)\n", samples.len(), wall_s, ticks / wall_s, ticks * s.sim.tick_s / wall_s);
             if a.realtime {
@@ -608,8 +575,7 @@ fn report(
             v["counts"] = serde_json::to_value(r.counts())?;
             v["ticks_per_s"] = json!(ticks / wall_s);
             v["overruns"] = json!(overruns);
-            v["loop_delay_s"] =
-                json!(emslev_core::latency::LatencyPlan::of(s).loop_delay_s(s.sim.tick_s));
+            v["loop_delay_s"] = json!((g.loop_delay_ticks() as f64 + 0.5) * s.sim.tick_s);
         }
         Err(e) => text += &format!("  no record: {e}\n"),
     }
@@ -686,10 +652,8 @@ pub fn republish(
     wait_subscribers: usize,
     linger_s: f64,
 ) -> Result<i32> {
-    use emslev_core::msg::{
-        DeflectionMsg, ForceMsg, Message, PlantStateMsg, SensorMsg, VoltageMsg,
-    };
-    use emslev_core::transport::{await_subscribers, Publish};
+    use emslev_core::msg::{names, MsgKind, Stamped};
+    use emslev_core::transport::{any_publisher, await_subscribers, AnyPub};
     let rec = Recording::read(mcap).map_err(usage)?;
     if !(speed.is_finite() && speed > 0.0) {
         return Err(usage(format!("--speed = {speed}: must be positive")));
@@ -701,64 +665,36 @@ pub fn republish(
     }
     let run_id = run_id.unwrap_or_else(fresh_run_id);
     validate_run_id(&run_id).map_err(usage)?;
-    #[derive(Clone, Copy)]
-    enum Any {
-        D(DeflectionMsg),
-        S(SensorMsg),
-        P(PlantStateMsg),
-        F(ForceMsg),
-        V(VoltageMsg),
-        E(EventMsg),
+    // Every recorded channel, typed by its schema; messages in log-time order, channels in
+    // file order within a tick.
+    let mut topics: Vec<(String, MsgKind)> = Vec::new();
+    let mut all: Vec<(u64, usize, emslev_core::msg::AnyMsg)> = Vec::new();
+    for (topic, c) in &rec.channels {
+        let kind = MsgKind::from_schema(&c.schema).ok_or_else(|| {
+            usage(format!(
+                "{}: channel {topic} has schema `{}`, not an emslev message",
+                mcap.display(),
+                c.schema
+            ))
+        })?;
+        let enc = Encoding::from_message_encoding(&c.encoding)
+            .ok_or_else(|| usage(format!("{topic}: unknown encoding {}", c.encoding)))?;
+        let i = topics.len();
+        topics.push((topic.clone(), kind));
+        for (_, d) in &c.messages {
+            let m = emslev_core::codec::decode_any(enc, kind, d).map_err(|e| anyhow!("{e}"))?;
+            all.push((m.header().time_ns, i, m));
+        }
     }
-    let mut all: Vec<(u64, usize, Any)> = Vec::new();
-    let e = |x: emslev_core::log::LogError| anyhow!("{x}");
-    all.extend(
-        rec.decode::<DeflectionMsg>()
-            .map_err(e)?
-            .into_iter()
-            .map(|m| (m.header.time_ns, 0, Any::D(m))),
-    );
-    all.extend(
-        rec.decode::<SensorMsg>()
-            .map_err(e)?
-            .into_iter()
-            .map(|m| (m.header.time_ns, 1, Any::S(m))),
-    );
-    all.extend(
-        rec.decode::<PlantStateMsg>()
-            .map_err(e)?
-            .into_iter()
-            .map(|m| (m.header.time_ns, 2, Any::P(m))),
-    );
-    all.extend(
-        rec.decode::<ForceMsg>()
-            .map_err(e)?
-            .into_iter()
-            .map(|m| (m.header.time_ns, 3, Any::F(m))),
-    );
-    all.extend(
-        rec.decode::<VoltageMsg>()
-            .map_err(e)?
-            .into_iter()
-            .map(|m| (m.header.time_ns, 4, Any::V(m))),
-    );
-    all.extend(
-        rec.decode::<EventMsg>()
-            .map_err(e)?
-            .into_iter()
-            .map(|m| (m.header.time_ns, 5, Any::E(m))),
-    );
     all.sort_by_key(|m| (m.0, m.1));
     let stop = StopFlag::on_signals()?;
     let bus = Iceoryx2::new(&run_id, "republish", stop.clone(), WaitStrategy::Sleep)
         .map_err(|x| anyhow!("{x}"))?;
     let err = |x: emslev_core::transport::TransportError| anyhow!("{x}");
-    let mut pd = bus.publisher::<DeflectionMsg>().map_err(err)?;
-    let mut ps = bus.publisher::<SensorMsg>().map_err(err)?;
-    let mut pp = bus.publisher::<PlantStateMsg>().map_err(err)?;
-    let mut pf = bus.publisher::<ForceMsg>().map_err(err)?;
-    let mut pv = bus.publisher::<VoltageMsg>().map_err(err)?;
-    let mut pe = bus.publisher::<EventMsg>().map_err(err)?;
+    let mut pubs: Vec<AnyPub> = Vec::new();
+    for (topic, kind) in &topics {
+        pubs.push(any_publisher(&bus, topic, *kind).map_err(err)?);
+    }
     eprintln!(
         "[republish] {} messages from {} on run id {run_id} ({})",
         all.len(),
@@ -770,15 +706,27 @@ pub fn republish(
         }
     );
     if wait_subscribers > 0 {
+        let watch = topics
+            .iter()
+            .position(|(t, _)| t == names::STATE)
+            .unwrap_or(0);
         eprintln!(
             "[republish] waiting for {wait_subscribers} subscriber(s) on {}",
-            PlantStateMsg::TOPIC
+            topics.get(watch).map_or("", |t| t.0.as_str())
         );
-        await_subscribers(&pp, wait_subscribers, &stop, Duration::from_secs(600)).map_err(err)?;
+        if let Some(p) = pubs.get(watch) {
+            await_subscribers(
+                p.as_ref(),
+                wait_subscribers,
+                &stop,
+                Duration::from_secs(600),
+            )
+            .map_err(err)?;
+        }
     }
     let start = now();
     let mut sent = 0usize;
-    for (t, _, m) in &all {
+    for (t, i, m) in &all {
         if stop.is_set() {
             break;
         }
@@ -789,15 +737,7 @@ pub fn republish(
                 std::thread::sleep(due - n);
             }
         }
-        let r = match m {
-            Any::D(x) => pd.send(x),
-            Any::S(x) => ps.send(x),
-            Any::P(x) => pp.send(x),
-            Any::F(x) => pf.send(x),
-            Any::V(x) => pv.send(x),
-            Any::E(x) => pe.send(x),
-        };
-        match r {
+        match pubs[*i].send(m) {
             Ok(()) => sent += 1,
             // A send blocked on a full queue is released by Ctrl-C.
             Err(emslev_core::transport::TransportError::Stopped) => break,
@@ -807,14 +747,7 @@ pub fn republish(
     let elapsed = start.elapsed().as_secs_f64();
     // iceoryx2 drops the samples a subscriber has not taken when their publisher goes away:
     // stay until every subscriber has left (it has taken the FINAL sample), or `linger_s`.
-    let subscribed = || {
-        pd.subscribers()
-            + ps.subscribers()
-            + pp.subscribers()
-            + pf.subscribers()
-            + pv.subscribers()
-            + pe.subscribers()
-    };
+    let subscribed = || pubs.iter().map(|p| p.subscribers()).sum::<usize>();
     if subscribed() > 0 && !stop.is_set() {
         eprintln!(
             "[republish] all sent; waiting up to {linger_s} s for the subscribers to take the last samples and leave (--linger-s)"
@@ -830,7 +763,8 @@ pub fn republish(
         all.len(),
         if interrupted { " (interrupted)" } else { "" }
     );
-    drop((pd, ps, pp, pf, pv, pe, bus));
+    drop(pubs);
+    drop(bus);
     let _ = clean(&run_id);
     Ok(if interrupted { 130 } else { 0 })
 }

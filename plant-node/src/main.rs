@@ -15,7 +15,7 @@ struct Cli {
 fn main() {
     let cli = Cli::parse();
     std::process::exit(emslev_core::node::node_main(
-        emslev_core::node::Role::Plant,
+        Some("plant"),
         &cli.node,
         plant_node::run,
     ));

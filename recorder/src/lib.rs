@@ -1,22 +1,32 @@
-//! The recorder node: subscribes to every topic of a run and writes every sample to MCAP —
-//! losslessly (its subscriptions back-pressure the run rather than drop) and in a fixed order
-//! (tick by tick, channels in `msg::TOPICS` order), so the same scenario gives the same bytes
-//! of payload whatever the scheduling. Chunks are sized to `chunk_s` of simulated time: a
-//! killed recorder loses at most that much.
+//! The recorder node: a sink over every channel of the run's graph. It writes every sample
+//! to MCAP — losslessly (its subscriptions back-pressure the run rather than drop) and in a
+//! fixed order (tick by tick, channels in the graph's recording order, events after the
+//! per-tick channels), so the same scenario gives the same bytes of payload whatever the
+//! scheduling. Chunks are sized to `chunk_s` of simulated time: a killed recorder loses at
+//! most that much.
+//!
+//! End of the run: the last tick L is the earliest FINAL tick on any per-tick channel; once
+//! every per-tick channel has delivered tick L the recorder drains the events, closes the
+//! file, sends its final report (the acknowledgement the nodes wait for) and stays until no
+//! publisher is left on any recorded topic.
 
 use emslev_core::codec::Encoding;
+use emslev_core::graph::Graph;
 use emslev_core::log::McapSink;
-use emslev_core::msg::{
-    DeflectionMsg, EventMsg, ForceMsg, Header, Message, PlantStateMsg, ProgressMsg, SensorMsg,
-    VoltageMsg,
+use emslev_core::msg::{AnyMsg, Header, Stamped, RECORDER_NODE};
+use emslev_core::node::{
+    await_producers_gone, report, NodeError, NodeOptions, NodeReport, LINGER_TIMEOUT,
+    PROGRESS_EVERY,
 };
-use emslev_core::node::{report, NodeError, NodeOptions, NodeReport, Role, PROGRESS_EVERY};
 use emslev_core::pacing::Stopwatch;
-use emslev_core::transport::{Receive, Transport, TransportError};
-use emslev_core::{ModelKind, Scenario};
+use emslev_core::transport::{any_subscriber, AnySub, Receive, Transport, TransportError};
+use emslev_core::Scenario;
 use std::collections::{BTreeMap, VecDeque};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
+
+/// Fewer ticks than this written in one round: the recorder has caught up and pauses.
+const BATCH_TICKS: u64 = 256;
 
 /// Recorder settings.
 #[derive(Debug, Clone)]
@@ -33,35 +43,25 @@ pub struct RecorderOptions {
     pub scenario_text: Option<String>,
 }
 
-struct Chan<M: Message, S: Receive<M>> {
-    sub: S,
-    q: VecDeque<M>,
+/// One recorded channel: its subscription and what arrived but is not written yet.
+struct Chan {
+    sub: AnySub,
+    q: VecDeque<AnyMsg>,
+    per_tick: bool,
     last_final: Option<u64>,
 }
 
-impl<M: Message, S: Receive<M>> Chan<M, S> {
-    fn new(sub: S) -> Self {
-        Self {
-            sub,
-            q: VecDeque::new(),
-            last_final: None,
-        }
-    }
-
+impl Chan {
     fn poll(&mut self) -> Result<bool, TransportError> {
         let mut got = false;
         while let Some(m) = self.sub.try_recv()? {
-            if m.header().is_final() {
+            if self.per_tick && m.header().is_final() {
                 self.last_final = Some(m.header().tick);
             }
             self.q.push_back(m);
             got = true;
         }
         Ok(got)
-    }
-
-    fn ready(&self, k: u64) -> bool {
-        self.q.front().is_some_and(|m| m.header().tick == k)
     }
 
     fn front_tick(&self) -> Option<u64> {
@@ -75,19 +75,24 @@ impl<M: Message, S: Receive<M>> Chan<M, S> {
 
 fn log_err(e: emslev_core::log::LogError) -> NodeError {
     NodeError::Log {
-        role: Role::Recorder.name(),
+        node: "recorder".into(),
         source: e,
     }
 }
 
 fn tx(k: u64) -> impl Fn(TransportError) -> NodeError {
-    emslev_core::node::at(Role::Recorder, k)
+    move |source| NodeError::Transport {
+        node: "recorder".into(),
+        tick: k,
+        source,
+    }
 }
 
 /// Writes the metadata records and the scenario attachment.
 fn header_records<W: std::io::Write + std::io::Seek>(
     sink: &mut McapSink<W>,
     s: &Scenario,
+    g: &Graph,
     ro: &RecorderOptions,
 ) -> Result<(), NodeError> {
     let toml = s.to_toml();
@@ -114,56 +119,80 @@ fn header_records<W: std::io::Write + std::io::Seek>(
                 ro.encoding.message_encoding().to_string(),
             ),
             (
+                "blocks".to_string(),
+                g.blocks
+                    .iter()
+                    .map(|b| format!("{}:{}", b.name, b.kind))
+                    .collect::<Vec<_>>()
+                    .join(" "),
+            ),
+            (
                 "time".to_string(),
                 "log_time = simulated time in ns from 0".to_string(),
             ),
         ]),
     )
     .map_err(log_err)?;
-    let plan = emslev_core::latency::LatencyPlan::of(s);
     let mut lat = BTreeMap::from([
-        ("plan".to_string(), plan.describe(s.sim.tick_s)),
+        ("plan".to_string(), g.describe_latency(s.sim.tick_s)),
         (
             "loop_delay_s".to_string(),
-            format!("{}", plan.loop_delay_s(s.sim.tick_s)),
+            format!("{}", (g.loop_delay_ticks() as f64 + 0.5) * s.sim.tick_s),
         ),
     ]);
-    for l in emslev_core::latency::Link::ALL {
-        let p = plan.link(l);
-        lat.insert(
-            format!("{}_delay_ticks", l.name()),
-            p.delay_ticks.to_string(),
-        );
-        lat.insert(
-            format!("{}_jitter_ticks", l.name()),
-            p.jitter_ticks.to_string(),
-        );
-        lat.insert(format!("{}_drop", l.name()), p.drop_probability.to_string());
+    for (block, port) in g.links() {
+        let p = port.link;
+        // The thesis graph's four links keep their scenario names; any other link is named
+        // by consumer and topic.
+        let key = emslev_core::latency::Link::ALL
+            .iter()
+            .find(|l| l.endpoint() == (block.name.as_str(), port.topic.as_str()))
+            .map_or_else(
+                || format!("{}<{}", block.name, port.topic),
+                |l| l.name().to_string(),
+            );
+        lat.insert(format!("{key}_delay_ticks"), p.delay_ticks.to_string());
+        lat.insert(format!("{key}_jitter_ticks"), p.jitter_ticks.to_string());
+        lat.insert(format!("{key}_drop"), p.drop_probability.to_string());
+        if p.noise_m > 0.0 || key == "sensor" {
+            lat.insert(format!("{key}_noise_m"), p.noise_m.to_string());
+        }
     }
-    lat.insert(
-        "sensor_noise_m".to_string(),
-        plan.sensor.noise_m.to_string(),
-    );
     sink.metadata("latency", lat).map_err(log_err)?;
     let text = ro.scenario_text.clone().unwrap_or(toml);
     sink.attach("scenario.toml", "application/toml", text.as_bytes())
         .map_err(log_err)
 }
 
-/// Records a run until every channel delivered its FINAL sample (or a stop), then closes the
-/// file. On stop it writes everything received so far.
+/// Records a run until every per-tick channel delivered the run's last tick (or a stop), then
+/// closes the file and acknowledges. On a stop it writes everything received so far.
 pub fn run<T: Transport>(
     t: &T,
     s: &Scenario,
+    g: &Graph,
     o: &NodeOptions,
     ro: &RecorderOptions,
 ) -> Result<NodeReport, NodeError> {
-    let mut ch = Channels::new(t, s.model.kind == ModelKind::Coupled).map_err(tx(0))?;
-    let mut progress = t.publisher::<ProgressMsg>().map_err(tx(0))?;
+    let mut ch: Vec<Chan> = Vec::new();
+    for c in &g.channels {
+        ch.push(Chan {
+            sub: any_subscriber(t, &c.topic, c.kind).map_err(tx(0))?,
+            q: VecDeque::new(),
+            per_tick: c.per_tick,
+            last_final: None,
+        });
+    }
+    let mut progress = t
+        .publisher(&emslev_core::msg::progress_topic())
+        .map_err(tx(0))?;
+    let per_tick = ch.iter().filter(|c| c.per_tick).count().max(1) as u64;
     let chunk_ticks = ((ro.chunk_s / s.sim.tick_s).round() as u64).max(1);
-    let mut sink = McapSink::create(&ro.out, ro.encoding, chunk_ticks).map_err(log_err)?;
-    ch.declare(&mut sink)?;
-    header_records(&mut sink, s, ro)?;
+    let mut sink =
+        McapSink::create(&ro.out, ro.encoding, chunk_ticks * per_tick).map_err(log_err)?;
+    for c in &g.channels {
+        sink.add_channel(&c.topic, c.kind).map_err(log_err)?;
+    }
+    header_records(&mut sink, s, g, ro)?;
 
     let tick_ns = s.tick_ns();
     let stop = t.stop().clone();
@@ -172,20 +201,31 @@ pub fn run<T: Transport>(
     let mut last_wait_report = 0.0;
     let mut outcome: Result<(), NodeError> = Ok(());
     loop {
-        let got = match ch.poll() {
-            Ok(g) => g,
-            Err(e) => {
-                outcome = Err(tx(next)(e));
-                break;
+        let mut got = false;
+        for c in ch.iter_mut() {
+            match c.poll() {
+                Ok(g) => got |= g,
+                Err(e) => {
+                    outcome = Err(tx(next)(e));
+                    break;
+                }
             }
-        };
+        }
+        if outcome.is_err() {
+            break;
+        }
         // Write every complete tick, in channel order, then that tick's events.
-        while ch.complete(next) {
-            ch.write_tick(&mut sink, next)?;
+        let round_start = next;
+        while ch
+            .iter()
+            .filter(|c| c.per_tick)
+            .all(|c| c.front_tick() == Some(next))
+        {
+            write_tick(&mut ch, &mut sink, next)?;
             if next.is_multiple_of(PROGRESS_EVERY) {
                 report(
                     &mut progress,
-                    Role::Recorder,
+                    RECORDER_NODE,
                     Header::new(next, tick_ns, false),
                     0,
                     sink.written,
@@ -193,14 +233,18 @@ pub fn run<T: Transport>(
             }
             next += 1;
         }
-        if let Err(e) = ch.check_order(next) {
+        if let Err(e) = check_order(&ch, g, next) {
             outcome = Err(tx(next)(e));
             break;
         }
-        if ch.state.last_final.is_some_and(|f| next > f) {
-            // The plant sends its last event before its last state sample.
-            let _ = ch.events.poll();
-            ch.drain_events(&mut sink)?;
+        let end = ch.iter().filter_map(|c| c.last_final).min();
+        if end.is_some_and(|l| next > l) {
+            // Every producer sends its events of a tick before its later samples of that
+            // tick: one more poll takes the last ones.
+            for c in ch.iter_mut().filter(|c| !c.per_tick) {
+                let _ = c.poll();
+            }
+            drain_events(&mut ch, &mut sink)?;
             break;
         }
         if stop.is_set() {
@@ -210,35 +254,60 @@ pub fn run<T: Transport>(
         if got {
             idle = Stopwatch::start();
             last_wait_report = 0.0;
+            // The recorder is a throughput consumer: when it has caught up, let the lockstep
+            // nodes have the cores for a while and take a batch next time (its queues hold
+            // 8192 ticks; the credit window keeps the nodes within 4096).
+            if next - round_start < BATCH_TICKS {
+                pause(Duration::from_micros(300));
+            }
         } else {
             let waited = idle.elapsed_s();
             if waited - last_wait_report > 1.0 {
                 last_wait_report = waited;
                 let mut h = Header::new(next, tick_ns, false);
                 h.flags |= Header::WAITING;
-                report(&mut progress, Role::Recorder, h, 0, sink.written);
+                report(&mut progress, RECORDER_NODE, h, 0, sink.written);
             }
             if waited > o.input_timeout.as_secs_f64() {
+                let waiting = ch
+                    .iter()
+                    .find(|c| c.per_tick && c.front_tick() != Some(next))
+                    .map_or("", |c| c.sub.topic())
+                    .to_string();
                 outcome = Err(tx(next)(TransportError::Timeout {
-                    topic: PlantStateMsg::TOPIC,
+                    topic: waiting,
                     tick: next,
                     timeout_s: o.input_timeout.as_secs_f64(),
                 }));
                 break;
             }
-            let _ = ch.state.sub.sleep(Duration::from_millis(2));
+            if let Some(c) = ch.iter_mut().find(|c| c.per_tick) {
+                let _ = c.sub.sleep(Duration::from_millis(2));
+            }
         }
     }
     // Stopped or failed: keep everything received so far, in tick order (the tick in flight
     // may be partial).
     if outcome.is_err() {
-        let _ = ch.poll();
-        if let Some((first, last)) = ch.span() {
+        for c in ch.iter_mut() {
+            let _ = c.poll();
+        }
+        let first = ch
+            .iter()
+            .filter(|c| c.per_tick)
+            .filter_map(Chan::front_tick)
+            .min();
+        let last = ch
+            .iter()
+            .filter(|c| c.per_tick)
+            .filter_map(Chan::back_tick)
+            .max();
+        if let (Some(first), Some(last)) = (first, last) {
             for k in first..=last {
-                ch.write_tick(&mut sink, k)?;
+                write_tick(&mut ch, &mut sink, k)?;
             }
         }
-        ch.drain_events(&mut sink)?;
+        drain_events(&mut ch, &mut sink)?;
     }
     let complete = outcome.is_ok();
     sink.metadata(
@@ -260,18 +329,17 @@ pub fn run<T: Transport>(
     .map_err(log_err)?;
     let written = sink.written;
     sink.finish().map_err(log_err)?;
-    // iceoryx2 drops samples a subscriber has not taken when their publisher goes away: repeat
-    // the final report for a moment so that lingering nodes and the launcher see it.
-    for _ in 0..25 {
-        report(
-            &mut progress,
-            Role::Recorder,
-            Header::new(next.saturating_sub(1), tick_ns, true),
-            0,
-            written,
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    // The acknowledgement: every node waits for it before it lets its ports go, and the
+    // recorder stays until they have (its report would vanish with its publisher).
+    report(
+        &mut progress,
+        RECORDER_NODE,
+        Header::new(next.saturating_sub(1), tick_ns, true),
+        0,
+        written,
+    );
+    let subs: Vec<&dyn Receive<AnyMsg>> = ch.iter().map(|c| c.sub.as_ref()).collect();
+    await_producers_gone(&subs, &stop, LINGER_TIMEOUT);
     outcome.map(|_| NodeReport {
         last_tick: next.saturating_sub(1),
         overruns: 0,
@@ -279,163 +347,68 @@ pub fn run<T: Transport>(
     })
 }
 
-/// The recorder's subscriptions, in recording order (`msg::TOPICS`); deflection and force
-/// only for the coupled model.
-struct Channels<T: Transport> {
-    defl: Option<Chan<DeflectionMsg, T::Sub<DeflectionMsg>>>,
-    sensor: Chan<SensorMsg, T::Sub<SensorMsg>>,
-    state: Chan<PlantStateMsg, T::Sub<PlantStateMsg>>,
-    force: Option<Chan<ForceMsg, T::Sub<ForceMsg>>>,
-    volt: Chan<VoltageMsg, T::Sub<VoltageMsg>>,
-    events: Chan<EventMsg, T::Sub<EventMsg>>,
-}
-
-/// Writes the front sample of a channel if it belongs to tick k.
-fn write_front<M: Message, S: Receive<M>, W: std::io::Write + std::io::Seek>(
-    c: &mut Chan<M, S>,
+/// Writes the samples of tick k that are there, in channel order, then its events.
+fn write_tick<W: std::io::Write + std::io::Seek>(
+    ch: &mut [Chan],
     sink: &mut McapSink<W>,
     k: u64,
 ) -> Result<(), NodeError> {
-    if c.ready(k) {
-        if let Some(m) = c.q.pop_front() {
-            sink.write(&m).map_err(log_err)?;
+    for (i, c) in ch.iter_mut().enumerate() {
+        if c.per_tick && c.front_tick() == Some(k) {
+            if let Some(m) = c.q.pop_front() {
+                sink.write(i, &m).map_err(log_err)?;
+            }
+        }
+    }
+    for (i, c) in ch.iter_mut().enumerate() {
+        if !c.per_tick {
+            while c.front_tick().is_some_and(|t| t <= k) {
+                if let Some(m) = c.q.pop_front() {
+                    sink.write(i, &m).map_err(log_err)?;
+                }
+            }
         }
     }
     Ok(())
 }
 
-impl<T: Transport> Channels<T> {
-    fn new(t: &T, coupled: bool) -> Result<Self, TransportError> {
-        Ok(Self {
-            defl: coupled.then(|| t.subscriber().map(Chan::new)).transpose()?,
-            sensor: Chan::new(t.subscriber()?),
-            state: Chan::new(t.subscriber()?),
-            force: coupled.then(|| t.subscriber().map(Chan::new)).transpose()?,
-            volt: Chan::new(t.subscriber()?),
-            events: Chan::new(t.subscriber()?),
-        })
-    }
-
-    fn declare<W: std::io::Write + std::io::Seek>(
-        &self,
-        sink: &mut McapSink<W>,
-    ) -> Result<(), NodeError> {
-        if self.defl.is_some() {
-            sink.add_channel::<DeflectionMsg>().map_err(log_err)?;
-        }
-        sink.add_channel::<SensorMsg>().map_err(log_err)?;
-        sink.add_channel::<PlantStateMsg>().map_err(log_err)?;
-        if self.force.is_some() {
-            sink.add_channel::<ForceMsg>().map_err(log_err)?;
-        }
-        sink.add_channel::<VoltageMsg>().map_err(log_err)?;
-        sink.add_channel::<EventMsg>().map_err(log_err)
-    }
-
-    /// Takes everything that arrived; whether anything did.
-    fn poll(&mut self) -> Result<bool, TransportError> {
-        let mut got = false;
-        if let Some(c) = self.defl.as_mut() {
-            got |= c.poll()?;
-        }
-        got |= self.sensor.poll()?;
-        got |= self.state.poll()?;
-        if let Some(c) = self.force.as_mut() {
-            got |= c.poll()?;
-        }
-        got |= self.volt.poll()?;
-        got |= self.events.poll()?;
-        Ok(got)
-    }
-
-    /// Every per-tick channel holds its sample of tick k.
-    fn complete(&self, k: u64) -> bool {
-        self.defl.as_ref().is_none_or(|c| c.ready(k))
-            && self.sensor.ready(k)
-            && self.state.ready(k)
-            && self.force.as_ref().is_none_or(|c| c.ready(k))
-            && self.volt.ready(k)
-    }
-
-    /// Writes the samples of tick k that are there, in channel order, then its events.
-    fn write_tick<W: std::io::Write + std::io::Seek>(
-        &mut self,
-        sink: &mut McapSink<W>,
-        k: u64,
-    ) -> Result<(), NodeError> {
-        if let Some(c) = self.defl.as_mut() {
-            write_front(c, sink, k)?;
-        }
-        write_front(&mut self.sensor, sink, k)?;
-        write_front(&mut self.state, sink, k)?;
-        if let Some(c) = self.force.as_mut() {
-            write_front(c, sink, k)?;
-        }
-        write_front(&mut self.volt, sink, k)?;
-        while self.events.q.front().is_some_and(|e| e.header.tick <= k) {
-            if let Some(e) = self.events.q.pop_front() {
-                sink.write(&e).map_err(log_err)?;
+fn drain_events<W: std::io::Write + std::io::Seek>(
+    ch: &mut [Chan],
+    sink: &mut McapSink<W>,
+) -> Result<(), NodeError> {
+    for (i, c) in ch.iter_mut().enumerate() {
+        if !c.per_tick {
+            while let Some(m) = c.q.pop_front() {
+                sink.write(i, &m).map_err(log_err)?;
             }
         }
-        Ok(())
     }
+    Ok(())
+}
 
-    fn drain_events<W: std::io::Write + std::io::Seek>(
-        &mut self,
-        sink: &mut McapSink<W>,
-    ) -> Result<(), NodeError> {
-        while let Some(e) = self.events.q.pop_front() {
-            sink.write(&e).map_err(log_err)?;
+/// Each channel delivers its ticks in order: a front other than `next` means a lost or
+/// repeated sample.
+fn check_order(ch: &[Chan], g: &Graph, next: u64) -> Result<(), TransportError> {
+    for (c, spec) in ch.iter().zip(&g.channels) {
+        if let Some(f) = c.front_tick().filter(|f| c.per_tick && *f != next) {
+            return Err(TransportError::WrongTick {
+                topic: spec.topic.clone(),
+                expected: next,
+                got: f,
+            });
         }
-        Ok(())
     }
+    Ok(())
+}
 
-    /// (topic, front tick) of every per-tick channel.
-    fn fronts(&self) -> [(&'static str, Option<u64>); 5] {
-        [
-            (
-                DeflectionMsg::TOPIC,
-                self.defl.as_ref().and_then(|c| c.front_tick()),
-            ),
-            (SensorMsg::TOPIC, self.sensor.front_tick()),
-            (PlantStateMsg::TOPIC, self.state.front_tick()),
-            (
-                ForceMsg::TOPIC,
-                self.force.as_ref().and_then(|c| c.front_tick()),
-            ),
-            (VoltageMsg::TOPIC, self.volt.front_tick()),
-        ]
-    }
-
-    /// Each channel delivers its ticks in order: a front other than `next` means a lost or
-    /// repeated sample.
-    fn check_order(&self, next: u64) -> Result<(), TransportError> {
-        for (topic, front) in self.fronts() {
-            if let Some(f) = front.filter(|f| *f != next) {
-                return Err(TransportError::WrongTick {
-                    topic,
-                    expected: next,
-                    got: f,
-                });
-            }
-        }
-        Ok(())
-    }
-
-    /// First and last tick buffered on any per-tick channel.
-    fn span(&self) -> Option<(u64, u64)> {
-        let first = self.fronts().iter().filter_map(|f| f.1).min()?;
-        let last = [
-            self.defl.as_ref().and_then(|c| c.back_tick()),
-            self.sensor.back_tick(),
-            self.state.back_tick(),
-            self.force.as_ref().and_then(|c| c.back_tick()),
-            self.volt.back_tick(),
-        ]
-        .into_iter()
-        .flatten()
-        .max()?;
-        Some((first, last))
+/// Gives the cores to the lockstep nodes for a while: `sched_yield` until `d` has passed (a
+/// sleep would let an idle vCPU halt, and its wake-up slows every event-woken hop of the
+/// nodes).
+fn pause(d: Duration) {
+    let t = Stopwatch::start();
+    let mut t = t;
+    while t.elapsed_s() < d.as_secs_f64() {
+        std::thread::yield_now();
     }
 }
 

@@ -3,9 +3,10 @@
 use clap::Parser;
 use std::path::PathBuf;
 
-/// Recorder node of an emslev co-simulation: subscribes to /track/deflection, /plant/sensor,
-/// /plant/state, /plant/force, /controller/voltage and /events and writes them, losslessly, to
-/// an MCAP file (open it in Foxglove; `cdr` channels decode there and in ROS 2 tools).
+/// Recorder node of an emslev co-simulation: subscribes to every channel of the scenario's
+/// graph (for the thesis's models /track/deflection, /plant/sensor, /plant/force, /events,
+/// /plant/state, /controller/voltage) and writes them, losslessly, to an MCAP file (open it in
+/// Foxglove; `cdr` channels decode there and in ROS 2 tools).
 #[derive(Debug, Parser)]
 #[command(name = "recorder", version)]
 struct Cli {
@@ -41,8 +42,8 @@ fn main() {
         ),
     };
     std::process::exit(emslev_core::node::node_main(
-        emslev_core::node::Role::Recorder,
+        None,
         &cli.node,
-        |t, s, o| recorder::run(t, s, o, &ro),
+        |t, s, g, _, o| recorder::run(t, s, g, o, &ro),
     ));
 }

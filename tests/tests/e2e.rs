@@ -267,9 +267,7 @@ fn text_output_is_readable() {
 // Co-simulation (issue 3): real processes over iceoryx2, checked through the MCAP record.
 
 use emslev_core::log::Recording;
-use emslev_core::msg::{
-    DeflectionMsg, EventMsg, ForceMsg, Message, PlantStateMsg, SensorMsg, VoltageMsg,
-};
+use emslev_core::msg::{names, DeflectionMsg, EventMsg, ForceMsg, PlantStateMsg, Topic};
 use harness::{leftovers, signal, LongRun, RunningRun};
 use std::path::Path;
 
@@ -322,7 +320,7 @@ fn cosim_rigid_and_coupled_match_the_reference() {
         let v = run_ok(&[&sc, "--set", "sim.duration_s=1", "--out", &mcap]);
         let ticks = 100_001;
         let counts = &v["counts"];
-        for t in [SensorMsg::TOPIC, PlantStateMsg::TOPIC, VoltageMsg::TOPIC] {
+        for t in [names::SENSOR, names::STATE, names::VOLTAGE] {
             assert_eq!(counts[t], ticks, "{name} {t}: {counts}");
         }
         if coupled {
@@ -334,7 +332,9 @@ fn cosim_rigid_and_coupled_match_the_reference() {
         assert_eq!(counts["/events"], 2, "run-started and run-completed");
         let rec = Recording::read(Path::new(&mcap)).unwrap();
         assert!(!rec.recovered);
-        rec.expect_channels(coupled).unwrap();
+        let sc_parsed = emslev_core::Scenario::load(Some(Path::new(&sc)), &[]).unwrap();
+        rec.expect_channels(&emslev_core::graph::Graph::of(&sc_parsed).unwrap())
+            .unwrap();
         assert!(rec.metadata["scenario"]["toml"].contains("[controller]"));
         assert_eq!(rec.metadata["result"]["complete"], "true");
         assert!(rec
@@ -344,7 +344,7 @@ fn cosim_rigid_and_coupled_match_the_reference() {
         for (t, c) in &rec.channels {
             assert_eq!(c.encoding, "cdr", "{t}");
         }
-        let ev = rec.decode::<EventMsg>().unwrap();
+        let ev = rec.decode::<EventMsg>(names::EVENTS).unwrap();
         assert_eq!(ev.len(), 2);
         let samples = rec.samples().unwrap();
         // Reference at the same parameters (1 ms samples = every 100th tick).
@@ -404,7 +404,7 @@ fn cosim_holds_the_equilibrium_exactly() {
     for s in rec.samples().unwrap() {
         assert!((s.gap_m - 0.015).abs() < 1e-12, "{s:?}");
     }
-    let d = rec.decode::<DeflectionMsg>().unwrap();
+    let d = rec.decode::<DeflectionMsg>(names::DEFLECTION).unwrap();
     let w_star = (1941.7 + 15300.0) * 9.81 / 1.2892e8;
     assert!(d.iter().all(|m| (m.deflection_m - w_star).abs() < 1e-12));
 }
@@ -455,8 +455,8 @@ fn cosim_is_deterministic_across_runs_and_transports() {
         Recording::read(Path::new(&d)).unwrap(),
     );
     assert_eq!(
-        ra.decode::<ForceMsg>().unwrap(),
-        rd.decode::<ForceMsg>().unwrap()
+        ra.decode::<ForceMsg>(names::FORCE).unwrap(),
+        rd.decode::<ForceMsg>(names::FORCE).unwrap()
     );
     assert_eq!(rd.channels["/plant/force"].encoding, "bincode");
 }
@@ -833,7 +833,7 @@ fn issue_4_drive_is_bit_exact_with_the_recorded_settings() {
             "latency.force_jitter_ticks=2",
         ],
     );
-    for node in ["controller", "track"] {
+    for node in ["controller", "track", "plant"] {
         let v = emslev_json(&["replay", "drive", &mcap, "--node", node]);
         assert_eq!(v["identical"], true, "{node}: {v}");
         assert_eq!(v["differing_samples"], 0);
@@ -862,6 +862,23 @@ fn issue_4_drive_is_bit_exact_with_the_recorded_settings() {
     ]);
     assert_eq!(v["identical"], false);
     assert_eq!(v["first_divergent_tick"], 0, "w* changes at once: {v}");
+    // The plant re-driven on the recorded voltage and deflection: another coil resistance
+    // leaves the state of tick 0 (equilibrium current, independent of R) and changes di/dt.
+    let v = emslev_json(&[
+        "replay",
+        "drive",
+        &mcap,
+        "--node",
+        "plant",
+        "--set",
+        "magnet.resistance_ohm=9.8",
+    ]);
+    assert_eq!(v["identical"], false);
+    assert_eq!(v["kind"], "plant");
+    assert_eq!(v["first_divergent_tick"], 1, "{v}");
+    let out = emslev(&["replay", "drive", &mcap, "--node", "magnet9"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no node `magnet9`"));
 }
 
 #[test]
@@ -1080,7 +1097,7 @@ fn issue_4_republish_reaches_an_external_subscriber() {
     ]);
     let recorded = Recording::read(Path::new(&mcap))
         .unwrap()
-        .decode::<PlantStateMsg>()
+        .decode::<PlantStateMsg>(names::STATE)
         .unwrap();
     assert!(recorded.len() > 2 * QUEUE_DEPTH);
     let republish = |id: &str| {
@@ -1114,7 +1131,9 @@ fn issue_4_republish_reaches_an_external_subscriber() {
 
     let id = format!("repub{}", std::process::id());
     let bus = Iceoryx2::new(&id, "external", StopFlag::new(), WaitStrategy::default()).unwrap();
-    let mut sub = bus.subscriber::<PlantStateMsg>().unwrap();
+    let mut sub = bus
+        .subscriber(&Topic::<PlantStateMsg>::new(names::STATE))
+        .unwrap();
     let child = republish(&id);
     assert_eq!(recv(&mut sub, 0), recorded[0]);
     // Fall behind: the queue fills and holds the publisher back instead of dropping.
@@ -1142,7 +1161,9 @@ fn issue_4_republish_reaches_an_external_subscriber() {
     // A subscriber that stops taking samples holds republish back until Ctrl-C.
     let id = format!("repubint{}", std::process::id());
     let bus = Iceoryx2::new(&id, "stalled", StopFlag::new(), WaitStrategy::default()).unwrap();
-    let mut sub = bus.subscriber::<PlantStateMsg>().unwrap();
+    let mut sub = bus
+        .subscriber(&Topic::<PlantStateMsg>::new(names::STATE))
+        .unwrap();
     let mut child = republish(&id);
     assert_eq!(recv(&mut sub, 0), recorded[0]);
     std::thread::sleep(std::time::Duration::from_millis(800));

@@ -4,7 +4,7 @@
 use super::inproc::InProcess;
 use super::iox::{remove_run_files, run_files, Iceoryx2};
 use super::*;
-use crate::msg::{ForceMsg, Header, SensorMsg};
+use crate::msg::{ForceMsg, Header, SensorMsg, Topic};
 use std::sync::atomic::AtomicU64;
 
 fn sensor(k: u64) -> SensorMsg {
@@ -58,12 +58,16 @@ fn take_in_order<S: Receive<SensorMsg>>(sub: &mut S, n: u64, received: &AtomicU6
 fn ordering_within_the_queue_depth<B: Backend>(b: &B) {
     let n = (QUEUE_DEPTH - 8) as u64;
     let rx = b.node("rx");
-    let mut sub = rx.subscriber::<SensorMsg>().unwrap();
+    let mut sub = rx
+        .subscriber(&Topic::<SensorMsg>::new("/test/sensor"))
+        .unwrap();
     let received = AtomicU64::new(0);
     std::thread::scope(|s| {
         s.spawn(|| {
             let tx = b.node("tx");
-            let mut p = tx.publisher::<SensorMsg>().unwrap();
+            let mut p = tx
+                .publisher(&Topic::<SensorMsg>::new("/test/sensor"))
+                .unwrap();
             await_subscribers(&p, 1, tx.stop(), Duration::from_secs(5)).unwrap();
             for k in 0..n {
                 p.send(&sensor(k)).unwrap();
@@ -82,7 +86,7 @@ fn ordering_within_the_queue_depth<B: Backend>(b: &B) {
 
 /// Lets a subscriber attach to a publisher that has appeared: iceoryx2 connects the receiving
 /// side when the subscriber next polls, and until then a full queue drops instead of blocking.
-fn attach<M: Message, S: Receive<M>>(sub: &mut S, ready: &AtomicU64) {
+fn attach<M: Stamped, S: Receive<M>>(sub: &mut S, ready: &AtomicU64) {
     while ready.load(Ordering::SeqCst) == 0 {
         std::thread::sleep(Duration::from_millis(1));
     }
@@ -105,11 +109,15 @@ fn full_queue_blocks_the_publisher<B: Backend>(b: &B) {
     let received = AtomicU64::new(0);
     let ready = AtomicU64::new(0);
     let rx = b.node("rx3");
-    let mut sub = rx.subscriber::<SensorMsg>().unwrap();
+    let mut sub = rx
+        .subscriber(&Topic::<SensorMsg>::new("/test/sensor"))
+        .unwrap();
     std::thread::scope(|s| {
         s.spawn(|| {
             let tx = b.node("tx3");
-            let mut p = tx.publisher::<SensorMsg>().unwrap();
+            let mut p = tx
+                .publisher(&Topic::<SensorMsg>::new("/test/sensor"))
+                .unwrap();
             await_subscribers(&p, 1, tx.stop(), Duration::from_secs(5)).unwrap();
             await_attach(&ready);
             for k in 0..n {
@@ -140,11 +148,15 @@ fn late_attaching_subscriber_loses_nothing<B: Backend>(b: &B) {
     let sent = AtomicU64::new(0);
     let received = AtomicU64::new(0);
     let rx = b.node("rx5");
-    let mut sub = rx.subscriber::<SensorMsg>().unwrap();
+    let mut sub = rx
+        .subscriber(&Topic::<SensorMsg>::new("/test/sensor"))
+        .unwrap();
     std::thread::scope(|s| {
         s.spawn(|| {
             let tx = b.node("tx5");
-            let mut p = tx.publisher::<SensorMsg>().unwrap();
+            let mut p = tx
+                .publisher(&Topic::<SensorMsg>::new("/test/sensor"))
+                .unwrap();
             await_subscribers(&p, 1, tx.stop(), Duration::from_secs(5)).unwrap();
             for k in 0..n {
                 p.send(&sensor(k)).unwrap();
@@ -172,9 +184,13 @@ fn late_attaching_subscriber_loses_nothing<B: Backend>(b: &B) {
 /// stop flag is set (Ctrl-C must reach it). Sets the backend's stop flag: run it last.
 fn stop_releases_a_blocked_publisher<B: Backend>(b: &B) {
     let rx = b.node("rx4");
-    let mut sub = rx.subscriber::<SensorMsg>().unwrap();
+    let mut sub = rx
+        .subscriber(&Topic::<SensorMsg>::new("/test/sensor"))
+        .unwrap();
     let tx = b.node("tx4");
-    let mut p = tx.publisher::<SensorMsg>().unwrap();
+    let mut p = tx
+        .publisher(&Topic::<SensorMsg>::new("/test/sensor"))
+        .unwrap();
     await_subscribers(&p, 1, tx.stop(), Duration::from_secs(5)).unwrap();
     let ready = AtomicU64::new(1);
     attach(&mut sub, &ready);
@@ -202,9 +218,13 @@ fn stop_releases_a_blocked_publisher<B: Backend>(b: &B) {
 
 fn lockstep_checks<B: Backend>(b: &B) {
     let rx = b.node("rx2");
-    let mut sub = rx.subscriber::<ForceMsg>().unwrap();
+    let mut sub = rx
+        .subscriber(&Topic::<ForceMsg>::new("/test/force"))
+        .unwrap();
     let tx = b.node("tx2");
-    let mut p = tx.publisher::<ForceMsg>().unwrap();
+    let mut p = tx
+        .publisher(&Topic::<ForceMsg>::new("/test/force"))
+        .unwrap();
     let stop = StopFlag::new();
     p.send(&ForceMsg {
         header: Header::new(5, 1, false),

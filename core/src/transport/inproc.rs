@@ -2,10 +2,8 @@
 //! variables. A real transport with the same semantics as iceoryx2 (lossless back-pressure,
 //! latest-only progress), not a mock.
 
-use super::{
-    lossless, Publish, Receive, StopFlag, Transport, TransportError, WaitStrategy, QUEUE_DEPTH,
-};
-use crate::msg::Message;
+use super::{Publish, Receive, StopFlag, Transport, TransportError, WaitStrategy, QUEUE_DEPTH};
+use crate::msg::{Message, Topic};
 use std::any::Any;
 use std::collections::{HashMap, VecDeque};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
@@ -22,14 +20,16 @@ struct Chan<M> {
     closed: std::sync::atomic::AtomicBool,
 }
 
-struct Topic<M> {
+struct Subs<M> {
+    name: String,
     subs: Mutex<Vec<Arc<Chan<M>>>>,
+    publishers: std::sync::atomic::AtomicUsize,
 }
 
 /// The shared bus of one in-process run.
 #[derive(Default)]
 pub struct Bus {
-    topics: Mutex<HashMap<&'static str, Arc<dyn Any + Send + Sync>>>,
+    topics: Mutex<HashMap<String, Arc<dyn Any + Send + Sync>>>,
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -37,19 +37,25 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 }
 
 impl Bus {
-    fn topic<M: Message>(&self) -> Arc<Topic<M>> {
+    fn topic<M: Message>(&self, name: &str) -> Result<Arc<Subs<M>>, TransportError> {
         let mut t = lock(&self.topics);
         let e = t
-            .entry(M::TOPIC)
+            .entry(name.to_string())
             .or_insert_with(|| {
-                Arc::new(Topic::<M> {
+                Arc::new(Subs::<M> {
+                    name: name.to_string(),
                     subs: Mutex::new(Vec::new()),
+                    publishers: std::sync::atomic::AtomicUsize::new(0),
                 }) as Arc<dyn Any + Send + Sync>
             })
             .clone();
-        // One type per topic name: the message types define their topics.
-        e.downcast::<Topic<M>>()
-            .unwrap_or_else(|_| panic!("topic {} used with two types", M::TOPIC))
+        // One type per topic name, as iceoryx2 refuses a service opened with another type.
+        e.downcast::<Subs<M>>()
+            .map_err(|_| TransportError::Backend {
+                what: "open topic",
+                topic: name.to_string(),
+                detail: format!("already used with another type than {}", M::SCHEMA),
+            })
     }
 }
 
@@ -62,16 +68,17 @@ pub struct InProcess {
 }
 
 impl InProcess {
-    /// A new bus.
+    /// A new bus. Receivers wait as the processes do by default: poll with `sched_yield` for
+    /// a while, then sleep on the condition variable.
     pub fn new(stop: StopFlag) -> Self {
         Self {
             bus: Arc::new(Bus::default()),
             stop,
-            strategy: WaitStrategy::Sleep,
+            strategy: WaitStrategy::default(),
         }
     }
 
-    /// With a wait strategy (the default sleeps on condition variables at once).
+    /// With another wait strategy.
     pub fn with_strategy(mut self, s: WaitStrategy) -> Self {
         self.strategy = s;
         self
@@ -80,14 +87,22 @@ impl InProcess {
 
 /// Publisher port.
 pub struct InPub<M> {
-    topic: Arc<Topic<M>>,
+    topic: Arc<Subs<M>>,
     stop: StopFlag,
+}
+
+impl<M> Drop for InPub<M> {
+    fn drop(&mut self) {
+        self.topic
+            .publishers
+            .fetch_sub(1, std::sync::atomic::Ordering::SeqCst);
+    }
 }
 
 /// Subscriber port; dropping it unsubscribes.
 pub struct InSub<M> {
     chan: Arc<Chan<M>>,
-    topic: Arc<Topic<M>>,
+    topic: Arc<Subs<M>>,
 }
 
 impl<M> Drop for InSub<M> {
@@ -129,6 +144,10 @@ impl<M: Message> Publish<M> for InPub<M> {
     fn subscribers(&self) -> usize {
         lock(&self.topic.subs).len()
     }
+
+    fn topic(&self) -> &str {
+        &self.topic.name
+    }
 }
 
 impl<M: Message> Receive<M> for InSub<M> {
@@ -147,21 +166,35 @@ impl<M: Message> Receive<M> for InSub<M> {
         }
         Ok(())
     }
+
+    fn publishers(&self) -> usize {
+        self.topic
+            .publishers
+            .load(std::sync::atomic::Ordering::SeqCst)
+    }
+
+    fn topic(&self) -> &str {
+        &self.topic.name
+    }
 }
 
 impl Transport for InProcess {
     type Pub<M: Message> = InPub<M>;
     type Sub<M: Message> = InSub<M>;
 
-    fn publisher<M: Message>(&self) -> Result<InPub<M>, TransportError> {
+    fn publisher<M: Message>(&self, topic: &Topic<M>) -> Result<InPub<M>, TransportError> {
+        let topic = self.bus.topic::<M>(topic.name())?;
+        topic
+            .publishers
+            .fetch_add(1, std::sync::atomic::Ordering::SeqCst);
         Ok(InPub {
-            topic: self.bus.topic::<M>(),
+            topic,
             stop: self.stop.clone(),
         })
     }
 
-    fn subscriber<M: Message>(&self) -> Result<InSub<M>, TransportError> {
-        let lossless = lossless(M::TOPIC);
+    fn subscriber<M: Message>(&self, topic: &Topic<M>) -> Result<InSub<M>, TransportError> {
+        let lossless = M::LOSSLESS;
         let chan = Arc::new(Chan {
             q: Mutex::new(VecDeque::new()),
             data: Condvar::new(),
@@ -170,7 +203,7 @@ impl Transport for InProcess {
             lossless,
             closed: std::sync::atomic::AtomicBool::new(false),
         });
-        let topic = self.bus.topic::<M>();
+        let topic = self.bus.topic::<M>(topic.name())?;
         lock(&topic.subs).push(chan.clone());
         Ok(InSub { chan, topic })
     }

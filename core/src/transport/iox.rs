@@ -5,10 +5,8 @@
 //! with the same settings. A run's services live under their own iceoryx2 prefix
 //! (`emslev_<run id>_`), so concurrent runs never see each other.
 
-use super::{
-    lossless, Publish, Receive, StopFlag, Transport, TransportError, WaitStrategy, QUEUE_DEPTH,
-};
-use crate::msg::Message;
+use super::{Publish, Receive, StopFlag, Transport, TransportError, WaitStrategy, QUEUE_DEPTH};
+use crate::msg::{Message, Topic};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -69,9 +67,10 @@ fn service_name(topic: &str) -> Result<ServiceName, TransportError> {
 /// The one place that creates or opens a topic's publish-subscribe service.
 pub fn pubsub_service<M: Message>(
     node: &Node<ipc::Service>,
+    topic: &str,
 ) -> Result<PortFactory<ipc::Service, M, ()>, TransportError> {
-    let lossless = lossless(M::TOPIC);
-    node.service_builder(&service_name(M::TOPIC)?)
+    let lossless = M::LOSSLESS;
+    node.service_builder(&service_name(topic)?)
         .publish_subscribe::<M>()
         .enable_safe_overflow(!lossless)
         .subscriber_max_buffer_size(if lossless { QUEUE_DEPTH } else { 16 })
@@ -80,7 +79,7 @@ pub fn pubsub_service<M: Message>(
         .max_subscribers(8)
         .max_nodes(16)
         .open_or_create()
-        .map_err(|e| err("open pub/sub service", M::TOPIC, e))
+        .map_err(|e| err("open pub/sub service", topic, e))
 }
 
 /// The one place that creates or opens a topic's wake-up event service.
@@ -136,8 +135,11 @@ impl Iceoryx2 {
 
 /// Publisher port: the sample goes out zero-copy, then the wake-up.
 pub struct IoxPub<M: Message> {
+    topic: String,
     stop: StopFlag,
     lossless: bool,
+    /// Subscribers that took the previous sample.
+    delivered_last: usize,
     service: PortFactory<ipc::Service, M, ()>,
     publisher: Publisher<ipc::Service, M, ()>,
     notifier: Notifier<ipc::Service>,
@@ -145,6 +147,8 @@ pub struct IoxPub<M: Message> {
 
 /// Subscriber port with its wake-up listener.
 pub struct IoxSub<M: Message> {
+    topic: String,
+    service: PortFactory<ipc::Service, M, ()>,
     subscriber: Subscriber<ipc::Service, M, ()>,
     listener: Listener<ipc::Service>,
 }
@@ -155,18 +159,18 @@ impl<M: Message> IoxPub<M> {
         let s = self
             .publisher
             .loan_uninit()
-            .map_err(|e| err("loan", M::TOPIC, e))?;
+            .map_err(|e| err("loan", &self.topic, e))?;
         let s = s.write_payload(*m);
         let delivered = s.send().map_err(|e| {
             if self.stop.is_set() {
                 TransportError::Stopped
             } else {
-                err("send", M::TOPIC, e)
+                err("send", &self.topic, e)
             }
         })?;
         self.notifier
             .notify()
-            .map_err(|e| err("notify", M::TOPIC, e))?;
+            .map_err(|e| err("notify", &self.topic, e))?;
         Ok(delivered)
     }
 }
@@ -194,20 +198,29 @@ impl<M: Message> Publish<M> for IoxPub<M> {
             }
             return Ok(());
         }
-        let subscribers = self.subscribers();
-        if delivered < subscribers {
-            return Err(TransportError::Undelivered {
-                topic: M::TOPIC.to_string(),
-                tick: m.header().tick,
-                delivered,
-                subscribers,
-            });
+        // Counting the subscribers costs more than the send: only when fewer took this
+        // sample than took the last one (one left, or one's unattached queue overflowed).
+        if delivered < self.delivered_last {
+            let subscribers = self.subscribers();
+            if delivered < subscribers {
+                return Err(TransportError::Undelivered {
+                    topic: self.topic.clone(),
+                    tick: m.header().tick,
+                    delivered,
+                    subscribers,
+                });
+            }
         }
+        self.delivered_last = delivered;
         Ok(())
     }
 
     fn subscribers(&self) -> usize {
         self.service.dynamic_config().number_of_subscribers()
+    }
+
+    fn topic(&self) -> &str {
+        &self.topic
     }
 }
 
@@ -216,7 +229,7 @@ impl<M: Message> Receive<M> for IoxSub<M> {
         match self
             .subscriber
             .receive()
-            .map_err(|e| err("receive", M::TOPIC, e))?
+            .map_err(|e| err("receive", &self.topic, e))?
         {
             Some(s) => Ok(Some(*s)),
             None => Ok(None),
@@ -228,8 +241,16 @@ impl<M: Message> Receive<M> for IoxSub<M> {
             // A signal (SIGTERM/SIGINT) interrupts the wait: a wake-up like any other; the
             // caller then sees its stop flag.
             Ok(_) | Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(()),
-            Err(e) => Err(err("wait", M::TOPIC, e)),
+            Err(e) => Err(err("wait", &self.topic, e)),
         }
+    }
+
+    fn publishers(&self) -> usize {
+        self.service.dynamic_config().number_of_publishers()
+    }
+
+    fn topic(&self) -> &str {
+        &self.topic
     }
 }
 
@@ -237,9 +258,10 @@ impl Transport for Iceoryx2 {
     type Pub<M: Message> = IoxPub<M>;
     type Sub<M: Message> = IoxSub<M>;
 
-    fn publisher<M: Message>(&self) -> Result<IoxPub<M>, TransportError> {
-        let service = pubsub_service::<M>(&self.node)?;
-        let keep = lossless(M::TOPIC);
+    fn publisher<M: Message>(&self, topic: &Topic<M>) -> Result<IoxPub<M>, TransportError> {
+        let name = topic.name();
+        let service = pubsub_service::<M>(&self.node, name)?;
+        let keep = M::LOSSLESS;
         let strategy = if keep {
             BackpressureStrategy::RetryUntilDelivered
         } else {
@@ -265,33 +287,37 @@ impl Transport for Iceoryx2 {
             })
             .max_loaned_samples(4)
             .create()
-            .map_err(|e| err("create publisher", M::TOPIC, e))?;
-        let notifier = event_service(&self.node, M::TOPIC)?
+            .map_err(|e| err("create publisher", name, e))?;
+        let notifier = event_service(&self.node, name)?
             .notifier_builder()
             .create()
-            .map_err(|e| err("create notifier", M::TOPIC, e))?;
+            .map_err(|e| err("create notifier", name, e))?;
         Ok(IoxPub {
+            topic: name.to_string(),
             stop: self.stop.clone(),
             lossless: keep,
+            delivered_last: 0,
             service,
             publisher,
             notifier,
         })
     }
 
-    fn subscriber<M: Message>(&self) -> Result<IoxSub<M>, TransportError> {
-        let service = pubsub_service::<M>(&self.node)?;
-        let lossless = lossless(M::TOPIC);
+    fn subscriber<M: Message>(&self, topic: &Topic<M>) -> Result<IoxSub<M>, TransportError> {
+        let name = topic.name();
+        let service = pubsub_service::<M>(&self.node, name)?;
         let subscriber = service
             .subscriber_builder()
-            .buffer_size(if lossless { QUEUE_DEPTH } else { 16 })
+            .buffer_size(if M::LOSSLESS { QUEUE_DEPTH } else { 16 })
             .create()
-            .map_err(|e| err("create subscriber", M::TOPIC, e))?;
-        let listener = event_service(&self.node, M::TOPIC)?
+            .map_err(|e| err("create subscriber", name, e))?;
+        let listener = event_service(&self.node, name)?
             .listener_builder()
             .create()
-            .map_err(|e| err("create listener", M::TOPIC, e))?;
+            .map_err(|e| err("create listener", name, e))?;
         Ok(IoxSub {
+            topic: name.to_string(),
+            service,
             subscriber,
             listener,
         })

@@ -17,7 +17,7 @@
 pub mod inproc;
 pub mod iox;
 
-use crate::msg::{Header, Message, ProgressMsg};
+use crate::msg::{AnyMsg, Header, KindVisitor, Message, MsgKind, Stamped, Topic};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
@@ -42,7 +42,7 @@ pub enum TransportError {
     #[error("no sample on {topic} for tick {tick} within {timeout_s} s")]
     Timeout {
         /// Topic.
-        topic: &'static str,
+        topic: String,
         /// Tick waited for.
         tick: u64,
         /// Timeout  [s].
@@ -52,7 +52,7 @@ pub enum TransportError {
     #[error("{topic}: expected tick {expected}, got tick {got}")]
     WrongTick {
         /// Topic.
-        topic: &'static str,
+        topic: String,
         /// Tick expected.
         expected: u64,
         /// Tick received.
@@ -75,7 +75,7 @@ pub enum TransportError {
     #[error("{topic}: producer ended at tick {last}, waiting for tick {tick}")]
     Ended {
         /// Topic.
-        topic: &'static str,
+        topic: String,
         /// Producer's last tick.
         last: u64,
         /// Tick waited for.
@@ -153,40 +153,117 @@ impl StopFlag {
 }
 
 /// Sending side of a topic.
-pub trait Publish<M: Message> {
+pub trait Publish<M: Stamped> {
     /// Sends one sample (blocks while a lossless subscriber's queue is full).
     fn send(&mut self, m: &M) -> Result<(), TransportError>;
     /// Subscribers currently connected.
     fn subscribers(&self) -> usize;
+    /// The topic name.
+    fn topic(&self) -> &str;
 }
 
 /// Receiving side of a topic.
-pub trait Receive<M: Message> {
+pub trait Receive<M: Stamped> {
     /// The next sample if one is there.
     fn try_recv(&mut self) -> Result<Option<M>, TransportError>;
     /// Blocks up to `timeout` for the publisher's wake-up (may wake spuriously).
     fn sleep(&mut self, timeout: Duration) -> Result<(), TransportError>;
+    /// Publishers currently on the topic (the end of a run: the recorder stays until every
+    /// producer has gone).
+    fn publishers(&self) -> usize;
+    /// The topic name.
+    fn topic(&self) -> &str;
 }
 
 /// A message bus: creates the ports of one run.
 pub trait Transport {
     /// Publisher port type.
-    type Pub<M: Message>: Publish<M>;
+    type Pub<M: Message>: Publish<M> + 'static;
     /// Subscriber port type.
-    type Sub<M: Message>: Receive<M>;
-    /// A publisher on `M::TOPIC`.
-    fn publisher<M: Message>(&self) -> Result<Self::Pub<M>, TransportError>;
-    /// A subscriber on `M::TOPIC`.
-    fn subscriber<M: Message>(&self) -> Result<Self::Sub<M>, TransportError>;
+    type Sub<M: Message>: Receive<M> + 'static;
+    /// A publisher on a topic.
+    fn publisher<M: Message>(&self, topic: &Topic<M>) -> Result<Self::Pub<M>, TransportError>;
+    /// A subscriber on a topic.
+    fn subscriber<M: Message>(&self, topic: &Topic<M>) -> Result<Self::Sub<M>, TransportError>;
     /// The stop flag of this node.
     fn stop(&self) -> &StopFlag;
     /// How receivers wait.
     fn strategy(&self) -> WaitStrategy;
 }
 
-/// Whether a topic is lossless (everything but progress).
-pub fn lossless(topic: &str) -> bool {
-    topic != ProgressMsg::TOPIC
+/// A publisher of any message kind (graph runners): the typed port behind one interface.
+pub type AnyPub = Box<dyn Publish<AnyMsg>>;
+/// A subscriber of any message kind.
+pub type AnySub = Box<dyn Receive<AnyMsg>>;
+
+struct Erased<M, P>(P, std::marker::PhantomData<fn() -> M>);
+
+impl<M: Message, P: Publish<M>> Publish<AnyMsg> for Erased<M, P> {
+    fn send(&mut self, m: &AnyMsg) -> Result<(), TransportError> {
+        match M::from_any(m) {
+            Some(m) => self.0.send(&m),
+            None => Err(TransportError::Backend {
+                what: "send",
+                topic: self.0.topic().to_string(),
+                detail: format!("a {:?} on a topic of {}", m.kind(), M::SCHEMA),
+            }),
+        }
+    }
+    fn subscribers(&self) -> usize {
+        self.0.subscribers()
+    }
+    fn topic(&self) -> &str {
+        self.0.topic()
+    }
+}
+
+impl<M: Message, S: Receive<M>> Receive<AnyMsg> for Erased<M, S> {
+    fn try_recv(&mut self) -> Result<Option<AnyMsg>, TransportError> {
+        Ok(self.0.try_recv()?.map(Into::into))
+    }
+    fn sleep(&mut self, timeout: Duration) -> Result<(), TransportError> {
+        self.0.sleep(timeout)
+    }
+    fn publishers(&self) -> usize {
+        self.0.publishers()
+    }
+    fn topic(&self) -> &str {
+        self.0.topic()
+    }
+}
+
+/// A publisher on `topic` for messages of `kind`, behind the any-kind interface.
+pub fn any_publisher<T: Transport>(
+    t: &T,
+    topic: &str,
+    kind: MsgKind,
+) -> Result<AnyPub, TransportError> {
+    struct V<'a, T>(&'a T, &'a str);
+    impl<T: Transport> KindVisitor for V<'_, T> {
+        type Out = Result<AnyPub, TransportError>;
+        fn visit<M: Message>(self) -> Self::Out {
+            let p = self.0.publisher(&Topic::<M>::new(self.1))?;
+            Ok(Box::new(Erased::<M, _>(p, std::marker::PhantomData)))
+        }
+    }
+    kind.visit(V(t, topic))
+}
+
+/// A subscriber on `topic` for messages of `kind`, behind the any-kind interface.
+pub fn any_subscriber<T: Transport>(
+    t: &T,
+    topic: &str,
+    kind: MsgKind,
+) -> Result<AnySub, TransportError> {
+    struct V<'a, T>(&'a T, &'a str);
+    impl<T: Transport> KindVisitor for V<'_, T> {
+        type Out = Result<AnySub, TransportError>;
+        fn visit<M: Message>(self) -> Self::Out {
+            let s = self.0.subscriber(&Topic::<M>::new(self.1))?;
+            Ok(Box::new(Erased::<M, _>(s, std::marker::PhantomData)))
+        }
+    }
+    kind.visit(V(t, topic))
 }
 
 /// Queue depth of lossless subscriptions: the lockstep needs a few samples in flight, the
@@ -197,7 +274,7 @@ pub const QUEUE_DEPTH: usize = 8192;
 pub const CREDIT_WINDOW: u64 = 4096;
 
 /// Receives the next sample of `sub`, waiting by `strategy`, until `timeout` passes.
-pub fn recv_wait<M: Message, R: Receive<M>>(
+pub fn recv_wait<M: Stamped, R: Receive<M> + ?Sized>(
     sub: &mut R,
     strategy: WaitStrategy,
     stop: &StopFlag,
@@ -247,7 +324,7 @@ pub fn recv_wait<M: Message, R: Receive<M>>(
         }
         if timed_out(&mut clock) {
             return Err(TransportError::Timeout {
-                topic: M::TOPIC,
+                topic: sub.topic().to_string(),
                 tick: tick_for_errors,
                 timeout_s,
             });
@@ -257,7 +334,7 @@ pub fn recv_wait<M: Message, R: Receive<M>>(
 }
 
 /// Receives the sample of exactly tick `k`; anything else is a lockstep error.
-pub fn recv_tick<M: Message, R: Receive<M>>(
+pub fn recv_tick<M: Stamped, R: Receive<M> + ?Sized>(
     sub: &mut R,
     strategy: WaitStrategy,
     stop: &StopFlag,
@@ -269,13 +346,13 @@ pub fn recv_tick<M: Message, R: Receive<M>>(
     if h.tick != k {
         if h.tick < k && h.is_final() {
             return Err(TransportError::Ended {
-                topic: M::TOPIC,
+                topic: sub.topic().to_string(),
                 last: h.tick,
                 tick: k,
             });
         }
         return Err(TransportError::WrongTick {
-            topic: M::TOPIC,
+            topic: sub.topic().to_string(),
             expected: k,
             got: h.tick,
         });
@@ -285,7 +362,7 @@ pub fn recv_tick<M: Message, R: Receive<M>>(
 
 /// Waits until a publisher has `n` subscribers (the start barrier: samples sent before a
 /// subscriber connects would never reach it).
-pub fn await_subscribers<M: Message, P: Publish<M>>(
+pub fn await_subscribers<M: Stamped, P: Publish<M> + ?Sized>(
     p: &P,
     n: usize,
     stop: &StopFlag,
@@ -299,7 +376,7 @@ pub fn await_subscribers<M: Message, P: Publish<M>>(
         if clock.elapsed_s() > timeout.as_secs_f64() {
             return Err(TransportError::Backend {
                 what: "start barrier",
-                topic: M::TOPIC.to_string(),
+                topic: p.topic().to_string(),
                 detail: format!(
                     "{} of {n} subscribers connected after {:?}",
                     p.subscribers(),

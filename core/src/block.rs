@@ -1,0 +1,390 @@
+//! The block interface and the thesis's three blocks (plant, track, controller).
+//!
+//! A block is step logic that knows nothing of processes, transports or records (copper-rs
+//! `CuTask` style): it declares its ports in a [`BlockSpec`] and is called, tick by tick, by
+//! whichever runner of [`crate::runner`] executes the graph:
+//!
+//! 1. [`Block::output`] — the outputs of tick k from the state at t_k and the
+//!    [`Stage::Output`](crate::graph::Stage::Output) inputs of tick k (none for a Moore block; the measurement for the
+//!    controller, a Mealy block). It may end the run at this tick ([`Flow::Last`]).
+//! 2. [`Block::hold`] — once the [`Stage::Advance`](crate::graph::Stage::Advance) inputs of tick k are there: the outputs
+//!    that need them (the plant state with the voltage it applies), nothing else.
+//! 3. [`Block::advance`] — over [t_k, t_{k+1}] holding the inputs of tick k (zero-order hold).
+//!
+//! Inputs arrive already delayed by their link's latency. The runner stamps every output
+//! with tick k and, for per-tick outputs, the FINAL flag of the run's last tick.
+
+use crate::control::ControllerStep;
+use crate::graph::BlockSpec;
+use crate::model::{PlantStep, SensorSample, TrackStep};
+use crate::msg::{
+    AnyMsg, DeflectionMsg, EventKindCode, EventMsg, ForceMsg, Header, Message, PlantStateMsg,
+    SensorMsg, VoltageMsg,
+};
+use crate::scenario::{ModelKind, Scenario};
+
+/// Whether the run goes on after this tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Flow {
+    /// Another tick follows.
+    Continue,
+    /// This tick is the block's (and the run's) last: a physical event or the end.
+    Last,
+}
+
+/// The outputs a block writes in one phase of a tick: (output port, message), in order.
+#[derive(Debug, Default)]
+pub struct Outbox {
+    items: Vec<(usize, AnyMsg)>,
+}
+
+impl Outbox {
+    /// Writes `m` on output port `port` (the header is stamped by the runner).
+    pub fn put(&mut self, port: usize, m: impl Into<AnyMsg>) {
+        self.items.push((port, m.into()));
+    }
+
+    /// What was written, in order.
+    pub fn items(&self) -> &[(usize, AnyMsg)] {
+        &self.items
+    }
+
+    /// Mutable access for stamping.
+    pub fn items_mut(&mut self) -> &mut [(usize, AnyMsg)] {
+        &mut self.items
+    }
+
+    /// Empties it (keeps the allocation).
+    pub fn clear(&mut self) {
+        self.items.clear();
+    }
+}
+
+/// The typed input `i` (a default message if the port carries another type, which the graph
+/// check rules out).
+pub fn input<M: Message>(inputs: &[AnyMsg], i: usize) -> M {
+    inputs.get(i).and_then(M::from_any).unwrap_or_default()
+}
+
+/// Step logic of one block instance. See the module documentation for the call order.
+pub trait Block: Send {
+    /// Ports and names.
+    fn spec(&self) -> &BlockSpec;
+    /// Outputs of tick k (reads only [`Stage::Output`](crate::graph::Stage::Output) inputs).
+    fn output(&mut self, k: u64, inputs: &[AnyMsg], out: &mut Outbox) -> Flow;
+    /// Outputs of tick k that need the [`Stage::Advance`](crate::graph::Stage::Advance) inputs.
+    fn hold(&mut self, _k: u64, _inputs: &[AnyMsg], _out: &mut Outbox) {}
+    /// Advances over [t_k, t_{k+1}] holding the inputs of tick k.
+    fn advance(&mut self, k: u64, inputs: &[AnyMsg]);
+}
+
+/// Port indices the plant looks up once.
+#[derive(Debug, Clone, Copy)]
+struct PlantPorts {
+    deflection: Option<usize>,
+    voltage: usize,
+    sensor: usize,
+    force: Option<usize>,
+    events: usize,
+    state: usize,
+}
+
+/// The plant (vehicle + magnet), a Moore block: y_k and F_k from the state at t_k and the
+/// deflection w_k under the magnet; the state sample of tick k once u_k is known; then RK4
+/// over the tick holding u_k and w_k. Ends the run at rail contact, falling away, a
+/// non-finite state ([`EventKindCode::Diverged`]) or the last tick.
+pub struct PlantBlock {
+    spec: BlockSpec,
+    ports: PlantPorts,
+    step: PlantStep,
+    last_tick: u64,
+    tick_s: f64,
+    gap_limit_m: f64,
+    fixed_current: bool,
+    u0: f64,
+    held: (f64, f64, f64),
+    y: SensorSample,
+}
+
+impl PlantBlock {
+    /// The plant of a scenario for the graph's spec of it.
+    pub fn new(spec: &BlockSpec, s: &Scenario) -> Self {
+        let idx = |n: &str| spec.output_index(n).unwrap_or(usize::MAX);
+        Self {
+            ports: PlantPorts {
+                deflection: spec.input_index("deflection"),
+                voltage: spec.input_index("voltage").unwrap_or(usize::MAX),
+                sensor: idx("sensor"),
+                force: spec.output_index("force"),
+                events: idx("events"),
+                state: idx("state"),
+            },
+            spec: spec.clone(),
+            step: PlantStep::new(s),
+            last_tick: s.ticks(),
+            tick_s: s.sim.tick_s,
+            gap_limit_m: s.gap_limit_m(),
+            fixed_current: s.model.kind == ModelKind::RigidFixedCurrent,
+            u0: s.params().eq_voltage_v(),
+            held: (0.0, 0.0, 0.0),
+            y: SensorSample::default(),
+        }
+    }
+}
+
+impl Block for PlantBlock {
+    fn spec(&self) -> &BlockSpec {
+        &self.spec
+    }
+
+    fn output(&mut self, k: u64, inputs: &[AnyMsg], out: &mut Outbox) -> Flow {
+        let (w, wd) = match self.ports.deflection {
+            Some(i) => {
+                let d: DeflectionMsg = input(inputs, i);
+                (d.deflection_m, d.deflection_rate_m_s)
+            }
+            None => (0.0, 0.0),
+        };
+        let y = self.step.output(w, wd);
+        self.y = y;
+        self.held = (self.u0, w, wd);
+        let event =
+            if !(y.gap_m.is_finite() && y.current_a.is_finite() && y.velocity_m_s.is_finite()) {
+                Some(EventKindCode::Diverged)
+            } else if y.gap_m <= 0.0 {
+                Some(EventKindCode::RailContact)
+            } else if y.gap_m >= self.gap_limit_m {
+                Some(EventKindCode::FellAway)
+            } else if k == self.last_tick {
+                Some(EventKindCode::RunCompleted)
+            } else {
+                None
+            };
+        out.put(
+            self.ports.sensor,
+            SensorMsg {
+                header: Header::default(),
+                gap_m: y.gap_m,
+                gap_rate_m_s: y.gap_rate_m_s,
+                current_a: y.current_a,
+                position_m: y.position_m,
+                velocity_m_s: y.velocity_m_s,
+            },
+        );
+        if let Some(f) = self.ports.force {
+            out.put(
+                f,
+                ForceMsg {
+                    header: Header::default(),
+                    force_n: y.force_n,
+                },
+            );
+        }
+        if k == 0 {
+            out.put(
+                self.ports.events,
+                EventMsg {
+                    header: Header::default(),
+                    kind: EventKindCode::RunStarted as u64,
+                    value: self.last_tick as f64,
+                },
+            );
+        }
+        match event {
+            Some(e) => {
+                let value = if e == EventKindCode::RunCompleted {
+                    self.last_tick as f64
+                } else {
+                    y.gap_m
+                };
+                out.put(
+                    self.ports.events,
+                    EventMsg {
+                        header: Header {
+                            flags: Header::FINAL,
+                            ..Header::default()
+                        },
+                        kind: e as u64,
+                        value,
+                    },
+                );
+                Flow::Last
+            }
+            None => Flow::Continue,
+        }
+    }
+
+    fn hold(&mut self, _k: u64, inputs: &[AnyMsg], out: &mut Outbox) {
+        let v: VoltageMsg = input(inputs, self.ports.voltage);
+        let applied = if self.fixed_current {
+            self.u0
+        } else {
+            v.voltage_v
+        };
+        self.held.0 = applied;
+        let y = self.y;
+        out.put(
+            self.ports.state,
+            PlantStateMsg {
+                header: Header::default(),
+                position_m: y.position_m,
+                velocity_m_s: y.velocity_m_s,
+                current_a: y.current_a,
+                gap_m: y.gap_m,
+                force_n: y.force_n,
+                voltage_v: applied,
+            },
+        );
+    }
+
+    fn advance(&mut self, _k: u64, _inputs: &[AnyMsg]) {
+        let (u, w, wd) = self.held;
+        self.step.advance(u, w, wd, self.tick_s);
+    }
+}
+
+/// The track: the first beam mode as an SDOF oscillator, a Moore block that publishes w_k,
+/// ẇ_k and advances holding the magnet force F_k.
+pub struct TrackBlock {
+    spec: BlockSpec,
+    deflection: usize,
+    force: usize,
+    step: TrackStep,
+    tick_s: f64,
+}
+
+impl TrackBlock {
+    /// The beam of a scenario for the graph's spec of it.
+    pub fn new(spec: &BlockSpec, s: &Scenario) -> Self {
+        Self {
+            deflection: spec.output_index("deflection").unwrap_or(usize::MAX),
+            force: spec.input_index("force").unwrap_or(usize::MAX),
+            spec: spec.clone(),
+            step: TrackStep::new(s),
+            tick_s: s.sim.tick_s,
+        }
+    }
+}
+
+impl Block for TrackBlock {
+    fn spec(&self) -> &BlockSpec {
+        &self.spec
+    }
+
+    fn output(&mut self, _k: u64, _inputs: &[AnyMsg], out: &mut Outbox) -> Flow {
+        let (w, wd) = self.step.output();
+        out.put(
+            self.deflection,
+            DeflectionMsg {
+                header: Header::default(),
+                deflection_m: w,
+                deflection_rate_m_s: wd,
+            },
+        );
+        Flow::Continue
+    }
+
+    fn advance(&mut self, _k: u64, inputs: &[AnyMsg]) {
+        let f: ForceMsg = input(inputs, self.force);
+        self.step.advance(f.force_n, self.tick_s);
+    }
+}
+
+/// The voltage controller, a Mealy block u_k = f(y_k) (PD/PID, [`ControllerStep`]).
+pub struct ControllerBlock {
+    spec: BlockSpec,
+    sensor: usize,
+    voltage: usize,
+    step: ControllerStep,
+}
+
+impl ControllerBlock {
+    /// The controller of a scenario for the graph's spec of it.
+    pub fn new(spec: &BlockSpec, s: &Scenario) -> Self {
+        Self {
+            sensor: spec.input_index("sensor").unwrap_or(usize::MAX),
+            voltage: spec.output_index("voltage").unwrap_or(usize::MAX),
+            spec: spec.clone(),
+            step: ControllerStep::new(s),
+        }
+    }
+}
+
+impl Block for ControllerBlock {
+    fn spec(&self) -> &BlockSpec {
+        &self.spec
+    }
+
+    fn output(&mut self, _k: u64, inputs: &[AnyMsg], out: &mut Outbox) -> Flow {
+        let y: SensorMsg = input(inputs, self.sensor);
+        let u = self.step.step(&crate::control::Measurement {
+            gap_m: y.gap_m,
+            gap_rate_m_s: y.gap_rate_m_s,
+            position_m: y.position_m,
+            velocity_m_s: y.velocity_m_s,
+        });
+        out.put(
+            self.voltage,
+            VoltageMsg {
+                header: Header::default(),
+                voltage_v: u.voltage_v,
+                error_m: u.error_m,
+                p_v: u.p_v,
+                d_v: u.d_v,
+                i_v: u.i_v,
+            },
+        );
+        Flow::Continue
+    }
+
+    fn advance(&mut self, _k: u64, _inputs: &[AnyMsg]) {}
+}
+
+/// The block of a standard type (`plant`, `track`, `controller`) for its spec; `None` for a
+/// type this crate does not know.
+pub fn standard(spec: &BlockSpec, s: &Scenario) -> Option<Box<dyn Block>> {
+    Some(match spec.kind.as_str() {
+        "plant" => Box::new(PlantBlock::new(spec, s)),
+        "track" => Box::new(TrackBlock::new(spec, s)),
+        "controller" => Box::new(ControllerBlock::new(spec, s)),
+        _ => return None,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::graph::Graph;
+    use crate::msg::Stamped;
+
+    /// A non-finite state is a `Diverged` event that ends the run, in the block itself, so
+    /// every runner reports it the same way.
+    #[test]
+    fn a_non_finite_plant_state_is_a_diverged_event() {
+        let s = Scenario::from_toml_str("", "t", &["model.kind=coupled".into()]).unwrap();
+        let g = Graph::of(&s).unwrap();
+        let spec = &g.blocks[g.block("plant").unwrap()];
+        let mut plant = PlantBlock::new(spec, &s);
+        let mut inputs: Vec<AnyMsg> = spec
+            .inputs
+            .iter()
+            .map(|p| AnyMsg::default_of(p.kind))
+            .collect();
+        let d = spec.input_index("deflection").unwrap();
+        inputs[d] = DeflectionMsg {
+            deflection_m: f64::NAN,
+            ..Default::default()
+        }
+        .into();
+        let mut out = Outbox::default();
+        assert_eq!(plant.output(5, &inputs, &mut out), Flow::Last);
+        let ev: Vec<EventMsg> = out.items().iter().filter_map(|(_, m)| m.get()).collect();
+        assert_eq!(ev.len(), 1);
+        assert_eq!(ev[0].kind, EventKindCode::Diverged as u64);
+        assert!(ev[0].header().is_final());
+        // And a finite state goes on.
+        inputs[d] = DeflectionMsg::default().into();
+        out.clear();
+        assert_eq!(plant.output(5, &inputs, &mut out), Flow::Continue);
+    }
+}

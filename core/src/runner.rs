@@ -1,0 +1,413 @@
+//! Runners: the one per-block tick logic ([`BlockRun`]) and the ways of executing a graph with
+//! it — one block per process or thread over a transport ([`run_node`]), all blocks in one
+//! thread ([`TickEngine`]), and one block fed from a record (`replay drive`, in
+//! [`crate::replay`]). Each runner only moves samples; what a block sees and when is decided
+//! in [`BlockRun`] alone, so the runners agree bit for bit by construction.
+
+use crate::block::{Block, Flow, Outbox};
+use crate::graph::{Graph, GraphError, Stage};
+use crate::latency::{noisy_any, DelayLine, LinkPlan};
+use crate::msg::{AnyMsg, Header, Stamped};
+use crate::node::{
+    at, report, wait_input, Credits, NodeError, NodeOptions, NodeReport, BARRIER_TIMEOUT,
+    LINGER_TIMEOUT, PROGRESS_EVERY,
+};
+use crate::pacing::Pacer;
+use crate::scenario::Scenario;
+use crate::transport::{
+    any_publisher, any_subscriber, await_subscribers, AnyPub, AnySub, Transport,
+};
+
+/// Timing of a run: the tick and the planned last tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Clock {
+    /// Tick h  [ns].
+    pub tick_ns: u64,
+    /// Last tick N (ticks run 0..=N).
+    pub last_tick: u64,
+}
+
+impl Clock {
+    /// The clock of a scenario.
+    pub fn of(s: &Scenario) -> Self {
+        Self {
+            tick_ns: s.tick_ns(),
+            last_tick: s.ticks(),
+        }
+    }
+}
+
+/// One block with what its runner keeps for it: the delay line of each input link, the
+/// inputs of the current tick, and whether this tick is its last. Every runner feeds it the
+/// lockstep sample of tick k on each input and sends what it returns.
+pub struct BlockRun {
+    /// The block.
+    pub block: Box<dyn Block>,
+    lines: Vec<DelayLine<AnyMsg>>,
+    plans: Vec<LinkPlan>,
+    identity: Vec<bool>,
+    inputs: Vec<AnyMsg>,
+    out: Outbox,
+    per_tick: Vec<bool>,
+    output_in: Vec<usize>,
+    advance_in: Vec<usize>,
+    clock: Clock,
+    last: bool,
+}
+
+impl BlockRun {
+    /// Wraps a block for a clock.
+    pub fn new(block: Box<dyn Block>, clock: Clock) -> Self {
+        let spec = block.spec();
+        let plans: Vec<LinkPlan> = spec.inputs.iter().map(|p| p.link).collect();
+        let stage = |s: Stage| -> Vec<usize> {
+            spec.inputs
+                .iter()
+                .enumerate()
+                .filter(|(_, p)| p.stage == s)
+                .map(|(i, _)| i)
+                .collect()
+        };
+        Self {
+            lines: plans.iter().map(|p| DelayLine::new(*p)).collect(),
+            identity: plans.iter().map(LinkPlan::is_identity).collect(),
+            inputs: spec
+                .inputs
+                .iter()
+                .map(|p| AnyMsg::default_of(p.kind))
+                .collect(),
+            per_tick: spec.outputs.iter().map(|p| p.per_tick).collect(),
+            output_in: stage(Stage::Output),
+            advance_in: stage(Stage::Advance),
+            plans,
+            out: Outbox::default(),
+            clock,
+            last: false,
+            block,
+        }
+    }
+
+    /// Inputs read by the outputs of a tick.
+    pub fn output_inputs(&self) -> &[usize] {
+        &self.output_in
+    }
+
+    /// Inputs read only by the advance.
+    pub fn advance_inputs(&self) -> &[usize] {
+        &self.advance_in
+    }
+
+    /// Takes the lockstep sample of the current tick on input `i`: through the link's delay
+    /// line (and gap noise), and a FINAL sample makes this tick the last.
+    pub fn feed(&mut self, i: usize, raw: AnyMsg) {
+        self.last |= raw.header().is_final();
+        self.inputs[i] = if self.identity[i] {
+            raw
+        } else {
+            noisy_any(&self.plans[i], self.lines[i].push(raw))
+        };
+    }
+
+    fn stamp(&mut self, k: u64) {
+        let (tick_ns, last) = (self.clock.tick_ns, self.last);
+        for (port, m) in self.out.items_mut() {
+            let h = m.header_mut();
+            h.tick = k;
+            h.time_ns = k * tick_ns;
+            if self.per_tick[*port] {
+                h.flags = if last { Header::FINAL } else { 0 };
+            }
+        }
+    }
+
+    /// The outputs of tick k, stamped.
+    pub fn output(&mut self, k: u64) -> &[(usize, AnyMsg)] {
+        self.out.clear();
+        self.last |= k >= self.clock.last_tick;
+        if self.block.output(k, &self.inputs, &mut self.out) == Flow::Last {
+            self.last = true;
+        }
+        self.stamp(k);
+        self.out.items()
+    }
+
+    /// The outputs of tick k that need the advance inputs, stamped.
+    pub fn hold(&mut self, k: u64) -> &[(usize, AnyMsg)] {
+        self.out.clear();
+        self.block.hold(k, &self.inputs, &mut self.out);
+        self.stamp(k);
+        self.out.items()
+    }
+
+    /// Whether the current tick is the last.
+    pub fn is_last(&self) -> bool {
+        self.last
+    }
+
+    /// Advances over [t_k, t_{k+1}].
+    pub fn advance(&mut self, k: u64) {
+        self.block.advance(k, &self.inputs);
+    }
+}
+
+/// All blocks of a graph in one thread: the tick engine. Outputs of a tick in schedule order,
+/// then the holds, then every block advances.
+pub struct TickEngine {
+    /// The graph.
+    pub graph: Graph,
+    runs: Vec<BlockRun>,
+    channel_of: Vec<Vec<usize>>,
+    table: Vec<Vec<AnyMsg>>,
+    k: u64,
+    started: bool,
+    finished: bool,
+}
+
+/// What one tick of the engine produced.
+pub struct TickView<'a> {
+    /// Tick k.
+    pub k: u64,
+    /// This tick is the run's last.
+    pub last: bool,
+    /// The samples of tick k on every channel of the graph (index = channel index; events may
+    /// be none or several).
+    pub channels: &'a [Vec<AnyMsg>],
+}
+
+impl TickEngine {
+    /// An engine over blocks given in the graph's block order.
+    pub fn new(graph: Graph, blocks: Vec<Box<dyn Block>>, clock: Clock) -> Self {
+        let channel_of = graph
+            .blocks
+            .iter()
+            .enumerate()
+            .map(|(b, spec)| {
+                (0..spec.outputs.len())
+                    .map(|o| {
+                        graph
+                            .channels
+                            .iter()
+                            .position(|c| c.producer == (b, o))
+                            .unwrap_or(0)
+                    })
+                    .collect()
+            })
+            .collect();
+        Self {
+            table: vec![Vec::new(); graph.channels.len()],
+            runs: blocks
+                .into_iter()
+                .map(|b| BlockRun::new(b, clock))
+                .collect(),
+            channel_of,
+            graph,
+            k: 0,
+            started: false,
+            finished: false,
+        }
+    }
+
+    /// The standard blocks of a scenario's graph; `extra_actuator_delay_ticks` is added to the
+    /// plant's voltage link.
+    pub fn of(s: &Scenario, extra_actuator_delay_ticks: u64) -> Result<Self, GraphError> {
+        let mut g = Graph::of(s)?;
+        if let Some(p) = g.port_mut("plant", crate::msg::names::VOLTAGE) {
+            p.link.delay_ticks += extra_actuator_delay_ticks;
+        }
+        let blocks = standard_blocks(&g, s)?;
+        Ok(Self::new(g, blocks, Clock::of(s)))
+    }
+
+    /// The block of instance `b`.
+    pub fn block(&self, b: usize) -> &dyn Block {
+        self.runs[b].block.as_ref()
+    }
+
+    /// Runs the next tick (advancing over the previous one first); `None` once the last tick
+    /// is past.
+    pub fn tick(&mut self) -> Option<TickView<'_>> {
+        if self.started {
+            if self.finished {
+                return None;
+            }
+            for &b in &self.graph.order {
+                self.runs[b].advance(self.k);
+            }
+            self.k += 1;
+        }
+        self.started = true;
+        let k = self.k;
+        for c in &mut self.table {
+            c.clear();
+        }
+        for stage in [Stage::Output, Stage::Advance] {
+            for &b in &self.graph.order {
+                let run = &mut self.runs[b];
+                let n_in = match stage {
+                    Stage::Output => run.output_in.len(),
+                    Stage::Advance => run.advance_in.len(),
+                };
+                for j in 0..n_in {
+                    let i = match stage {
+                        Stage::Output => run.output_in[j],
+                        Stage::Advance => run.advance_in[j],
+                    };
+                    let src = self.graph.sources[b][i];
+                    if let Some(m) = self.table[src].first().copied() {
+                        run.feed(i, m);
+                    }
+                }
+                let items = match stage {
+                    Stage::Output => run.output(k),
+                    Stage::Advance => run.hold(k),
+                };
+                for (port, m) in items {
+                    self.table[self.channel_of[b][*port]].push(*m);
+                }
+            }
+        }
+        let last = self.runs.iter().any(BlockRun::is_last);
+        self.finished = last;
+        Some(TickView {
+            k,
+            last,
+            channels: &self.table,
+        })
+    }
+}
+
+/// The standard blocks of a graph, in its block order.
+pub fn standard_blocks(g: &Graph, s: &Scenario) -> Result<Vec<Box<dyn Block>>, GraphError> {
+    g.blocks
+        .iter()
+        .map(|spec| {
+            crate::block::standard(spec, s)
+                .ok_or_else(|| GraphError::UnknownBlock(spec.kind.clone()))
+        })
+        .collect()
+}
+
+/// Runs block `b` of a graph over a transport, in lockstep with the others: the process (and
+/// thread) runner. Publishers wait at the start barrier for every consumer (and the recorder);
+/// at the end the node stays until the recorder acknowledges the run (its final report), or,
+/// without a recorder, until every consumer of its outputs has left.
+pub fn run_node<T: Transport>(
+    t: &T,
+    g: &Graph,
+    b: usize,
+    block: Box<dyn Block>,
+    clock: Clock,
+    o: &NodeOptions,
+) -> Result<NodeReport, NodeError> {
+    let spec = &g.blocks[b];
+    let name = spec.name.as_str();
+    let rec = usize::from(o.recorder);
+    let mut subs: Vec<AnySub> = Vec::new();
+    for p in &spec.inputs {
+        subs.push(any_subscriber(t, &p.topic, p.kind).map_err(at(name, 0))?);
+    }
+    let mut pubs: Vec<AnyPub> = Vec::new();
+    for p in &spec.outputs {
+        pubs.push(any_publisher(t, &p.topic, p.kind).map_err(at(name, 0))?);
+    }
+    let mut progress = t
+        .publisher(&crate::msg::progress_topic())
+        .map_err(at(name, 0))?;
+    let mut credits = Credits::new(if o.recorder {
+        Some(
+            t.subscriber(&crate::msg::progress_topic())
+                .map_err(at(name, 0))?,
+        )
+    } else {
+        None
+    });
+    let stop = t.stop();
+    for (p, port) in pubs.iter().zip(&spec.outputs) {
+        await_subscribers(
+            p.as_ref(),
+            g.consumers(&port.topic) + rec,
+            stop,
+            BARRIER_TIMEOUT,
+        )
+        .map_err(at(name, 0))?;
+    }
+    let mut run = BlockRun::new(block, clock);
+    let code = b as u64;
+    let tick_ns = clock.tick_ns;
+    let mut pacer = o.realtime.then(|| Pacer::new(tick_ns));
+    let mut k: u64 = 0;
+    loop {
+        if let Some(p) = pacer.as_mut() {
+            p.wait_for(k);
+        }
+        credits
+            .wait_for(k, stop, o.input_timeout)
+            .map_err(at(name, k))?;
+        for j in 0..run.output_in.len() {
+            let i = run.output_in[j];
+            let m = wait_input(
+                subs[i].as_mut(),
+                &mut progress,
+                t,
+                o,
+                name,
+                code,
+                tick_ns,
+                k,
+            )?;
+            run.feed(i, m);
+        }
+        for (port, m) in run.output(k) {
+            pubs[*port].send(m).map_err(at(name, k))?;
+        }
+        for j in 0..run.advance_in.len() {
+            let i = run.advance_in[j];
+            let m = wait_input(
+                subs[i].as_mut(),
+                &mut progress,
+                t,
+                o,
+                name,
+                code,
+                tick_ns,
+                k,
+            )?;
+            run.feed(i, m);
+        }
+        for (port, m) in run.hold(k) {
+            pubs[*port].send(m).map_err(at(name, k))?;
+        }
+        let overruns = pacer.as_ref().map_or(0, |p| p.overruns);
+        if run.is_last() {
+            report(
+                &mut progress,
+                code,
+                Header::new(k, tick_ns, true),
+                overruns,
+                0,
+            );
+            drop(subs);
+            if o.recorder {
+                credits.linger(stop, LINGER_TIMEOUT);
+            } else {
+                crate::node::await_consumers_gone(&pubs, stop, LINGER_TIMEOUT);
+            }
+            return Ok(NodeReport {
+                last_tick: k,
+                overruns,
+                written: 0,
+            });
+        }
+        if k.is_multiple_of(PROGRESS_EVERY) {
+            report(
+                &mut progress,
+                code,
+                Header::new(k, tick_ns, false),
+                overruns,
+                0,
+            );
+        }
+        run.advance(k);
+        k += 1;
+    }
+}
