@@ -9,12 +9,12 @@ use clap::Parser;
 #[command(name = "controller-node", version)]
 struct Cli {
     #[command(flatten)]
-    node: emslev_core::node::NodeArgs,
+    node: emslev_cosim::node::NodeArgs,
 }
 
 fn main() {
     let cli = Cli::parse();
-    std::process::exit(emslev_core::node::node_main(
+    std::process::exit(emslev_cosim::node::node_main(
         Some("controller"),
         &cli.node,
         controller_node::run,

@@ -6,12 +6,12 @@
 //! `cargo build --release --workspace && cargo bench -p emslev --bench cosim`
 #![allow(clippy::disallowed_methods, clippy::unwrap_used)] // a benchmark reads the wall clock
 
-use emslev_core::msg::{names, Header, SensorMsg, Topic, VoltageMsg};
-use emslev_core::transport::iox::{remove_run_files, Iceoryx2};
-use emslev_core::transport::{
+use emslev_cosim::msg::{names, Header, SensorMsg, Topic, VoltageMsg};
+use emslev_cosim::transport::iox::{remove_run_files, Iceoryx2};
+use emslev_cosim::transport::{
     await_subscribers, recv_tick, Publish, StopFlag, Transport, WaitStrategy,
 };
-use emslev_core::Scenario;
+use emslev_cosim::Scenario;
 use std::path::PathBuf;
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -85,7 +85,7 @@ fn inprocess(kind: &str, seconds: f64) -> f64 {
     let (s, _) = scenario(kind, seconds);
     let out = std::env::temp_dir().join(format!("bench-inproc-{}.mcap", std::process::id()));
     let wall =
-        emslev_launch::run::run_inprocess(&s, &out, emslev_core::codec::Encoding::Cdr, "bench")
+        emslev_launch::run::run_inprocess(&s, &out, emslev_cosim::codec::Encoding::Cdr, "bench")
             .unwrap();
     let _ = std::fs::remove_file(&out);
     (s.ticks() + 1) as f64 / wall
@@ -154,7 +154,7 @@ fn main() {
         pong(&args[2], args[3].parse().unwrap());
         return;
     }
-    emslev_core::transport::iox::quiet_logs();
+    emslev_cosim::transport::iox::quiet_logs();
     println!("## iceoryx2 round trip, 2 processes, 64-byte samples, {ROUNDS} rounds");
     for w in ["busy", "yield:200", "sleep"] {
         let (med, p99) = roundtrip(w);

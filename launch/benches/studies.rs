@@ -2,9 +2,9 @@
 //! `cargo bench -p emslev --bench studies`
 #![allow(clippy::disallowed_methods, clippy::unwrap_used)] // a benchmark reads the wall clock
 
-use emslev_core::sim::Engine;
-use emslev_core::study::{delay_study, sweep_point, sweep_run, DelayLink, SweepAxis};
-use emslev_core::Scenario;
+use emslev_cosim::sim::Engine;
+use emslev_cosim::study::{delay_study, sweep_point, sweep_run, DelayLink, SweepAxis};
+use emslev_cosim::Scenario;
 use rayon::prelude::*;
 use std::time::Instant;
 

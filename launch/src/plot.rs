@@ -2,7 +2,7 @@
 //! system fonts (CI included).
 
 use anyhow::{anyhow, Context, Result};
-use emslev_core::analysis::StabilityMap;
+use emslev_cosim::analysis::StabilityMap;
 use plotters::prelude::*;
 use std::path::Path;
 use std::sync::Once;
@@ -158,9 +158,9 @@ pub fn stability_map_png(map: &StabilityMap, model: &str, path: &Path) -> Result
 
 /// Growth rate of the gap oscillation against the injected delay, with the exact delay margin
 /// (and the Taylor figure) marked.
-pub fn delay_study_png(d: &emslev_core::study::DelayStudy, path: &Path) -> Result<()> {
+pub fn delay_study_png(d: &emslev_cosim::study::DelayStudy, path: &Path) -> Result<()> {
     register_font();
-    let per = if d.link == emslev_core::study::DelayLink::Both {
+    let per = if d.link == emslev_cosim::study::DelayLink::Both {
         2.0
     } else {
         1.0
@@ -262,32 +262,32 @@ pub fn delay_study_png(d: &emslev_core::study::DelayStudy, path: &Path) -> Resul
 /// A recorded run: five time series (gap, current, voltage, force, beam deflection) with the
 /// equilibrium dashed, and the phase portrait gap vs gap rate (thesis Fig. 6.8 style).
 pub fn run_png(
-    rec: &emslev_core::log::Recording,
-    s: &emslev_core::Scenario,
+    rec: &emslev_cosim::log::Recording,
+    s: &emslev_cosim::Scenario,
     path: &Path,
 ) -> Result<()> {
-    use emslev_core::msg::SensorMsg;
+    use emslev_cosim::msg::SensorMsg;
     register_font();
     let samples = rec.samples().map_err(|e| anyhow!("{e}"))?;
     if samples.is_empty() {
         return Err(anyhow!("{}: no /plant/state samples to draw", rec.path));
     }
     let sensor = rec
-        .decode::<SensorMsg>(emslev_core::msg::names::SENSOR)
+        .decode::<SensorMsg>(emslev_cosim::msg::names::SENSOR)
         .map_err(|e| anyhow!("{e}"))?;
     let step = (samples.len() / 4000).max(1);
     let p = s.params();
-    let m = emslev_core::model::Model::from_scenario(s);
+    let m = emslev_cosim::model::Model::from_scenario(s);
     let eq = m.equilibrium();
     let w_star = m.eq_deflection_m();
-    type Getter = fn(&emslev_core::sim::Sample) -> f64;
+    type Getter = fn(&emslev_cosim::sim::Sample) -> f64;
     let series: [(&str, Getter, f64, f64); 5] = [
         ("gap [mm]", |x| x.gap_m, 1e3, p.target_gap_m),
         (
             "current [A]",
             |x| x.current_a,
             1.0,
-            eq[emslev_core::model::I],
+            eq[emslev_cosim::model::I],
         ),
         ("voltage [V]", |x| x.voltage_v, 1.0, p.eq_voltage_v()),
         (
@@ -403,8 +403,8 @@ pub fn run_png(
 /// The basin of attraction: caught starts shaded, the outer boundary drawn along the cell
 /// edges between caught and not caught, the equilibrium marked.
 pub fn basin_png(
-    b: &emslev_core::study::Basin,
-    s: &emslev_core::Scenario,
+    b: &emslev_cosim::study::Basin,
+    s: &emslev_cosim::Scenario,
     path: &Path,
 ) -> Result<()> {
     register_font();
@@ -519,15 +519,15 @@ pub fn basin_png(
 /// The interaction study: gap (coupled and rigid), vehicle displacement, beam deflection and
 /// force on the beam against time.
 pub fn interaction_png(
-    r: &emslev_core::study::Interaction,
-    s: &emslev_core::Scenario,
+    r: &emslev_cosim::study::Interaction,
+    s: &emslev_cosim::Scenario,
     path: &Path,
 ) -> Result<()> {
     register_font();
     let p = s.params();
     let mut c = s.clone();
-    c.model.kind = emslev_core::ModelKind::Coupled;
-    let eq = emslev_core::model::Model::from_scenario(&c).equilibrium();
+    c.model.kind = emslev_cosim::ModelKind::Coupled;
+    let eq = emslev_cosim::model::Model::from_scenario(&c).equilibrium();
     let root = BitMapBackend::new(path, (1000, 900)).into_drawing_area();
     root.fill(&WHITE).map_err(draw_err)?;
     let root = root
@@ -541,7 +541,7 @@ pub fn interaction_png(
         .map_err(draw_err)?;
     let panels = root.split_evenly((4, 1));
     let t_end = r.coupled.last().map_or(1.0, |x| x.t_s).max(1e-9);
-    type G = fn(&emslev_core::sim::Sample, f64) -> f64;
+    type G = fn(&emslev_cosim::sim::Sample, f64) -> f64;
     let rows: [(&str, G, f64, bool); 4] = [
         (
             "gap − δ₀ [µm]",
@@ -552,13 +552,13 @@ pub fn interaction_png(
         (
             "vehicle z − z* [µm]",
             |x, e| (x.z_m - e) * 1e6,
-            eq[emslev_core::model::Z],
+            eq[emslev_cosim::model::Z],
             false,
         ),
         (
             "beam w − w* [µm]",
             |x, e| (x.w_m - e) * 1e6,
-            eq[emslev_core::model::W],
+            eq[emslev_cosim::model::W],
             false,
         ),
         (
@@ -613,5 +613,22 @@ pub fn interaction_png(
     }
     root.present()
         .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// `emslev plot MCAP --out PNG`.
+pub(crate) fn command(mcap: &Path, out: &Path) -> Result<()> {
+    let rec = emslev_cosim::log::Recording::read(mcap).map_err(crate::usage)?;
+    let s = emslev_cosim::replay::scenario_of(&rec, &[]).map_err(crate::usage)?;
+    run_png(&rec, &s, out)?;
+    println!(
+        "{} drawn from {} ({} ticks)",
+        out.display(),
+        mcap.display(),
+        rec.counts()
+            .get(emslev_cosim::msg::names::STATE)
+            .copied()
+            .unwrap_or(0)
+    );
     Ok(())
 }

@@ -5,14 +5,14 @@
 
 use crate::{summary_text, usage, ScenarioArgs};
 use anyhow::{anyhow, bail, Context, Result};
-use emslev_core::codec::Encoding;
-use emslev_core::graph::Graph;
-use emslev_core::log::Recording;
-use emslev_core::msg::{progress_topic, Header, RECORDER_NODE};
-use emslev_core::sim::{self, Engine};
-use emslev_core::transport::iox::{remove_run_files, run_files, validate_run_id, Iceoryx2};
-use emslev_core::transport::{Receive, StopFlag, Transport, WaitStrategy};
-use emslev_core::Scenario;
+use emslev_cosim::codec::Encoding;
+use emslev_cosim::graph::Graph;
+use emslev_cosim::log::Recording;
+use emslev_cosim::msg::{progress_topic, Header, RECORDER_NODE};
+use emslev_cosim::sim::{self, Engine};
+use emslev_cosim::transport::iox::{remove_run_files, run_files, validate_run_id, Iceoryx2};
+use emslev_cosim::transport::{Receive, StopFlag, Transport, WaitStrategy};
+use emslev_cosim::Scenario;
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 use serde_json::json;
@@ -74,9 +74,9 @@ pub fn run_inprocess(
     encoding: Encoding,
     run_id: &str,
 ) -> Result<f64> {
-    use emslev_core::node::{NodeError, NodeOptions, NodeReport};
-    use emslev_core::runner::{run_node, standard_blocks, Clock};
-    use emslev_core::transport::inproc::InProcess;
+    use emslev_cosim::node::{NodeError, NodeOptions, NodeReport};
+    use emslev_cosim::runner::{run_node, standard_blocks, Clock};
+    use emslev_cosim::transport::inproc::InProcess;
     let g = Graph::of(s).map_err(usage)?;
     let blocks = standard_blocks(&g, s).map_err(usage)?;
     let stop = StopFlag::new();
@@ -540,13 +540,13 @@ fn report(
     wall_s: f64,
     overruns: u64,
 ) -> Result<i32> {
-    let rec = Recording::read_topics(&a.out, Some(&emslev_core::replay::SUMMARY_TOPICS));
+    let rec = Recording::read_topics(&a.out, Some(&emslev_cosim::replay::SUMMARY_TOPICS));
     let mut v = json!({"run_id": run_id, "mcap": a.out.display().to_string(), "wall_s": wall_s});
     let mut text = String::new();
     match &rec {
         Ok(r) => {
             let samples = r.samples().map_err(|e| anyhow!("{e}"))?;
-            let events = emslev_core::replay::events_of(r).map_err(|e| anyhow!("{e}"))?;
+            let events = emslev_cosim::replay::events_of(r).map_err(|e| anyhow!("{e}"))?;
             let summary = sim::summarize(&samples, Engine::Cosim, s, events);
             let ticks = samples.len() as f64;
             text += &summary_text(&summary, s.magnet.target_gap_m);
@@ -609,8 +609,8 @@ pub fn clean(run_id: &str) -> Result<()> {
     use iceoryx2::node::NodeView;
     use iceoryx2::prelude::*;
     validate_run_id(run_id).map_err(usage)?;
-    emslev_core::transport::iox::quiet_logs();
-    let cfg = emslev_core::transport::iox::config(run_id).map_err(|e| anyhow!("{e}"))?;
+    emslev_cosim::transport::iox::quiet_logs();
+    let cfg = emslev_cosim::transport::iox::config(run_id).map_err(|e| anyhow!("{e}"))?;
     let mut alive = Vec::new();
     let mut dead = 0;
     let _ = Node::<ipc::Service>::list(&cfg, |state| {
@@ -652,8 +652,8 @@ pub fn republish(
     wait_subscribers: usize,
     linger_s: f64,
 ) -> Result<i32> {
-    use emslev_core::msg::{names, MsgKind, Stamped};
-    use emslev_core::transport::{any_publisher, await_subscribers, AnyPub};
+    use emslev_cosim::msg::{names, MsgKind, Stamped};
+    use emslev_cosim::transport::{any_publisher, await_subscribers, AnyPub};
     let rec = Recording::read(mcap).map_err(usage)?;
     if !(speed.is_finite() && speed > 0.0) {
         return Err(usage(format!("--speed = {speed}: must be positive")));
@@ -668,7 +668,7 @@ pub fn republish(
     // Every recorded channel, typed by its schema; messages in log-time order, channels in
     // file order within a tick.
     let mut topics: Vec<(String, MsgKind)> = Vec::new();
-    let mut all: Vec<(u64, usize, emslev_core::msg::AnyMsg)> = Vec::new();
+    let mut all: Vec<(u64, usize, emslev_cosim::msg::AnyMsg)> = Vec::new();
     for (topic, c) in &rec.channels {
         let kind = MsgKind::from_schema(&c.schema).ok_or_else(|| {
             usage(format!(
@@ -682,7 +682,7 @@ pub fn republish(
         let i = topics.len();
         topics.push((topic.clone(), kind));
         for (_, d) in &c.messages {
-            let m = emslev_core::codec::decode_any(enc, kind, d).map_err(|e| anyhow!("{e}"))?;
+            let m = emslev_cosim::codec::decode_any(enc, kind, d).map_err(|e| anyhow!("{e}"))?;
             all.push((m.header().time_ns, i, m));
         }
     }
@@ -690,7 +690,7 @@ pub fn republish(
     let stop = StopFlag::on_signals()?;
     let bus = Iceoryx2::new(&run_id, "republish", stop.clone(), WaitStrategy::Sleep)
         .map_err(|x| anyhow!("{x}"))?;
-    let err = |x: emslev_core::transport::TransportError| anyhow!("{x}");
+    let err = |x: emslev_cosim::transport::TransportError| anyhow!("{x}");
     let mut pubs: Vec<AnyPub> = Vec::new();
     for (topic, kind) in &topics {
         pubs.push(any_publisher(&bus, topic, *kind).map_err(err)?);
@@ -740,7 +740,7 @@ pub fn republish(
         match pubs[*i].send(m) {
             Ok(()) => sent += 1,
             // A send blocked on a full queue is released by Ctrl-C.
-            Err(emslev_core::transport::TransportError::Stopped) => break,
+            Err(emslev_cosim::transport::TransportError::Stopped) => break,
             Err(x) => return Err(err(x)),
         }
     }

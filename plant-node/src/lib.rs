@@ -1,12 +1,12 @@
-//! The plant node: vehicle and magnet, the block `emslev_core::block::PlantBlock` (a Moore block) run in lockstep by `emslev_core::runner::run_node` over any transport.
+//! The plant node: vehicle and magnet, the block `emslev_cosim::block::PlantBlock` (a Moore block) run in lockstep by `emslev_cosim::runner::run_node` over any transport.
 
-use emslev_core::graph::Graph;
-use emslev_core::node::{NodeError, NodeOptions, NodeReport};
-use emslev_core::runner::{run_node, Clock};
-use emslev_core::transport::Transport;
-use emslev_core::Scenario;
+use emslev_cosim::graph::Graph;
+use emslev_cosim::node::{NodeError, NodeOptions, NodeReport};
+use emslev_cosim::runner::{run_node, Clock};
+use emslev_cosim::transport::Transport;
+use emslev_cosim::Scenario;
 
-pub use emslev_core::block::PlantBlock;
+pub use emslev_cosim::block::PlantBlock;
 
 /// Runs instance `index` of the graph (a plant) for the whole scenario.
 pub fn run<T: Transport>(

@@ -10,17 +10,17 @@
 //! file, sends its final report (the acknowledgement the nodes wait for) and stays until no
 //! publisher is left on any recorded topic.
 
-use emslev_core::codec::Encoding;
-use emslev_core::graph::Graph;
-use emslev_core::log::McapSink;
-use emslev_core::msg::{AnyMsg, Header, Stamped, RECORDER_NODE};
-use emslev_core::node::{
+use emslev_cosim::codec::Encoding;
+use emslev_cosim::graph::Graph;
+use emslev_cosim::log::McapSink;
+use emslev_cosim::msg::{AnyMsg, Header, Stamped, RECORDER_NODE};
+use emslev_cosim::node::{
     await_producers_gone, report, NodeError, NodeOptions, NodeReport, LINGER_TIMEOUT,
     PROGRESS_EVERY,
 };
-use emslev_core::pacing::Stopwatch;
-use emslev_core::transport::{any_subscriber, AnySub, Receive, Transport, TransportError};
-use emslev_core::Scenario;
+use emslev_cosim::pacing::Stopwatch;
+use emslev_cosim::transport::{any_subscriber, AnySub, Receive, Transport, TransportError};
+use emslev_cosim::Scenario;
 use std::collections::{BTreeMap, VecDeque};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -73,7 +73,7 @@ impl Chan {
     }
 }
 
-fn log_err(e: emslev_core::log::LogError) -> NodeError {
+fn log_err(e: emslev_cosim::log::LogError) -> NodeError {
     NodeError::Log {
         node: "recorder".into(),
         source: e,
@@ -144,7 +144,7 @@ fn header_records<W: std::io::Write + std::io::Seek>(
         let p = port.link;
         // The thesis graph's four links keep their scenario names; any other link is named
         // by consumer and topic.
-        let key = emslev_core::latency::Link::ALL
+        let key = emslev_cosim::latency::Link::ALL
             .iter()
             .find(|l| l.endpoint() == (block.name.as_str(), port.topic.as_str()))
             .map_or_else(
@@ -183,7 +183,7 @@ pub fn run<T: Transport>(
         });
     }
     let mut progress = t
-        .publisher(&emslev_core::msg::progress_topic())
+        .publisher(&emslev_cosim::msg::progress_topic())
         .map_err(tx(0))?;
     let per_tick = ch.iter().filter(|c| c.per_tick).count().max(1) as u64;
     let chunk_ticks = ((ro.chunk_s / s.sim.tick_s).round() as u64).max(1);
@@ -258,7 +258,7 @@ pub fn run<T: Transport>(
             // nodes have the cores for a while and take a batch next time (its queues hold
             // 8192 ticks; the credit window keeps the nodes within 4096).
             if next - round_start < BATCH_TICKS {
-                pause(Duration::from_micros(300));
+                pause(o.strategy, Duration::from_micros(300));
             }
         } else {
             let waited = idle.elapsed_s();
@@ -401,14 +401,19 @@ fn check_order(ch: &[Chan], g: &Graph, next: u64) -> Result<(), TransportError> 
     Ok(())
 }
 
-/// Gives the cores to the lockstep nodes for a while: `sched_yield` until `d` has passed (a
-/// sleep would let an idle vCPU halt, and its wake-up slows every event-woken hop of the
-/// nodes).
-fn pause(d: Duration) {
-    let t = Stopwatch::start();
-    let mut t = t;
-    while t.elapsed_s() < d.as_secs_f64() {
-        std::thread::yield_now();
+/// Gives the cores to the lockstep nodes for a while. When the nodes poll (`yield:…`, `busy`)
+/// they keep both cores busy and the recorder sleeps; when they sleep on every wake-up
+/// (`sleep`) the cores idle between hops, and a sleeping recorder would let an idle vCPU halt —
+/// its wake-up then slows every hop (measured: 15 600 → 8 600 ticks/s coupled) — so the
+/// recorder yields instead, keeping a core awake.
+fn pause(strategy: emslev_cosim::transport::WaitStrategy, d: Duration) {
+    if strategy == emslev_cosim::transport::WaitStrategy::Sleep {
+        let mut t = Stopwatch::start();
+        while t.elapsed_s() < d.as_secs_f64() {
+            std::thread::yield_now();
+        }
+    } else {
+        std::thread::sleep(d);
     }
 }
 

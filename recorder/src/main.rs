@@ -11,13 +11,13 @@ use std::path::PathBuf;
 #[command(name = "recorder", version)]
 struct Cli {
     #[command(flatten)]
-    node: emslev_core::node::NodeArgs,
+    node: emslev_cosim::node::NodeArgs,
     /// Output MCAP file.
     #[arg(long, value_name = "FILE", default_value = "run.mcap")]
     out: PathBuf,
     /// Payload encoding: cdr (ros2msg schemas; Foxglove, ROS 2, mcap-ros2-support) or bincode.
     #[arg(long, default_value = "cdr")]
-    encoding: emslev_core::codec::Encoding,
+    encoding: emslev_cosim::codec::Encoding,
     /// File to attach as `scenario.toml` (default: the --scenario file).
     #[arg(long, value_name = "FILE")]
     attach: Option<PathBuf>,
@@ -30,7 +30,7 @@ fn main() {
     let cli = Cli::parse();
     if !(cli.chunk_s.is_finite() && cli.chunk_s > 0.0) {
         eprintln!("error: --chunk-s = {}: must be positive", cli.chunk_s);
-        std::process::exit(emslev_core::node::exit::USAGE);
+        std::process::exit(emslev_cosim::node::exit::USAGE);
     }
     let ro = recorder::RecorderOptions {
         out: cli.out.clone(),
@@ -41,7 +41,7 @@ fn main() {
             cli.attach.as_deref().or(cli.node.scenario.as_deref()),
         ),
     };
-    std::process::exit(emslev_core::node::node_main(
+    std::process::exit(emslev_cosim::node::node_main(
         None,
         &cli.node,
         |t, s, g, _, o| recorder::run(t, s, g, o, &ro),

@@ -266,8 +266,8 @@ fn text_output_is_readable() {
 // ---------------------------------------------------------------------------------------
 // Co-simulation (issue 3): real processes over iceoryx2, checked through the MCAP record.
 
-use emslev_core::log::Recording;
-use emslev_core::msg::{names, DeflectionMsg, EventMsg, ForceMsg, PlantStateMsg, Topic};
+use emslev_cosim::log::Recording;
+use emslev_cosim::msg::{names, DeflectionMsg, EventMsg, ForceMsg, PlantStateMsg, Topic};
 use harness::{leftovers, signal, LongRun, RunningRun};
 use std::path::Path;
 
@@ -332,8 +332,8 @@ fn cosim_rigid_and_coupled_match_the_reference() {
         assert_eq!(counts["/events"], 2, "run-started and run-completed");
         let rec = Recording::read(Path::new(&mcap)).unwrap();
         assert!(!rec.recovered);
-        let sc_parsed = emslev_core::Scenario::load(Some(Path::new(&sc)), &[]).unwrap();
-        rec.expect_channels(&emslev_core::graph::Graph::of(&sc_parsed).unwrap())
+        let sc_parsed = emslev_cosim::Scenario::load(Some(Path::new(&sc)), &[]).unwrap();
+        rec.expect_channels(&emslev_cosim::graph::Graph::of(&sc_parsed).unwrap())
             .unwrap();
         assert!(rec.metadata["scenario"]["toml"].contains("[controller]"));
         assert_eq!(rec.metadata["result"]["complete"], "true");
@@ -898,9 +898,9 @@ fn issue_4_resim_confirms_or_names_the_difference() {
     assert_eq!(v["identical"], true, "{v}");
     // Tamper with one payload byte of the sensor channel in a rewritten copy: resim names it.
     let rec = Recording::read(Path::new(&mcap)).unwrap();
-    let mut sink = emslev_core::log::McapSink::create(
+    let mut sink = emslev_cosim::log::McapSink::create(
         Path::new(&dir.path("t.mcap")),
-        emslev_core::codec::Encoding::Cdr,
+        emslev_cosim::codec::Encoding::Cdr,
         10_000,
     )
     .unwrap();
@@ -1084,8 +1084,8 @@ fn issue_4_interaction_spectra_match_the_eigenfrequencies() {
 /// subscriber.
 #[test]
 fn issue_4_republish_reaches_an_external_subscriber() {
-    use emslev_core::transport::iox::{remove_run_files, Iceoryx2};
-    use emslev_core::transport::{recv_tick, StopFlag, Transport, WaitStrategy, QUEUE_DEPTH};
+    use emslev_cosim::transport::iox::{remove_run_files, Iceoryx2};
+    use emslev_cosim::transport::{recv_tick, StopFlag, Transport, WaitStrategy, QUEUE_DEPTH};
     let dir = TempDir::new("repub");
     let mcap = dir.path("r.mcap");
     run_ok(&[

@@ -4,16 +4,16 @@
 //! tick engine, by the iceoryx2 runner (each block its own iceoryx2 node, with the real
 //! recorder) and by the in-process runner: all three records are identical, bit for bit.
 
-use emslev_core::block::{input, Block, Flow, Outbox};
-use emslev_core::codec::{encode_any, Encoding};
-use emslev_core::graph::{BlockSpec, Graph, Stage};
-use emslev_core::log::Recording;
-use emslev_core::msg::{names, AnyMsg, Header, MsgKind, SensorMsg};
-use emslev_core::node::{NodeError, NodeOptions, NodeReport};
-use emslev_core::runner::{run_node, Clock, TickEngine};
-use emslev_core::transport::iox::{remove_run_files, run_files, Iceoryx2};
-use emslev_core::transport::{StopFlag, Transport, WaitStrategy};
-use emslev_core::Scenario;
+use emslev_cosim::block::{input, Block, Flow, Outbox};
+use emslev_cosim::codec::{encode_any, Encoding};
+use emslev_cosim::graph::{BlockSpec, Graph, Stage};
+use emslev_cosim::log::Recording;
+use emslev_cosim::msg::{names, AnyMsg, Header, MsgKind, SensorMsg};
+use emslev_cosim::node::{NodeError, NodeOptions, NodeReport};
+use emslev_cosim::runner::{run_node, Clock, TickEngine};
+use emslev_cosim::transport::iox::{remove_run_files, run_files, Iceoryx2};
+use emslev_cosim::transport::{StopFlag, Transport, WaitStrategy};
+use emslev_cosim::Scenario;
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -94,7 +94,7 @@ fn filtered_graph(s: &Scenario, a: f64) -> (Graph, Vec<Box<dyn Block>>) {
     let g = Graph::new(specs).unwrap();
     let mut blocks: Vec<Box<dyn Block>> = Vec::new();
     for spec in &g.blocks[..g.blocks.len() - 1] {
-        blocks.push(emslev_core::block::standard(spec, s).unwrap());
+        blocks.push(emslev_cosim::block::standard(spec, s).unwrap());
     }
     blocks.push(Box::new(filter));
     (g, blocks)
@@ -181,7 +181,7 @@ fn a_block_defined_in_a_test_runs_identically_in_every_runner() {
     assert!(run_files(&id).is_empty());
     assert_eq!(payloads(&iox_out), engine, "iceoryx2 runner vs tick engine");
 
-    let bus = emslev_core::transport::inproc::InProcess::new(StopFlag::new());
+    let bus = emslev_cosim::transport::inproc::InProcess::new(StopFlag::new());
     let inproc_out = dir.join("inproc.mcap");
     for r in threads(&s, a, &inproc_out, |_| bus.clone()) {
         r.unwrap();

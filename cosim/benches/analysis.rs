@@ -1,11 +1,11 @@
 //! Bench binary: wall time of the analysis and the monolithic engines.
-//! `cargo bench -p emslev-core --bench analysis` — numbers go to BENCHMARKS.md.
+//! `cargo bench -p emslev-cosim --bench analysis` — numbers go to BENCHMARKS.md.
 #![allow(clippy::disallowed_methods)] // a benchmark reads the wall clock by definition
 
-use emslev_core::analysis::{stability_map, GridRange, Linear};
-use emslev_core::model::Model;
-use emslev_core::sim::{simulate, Engine, SimOptions};
-use emslev_core::Scenario;
+use emslev_cosim::analysis::{stability_map, GridRange, Linear};
+use emslev_cosim::model::Model;
+use emslev_cosim::sim::{simulate, Engine, SimOptions};
+use emslev_cosim::Scenario;
 use std::time::Instant;
 
 fn time<F: FnMut()>(name: &str, reps: usize, mut f: F) {

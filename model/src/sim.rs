@@ -1,11 +1,10 @@
-//! The monolithic simulator: the whole scenario in one process, either with the adaptive
+//! The monolithic simulator: the whole scenario in one process, with the adaptive
 //! reference integrator on the continuous closed loop (`Engine::Reference`) or with the
 //! co-simulation's own fixed tick, zero-order holds and node step logic but no IPC
 //! (`Engine::Tick`). The reference is what the co-simulation must converge to.
 
 use crate::integrate::{Dopri5, IntegrateError, Tolerances};
 use crate::model::{Model, State, I, W, WD, Z, ZD};
-use crate::msg::{names, DeflectionMsg, EventMsg, PlantStateMsg};
 use crate::scenario::Scenario;
 use serde::Serialize;
 
@@ -94,9 +93,10 @@ pub enum SimError {
     /// The reference integrator failed.
     #[error(transparent)]
     Integrate(#[from] IntegrateError),
-    /// The scenario's graph cannot run.
-    #[error(transparent)]
-    Graph(#[from] crate::graph::GraphError),
+    /// The engine could not be set up (the co-simulation's graph, or an engine this crate
+    /// does not have).
+    #[error("{0}")]
+    Setup(String),
 }
 
 /// Summary of a run.
@@ -143,7 +143,7 @@ pub struct SimResult {
 
 /// Running metrics on the tick grid, with bounded memory for the settling time: the maximum
 /// deviation is kept per block of ticks (at most ~100 000 blocks).
-struct Metrics {
+pub struct Metrics {
     target: f64,
     max_dev: f64,
     min_gap: f64,
@@ -157,7 +157,8 @@ struct Metrics {
 }
 
 impl Metrics {
-    fn new(target: f64, ticks: u64) -> Self {
+    /// For a target gap and the number of ticks to come.
+    pub fn new(target: f64, ticks: u64) -> Self {
         Self {
             target,
             max_dev: 0.0,
@@ -172,7 +173,8 @@ impl Metrics {
         }
     }
 
-    fn push(&mut self, t: f64, gap: f64, i: f64) {
+    /// Adds the sample of one tick.
+    pub fn push(&mut self, t: f64, gap: f64, i: f64) {
         let dev = (gap - self.target).abs();
         self.max_dev = self.max_dev.max(dev);
         self.min_gap = self.min_gap.min(gap);
@@ -189,7 +191,7 @@ impl Metrics {
     }
 
     /// The summary of a finished run.
-    fn summary(
+    pub fn summary(
         mut self,
         engine: Engine,
         s: &Scenario,
@@ -259,7 +261,9 @@ fn classify(gap: f64, limit: f64) -> Option<EventKind> {
     }
 }
 
-/// Runs a scenario. `progress` is called now and then with the simulated time reached.
+/// Runs a scenario with the reference engine (the tick engine is the co-simulation's, in
+/// `emslev-cosim`, whose `sim::simulate` runs every engine). `progress` is called now and then
+/// with the simulated time reached.
 pub fn simulate(
     s: &Scenario,
     opts: &SimOptions,
@@ -267,11 +271,14 @@ pub fn simulate(
 ) -> Result<SimResult, SimError> {
     match opts.engine {
         Engine::Reference => simulate_reference(s, opts, progress),
-        Engine::Tick | Engine::Cosim => simulate_tick(s, opts, progress),
+        Engine::Tick | Engine::Cosim => Err(SimError::Setup(
+            "the tick engine is in emslev-cosim (emslev_cosim::sim::simulate)".into(),
+        )),
     }
 }
 
-fn sample_every(s: &Scenario, opts: &SimOptions) -> Option<u64> {
+/// Every how many ticks a sample is kept.
+pub fn sample_every(s: &Scenario, opts: &SimOptions) -> Option<u64> {
     opts.sample_s
         .map(|d| ((d / s.sim.tick_s).round() as u64).max(1))
 }
@@ -381,87 +388,6 @@ fn simulate_reference(
             steps,
         ),
     })
-}
-
-/// The tick engine: exactly the co-simulation's semantics in one thread, latency included
-/// ([`crate::runner::TickEngine`] over the scenario's graph). A non-finite state ends the run
-/// with a [`EventKind::Diverged`] event, as in every engine.
-fn simulate_tick(
-    s: &Scenario,
-    opts: &SimOptions,
-    progress: &mut dyn FnMut(f64),
-) -> Result<SimResult, SimError> {
-    let ticks = s.ticks();
-    let every = sample_every(s, opts);
-    let mut eng = crate::runner::TickEngine::of(s, opts.actuator_delay_ticks)?;
-    let g = eng.graph.clone();
-    let state = g.channel(names::STATE);
-    let defl = g.channel(names::DEFLECTION);
-    let ev = g.channel(names::EVENTS);
-    let mut metrics = Metrics::new(s.magnet.target_gap_m, ticks);
-    let mut samples = Vec::new();
-    let mut events = Vec::new();
-    let mut last = Sample::default();
-    let mut k = 0;
-    let report_every = (ticks / 200).max(1);
-    while let Some(view) = eng.tick() {
-        k = view.k;
-        let st: PlantStateMsg = state
-            .and_then(|c| view.channels[c].first())
-            .and_then(|m| m.get())
-            .unwrap_or_default();
-        let d: DeflectionMsg = defl
-            .and_then(|c| view.channels[c].first())
-            .and_then(|m| m.get())
-            .unwrap_or_default();
-        let t = st.header.time_ns as f64 * 1e-9;
-        let smp = Sample {
-            t_s: t,
-            z_m: st.position_m,
-            zdot_m_s: st.velocity_m_s,
-            w_m: d.deflection_m,
-            wdot_m_s: d.deflection_rate_m_s,
-            current_a: st.current_a,
-            voltage_v: st.voltage_v,
-            gap_m: st.gap_m,
-            force_n: st.force_n,
-        };
-        for e in ev.map_or(&[][..], |c| &view.channels[c][..]) {
-            if let Some(kind) = e.get::<EventMsg>().and_then(|e| event_kind(e.kind)) {
-                events.push(Event { kind, t_s: t });
-            }
-        }
-        if smp.gap_m.is_finite() && smp.current_a.is_finite() {
-            metrics.push(t, smp.gap_m, smp.current_a);
-        }
-        last = smp;
-        if every.is_some_and(|e| k.is_multiple_of(e)) && !view.last {
-            samples.push(smp);
-        }
-        if view.last {
-            break;
-        }
-        if k.is_multiple_of(report_every) {
-            progress(t);
-        }
-    }
-    if every.is_some() && samples.last() != Some(&last) {
-        samples.push(last);
-    }
-    Ok(SimResult {
-        samples,
-        summary: metrics.summary(Engine::Tick, s, k, last, events, None),
-    })
-}
-
-/// The physical event of a recorded event code (start and completion are not events).
-pub fn event_kind(code: u64) -> Option<EventKind> {
-    match crate::msg::EventKindCode::from_u64(code)? {
-        crate::msg::EventKindCode::RailContact => Some(EventKind::RailContact),
-        crate::msg::EventKindCode::FellAway => Some(EventKind::FellAway),
-        crate::msg::EventKindCode::Diverged => Some(EventKind::Diverged),
-        _ => None,
-    }
 }
 
 /// Writes samples as CSV: t, z, ż, w, ẇ, i, u, gap, force.

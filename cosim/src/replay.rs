@@ -38,11 +38,9 @@ pub fn scenario_of(rec: &Recording, overrides: &[String]) -> Result<Scenario, Re
                 rec.path
             ))
         })?;
-    Ok(Scenario::from_toml_str(
-        toml,
-        "the record's scenario",
-        overrides,
-    )?)
+    let s = Scenario::from_toml_str(toml, "the record's scenario", overrides)?;
+    crate::graph::validate(&s)?;
+    Ok(s)
 }
 
 /// The channels a summary decodes.

@@ -204,7 +204,7 @@ where
         eprintln!("error: {e}");
         return exit::USAGE;
     }
-    let scenario = match crate::Scenario::load(args.scenario.as_deref(), &args.set) {
+    let scenario = match crate::graph::load_scenario(args.scenario.as_deref(), &args.set) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("error: {e}");

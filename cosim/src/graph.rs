@@ -14,6 +14,27 @@ use crate::msg::{names, MsgKind};
 use crate::scenario::{ModelKind, Scenario};
 use std::collections::BTreeMap;
 
+/// Loads a scenario file with overrides and checks that its graph runs (latency entries name
+/// real links): how every front door and node loads a scenario.
+pub fn load_scenario(
+    path: Option<&std::path::Path>,
+    overrides: &[String],
+) -> Result<Scenario, crate::ConfigError> {
+    let s = Scenario::load(path, overrides)?;
+    validate(&s)?;
+    Ok(s)
+}
+
+/// Checks that a (valid) scenario's graph runs, as a scenario error naming the key.
+pub fn validate(s: &Scenario) -> Result<(), crate::ConfigError> {
+    Graph::of(s)
+        .map(|_| ())
+        .map_err(|e| crate::ConfigError::Schema {
+            key: "latency.link".into(),
+            reason: e.to_string(),
+        })
+}
+
 /// When a port is read or written within tick k.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Stage {
@@ -613,13 +634,13 @@ mod tests {
         assert_eq!(run(&by_key), run(&by_entry));
         assert_eq!(Graph::of(&by_entry).unwrap().loop_delay_ticks(), 6);
         // A link that does not exist is refused when the scenario loads.
-        let e = Scenario::from_toml_str(
+        let s = Scenario::from_toml_str(
             "[[latency.link]]\nto = \"track\"\ntopic = \"/plant/force\"\ndelay_ticks = 1\n",
             "t",
             &[],
         )
-        .unwrap_err()
-        .to_string();
+        .unwrap();
+        let e = validate(&s).unwrap_err().to_string();
         assert!(e.contains("no link into track on /plant/force"), "{e}");
         let e = Scenario::from_toml_str("[latency]\nsensor_s = 1e30\n", "t", &[])
             .unwrap_err()

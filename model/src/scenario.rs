@@ -550,13 +550,7 @@ impl Scenario {
                 return Err(invalid("initial.gap_m", g, "must be below sim.gap_limit_m"));
             }
         }
-        self.validate_latency()?;
-        // The graph the scenario describes must run (latency links name real links).
-        crate::graph::Graph::of(self).map_err(|e| ConfigError::Schema {
-            key: "latency.link".into(),
-            reason: e.to_string(),
-        })?;
-        Ok(())
+        self.validate_latency()
     }
 
     fn validate_latency(&self) -> Result<(), ConfigError> {

@@ -1,0 +1,24 @@
+//! `emslev-cosim`: the co-simulation of the emslev EMS levitation tool — messages (declared
+//! once), codec, the graph of blocks and its runners (processes, threads, tick engine,
+//! replay), transports (in-process, iceoryx2), latency, the MCAP record, replay, and the
+//! studies built on runs. The physics is `emslev-model`, re-exported here.
+#![warn(missing_docs)]
+
+pub mod block;
+pub mod codec;
+pub mod graph;
+pub mod latency;
+pub mod log;
+pub mod msg;
+pub mod node;
+pub mod pacing;
+pub mod replay;
+pub mod runner;
+pub mod sim;
+pub mod study;
+pub mod transport;
+
+pub use emslev_model::{analysis, control, integrate, model, params, poly, scenario};
+pub use emslev_model::{ConfigError, Feedback, ModelKind, Scenario};
+#[cfg(test)]
+mod thesis_tests;

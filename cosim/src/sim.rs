@@ -1,0 +1,102 @@
+//! Every engine of `simulate`: the reference integrator (`emslev_model::sim`) and the tick
+//! engine, which is the co-simulation's exact semantics in one thread.
+
+pub use emslev_model::sim::*;
+
+use crate::msg::{names, DeflectionMsg, EventMsg, PlantStateMsg};
+use crate::scenario::Scenario;
+
+/// Runs a scenario with any engine. `progress` is called now and then with the simulated time
+/// reached.
+pub fn simulate(
+    s: &Scenario,
+    opts: &SimOptions,
+    progress: &mut dyn FnMut(f64),
+) -> Result<SimResult, SimError> {
+    match opts.engine {
+        Engine::Reference => emslev_model::sim::simulate(s, opts, progress),
+        Engine::Tick | Engine::Cosim => simulate_tick(s, opts, progress),
+    }
+}
+
+/// The tick engine: exactly the co-simulation's semantics in one thread, latency included
+/// ([`crate::runner::TickEngine`] over the scenario's graph). A non-finite state ends the run
+/// with a [`EventKind::Diverged`] event, as in every engine.
+fn simulate_tick(
+    s: &Scenario,
+    opts: &SimOptions,
+    progress: &mut dyn FnMut(f64),
+) -> Result<SimResult, SimError> {
+    let ticks = s.ticks();
+    let every = sample_every(s, opts);
+    let mut eng = crate::runner::TickEngine::of(s, opts.actuator_delay_ticks)
+        .map_err(|e| SimError::Setup(e.to_string()))?;
+    let g = eng.graph.clone();
+    let state = g.channel(names::STATE);
+    let defl = g.channel(names::DEFLECTION);
+    let ev = g.channel(names::EVENTS);
+    let mut metrics = Metrics::new(s.magnet.target_gap_m, ticks);
+    let mut samples = Vec::new();
+    let mut events = Vec::new();
+    let mut last = Sample::default();
+    let mut k = 0;
+    let report_every = (ticks / 200).max(1);
+    while let Some(view) = eng.tick() {
+        k = view.k;
+        let st: PlantStateMsg = state
+            .and_then(|c| view.channels[c].first())
+            .and_then(|m| m.get())
+            .unwrap_or_default();
+        let d: DeflectionMsg = defl
+            .and_then(|c| view.channels[c].first())
+            .and_then(|m| m.get())
+            .unwrap_or_default();
+        let t = st.header.time_ns as f64 * 1e-9;
+        let smp = Sample {
+            t_s: t,
+            z_m: st.position_m,
+            zdot_m_s: st.velocity_m_s,
+            w_m: d.deflection_m,
+            wdot_m_s: d.deflection_rate_m_s,
+            current_a: st.current_a,
+            voltage_v: st.voltage_v,
+            gap_m: st.gap_m,
+            force_n: st.force_n,
+        };
+        for e in ev.map_or(&[][..], |c| &view.channels[c][..]) {
+            if let Some(kind) = e.get::<EventMsg>().and_then(|e| event_kind(e.kind)) {
+                events.push(Event { kind, t_s: t });
+            }
+        }
+        if smp.gap_m.is_finite() && smp.current_a.is_finite() {
+            metrics.push(t, smp.gap_m, smp.current_a);
+        }
+        last = smp;
+        if every.is_some_and(|e| k.is_multiple_of(e)) && !view.last {
+            samples.push(smp);
+        }
+        if view.last {
+            break;
+        }
+        if k.is_multiple_of(report_every) {
+            progress(t);
+        }
+    }
+    if every.is_some() && samples.last() != Some(&last) {
+        samples.push(last);
+    }
+    Ok(SimResult {
+        samples,
+        summary: metrics.summary(Engine::Tick, s, k, last, events, None),
+    })
+}
+
+/// The physical event of a recorded event code (start and completion are not events).
+pub fn event_kind(code: u64) -> Option<EventKind> {
+    match crate::msg::EventKindCode::from_u64(code)? {
+        crate::msg::EventKindCode::RailContact => Some(EventKind::RailContact),
+        crate::msg::EventKindCode::FellAway => Some(EventKind::FellAway),
+        crate::msg::EventKindCode::Diverged => Some(EventKind::Diverged),
+        _ => None,
+    }
+}

@@ -1,0 +1,213 @@
+//! `emslev replay`: summary, republish, recover, export, drive one node, re-simulate.
+
+use crate::simulate::summary_text;
+use crate::{print, run, usage};
+use anyhow::Result;
+use clap::Subcommand;
+use std::path::PathBuf;
+
+/// `emslev replay …`
+#[derive(Debug, Subcommand)]
+pub enum Replay {
+    /// Channels, counts, duration, scenario, latency plan, events, metrics; also for a file
+    /// cut short by a crash (reports what it recovered).
+    Summary {
+        /// Recorded MCAP file.
+        mcap: PathBuf,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Publish the recorded samples on iceoryx2 under a new run id at the recorded cadence
+    /// (times --speed), or as fast as possible (--max), for an external process to consume.
+    Republish {
+        /// Recorded MCAP file.
+        mcap: PathBuf,
+        /// Run id to publish under (default: a fresh one, printed).
+        #[arg(long, value_name = "ID")]
+        run_id: Option<String>,
+        /// Multiple of the recorded cadence.
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+        /// As fast as the subscribers take the samples (a full 8192-sample queue holds the
+        /// publisher back).
+        #[arg(long)]
+        max: bool,
+        /// Wait for this many subscribers on /plant/state before the first sample.
+        #[arg(long, default_value_t = 0)]
+        wait_subscribers: usize,
+        /// After the last sample, wait up to this long for the subscribers to leave (samples
+        /// not yet taken are lost when the publisher goes away).
+        #[arg(long, value_name = "S", default_value_t = 10.0)]
+        linger_s: f64,
+    },
+    /// Rewrite a file cut short by a crash as a valid MCAP.
+    Recover {
+        /// Damaged file.
+        input: PathBuf,
+        /// New file.
+        output: PathBuf,
+    },
+    /// The plant trajectory as CSV (t, z, ż, w, ẇ, i, u, gap, force per tick).
+    Export {
+        /// Recorded MCAP file.
+        mcap: PathBuf,
+        /// CSV file.
+        #[arg(long, value_name = "FILE")]
+        csv: PathBuf,
+    },
+    /// Run one node open loop on its recorded inputs and compare its outputs with the
+    /// recorded ones (bit for bit with the recorded settings).
+    Drive {
+        /// Recorded MCAP file.
+        mcap: PathBuf,
+        /// The node to re-run: an instance name of the record's graph, or a type with one
+        /// instance (plant, controller, track).
+        #[arg(long, value_name = "NODE")]
+        node: String,
+        /// Override the recorded scenario (e.g. --set controller.kp=21000).
+        #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+        set: Vec<String>,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Re-run the whole scenario from the file's metadata (all nodes, in-process) and confirm
+    /// the new run is identical, or name the first tick and channel that differ.
+    Resim {
+        /// Recorded MCAP file.
+        mcap: PathBuf,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+pub(crate) fn replay(what: Replay) -> Result<i32> {
+    use emslev_cosim::replay as rp;
+    let read_err = |e: rp::ReplayError| match e {
+        rp::ReplayError::Log(emslev_cosim::log::LogError::Io { .. })
+        | rp::ReplayError::Config(_)
+        | rp::ReplayError::Missing(_) => usage(e),
+        other => anyhow::Error::new(other),
+    };
+    match what {
+        Replay::Summary { mcap, json } => {
+            let r = rp::summary(&mcap).map_err(read_err)?;
+            let v = serde_json::to_value(&r)?;
+            print(json, &v, || {
+                let mut t = format!(
+                    "{}: {} messages, {:.6} s simulated{}\n",
+                    r.path,
+                    r.messages,
+                    r.duration_s,
+                    if r.recovered {
+                        " — RECOVERED: the file was cut short; this is what could be read"
+                    } else {
+                        ""
+                    }
+                );
+                for (c, n) in &r.channels {
+                    t += &format!("  {c:<22} {n}\n");
+                }
+                for (k, v) in &r.run {
+                    t += &format!("  run.{k} = {v}\n");
+                }
+                t += &format!(
+                    "  latency: {}\n",
+                    r.latency.as_deref().unwrap_or("(not recorded)")
+                );
+                t += &format!(
+                    "  complete: {}\n",
+                    r.complete
+                        .map_or("unknown (no result record)".into(), |c| c.to_string())
+                );
+                if let Some(m) = &r.metrics {
+                    t += &summary_text(m, r.target_gap_m.unwrap_or(f64::NAN));
+                }
+                t
+            })?;
+            Ok(0)
+        }
+        Replay::Republish {
+            mcap,
+            run_id,
+            speed,
+            max,
+            wait_subscribers,
+            linger_s,
+        } => run::republish(&mcap, run_id, speed, max, wait_subscribers, linger_s),
+        Replay::Recover { input, output } => {
+            let n = rp::recover(&input, &output).map_err(read_err)?;
+            println!(
+                "{}: {n} messages rewritten as a valid MCAP",
+                output.display()
+            );
+            Ok(0)
+        }
+        Replay::Export { mcap, csv } => {
+            let n = rp::export_csv(&mcap, &csv).map_err(read_err)?;
+            println!("{}: {n} rows", csv.display());
+            Ok(0)
+        }
+        Replay::Drive {
+            mcap,
+            node,
+            set,
+            json,
+        } => {
+            let r = rp::drive(&mcap, &node, &set).map_err(read_err)?;
+            print(json, &serde_json::to_value(&r)?, || {
+                format!(
+                    "{} ({}) driven on the recorded inputs: {} ticks, {}\n",
+                    r.node,
+                    r.kind,
+                    r.samples,
+                    if r.identical {
+                        "identical to the record, bit for bit".to_string()
+                    } else {
+                        format!(
+                            "{} differ, first at tick {}, max |difference| {:.6e}",
+                            r.differing_samples,
+                            r.first_divergent_tick.map_or("-".into(), |t| t.to_string()),
+                            r.max_abs_difference
+                        )
+                    }
+                )
+            })?;
+            Ok(0)
+        }
+        Replay::Resim { mcap, json } => {
+            let rec = emslev_cosim::log::Recording::read(&mcap).map_err(usage)?;
+            let s = rp::scenario_of(&rec, &[]).map_err(read_err)?;
+            let tmp =
+                std::env::temp_dir().join(format!("emslev-resim-{}.mcap", std::process::id()));
+            let enc = rec
+                .channels
+                .values()
+                .next()
+                .and_then(|c| emslev_cosim::codec::Encoding::from_message_encoding(&c.encoding))
+                .unwrap_or_default();
+            let run_id = rec
+                .metadata
+                .get("run")
+                .and_then(|m| m.get("run_id"))
+                .cloned()
+                .unwrap_or_default();
+            run::run_inprocess(&s, &tmp, enc, &run_id)?;
+            let again = emslev_cosim::log::Recording::read(&tmp)?;
+            let _ = std::fs::remove_file(&tmp);
+            let c = rp::compare(&rec, &again);
+            print(json, &serde_json::to_value(&c)?, || {
+                match &c.first_difference {
+                    None => format!(
+                        "re-simulated from the record's metadata: identical ({} messages)\n",
+                        c.messages
+                    ),
+                    Some((ch, k)) => format!("re-simulation differs: first at tick {k} on {ch}\n"),
+                }
+            })?;
+            Ok(if c.identical { 0 } else { 1 })
+        }
+    }
+}

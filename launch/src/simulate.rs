@@ -1,0 +1,145 @@
+//! `emslev simulate`: a scenario in one process, and the summary text every command prints.
+
+use crate::{load, print, usage, ScenarioArgs};
+use anyhow::{Context, Result};
+use clap::{Args, ValueEnum};
+use emslev_cosim::sim::{self, Engine, SimOptions, Summary};
+use serde_json::json;
+use std::path::PathBuf;
+
+/// Engine names on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum EngineArg {
+    /// Adaptive Dormand–Prince 5(4), continuous controller.
+    Reference,
+    /// Fixed tick, zero-order holds, the nodes' step logic, no IPC.
+    Tick,
+}
+
+/// `emslev simulate`
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    /// Scenario.
+    #[command(flatten)]
+    pub s: ScenarioArgs,
+    /// Solver.
+    #[arg(long, value_enum, default_value_t = EngineArg::Reference)]
+    pub engine: EngineArg,
+    /// Write t, z, ż, w, ẇ, i, u, gap, force as CSV.
+    #[arg(long, value_name = "FILE")]
+    pub csv: Option<PathBuf>,
+    /// CSV sample interval [s] (rounded to whole ticks).
+    #[arg(long, default_value_t = 1e-3)]
+    pub sample_s: f64,
+}
+
+#[allow(clippy::disallowed_methods)] // wall clock only for when to show the progress bar
+pub(crate) fn progress_bar(total_s: f64) -> impl FnMut(f64) {
+    let start = std::time::Instant::now();
+    let bar = indicatif::ProgressBar::with_draw_target(
+        Some(1000),
+        indicatif::ProgressDrawTarget::hidden(),
+    );
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} [{bar:40}] {percent:>3}% sim {msg} eta {eta}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    let mut shown = false;
+    move |t: f64| {
+        if !shown && start.elapsed().as_secs_f64() > 1.0 {
+            bar.set_draw_target(indicatif::ProgressDrawTarget::stderr());
+            shown = true;
+        }
+        bar.set_position((1000.0 * t / total_s).clamp(0.0, 1000.0) as u64);
+        bar.set_message(format!("{t:.2}/{total_s:.2} s"));
+        if t >= total_s {
+            bar.finish_and_clear();
+        }
+    }
+}
+
+/// Text form of a run summary (shared with `emslev run` later).
+pub fn summary_text(s: &Summary, target_gap_m: f64) -> String {
+    let l = &s.last;
+    let mut t = format!(
+        "{} model, {} engine, {} ticks, t = {:.6} s\n  final   gap {:.6} mm (target {:.3}), gap rate {:.3e} m/s, current {:.4} A, voltage {:.3} V, force {:.1} N\n          z {:.6} mm, w {:.6} mm\n  max |gap - target| {:.6} mm (gap {:.6} .. {:.6} mm)\n  settling time      {} (band ±{:.4} µm = 2 % of max deviation)\n  current            peak {:.4} A, min {:.4} A\n",
+        s.model,
+        match s.engine { Engine::Reference => "reference", Engine::Tick => "tick", Engine::Cosim => "co-simulation" },
+        s.ticks,
+        l.t_s,
+        l.gap_m * 1e3,
+        target_gap_m * 1e3,
+        l.zdot_m_s - l.wdot_m_s,
+        l.current_a,
+        l.voltage_v,
+        l.force_n,
+        l.z_m * 1e3,
+        l.w_m * 1e3,
+        s.max_gap_deviation_m * 1e3,
+        s.min_gap_m * 1e3,
+        s.max_gap_m * 1e3,
+        s.settling_time_s.map_or("not settled".into(), |v| format!("{v:.4} s")),
+        s.settle_band_m * 1e6,
+        s.peak_current_a,
+        s.min_current_a,
+    );
+    if s.events.is_empty() {
+        t += "  events             none\n";
+    }
+    for e in &s.events {
+        t += &format!("  event              {:?} at t = {:.6} s\n", e.kind, e.t_s);
+    }
+    t
+}
+
+pub(crate) fn simulate(a: SimulateArgs) -> Result<()> {
+    let s = load(&a.s)?;
+    if !(a.sample_s.is_finite() && a.sample_s > 0.0) {
+        return Err(usage(format!(
+            "--sample-s = {}: must be positive",
+            a.sample_s
+        )));
+    }
+    let engine = match a.engine {
+        EngineArg::Reference => Engine::Reference,
+        EngineArg::Tick => Engine::Tick,
+    };
+    let opts = SimOptions {
+        engine,
+        sample_s: a.csv.as_ref().map(|_| a.sample_s),
+        actuator_delay_ticks: 0,
+    };
+    let mut progress = progress_bar(s.sim.duration_s);
+    let res = sim::simulate(&s, &opts, &mut progress)?;
+    progress(s.sim.duration_s);
+    if let Some(p) = &a.csv {
+        let f = std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?;
+        sim::write_csv(std::io::BufWriter::new(f), &res.samples)
+            .with_context(|| format!("writing {}", p.display()))?;
+    }
+    let mut v = serde_json::to_value(&res.summary)?;
+    if let Some(p) = &a.csv {
+        v["csv"] = json!(p.display().to_string());
+    }
+    print(a.s.json, &v, || {
+        let mut t = summary_text(&res.summary, s.magnet.target_gap_m);
+        if let Some(p) = &a.csv {
+            t += &format!(
+                "  csv                {} ({} rows)\n",
+                p.display(),
+                res.samples.len()
+            );
+        }
+        t
+    })
+}
+
+pub(crate) fn engine_of(e: EngineArg) -> Engine {
+    match e {
+        EngineArg::Reference => Engine::Reference,
+        EngineArg::Tick => Engine::Tick,
+    }
+}

@@ -1,0 +1,352 @@
+//! `emslev study`: studies built on many runs (delay, interaction, basin, sweep).
+
+use crate::analyze::controlled;
+use crate::simulate::{engine_of, EngineArg};
+use crate::{load, plot, print, usage, ScenarioArgs};
+use anyhow::{Context, Result};
+use clap::Subcommand;
+use emslev_cosim::analysis::GridRange;
+use emslev_cosim::sim::Engine;
+use serde_json::json;
+use std::path::PathBuf;
+
+/// `emslev study …`
+#[derive(Debug, Subcommand)]
+pub enum Study {
+    /// Critical injected latency by bisection over co-simulation runs (tick engine, the
+    /// co-simulation's exact semantics), each judged by the growth of its gap oscillation;
+    /// compared with the exact delay margin of the linearised loop.
+    Delay {
+        /// Scenario.
+        #[command(flatten)]
+        s: ScenarioArgs,
+        /// Which link gets the delay: actuator, sensor or both.
+        #[arg(long, default_value = "actuator")]
+        link: emslev_cosim::study::DelayLink,
+        /// Simulated time per run [s] (growth rates near the margin are small).
+        #[arg(long, default_value_t = 30.0)]
+        duration_s: f64,
+        /// Draw growth rate against delay with the margins marked.
+        #[arg(long, value_name = "FILE")]
+        png: Option<PathBuf>,
+    },
+    /// The coupled model's vehicle–track interplay from a run: gap vs vehicle displacement vs
+    /// beam deflection, force on the beam, dominant frequencies (FFT), and the difference
+    /// from the same gains on a rigid track.
+    Interaction {
+        /// Scenario (run as coupled and as rigid).
+        #[command(flatten)]
+        s: ScenarioArgs,
+        /// Sample interval of the analysed signals [s].
+        #[arg(long, default_value_t = 1e-3)]
+        sample_s: f64,
+        /// Draw the time series.
+        #[arg(long, value_name = "FILE")]
+        png: Option<PathBuf>,
+    },
+    /// Region of initial conditions (gap, gap rate) from which the vehicle is caught and held
+    /// (thesis Fig. 6.27/6.28/7.3), computed in parallel in-process.
+    Basin {
+        /// Scenario.
+        #[command(flatten)]
+        s: ScenarioArgs,
+        /// Initial gaps START:END:N [m].
+        #[arg(long, value_name = "A:B:N", default_value = "0.003:0.035:33")]
+        gap: GridRange,
+        /// Initial gap rates START:END:N [m/s] (negative start: --gap-rate=-1.2:1.2:25).
+        #[arg(
+            long,
+            value_name = "A:B:N",
+            default_value = "-1.2:1.2:25",
+            allow_hyphen_values = true
+        )]
+        gap_rate: GridRange,
+        /// Solver.
+        #[arg(long, value_enum, default_value_t = EngineArg::Reference)]
+        engine: EngineArg,
+        /// Draw the map with its outer boundary.
+        #[arg(long, value_name = "FILE")]
+        png: Option<PathBuf>,
+    },
+    /// Batch runs over a grid of any scenario keys; one CSV row of metrics per point.
+    /// Resumable (points already in the CSV are skipped) and shardable for a batch scheduler.
+    Sweep {
+        /// Scenario.
+        #[command(flatten)]
+        s: ScenarioArgs,
+        /// An axis KEY=START:END:N (repeatable), e.g. --grid controller.kp=17000:24000:20.
+        #[arg(long, value_name = "KEY=A:B:N", required = true)]
+        grid: Vec<emslev_cosim::study::SweepAxis>,
+        /// CSV file (appended to; existing points are skipped).
+        #[arg(long, value_name = "FILE")]
+        csv: PathBuf,
+        /// Run only the points with index % N == I.
+        #[arg(long, value_name = "I/N")]
+        shard: Option<String>,
+        /// Solver.
+        #[arg(long, value_enum, default_value_t = EngineArg::Reference)]
+        engine: EngineArg,
+    },
+}
+
+pub(crate) fn study(what: Study) -> Result<()> {
+    match what {
+        Study::Basin {
+            s: a,
+            gap,
+            gap_rate,
+            engine,
+            png,
+        } => {
+            let s = load(&a)?;
+            controlled(&s)?;
+            let b = emslev_cosim::study::basin(&s, gap, gap_rate, engine_of(engine))?;
+            if let Some(p) = &png {
+                plot::basin_png(&b, &s, p)?;
+            }
+            print(a.json, &serde_json::to_value(&b)?, || {
+                let mut t = format!(
+                    "basin of attraction ({} model, K_p {}, K_d {}, force switch {}): {} of {} starts caught and held{}\n",
+                    s.model.kind.name(), s.controller.kp, s.controller.kd, if s.model.force_switch { "on" } else { "off" },
+                    b.caught_count, b.gaps_m.len() * b.gap_rates_m_s.len(),
+                    if b.solver_failures > 0 { format!(" ({} solver failures counted as not caught)", b.solver_failures) } else { String::new() }
+                );
+                t += "  gap rate [m/s] ↓  gap [mm] → (# caught)\n";
+                for (j, row) in b.caught.iter().enumerate().rev() {
+                    t += &format!(
+                        "  {:>+7.3} {}\n",
+                        b.gap_rates_m_s[j],
+                        row.iter()
+                            .map(|c| if *c { '#' } else { '.' })
+                            .collect::<String>()
+                    );
+                }
+                if let Some(p) = &png {
+                    t += &format!("  map drawn to {}\n", p.display());
+                }
+                t
+            })
+        }
+        Study::Interaction {
+            s: a,
+            sample_s,
+            png,
+        } => {
+            let s = load(&a)?;
+            controlled(&s)?;
+            if !(sample_s.is_finite() && sample_s >= s.sim.tick_s) {
+                return Err(usage(format!(
+                    "--sample-s = {sample_s}: must be at least sim.tick_s"
+                )));
+            }
+            let r = emslev_cosim::study::interaction(&s, sample_s)?;
+            if let Some(p) = &png {
+                plot::interaction_png(&r, &s, p)?;
+            }
+            print(a.json, &serde_json::to_value(&r)?, || {
+                let hz = |v: &[f64]| {
+                    v.iter()
+                        .map(|f| format!("{f:.2}"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                };
+                let mut t = format!(
+                    "vehicle–track interaction (K_p {}, K_d {}, {} s):\n",
+                    s.controller.kp, s.controller.kd, s.sim.duration_s
+                );
+                for (name, st, unit, sc) in [
+                    ("gap δ−δ₀", &r.gap, "µm", 1e6),
+                    ("vehicle z−z*", &r.vehicle, "µm", 1e6),
+                    ("beam w−w*", &r.beam, "µm", 1e6),
+                    ("force F−mg", &r.force, "N", 1.0),
+                    ("rigid-track gap", &r.rigid_gap, "µm", 1e6),
+                ] {
+                    t += &format!(
+                        "  {name:<16} rms {:>10.4} {unit}  peak {:>10.4} {unit}  dominant {} Hz\n",
+                        st.rms * sc,
+                        st.peak * sc,
+                        hz(&st.dominant_hz)
+                    );
+                }
+                t += &format!("  beam natural frequency {:.2} Hz\n  coupled/rigid gap rms  {:.4}\n  settling time          coupled {} / rigid {}\n  max |δ−δ₀|             coupled {:.4} µm / rigid {:.4} µm\n",
+                    r.beam_natural_frequency_hz, r.gap_rms_ratio,
+                    r.settling_time_s.0.map_or("-".into(), |v| format!("{v:.3} s")), r.settling_time_s.1.map_or("-".into(), |v| format!("{v:.3} s")),
+                    r.max_gap_deviation_m.0 * 1e6, r.max_gap_deviation_m.1 * 1e6);
+                if let Some(p) = &png {
+                    t += &format!("  plot {}\n", p.display());
+                }
+                t
+            })
+        }
+        Study::Sweep {
+            s: a,
+            grid,
+            csv,
+            shard,
+            engine,
+        } => sweep(&a, &grid, &csv, shard.as_deref(), engine_of(engine)),
+        Study::Delay {
+            s: a,
+            link,
+            duration_s,
+            png,
+        } => {
+            let s = load(&a)?;
+            controlled(&s)?;
+            if !(duration_s.is_finite() && duration_s > 0.0) {
+                return Err(usage(format!(
+                    "--duration-s = {duration_s}: must be positive"
+                )));
+            }
+            let d =
+                emslev_cosim::study::delay_study(&s, link, duration_s).map_err(|e| match e {
+                    emslev_cosim::study::StudyError::Analysis(x) => usage(x),
+                    other => anyhow::Error::new(other),
+                })?;
+            if let Some(p) = &png {
+                plot::delay_study_png(&d, p)?;
+            }
+            let mut v = serde_json::to_value(&d)?;
+            v["growth_rate_per_delay"] = json!(d
+                .growth_rate_per_delay
+                .iter()
+                .map(|(k, g)| json!([
+                    k,
+                    if g.is_finite() {
+                        json!(g)
+                    } else {
+                        json!("inf")
+                    }
+                ]))
+                .collect::<Vec<_>>());
+            print(a.json, &v, || {
+                let us =
+                    |x: Option<f64>| x.map_or("none".to_string(), |t| format!("{:.3} µs", t * 1e6));
+                let mut t = format!(
+                    "delay study, {:?} link, tick {} µs, {} s per run:\n  critical injected delay  {} ticks ({})\n  loop delay at critical   {} (injected + h/2)\n  exact delay margin       {}\n  Taylor (ch. 9)           {}\n  runs (ticks: growth 1/s):",
+                    d.link, d.tick_s * 1e6, d.duration_s,
+                    d.critical_delay_ticks.map_or("-".into(), |c| c.to_string()), us(d.critical_delay_s), us(d.loop_delay_s), us(d.analytic_delay_margin_s), us(d.taylor_delay_margin_s)
+                );
+                for (k, g) in &d.growth_rate_per_delay {
+                    t += &format!(" {k}: {g:+.4}");
+                }
+                t += "\n";
+                if let Some(p) = &png {
+                    t += &format!("  plot                     {}\n", p.display());
+                }
+                t
+            })
+        }
+    }
+}
+
+fn sweep(
+    a: &ScenarioArgs,
+    axes: &[emslev_cosim::study::SweepAxis],
+    csv: &std::path::Path,
+    shard: Option<&str>,
+    engine: Engine,
+) -> Result<()> {
+    use rayon::prelude::*;
+    use std::io::Write;
+    let base = load(a)?;
+    let text = base.to_toml();
+    let (si, sn) = match shard {
+        None => (0, 1),
+        Some(t) => {
+            let bad = || usage(format!("--shard {t}: expected I/N with 0 <= I < N"));
+            let (i, n) = t.split_once('/').ok_or_else(bad)?;
+            let (i, n): (usize, usize) =
+                (i.parse().map_err(|_| bad())?, n.parse().map_err(|_| bad())?);
+            if n == 0 || i >= n {
+                return Err(bad());
+            }
+            (i, n)
+        }
+    };
+    let total: usize = axes.iter().map(|x| x.range.n).product();
+    // Validate every point before running any (bad keys fail fast, exit 2).
+    for idx in [0, total.saturating_sub(1)] {
+        emslev_cosim::study::sweep_point(&text, "sweep", &[], axes, idx).map_err(usage)?;
+    }
+    let header = format!(
+        "index,{},stable,settling_time_s,peak_current_a,limit_cycle_amplitude_m,event,linear_stable",
+        axes.iter().map(|x| x.key.as_str()).collect::<Vec<_>>().join(",")
+    );
+    let mut done = std::collections::HashSet::new();
+    if let Ok(existing) = std::fs::read_to_string(csv) {
+        let mut lines = existing.lines();
+        if let Some(h) = lines.next() {
+            if h != header {
+                return Err(usage(format!(
+                    "{}: exists with other columns ({h}); use another file",
+                    csv.display()
+                )));
+            }
+        }
+        for l in lines {
+            if let Some(i) = l.split(',').next().and_then(|x| x.parse::<usize>().ok()) {
+                done.insert(i);
+            }
+        }
+    }
+    let todo: Vec<usize> = (0..total)
+        .filter(|i| i % sn == si && !done.contains(i))
+        .collect();
+    let new_file = !csv.exists();
+    let f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(csv)
+        .with_context(|| format!("opening {}", csv.display()))?;
+    let w = std::sync::Mutex::new(std::io::BufWriter::new(f));
+    if new_file {
+        let mut g = w.lock().map_err(|_| anyhow::anyhow!("lock"))?;
+        writeln!(g, "{header}")?;
+        g.flush()?;
+    }
+    eprintln!(
+        "sweep: {total} points, shard {si}/{sn}: {} to run, {} already in {}",
+        todo.len(),
+        done.len(),
+        csv.display()
+    );
+    let counter = std::sync::atomic::AtomicUsize::new(0);
+    let n_todo = todo.len();
+    todo.par_iter().try_for_each(|&idx| -> Result<()> {
+        let (s, vals) =
+            emslev_cosim::study::sweep_point(&text, "sweep", &[], axes, idx).map_err(usage)?;
+        let r = emslev_cosim::study::sweep_run(&s, engine, idx, vals)?;
+        let row = format!(
+            "{},{},{},{},{},{},{},{}",
+            r.index,
+            r.values
+                .iter()
+                .map(|v| format!("{v}"))
+                .collect::<Vec<_>>()
+                .join(","),
+            u8::from(r.stable),
+            r.settling_time_s.map_or(String::new(), |v| format!("{v}")),
+            r.peak_current_a,
+            r.limit_cycle_amplitude_m,
+            r.event.unwrap_or(""),
+            u8::from(r.linear_stable)
+        );
+        let mut g = w.lock().map_err(|_| anyhow::anyhow!("lock"))?;
+        writeln!(g, "{row}")?;
+        g.flush()?;
+        let c = counter.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
+        if c.is_multiple_of(50) || c == n_todo {
+            eprintln!("sweep: {c}/{n_todo}");
+        }
+        Ok(())
+    })?;
+    let v = json!({"points": total, "ran": n_todo, "skipped": done.len(), "csv": csv.display().to_string(), "shard": format!("{si}/{sn}")});
+    print(a.json, &v, || {
+        format!(
+            "sweep: ran {n_todo} of {total} points ({} already done) into {}\n",
+            done.len(),
+            csv.display()
+        )
+    })
+}

@@ -1,0 +1,15 @@
+//! `emslev-model`: the physics and its mathematics — parameters, scenario, the EMS model,
+//! control law, integrators, polynomials, linear analysis and the reference simulator. No
+//! IPC, record or command-line crate: a user who wants the physics alone takes this crate.
+#![warn(missing_docs)]
+
+pub mod analysis;
+pub mod control;
+pub mod integrate;
+pub mod model;
+pub mod params;
+pub mod poly;
+pub mod scenario;
+pub mod sim;
+
+pub use scenario::{ConfigError, Feedback, ModelKind, Scenario};
