@@ -73,6 +73,10 @@ impl McapSink<std::io::BufWriter<std::fs::File>> {
         })?;
         let opts = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
+            // Level 1: the recorder's CPU is taken from the lockstep nodes on a busy host;
+            // level 1 cost 20 % less recorder time than the default (3) in a coupled run here,
+            // for a file ~10 % larger (f64 samples hardly compress anyway).
+            .compression_level(1)
             .chunk_size(Some((chunk_messages.max(1) * BYTES_PER_MESSAGE).max(4096)))
             .profile("")
             .library(format!("emslev {}", env!("CARGO_PKG_VERSION")));

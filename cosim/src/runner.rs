@@ -156,12 +156,18 @@ pub struct TickEngine {
     /// The graph.
     pub graph: Graph,
     runs: Vec<BlockRun>,
-    channel_of: Vec<Vec<usize>>,
+    /// Per phase (outputs, holds), in schedule order.
+    steps: [Vec<Step>; 2],
+    /// Channel index of a block's output port 0 (its ports' channels are consecutive).
+    chan_base: Vec<usize>,
     table: Vec<Vec<AnyMsg>>,
     k: u64,
     started: bool,
     finished: bool,
 }
+
+/// One block's turn in a phase of the tick engine: (block, [(input port, source channel)]).
+type Step = (usize, Vec<(usize, usize)>);
 
 /// What one tick of the engine produced.
 pub struct TickView<'a> {
@@ -177,29 +183,40 @@ pub struct TickView<'a> {
 impl TickEngine {
     /// An engine over blocks given in the graph's block order.
     pub fn new(graph: Graph, blocks: Vec<Box<dyn Block>>, clock: Clock) -> Self {
-        let channel_of = graph
-            .blocks
-            .iter()
-            .enumerate()
-            .map(|(b, spec)| {
-                (0..spec.outputs.len())
-                    .map(|o| {
-                        graph
-                            .channels
-                            .iter()
-                            .position(|c| c.producer == (b, o))
-                            .unwrap_or(0)
-                    })
-                    .collect()
+        let chan_base = (0..graph.blocks.len())
+            .map(|b| {
+                graph
+                    .channels
+                    .iter()
+                    .position(|c| c.producer == (b, 0))
+                    .unwrap_or(0)
             })
             .collect();
+        let runs: Vec<BlockRun> = blocks
+            .into_iter()
+            .map(|b| BlockRun::new(b, clock))
+            .collect();
+        let phase = |stage: Stage| -> Vec<Step> {
+            graph
+                .order
+                .iter()
+                .map(|&b| {
+                    let feeds = graph.blocks[b]
+                        .inputs
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, p)| p.stage == stage)
+                        .map(|(i, _)| (i, graph.sources[b][i]))
+                        .collect();
+                    (b, feeds)
+                })
+                .collect()
+        };
         Self {
-            table: vec![Vec::new(); graph.channels.len()],
-            runs: blocks
-                .into_iter()
-                .map(|b| BlockRun::new(b, clock))
-                .collect(),
-            channel_of,
+            table: vec![Vec::with_capacity(2); graph.channels.len()],
+            steps: [phase(Stage::Output), phase(Stage::Advance)],
+            chan_base,
+            runs,
             graph,
             k: 0,
             started: false,
@@ -226,52 +243,54 @@ impl TickEngine {
     /// Runs the next tick (advancing over the previous one first); `None` once the last tick
     /// is past.
     pub fn tick(&mut self) -> Option<TickView<'_>> {
-        if self.started {
-            if self.finished {
+        let Self {
+            graph,
+            runs,
+            steps,
+            chan_base,
+            table,
+            k,
+            started,
+            finished,
+        } = self;
+        if *started {
+            if *finished {
                 return None;
             }
-            for &b in &self.graph.order {
-                self.runs[b].advance(self.k);
+            for &b in &graph.order {
+                runs[b].advance(*k);
             }
-            self.k += 1;
+            *k += 1;
         }
-        self.started = true;
-        let k = self.k;
-        for c in &mut self.table {
+        *started = true;
+        for c in table.iter_mut() {
             c.clear();
         }
-        for stage in [Stage::Output, Stage::Advance] {
-            for &b in &self.graph.order {
-                let run = &mut self.runs[b];
-                let n_in = match stage {
-                    Stage::Output => run.output_in.len(),
-                    Stage::Advance => run.advance_in.len(),
-                };
-                for j in 0..n_in {
-                    let i = match stage {
-                        Stage::Output => run.output_in[j],
-                        Stage::Advance => run.advance_in[j],
-                    };
-                    let src = self.graph.sources[b][i];
-                    if let Some(m) = self.table[src].first().copied() {
-                        run.feed(i, m);
+        for (phase, list) in steps.iter().enumerate() {
+            for (b, feeds) in list {
+                let run = &mut runs[*b];
+                for &(i, src) in feeds {
+                    if let Some(m) = table[src].first() {
+                        run.feed(i, *m);
                     }
                 }
-                let items = match stage {
-                    Stage::Output => run.output(k),
-                    Stage::Advance => run.hold(k),
+                let items = if phase == 0 {
+                    run.output(*k)
+                } else {
+                    run.hold(*k)
                 };
+                let base = chan_base[*b];
                 for (port, m) in items {
-                    self.table[self.channel_of[b][*port]].push(*m);
+                    table[base + port].push(*m);
                 }
             }
         }
-        let last = self.runs.iter().any(BlockRun::is_last);
-        self.finished = last;
+        let last = runs.iter().any(BlockRun::is_last);
+        *finished = last;
         Some(TickView {
-            k,
+            k: *k,
             last,
-            channels: &self.table,
+            channels: table,
         })
     }
 }
