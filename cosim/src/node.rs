@@ -127,7 +127,7 @@ pub struct NodeArgs {
     /// Override a scenario value (repeatable), validated like the file.
     #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
     pub set: Vec<String>,
-    /// Run id: nodes with the same id find each other (iceoryx2 prefix `emslev_<ID>_`).
+    /// Run id: nodes with the same id find each other (iceoryx2 prefix `emslev_<ID>.`).
     #[arg(long, value_name = "ID")]
     pub run_id: String,
     /// Which instance of this node type to run, by its name in the graph (default: the only

@@ -109,7 +109,7 @@ def main():
 
     iox.set_log_level_from_env_or(iox.LogLevel.Warn)
     config = iox.config.default()
-    config.global_cfg.prefix = iox.FileName.new(f"emslev_{a.run_id}_")
+    config.global_cfg.prefix = iox.FileName.new(f"emslev_{a.run_id}.")
     node = iox.NodeBuilder.new().config(config).name(iox.NodeName.new("controller")).create(iox.ServiceType.Ipc)
     sensor = pubsub(node, "/plant/sensor", SensorMsg).subscriber_builder().buffer_size(QUEUE_DEPTH).create()
     progress = pubsub(node, "/progress", ProgressMsg, lossless=False).subscriber_builder().buffer_size(16).create()

@@ -180,8 +180,12 @@ pub(crate) fn replay(what: Replay) -> Result<i32> {
         Replay::Resim { mcap, json } => {
             let rec = emslev_cosim::log::Recording::read(&mcap).map_err(usage)?;
             let s = rp::scenario_of(&rec, &[]).map_err(read_err)?;
-            let tmp =
-                std::env::temp_dir().join(format!("emslev-resim-{}.mcap", std::process::id()));
+            // A private directory (0700, random name) for the re-run's record, removed after.
+            let dir = tempfile::Builder::new()
+                .prefix("emslev-resim-")
+                .tempdir()
+                .map_err(|e| anyhow::anyhow!("creating a private temporary directory: {e}"))?;
+            let tmp = dir.path().join("resim.mcap");
             let enc = rec
                 .channels
                 .values()
@@ -196,7 +200,7 @@ pub(crate) fn replay(what: Replay) -> Result<i32> {
                 .unwrap_or_default();
             run::run_inprocess(&s, &tmp, enc, &run_id)?;
             let again = emslev_cosim::log::Recording::read(&tmp)?;
-            let _ = std::fs::remove_file(&tmp);
+            drop(dir);
             let c = rp::compare(&rec, &again);
             print(json, &serde_json::to_value(&c)?, || {
                 match &c.first_difference {

@@ -148,6 +148,35 @@ fn now() -> std::time::Instant {
     std::time::Instant::now()
 }
 
+/// Holds the run id for this process's life: an exclusive lock on `/dev/shm/emslev_<id>.lock`
+/// (mode 0600). A second `emslev run` (or `replay republish`) with a run id in use is refused
+/// before it touches anything; the file goes with the run's other files at the end.
+fn lock_run_id(run_id: &str) -> Result<std::fs::File> {
+    use std::os::unix::fs::OpenOptionsExt;
+    let path = std::path::Path::new("/dev/shm").join(format!(
+        "{}lock",
+        emslev_cosim::transport::iox::prefix(run_id)
+    ));
+    let f = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .mode(0o600)
+        .custom_flags(nix::libc::O_NOFOLLOW)
+        .open(&path)
+        .with_context(|| format!("opening the run-id lock {}", path.display()))?;
+    match f.try_lock() {
+        Ok(()) => Ok(f),
+        Err(std::fs::TryLockError::WouldBlock) => Err(usage(format!(
+            "run id {run_id} is in use by another run (lock {} held)",
+            path.display()
+        ))),
+        Err(std::fs::TryLockError::Error(e)) => {
+            Err(anyhow::Error::new(e).context(format!("locking {}", path.display())))
+        }
+    }
+}
+
 fn fresh_run_id() -> String {
     let mut b = [0u8; 6];
     if let Ok(mut f) = std::fs::File::open("/dev/urandom") {
@@ -216,18 +245,24 @@ pub fn run(a: RunArgs) -> Result<i32> {
         let wall = run_inprocess(&s, &a.out, a.encoding, &run_id)?;
         return report(&a, &s, &run_id, Outcome::Completed, wall, 0);
     }
+    let _lock = lock_run_id(&run_id)?;
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
-    let work = std::env::temp_dir().join(format!("emslev-{run_id}"));
-    std::fs::create_dir_all(&work).with_context(|| format!("creating {}", work.display()))?;
-    let resolved = work.join("scenario.toml");
-    std::fs::write(&resolved, s.to_toml())?;
+    // A private directory (0700, created exclusively under a random name) for the resolved
+    // scenario: nothing another user prepared at a predictable path is ever followed.
+    let work = tempfile::Builder::new()
+        .prefix(&format!("emslev-{run_id}-"))
+        .tempdir()
+        .context("creating the run's private temporary directory")?;
+    let resolved = work.path().join("scenario.toml");
+    std::fs::write(&resolved, s.to_toml())
+        .with_context(|| format!("writing {}", resolved.display()))?;
     let result = rt.block_on(supervise(&a, &s, &run_id, &resolved));
     // Clean up, success or not: nothing of this run stays in /dev/shm or iceoryx2's dirs.
     let removed = remove_run_files(&run_id).unwrap_or_default();
     let left = run_files(&run_id);
-    let _ = std::fs::remove_dir_all(&work);
+    drop(work);
     if !left.is_empty() {
         eprintln!(
             "[launch] warning: could not remove {} file(s) of run {run_id}: {:?}",
@@ -665,6 +700,7 @@ pub fn republish(
     }
     let run_id = run_id.unwrap_or_else(fresh_run_id);
     validate_run_id(&run_id).map_err(usage)?;
+    let _lock = lock_run_id(&run_id)?;
     // Every recorded channel, typed by its schema; messages in log-time order, channels in
     // file order within a tick.
     let mut topics: Vec<(String, MsgKind)> = Vec::new();

@@ -574,6 +574,78 @@ fn ctrl_c_stops_in_order_and_keeps_a_valid_record() {
     assert!(leftovers(&l.id).is_empty(), "{:?}", leftovers(&l.id));
 }
 
+/// Run ids are matched exactly: cleaning run `pcN` while `pcN_b` runs leaves `pcN_b` alone
+/// (its iceoryx2 prefix `emslev_pcN_b.` does not start with `emslev_pcN.`); a run id that a
+/// node's argument parser would read as an option is refused before anything starts.
+#[test]
+fn cleaning_a_run_id_never_touches_a_run_whose_id_extends_it() {
+    let short = format!("pc{}", std::process::id());
+    let long = format!("{short}_b");
+    let l = LongRun::start("pcb", "ch6-pd.toml", "plant-node", &["--run-id", &long]);
+    assert!(!leftovers(&long).is_empty(), "the live run has files");
+    let out = emslev(&["clean", "--run-id", &short]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains("0 file(s) removed"),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    // The long run goes on: its record keeps growing.
+    let size = || std::fs::metadata(&l.mcap).map(|m| m.len()).unwrap_or(0);
+    let before = size();
+    harness::wait_for_record(&l.mcap, before + 50_000, 60.0);
+    signal(l.run.child.id() as i32, "INT");
+    let (code, _out, err) = l.run.finish(30.0);
+    assert_eq!(code, Some(130), "interrupted, not hung or failed: {err}");
+    assert!(leftovers(&long).is_empty(), "{:?}", leftovers(&long));
+
+    for bad in ["-x", "--wait", "a b", "a/b", "a.b"] {
+        let out = emslev(&["run", &format!("--run-id={bad}")]);
+        assert_eq!(out.status.code(), Some(2), "run id {bad:?}");
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains("run id"),
+            "{bad:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+}
+
+/// A run id in use is refused (exit 2) before anything starts — by `emslev run` and by
+/// `replay republish` — and the run holding it goes on undisturbed.
+#[test]
+fn a_run_id_in_use_is_refused() {
+    let id = format!("dup{}", std::process::id());
+    let l = LongRun::start("dup", "ch6-pd.toml", "plant-node", &["--run-id", &id]);
+    let dir = TempDir::new("dup2");
+    let second = dir.path("second.mcap");
+    let sc = scenario("ch6-pd.toml");
+    let out = emslev(&["run", &sc, "--run-id", &id, "--out", &second]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains(&format!("run id {id} is in use by another run")),
+        "{err}"
+    );
+    assert!(!Path::new(&second).exists(), "nothing started");
+    let out = emslev(&["replay", "republish", &l.mcap, "--run-id", &id, "--max"]);
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let before = std::fs::metadata(&l.mcap).unwrap().len();
+    harness::wait_for_record(&l.mcap, before + 50_000, 60.0);
+    signal(l.run.child.id() as i32, "INT");
+    let (code, _out, err) = l.run.finish(30.0);
+    assert_eq!(code, Some(130), "{err}");
+    assert!(leftovers(&id).is_empty(), "{:?}", leftovers(&id));
+}
+
 /// Two runs at once on one machine do not see each other.
 #[test]
 fn two_concurrent_runs_are_isolated() {

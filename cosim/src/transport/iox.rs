@@ -3,7 +3,7 @@
 //! notifies after every send so that sleeping receivers wake. Every service is built by
 //! [`pubsub_service`] / [`event_service`] so that whichever node creates it first creates it
 //! with the same settings. A run's services live under their own iceoryx2 prefix
-//! (`emslev_<run id>_`), so concurrent runs never see each other.
+//! (`emslev_<run id>.`), so concurrent runs never see each other.
 
 use super::{Publish, Receive, StopFlag, Transport, TransportError, WaitStrategy, QUEUE_DEPTH};
 use crate::msg::{Message, Topic};
@@ -25,24 +25,29 @@ fn err(what: &'static str, topic: &str, e: impl std::fmt::Debug) -> TransportErr
     }
 }
 
-/// Checks a run id: 1–40 characters of `[A-Za-z0-9_-]`.
+/// Checks a run id: 1–40 characters of `[A-Za-z0-9_-]`, not starting with `-` (a node's
+/// argument parser would read it as an option).
 pub fn validate_run_id(id: &str) -> Result<(), String> {
+    let shown: String = id.chars().take(48).collect();
     if id.is_empty()
         || id.len() > 40
+        || id.starts_with('-')
         || !id
             .chars()
             .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
     {
         return Err(format!(
-            "run id `{id}`: use 1 to 40 characters of A-Z a-z 0-9 _ -"
+            "run id `{shown}`: use 1 to 40 characters of A-Z a-z 0-9 _ -, not starting with -"
         ));
     }
     Ok(())
 }
 
-/// The iceoryx2 file prefix of a run.
+/// The iceoryx2 file prefix of a run: `emslev_<run id>.` — the dot is not allowed in a run
+/// id, so no run's prefix is a prefix of another's (`pc.` vs `pc_b.`): clean-up of one run can
+/// never touch another's files.
 pub fn prefix(run_id: &str) -> String {
-    format!("emslev_{run_id}_")
+    format!("emslev_{run_id}.")
 }
 
 /// The iceoryx2 configuration of a run: its own prefix.

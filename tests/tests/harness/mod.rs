@@ -195,7 +195,7 @@ pub fn signal(pid: i32, sig: &str) {
 
 /// Files of a run left in /dev/shm or iceoryx2's directory.
 pub fn leftovers(run_id: &str) -> Vec<String> {
-    let prefix = format!("emslev_{run_id}_");
+    let prefix = format!("emslev_{run_id}.");
     let mut v = Vec::new();
     for dir in ["/dev/shm", "/tmp/iceoryx2/services", "/tmp/iceoryx2/nodes"] {
         let mut stack = vec![PathBuf::from(dir)];
