@@ -1,6 +1,39 @@
 //! The `emslev` front door: argument parsing, progress and output formatting over
 //! `emslev-cosim`. What a command computes lives in the core library.
 
+/// `println!` that never panics: a closed stdout (`emslev run … | head -n1`) loses the text,
+/// not the run.
+macro_rules! outln {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($t)*);
+    }};
+}
+
+/// `print!` that never panics on a closed stdout.
+macro_rules! out {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = write!(std::io::stdout(), $($t)*);
+    }};
+}
+
+/// `eprintln!` that never panics on a closed stderr.
+macro_rules! errln {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($t)*);
+    }};
+}
+
+/// `eprint!` that never panics on a closed stderr.
+macro_rules! err {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = write!(std::io::stderr(), $($t)*);
+    }};
+}
+
 pub mod analyze;
 pub mod plot;
 pub mod replay;
@@ -128,9 +161,9 @@ pub fn run(cli: Cli) -> Result<i32> {
 
 pub(crate) fn print(json_mode: bool, v: &Value, text: impl FnOnce() -> String) -> Result<()> {
     if json_mode {
-        println!("{}", serde_json::to_string_pretty(v)?);
+        outln!("{}", serde_json::to_string_pretty(v)?);
     } else {
-        print!("{}", text());
+        out!("{}", text());
     }
     Ok(())
 }

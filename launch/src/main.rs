@@ -7,7 +7,8 @@ fn main() {
     match emslev_launch::run(cli) {
         Ok(code) => std::process::exit(code),
         Err(e) => {
-            eprintln!("error: {e:#}");
+            use std::io::Write as _;
+            let _ = writeln!(std::io::stderr(), "error: {e:#}");
             std::process::exit(emslev_launch::exit_code(&e));
         }
     }

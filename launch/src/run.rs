@@ -264,7 +264,7 @@ pub fn run(a: RunArgs) -> Result<i32> {
     let left = run_files(&run_id);
     drop(work);
     if !left.is_empty() {
-        eprintln!(
+        errln!(
             "[launch] warning: could not remove {} file(s) of run {run_id}: {:?}",
             left.len(),
             left
@@ -292,7 +292,7 @@ async fn supervise(
         vec![(RECORDER_NODE, "recorder".into(), "recorder".into())];
     for (i, b) in g.blocks.iter().enumerate() {
         if a.external.as_deref() == Some(b.kind.as_str()) {
-            eprintln!(
+            errln!(
                 "[launch] waiting for the external {}: python3 examples/python/pd_controller.py --run-id {run_id} --scenario {}",
                 b.kind,
                 resolved.display()
@@ -356,13 +356,13 @@ async fn supervise(
             .spawn()
             .with_context(|| format!("starting {}", path.display()))?;
         let pid = child.id().map(|p| p as i32).unwrap_or(-1);
-        eprintln!("[launch] started {bin} pid {pid} (run {run_id})");
+        errln!("[launch] started {bin} pid {pid} (run {run_id})");
         if let Some(err) = child.stderr.take() {
             let name = name.clone();
             tokio::spawn(async move {
                 let mut lines = tokio::io::BufReader::new(err).lines();
                 while let Ok(Some(l)) = lines.next_line().await {
-                    eprintln!("[{name}] {l}");
+                    errln!("[{name}] {l}");
                 }
             });
         }
@@ -387,12 +387,15 @@ async fn supervise(
     let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let mut ctrl_c = Box::pin(tokio::signal::ctrl_c());
     let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
+    // A closed terminal (SIGHUP) stops the run in order like Ctrl-C.
+    let mut hup = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::hangup())?;
     let mut interval = tokio::time::interval(Duration::from_millis(50));
     let mut outcome: Option<Outcome> = None;
     loop {
         tokio::select! {
             _ = &mut ctrl_c => { outcome.get_or_insert(Outcome::Interrupted); }
             _ = term.recv() => { outcome.get_or_insert(Outcome::Interrupted); }
+            _ = hup.recv() => { outcome.get_or_insert(Outcome::Interrupted); }
             _ = interval.tick() => {}
         }
         while let Ok(Some(p)) = progress_sub.try_recv() {
@@ -501,14 +504,14 @@ async fn supervise(
                 rate
             );
             if tty {
-                eprint!("\r{line}   ");
+                err!("\r{line}   ");
             } else {
-                eprintln!("{line}");
+                errln!("{line}");
             }
         }
     }
     if tty {
-        eprintln!();
+        errln!();
     }
     // Let the log forwarders drain.
     tokio::time::sleep(Duration::from_millis(50)).await;
@@ -557,7 +560,7 @@ async fn stop_all(children: &mut [ChildState]) {
         }
         if now() > deadline {
             for c in children.iter_mut().filter(|c| c.status.is_none()) {
-                eprintln!("[launch] {} did not stop on SIGTERM; killing it", c.bin);
+                errln!("[launch] {} did not stop on SIGTERM; killing it", c.bin);
                 let _ = c.child.start_kill();
                 let _ = c.child.wait().await;
             }
@@ -625,16 +628,16 @@ fn report(
         Outcome::Interrupted => "interrupted".to_string(),
     });
     if a.s.json {
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        outln!("{}", serde_json::to_string_pretty(&v)?);
     } else {
-        print!("{text}");
+        out!("{text}");
     }
     match outcome {
         Outcome::Completed => {}
-        Outcome::Failed(m) => eprintln!("error: run {run_id} failed: {m}"),
-        Outcome::Interrupted => eprintln!(
-            "error: run {run_id} interrupted; the record holds everything received so far"
-        ),
+        Outcome::Failed(m) => errln!("error: run {run_id} failed: {m}"),
+        Outcome::Interrupted => {
+            errln!("error: run {run_id} interrupted; the record holds everything received so far")
+        }
     }
     Ok(code)
 }
@@ -666,7 +669,7 @@ pub fn clean(run_id: &str) -> Result<()> {
         )));
     }
     let removed = remove_run_files(run_id)?;
-    println!(
+    outln!(
         "run {run_id}: {dead} dead node(s) cleaned, {} file(s) removed",
         removed.len()
     );
@@ -731,7 +734,7 @@ pub fn republish(
     for (topic, kind) in &topics {
         pubs.push(any_publisher(&bus, topic, *kind).map_err(err)?);
     }
-    eprintln!(
+    errln!(
         "[republish] {} messages from {} on run id {run_id} ({})",
         all.len(),
         mcap.display(),
@@ -746,7 +749,7 @@ pub fn republish(
             .iter()
             .position(|(t, _)| t == names::STATE)
             .unwrap_or(0);
-        eprintln!(
+        errln!(
             "[republish] waiting for {wait_subscribers} subscriber(s) on {}",
             topics.get(watch).map_or("", |t| t.0.as_str())
         );
@@ -785,7 +788,7 @@ pub fn republish(
     // stay until every subscriber has left (it has taken the FINAL sample), or `linger_s`.
     let subscribed = || pubs.iter().map(|p| p.subscribers()).sum::<usize>();
     if subscribed() > 0 && !stop.is_set() {
-        eprintln!(
+        errln!(
             "[republish] all sent; waiting up to {linger_s} s for the subscribers to take the last samples and leave (--linger-s)"
         );
         let t0 = now();
@@ -794,7 +797,7 @@ pub fn republish(
         }
     }
     let interrupted = sent < all.len();
-    println!(
+    outln!(
         "republished {sent} of {} messages in {elapsed:.3} s on run id {run_id}{}",
         all.len(),
         if interrupted { " (interrupted)" } else { "" }

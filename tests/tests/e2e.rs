@@ -646,6 +646,48 @@ fn a_run_id_in_use_is_refused() {
     assert!(leftovers(&id).is_empty(), "{:?}", leftovers(&id));
 }
 
+/// SIGHUP to `emslev run` (a closed terminal) stops the run in order like Ctrl-C, and a closed
+/// stdout (`emslev run … | head -n1`) is not a panic: the run completes, cleans up, and its
+/// record is whole.
+#[test]
+fn sighup_and_a_closed_stdout_stop_nothing_out_of_order() {
+    let l = LongRun::start("hup", "ch6-pd.toml", "plant-node", &[]);
+    signal(l.run.child.id() as i32, "HUP");
+    let (code, _out, err) = l.run.finish(30.0);
+    assert_eq!(code, Some(130), "{err}");
+    assert!(err.contains("interrupted"), "{err}");
+    let rec = Recording::read(Path::new(&l.mcap)).unwrap();
+    assert!(!rec.recovered, "the recorder finished the file");
+    assert!(leftovers(&l.id).is_empty(), "{:?}", leftovers(&l.id));
+
+    let dir = TempDir::new("pipe");
+    let mcap = dir.path("p.mcap");
+    let id = format!("pipe{}", std::process::id());
+    let mut child = std::process::Command::new(harness::bin("emslev"))
+        .args([
+            "run",
+            &scenario("ch6-pd.toml"),
+            "--set",
+            "sim.duration_s=0.05",
+            "--run-id",
+            &id,
+            "--out",
+            &mcap,
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take()); // the reader goes away at once
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(out.status.code(), Some(0), "{err}");
+    let rec = Recording::read(Path::new(&mcap)).unwrap();
+    assert_eq!(rec.counts()["/plant/state"], 5001);
+    assert!(leftovers(&id).is_empty(), "{:?}", leftovers(&id));
+}
+
 /// Two runs at once on one machine do not see each other.
 #[test]
 fn two_concurrent_runs_are_isolated() {

@@ -133,11 +133,12 @@ impl StopFlag {
         Self::default()
     }
 
-    /// A flag set by SIGTERM and SIGINT.
+    /// A flag set by SIGTERM, SIGINT and SIGHUP (a closed terminal stops a node in order too).
     pub fn on_signals() -> std::io::Result<Self> {
         let f = Self::new();
         signal_hook::flag::register(signal_hook::consts::SIGTERM, f.0.clone())?;
         signal_hook::flag::register(signal_hook::consts::SIGINT, f.0.clone())?;
+        signal_hook::flag::register(signal_hook::consts::SIGHUP, f.0.clone())?;
         Ok(f)
     }
 
