@@ -306,6 +306,21 @@ pub fn standard_blocks(g: &Graph, s: &Scenario) -> Result<Vec<Box<dyn Block>>, G
         .collect()
 }
 
+/// Runs instance `index` of a graph, a block of a standard type (plant, track, controller), over
+/// a transport for the whole scenario: what each node binary does.
+pub fn run_standard<T: Transport>(
+    t: &T,
+    s: &Scenario,
+    g: &Graph,
+    index: usize,
+    o: &NodeOptions,
+) -> Result<NodeReport, NodeError> {
+    let spec = &g.blocks[index];
+    let block = crate::block::standard(spec, s)
+        .ok_or_else(|| GraphError::UnknownBlock(spec.kind.clone()))?;
+    run_node(t, g, index, block, Clock::of(s), o)
+}
+
 /// Runs block `b` of a graph over a transport, in lockstep with the others: the process (and
 /// thread) runner. Publishers wait at the start barrier for every consumer (and the recorder);
 /// at the end the node stays until the recorder acknowledges the run (its final report), or,
@@ -362,39 +377,35 @@ pub fn run_node<T: Transport>(
         credits
             .wait_for(k, stop, o.input_timeout)
             .map_err(at(name, k))?;
-        for j in 0..run.output_in.len() {
-            let i = run.output_in[j];
-            let m = wait_input(
-                subs[i].as_mut(),
-                &mut progress,
-                t,
-                o,
-                name,
-                code,
-                tick_ns,
-                k,
-            )?;
-            run.feed(i, m);
-        }
-        for (port, m) in run.output(k) {
-            pubs[*port].send(m).map_err(at(name, k))?;
-        }
-        for j in 0..run.advance_in.len() {
-            let i = run.advance_in[j];
-            let m = wait_input(
-                subs[i].as_mut(),
-                &mut progress,
-                t,
-                o,
-                name,
-                code,
-                tick_ns,
-                k,
-            )?;
-            run.feed(i, m);
-        }
-        for (port, m) in run.hold(k) {
-            pubs[*port].send(m).map_err(at(name, k))?;
+        for stage in [Stage::Output, Stage::Advance] {
+            let n_in = match stage {
+                Stage::Output => run.output_in.len(),
+                Stage::Advance => run.advance_in.len(),
+            };
+            for j in 0..n_in {
+                let i = match stage {
+                    Stage::Output => run.output_in[j],
+                    Stage::Advance => run.advance_in[j],
+                };
+                let m = wait_input(
+                    subs[i].as_mut(),
+                    &mut progress,
+                    t,
+                    o,
+                    name,
+                    code,
+                    tick_ns,
+                    k,
+                )?;
+                run.feed(i, m);
+            }
+            let items = match stage {
+                Stage::Output => run.output(k),
+                Stage::Advance => run.hold(k),
+            };
+            for (port, m) in items {
+                pubs[*port].send(m).map_err(at(name, k))?;
+            }
         }
         let overruns = pacer.as_ref().map_or(0, |p| p.overruns);
         if run.is_last() {
