@@ -19,7 +19,7 @@ use crate::graph::BlockSpec;
 use crate::model::{PlantStep, SensorSample, TrackStep};
 use crate::msg::{
     AnyMsg, DeflectionMsg, EventKindCode, EventMsg, ForceMsg, Header, Message, PlantStateMsg,
-    SensorMsg, VoltageMsg,
+    SensorMsg, Stamped, VoltageMsg,
 };
 use crate::scenario::{ModelKind, Scenario};
 
@@ -32,26 +32,66 @@ pub enum Flow {
     Last,
 }
 
-/// The outputs a block writes in one phase of a tick: (output port, message), in order.
+/// The outputs a block writes in one phase of a tick: (output port, message), in order. Each
+/// message is stamped as it is put (tick k, t_k and, on a per-tick port of the run's last
+/// tick, FINAL), so a runner sends or reads it without another pass or copy.
 #[derive(Debug, Default)]
 pub struct Outbox {
     items: Vec<(usize, AnyMsg)>,
+    tick: u64,
+    time_ns: u64,
+    last: bool,
+    per_tick: Vec<bool>,
 }
 
 impl Outbox {
-    /// Writes `m` on output port `port` (the header is stamped by the runner).
+    /// An outbox for a block whose output port `p` is per-tick when `per_tick[p]`.
+    pub fn new(per_tick: Vec<bool>) -> Self {
+        Self {
+            per_tick,
+            ..Self::default()
+        }
+    }
+
+    /// Empties it for tick k (keeps the allocation); `last`: tick k is the run's last so far.
+    pub fn begin(&mut self, tick: u64, time_ns: u64, last: bool) {
+        self.items.clear();
+        self.tick = tick;
+        self.time_ns = time_ns;
+        self.last = last;
+    }
+
+    /// Writes `m` on output port `port`, stamped with the tick (the block leaves the header
+    /// default; an event's own FINAL flag is kept).
+    #[inline]
     pub fn put(&mut self, port: usize, m: impl Into<AnyMsg>) {
-        self.items.push((port, m.into()));
+        let mut m = m.into();
+        let h = m.header_mut();
+        h.tick = self.tick;
+        h.time_ns = self.time_ns;
+        if self.last && self.per_tick.get(port).copied().unwrap_or(false) {
+            h.flags = Header::FINAL;
+        }
+        self.items.push((port, m));
+    }
+
+    /// Marks the tick as the run's last after the block said so: the per-tick outputs already
+    /// put get FINAL (rare: once a run).
+    pub fn mark_last(&mut self) {
+        if self.last {
+            return;
+        }
+        self.last = true;
+        for (port, m) in &mut self.items {
+            if self.per_tick.get(*port).copied().unwrap_or(false) {
+                m.header_mut().flags = Header::FINAL;
+            }
+        }
     }
 
     /// What was written, in order.
     pub fn items(&self) -> &[(usize, AnyMsg)] {
         &self.items
-    }
-
-    /// Mutable access for stamping.
-    pub fn items_mut(&mut self) -> &mut [(usize, AnyMsg)] {
-        &mut self.items
     }
 
     /// Empties it (keeps the allocation).

@@ -77,6 +77,10 @@ impl McapSink<std::io::BufWriter<std::fs::File>> {
             // level 1 cost 20 % less recorder time than the default (3) in a coupled run here,
             // for a file ~10 % larger (f64 samples hardly compress anyway).
             .compression_level(1)
+            // In the recorder's own thread: mcap's default (a zstd worker per physical CPU)
+            // adds threads that take cores from the lockstep nodes, and a mutex hand-off per
+            // write; single-threaded took 10-20 % less recorder CPU here (3 A/B runs each).
+            .compression_threads(0)
             .chunk_size(Some((chunk_messages.max(1) * BYTES_PER_MESSAGE).max(4096)))
             .profile("")
             .library(format!("emslev {}", env!("CARGO_PKG_VERSION")));

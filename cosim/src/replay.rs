@@ -318,7 +318,7 @@ pub fn drive(path: &Path, node: &str, overrides: &[String]) -> Result<DriveRepor
         for j in 0..run.output_inputs().len() {
             let i = run.output_inputs()[j];
             match inputs[i].get(k as usize) {
-                Some(m) => run.feed(i, *m),
+                Some(m) => run.feed(i, m),
                 None => short = true,
             }
         }
@@ -331,7 +331,7 @@ pub fn drive(path: &Path, node: &str, overrides: &[String]) -> Result<DriveRepor
         for j in 0..run.advance_inputs().len() {
             let i = run.advance_inputs()[j];
             match inputs[i].get(k as usize) {
-                Some(m) => run.feed(i, *m),
+                Some(m) => run.feed(i, m),
                 None => short = true,
             }
         }

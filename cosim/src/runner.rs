@@ -47,8 +47,8 @@ pub struct BlockRun {
     plans: Vec<LinkPlan>,
     identity: Vec<bool>,
     inputs: Vec<AnyMsg>,
-    out: Outbox,
-    per_tick: Vec<bool>,
+    /// The outputs of the current tick: [output phase, hold phase].
+    outs: [Outbox; 2],
     output_in: Vec<usize>,
     advance_in: Vec<usize>,
     clock: Clock,
@@ -76,11 +76,13 @@ impl BlockRun {
                 .iter()
                 .map(|p| AnyMsg::default_of(p.kind))
                 .collect(),
-            per_tick: spec.outputs.iter().map(|p| p.per_tick).collect(),
+            outs: {
+                let per_tick: Vec<bool> = spec.outputs.iter().map(|p| p.per_tick).collect();
+                [Outbox::new(per_tick.clone()), Outbox::new(per_tick)]
+            },
             output_in: stage(Stage::Output),
             advance_in: stage(Stage::Advance),
             plans,
-            out: Outbox::default(),
             clock,
             last: false,
             block,
@@ -99,44 +101,42 @@ impl BlockRun {
 
     /// Takes the lockstep sample of the current tick on input `i`: through the link's delay
     /// line (and gap noise), and a FINAL sample makes this tick the last.
-    pub fn feed(&mut self, i: usize, raw: AnyMsg) {
+    #[inline]
+    pub fn feed(&mut self, i: usize, raw: &AnyMsg) {
         self.last |= raw.header().is_final();
         self.inputs[i] = if self.identity[i] {
-            raw
+            *raw
         } else {
-            noisy_any(&self.plans[i], self.lines[i].push(raw))
+            noisy_any(&self.plans[i], self.lines[i].push(*raw))
         };
-    }
-
-    fn stamp(&mut self, k: u64) {
-        let (tick_ns, last) = (self.clock.tick_ns, self.last);
-        for (port, m) in self.out.items_mut() {
-            let h = m.header_mut();
-            h.tick = k;
-            h.time_ns = k * tick_ns;
-            if self.per_tick[*port] {
-                h.flags = if last { Header::FINAL } else { 0 };
-            }
-        }
     }
 
     /// The outputs of tick k, stamped.
     pub fn output(&mut self, k: u64) -> &[(usize, AnyMsg)] {
-        self.out.clear();
         self.last |= k >= self.clock.last_tick;
-        if self.block.output(k, &self.inputs, &mut self.out) == Flow::Last {
+        let t = k * self.clock.tick_ns;
+        self.outs[1].clear();
+        let out = &mut self.outs[0];
+        out.begin(k, t, self.last);
+        if self.block.output(k, &self.inputs, out) == Flow::Last {
             self.last = true;
+            out.mark_last();
         }
-        self.stamp(k);
-        self.out.items()
+        out.items()
     }
 
     /// The outputs of tick k that need the advance inputs, stamped.
     pub fn hold(&mut self, k: u64) -> &[(usize, AnyMsg)] {
-        self.out.clear();
-        self.block.hold(k, &self.inputs, &mut self.out);
-        self.stamp(k);
-        self.out.items()
+        let out = &mut self.outs[1];
+        out.begin(k, k * self.clock.tick_ns, self.last);
+        self.block.hold(k, &self.inputs, out);
+        out.items()
+    }
+
+    /// The outputs of the current tick of both phases (what [`Self::output`] and
+    /// [`Self::hold`] returned).
+    pub fn outputs(&self) -> impl Iterator<Item = &(usize, AnyMsg)> {
+        self.outs[0].items().iter().chain(self.outs[1].items())
     }
 
     /// Whether the current tick is the last.
@@ -151,23 +151,24 @@ impl BlockRun {
 }
 
 /// All blocks of a graph in one thread: the tick engine. Outputs of a tick in schedule order,
-/// then the holds, then every block advances.
+/// then the holds, then every block advances. A sample is read where its producer put it (no
+/// table of copies): a consumer's input is fed from the producer's outbox.
 pub struct TickEngine {
     /// The graph.
     pub graph: Graph,
     runs: Vec<BlockRun>,
     /// Per phase (outputs, holds), in schedule order.
     steps: [Vec<Step>; 2],
-    /// Channel index of a block's output port 0 (its ports' channels are consecutive).
-    chan_base: Vec<usize>,
-    table: Vec<Vec<AnyMsg>>,
+    /// Per channel: (producing block, its output port).
+    producer: Vec<(usize, usize)>,
     k: u64,
     started: bool,
     finished: bool,
 }
 
-/// One block's turn in a phase of the tick engine: (block, [(input port, source channel)]).
-type Step = (usize, Vec<(usize, usize)>);
+/// One block's turn in a phase of the tick engine: (block, [(input port, source block, source
+/// output port)]).
+type Step = (usize, Vec<(usize, usize, usize)>);
 
 /// What one tick of the engine produced.
 pub struct TickView<'a> {
@@ -175,23 +176,42 @@ pub struct TickView<'a> {
     pub k: u64,
     /// This tick is the run's last.
     pub last: bool,
-    /// The samples of tick k on every channel of the graph (index = channel index; events may
-    /// be none or several).
-    pub channels: &'a [Vec<AnyMsg>],
+    runs: &'a [BlockRun],
+    producer: &'a [(usize, usize)],
+}
+
+impl<'a> TickView<'a> {
+    /// The samples of tick k on channel `c` (a per-tick channel has one; events none or
+    /// several), in the order they were written.
+    pub fn channel(&self, c: usize) -> impl Iterator<Item = &'a AnyMsg> + 'a {
+        let (b, port) = self.producer[c];
+        self.runs[b]
+            .outputs()
+            .filter(move |(p, _)| *p == port)
+            .map(|(_, m)| m)
+    }
+
+    /// The first sample of tick k on channel `c`.
+    pub fn first(&self, c: usize) -> Option<&'a AnyMsg> {
+        self.channel(c).next()
+    }
+
+    /// Number of channels.
+    pub fn channels(&self) -> usize {
+        self.producer.len()
+    }
+}
+
+/// The first sample on output `port` of block run `r` in this tick.
+#[inline]
+fn produced(r: &BlockRun, port: usize) -> Option<&AnyMsg> {
+    r.outputs().find(|(p, _)| *p == port).map(|(_, m)| m)
 }
 
 impl TickEngine {
     /// An engine over blocks given in the graph's block order.
     pub fn new(graph: Graph, blocks: Vec<Box<dyn Block>>, clock: Clock) -> Self {
-        let chan_base = (0..graph.blocks.len())
-            .map(|b| {
-                graph
-                    .channels
-                    .iter()
-                    .position(|c| c.producer == (b, 0))
-                    .unwrap_or(0)
-            })
-            .collect();
+        let producer: Vec<(usize, usize)> = graph.channels.iter().map(|c| c.producer).collect();
         let runs: Vec<BlockRun> = blocks
             .into_iter()
             .map(|b| BlockRun::new(b, clock))
@@ -206,16 +226,18 @@ impl TickEngine {
                         .iter()
                         .enumerate()
                         .filter(|(_, p)| p.stage == stage)
-                        .map(|(i, _)| (i, graph.sources[b][i]))
+                        .map(|(i, _)| {
+                            let (sb, sp) = producer[graph.sources[b][i]];
+                            (i, sb, sp)
+                        })
                         .collect();
                     (b, feeds)
                 })
                 .collect()
         };
         Self {
-            table: vec![Vec::with_capacity(2); graph.channels.len()],
             steps: [phase(Stage::Output), phase(Stage::Advance)],
-            chan_base,
+            producer,
             runs,
             graph,
             k: 0,
@@ -243,55 +265,65 @@ impl TickEngine {
     /// Runs the next tick (advancing over the previous one first); `None` once the last tick
     /// is past.
     pub fn tick(&mut self) -> Option<TickView<'_>> {
-        let Self {
-            graph,
-            runs,
-            steps,
-            chan_base,
-            table,
-            k,
-            started,
-            finished,
-        } = self;
-        if *started {
-            if *finished {
+        if self.started {
+            if self.finished {
                 return None;
             }
-            for &b in &graph.order {
-                runs[b].advance(*k);
+            for &b in &self.graph.order {
+                self.runs[b].advance(self.k);
             }
-            *k += 1;
+            self.k += 1;
         }
-        *started = true;
-        for c in table.iter_mut() {
-            c.clear();
-        }
-        for (phase, list) in steps.iter().enumerate() {
+        self.started = true;
+        let k = self.k;
+        for (phase, list) in self.steps.iter().enumerate() {
             for (b, feeds) in list {
-                let run = &mut runs[*b];
-                for &(i, src) in feeds {
-                    if let Some(m) = table[src].first() {
-                        run.feed(i, *m);
+                for &(i, sb, sp) in feeds {
+                    // Only a sample of this tick is fed (a producer later in the schedule
+                    // still holds its previous tick's: none is fed, as on a transport).
+                    if sb == *b {
+                        if let Some(m) = produced(&self.runs[sb], sp).copied() {
+                            if m.header().tick == k {
+                                self.runs[sb].feed(i, &m);
+                            }
+                        }
+                        continue;
+                    }
+                    let (src, dst) = pair(&mut self.runs, sb, *b);
+                    if let Some(m) = produced(src, sp) {
+                        if m.header().tick == k {
+                            dst.feed(i, m);
+                        }
                     }
                 }
-                let items = if phase == 0 {
-                    run.output(*k)
+                let run = &mut self.runs[*b];
+                if phase == 0 {
+                    run.output(k);
                 } else {
-                    run.hold(*k)
-                };
-                let base = chan_base[*b];
-                for (port, m) in items {
-                    table[base + port].push(*m);
+                    run.hold(k);
                 }
             }
         }
-        let last = runs.iter().any(BlockRun::is_last);
-        *finished = last;
+        let last = self.runs.iter().any(BlockRun::is_last);
+        self.finished = last;
         Some(TickView {
-            k: *k,
+            k,
             last,
-            channels: table,
+            runs: &self.runs,
+            producer: &self.producer,
         })
+    }
+}
+
+/// A shared borrow of `runs[a]` and a mutable one of `runs[b]` (a ≠ b).
+#[inline]
+fn pair(runs: &mut [BlockRun], a: usize, b: usize) -> (&BlockRun, &mut BlockRun) {
+    if a < b {
+        let (l, r) = runs.split_at_mut(b);
+        (&l[a], &mut r[0])
+    } else {
+        let (l, r) = runs.split_at_mut(a);
+        (&r[0], &mut l[b])
     }
 }
 
@@ -397,7 +429,7 @@ pub fn run_node<T: Transport>(
                     tick_ns,
                     k,
                 )?;
-                run.feed(i, m);
+                run.feed(i, &m);
             }
             let items = match stage {
                 Stage::Output => run.output(k),

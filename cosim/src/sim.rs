@@ -44,11 +44,11 @@ fn simulate_tick(
     while let Some(view) = eng.tick() {
         k = view.k;
         let st: PlantStateMsg = state
-            .and_then(|c| view.channels[c].first())
+            .and_then(|c| view.first(c))
             .and_then(|m| m.get())
             .unwrap_or_default();
         let d: DeflectionMsg = defl
-            .and_then(|c| view.channels[c].first())
+            .and_then(|c| view.first(c))
             .and_then(|m| m.get())
             .unwrap_or_default();
         let t = st.header.time_ns as f64 * 1e-9;
@@ -63,7 +63,7 @@ fn simulate_tick(
             gap_m: st.gap_m,
             force_n: st.force_n,
         };
-        for e in ev.map_or(&[][..], |c| &view.channels[c][..]) {
+        for e in ev.into_iter().flat_map(|c| view.channel(c)) {
             if let Some(kind) = e.get::<EventMsg>().and_then(|e| event_kind(e.kind)) {
                 events.push(Event { kind, t_s: t });
             }

@@ -353,7 +353,7 @@ impl PlantStep {
 
     /// Advances one tick of `h` seconds holding u, w and ẇ.
     pub fn advance(&mut self, u: f64, w: f64, wd: f64, h: f64) {
-        let p = self.params;
+        let p = &self.params;
         let sw = self.force_switch;
         let fixed = self.fixed_current;
         let f = move |_t: f64, x: &SVector<f64, 3>, dx: &mut SVector<f64, 3>| {
@@ -361,11 +361,11 @@ impl PlantStep {
             let gap_rate = x[1] - wd;
             let force = p.force_n(gap, x[2], sw);
             dx[0] = x[1];
-            dx[1] = vehicle_acc(&p, force);
+            dx[1] = vehicle_acc(p, force);
             dx[2] = if fixed {
                 0.0
             } else {
-                coil_di_dt(&p, gap, gap_rate, x[2], u)
+                coil_di_dt(p, gap, gap_rate, x[2], u)
             };
         };
         let n = self.substeps.max(1);
@@ -407,10 +407,19 @@ impl TrackStep {
 
     /// Advances one tick holding the magnet force.
     pub fn advance(&mut self, force: f64, h: f64) {
-        let p = self.params;
+        // beam_acc with its constants evaluated once a tick, in the same order of operations
+        // (the same bits): g + F/M − (2ξωₙ)ẇ − (ωₙωₙ)w.
+        let p = &self.params;
+        let wn = p.beam_omega_n();
+        let (g, mb, c, k) = (
+            p.gravity_m_s2,
+            p.beam_mass_kg,
+            2.0 * p.beam_damping_ratio * wn,
+            wn * wn,
+        );
         let f = move |_t: f64, x: &SVector<f64, 2>, dx: &mut SVector<f64, 2>| {
             dx[0] = x[1];
-            dx[1] = beam_acc(&p, x[0], x[1], force);
+            dx[1] = g + force / mb - c * x[1] - k * x[0];
         };
         let n = self.substeps.max(1);
         let dt = h / f64::from(n);

@@ -108,11 +108,11 @@ fn tick_engine(s: &Scenario, a: f64) -> Payloads {
     let mut eng = TickEngine::new(g, blocks, Clock::of(s));
     let mut out = Payloads::new();
     while let Some(v) = eng.tick() {
-        for (c, msgs) in v.channels.iter().enumerate() {
-            for m in msgs {
+        for (c, topic) in topics.iter().enumerate() {
+            for m in v.channel(c) {
                 let mut b = Vec::new();
                 encode_any(Encoding::Cdr, m, &mut b);
-                out.entry(topics[c].clone()).or_default().push(b);
+                out.entry(topic.clone()).or_default().push(b);
             }
         }
     }
