@@ -1,5 +1,8 @@
 //! `emslev analyze`: the linear analysis at the fixed point.
 
+/// Largest stability map: 16 M cells (each an eigenvalue problem; ~1 GB of output).
+const MAX_MAP_CELLS: usize = 16_000_000;
+
 use crate::{load, plot, print, usage, ScenarioArgs};
 use anyhow::{Context, Result};
 use clap::Subcommand;
@@ -243,7 +246,17 @@ pub(crate) fn analyze(what: Analyze) -> Result<()> {
             let s = load(&a)?;
             controlled(&s)?;
             let l = Linear::of(&Model::from_scenario(&s));
+            let cells = kp.n.saturating_mul(kd.n);
+            if cells > MAX_MAP_CELLS {
+                return Err(usage(format!(
+                    "--kp/--kd: {} × {} = {cells} cells; a stability map holds at most {MAX_MAP_CELLS} (4 000 × 4 000)",
+                    kp.n, kd.n
+                )));
+            }
             let lines = lines.unwrap_or(kd.n.max(200));
+            if lines > 100_000 {
+                return Err(usage(format!("--lines {lines}: at most 100000")));
+            }
             let map = analysis::stability_map(&l, kp, kd, s.controller.ki, lines)?;
             if let Some(p) = &csv {
                 let mut w = std::io::BufWriter::new(

@@ -6,6 +6,9 @@ use crate::{load, plot, print, usage, ScenarioArgs};
 use anyhow::{Context, Result};
 use clap::Subcommand;
 use emslev_cosim::analysis::GridRange;
+
+/// Largest sweep grid (points over all axes): 10 M points of a second's run is days of CPU.
+pub const MAX_SWEEP_POINTS: usize = 10_000_000;
 use emslev_cosim::sim::Engine;
 use serde_json::json;
 use std::path::PathBuf;
@@ -264,7 +267,19 @@ fn sweep(
             (i, n)
         }
     };
-    let total: usize = axes.iter().map(|x| x.range.n).product();
+    let total = axes
+        .iter()
+        .try_fold(1usize, |t, x| t.checked_mul(x.range.n))
+        .filter(|t| *t <= MAX_SWEEP_POINTS)
+        .ok_or_else(|| {
+            usage(format!(
+                "--grid: {} points; a sweep holds at most {MAX_SWEEP_POINTS} (split it into several sweeps or coarser axes)",
+                axes.iter()
+                    .map(|x| x.range.n.to_string())
+                    .collect::<Vec<_>>()
+                    .join(" × ")
+            ))
+        })?;
     // Validate every point before running any (bad keys fail fast, exit 2).
     for idx in [0, total.saturating_sub(1)] {
         emslev_cosim::study::sweep_point(&text, "sweep", &[], axes, idx).map_err(usage)?;

@@ -395,8 +395,14 @@ impl Scenario {
         let mut table: toml::Table =
             text.parse()
                 .map_err(|e: toml::de::Error| ConfigError::Syntax {
-                    origin: origin.to_string(),
-                    message: e.message().to_string(),
+                    origin: match e.span() {
+                        Some(r) => {
+                            let (line, col) = line_col(text, r.start);
+                            format!("{origin}:{line}:{col}")
+                        }
+                        None => origin.to_string(),
+                    },
+                    message: one_line(e.message()),
                 })?;
         for o in overrides {
             apply_override(&mut table, o)?;
@@ -410,7 +416,7 @@ impl Scenario {
                     } else {
                         key
                     },
-                    reason: e.inner().message().to_string(),
+                    reason: plain_words(e.inner().message()),
                 }
             })?;
         scenario.validate()?;
@@ -529,11 +535,36 @@ impl Scenario {
             return Err(invalid(
                 "sim.duration_s",
                 self.sim.duration_s,
-                "more than 1e10 ticks",
+                &format!(
+                    "is {:.3e} ticks of sim.tick_s = {}; at most 1e10 ticks",
+                    self.sim.duration_s / self.sim.tick_s,
+                    self.sim.tick_s
+                ),
             ));
         }
         if self.sim.rtol >= 1e-2 {
             return Err(invalid("sim.rtol", self.sim.rtol, "must be below 1e-2"));
+        }
+        if self.sim.rtol < MIN_RTOL {
+            return Err(invalid(
+                "sim.rtol",
+                self.sim.rtol,
+                &format!("is below what f64 arithmetic resolves (ε = 2.2e-16; the adaptive step would shrink without end); use at least {MIN_RTOL:e}"),
+            ));
+        }
+        if self.sim.substeps > MAX_SUBSTEPS {
+            return Err(invalid(
+                "sim.substeps",
+                f64::from(self.sim.substeps),
+                &format!("must be at most {MAX_SUBSTEPS} (RK4 steps per tick)"),
+            ));
+        }
+        if self.sim.duration_s * 1e9 >= MAX_TIME_NS {
+            return Err(invalid(
+                "sim.duration_s",
+                self.sim.duration_s,
+                "is past 2^63 ns (292 years) of simulated time: times are kept in u64 nanoseconds",
+            ));
         }
         if let Some(v) = self.sim.gap_limit_m {
             finite("sim.gap_limit_m", v)?;
@@ -741,7 +772,7 @@ fn finite(key: &str, v: f64) -> Result<(), ConfigError> {
 fn invalid(key: &str, v: f64, reason: &str) -> ConfigError {
     ConfigError::Invalid {
         key: key.to_string(),
-        value: format!("{v}"),
+        value: short_number(v),
         reason: reason.to_string(),
     }
 }
@@ -751,7 +782,7 @@ fn invalid(key: &str, v: f64, reason: &str) -> ConfigError {
 /// string, so `--set model.kind=coupled` works without quotes.
 fn apply_override(table: &mut toml::Table, text: &str) -> Result<(), ConfigError> {
     let bad = |reason: &str| ConfigError::Override {
-        text: text.to_string(),
+        text: cut(text, 120),
         reason: reason.to_string(),
     };
     let (path, raw) = text
@@ -880,5 +911,64 @@ mod tests {
         let s = load("", &["sim.tick_s=1e-5", "sim.duration_s=1"]).unwrap();
         assert_eq!(s.ticks(), 100_000);
         assert_eq!(s.tick_ns(), 10_000);
+    }
+}
+
+/// Smallest `sim.rtol`: a few hundred ε of f64; below it the adaptive integrator's error
+/// estimate is rounding noise and its step shrinks without end.
+pub const MIN_RTOL: f64 = 1e-13;
+
+/// Largest `sim.substeps` (RK4 steps per tick).
+pub const MAX_SUBSTEPS: u32 = 1_000_000;
+
+/// Simulated times are u64 nanoseconds; runs stay below 2^63 ns.
+const MAX_TIME_NS: f64 = 9.2e18;
+
+/// 1-based line and column of byte `at` in `text`.
+fn line_col(text: &str, at: usize) -> (usize, usize) {
+    let before = &text[..at.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, col)
+}
+
+/// A parser message on one line, cut to a sensible length.
+fn one_line(m: &str) -> String {
+    let s = m.split_whitespace().collect::<Vec<_>>().join(" ");
+    cut(&s, 200)
+}
+
+/// `s` cut to `n` characters (with … when cut).
+pub fn cut(s: &str, n: usize) -> String {
+    if s.chars().count() <= n {
+        s.to_string()
+    } else {
+        format!("{}…", s.chars().take(n).collect::<String>())
+    }
+}
+
+/// A serde message in the words of a scenario file: "unknown variant" is an unknown value, and
+/// so on; one line, cut to a sensible length.
+fn plain_words(m: &str) -> String {
+    let s = one_line(m)
+        .replace("unknown variant", "unknown value")
+        .replace("unit variant", "a name")
+        .replace("expected variant", "expected a name")
+        .replace("newtype variant", "a value")
+        .replace("invalid type: ", "wrong type: ")
+        .replace("expected f64", "expected a number")
+        .replace("expected u64", "expected a whole number ≥ 0")
+        .replace("expected u32", "expected a whole number ≥ 0")
+        .replace("expected usize", "expected a whole number ≥ 0")
+        .replace("expected a boolean", "expected true or false");
+    cut(&s, 240)
+}
+
+/// A number as a user would write it: plain in 1e-4 ≤ |v| < 1e9 (and 0), else with an exponent.
+fn short_number(v: f64) -> String {
+    if v == 0.0 || (1e-4..1e9).contains(&v.abs()) || !v.is_finite() {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
     }
 }
