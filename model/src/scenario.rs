@@ -821,6 +821,65 @@ fn apply_override(table: &mut toml::Table, text: &str) -> Result<(), ConfigError
     Ok(())
 }
 
+/// Smallest `sim.rtol`: a few hundred ε of f64; below it the adaptive integrator's error
+/// estimate is rounding noise and its step shrinks without end.
+pub const MIN_RTOL: f64 = 1e-13;
+
+/// Largest `sim.substeps` (RK4 steps per tick).
+pub const MAX_SUBSTEPS: u32 = 1_000_000;
+
+/// Simulated times are u64 nanoseconds; runs stay below 2^63 ns.
+const MAX_TIME_NS: f64 = 9.2e18;
+
+/// 1-based line and column of byte `at` in `text`.
+fn line_col(text: &str, at: usize) -> (usize, usize) {
+    let before = &text[..at.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, col)
+}
+
+/// A parser message on one line, cut to a sensible length.
+fn one_line(m: &str) -> String {
+    let s = m.split_whitespace().collect::<Vec<_>>().join(" ");
+    cut(&s, 200)
+}
+
+/// `s` cut to `n` characters (with … when cut).
+pub fn cut(s: &str, n: usize) -> String {
+    if s.chars().count() <= n {
+        s.to_string()
+    } else {
+        format!("{}…", s.chars().take(n).collect::<String>())
+    }
+}
+
+/// A serde message in the words of a scenario file: "unknown variant" is an unknown value, and
+/// so on; one line, cut to a sensible length.
+fn plain_words(m: &str) -> String {
+    let s = one_line(m)
+        .replace("unknown variant", "unknown value")
+        .replace("unit variant", "a name")
+        .replace("expected variant", "expected a name")
+        .replace("newtype variant", "a value")
+        .replace("invalid type: ", "wrong type: ")
+        .replace("expected f64", "expected a number")
+        .replace("expected u64", "expected a whole number ≥ 0")
+        .replace("expected u32", "expected a whole number ≥ 0")
+        .replace("expected usize", "expected a whole number ≥ 0")
+        .replace("expected a boolean", "expected true or false");
+    cut(&s, 240)
+}
+
+/// A number as a user would write it: plain in 1e-4 ≤ |v| < 1e9 (and 0), else with an exponent.
+fn short_number(v: f64) -> String {
+    if v == 0.0 || (1e-4..1e9).contains(&v.abs()) || !v.is_finite() {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -911,64 +970,5 @@ mod tests {
         let s = load("", &["sim.tick_s=1e-5", "sim.duration_s=1"]).unwrap();
         assert_eq!(s.ticks(), 100_000);
         assert_eq!(s.tick_ns(), 10_000);
-    }
-}
-
-/// Smallest `sim.rtol`: a few hundred ε of f64; below it the adaptive integrator's error
-/// estimate is rounding noise and its step shrinks without end.
-pub const MIN_RTOL: f64 = 1e-13;
-
-/// Largest `sim.substeps` (RK4 steps per tick).
-pub const MAX_SUBSTEPS: u32 = 1_000_000;
-
-/// Simulated times are u64 nanoseconds; runs stay below 2^63 ns.
-const MAX_TIME_NS: f64 = 9.2e18;
-
-/// 1-based line and column of byte `at` in `text`.
-fn line_col(text: &str, at: usize) -> (usize, usize) {
-    let before = &text[..at.min(text.len())];
-    let line = before.matches('\n').count() + 1;
-    let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
-    (line, col)
-}
-
-/// A parser message on one line, cut to a sensible length.
-fn one_line(m: &str) -> String {
-    let s = m.split_whitespace().collect::<Vec<_>>().join(" ");
-    cut(&s, 200)
-}
-
-/// `s` cut to `n` characters (with … when cut).
-pub fn cut(s: &str, n: usize) -> String {
-    if s.chars().count() <= n {
-        s.to_string()
-    } else {
-        format!("{}…", s.chars().take(n).collect::<String>())
-    }
-}
-
-/// A serde message in the words of a scenario file: "unknown variant" is an unknown value, and
-/// so on; one line, cut to a sensible length.
-fn plain_words(m: &str) -> String {
-    let s = one_line(m)
-        .replace("unknown variant", "unknown value")
-        .replace("unit variant", "a name")
-        .replace("expected variant", "expected a name")
-        .replace("newtype variant", "a value")
-        .replace("invalid type: ", "wrong type: ")
-        .replace("expected f64", "expected a number")
-        .replace("expected u64", "expected a whole number ≥ 0")
-        .replace("expected u32", "expected a whole number ≥ 0")
-        .replace("expected usize", "expected a whole number ≥ 0")
-        .replace("expected a boolean", "expected true or false");
-    cut(&s, 240)
-}
-
-/// A number as a user would write it: plain in 1e-4 ≤ |v| < 1e9 (and 0), else with an exponent.
-fn short_number(v: f64) -> String {
-    if v == 0.0 || (1e-4..1e9).contains(&v.abs()) || !v.is_finite() {
-        format!("{v}")
-    } else {
-        format!("{v:e}")
     }
 }
