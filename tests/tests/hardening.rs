@@ -1,3 +1,4 @@
+#![allow(clippy::unwrap_used, clippy::disallowed_methods)] // tests: panics are failures; wall clock only for time-outs
 //! Issue 8 (hardening), with the real binaries: bad input gets one clear line naming the
 //! problem and exit 2 before anything starts; a record is never lost or trusted blindly.
 
