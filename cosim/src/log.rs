@@ -36,6 +36,30 @@ pub enum LogError {
         /// Error.
         source: codec::CodecError,
     },
+    /// Not an MCAP file at all.
+    #[error("{path}: not an MCAP file ({reason})")]
+    NotMcap {
+        /// File.
+        path: String,
+        /// What was found.
+        reason: String,
+    },
+    /// An MCAP file, but not an emslev record.
+    #[error("{path}: not an emslev record (channels {channels}; no `run` metadata)")]
+    NotEmslev {
+        /// File.
+        path: String,
+        /// Its channels.
+        channels: String,
+    },
+    /// Chunks that fail their CRC or do not decode.
+    #[error("{path}: corrupt record: {spans}")]
+    Corrupt {
+        /// File.
+        path: String,
+        /// What is corrupt where.
+        spans: String,
+    },
     /// Not an emslev recording.
     #[error("{path}: {reason}")]
     Content {
@@ -261,95 +285,370 @@ pub struct Recording {
     pub attachment_data: Vec<(String, String, Vec<u8>)>,
     /// The file was cut short (no valid end); `channels` holds what could be read.
     pub recovered: bool,
+    /// Chunks whose CRC or content did not check out: skipped, never passed on.
+    pub corrupt: Vec<CorruptSpan>,
+}
+
+/// A part of a record that could not be trusted.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CorruptSpan {
+    /// Bytes of the file read when it was found (about where it is).
+    pub offset: u64,
+    /// Its first message's time  [ns], where known.
+    pub start_ns: Option<u64>,
+    /// Its last message's time  [ns], where known.
+    pub end_ns: Option<u64>,
+    /// The channels it held, where known.
+    pub channels: Vec<String>,
+    /// What was wrong.
+    pub reason: String,
+}
+
+impl std::fmt::Display for CorruptSpan {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match (self.start_ns, self.end_ns) {
+            (Some(a), Some(b)) => write!(
+                f,
+                "chunk t = {:.6} .. {:.6} s",
+                a as f64 * 1e-9,
+                b as f64 * 1e-9
+            )?,
+            _ => write!(f, "near byte {}", self.offset)?,
+        }
+        if !self.channels.is_empty() {
+            write!(f, " ({})", self.channels.join(", "))?;
+        }
+        write!(f, ": {}", self.reason)
+    }
+}
+
+/// A message's channel while a record is scanned: its topic and what is kept of it.
+pub struct MessageChannel<'a> {
+    /// Topic.
+    pub topic: &'a str,
+    /// The channel's data (push to `messages` to keep the payload).
+    pub data: &'a mut ChannelData,
+    /// The metadata records read so far (emslev writes the scenario's before any message).
+    pub metadata: &'a BTreeMap<String, BTreeMap<String, String>>,
+}
+
+/// Largest record a reader accepts (a chunk holds 0.1 s of a run: a few MB).
+const MAX_RECORD_BYTES: usize = 256 << 20;
+
+/// Decompresses a chunk's records into `out` and checks its CRC.
+fn open_chunk(
+    h: &mcap::records::ChunkHeader,
+    data: &[u8],
+    out: &mut Vec<u8>,
+) -> Result<(), String> {
+    out.clear();
+    if h.uncompressed_size > MAX_RECORD_BYTES as u64 {
+        return Err(format!("claims {} bytes uncompressed", h.uncompressed_size));
+    }
+    match h.compression.as_str() {
+        "" => out.extend_from_slice(data),
+        "zstd" => {
+            *out = zstd::bulk::decompress(data, h.uncompressed_size as usize)
+                .map_err(|e| format!("does not decompress: {e}"))?;
+        }
+        other => return Err(format!("unknown compression {other:?}")),
+    }
+    if out.len() as u64 != h.uncompressed_size {
+        return Err(format!(
+            "{} bytes uncompressed, header says {}",
+            out.len(),
+            h.uncompressed_size
+        ));
+    }
+    if h.uncompressed_crc != 0 {
+        let crc = crc32fast::hash(out);
+        if crc != h.uncompressed_crc {
+            return Err(format!(
+                "CRC mismatch (stored {:08x}, computed {crc:08x}): a corrupt chunk, its messages are not used",
+                h.uncompressed_crc
+            ));
+        }
+    }
+    Ok(())
 }
 
 impl Recording {
     /// Reads a file; a file cut off mid-chunk (killed recorder) is read up to its last
     /// complete record and marked `recovered`.
+    ///
+    /// Refused: a file that is not MCAP ([`LogError::NotMcap`]), an MCAP file that is not an
+    /// emslev record ([`LogError::NotEmslev`]), and one with a corrupt chunk
+    /// ([`LogError::Corrupt`]; `replay recover` keeps the intact chunks around it).
     pub fn read(path: &Path) -> Result<Self, LogError> {
-        Self::read_topics(path, None)
+        Self::read_topics(path, None)?.trusted()
+    }
+
+    /// Like [`Recording::read`], but a corrupt chunk is skipped and listed in `corrupt`.
+    pub fn read_lenient(path: &Path) -> Result<Self, LogError> {
+        let r = Self::read_topics(path, None)?;
+        r.require_emslev()?;
+        Ok(r)
+    }
+
+    /// Itself if it is an emslev record without corrupt chunks.
+    pub fn trusted(self) -> Result<Self, LogError> {
+        self.require_emslev()?;
+        if !self.corrupt.is_empty() {
+            return Err(LogError::Corrupt {
+                path: self.path.clone(),
+                spans: self
+                    .corrupt
+                    .iter()
+                    .map(|c| c.to_string())
+                    .collect::<Vec<_>>()
+                    .join("; "),
+            });
+        }
+        Ok(self)
+    }
+
+    /// An emslev record: its `run` metadata, or channels of emslev's schemas.
+    pub fn require_emslev(&self) -> Result<(), LogError> {
+        let ours = self.metadata.contains_key("run")
+            || self
+                .channels
+                .values()
+                .any(|c| c.schema.starts_with("emslev_msgs/"));
+        if ours {
+            return Ok(());
+        }
+        let chans: Vec<String> = self
+            .channels
+            .iter()
+            .take(8)
+            .map(|(t, c)| format!("{t} [{}]", crate::scenario::cut(&c.schema, 40)))
+            .collect();
+        Err(LogError::NotEmslev {
+            path: self.path.clone(),
+            channels: if chans.is_empty() {
+                "none".into()
+            } else {
+                chans.join(", ")
+            },
+        })
     }
 
     /// Like [`Recording::read`], but keeps the payloads of the listed topics only (the others
     /// are counted): a summary of a long run needs three channels, not all of them in memory.
     pub fn read_topics(path: &Path, keep: Option<&[&str]>) -> Result<Self, LogError> {
+        Self::scan(path, &mut |c, t, d| {
+            if keep.is_none_or(|k| k.contains(&c.topic)) {
+                c.data.messages.push((t, d.to_vec()));
+            }
+        })
+    }
+
+    /// Reads a file front to back in bounded memory (a chunk at a time, whatever the file's
+    /// size), calling `on_message` with every message; channels, metadata and attachments
+    /// are kept, message payloads only where `on_message` keeps them.
+    ///
+    /// Every chunk's CRC is checked: a corrupt chunk is skipped and listed in `corrupt`
+    /// (with its time span and channels), never passed on. A file cut short is read to its
+    /// last complete record and marked `recovered`. A file that is not MCAP at all is
+    /// [`LogError::NotMcap`].
+    pub fn scan(
+        path: &Path,
+        on_message: &mut dyn FnMut(MessageChannel<'_>, u64, &[u8]),
+    ) -> Result<Self, LogError> {
+        use mcap::records::Record;
+        use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
+        use std::io::Read;
         let p = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|source| LogError::Io {
+        let io = |source| LogError::Io {
             path: p.clone(),
             source,
-        })?;
+        };
+        let meta = std::fs::metadata(path).map_err(io)?;
+        if !meta.is_file() {
+            return Err(LogError::NotMcap {
+                path: p.clone(),
+                reason: "not a regular file".into(),
+            });
+        }
+        let mut f = std::fs::File::open(path).map_err(io)?;
         let mut rec = Recording {
             path: p.clone(),
             ..Default::default()
         };
-        let complete = bytes.len() >= 16 && bytes[bytes.len() - 8..] == mcap::MAGIC[..];
-        rec.recovered = !complete;
-        let opts: enumset::EnumSet<mcap::read::Options> = if complete {
-            enumset::EnumSet::empty()
-        } else {
-            mcap::read::Options::IgnoreEndMagic.into()
-        };
-        let stream =
-            mcap::read::ChunkFlattener::new_with_options(&bytes, opts).map_err(|source| {
-                LogError::Mcap {
-                    path: p.clone(),
-                    source,
-                }
-            })?;
+        let mut reader = LinearReader::new_with_options(
+            LinearReaderOptions::default()
+                .with_skip_end_magic(false)
+                .with_emit_chunks(true)
+                .with_record_length_limit(MAX_RECORD_BYTES),
+        );
         let mut schemas: HashMap<u16, (String, String, Vec<u8>)> = HashMap::new();
         let mut chans: HashMap<u16, String> = HashMap::new();
-        for r in stream {
-            let r = match r {
-                Ok(r) => r,
+        let mut offset: u64 = 0;
+        let mut seen_magic = false;
+        let mut ended = false;
+        let mut eof = false;
+        let mut chunk_buf: Vec<u8> = Vec::new();
+        while let Some(ev) = reader.next_event() {
+            let ev = match ev {
+                Ok(ev) => ev,
                 Err(e) => {
-                    if complete {
-                        return Err(LogError::Mcap { path: p, source: e });
+                    if !seen_magic {
+                        return Err(LogError::NotMcap {
+                            path: p.clone(),
+                            reason: format!("{e}"),
+                        });
                     }
+                    if eof || matches!(e, mcap::McapError::UnexpectedEof) {
+                        rec.recovered = true;
+                        break;
+                    }
+                    // A broken record frame: nothing after it can be located.
+                    rec.recovered = true;
+                    rec.corrupt.push(CorruptSpan {
+                        offset,
+                        start_ns: None,
+                        end_ns: None,
+                        channels: Vec::new(),
+                        reason: format!("unreadable from here on: {e}"),
+                    });
                     break;
                 }
             };
-            use mcap::records::Record;
-            match r {
-                Record::Schema { header, data } => {
-                    schemas.insert(
-                        header.id,
-                        (
-                            header.name.clone(),
-                            header.encoding.clone(),
-                            data.into_owned(),
-                        ),
-                    );
-                }
-                Record::Channel(c) => {
-                    chans.insert(c.id, c.topic.clone());
-                    let e = rec.channels.entry(c.topic.clone()).or_default();
-                    e.encoding = c.message_encoding.clone();
-                    if let Some((n, enc, d)) = schemas.get(&c.schema_id) {
-                        e.schema = n.clone();
-                        e.schema_encoding = enc.clone();
-                        e.schema_data = d.clone();
-                    }
-                }
-                Record::Message { header, data } => {
-                    if let Some(t) = chans.get(&header.channel_id) {
-                        let wanted = keep.is_none_or(|k| k.contains(&t.as_str()));
-                        if let Some(c) = rec.channels.get_mut(t) {
-                            c.count += 1;
-                            c.last_log_time = Some(header.log_time);
-                            if wanted {
-                                c.messages.push((header.log_time, data.into_owned()));
-                            }
+            match ev {
+                LinearReadEvent::ReadRequest(n) => {
+                    let buf = reader.insert(n.min(8 << 20));
+                    let got = f.read(buf).map_err(io)?;
+                    reader.notify_read(got);
+                    if got == 0 {
+                        if !seen_magic {
+                            return Err(LogError::NotMcap {
+                                path: p.clone(),
+                                reason: "too short to be an MCAP file".into(),
+                            });
+                        }
+                        eof = true;
+                        if !ended {
+                            rec.recovered = true;
+                            break;
                         }
                     }
+                    offset += got as u64;
                 }
-                Record::Metadata(m) => {
-                    rec.metadata.insert(m.name.clone(), m.metadata.clone());
+                LinearReadEvent::Record { opcode, data } => {
+                    seen_magic = true;
+                    let r = mcap::parse_record(opcode, data).map_err(|source| LogError::Mcap {
+                        path: p.clone(),
+                        source,
+                    })?;
+                    let mut visit = |r: Record<'_>, rec: &mut Recording| match r {
+                        Record::Schema { header, data } => {
+                            schemas.insert(
+                                header.id,
+                                (
+                                    header.name.clone(),
+                                    header.encoding.clone(),
+                                    data.into_owned(),
+                                ),
+                            );
+                        }
+                        Record::Channel(c) => {
+                            chans.insert(c.id, c.topic.clone());
+                            let e = rec.channels.entry(c.topic.clone()).or_default();
+                            e.encoding = c.message_encoding.clone();
+                            if let Some((n, enc, d)) = schemas.get(&c.schema_id) {
+                                e.schema = n.clone();
+                                e.schema_encoding = enc.clone();
+                                e.schema_data = d.clone();
+                            }
+                        }
+                        Record::Message { header, data } => {
+                            if let Some(t) = chans.get(&header.channel_id) {
+                                if let Some(c) = rec.channels.get_mut(t) {
+                                    c.count += 1;
+                                    c.last_log_time = Some(header.log_time);
+                                    on_message(
+                                        MessageChannel {
+                                            topic: t,
+                                            data: c,
+                                            metadata: &rec.metadata,
+                                        },
+                                        header.log_time,
+                                        &data,
+                                    );
+                                }
+                            }
+                        }
+                        Record::Metadata(m) => {
+                            rec.metadata.insert(m.name.clone(), m.metadata.clone());
+                        }
+                        Record::Attachment { header, data, .. } => {
+                            rec.attachments.push((header.name.clone(), data.len()));
+                            rec.attachment_data.push((
+                                header.name.clone(),
+                                header.media_type.clone(),
+                                data.into_owned(),
+                            ));
+                        }
+                        Record::DataEnd(_) | Record::Footer(_) => ended = true,
+                        _ => {}
+                    };
+                    match r {
+                        Record::Chunk { header, data } => {
+                            match open_chunk(&header, &data, &mut chunk_buf) {
+                                Ok(()) => {
+                                    let plain = mcap::records::ChunkHeader {
+                                        compression: String::new(),
+                                        compressed_size: chunk_buf.len() as u64,
+                                        ..header
+                                    };
+                                    let inner = mcap::read::ChunkReader::new(plain, &chunk_buf)
+                                        .map_err(|source| LogError::Mcap {
+                                            path: p.clone(),
+                                            source,
+                                        })?;
+                                    for r in inner {
+                                        match r {
+                                            Ok(r) => visit(r, &mut rec),
+                                            Err(e) => {
+                                                rec.corrupt.push(CorruptSpan {
+                                                    offset,
+                                                    start_ns: Some(header.message_start_time),
+                                                    end_ns: Some(header.message_end_time),
+                                                    channels: Vec::new(),
+                                                    reason: format!("a record inside: {e}"),
+                                                });
+                                                break;
+                                            }
+                                        }
+                                    }
+                                }
+                                Err(reason) => rec.corrupt.push(CorruptSpan {
+                                    offset,
+                                    start_ns: Some(header.message_start_time),
+                                    end_ns: Some(header.message_end_time),
+                                    channels: Vec::new(),
+                                    reason,
+                                }),
+                            }
+                        }
+                        Record::MessageIndex(ix) => {
+                            // Follows its chunk: names the channels a corrupt chunk held.
+                            if let Some(c) = rec.corrupt.last_mut().filter(|c| c.offset == offset) {
+                                if let Some(t) = chans.get(&ix.channel_id) {
+                                    c.channels.push(t.clone());
+                                }
+                            }
+                        }
+                        other => visit(other, &mut rec),
+                    }
                 }
-                Record::Attachment { header, data, .. } => {
-                    rec.attachments.push((header.name.clone(), data.len()))
-                }
-                _ => {}
             }
+        }
+        if !seen_magic {
+            return Err(LogError::NotMcap {
+                path: p,
+                reason: "empty".into(),
+            });
         }
         Ok(rec)
     }

@@ -6,7 +6,7 @@ use crate::graph::Graph;
 use crate::log::{LogError, McapSink, Recording};
 use crate::msg::{names, AnyMsg, EventMsg, Stamped};
 use crate::runner::{BlockRun, Clock};
-use crate::sim::{event_kind, summarize, Engine, Event, Summary};
+use crate::sim::{event_kind, Engine, Event, Summary};
 use crate::{ConfigError, Scenario};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -71,6 +71,10 @@ pub struct RecordSummary {
     pub metrics: Option<Summary>,
     /// Target gap of the recorded scenario  [m].
     pub target_gap_m: Option<f64>,
+    /// Corrupt chunks skipped (time span, channels, what was wrong).
+    pub corrupt: Vec<String>,
+    /// Where the data contradicts the metadata or itself.
+    pub problems: Vec<String>,
 }
 
 /// The physical events of a recording.
@@ -87,9 +91,186 @@ pub fn events_of(rec: &Recording) -> Result<Vec<Event>, LogError> {
         .collect())
 }
 
-/// Summarises a recording (also one cut short by a crash).
+/// What a streaming pass over a record gives: the record's description (no payloads kept),
+/// the run's metrics, its physical events, and what in the data contradicts the metadata.
+pub struct Streamed {
+    /// Channels, counts, metadata, attachments, corrupt chunks.
+    pub rec: Recording,
+    /// Metrics of the plant state, if there is any (and a scenario to measure it against).
+    pub metrics: Option<Summary>,
+    /// Physical events.
+    pub events: Vec<Event>,
+    /// Where the data contradicts the metadata or itself (ticks out of order, counts).
+    pub problems: Vec<String>,
+    /// Plant state samples read.
+    pub states: u64,
+}
+
+/// At most this many physical events are kept from a record (a run ends at its first).
+const MAX_EVENTS: usize = 10_000;
+
+/// Reads a record once, in bounded memory whatever its length, computing the run's metrics
+/// as it goes (against `scenario`, or the record's own). Every emslev reader of a whole
+/// record's metrics goes through here.
+pub fn stream_summary(path: &Path, scenario: Option<&Scenario>) -> Result<Streamed, ReplayError> {
+    use crate::msg::{DeflectionMsg, PlantStateMsg};
+    use crate::sim::{Metrics, Sample};
+    let mut own: Option<Option<Scenario>> = None;
+    let mut metrics: Option<Metrics> = None;
+    let mut last = Sample::default();
+    let mut last_tick: Option<u64> = None;
+    let mut defl: (u64, DeflectionMsg) = (u64::MAX, DeflectionMsg::default());
+    let mut events = Vec::new();
+    let mut problems: Vec<String> = Vec::new();
+    let mut states: u64 = 0;
+    let mut tick_ns: Option<u64> = None;
+    let mut bad_decode: Option<String> = None;
+    let rec = Recording::scan(path, &mut |c, t, data| {
+        let enc = crate::codec::Encoding::from_message_encoding(&c.data.encoding);
+        let Some(enc) = enc else { return };
+        match c.topic {
+            names::STATE => {
+                let Ok(m) = crate::codec::decode::<PlantStateMsg>(enc, data) else {
+                    bad_decode.get_or_insert_with(|| format!("{} at t = {t} ns", c.topic));
+                    return;
+                };
+                if tick_ns.is_none() {
+                    tick_ns = c
+                        .metadata
+                        .get("run")
+                        .and_then(|r| r.get("tick_ns"))
+                        .and_then(|v| v.parse().ok());
+                }
+                let k = m.header.tick;
+                let expect = last_tick.map_or(0, |l| l + 1);
+                if k != expect && problems.len() < 20 {
+                    problems.push(format!(
+                        "{}: tick {k} follows tick {} (expected {expect})",
+                        c.topic,
+                        last_tick.map_or("none".into(), |l| l.to_string())
+                    ));
+                }
+                if let Some(h) = tick_ns {
+                    if m.header.time_ns != k.wrapping_mul(h) && problems.len() < 20 {
+                        problems.push(format!(
+                            "{}: tick {k} at {} ns, but the metadata's tick is {h} ns",
+                            c.topic, m.header.time_ns
+                        ));
+                    }
+                }
+                last_tick = Some(k);
+                states += 1;
+                if metrics.is_none() {
+                    let sc = match scenario {
+                        Some(s) => Some(s.clone()),
+                        None => own
+                            .get_or_insert_with(|| {
+                                c.metadata
+                                    .get("scenario")
+                                    .and_then(|m| m.get("toml"))
+                                    .and_then(|t| {
+                                        Scenario::from_toml_str(t, "the record's scenario", &[])
+                                            .ok()
+                                    })
+                            })
+                            .clone(),
+                    };
+                    if let Some(s) = sc {
+                        metrics = Some(Metrics::new(s.magnet.target_gap_m, s.ticks()));
+                    }
+                }
+                let ts = m.header.time_ns as f64 * 1e-9;
+                if let Some(mt) = metrics.as_mut() {
+                    mt.push(ts, m.gap_m, m.current_a);
+                }
+                let d = if defl.0 == k {
+                    defl.1
+                } else {
+                    DeflectionMsg::default()
+                };
+                last = Sample {
+                    t_s: ts,
+                    z_m: m.position_m,
+                    zdot_m_s: m.velocity_m_s,
+                    w_m: d.deflection_m,
+                    wdot_m_s: d.deflection_rate_m_s,
+                    current_a: m.current_a,
+                    voltage_v: m.voltage_v,
+                    gap_m: m.gap_m,
+                    force_n: m.force_n,
+                };
+            }
+            names::DEFLECTION => {
+                if let Ok(d) = crate::codec::decode::<DeflectionMsg>(enc, data) {
+                    defl = (d.header.tick, d);
+                }
+            }
+            names::EVENTS => {
+                if let Ok(e) = crate::codec::decode::<EventMsg>(enc, data) {
+                    if let Some(kind) = event_kind(e.kind) {
+                        if events.len() < MAX_EVENTS {
+                            events.push(Event {
+                                kind,
+                                t_s: e.header.time_ns as f64 * 1e-9,
+                            });
+                        }
+                    }
+                }
+            }
+            _ => {}
+        }
+    })?;
+    if let Some(b) = bad_decode {
+        problems.push(format!("undecodable plant state message(s), first: {b}"));
+    }
+    // A file rewritten by `replay recover` around a corrupt chunk says so: its gaps and counts
+    // are explained.
+    if let Some(r) = rec.metadata.get("result") {
+        if r.contains_key("skipped") {
+            problems.retain(|p| !p.contains(" follows tick "));
+        }
+    }
+    if let Some(r) = rec
+        .metadata
+        .get("result")
+        .filter(|r| !r.contains_key("recovered_from"))
+    {
+        let n = |k: &str| r.get(k).and_then(|v| v.parse::<u64>().ok());
+        let total: u64 = rec.channels.values().map(|c| c.count as u64).sum();
+        if let Some(w) = n("written").filter(|w| *w != total && rec.corrupt.is_empty()) {
+            problems.push(format!(
+                "the recorder wrote {w} messages (result metadata), the file holds {total}"
+            ));
+        }
+        if let Some(t) = n("ticks_written") {
+            if rec.channels.contains_key(names::STATE) && t != states && rec.corrupt.is_empty() {
+                problems.push(format!(
+                    "the recorder wrote {t} ticks (result metadata), the file holds {states} plant states"
+                ));
+            }
+        }
+    }
+    let sc = scenario.cloned().or_else(|| own.flatten());
+    let summary = match (metrics, sc) {
+        (Some(m), Some(s)) if states > 0 => {
+            Some(m.summary(Engine::Cosim, &s, states - 1, last, events.clone(), None))
+        }
+        _ => None,
+    };
+    Ok(Streamed {
+        rec,
+        metrics: summary,
+        events,
+        problems,
+        states,
+    })
+}
+
+/// Summarises a recording (also one cut short by a crash), in bounded memory.
 pub fn summary(path: &Path) -> Result<RecordSummary, ReplayError> {
-    let rec = Recording::read_topics(path, Some(&SUMMARY_TOPICS))?;
+    let st = stream_summary(path, None)?;
+    st.rec.require_emslev()?;
+    let rec = &st.rec;
     let channels = rec.counts();
     let last_ns = rec
         .channels
@@ -97,14 +278,7 @@ pub fn summary(path: &Path) -> Result<RecordSummary, ReplayError> {
         .filter_map(|c| c.last_log_time)
         .max()
         .unwrap_or(0);
-    let samples = rec.samples()?;
-    let sc = scenario_of(&rec, &[]).ok();
-    let metrics = match &sc {
-        Some(s) if !samples.is_empty() => {
-            Some(summarize(&samples, Engine::Cosim, s, events_of(&rec)?))
-        }
-        _ => None,
-    };
+    let sc = scenario_of(rec, &[]).ok();
     Ok(RecordSummary {
         path: rec.path.clone(),
         messages: channels.values().sum(),
@@ -117,21 +291,37 @@ pub fn summary(path: &Path) -> Result<RecordSummary, ReplayError> {
             .get("latency")
             .and_then(|m| m.get("plan"))
             .cloned(),
-        events: events_of(&rec)?,
+        events: st.events.clone(),
         complete: rec
             .metadata
             .get("result")
             .and_then(|m| m.get("complete"))
             .map(|v| v == "true"),
-        metrics,
+        metrics: st.metrics,
         target_gap_m: sc.map(|s| s.magnet.target_gap_m),
+        corrupt: rec.corrupt.iter().map(|c| c.to_string()).collect(),
+        problems: st.problems,
     })
+}
+
+/// What `recover` wrote and skipped.
+#[derive(Debug, Clone, Serialize)]
+pub struct Recovered {
+    /// Messages written.
+    pub messages: u64,
+    /// Corrupt chunks left out (time span, channels, what was wrong).
+    pub skipped: Vec<String>,
+    /// Attachments kept.
+    pub attachments: Vec<String>,
 }
 
 /// Rewrites a (possibly truncated) recording as a valid MCAP with everything readable.
 /// Returns the messages written.
-pub fn recover(input: &Path, output: &Path) -> Result<u64, ReplayError> {
-    let rec = Recording::read(input)?;
+///
+/// Corrupt chunks are skipped (the intact ones around them are kept) and listed in the
+/// output's `result` metadata (`skipped`); attachments (`scenario.toml`) are kept.
+pub fn recover(input: &Path, output: &Path) -> Result<Recovered, ReplayError> {
+    let rec = Recording::read_lenient(input)?;
     let tick_s: f64 = rec
         .metadata
         .get("run")
@@ -159,6 +349,11 @@ pub fn recover(input: &Path, output: &Path) -> Result<u64, ReplayError> {
     result
         .entry("complete".into())
         .or_insert_with(|| "false".into());
+    let skipped: Vec<String> = rec.corrupt.iter().map(|c| c.to_string()).collect();
+    if !skipped.is_empty() {
+        result.insert("complete".into(), "false".into());
+        result.insert("skipped".into(), skipped.join("; "));
+    }
     sink.metadata("result", result)?;
     for (name, media, data) in &rec.attachment_data {
         sink.attach(name, media, data)?;
@@ -186,7 +381,11 @@ pub fn recover(input: &Path, output: &Path) -> Result<u64, ReplayError> {
     for (t, _, id, d) in all {
         sink.write_raw(id, t, d)?;
     }
-    Ok(sink.finish()?)
+    Ok(Recovered {
+        messages: sink.finish()?,
+        skipped,
+        attachments: rec.attachment_data.iter().map(|a| a.0.clone()).collect(),
+    })
 }
 
 /// Writes the plant trajectory as CSV (the columns of `simulate --csv`).

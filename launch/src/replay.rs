@@ -86,7 +86,11 @@ pub enum Replay {
 pub(crate) fn replay(what: Replay) -> Result<i32> {
     use emslev_cosim::replay as rp;
     let read_err = |e: rp::ReplayError| match e {
-        rp::ReplayError::Log(emslev_cosim::log::LogError::Io { .. })
+        rp::ReplayError::Log(
+            emslev_cosim::log::LogError::Io { .. }
+            | emslev_cosim::log::LogError::NotMcap { .. }
+            | emslev_cosim::log::LogError::NotEmslev { .. },
+        )
         | rp::ReplayError::Config(_)
         | rp::ReplayError::Missing(_) => usage(e),
         other => anyhow::Error::new(other),
@@ -125,8 +129,23 @@ pub(crate) fn replay(what: Replay) -> Result<i32> {
                 if let Some(m) = &r.metrics {
                     t += &summary_text(m, r.target_gap_m.unwrap_or(f64::NAN));
                 }
+                for c in &r.corrupt {
+                    t += &format!("  CORRUPT (skipped, not used): {c}\n");
+                }
+                for p in &r.problems {
+                    t += &format!("  INCONSISTENT: {p}\n");
+                }
                 t
             })?;
+            if !r.corrupt.is_empty() || !r.problems.is_empty() {
+                errln!(
+                    "error: {}: {} corrupt part(s), {} inconsistency(ies); see above",
+                    r.path,
+                    r.corrupt.len(),
+                    r.problems.len()
+                );
+                return Ok(1);
+            }
             Ok(0)
         }
         Replay::Republish {
@@ -138,11 +157,20 @@ pub(crate) fn replay(what: Replay) -> Result<i32> {
             linger_s,
         } => run::republish(&mcap, run_id, speed, max, wait_subscribers, linger_s),
         Replay::Recover { input, output } => {
-            let n = rp::recover(&input, &output).map_err(read_err)?;
-            println!(
-                "{}: {n} messages rewritten as a valid MCAP",
-                output.display()
+            let r = rp::recover(&input, &output).map_err(read_err)?;
+            outln!(
+                "{}: {} messages rewritten as a valid MCAP (attachments kept: {})",
+                output.display(),
+                r.messages,
+                if r.attachments.is_empty() {
+                    "none".to_string()
+                } else {
+                    r.attachments.join(", ")
+                }
             );
+            for k in &r.skipped {
+                errln!("skipped a corrupt part: {k}");
+            }
             Ok(0)
         }
         Replay::Export { mcap, csv } => {

@@ -9,7 +9,6 @@ use emslev_cosim::codec::Encoding;
 use emslev_cosim::graph::Graph;
 use emslev_cosim::log::Recording;
 use emslev_cosim::msg::{progress_topic, Header, RECORDER_NODE};
-use emslev_cosim::sim::{self, Engine};
 use emslev_cosim::transport::iox::{remove_run_files, run_files, validate_run_id, Iceoryx2};
 use emslev_cosim::transport::{Receive, StopFlag, Transport, WaitStrategy};
 use emslev_cosim::Scenario;
@@ -578,22 +577,24 @@ fn report(
     wall_s: f64,
     overruns: u64,
 ) -> Result<i32> {
-    let rec = Recording::read_topics(&a.out, Some(&emslev_cosim::replay::SUMMARY_TOPICS));
+    let rec = emslev_cosim::replay::stream_summary(&a.out, Some(s));
     let mut v = json!({"run_id": run_id, "mcap": a.out.display().to_string(), "wall_s": wall_s});
     let mut text = String::new();
+    let mut record_ok = false;
     match &rec {
-        Ok(r) => {
-            let samples = r.samples().map_err(|e| anyhow!("{e}"))?;
-            let events = emslev_cosim::replay::events_of(r).map_err(|e| anyhow!("{e}"))?;
-            let summary = sim::summarize(&samples, Engine::Cosim, s, events);
-            let ticks = samples.len() as f64;
-            text += &summary_text(&summary, s.magnet.target_gap_m);
+        Ok(st) => {
+            let r = &st.rec;
+            let ticks = st.states as f64;
+            if let Some(summary) = &st.metrics {
+                text += &summary_text(summary, s.magnet.target_gap_m);
+                v["summary"] = serde_json::to_value(summary)?;
+            }
             let g = Graph::of(s).map_err(usage)?;
             text += &format!(
                 "  latency            {}\n",
                 g.describe_latency(s.sim.tick_s)
             );
-            text += &format!("  run                {run_id}: {} ticks in {:.3} s wall = {:.0} ticks/s ({:.3}× real time)\n", samples.len(), wall_s, ticks / wall_s, ticks * s.sim.tick_s / wall_s);
+            text += &format!("  run                {run_id}: {} ticks in {:.3} s wall = {:.0} ticks/s ({:.3}× real time)\n", st.states, wall_s, ticks / wall_s, ticks * s.sim.tick_s / wall_s);
             if a.realtime {
                 text += &format!("  realtime overruns  {overruns}\n");
             }
@@ -609,7 +610,13 @@ fn report(
             for (topic, n) in r.counts() {
                 text += &format!("    {topic:<22} {n} messages\n");
             }
-            v["summary"] = serde_json::to_value(&summary)?;
+            for c in &r.corrupt {
+                text += &format!("  CORRUPT (skipped): {c}\n");
+            }
+            for p in &st.problems {
+                text += &format!("  INCONSISTENT: {p}\n");
+            }
+            record_ok = st.states > 0 && r.corrupt.is_empty() && !r.recovered;
             v["counts"] = serde_json::to_value(r.counts())?;
             v["ticks_per_s"] = json!(ticks / wall_s);
             v["overruns"] = json!(overruns);
@@ -617,6 +624,17 @@ fn report(
         }
         Err(e) => text += &format!("  no record: {e}\n"),
     }
+    // A run whose record is missing, unreadable or incomplete never reports success.
+    let outcome = match outcome {
+        Outcome::Completed if !record_ok => Outcome::Failed(match &rec {
+            Err(e) => format!("the record cannot be read: {e}"),
+            Ok(st) if st.states == 0 => {
+                format!("the record {} holds no plant state", a.out.display())
+            }
+            Ok(_) => format!("the record {} is incomplete or corrupt", a.out.display()),
+        }),
+        o => o,
+    };
     let code = match &outcome {
         Outcome::Completed => 0,
         Outcome::Failed(_) => 1,

@@ -306,6 +306,7 @@ pub fn run<T: Transport>(
             for k in first..=last {
                 write_tick(&mut ch, &mut sink, k)?;
             }
+            next = next.max(last + 1);
         }
         drain_events(&mut ch, &mut sink)?;
     }

@@ -842,7 +842,7 @@ fn issue_4_latency_is_identical_on_both_transports_and_recorded() {
     let out = emslev(&["run", &sc, "--set", "latency.actuator_s=2.5e-5"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr)
-        .contains("latency.actuator_s = 0.000025: is not a whole number of ticks"));
+        .contains("latency.actuator_s = 2.5e-5: is not a whole number of ticks"));
 }
 
 #[test]

@@ -114,3 +114,154 @@ fn scenario_errors_are_one_line_with_the_position_in_words() {
         &["sim.seed", "whole number"],
     );
 }
+
+/// A short coupled run recorded to `name` in `dir` (in-process: quick), 0.3 s = 3 chunks+.
+fn record(dir: &TempDir, name: &str) -> String {
+    let out = dir.path(name);
+    let sc = scenario("ch8-coupled.toml");
+    let o = emslev(&[
+        "run",
+        &sc,
+        "--transport",
+        "inproc",
+        "--set",
+        "sim.duration_s=0.3",
+        "--out",
+        &out,
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    out
+}
+
+/// The byte ranges of the records of every chunk of an MCAP file, read with an independent
+/// parser of the format (magic, then opcode u8 + length u64 LE + body; chunk opcode 0x06:
+/// start u64, end u64, uncompressed size u64, CRC u32, compression string, records length
+/// u64, records).
+fn chunk_records(bytes: &[u8]) -> Vec<std::ops::Range<usize>> {
+    let u64_at = |i: usize| u64::from_le_bytes(bytes[i..i + 8].try_into().unwrap()) as usize;
+    let u32_at = |i: usize| u32::from_le_bytes(bytes[i..i + 4].try_into().unwrap()) as usize;
+    let mut i = 8;
+    let mut out = Vec::new();
+    while i + 9 <= bytes.len() {
+        let (op, len) = (bytes[i], u64_at(i + 1));
+        let body = i + 9;
+        if op == 0x06 {
+            let comp_len = u32_at(body + 28);
+            let rec_len_at = body + 32 + comp_len;
+            let start = rec_len_at + 8;
+            out.push(start..start + u64_at(rec_len_at));
+        }
+        if op == 0x02 {
+            break; // footer
+        }
+        i = body + len;
+    }
+    out
+}
+
+/// A flipped bit inside a chunk is reported with its time and channels, never passed on;
+/// `replay recover` keeps the intact chunks around it and the scenario attachment.
+#[test]
+fn a_corrupt_chunk_is_reported_and_recover_keeps_the_rest() {
+    let d = TempDir::new("corrupt");
+    let good = record(&d, "good.mcap");
+    let v = emslev_json(&["replay", "summary", &good]);
+    let total = v["messages"].as_u64().unwrap();
+    assert!(v["corrupt"].as_array().unwrap().is_empty(), "{v}");
+    let mut bytes = std::fs::read(&good).unwrap();
+    let chunks = chunk_records(&bytes);
+    assert!(chunks.len() >= 3, "{} chunks", chunks.len());
+    let c = chunks[1].clone();
+    bytes[c.start + c.len() / 2] ^= 0x10;
+    let bad = d.path("bad.mcap");
+    std::fs::write(&bad, &bytes).unwrap();
+    // summary: exit 1, the corrupt chunk named with its time span and channels.
+    let o = emslev(&["replay", "summary", &bad]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(1), "{text}");
+    assert!(
+        text.contains("CORRUPT") && text.contains("chunk t = "),
+        "{text}"
+    );
+    assert!(text.contains("/plant/state"), "{text}");
+    // Verbs that would pass samples on refuse it.
+    for verb in [
+        vec!["replay", "export", bad.as_str(), "--csv", "/dev/null"],
+        vec!["replay", "drive", bad.as_str(), "--node", "controller"],
+    ] {
+        let o = emslev(&verb);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{verb:?}: {err}");
+        assert!(err.contains("corrupt record"), "{verb:?}: {err}");
+    }
+    // recover: every other chunk kept, the attachment kept, the skip recorded.
+    let fixed = d.path("fixed.mcap");
+    let o = emslev(&["replay", "recover", &bad, &fixed]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("skipped a corrupt part"));
+    let w = emslev_json(&["replay", "summary", &fixed]);
+    let kept = w["messages"].as_u64().unwrap();
+    assert!(kept < total && kept > total / 2, "{kept} of {total}");
+    assert_eq!(w["complete"], false);
+    let rec = emslev_cosim::log::Recording::read(std::path::Path::new(&fixed)).unwrap();
+    assert!(rec.attachments.iter().any(|a| a.0 == "scenario.toml"));
+    assert!(rec.metadata["result"]["skipped"].contains("CRC"));
+}
+
+/// An empty file, random bytes and an MCAP file of another tool: exit 2 with what it is.
+#[test]
+fn files_that_are_not_emslev_records_are_named() {
+    let d = TempDir::new("notrec");
+    let empty = d.path("empty.mcap");
+    std::fs::write(&empty, b"").unwrap();
+    let random = d.path("random.mcap");
+    let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+    let bytes: Vec<u8> = (0..100_000)
+        .map(|_| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x as u8
+        })
+        .collect();
+    std::fs::write(&random, bytes).unwrap();
+    let other = d.path("other.mcap");
+    {
+        let mut sink = emslev_cosim::log::McapSink::create(
+            std::path::Path::new(&other),
+            emslev_cosim::codec::Encoding::Cdr,
+            100,
+        )
+        .unwrap();
+        let c = emslev_cosim::log::ChannelData {
+            encoding: "json".into(),
+            schema: "acme/Temperature".into(),
+            schema_encoding: "jsonschema".into(),
+            schema_data: b"{}".to_vec(),
+            ..Default::default()
+        };
+        let id = sink.add_raw_channel("/acme/temp", &c).unwrap();
+        for k in 0..10 {
+            sink.write_raw(id, k, b"{\"t\": 21.5}").unwrap();
+        }
+        sink.finish().unwrap();
+    }
+    for (f, what) in [
+        (&empty, "not an MCAP file"),
+        (&random, "not an MCAP file"),
+        (&other, "not an emslev record"),
+    ] {
+        for verb in ["summary", "export"] {
+            let mut a = vec!["replay", verb, f.as_str()];
+            if verb == "export" {
+                a.extend(["--csv", "/dev/null"]);
+            }
+            refused(&a, &[what]);
+        }
+        refused(&["plot", f.as_str(), "--out", &d.path("p.png")], &[what]);
+    }
+    refused(
+        &["replay", "summary", "/dev/null"],
+        &["not an MCAP file", "regular file"],
+    );
+}
