@@ -11,6 +11,7 @@ pub mod latency;
 pub mod log;
 pub mod msg;
 pub mod node;
+pub mod outfile;
 pub mod pacing;
 pub mod replay;
 pub mod runner;

@@ -7,13 +7,13 @@ use crate::msg::{names, AnyMsg, DeflectionMsg, KindVisitor, Message, MsgKind, Pl
 use std::borrow::Cow;
 use std::collections::{BTreeMap, HashMap};
 use std::io::{Seek, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Record failures.
 #[derive(Debug, thiserror::Error)]
 pub enum LogError {
     /// File system.
-    #[error("{path}: {source}")]
+    #[error("{path}: {}", io_text(source))]
     Io {
         /// File.
         path: String,
@@ -21,7 +21,7 @@ pub enum LogError {
         source: std::io::Error,
     },
     /// MCAP library.
-    #[error("{path}: MCAP: {source}")]
+    #[error("{path}: MCAP: {}", mcap_text(source))]
     Mcap {
         /// File.
         path: String,
@@ -81,11 +81,32 @@ pub struct McapSink<W: Write + Seek> {
     buf: Vec<u8>,
     /// Messages written so far.
     pub written: u64,
+    /// (part file, final name): renamed when finished.
+    commit: Option<Commit>,
 }
+
+/// (part file, final name) of a record renamed into place when finished.
+type Commit = (PathBuf, PathBuf);
 
 /// Approximate bytes one message adds to the record (payload and record overhead), for sizing
 /// chunks to a span of simulated time.
 pub const BYTES_PER_MESSAGE: u64 = 64 + 31;
+
+/// An I/O error in words, a full disk named as such.
+pub fn io_text(e: &std::io::Error) -> String {
+    match e.raw_os_error() {
+        Some(28) => format!("{e} (ENOSPC: the disk is full)"),
+        Some(122) => format!("{e} (EDQUOT: the disk quota is exceeded)"),
+        _ => e.to_string(),
+    }
+}
+
+fn mcap_text(e: &mcap::McapError) -> String {
+    match e {
+        mcap::McapError::Io(io) => io_text(io),
+        other => other.to_string(),
+    }
+}
 
 impl McapSink<std::io::BufWriter<std::fs::File>> {
     /// Creates `path`; chunks hold about `chunk_messages` messages.
@@ -95,6 +116,46 @@ impl McapSink<std::io::BufWriter<std::fs::File>> {
             path: p.clone(),
             source,
         })?;
+        Self::on_file(f, p, enc, chunk_messages)
+    }
+
+    /// A record for `out`, written to the private part file `part` (made beside `out` when
+    /// `None`) and renamed to `out` by [`McapSink::finish`] — never a half-written `out`.
+    pub fn create_record(
+        out: &Path,
+        part: Option<&Path>,
+        enc: Encoding,
+        chunk_messages: u64,
+    ) -> Result<Self, LogError> {
+        let io = |source| LogError::Io {
+            path: out.display().to_string(),
+            source,
+        };
+        let part = match part {
+            Some(p) => p.to_path_buf(),
+            None => crate::outfile::create_part(out).map_err(io)?,
+        };
+        let f = crate::outfile::open_part(&part).map_err(|source| LogError::Io {
+            path: part.display().to_string(),
+            source,
+        })?;
+        let mut s = Self::on_file(f, out.display().to_string(), enc, chunk_messages)?;
+        s.commit = Some((part, out.to_path_buf()));
+        Ok(s)
+    }
+
+    /// The part file being written and its final name, for a record made by
+    /// [`McapSink::create_record`].
+    pub fn part(&self) -> Option<&(PathBuf, PathBuf)> {
+        self.commit.as_ref()
+    }
+
+    fn on_file(
+        f: std::fs::File,
+        p: String,
+        enc: Encoding,
+        chunk_messages: u64,
+    ) -> Result<Self, LogError> {
         let opts = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             // Level 1: the recorder's CPU is taken from the lockstep nodes on a busy host;
@@ -122,6 +183,7 @@ impl McapSink<std::io::BufWriter<std::fs::File>> {
             raw_seq: HashMap::new(),
             buf: Vec::with_capacity(128),
             written: 0,
+            commit: None,
         })
     }
 }
@@ -236,18 +298,41 @@ impl<W: Write + Seek> McapSink<W> {
         Ok(())
     }
 
-    /// Finishes the file (summary, footer) and flushes it.
-    pub fn finish(mut self) -> Result<u64, LogError> {
+    /// Finishes the file (summary, footer) and flushes it; the writer and the pending
+    /// rename are returned.
+    fn close(mut self) -> Result<(u64, W, Option<Commit>), LogError> {
         self.w.finish().map_err(|e| LogError::Mcap {
             path: self.path.clone(),
             source: e,
         })?;
+        let commit = self.commit.take();
         let mut inner = self.w.into_inner();
         inner.flush().map_err(|source| LogError::Io {
             path: self.path.clone(),
             source,
         })?;
-        Ok(self.written)
+        Ok((self.written, inner, commit))
+    }
+}
+
+impl McapSink<std::io::BufWriter<std::fs::File>> {
+    /// Finishes the file (summary, footer), flushes it and, for a record made by
+    /// [`McapSink::create_record`], syncs it and renames it into place.
+    pub fn finish(self) -> Result<u64, LogError> {
+        let (written, inner, commit) = self.close()?;
+        if let Some((part, out)) = commit {
+            // On disk before it gets its name: a crash never leaves an empty `out`.
+            inner.get_ref().sync_data().map_err(|source| LogError::Io {
+                path: part.display().to_string(),
+                source,
+            })?;
+            drop(inner);
+            crate::outfile::commit(&part, &out).map_err(|source| LogError::Io {
+                path: format!("{} (renaming {})", out.display(), part.display()),
+                source,
+            })?;
+        }
+        Ok(written)
     }
 }
 
@@ -498,7 +583,11 @@ impl Recording {
                             reason: format!("{e}"),
                         });
                     }
-                    if eof || matches!(e, mcap::McapError::UnexpectedEof) {
+                    // A chunk still being written when the writer died (killed, disk full)
+                    // has mcap's placeholder length: the file was cut short there.
+                    let in_progress =
+                        matches!(e, mcap::McapError::RecordTooLarge { len: u64::MAX, .. });
+                    if eof || in_progress || matches!(e, mcap::McapError::UnexpectedEof) {
                         rec.recovered = true;
                         break;
                     }

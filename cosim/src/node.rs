@@ -147,6 +147,10 @@ pub struct NodeArgs {
     /// Fail when one input takes longer than this  [s].
     #[arg(long, default_value_t = 30.0, value_name = "SECONDS")]
     pub input_timeout_s: f64,
+    /// Pid of the `emslev run` that started this node: when it is gone (killed), the node
+    /// stops in order within a second and removes what the run left (set by `emslev run`).
+    #[arg(long, value_name = "PID")]
+    pub launcher_pid: Option<u32>,
 }
 
 impl NodeArgs {
@@ -235,6 +239,9 @@ where
             return exit::FAILED;
         }
     };
+    if let Some(pid) = args.launcher_pid {
+        watch_launcher(pid, stop.clone(), name.clone());
+    }
     let opts = args.options();
     let node_name = name.replace('/', "_");
     let t =
@@ -246,7 +253,15 @@ where
             }
         };
     tracing::debug!(run_id = %args.run_id, "{name} node up");
-    match body(&t, &scenario, &graph, index, &opts) {
+    let result = body(&t, &scenario, &graph, index, &opts);
+    drop(t);
+    if args
+        .launcher_pid
+        .is_some_and(|p| std::os::unix::process::parent_id() != p)
+    {
+        orphan_cleanup(&args.run_id, args.scenario.as_deref());
+    }
+    match result {
         Ok(r) => {
             tracing::info!(
                 last_tick = r.last_tick,
@@ -263,6 +278,59 @@ where
         Err(e) => {
             tracing::error!("{e}");
             exit::FAILED
+        }
+    }
+}
+
+/// Stops the node (like SIGTERM) once its launcher is gone: a killed `emslev run` makes its
+/// nodes orphans, re-parented to init or a subreaper, so the parent pid changes.
+fn watch_launcher(pid: u32, stop: crate::transport::StopFlag, name: String) {
+    let _ = std::thread::Builder::new()
+        .name("launcher-watch".into())
+        .spawn(move || loop {
+            if std::os::unix::process::parent_id() != pid {
+                // Stop first: the launcher read this node's stderr, which may now be a broken
+                // pipe.
+                stop.set();
+                tracing::error!("{name}: the launcher (emslev run, pid {pid}) is gone; stopping");
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(200));
+        });
+}
+
+/// After the launcher was killed: the last node out removes the run's lock (free once the
+/// launcher is dead) and the launcher's private directory of the resolved scenario
+/// (`emslev-<id>-XXXXXX` holding only `scenario.toml`); iceoryx2's files go with each node.
+fn orphan_cleanup(run_id: &str, scenario: Option<&std::path::Path>) {
+    let prefix = crate::transport::iox::prefix(run_id);
+    let lock = std::path::Path::new("/dev/shm").join(format!("{prefix}lock"));
+    // The last node of the run to leave removes the run's iceoryx2 files (its own went with
+    // its transport); the others may be a moment behind.
+    for _ in 0..20 {
+        if crate::transport::iox::live_nodes(run_id) == 0 {
+            let _ = crate::transport::iox::remove_run_files(run_id);
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    if let Ok(f) = std::fs::File::open(&lock) {
+        if f.try_lock().is_ok() {
+            let _ = std::fs::remove_file(&lock);
+        }
+    }
+    if let Some(dir) = scenario.and_then(|p| p.parent()) {
+        let ours = dir.file_name().is_some_and(|n| {
+            n.to_string_lossy()
+                .starts_with(&format!("emslev-{run_id}-"))
+        }) && dir.parent() == Some(std::env::temp_dir().as_path());
+        let only_scenario = std::fs::read_dir(dir).is_ok_and(|rd| {
+            rd.flatten()
+                .all(|e| e.file_name() == std::ffi::OsStr::new("scenario.toml"))
+        });
+        // Other nodes may still read it at their start; by now every node has.
+        if ours && only_scenario {
+            let _ = std::fs::remove_dir_all(dir);
         }
     }
 }

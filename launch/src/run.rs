@@ -83,6 +83,7 @@ pub fn run_inprocess(
     let o = NodeOptions::default();
     let ro = recorder::RecorderOptions {
         out: out.to_path_buf(),
+        part: None,
         encoding,
         chunk_s: 0.1,
         run_id: run_id.to_string(),
@@ -150,7 +151,7 @@ fn now() -> std::time::Instant {
 /// Holds the run id for this process's life: an exclusive lock on `/dev/shm/emslev_<id>.lock`
 /// (mode 0600). A second `emslev run` (or `replay republish`) with a run id in use is refused
 /// before it touches anything; the file goes with the run's other files at the end.
-fn lock_run_id(run_id: &str) -> Result<std::fs::File> {
+fn lock_run_id(run_id: &str, out: Option<&std::path::Path>) -> Result<std::fs::File> {
     use std::os::unix::fs::OpenOptionsExt;
     let path = std::path::Path::new("/dev/shm").join(format!(
         "{}lock",
@@ -165,7 +166,24 @@ fn lock_run_id(run_id: &str) -> Result<std::fs::File> {
         .open(&path)
         .with_context(|| format!("opening the run-id lock {}", path.display()))?;
     match f.try_lock() {
-        Ok(()) => Ok(f),
+        Ok(()) => {
+            // The lock names the record this run writes: a second run writing the same file
+            // is refused (below), whatever its run id.
+            let _ = f.set_len(0);
+            if let Some(out) = out {
+                let target =
+                    emslev_cosim::outfile::resolved(out).unwrap_or_else(|| out.to_path_buf());
+                use std::io::Write;
+                let _ = (&f).write_all(target.as_os_str().as_encoded_bytes());
+                if let Some(other) = record_in_use(&target, &path) {
+                    return Err(usage(format!(
+                        "--out {}: run {other} is writing it",
+                        out.display()
+                    )));
+                }
+            }
+            Ok(f)
+        }
         Err(std::fs::TryLockError::WouldBlock) => Err(usage(format!(
             "run id {run_id} is in use by another run (lock {} held)",
             path.display()
@@ -174,6 +192,37 @@ fn lock_run_id(run_id: &str) -> Result<std::fs::File> {
             Err(anyhow::Error::new(e).context(format!("locking {}", path.display())))
         }
     }
+}
+
+/// The run (other than the one holding `own`) whose live lock names `target` as its record.
+fn record_in_use(target: &std::path::Path, own: &std::path::Path) -> Option<String> {
+    let dir = std::fs::read_dir("/dev/shm").ok()?;
+    for e in dir.flatten() {
+        let p = e.path();
+        let name = e.file_name().to_string_lossy().into_owned();
+        if p == own || !name.starts_with("emslev_") || !name.ends_with(".lock") {
+            continue;
+        }
+        let Ok(text) = std::fs::read(&p) else {
+            continue;
+        };
+        if text != target.as_os_str().as_encoded_bytes() {
+            continue;
+        }
+        // Held = live: a lock we can take is a finished run's leftover.
+        let live = std::fs::File::open(&p)
+            .map(|f| matches!(f.try_lock_shared(), Err(std::fs::TryLockError::WouldBlock)))
+            .unwrap_or(false);
+        if live {
+            return Some(
+                name.trim_start_matches("emslev_")
+                    .trim_end_matches(".lock")
+                    .trim_end_matches('.')
+                    .to_string(),
+            );
+        }
+    }
+    None
 }
 
 fn fresh_run_id() -> String {
@@ -194,6 +243,8 @@ struct ChildState {
     child: tokio::process::Child,
     status: Option<std::process::ExitStatus>,
     exited_at: Option<std::time::Instant>,
+    /// The node's last `error: …` line on stderr: the cause a failure is named by.
+    last_error: std::sync::Arc<std::sync::Mutex<Option<String>>>,
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -234,6 +285,8 @@ pub fn run(a: RunArgs) -> Result<i32> {
     }
     let run_id = a.run_id.clone().unwrap_or_else(fresh_run_id);
     validate_run_id(&run_id).map_err(usage)?;
+    let scenario_file: Vec<&std::path::Path> = a.s.scenario.as_deref().into_iter().collect();
+    emslev_cosim::outfile::check(&a.out, &scenario_file).map_err(usage)?;
     if a.transport == TransportArg::Inproc {
         if a.external.is_some() {
             return Err(usage("--external needs --transport iceoryx2"));
@@ -244,7 +297,15 @@ pub fn run(a: RunArgs) -> Result<i32> {
         let wall = run_inprocess(&s, &a.out, a.encoding, &run_id)?;
         return report(&a, &s, &run_id, Outcome::Completed, wall, 0);
     }
-    let _lock = lock_run_id(&run_id)?;
+    let _lock = lock_run_id(&run_id, Some(&a.out))?;
+    // The record is written to a private file beside --out and renamed when complete.
+    let part = emslev_cosim::outfile::create_part(&a.out).map_err(|e| {
+        usage(format!(
+            "--out {}: cannot create a file beside it: {}",
+            a.out.display(),
+            emslev_cosim::log::io_text(&e)
+        ))
+    })?;
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
@@ -257,7 +318,21 @@ pub fn run(a: RunArgs) -> Result<i32> {
     let resolved = work.path().join("scenario.toml");
     std::fs::write(&resolved, s.to_toml())
         .with_context(|| format!("writing {}", resolved.display()))?;
-    let result = rt.block_on(supervise(&a, &s, &run_id, &resolved));
+    let result = rt.block_on(supervise(&a, &s, &run_id, &resolved, &part));
+    // The recorder renames its part when it finishes; one it left (killed, or a write error)
+    // holds what reached the disk: kept under the record's name (read to its last chunk), or
+    // removed when empty.
+    if part.exists() {
+        let empty = std::fs::metadata(&part).map_or(true, |m| m.len() == 0);
+        if empty {
+            let _ = std::fs::remove_file(&part);
+        } else if let Err(e) = emslev_cosim::outfile::commit(&part, &a.out) {
+            errln!(
+                "[launch] the partial record stays at {}: {e}",
+                part.display()
+            );
+        }
+    }
     // Clean up, success or not: nothing of this run stays in /dev/shm or iceoryx2's dirs.
     let removed = remove_run_files(&run_id).unwrap_or_default();
     let left = run_files(&run_id);
@@ -279,6 +354,7 @@ async fn supervise(
     s: &Scenario,
     run_id: &str,
     resolved: &std::path::Path,
+    part: &std::path::Path,
 ) -> Result<(Outcome, f64, u64)> {
     let exe = std::env::current_exe()?;
     let dir = exe
@@ -333,12 +409,16 @@ async fn supervise(
             "--input-timeout-s",
             &format!("{}", (a.hang_timeout_s * 3.0).max(30.0)),
         ]);
+        // A killed launcher: its nodes notice and stop in order.
+        cmd.args(["--launcher-pid", &std::process::id().to_string()]);
         if *code != RECORDER_NODE {
             cmd.args(["--instance", name]);
         }
         if *code == RECORDER_NODE {
             cmd.arg("--out")
                 .arg(&a.out)
+                .arg("--part")
+                .arg(part)
                 .args(["--encoding", a.encoding.message_encoding()]);
             if let Some(p) = &a.s.scenario {
                 cmd.arg("--attach").arg(p);
@@ -351,6 +431,7 @@ async fn supervise(
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
             .kill_on_drop(true);
+        let last_error = std::sync::Arc::new(std::sync::Mutex::new(None));
         let mut child = cmd
             .spawn()
             .with_context(|| format!("starting {}", path.display()))?;
@@ -358,9 +439,22 @@ async fn supervise(
         errln!("[launch] started {bin} pid {pid} (run {run_id})");
         if let Some(err) = child.stderr.take() {
             let name = name.clone();
+            let last = last_error.clone();
             tokio::spawn(async move {
                 let mut lines = tokio::io::BufReader::new(err).lines();
                 while let Ok(Some(l)) = lines.next_line().await {
+                    // `error: …` (argument errors) or a tracing line `… ERROR node: …`.
+                    let e = l.strip_prefix("error: ").or_else(|| {
+                        l.find(" ERROR ").map(|i| {
+                            let rest = &l[i + 7..];
+                            rest.split_once(": ").map_or(rest, |x| x.1)
+                        })
+                    });
+                    if let Some(e) = e {
+                        if let Ok(mut g) = last.lock() {
+                            *g = Some(e.to_string());
+                        }
+                    }
                     errln!("[{name}] {l}");
                 }
             });
@@ -372,6 +466,7 @@ async fn supervise(
             child,
             status: None,
             exited_at: None,
+            last_error,
         });
     }
 
@@ -390,6 +485,7 @@ async fn supervise(
     let mut hup = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::hangup())?;
     let mut interval = tokio::time::interval(Duration::from_millis(50));
     let mut outcome: Option<Outcome> = None;
+    let mut failed_child: Option<u64> = None;
     loop {
         tokio::select! {
             _ = &mut ctrl_c => { outcome.get_or_insert(Outcome::Interrupted); }
@@ -420,6 +516,7 @@ async fn supervise(
                 c.status = Some(st);
                 c.exited_at = Some(now());
                 if outcome.is_none() && !st.success() {
+                    failed_child = Some(c.code);
                     let tick = prog.get(&c.code).map_or(max_tick, |p| p.tick).max(max_tick);
                     outcome = Some(Outcome::Failed(format!(
                         "{} {} ({}) near tick {tick} (t = {:.6} s)",
@@ -514,6 +611,17 @@ async fn supervise(
     }
     // Let the log forwarders drain.
     tokio::time::sleep(Duration::from_millis(50)).await;
+    // A node that failed is named with its own words.
+    if let (Some(Outcome::Failed(m)), Some(code)) = (&mut outcome, failed_child) {
+        let cause = children
+            .iter()
+            .find(|c| c.code == code)
+            .and_then(|c| c.last_error.lock().ok().and_then(|g| g.clone()));
+        if let Some(cause) = cause {
+            m.push_str(": ");
+            m.push_str(&emslev_cosim::scenario::cut(&cause, 300));
+        }
+    }
     let wall = start.elapsed().as_secs_f64();
     let overruns = paced.and_then(|p| prog.get(&p)).map_or(0, |p| p.overruns);
     drop(progress_sub);
@@ -721,7 +829,7 @@ pub fn republish(
     }
     let run_id = run_id.unwrap_or_else(fresh_run_id);
     validate_run_id(&run_id).map_err(usage)?;
-    let _lock = lock_run_id(&run_id)?;
+    let _lock = lock_run_id(&run_id, None)?;
     // Every recorded channel, typed by its schema; messages in log-time order, channels in
     // file order within a tick.
     let mut topics: Vec<(String, MsgKind)> = Vec::new();

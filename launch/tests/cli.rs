@@ -40,7 +40,7 @@ fn bad_input_exits_2_with_one_line_naming_key_value_and_reason() {
         ),
         (
             vec!["analyze", "equilibrium", "--set", "sim.tick_s=-1e-5"],
-            "sim.tick_s = -0.00001",
+            "sim.tick_s = -1e-5",
         ),
         (
             vec!["analyze", "equilibrium", "--set", "magnet.target_gap_m=0"],

@@ -33,6 +33,8 @@ const BATCH_TICKS: u64 = 256;
 pub struct RecorderOptions {
     /// Output file.
     pub out: PathBuf,
+    /// The private file the record is written to until it is complete (renamed to `out`).
+    pub part: Option<PathBuf>,
     /// Payload encoding.
     pub encoding: Encoding,
     /// Simulated time per chunk  [s].
@@ -187,8 +189,13 @@ pub fn run<T: Transport>(
         .map_err(tx(0))?;
     let per_tick = ch.iter().filter(|c| c.per_tick).count().max(1) as u64;
     let chunk_ticks = ((ro.chunk_s / s.sim.tick_s).round() as u64).max(1);
-    let mut sink =
-        McapSink::create(&ro.out, ro.encoding, chunk_ticks * per_tick).map_err(log_err)?;
+    let mut sink = McapSink::create_record(
+        &ro.out,
+        ro.part.as_deref(),
+        ro.encoding,
+        chunk_ticks * per_tick,
+    )
+    .map_err(log_err)?;
     for c in &g.channels {
         sink.add_channel(&c.topic, c.kind).map_err(log_err)?;
     }

@@ -21,6 +21,10 @@ struct Cli {
     /// File to attach as `scenario.toml` (default: the --scenario file).
     #[arg(long, value_name = "FILE")]
     attach: Option<PathBuf>,
+    /// The private file to write until the record is complete, then renamed to --out
+    /// (`emslev run` makes it; by default one is made beside --out).
+    #[arg(long, value_name = "FILE")]
+    part: Option<PathBuf>,
     /// Simulated time per MCAP chunk [s]: a killed recorder loses at most this much.
     #[arg(long, default_value_t = 0.1)]
     chunk_s: f64,
@@ -32,8 +36,27 @@ fn main() {
         eprintln!("error: --chunk-s = {}: must be positive", cli.chunk_s);
         std::process::exit(emslev_cosim::node::exit::USAGE);
     }
+    if let Err(e) = emslev_cosim::outfile::check(&cli.out, &[]) {
+        eprintln!("error: {e}");
+        std::process::exit(emslev_cosim::node::exit::USAGE);
+    }
+    let part = match cli.part.clone() {
+        Some(p) => p,
+        None => match emslev_cosim::outfile::create_part(&cli.out) {
+            Ok(p) => p,
+            Err(e) => {
+                eprintln!(
+                    "error: --out {}: cannot create a file beside it: {}",
+                    cli.out.display(),
+                    emslev_cosim::log::io_text(&e)
+                );
+                std::process::exit(emslev_cosim::node::exit::USAGE);
+            }
+        },
+    };
     let ro = recorder::RecorderOptions {
         out: cli.out.clone(),
+        part: Some(part.clone()),
         encoding: cli.encoding,
         chunk_s: cli.chunk_s,
         run_id: cli.node.run_id.clone(),
@@ -41,9 +64,18 @@ fn main() {
             cli.attach.as_deref().or(cli.node.scenario.as_deref()),
         ),
     };
-    std::process::exit(emslev_cosim::node::node_main(
-        None,
-        &cli.node,
-        |t, s, g, _, o| recorder::run(t, s, g, o, &ro),
-    ));
+    let code = emslev_cosim::node::node_main(None, &cli.node, |t, s, g, _, o| {
+        recorder::run(t, s, g, o, &ro)
+    });
+    // A record left unfinished by an error (a full disk): what reached the disk is kept
+    // under its name, readable to its last chunk; an empty one is removed.
+    if part.exists() {
+        let empty = std::fs::metadata(&part).map_or(true, |m| m.len() == 0);
+        if empty {
+            let _ = std::fs::remove_file(&part);
+        } else if let Err(e) = emslev_cosim::outfile::commit(&part, &cli.out) {
+            eprintln!("error: the partial record stays at {}: {e}", part.display());
+        }
+    }
+    std::process::exit(code);
 }

@@ -595,8 +595,7 @@ fn cleaning_a_run_id_never_touches_a_run_whose_id_extends_it() {
         String::from_utf8_lossy(&out.stdout)
     );
     // The long run goes on: its record keeps growing.
-    let size = || std::fs::metadata(&l.mcap).map(|m| m.len()).unwrap_or(0);
-    let before = size();
+    let before = harness::record_size(&l.mcap);
     harness::wait_for_record(&l.mcap, before + 50_000, 60.0);
     signal(l.run.child.id() as i32, "INT");
     let (code, _out, err) = l.run.finish(30.0);
@@ -631,14 +630,27 @@ fn a_run_id_in_use_is_refused() {
         "{err}"
     );
     assert!(!Path::new(&second).exists(), "nothing started");
-    let out = emslev(&["replay", "republish", &l.mcap, "--run-id", &id, "--max"]);
+    // Until the run ends its record is the part file beside --out.
+    let part = harness::part_of(&l.mcap).expect("the record's part file");
+    assert!(
+        !Path::new(&l.mcap).exists(),
+        "no --out before the record is complete"
+    );
+    let part = part.to_str().unwrap().to_string();
+    let out = emslev(&["replay", "republish", &part, "--run-id", &id, "--max"]);
     assert_eq!(
         out.status.code(),
         Some(2),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let before = std::fs::metadata(&l.mcap).unwrap().len();
+    assert!(String::from_utf8_lossy(&out.stderr).contains("in use"));
+    // Another run writing the same record is refused, whatever its run id.
+    let out = emslev(&["run", &sc, "--out", &l.mcap]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains(&format!("run {id} is writing it")), "{err}");
+    let before = harness::record_size(&l.mcap);
     harness::wait_for_record(&l.mcap, before + 50_000, 60.0);
     signal(l.run.child.id() as i32, "INT");
     let (code, _out, err) = l.run.finish(30.0);

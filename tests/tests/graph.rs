@@ -138,6 +138,7 @@ fn threads<T: Transport>(
     let (g, blocks) = filtered_graph(s, a);
     let ro = recorder::RecorderOptions {
         out: out.to_path_buf(),
+        part: None,
         encoding: Encoding::Cdr,
         chunk_s: 0.1,
         run_id: "graph-test".into(),

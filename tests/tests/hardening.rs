@@ -265,3 +265,172 @@ fn files_that_are_not_emslev_records_are_named() {
         &["not an MCAP file", "regular file"],
     );
 }
+
+/// `--out` is checked before any node starts: exit 2 naming the problem, nothing started.
+#[test]
+fn out_is_checked_before_anything_starts() {
+    let d = TempDir::new("outchk");
+    let sc_copy = d.path("s.toml");
+    std::fs::copy(scenario("ch6-pd.toml"), &sc_copy).unwrap();
+    let id = format!("oc{}", std::process::id());
+    for (out, what) in [
+        ("/dev/full".to_string(), "not a regular file"),
+        (d.path(""), "is a directory"),
+        (d.path("no/such/dir/r.mcap"), "no/such/dir"),
+        (sc_copy.clone(), "is the scenario file"),
+    ] {
+        refused(
+            &["run", &sc_copy, "--run-id", &id, "--out", &out],
+            &["--out", what],
+        );
+        assert!(leftovers(&id).is_empty(), "{:?}", leftovers(&id));
+    }
+    assert_eq!(
+        std::fs::read_to_string(&sc_copy).unwrap(),
+        std::fs::read_to_string(scenario("ch6-pd.toml")).unwrap(),
+        "the scenario file is untouched"
+    );
+}
+
+/// A tmpfs of a few MB mounted for the test (root, as on this machine and CI), unmounted on
+/// drop.
+struct SmallDisk(std::path::PathBuf);
+
+impl SmallDisk {
+    fn mount(tag: &str, size: &str) -> Option<Self> {
+        let p = std::env::temp_dir().join(format!("emslev-disk-{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&p).ok()?;
+        let ok = std::process::Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+            .arg(&p)
+            .status()
+            .is_ok_and(|s| s.success());
+        if !ok {
+            let _ = std::fs::remove_dir(&p);
+            return None;
+        }
+        Some(Self(p))
+    }
+}
+
+impl Drop for SmallDisk {
+    fn drop(&mut self) {
+        let _ = std::process::Command::new("umount").arg(&self.0).status();
+        let _ = std::fs::remove_dir(&self.0);
+    }
+}
+
+/// A full disk mid-run: the run fails naming ENOSPC and the recorder, and the record reads to
+/// its last complete chunk.
+#[test]
+fn a_full_disk_is_named_and_the_record_reads_to_its_last_chunk() {
+    let Some(disk) = SmallDisk::mount("full", "12m") else {
+        assert!(
+            !std::process::Command::new("id")
+                .arg("-u")
+                .output()
+                .is_ok_and(|o| o.stdout.starts_with(b"0")),
+            "root could not mount a tmpfs"
+        );
+        eprintln!("skipped: mounting a tmpfs needs root");
+        return;
+    };
+    let out = disk.0.join("r.mcap");
+    let out = out.to_str().unwrap();
+    let id = format!("nospc{}", std::process::id());
+    let sc = scenario("ch8-coupled.toml");
+    let o = emslev(&[
+        "run",
+        &sc,
+        "--run-id",
+        &id,
+        "--set",
+        "sim.duration_s=5",
+        "--out",
+        out,
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    let last = err.lines().last().unwrap_or("");
+    assert!(
+        last.contains("recorder failed") && last.contains("ENOSPC"),
+        "{last}"
+    );
+    assert!(leftovers(&id).is_empty(), "{:?}", leftovers(&id));
+    let v = emslev_json(&["replay", "summary", out]);
+    assert_eq!(v["recovered"], true, "{v}");
+    let n = v["channels"]["/plant/state"].as_u64().unwrap();
+    assert!(n >= 10_000, "at least one 0.1 s chunk: {n}");
+    assert!(v["corrupt"].as_array().unwrap().is_empty(), "{v}");
+    assert!(part_of(out).is_none(), "no part file left");
+}
+
+/// SIGKILL of `emslev run` itself: its nodes notice within seconds, stop in order (the
+/// recorder finishes and names the record), and remove every file of the run.
+#[test]
+fn a_killed_launcher_leaves_no_orphans_and_nothing_behind() {
+    let id = format!("kl{}", std::process::id());
+    let mut l = LongRun::start(
+        "klaunch",
+        "ch8-coupled.toml",
+        "plant-node",
+        &["--run-id", &id],
+    );
+    let pids: Vec<i32> = ["recorder", "track-node", "controller-node", "plant-node"]
+        .iter()
+        .map(|b| l.run.pid_of(b))
+        .collect();
+    signal(l.run.child.id() as i32, "KILL");
+    let _ = l.run.child.wait();
+    let t0 = std::time::Instant::now();
+    let alive = |p: &i32| {
+        std::path::Path::new(&format!("/proc/{p}")).exists() && {
+            // A zombie is gone for our purpose (reaped by init soon).
+            std::fs::read_to_string(format!("/proc/{p}/stat"))
+                .map(|s| !s.contains(") Z "))
+                .unwrap_or(false)
+        }
+    };
+    while pids.iter().any(alive) && t0.elapsed().as_secs_f64() < 10.0 {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let still: Vec<&i32> = pids.iter().filter(|p| alive(p)).collect();
+    assert!(
+        still.is_empty(),
+        "orphans after {:?}: {still:?}",
+        t0.elapsed()
+    );
+    assert!(t0.elapsed().as_secs_f64() < 5.0, "took {:?}", t0.elapsed());
+    // Give the last node a moment to finish its clean-up after its exit began.
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    assert!(leftovers(&id).is_empty(), "{:?}", leftovers(&id));
+    assert!(
+        !std::path::Path::new(&format!("/dev/shm/emslev_{id}.lock")).exists(),
+        "run lock left"
+    );
+    let tmp: Vec<String> = std::fs::read_dir(std::env::temp_dir())
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(&format!("emslev-{id}-")))
+        .collect();
+    assert!(tmp.is_empty(), "private dirs left: {tmp:?}");
+    let rec = emslev_cosim::log::Recording::read(std::path::Path::new(&l.mcap)).unwrap();
+    assert!(rec.counts()["/plant/state"] > 1000);
+    assert_eq!(rec.metadata["result"]["complete"], "false");
+    assert!(part_of(&l.mcap).is_none());
+    // The next run with the same id starts clean.
+    let sc = scenario("ch6-pd.toml");
+    let out = l.mcap.replace(".mcap", "-next.mcap");
+    let o = emslev(&[
+        "run",
+        &sc,
+        "--run-id",
+        &id,
+        "--set",
+        "sim.duration_s=0.05",
+        "--out",
+        &out,
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}

@@ -375,6 +375,25 @@ fn walk_remove(
     Ok(())
 }
 
+/// Number of live iceoryx2 nodes of a run (dead ones' resources are removed on the way).
+pub fn live_nodes(run_id: &str) -> usize {
+    let Ok(cfg) = config(run_id) else {
+        return 0;
+    };
+    let mut alive = 0;
+    let _ = Node::<ipc::Service>::list(&cfg, |state| {
+        match state {
+            NodeState::Alive(_) => alive += 1,
+            NodeState::Dead(n) => {
+                let _ = n.try_remove_stale_resources();
+            }
+            _ => {}
+        }
+        CallbackProgression::Continue
+    });
+    alive
+}
+
 /// Files of a run still present (for tests and the launcher's final check).
 pub fn run_files(run_id: &str) -> Vec<std::path::PathBuf> {
     let prefix = prefix(run_id);

@@ -217,10 +217,16 @@ pub fn leftovers(run_id: &str) -> Vec<String> {
 
 /// Waits (up to `secs`) until `path` holds more than `min_bytes` — the recorder has written
 /// its first chunk, i.e. the run is well under way whatever the machine's load.
+/// A record is written to a private `.NAME.XXXXXX.part` beside it until it is complete.
 pub fn wait_for_record(path: &str, min_bytes: u64, secs: f64) {
     let start = std::time::Instant::now();
     while start.elapsed().as_secs_f64() < secs {
         if std::fs::metadata(path).map(|m| m.len()).unwrap_or(0) > min_bytes {
+            return;
+        }
+        if part_of(path)
+            .is_some_and(|p| std::fs::metadata(p).map(|m| m.len()).unwrap_or(0) > min_bytes)
+        {
             return;
         }
         std::thread::sleep(std::time::Duration::from_millis(50));
@@ -263,4 +269,27 @@ impl LongRun {
             _dir: dir,
         }
     }
+}
+
+/// The part file a record at `path` is being written to, if there is one.
+pub fn part_of(path: &str) -> Option<PathBuf> {
+    let p = std::path::Path::new(path);
+    let name = p.file_name()?.to_string_lossy().into_owned();
+    let dir = p.parent()?;
+    std::fs::read_dir(dir)
+        .ok()?
+        .flatten()
+        .map(|e| e.path())
+        .find(|q| {
+            q.file_name().is_some_and(|n| {
+                let n = n.to_string_lossy();
+                n.starts_with(&format!(".{name}.")) && n.ends_with(".part")
+            })
+        })
+}
+
+/// Bytes written so far of the record at `path` (its part file while the run goes on).
+pub fn record_size(path: &str) -> u64 {
+    let size = |p: &std::path::Path| std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
+    size(std::path::Path::new(path)).max(part_of(path).map_or(0, |p| size(&p)))
 }
