@@ -646,7 +646,7 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(
-            e.contains("latency.sensor_s = 1000000000000000000000000000000: is 1.000e35 ticks"),
+            e.contains("latency.sensor_s = 1e30: is 1.000e35 ticks"),
             "{e}"
         );
     }

@@ -12,7 +12,7 @@ use crate::node::{
     at, report, wait_input, Credits, NodeError, NodeOptions, NodeReport, BARRIER_TIMEOUT,
     LINGER_TIMEOUT, PROGRESS_EVERY,
 };
-use crate::pacing::Pacer;
+use crate::pacing::{Pacer, Stopwatch};
 use crate::scenario::Scenario;
 use crate::transport::{
     any_publisher, any_subscriber, await_subscribers, AnyPub, AnySub, Transport,
@@ -402,6 +402,7 @@ pub fn run_node<T: Transport>(
     let tick_ns = clock.tick_ns;
     let mut pacer = o.realtime.then(|| Pacer::new(tick_ns));
     let mut k: u64 = 0;
+    let mut since_report = Stopwatch::start();
     loop {
         if let Some(p) = pacer.as_mut() {
             p.wait_for(k);
@@ -460,7 +461,12 @@ pub fn run_node<T: Transport>(
                 written: 0,
             });
         }
-        if k.is_multiple_of(PROGRESS_EVERY) {
+        // Every PROGRESS_EVERY ticks, and at least twice a second when ticks are slow (a
+        // node with a huge `sim.substeps` is slow, not hung: the launcher sees it advance).
+        let due = k.is_multiple_of(PROGRESS_EVERY)
+            || (k.is_multiple_of(8) && since_report.elapsed_s() > 0.5);
+        if due {
+            since_report = Stopwatch::start();
             report(
                 &mut progress,
                 code,

@@ -316,14 +316,22 @@ pub fn run_png(
     let panels = left.split_evenly((5, 1));
     let t_end = samples.last().map_or(1.0, |x| x.t_s).max(1e-9);
     for (area, (name, get, scale, eqv)) in panels.iter().zip(series) {
+        // Only finite values: a diverged run's last samples (or a corrupt value) must not
+        // make an infinite axis, which plotters would try to label for ever.
         let pts: Vec<(f64, f64)> = samples
             .iter()
             .step_by(step)
             .map(|x| (x.t_s, get(x) * scale))
+            .filter(|p| p.0.is_finite() && p.1.is_finite())
             .collect();
-        let (lo, hi) = pts.iter().fold((eqv * scale, eqv * scale), |(l, h), p| {
-            (l.min(p.1), h.max(p.1))
-        });
+        let e = if (eqv * scale).is_finite() {
+            eqv * scale
+        } else {
+            0.0
+        };
+        let (lo, hi) = pts
+            .iter()
+            .fold((e, e), |(l, h), p| (l.min(p.1), h.max(p.1)));
         let pad = ((hi - lo) * 0.08).max(1e-9 * (hi.abs() + 1.0));
         let mut c = ChartBuilder::on(area)
             .margin(6)
@@ -354,7 +362,28 @@ pub fn run_png(
         .iter()
         .step_by(step)
         .map(|m| (m.gap_m * 1e3, m.gap_rate_m_s * 1e3))
+        .filter(|p| p.0.is_finite() && p.1.is_finite())
         .collect();
+    if pts.is_empty() {
+        errln!(
+            "plot: {} has no {} samples: the phase portrait is left out",
+            rec.path,
+            emslev_cosim::msg::names::SENSOR
+        );
+        right
+            .draw(&Text::new(
+                format!(
+                    "no {} samples in this record",
+                    emslev_cosim::msg::names::SENSOR
+                ),
+                (20, 40),
+                ("sans-serif", 16),
+            ))
+            .map_err(draw_err)?;
+        root.present()
+            .with_context(|| format!("writing {}", path.display()))?;
+        return Ok(());
+    }
     let (xl, xh) = pts
         .iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| {

@@ -486,6 +486,8 @@ async fn supervise(
     let mut interval = tokio::time::interval(Duration::from_millis(50));
     let mut outcome: Option<Outcome> = None;
     let mut failed_child: Option<u64> = None;
+    // CPU seconds of each node when the run last advanced (slow vs stuck).
+    let mut cpu_at_advance: HashMap<u64, f64> = HashMap::new();
     loop {
         tokio::select! {
             _ = &mut ctrl_c => { outcome.get_or_insert(Outcome::Interrupted); }
@@ -493,6 +495,7 @@ async fn supervise(
             _ = hup.recv() => { outcome.get_or_insert(Outcome::Interrupted); }
             _ = interval.tick() => {}
         }
+        let mut advanced = false;
         while let Ok(Some(p)) = progress_sub.try_recv() {
             let e = prog.entry(p.node).or_default();
             let t = now();
@@ -509,7 +512,14 @@ async fn supervise(
             if p.header.tick > max_tick && p.header.flags & Header::WAITING == 0 {
                 max_tick = p.header.tick;
                 last_advance = t;
+                advanced = true;
             }
+        }
+        if advanced || cpu_at_advance.is_empty() {
+            cpu_at_advance = children
+                .iter()
+                .filter_map(|c| proc_stat(c.pid).map(|(_, cpu)| (c.code, cpu)))
+                .collect();
         }
         for c in children.iter_mut().filter(|c| c.status.is_none()) {
             if let Ok(Some(st)) = c.child.try_wait() {
@@ -542,7 +552,24 @@ async fn supervise(
         } else {
             a.hang_timeout_s
         };
-        if outcome.is_none() && last_advance.elapsed().as_secs_f64() > limit {
+        let stalled_s = last_advance.elapsed().as_secs_f64();
+        // Slow is not stuck: a running node that is not waiting for input and burns CPU is
+        // computing (a huge `sim.substeps`, a loaded host); it gets up to three hang timeouts.
+        let computing = stalled_s > limit && stalled_s < 3.0 * limit && {
+            let cpu_now: Vec<(u64, f64)> = children
+                .iter()
+                .filter(|c| c.status.is_none())
+                .filter(|c| prog.get(&c.code).is_none_or(|p| p.waiting_since.is_none()))
+                .filter_map(|c| proc_stat(c.pid).map(|(_, cpu)| (c.code, cpu)))
+                .collect();
+            let busy = cpu_now.iter().any(|(code, cpu)| {
+                cpu_at_advance
+                    .get(code)
+                    .is_some_and(|before| cpu - before > 0.25 * stalled_s)
+            });
+            busy
+        };
+        if outcome.is_none() && stalled_s > limit && !computing {
             // Blame a node that exited early, else a running one that is not waiting for input.
             let early = children.iter().find(|c| {
                 c.status.is_some_and(|st| st.success())
@@ -557,16 +584,28 @@ async fn supervise(
             } else {
                 let running: Vec<&ChildState> =
                     children.iter().filter(|c| c.status.is_none()).collect();
+                // A stopped process (SIGSTOP, a debugger) is the one; else one that is not
+                // waiting for input.
                 let stuck = running
                     .iter()
-                    .find(|c| prog.get(&c.code).is_none_or(|p| p.waiting_since.is_none()))
+                    .find(|c| proc_stat(c.pid).is_some_and(|(st, _)| st == 'T' || st == 't'))
+                    .or_else(|| {
+                        running
+                            .iter()
+                            .find(|c| prog.get(&c.code).is_none_or(|p| p.waiting_since.is_none()))
+                    })
                     .or(running.first());
                 match stuck {
                     Some(c) => format!(
-                        "{} hung: no tick progress for {:.1} s (last tick {max_tick}, t = {:.6} s)",
+                        "{} hung: no tick progress for {:.1} s (last tick {max_tick}, t = {:.6} s){}",
                         c.bin,
                         limit,
-                        max_tick as f64 * s.sim.tick_s
+                        max_tick as f64 * s.sim.tick_s,
+                        if proc_stat(c.pid).is_some_and(|(st, _)| st == 'T' || st == 't') {
+                            "; the process is stopped (SIGSTOP or a debugger)"
+                        } else {
+                            ""
+                        }
                     ),
                     None => format!("no tick progress for {:.1} s at tick {max_tick}", limit),
                 }
@@ -648,6 +687,17 @@ async fn supervise(
         }
     };
     Ok((outcome, wall, overruns))
+}
+
+/// State letter and CPU seconds (user + system) of a process, from `/proc/PID/stat`.
+fn proc_stat(pid: i32) -> Option<(char, f64)> {
+    let text = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let rest = &text[text.rfind(')')? + 1..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let state = f.first()?.chars().next()?;
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    // USER_HZ is 100 on Linux for every architecture emslev builds for.
+    Some((state, ticks / 100.0))
 }
 
 /// SIGTERM to every running node (the recorder closes its file), SIGKILL after 5 s.

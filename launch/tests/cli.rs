@@ -56,11 +56,11 @@ fn bad_input_exits_2_with_one_line_naming_key_value_and_reason() {
         ),
         (
             vec!["analyze", "equilibrium", "--set", "controller.kd=fast"],
-            "controller.kd: invalid type",
+            "controller.kd: wrong type",
         ),
         (
             vec!["simulate", "--set", "model.kind=maglev"],
-            "model.kind: unknown variant `maglev`",
+            "model.kind: unknown value `maglev`",
         ),
         (
             vec![

@@ -434,3 +434,59 @@ fn a_killed_launcher_leaves_no_orphans_and_nothing_behind() {
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+/// `emslev plot` on a record that lacks a channel (as a failed run leaves it) draws what is
+/// there and says what is missing, in bounded time (it used to spin for ever).
+#[test]
+fn plot_draws_what_is_there_and_names_what_is_missing() {
+    let d = TempDir::new("plotmiss");
+    let good = record(&d, "good.mcap");
+    let rec = emslev_cosim::log::Recording::read(std::path::Path::new(&good)).unwrap();
+    let cut = d.path("nosensor.mcap");
+    {
+        let mut sink = emslev_cosim::log::McapSink::create(
+            std::path::Path::new(&cut),
+            emslev_cosim::codec::Encoding::Cdr,
+            1000,
+        )
+        .unwrap();
+        for (name, m) in &rec.metadata {
+            sink.metadata(name, m.clone()).unwrap();
+        }
+        for (topic, c) in rec.channels.iter().filter(|(t, _)| *t != "/plant/sensor") {
+            let id = sink.add_raw_channel(topic, c).unwrap();
+            for (t, data) in &c.messages {
+                sink.write_raw(id, *t, data).unwrap();
+            }
+        }
+        sink.finish().unwrap();
+    }
+    let png = d.path("p.png");
+    let mut child = std::process::Command::new(bin("emslev"))
+        .args(["plot", &cut, "--out", &png])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    let status = loop {
+        if let Some(st) = child.try_wait().unwrap() {
+            break st;
+        }
+        if t0.elapsed().as_secs() > 60 {
+            let _ = child.kill();
+            panic!("plot did not finish within 60 s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    let mut err = String::new();
+    use std::io::Read;
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    assert!(status.success(), "{err}");
+    assert!(err.contains("/plant/sensor"), "{err}");
+    assert!(std::fs::metadata(&png).unwrap().len() > 10_000);
+}

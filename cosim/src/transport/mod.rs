@@ -274,6 +274,18 @@ pub const QUEUE_DEPTH: usize = 8192;
 /// How many ticks the plant may run ahead of the recorder's last reported tick.
 pub const CREDIT_WINDOW: u64 = 4096;
 
+/// A `sched_yield` that returns after longer than this gave the core to another process
+/// for a whole time slice (a CPU-bound process beside the run).
+const LOADED_YIELD_S: f64 = 1.5e-3;
+
+/// Waits that sleep on the wake-up at once after a yield showed a loaded host.
+const SKIP_WAITS: u32 = 4096;
+
+thread_local! {
+    /// Waits left before `yield:` polling is tried again (per thread: per node).
+    static SKIP_POLLING: std::cell::Cell<u32> = const { std::cell::Cell::new(0) };
+}
+
 /// Receives the next sample of `sub`, waiting by `strategy`, until `timeout` passes.
 pub fn recv_wait<M: Stamped, R: Receive<M> + ?Sized>(
     sub: &mut R,
@@ -288,31 +300,58 @@ pub fn recv_wait<M: Stamped, R: Receive<M> + ?Sized>(
     let mut clock = crate::pacing::Stopwatch::start();
     let timeout_s = timeout.as_secs_f64();
     let timed_out = |clock: &mut crate::pacing::Stopwatch| clock.elapsed_s() > timeout_s;
-    if let WaitStrategy::YieldThenSleep { .. } | WaitStrategy::BusyPoll = strategy {
+    let poll = match strategy {
+        WaitStrategy::YieldThenSleep { .. } => SKIP_POLLING.with(|c| {
+            let n = c.get();
+            if n > 0 {
+                c.set(n - 1);
+            }
+            n == 0
+        }),
+        WaitStrategy::BusyPoll => true,
+        WaitStrategy::Sleep => false,
+    };
+    if poll {
         let budget = match strategy {
             WaitStrategy::YieldThenSleep { spin_us } => spin_us as f64 * 1e-6,
             _ => timeout_s,
         };
         let yield_between = !matches!(strategy, WaitStrategy::BusyPoll);
         let mut n: u32 = 0;
+        let mut last = 0.0;
         loop {
             if let Some(m) = sub.try_recv()? {
                 return Ok(m);
             }
             n = n.wrapping_add(1);
-            if n.is_multiple_of(64) {
-                if stop.is_set() {
-                    return Err(TransportError::Stopped);
-                }
+            if yield_between {
+                std::thread::yield_now();
+                // Adaptive: a yield that took long means another runnable process (a busy
+                // host) had the core — polling does not pay, and every poll costs a whole
+                // time slice of someone else. Sleep on the wake-up at once for the next
+                // waits, then try polling again.
                 let e = clock.elapsed_s();
+                if e - last > LOADED_YIELD_S {
+                    SKIP_POLLING.with(|c| c.set(SKIP_WAITS));
+                    break;
+                }
+                last = e;
                 if e > budget {
                     break;
                 }
-            }
-            if yield_between {
-                std::thread::yield_now();
+                if n.is_multiple_of(64) && stop.is_set() {
+                    return Err(TransportError::Stopped);
+                }
             } else {
                 std::hint::spin_loop();
+                if n.is_multiple_of(64) {
+                    if stop.is_set() {
+                        return Err(TransportError::Stopped);
+                    }
+                    if clock.elapsed_s() > budget {
+                        break;
+                    }
+                }
             }
         }
     }

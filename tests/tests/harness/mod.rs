@@ -260,7 +260,8 @@ impl LongRun {
         let mut run = RunningRun::start(&args);
         let id = run.run_id();
         let pid = run.pid_of(node);
-        wait_for_record(&mcap, 20_000, 60.0);
+        // ~130 bytes a tick compressed: 400 kB is some 3 000 ticks under way.
+        wait_for_record(&mcap, 400_000, 60.0);
         Self {
             run,
             id,
