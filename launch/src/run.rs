@@ -150,8 +150,9 @@ fn now() -> std::time::Instant {
 
 /// Holds the run id for this process's life: an exclusive lock on `/dev/shm/emslev_<id>.lock`
 /// (mode 0600). A second `emslev run` (or `replay republish`) with a run id in use is refused
-/// before it touches anything; the file goes with the run's other files at the end.
-fn lock_run_id(run_id: &str, out: Option<&std::path::Path>) -> Result<std::fs::File> {
+/// before it touches anything; the file is removed when the lock is let go (the run's end, or
+/// an error before it started).
+fn lock_run_id(run_id: &str, out: Option<&std::path::Path>) -> Result<RunLock> {
     use std::os::unix::fs::OpenOptionsExt;
     let path = std::path::Path::new("/dev/shm").join(format!(
         "{}lock",
@@ -170,19 +171,20 @@ fn lock_run_id(run_id: &str, out: Option<&std::path::Path>) -> Result<std::fs::F
             // The lock names the record this run writes: a second run writing the same file
             // is refused (below), whatever its run id.
             let _ = f.set_len(0);
+            let lock = RunLock { _f: f, path };
             if let Some(out) = out {
                 let target =
                     emslev_cosim::outfile::resolved(out).unwrap_or_else(|| out.to_path_buf());
                 use std::io::Write;
-                let _ = (&f).write_all(target.as_os_str().as_encoded_bytes());
-                if let Some(other) = record_in_use(&target, &path) {
+                let _ = (&lock._f).write_all(target.as_os_str().as_encoded_bytes());
+                if let Some(other) = record_in_use(&target, &lock.path) {
                     return Err(usage(format!(
                         "--out {}: run {other} is writing it",
                         out.display()
                     )));
                 }
             }
-            Ok(f)
+            Ok(lock)
         }
         Err(std::fs::TryLockError::WouldBlock) => Err(usage(format!(
             "run id {run_id} is in use by another run (lock {} held)",
@@ -191,6 +193,18 @@ fn lock_run_id(run_id: &str, out: Option<&std::path::Path>) -> Result<std::fs::F
         Err(std::fs::TryLockError::Error(e)) => {
             Err(anyhow::Error::new(e).context(format!("locking {}", path.display())))
         }
+    }
+}
+
+/// A held run-id lock; its file goes when it is let go.
+struct RunLock {
+    _f: std::fs::File,
+    path: std::path::PathBuf,
+}
+
+impl Drop for RunLock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
     }
 }
 
