@@ -490,3 +490,127 @@ fn plot_draws_what_is_there_and_names_what_is_missing() {
     assert!(err.contains("/plant/sensor"), "{err}");
     assert!(std::fs::metadata(&png).unwrap().len() > 10_000);
 }
+
+/// The kill matrix (issue 8): SIGKILL and SIGSTOP of each node, and SIGKILL of the launcher,
+/// at seeded random moments of a coupled run, 5 times each. Every run stops in time naming
+/// the node, its record reads to its last chunk, nothing of it is left in /dev/shm,
+/// /tmp/iceoryx2 or the temporary directory, and the next run with the same id starts clean.
+#[test]
+fn kill_matrix() {
+    let mut seed: u64 = 0x5eed_2026_1214;
+    let mut next = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        seed
+    };
+    let nodes = ["recorder", "plant-node", "controller-node", "track-node"];
+    let mut cases: Vec<(&str, &str)> = Vec::new();
+    for n in nodes {
+        for sig in ["KILL", "STOP"] {
+            cases.extend(std::iter::repeat_n((n, sig), 5));
+        }
+    }
+    cases.extend(std::iter::repeat_n(("emslev", "KILL"), 5));
+    let sc = scenario("ch8-coupled.toml");
+    for (i, (node, sig)) in cases.into_iter().enumerate() {
+        let d = TempDir::new(&format!("km{i}"));
+        let out = d.path("r.mcap");
+        let id = format!("km{}_{i}", std::process::id());
+        let mut run = RunningRun::start(&[
+            &sc,
+            "--run-id",
+            &id,
+            "--set",
+            "sim.duration_s=200",
+            "--hang-timeout-s",
+            "1",
+            "--out",
+            &out,
+        ]);
+        let pids: Vec<i32> = nodes.iter().map(|b| run.pid_of(b)).collect();
+        // A random moment past the first 0.1 s chunk (~1.3 MB compressed): 1.5 .. 4 MB into
+        // the record (some 12 000 .. 30 000 ticks).
+        let at = 1_500_000 + next() % 2_500_000;
+        wait_for_record(&out, at, 60.0);
+        let target = if node == "emslev" {
+            run.child.id() as i32
+        } else {
+            pids[nodes.iter().position(|n| *n == node).unwrap()]
+        };
+        signal(target, sig);
+        let t0 = std::time::Instant::now();
+        let what = format!("case {i}: {sig} of {node} at {at} bytes");
+        if node == "emslev" {
+            let _ = run.child.wait();
+            let alive = |p: &i32| {
+                std::fs::read_to_string(format!("/proc/{p}/stat"))
+                    .is_ok_and(|s| !s.contains(") Z "))
+            };
+            while pids.iter().any(alive) && t0.elapsed().as_secs_f64() < 10.0 {
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+            assert!(
+                !pids.iter().any(alive),
+                "{what}: orphans after {:?}",
+                t0.elapsed()
+            );
+            assert!(
+                t0.elapsed().as_secs_f64() < 5.0,
+                "{what}: {:?}",
+                t0.elapsed()
+            );
+            std::thread::sleep(std::time::Duration::from_millis(500));
+        } else {
+            let (code, _out, err) = run.finish(30.0);
+            let took = t0.elapsed().as_secs_f64();
+            // SIGKILL: noticed at the next supervision round; SIGSTOP: the 1 s hang timeout,
+            // then SIGTERM, which a stopped process only gets as SIGKILL after 5 s.
+            let limit = if sig == "KILL" { 5.0 } else { 1.0 + 5.0 + 4.0 };
+            assert!(took < limit, "{what}: stopped after {took:.1} s\n{err}");
+            assert_eq!(code, Some(1), "{what}: {err}");
+            let last = err.lines().last().unwrap_or("");
+            let named = if sig == "KILL" {
+                format!("{node} failed (signal 9 (SIGKILL))")
+            } else {
+                format!("{node} hung")
+            };
+            assert!(last.contains(&named), "{what}: {last}");
+        }
+        let rec = emslev_cosim::log::Recording::read(std::path::Path::new(&out))
+            .unwrap_or_else(|e| panic!("{what}: {e}"));
+        // A killed recorder loses at most its chunk in progress (0.1 s = 10 000 ticks).
+        assert!(
+            rec.counts()["/plant/state"] >= 10_000,
+            "{what}: {:?}",
+            rec.counts()
+        );
+        assert!(part_of(&out).is_none(), "{what}: part file left");
+        assert!(leftovers(&id).is_empty(), "{what}: {:?}", leftovers(&id));
+        let tmp: Vec<String> = std::fs::read_dir(std::env::temp_dir())
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| n.starts_with(&format!("emslev-{id}-")))
+            .collect();
+        assert!(tmp.is_empty(), "{what}: private dirs left: {tmp:?}");
+        // The next run with the same id starts clean.
+        let again = d.path("again.mcap");
+        let o = emslev(&[
+            "run",
+            &sc,
+            "--run-id",
+            &id,
+            "--set",
+            "sim.duration_s=0.02",
+            "--out",
+            &again,
+        ]);
+        assert!(
+            o.status.success(),
+            "{what}: next run: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(leftovers(&id).is_empty(), "{what}: {:?}", leftovers(&id));
+    }
+}
