@@ -111,6 +111,21 @@ pub fn commit(part: &Path, out: &Path) -> std::io::Result<()> {
     std::fs::rename(part, out)
 }
 
+/// After the writer is gone: a part it left (killed, a write error) holds what reached the
+/// disk — kept under the record's name (it reads to its last chunk), or removed when empty.
+/// `Ok(false)`: there was no part (the record was finished and renamed).
+pub fn settle_part(part: &Path, out: &Path) -> std::io::Result<bool> {
+    let Ok(m) = std::fs::metadata(part) else {
+        return Ok(false);
+    };
+    if m.len() == 0 {
+        std::fs::remove_file(part)?;
+    } else {
+        commit(part, out)?;
+    }
+    Ok(true)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

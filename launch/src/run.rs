@@ -334,18 +334,12 @@ pub fn run(a: RunArgs) -> Result<i32> {
         .with_context(|| format!("writing {}", resolved.display()))?;
     let result = rt.block_on(supervise(&a, &s, &run_id, &resolved, &part));
     // The recorder renames its part when it finishes; one it left (killed, or a write error)
-    // holds what reached the disk: kept under the record's name (read to its last chunk), or
-    // removed when empty.
-    if part.exists() {
-        let empty = std::fs::metadata(&part).map_or(true, |m| m.len() == 0);
-        if empty {
-            let _ = std::fs::remove_file(&part);
-        } else if let Err(e) = emslev_cosim::outfile::commit(&part, &a.out) {
-            errln!(
-                "[launch] the partial record stays at {}: {e}",
-                part.display()
-            );
-        }
+    // is kept under the record's name or removed when empty.
+    if let Err(e) = emslev_cosim::outfile::settle_part(&part, &a.out) {
+        errln!(
+            "[launch] the partial record stays at {}: {e}",
+            part.display()
+        );
     }
     // Clean up, success or not: nothing of this run stays in /dev/shm or iceoryx2's dirs.
     let removed = remove_run_files(&run_id).unwrap_or_default();

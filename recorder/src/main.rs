@@ -69,13 +69,8 @@ fn main() {
     });
     // A record left unfinished by an error (a full disk): what reached the disk is kept
     // under its name, readable to its last chunk; an empty one is removed.
-    if part.exists() {
-        let empty = std::fs::metadata(&part).map_or(true, |m| m.len() == 0);
-        if empty {
-            let _ = std::fs::remove_file(&part);
-        } else if let Err(e) = emslev_cosim::outfile::commit(&part, &cli.out) {
-            eprintln!("error: the partial record stays at {}: {e}", part.display());
-        }
+    if let Err(e) = emslev_cosim::outfile::settle_part(&part, &cli.out) {
+        eprintln!("error: the partial record stays at {}: {e}", part.display());
     }
     std::process::exit(code);
 }

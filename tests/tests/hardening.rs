@@ -2,7 +2,6 @@
 //! Issue 8 (hardening), with the real binaries: bad input gets one clear line naming the
 //! problem and exit 2 before anything starts; a record is never lost or trusted blindly.
 
-#[allow(dead_code)] // each test crate uses part of the harness
 mod harness;
 use harness::*;
 
@@ -408,12 +407,7 @@ fn a_killed_launcher_leaves_no_orphans_and_nothing_behind() {
         !std::path::Path::new(&format!("/dev/shm/emslev_{id}.lock")).exists(),
         "run lock left"
     );
-    let tmp: Vec<String> = std::fs::read_dir(std::env::temp_dir())
-        .unwrap()
-        .flatten()
-        .map(|e| e.file_name().to_string_lossy().into_owned())
-        .filter(|n| n.starts_with(&format!("emslev-{id}-")))
-        .collect();
+    let tmp = private_dirs(&id);
     assert!(tmp.is_empty(), "private dirs left: {tmp:?}");
     let rec = emslev_cosim::log::Recording::read(std::path::Path::new(&l.mcap)).unwrap();
     assert!(rec.counts()["/plant/state"] > 1000);
@@ -587,12 +581,7 @@ fn kill_matrix() {
         );
         assert!(part_of(&out).is_none(), "{what}: part file left");
         assert!(leftovers(&id).is_empty(), "{what}: {:?}", leftovers(&id));
-        let tmp: Vec<String> = std::fs::read_dir(std::env::temp_dir())
-            .unwrap()
-            .flatten()
-            .map(|e| e.file_name().to_string_lossy().into_owned())
-            .filter(|n| n.starts_with(&format!("emslev-{id}-")))
-            .collect();
+        let tmp = private_dirs(&id);
         assert!(tmp.is_empty(), "{what}: private dirs left: {tmp:?}");
         // The next run with the same id starts clean.
         let again = d.path("again.mcap");

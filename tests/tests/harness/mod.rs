@@ -1,3 +1,4 @@
+#![allow(dead_code)] // each test crate uses part of the harness
 //! A tiny harness: finds the workspace's built executables next to this test executable
 //! (never builds them), runs them, and gives each test its own scratch directory.
 
@@ -293,4 +294,17 @@ pub fn part_of(path: &str) -> Option<PathBuf> {
 pub fn record_size(path: &str) -> u64 {
     let size = |p: &std::path::Path| std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
     size(std::path::Path::new(path)).max(part_of(path).map_or(0, |p| size(&p)))
+}
+
+/// The launcher's private directories of a run (`emslev-<id>-XXXXXX`) still in the
+/// temporary directory.
+pub fn private_dirs(run_id: &str) -> Vec<String> {
+    std::fs::read_dir(std::env::temp_dir())
+        .map(|rd| {
+            rd.flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with(&format!("emslev-{run_id}-")))
+                .collect()
+        })
+        .unwrap_or_default()
 }
