@@ -207,6 +207,16 @@ fn a_corrupt_chunk_is_reported_and_recover_keeps_the_rest() {
     assert!(rec.metadata["result"]["skipped"].contains("CRC"));
 }
 
+/// An MCAP writer at `path` (channels declared by the caller).
+fn sink_at(path: &str) -> emslev_cosim::log::McapSink<std::io::BufWriter<std::fs::File>> {
+    emslev_cosim::log::McapSink::create(
+        std::path::Path::new(path),
+        emslev_cosim::codec::Encoding::Cdr,
+        1000,
+    )
+    .unwrap()
+}
+
 /// An empty file, random bytes and an MCAP file of another tool: exit 2 with what it is.
 #[test]
 fn files_that_are_not_emslev_records_are_named() {
@@ -226,12 +236,7 @@ fn files_that_are_not_emslev_records_are_named() {
     std::fs::write(&random, bytes).unwrap();
     let other = d.path("other.mcap");
     {
-        let mut sink = emslev_cosim::log::McapSink::create(
-            std::path::Path::new(&other),
-            emslev_cosim::codec::Encoding::Cdr,
-            100,
-        )
-        .unwrap();
+        let mut sink = sink_at(&other);
         let c = emslev_cosim::log::ChannelData {
             encoding: "json".into(),
             schema: "acme/Temperature".into(),
@@ -438,12 +443,7 @@ fn plot_draws_what_is_there_and_names_what_is_missing() {
     let rec = emslev_cosim::log::Recording::read(std::path::Path::new(&good)).unwrap();
     let cut = d.path("nosensor.mcap");
     {
-        let mut sink = emslev_cosim::log::McapSink::create(
-            std::path::Path::new(&cut),
-            emslev_cosim::codec::Encoding::Cdr,
-            1000,
-        )
-        .unwrap();
+        let mut sink = sink_at(&cut);
         for (name, m) in &rec.metadata {
             sink.metadata(name, m.clone()).unwrap();
         }
