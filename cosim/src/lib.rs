@@ -7,6 +7,7 @@
 pub mod block;
 pub mod codec;
 pub mod graph;
+pub mod handshake;
 pub mod latency;
 pub mod log;
 pub mod msg;

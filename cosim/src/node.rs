@@ -65,6 +65,14 @@ pub enum NodeError {
     /// The graph or the block set cannot run.
     #[error("{0}")]
     Graph(#[from] crate::graph::GraphError),
+    /// The start handshake failed: another scenario, or a node that never came.
+    #[error("{node}: {source}")]
+    Handshake {
+        /// Node.
+        node: String,
+        /// Error.
+        source: crate::handshake::HandshakeError,
+    },
     /// A block thread panicked (in-process runs).
     #[error("{node}: panicked")]
     Panicked {
@@ -76,13 +84,14 @@ pub enum NodeError {
 impl NodeError {
     /// Whether the failure is a requested stop (exit code 3 rather than 1).
     pub fn is_stop(&self) -> bool {
-        matches!(
-            self,
+        match self {
             NodeError::Transport {
                 source: TransportError::Stopped,
                 ..
-            }
-        )
+            } => true,
+            NodeError::Handshake { source, .. } => source.is_stop(),
+            _ => false,
+        }
     }
 }
 
@@ -151,6 +160,10 @@ pub struct NodeArgs {
     /// stops in order within a second and removes what the run left (set by `emslev run`).
     #[arg(long, value_name = "PID")]
     pub launcher_pid: Option<u32>,
+    /// A node (by instance name or type) that another program replaces (the Python
+    /// controller): it takes no part in the start handshake (repeatable).
+    #[arg(long, value_name = "NAME")]
+    pub external: Vec<String>,
 }
 
 impl NodeArgs {
@@ -253,13 +266,32 @@ where
             }
         };
     tracing::debug!(run_id = %args.run_id, "{name} node up");
-    let result = body(&t, &scenario, &graph, index, &opts);
+    // Before tick 0: every node process of the run has the same resolved scenario.
+    let peers = crate::handshake::peers(&graph, opts.recorder, &args.external);
+    let result = match peers.iter().find(|p| p.name == name) {
+        Some(me) => match crate::handshake::run(&t, &scenario, &peers, me, BARRIER_TIMEOUT) {
+            Ok(hello) => {
+                let r = body(&t, &scenario, &graph, index, &opts);
+                drop(hello);
+                r
+            }
+            Err(e) => Err(NodeError::Handshake {
+                node: name.clone(),
+                source: e,
+            }),
+        },
+        None => body(&t, &scenario, &graph, index, &opts),
+    };
     drop(t);
     if args
         .launcher_pid
         .is_some_and(|p| std::os::unix::process::parent_id() != p)
     {
         orphan_cleanup(&args.run_id, args.scenario.as_deref());
+    } else if args.launcher_pid.is_none() && crate::transport::iox::live_nodes(&args.run_id) == 0 {
+        // Nodes started by hand: the last one out removes what iceoryx2 keeps of the run
+        // (its `…global_mgmt` file stays otherwise); with a launcher the launcher does.
+        let _ = crate::transport::iox::remove_run_files(&args.run_id);
     }
     match result {
         Ok(r) => {
@@ -283,20 +315,56 @@ where
 }
 
 /// Stops the node (like SIGTERM) once its launcher is gone: a killed `emslev run` makes its
-/// nodes orphans, re-parented to init or a subreaper, so the parent pid changes.
+/// nodes orphans, re-parented to init or a subreaper, so the parent pid changes. A launcher
+/// stopped (SIGSTOP) for [`LAUNCHER_STOPPED_SAMPLES`] samples in a row supervises nothing any
+/// more (no hang detection, no Ctrl-C): the run stops the same way. Samples are counted, not
+/// wall time, so a Ctrl-Z that stops the launcher and its nodes together and a later `fg` do
+/// not stop the run.
 fn watch_launcher(pid: u32, stop: crate::transport::StopFlag, name: String) {
     let _ = std::thread::Builder::new()
         .name("launcher-watch".into())
-        .spawn(move || loop {
-            if std::os::unix::process::parent_id() != pid {
-                // Stop first: the launcher read this node's stderr, which may now be a broken
-                // pipe.
-                stop.set();
-                tracing::error!("{name}: the launcher (emslev run, pid {pid}) is gone; stopping");
-                return;
+        .spawn(move || {
+            let mut stopped_samples = 0;
+            loop {
+                if std::os::unix::process::parent_id() != pid {
+                    // Stop first: the launcher read this node's stderr, which may now be a
+                    // broken pipe.
+                    stop.set();
+                    tracing::error!(
+                        "{name}: the launcher (emslev run, pid {pid}) is gone; stopping"
+                    );
+                    return;
+                }
+                if process_is_stopped(pid) {
+                    stopped_samples += 1;
+                    if stopped_samples >= LAUNCHER_STOPPED_SAMPLES {
+                        stop.set();
+                        tracing::error!(
+                            "{name}: the launcher (emslev run, pid {pid}) has been stopped (SIGSTOP) for {:.1} s, nothing supervises the run; stopping",
+                            LAUNCHER_STOPPED_SAMPLES as f64 * LAUNCHER_WATCH.as_secs_f64()
+                        );
+                        return;
+                    }
+                } else {
+                    stopped_samples = 0;
+                }
+                std::thread::sleep(LAUNCHER_WATCH);
             }
-            std::thread::sleep(Duration::from_millis(200));
         });
+}
+
+/// How often a node looks at its launcher.
+const LAUNCHER_WATCH: Duration = Duration::from_millis(200);
+/// Samples in a row of a stopped launcher before the node stops (2 s).
+const LAUNCHER_STOPPED_SAMPLES: u32 = 10;
+
+/// Whether process `pid` is stopped by a signal (state `T`) or traced (`t`).
+fn process_is_stopped(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|s| {
+        s.rfind(')')
+            .and_then(|i| s[i + 1..].split_whitespace().next())
+            .is_some_and(|st| st == "T" || st == "t")
+    })
 }
 
 /// After the launcher was killed: the last node out removes the run's lock (free once the

@@ -242,10 +242,18 @@ pub fn stream_summary(path: &Path, scenario: Option<&Scenario>) -> Result<Stream
                 "the recorder wrote {w} messages (result metadata), the file holds {total}"
             ));
         }
-        if let Some(t) = n("ticks_written") {
-            if rec.channels.contains_key(names::STATE) && t != states && rec.corrupt.is_empty() {
+        // Ticks 0..=the last of any per-tick channel (after a stop the last tick may be
+        // partial: the samples its producers sent before they stopped).
+        let ticks = rec
+            .channels
+            .iter()
+            .filter(|(topic, _)| topic.as_str() != names::EVENTS)
+            .map(|(_, c)| c.count as u64)
+            .max();
+        if let (Some(t), Some(ticks)) = (n("ticks_written"), ticks) {
+            if t != ticks && rec.corrupt.is_empty() {
                 problems.push(format!(
-                    "the recorder wrote {t} ticks (result metadata), the file holds {states} plant states"
+                    "the recorder wrote {t} ticks (result metadata), the file holds {ticks}"
                 ));
             }
         }

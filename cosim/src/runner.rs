@@ -403,7 +403,8 @@ pub fn run_node<T: Transport>(
     let mut pacer = o.realtime.then(|| Pacer::new(tick_ns));
     let mut k: u64 = 0;
     let mut since_report = Stopwatch::start();
-    loop {
+    // The ticks; on a stop or a failure the samples sent so far must still reach the recorder.
+    let mut ticks = || loop {
         if let Some(p) = pacer.as_mut() {
             p.wait_for(k);
         }
@@ -449,7 +450,7 @@ pub fn run_node<T: Transport>(
                 overruns,
                 0,
             );
-            drop(subs);
+            subs.clear();
             if o.recorder {
                 credits.linger(stop, LINGER_TIMEOUT);
             } else {
@@ -477,5 +478,25 @@ pub fn run_node<T: Transport>(
         }
         run.advance(k);
         k += 1;
+    };
+    let result = ticks();
+    if result.is_err() {
+        // Stopped (Ctrl-C) or failed: tell the recorder that nothing more comes from this
+        // node, and keep the ports until it has taken everything sent and closed the record
+        // (iceoryx2 drops what a subscriber has not taken when its publisher goes away).
+        let mut h = Header::new(k, tick_ns, true);
+        h.flags |= Header::STOPPED;
+        report(&mut progress, code, h, 0, 0);
+        if o.recorder {
+            credits.linger(&crate::transport::StopFlag::new(), STOP_LINGER);
+        }
     }
+    result
 }
+
+/// Longest stay of a stopped node for the recorder to take its last samples (the recorder
+/// drains for at most [`STOP_DRAIN`]; `emslev run` escalates to SIGKILL after 5 s).
+pub const STOP_LINGER: std::time::Duration = std::time::Duration::from_millis(2500);
+/// Longest drain of a stopped recorder: it writes what every node sent until each has said it
+/// sends no more.
+pub const STOP_DRAIN: std::time::Duration = std::time::Duration::from_millis(1500);

@@ -110,6 +110,9 @@ def main():
     iox.set_log_level_from_env_or(iox.LogLevel.Warn)
     config = iox.config.default()
     config.global_cfg.prefix = iox.FileName.new(f"emslev_{a.run_id}.")
+    # emslev keeps iceoryx2's node and service files in the user's own directory (it makes it,
+    # mode 0700, when its first node starts; the launcher starts before this process).
+    config.global_cfg.root_path = iox.Path.new(f"/tmp/iceoryx2-emslev-{os.geteuid()}")
     node = iox.NodeBuilder.new().config(config).name(iox.NodeName.new("controller")).create(iox.ServiceType.Ipc)
     sensor = pubsub(node, "/plant/sensor", SensorMsg).subscriber_builder().buffer_size(QUEUE_DEPTH).create()
     progress = pubsub(node, "/progress", ProgressMsg, lossless=False).subscriber_builder().buffer_size(16).create()

@@ -10,7 +10,7 @@ use emslev_cosim::graph::Graph;
 use emslev_cosim::log::Recording;
 use emslev_cosim::msg::{progress_topic, Header, RECORDER_NODE};
 use emslev_cosim::transport::iox::{remove_run_files, run_files, validate_run_id, Iceoryx2};
-use emslev_cosim::transport::{Receive, StopFlag, Transport, WaitStrategy};
+use emslev_cosim::transport::{Receive, StopFlag, Transport, TransportError, WaitStrategy};
 use emslev_cosim::Scenario;
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
@@ -388,8 +388,13 @@ async fn supervise(
 
     // The launcher is an iceoryx2 node too: it watches /progress.
     let stop = StopFlag::new();
-    let bus = Iceoryx2::new(run_id, "launch", stop.clone(), WaitStrategy::Sleep)
-        .map_err(|e| anyhow!("{e}"))?;
+    let bus = Iceoryx2::new(run_id, "launch", stop.clone(), WaitStrategy::Sleep).map_err(|e| {
+        match e {
+            // Another user's files: refused before anything starts.
+            TransportError::NotOurs(_) => usage(e),
+            e => anyhow!("{e}"),
+        }
+    })?;
     let mut progress_sub = bus
         .subscriber(&progress_topic())
         .map_err(|e| anyhow!("{e}"))?;
@@ -419,6 +424,10 @@ async fn supervise(
         ]);
         // A killed launcher: its nodes notice and stop in order.
         cmd.args(["--launcher-pid", &std::process::id().to_string()]);
+        if let Some(x) = &a.external {
+            // Another program in that node's place takes no part in the start handshake.
+            cmd.args(["--external", x]);
+        }
         if *code != RECORDER_NODE {
             cmd.args(["--instance", name]);
         }

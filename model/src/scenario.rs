@@ -872,7 +872,7 @@ fn plain_words(m: &str) -> String {
 }
 
 /// A number as a user would write it: plain in 1e-4 ≤ |v| < 1e9 (and 0), else with an exponent.
-fn short_number(v: f64) -> String {
+pub fn short_number(v: f64) -> String {
     if v == 0.0 || (1e-4..1e9).contains(&v.abs()) || !v.is_finite() {
         format!("{v}")
     } else {

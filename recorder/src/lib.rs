@@ -19,6 +19,7 @@ use emslev_cosim::node::{
     PROGRESS_EVERY,
 };
 use emslev_cosim::pacing::Stopwatch;
+use emslev_cosim::runner::STOP_DRAIN;
 use emslev_cosim::transport::{any_subscriber, AnySub, Receive, Transport, TransportError};
 use emslev_cosim::Scenario;
 use std::collections::{BTreeMap, VecDeque};
@@ -187,6 +188,12 @@ pub fn run<T: Transport>(
     let mut progress = t
         .publisher(&emslev_cosim::msg::progress_topic())
         .map_err(tx(0))?;
+    // The nodes' reports, read after a stop: which have sent their last sample.
+    let mut progress_in = t
+        .subscriber(&emslev_cosim::msg::progress_topic())
+        .map_err(tx(0))?;
+    let mut finished: std::collections::HashSet<u64> = std::collections::HashSet::new();
+    let mut drain_since: Option<Stopwatch> = None;
     let per_tick = ch.iter().filter(|c| c.per_tick).count().max(1) as u64;
     let chunk_ticks = ((ro.chunk_s / s.sim.tick_s).round() as u64).max(1);
     let mut sink = McapSink::create_record(
@@ -255,8 +262,26 @@ pub fn run<T: Transport>(
             break;
         }
         if stop.is_set() {
-            outcome = Err(tx(next)(TransportError::Stopped));
-            break;
+            // Stopped: keep every sample the nodes sent. Each stopped node says so on
+            // /progress (FINAL) after its last sample and waits for this recorder to close the
+            // record; write until every producer has said it (or left), at most STOP_DRAIN.
+            let clock = drain_since.get_or_insert_with(Stopwatch::start);
+            while let Ok(Some(p)) = progress_in.try_recv() {
+                if p.header.is_final() {
+                    finished.insert(p.node);
+                }
+            }
+            let all_in = ch.iter().zip(&g.channels).all(|(c, spec)| {
+                finished.contains(&(spec.producer.0 as u64)) || c.sub.publishers() == 0
+            });
+            if all_in || clock.elapsed_s() > STOP_DRAIN.as_secs_f64() {
+                outcome = Err(tx(next)(TransportError::Stopped));
+                break;
+            }
+            if !got {
+                std::thread::sleep(Duration::from_micros(200));
+            }
+            continue;
         }
         if got {
             idle = Stopwatch::start();

@@ -564,11 +564,21 @@ fn ctrl_c_stops_in_order_and_keeps_a_valid_record() {
     assert!(!rec.recovered, "the recorder finished the file");
     let n = rec.counts()["/plant/state"];
     assert!(n > 1000);
-    // Everything received is kept. All nodes stop at once, and iceoryx2 drops the samples a
-    // subscriber has not taken when their publisher goes away, so the last few ticks in flight
-    // may be partial (seen: up to 10 ticks under load).
-    let sensor = rec.counts()["/plant/sensor"];
-    assert!(sensor.abs_diff(n) <= 200, "sensor {sensor} vs state {n}");
+    // Every tick every node produced is kept: each stopped node waits until the recorder has
+    // taken its last samples, so the channels differ by at most the tick in flight (it used
+    // to lose 3 000–8 000 ticks), and the record agrees with its metadata.
+    for (topic, c) in rec.counts() {
+        if topic != "/events" {
+            assert!(c.abs_diff(n) <= 1, "{topic}: {c} samples, /plant/state {n}");
+        }
+    }
+    let s = emslev(&["replay", "summary", &l.mcap]);
+    assert!(
+        s.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&s.stdout),
+        String::from_utf8_lossy(&s.stderr)
+    );
     assert_eq!(rec.metadata["result"]["complete"], "false");
     assert!(out.contains("/plant/state"), "summary printed: {out}");
     assert!(leftovers(&l.id).is_empty(), "{:?}", leftovers(&l.id));

@@ -421,16 +421,7 @@ fn a_killed_launcher_leaves_no_orphans_and_nothing_behind() {
     // The next run with the same id starts clean.
     let sc = scenario("ch6-pd.toml");
     let out = l.mcap.replace(".mcap", "-next.mcap");
-    let o = emslev(&[
-        "run",
-        &sc,
-        "--run-id",
-        &id,
-        "--set",
-        "sim.duration_s=0.05",
-        "--out",
-        &out,
-    ]);
+    let o = short_run(&sc, &id, "0.05", &out);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
@@ -488,7 +479,7 @@ fn plot_draws_what_is_there_and_names_what_is_missing() {
 /// The kill matrix (issue 8): SIGKILL and SIGSTOP of each node, and SIGKILL of the launcher,
 /// at seeded random moments of a coupled run, 5 times each. Every run stops in time naming
 /// the node, its record reads to its last chunk, nothing of it is left in /dev/shm,
-/// /tmp/iceoryx2 or the temporary directory, and the next run with the same id starts clean.
+/// iceoryx2's directory or the temporary directory, and the next run with the same id starts clean.
 #[test]
 fn kill_matrix() {
     let mut seed: u64 = 0x5eed_2026_1214;
@@ -506,6 +497,7 @@ fn kill_matrix() {
         }
     }
     cases.extend(std::iter::repeat_n(("emslev", "KILL"), 5));
+    cases.extend(std::iter::repeat_n(("emslev", "STOP"), 5));
     let sc = scenario("ch8-coupled.toml");
     for (i, (node, sig)) in cases.into_iter().enumerate() {
         let d = TempDir::new(&format!("km{i}"));
@@ -536,7 +528,9 @@ fn kill_matrix() {
         let t0 = std::time::Instant::now();
         let what = format!("case {i}: {sig} of {node} at {at} bytes");
         if node == "emslev" {
-            let _ = run.child.wait();
+            if sig == "KILL" {
+                let _ = run.child.wait();
+            }
             let alive = |p: &i32| {
                 std::fs::read_to_string(format!("/proc/{p}/stat"))
                     .is_ok_and(|s| !s.contains(") Z "))
@@ -554,6 +548,18 @@ fn kill_matrix() {
                 "{what}: {:?}",
                 t0.elapsed()
             );
+            if sig == "STOP" {
+                // The nodes stopped the run themselves (nothing supervised it); continued,
+                // the launcher reports why and removes what is left.
+                signal(target, "CONT");
+                let (code, _out, err) = run.finish(30.0);
+                assert_eq!(code, Some(1), "{what}: {err}");
+                let last = err.lines().last().unwrap_or("");
+                assert!(
+                    last.contains("launcher") && last.contains("SIGSTOP"),
+                    "{what}: {last}"
+                );
+            }
             std::thread::sleep(std::time::Duration::from_millis(500));
         } else {
             let (code, _out, err) = run.finish(30.0);
@@ -585,16 +591,7 @@ fn kill_matrix() {
         assert!(tmp.is_empty(), "{what}: private dirs left: {tmp:?}");
         // The next run with the same id starts clean.
         let again = d.path("again.mcap");
-        let o = emslev(&[
-            "run",
-            &sc,
-            "--run-id",
-            &id,
-            "--set",
-            "sim.duration_s=0.02",
-            "--out",
-            &again,
-        ]);
+        let o = short_run(&sc, &id, "0.02", &again);
         assert!(
             o.status.success(),
             "{what}: next run: {}",
@@ -602,4 +599,249 @@ fn kill_matrix() {
         );
         assert!(leftovers(&id).is_empty(), "{what}: {:?}", leftovers(&id));
     }
+}
+
+/// Starts a node binary by hand (as a user would, without `emslev run`).
+fn by_hand(binary: &str, args: &[&str]) -> std::process::Child {
+    std::process::Command::new(bin(binary))
+        .args(args)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// Waits for a hand-started node: its exit code and stderr, within `secs`.
+fn ended(mut c: std::process::Child, secs: f64) -> (Option<i32>, String) {
+    let t0 = std::time::Instant::now();
+    loop {
+        if let Some(st) = c.try_wait().unwrap() {
+            let mut err = String::new();
+            use std::io::Read;
+            let _ = c.stderr.take().unwrap().read_to_string(&mut err);
+            return (st.code(), err);
+        }
+        if t0.elapsed().as_secs_f64() > secs {
+            let _ = c.kill();
+            panic!("node did not end within {secs} s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
+/// Nodes started by hand with different scenarios (another `sim.tick_s`, another gain on the
+/// controller) all stop before tick 0, each naming the key, both values and the other node —
+/// they used to run on and leave a record ending at two times. The same nodes with the same
+/// scenario run to the end, and the last one out leaves nothing behind.
+#[test]
+fn nodes_started_with_different_scenarios_all_stop_naming_the_difference() {
+    let sc = scenario("ch8-coupled.toml");
+    let d = TempDir::new("handshake");
+    for (key, value, shown) in [
+        ("sim.tick_s", "2e-5", "sim.tick_s = 1e-5 here, 2e-5 there"),
+        ("track.damping_ratio", "0.5", "track.damping_ratio"),
+    ] {
+        let id = format!("hs{}_{}", std::process::id(), key.len());
+        let out = d.path(&format!("{id}.mcap"));
+        let common = ["--scenario", sc.as_str(), "--run-id", id.as_str()];
+        let set = format!("{key}={value}");
+        let odd: Vec<&str> = common.iter().copied().chain(["--set", &set]).collect();
+        let nodes = vec![
+            ("plant", by_hand("plant-node", &common)),
+            ("track", by_hand("track-node", &common)),
+            ("controller", by_hand("controller-node", &odd)),
+            (
+                "recorder",
+                by_hand(
+                    "recorder",
+                    &common
+                        .iter()
+                        .copied()
+                        .chain(["--out", out.as_str()])
+                        .collect::<Vec<_>>(),
+                ),
+            ),
+        ];
+        for (name, c) in nodes {
+            let (code, err) = ended(c, 15.0);
+            assert_eq!(code, Some(1), "{key}: {name}: {err}");
+            assert!(
+                err.contains("runs another scenario"),
+                "{key}: {name}: {err}"
+            );
+            assert!(err.contains(key), "{key}: {name}: {err}");
+            if name == "controller" {
+                assert!(
+                    ["the plant node", "the track node", "the recorder node"]
+                        .iter()
+                        .any(|p| err.contains(p)),
+                    "{name}: {err}"
+                );
+            } else {
+                assert!(err.contains("the controller node"), "{name}: {err}");
+                if key == "sim.tick_s" {
+                    assert!(err.contains(shown), "{name}: {err}");
+                }
+            }
+        }
+        assert!(
+            !std::path::Path::new(&out).exists(),
+            "{key}: a record was left"
+        );
+        assert!(part_of(&out).is_none(), "{key}: part file left");
+        assert!(leftovers(&id).is_empty(), "{key}: {:?}", leftovers(&id));
+    }
+    // The same scenario everywhere: the run goes through, and nothing is left.
+    let id = format!("hs{}_ok", std::process::id());
+    let out = d.path("ok.mcap");
+    let common = [
+        "--scenario",
+        sc.as_str(),
+        "--run-id",
+        id.as_str(),
+        "--set",
+        "sim.duration_s=0.05",
+    ];
+    let mut rec_args = common.to_vec();
+    rec_args.extend(["--out", out.as_str()]);
+    let nodes = vec![
+        by_hand("plant-node", &common),
+        by_hand("track-node", &common),
+        by_hand("controller-node", &common),
+        by_hand("recorder", &rec_args),
+    ];
+    for c in nodes {
+        let (code, err) = ended(c, 30.0);
+        assert_eq!(code, Some(0), "{err}");
+    }
+    let rec = emslev_cosim::log::Recording::read(std::path::Path::new(&out)).unwrap();
+    assert_eq!(rec.counts()["/plant/state"], 5001);
+    std::thread::sleep(std::time::Duration::from_millis(200));
+    assert!(leftovers(&id).is_empty(), "{:?}", leftovers(&id));
+}
+
+/// The user `nobody`, for the tests that need a second Unix user (they run as root here and in
+/// CI; as another user they cannot switch and say so).
+fn second_user() -> Option<(u32, u32)> {
+    if nix::unistd::geteuid().as_raw() != 0 {
+        eprintln!("not root: cannot run as a second user; test not run");
+        return None;
+    }
+    let u = nix::unistd::User::from_name("nobody").ok().flatten()?;
+    Some((u.uid.as_raw(), u.gid.as_raw()))
+}
+
+/// A second Unix user runs emslev on a machine where root ran it before (iceoryx2's default
+/// `/tmp/iceoryx2` is root's, mode 0750: "create node … InternalError"), nothing of a live run
+/// in `/dev/shm` is writable by others (iceoryx2 made `…global_mgmt` 0666), and files another
+/// user left for a run id or for iceoryx2's directory make the run stop before it starts
+/// (exit 2, named) instead of being used.
+#[test]
+fn a_second_user_runs_after_root_and_files_of_others_are_refused() {
+    let Some((uid, gid)) = second_user() else {
+        return;
+    };
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    let sc = scenario("ch6-pd.toml");
+    let d = TempDir::new("user2");
+    std::fs::set_permissions(d.path(""), std::fs::Permissions::from_mode(0o777)).unwrap();
+    // Root first: a live run, and nothing of it writable by others.
+    let id = format!("u2r{}", std::process::id());
+    let l = LongRun::start(
+        "u2root",
+        "ch8-coupled.toml",
+        "plant-node",
+        &["--run-id", &id],
+    );
+    let ours: Vec<(String, u32)> = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .filter(|e| {
+            e.file_name()
+                .to_string_lossy()
+                .starts_with(&format!("emslev_{id}."))
+        })
+        .map(|e| {
+            (
+                e.file_name().to_string_lossy().to_string(),
+                e.metadata().unwrap().mode() & 0o7777,
+            )
+        })
+        .collect();
+    assert!(ours.len() > 10, "{ours:?}");
+    for (name, mode) in &ours {
+        assert_eq!(mode & 0o022, 0, "{name} is writable by others: {mode:o}");
+    }
+    signal(l.run.child.id() as i32, "INT");
+    let _ = l.run.finish(30.0);
+    // setpriv drops root's supplementary groups too (group root may read /tmp/iceoryx2).
+    let as_user = |args: &[&str]| {
+        std::process::Command::new("setpriv")
+            .args([
+                &format!("--reuid={uid}"),
+                &format!("--regid={gid}"),
+                "--clear-groups",
+                "--",
+            ])
+            .arg(bin("emslev"))
+            .args(args)
+            .env("HOME", "/tmp")
+            .output()
+            .unwrap()
+    };
+    let user_dir = std::path::PathBuf::from(format!("/tmp/iceoryx2-emslev-{uid}"));
+    let _ = std::fs::remove_dir_all(&user_dir);
+    let _ = std::fs::remove_file(&user_dir);
+    // A symlink where the user's iceoryx2 directory goes (made by someone else): refused.
+    std::os::unix::fs::symlink(d.path(""), &user_dir).unwrap();
+    let uid_s = format!("u2u{}", std::process::id());
+    let out = d.path("user.mcap");
+    let run = [
+        "run",
+        sc.as_str(),
+        "--run-id",
+        uid_s.as_str(),
+        "--set",
+        "sim.duration_s=0.2",
+        "--out",
+        out.as_str(),
+    ];
+    let o = as_user(&run);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("is a symbolic link"), "{err}");
+    std::fs::remove_file(&user_dir).unwrap();
+    // The user's own run, after root's.
+    let o = as_user(&run);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "second user: {err}");
+    let m = std::fs::metadata(&out).unwrap();
+    assert_eq!(m.uid(), uid);
+    let rec = emslev_cosim::log::Recording::read(std::path::Path::new(&out)).unwrap();
+    assert_eq!(rec.counts()["/plant/state"], 20_001);
+    let left: Vec<_> = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .filter(|e| {
+            e.file_name()
+                .to_string_lossy()
+                .starts_with(&format!("emslev_{uid_s}."))
+        })
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+    // A file of another user under a run id: root's run with that id is refused, not used.
+    let planted = format!("/dev/shm/emslev_{id}.planted");
+    std::fs::write(&planted, b"").unwrap();
+    std::os::unix::fs::chown(&planted, Some(uid), Some(gid)).unwrap();
+    let o = short_run(&sc, &id, "0.05", &d.path("root2.mcap"));
+    let err = String::from_utf8_lossy(&o.stderr);
+    let _ = std::fs::remove_file(&planted);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains(&planted) && err.contains(&format!("uid {uid}")),
+        "{err}"
+    );
+    assert!(!std::path::Path::new(&d.path("root2.mcap")).exists());
+    let _ = std::fs::remove_dir_all(&user_dir);
+    assert!(leftovers(&id).is_empty(), "{:?}", leftovers(&id));
 }

@@ -35,6 +35,9 @@ impl Header {
     pub const FINAL: u64 = 1;
     /// Progress only: the node is waiting for an input of this tick for longer than a second.
     pub const WAITING: u64 = 2;
+    /// Progress only (with FINAL): the node stopped (a stop request or a failure) and sends
+    /// no more samples; `tick` is the tick it was at.
+    pub const STOPPED: u64 = 4;
 
     /// Header of tick k.
     pub fn new(tick: u64, tick_ns: u64, last: bool) -> Self {
@@ -412,6 +415,21 @@ messages! {
         overruns: u64 ["1"],
         /// Messages written so far (recorder) or 0.
         written: u64 ["1"],
+    }
+    /// every node process → every other, before tick 0: one entry of the sender's resolved
+    /// scenario (the start handshake, [`crate::handshake`]; not recorded). The header's tick
+    /// is the entry's index.
+    HelloMsg = "EmsHelloV1", "emslev_msgs/msg/Hello", true {
+        /// Sender: its index in the run's graph, or [`RECORDER_NODE`].
+        node: u64 ["1"],
+        /// How many entries the sender sends.
+        entries: u64 ["1"],
+        /// CRC-32 of the entry's key (`sim.tick_s`).
+        key_crc: u64 ["1"],
+        /// The value: f64 bits, an integer, 0/1, or the CRC-32 of a text (`value_kind`).
+        value: u64 ["1"],
+        /// 0 float, 1 integer, 2 boolean, 3 text.
+        value_kind: u64 ["1"],
     }
 }
 

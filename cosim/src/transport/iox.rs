@@ -50,12 +50,119 @@ pub fn prefix(run_id: &str) -> String {
     format!("emslev_{run_id}.")
 }
 
-/// The iceoryx2 configuration of a run: its own prefix.
+/// The iceoryx2 configuration of a run: its own prefix, and this user's own directory of
+/// iceoryx2's node and service files ([`root_dir`]).
 pub fn config(run_id: &str) -> Result<Config, TransportError> {
     let mut c = Config::default();
     c.global.prefix =
         FileName::new(prefix(run_id).as_bytes()).map_err(|e| err("prefix", run_id, e))?;
+    let root = root_dir();
+    c.global.set_root_path(
+        &iceoryx2::prelude::Path::new(root.to_string_lossy().as_bytes())
+            .map_err(|e| err("root path", run_id, e))?,
+    );
     Ok(c)
+}
+
+/// iceoryx2's directory of node and service files for this user: `/tmp/iceoryx2-emslev-<uid>`.
+/// iceoryx2's default `/tmp/iceoryx2` belongs to whoever made it first (mode 0750): another
+/// user cannot run there after root did, and root would follow a symlink a user left there.
+/// [`Iceoryx2::new`] makes it (0700) or checks that it is this user's own directory.
+pub fn root_dir() -> std::path::PathBuf {
+    std::path::PathBuf::from(format!("/tmp/iceoryx2-emslev-{}", nix::unistd::geteuid()))
+}
+
+/// Makes this user's iceoryx2 directory (0700, never through a symlink), or checks the one
+/// there: a directory, owned by this user, writable by nobody else.
+fn ensure_root_dir() -> Result<(), TransportError> {
+    use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
+    let dir = root_dir();
+    match std::fs::DirBuilder::new().mode(0o700).create(&dir) {
+        Ok(()) => return Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+        Err(e) => {
+            return Err(TransportError::NotOurs(format!(
+                "cannot make iceoryx2's directory {}: {e}",
+                dir.display()
+            )))
+        }
+    }
+    let m = std::fs::symlink_metadata(&dir).map_err(|e| {
+        TransportError::NotOurs(format!("iceoryx2's directory {}: {e}", dir.display()))
+    })?;
+    let me = nix::unistd::geteuid().as_raw();
+    let problem = if m.file_type().is_symlink() {
+        Some("is a symbolic link".to_string())
+    } else if !m.is_dir() {
+        Some("is not a directory".to_string())
+    } else if m.uid() != me {
+        Some(format!(
+            "belongs to uid {}, not to this user (uid {me})",
+            m.uid()
+        ))
+    } else if m.permissions().mode() & 0o022 != 0 {
+        Some(format!(
+            "is writable by others (mode {:o})",
+            m.permissions().mode() & 0o7777
+        ))
+    } else {
+        None
+    };
+    match problem {
+        Some(p) => Err(TransportError::NotOurs(format!(
+            "iceoryx2's directory {} {p}: not used (remove it)",
+            dir.display()
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// Refuses a run whose shared-memory files another user holds (a run of theirs with the same
+/// id, or files made in advance to break this run).
+fn check_shm_owner(run_id: &str) -> Result<(), TransportError> {
+    use std::os::unix::fs::MetadataExt;
+    let me = nix::unistd::geteuid().as_raw();
+    let prefix = prefix(run_id);
+    let Ok(rd) = std::fs::read_dir("/dev/shm") else {
+        return Ok(());
+    };
+    for e in rd.flatten() {
+        if !e.file_name().to_string_lossy().starts_with(&prefix) {
+            continue;
+        }
+        if let Ok(m) = std::fs::symlink_metadata(e.path()) {
+            if m.uid() != me {
+                return Err(TransportError::NotOurs(format!(
+                    "run id {run_id}: {} belongs to uid {} (another user's run with this id, or a file left to break it): choose another --run-id",
+                    e.path().display(),
+                    m.uid()
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// iceoryx2 0.10 makes its per-prefix `…global_mgmt` segment (a node counter) world-writable
+/// (mode 0666, hard-coded); every process of a run is one user's, so it is made 0600 as soon
+/// as it exists.
+fn restrict_global_mgmt(run_id: &str) {
+    use std::os::unix::fs::PermissionsExt;
+    let prefix = prefix(run_id);
+    let Ok(rd) = std::fs::read_dir("/dev/shm") else {
+        return;
+    };
+    for e in rd.flatten() {
+        let name = e.file_name().to_string_lossy().to_string();
+        if name.starts_with(&prefix) && name.ends_with("global_mgmt") {
+            if let Ok(m) = std::fs::symlink_metadata(e.path()) {
+                if m.is_file() && m.permissions().mode() & 0o077 != 0 {
+                    let _ =
+                        std::fs::set_permissions(e.path(), std::fs::Permissions::from_mode(0o600));
+                }
+            }
+        }
+    }
 }
 
 /// Silences iceoryx2's "No config file was loaded" and other info output unless IOX2_LOG_LEVEL
@@ -119,12 +226,15 @@ impl Iceoryx2 {
         validate_run_id(run_id).map_err(|e| err("run id", run_id, e))?;
         quiet_logs();
         let cfg = config(run_id)?;
+        ensure_root_dir()?;
+        check_shm_owner(run_id)?;
         let node = NodeBuilder::new()
             .name(&NodeName::new(name).map_err(|e| err("node name", name, e))?)
             .config(&cfg)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
             .map_err(|e| err("create node", name, e))?;
+        restrict_global_mgmt(run_id);
         Ok(Self {
             node,
             stop,
@@ -346,7 +456,7 @@ pub fn remove_run_files(run_id: &str) -> std::io::Result<Vec<std::path::PathBuf>
     let root = std::path::PathBuf::from(
         config(run_id)
             .map(|c| c.global.root_path().to_string())
-            .unwrap_or_else(|_| "/tmp/iceoryx2".into()),
+            .unwrap_or_else(|_| root_dir().to_string_lossy().to_string()),
     );
     for dir in [std::path::PathBuf::from("/dev/shm"), root] {
         walk_remove(&dir, &prefix, &mut removed)?;
@@ -401,7 +511,7 @@ pub fn run_files(run_id: &str) -> Vec<std::path::PathBuf> {
     let root = std::path::PathBuf::from(
         config(run_id)
             .map(|c| c.global.root_path().to_string())
-            .unwrap_or_else(|_| "/tmp/iceoryx2".into()),
+            .unwrap_or_else(|_| root_dir().to_string_lossy().to_string()),
     );
     for dir in [std::path::PathBuf::from("/dev/shm"), root] {
         collect(&dir, &prefix, &mut found);

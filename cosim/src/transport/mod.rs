@@ -35,6 +35,9 @@ pub enum TransportError {
         /// Backend message.
         detail: String,
     },
+    /// A file or directory of the shared-memory bus is not this user's to use.
+    #[error("{0}")]
+    NotOurs(String),
     /// A stop was requested (SIGTERM/SIGINT or in-process stop).
     #[error("stop requested")]
     Stopped,

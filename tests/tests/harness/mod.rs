@@ -35,6 +35,12 @@ pub fn emslev(args: &[&str]) -> Output {
         .expect("start emslev")
 }
 
+/// `emslev run SCENARIO --run-id ID --set sim.duration_s=SECONDS --out OUT`.
+pub fn short_run(sc: &str, id: &str, seconds: &str, out: &str) -> Output {
+    let duration = format!("sim.duration_s={seconds}");
+    emslev(&["run", sc, "--run-id", id, "--set", &duration, "--out", out])
+}
+
 /// Runs `emslev ... --json`, asserts success and parses stdout.
 pub fn emslev_json(args: &[&str]) -> serde_json::Value {
     let mut a = args.to_vec();
@@ -198,8 +204,9 @@ pub fn signal(pid: i32, sig: &str) {
 pub fn leftovers(run_id: &str) -> Vec<String> {
     let prefix = format!("emslev_{run_id}.");
     let mut v = Vec::new();
-    for dir in ["/dev/shm", "/tmp/iceoryx2/services", "/tmp/iceoryx2/nodes"] {
-        let mut stack = vec![PathBuf::from(dir)];
+    let root = emslev_cosim::transport::iox::root_dir();
+    for dir in [PathBuf::from("/dev/shm"), root] {
+        let mut stack = vec![dir];
         while let Some(d) = stack.pop() {
             if let Ok(rd) = std::fs::read_dir(&d) {
                 for e in rd.flatten() {
