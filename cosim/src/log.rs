@@ -52,6 +52,14 @@ pub enum LogError {
         /// Its channels.
         channels: String,
     },
+    /// A record too large for a command that holds it in memory.
+    #[error("{path}: too large to hold in memory for this command (its messages pass {budget_mb} MB: half the memory available, or EMSLEV_MEMORY_MB); `replay summary`, `replay export` and `plot` stream a record of any length")]
+    TooLarge {
+        /// File.
+        path: String,
+        /// The budget  [MB].
+        budget_mb: usize,
+    },
     /// Chunks that fail their CRC or do not decode.
     #[error("{path}: corrupt record: {spans}")]
     Corrupt {
@@ -417,6 +425,42 @@ pub struct MessageChannel<'a> {
     pub metadata: &'a BTreeMap<String, BTreeMap<String, String>>,
 }
 
+/// The trajectory sample of a plant state and the deflection of its tick.
+pub fn sample_of(m: &PlantStateMsg, d: &DeflectionMsg) -> crate::sim::Sample {
+    crate::sim::Sample {
+        t_s: m.header.time_ns as f64 * 1e-9,
+        z_m: m.position_m,
+        zdot_m_s: m.velocity_m_s,
+        w_m: d.deflection_m,
+        wdot_m_s: d.deflection_rate_m_s,
+        current_a: m.current_a,
+        voltage_v: m.voltage_v,
+        gap_m: m.gap_m,
+        force_n: m.force_n,
+    }
+}
+
+/// The memory a command may fill with a record's payloads: `EMSLEV_MEMORY_MB` if set, else
+/// half of what the kernel reports available (`MemAvailable`), at least 256 MB.
+pub fn memory_budget() -> usize {
+    if let Some(mb) = std::env::var("EMSLEV_MEMORY_MB")
+        .ok()
+        .and_then(|v| v.trim().parse::<usize>().ok())
+    {
+        return mb.max(1).saturating_mul(1 << 20);
+    }
+    let kb = std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|m| {
+            m.lines()
+                .find(|l| l.starts_with("MemAvailable:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|v| v.parse::<usize>().ok())
+        })
+        .unwrap_or(4 << 20);
+    (kb.saturating_mul(1024) / 2).max(256 << 20)
+}
+
 /// Largest record a reader accepts (a chunk holds 0.1 s of a run: a few MB).
 const MAX_RECORD_BYTES: usize = 256 << 20;
 
@@ -520,12 +564,31 @@ impl Recording {
 
     /// Like [`Recording::read`], but keeps the payloads of the listed topics only (the others
     /// are counted): a summary of a long run needs three channels, not all of them in memory.
+    ///
+    /// The payloads kept are bounded by half the memory available
+    /// ([`memory_budget`]): a larger record is [`LogError::TooLarge`], read no further,
+    /// instead of a process the kernel kills.
     pub fn read_topics(path: &Path, keep: Option<&[&str]>) -> Result<Self, LogError> {
-        Self::scan(path, &mut |c, t, d| {
-            if keep.is_none_or(|k| k.contains(&c.topic)) {
-                c.data.messages.push((t, d.to_vec()));
-            }
-        })
+        let budget = memory_budget();
+        let held = std::cell::Cell::new(0usize);
+        let r = Self::scan_until(
+            path,
+            &mut |c, t, d| {
+                if keep.is_none_or(|k| k.contains(&c.topic)) {
+                    c.data.messages.push((t, d.to_vec()));
+                    // The payload, its Vec and the (time, Vec) slot.
+                    held.set(held.get() + d.len() + 40);
+                }
+            },
+            &|| held.get() > budget,
+        )?;
+        if held.get() > budget {
+            return Err(LogError::TooLarge {
+                path: path.display().to_string(),
+                budget_mb: budget >> 20,
+            });
+        }
+        Ok(r)
     }
 
     /// Reads a file front to back in bounded memory (a chunk at a time, whatever the file's
@@ -539,6 +602,15 @@ impl Recording {
     pub fn scan(
         path: &Path,
         on_message: &mut dyn FnMut(MessageChannel<'_>, u64, &[u8]),
+    ) -> Result<Self, LogError> {
+        Self::scan_until(path, on_message, &|| false)
+    }
+
+    /// [`Recording::scan`], ending early (before the next read) once `enough()` says so.
+    pub fn scan_until(
+        path: &Path,
+        on_message: &mut dyn FnMut(MessageChannel<'_>, u64, &[u8]),
+        enough: &dyn Fn() -> bool,
     ) -> Result<Self, LogError> {
         use mcap::records::Record;
         use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
@@ -605,6 +677,9 @@ impl Recording {
             };
             match ev {
                 LinearReadEvent::ReadRequest(n) => {
+                    if enough() {
+                        break;
+                    }
                     let buf = reader.insert(n.min(8 << 20));
                     let got = f.read(buf).map_err(io)?;
                     reader.notify_read(got);
@@ -781,20 +856,7 @@ impl Recording {
             .collect();
         Ok(states
             .iter()
-            .map(|s| {
-                let d = defl.get(&s.header.tick).copied().unwrap_or_default();
-                crate::sim::Sample {
-                    t_s: s.header.time_ns as f64 * 1e-9,
-                    z_m: s.position_m,
-                    zdot_m_s: s.velocity_m_s,
-                    w_m: d.deflection_m,
-                    wdot_m_s: d.deflection_rate_m_s,
-                    current_a: s.current_a,
-                    voltage_v: s.voltage_v,
-                    gap_m: s.gap_m,
-                    force_n: s.force_n,
-                }
-            })
+            .map(|s| sample_of(s, &defl.get(&s.header.tick).copied().unwrap_or_default()))
             .collect())
     }
 

@@ -183,22 +183,7 @@ pub fn stream_summary(path: &Path, scenario: Option<&Scenario>) -> Result<Stream
                 if let Some(mt) = metrics.as_mut() {
                     mt.push(ts, m.gap_m, m.current_a);
                 }
-                let d = if defl.0 == k {
-                    defl.1
-                } else {
-                    DeflectionMsg::default()
-                };
-                last = Sample {
-                    t_s: ts,
-                    z_m: m.position_m,
-                    zdot_m_s: m.velocity_m_s,
-                    w_m: d.deflection_m,
-                    wdot_m_s: d.deflection_rate_m_s,
-                    current_a: m.current_a,
-                    voltage_v: m.voltage_v,
-                    gap_m: m.gap_m,
-                    force_n: m.force_n,
-                };
+                last = sample_of(&m, &defl);
             }
             names::DEFLECTION => {
                 if let Ok(d) = crate::codec::decode::<DeflectionMsg>(enc, data) {
@@ -396,19 +381,144 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, ReplayError> {
     })
 }
 
-/// Writes the plant trajectory as CSV (the columns of `simulate --csv`).
+/// Streams the plant trajectory of a record, a chunk at a time (bounded memory whatever the
+/// file): `on_sample` gets each tick's sample in order (with the tick's deflection), and
+/// `on_sensor` each `/plant/sensor` message. Returns the recording without payloads; whether
+/// its corrupt chunks are acceptable is the caller's choice.
+pub fn stream_samples(
+    path: &Path,
+    on_sample: &mut dyn FnMut(u64, &crate::sim::Sample),
+    on_sensor: &mut dyn FnMut(&crate::msg::SensorMsg),
+) -> Result<Recording, ReplayError> {
+    use crate::msg::{DeflectionMsg, PlantStateMsg, SensorMsg};
+    let mut defl: (u64, DeflectionMsg) = (u64::MAX, DeflectionMsg::default());
+    let rec = Recording::scan(path, &mut |c, _t, data| {
+        let Some(enc) = crate::codec::Encoding::from_message_encoding(&c.data.encoding) else {
+            return;
+        };
+        match c.topic {
+            names::STATE => {
+                if let Ok(m) = crate::codec::decode::<PlantStateMsg>(enc, data) {
+                    on_sample(m.header.tick, &sample_of(&m, &defl));
+                }
+            }
+            names::DEFLECTION => {
+                if let Ok(d) = crate::codec::decode::<DeflectionMsg>(enc, data) {
+                    defl = (d.header.tick, d);
+                }
+            }
+            names::SENSOR => {
+                if let Ok(m) = crate::codec::decode::<SensorMsg>(enc, data) {
+                    on_sensor(&m);
+                }
+            }
+            _ => {}
+        }
+    })?;
+    Ok(rec)
+}
+
+/// The trajectory sample of a plant state, with the deflection of the same tick if `defl`
+/// (the last deflection read: the track's sample of a tick comes before the plant's) is it.
+fn sample_of(
+    m: &crate::msg::PlantStateMsg,
+    defl: &(u64, crate::msg::DeflectionMsg),
+) -> crate::sim::Sample {
+    let none = crate::msg::DeflectionMsg::default();
+    crate::log::sample_of(
+        m,
+        if defl.0 == m.header.tick {
+            &defl.1
+        } else {
+            &none
+        },
+    )
+}
+
+/// Keeps at most `2 · cap` of a stream of samples, evenly spaced in ticks: every
+/// `stride`-th tick, the stride doubling (and every other kept sample dropped) whenever the
+/// buffer is full — a plot of any record length in bounded memory.
+#[derive(Debug, Clone)]
+pub struct Decimator<T> {
+    stride: u64,
+    cap: usize,
+    /// The kept (tick, sample)s, in order.
+    pub kept: Vec<(u64, T)>,
+}
+
+impl<T> Decimator<T> {
+    /// Keeps between `cap` and `2 · cap` samples of a long stream (all of a short one).
+    pub fn new(cap: usize) -> Self {
+        Self {
+            stride: 1,
+            cap: cap.max(1),
+            kept: Vec::new(),
+        }
+    }
+
+    /// Offers the sample of tick `k`.
+    pub fn push(&mut self, k: u64, v: T) {
+        if !k.is_multiple_of(self.stride) {
+            return;
+        }
+        self.kept.push((k, v));
+        if self.kept.len() >= 2 * self.cap {
+            let s = self.stride * 2;
+            self.kept.retain(|(k, _)| k.is_multiple_of(s));
+            self.stride = s;
+        }
+    }
+}
+
+/// Writes the plant trajectory as CSV (the columns of `simulate --csv`), streaming: memory
+/// stays bounded whatever the record's length. The CSV is written beside `out` and renamed
+/// when the record read through; a corrupt chunk or a file that is not an emslev record
+/// leaves no CSV.
 pub fn export_csv(path: &Path, out: &Path) -> Result<usize, ReplayError> {
-    let rec = Recording::read(path)?;
-    let samples = rec.samples()?;
-    let f = std::fs::File::create(out).map_err(|source| LogError::Io {
+    use std::io::Write;
+    let io = |source| LogError::Io {
         path: out.display().to_string(),
         source,
-    })?;
-    crate::sim::write_csv(std::io::BufWriter::new(f), &samples).map_err(|source| LogError::Io {
-        path: out.display().to_string(),
-        source,
-    })?;
-    Ok(samples.len())
+    };
+    let dir = match out.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => std::path::PathBuf::from("."),
+    };
+    let tmp = tempfile::Builder::new()
+        .prefix(".emslev-export-")
+        .suffix(".csv.part")
+        .tempfile_in(&dir)
+        .map_err(io)?;
+    let mut w = std::io::BufWriter::new(tmp.as_file());
+    crate::sim::write_csv_header(&mut w).map_err(io)?;
+    let mut n = 0usize;
+    let mut err: Option<std::io::Error> = None;
+    let rec = stream_samples(
+        path,
+        &mut |_, s| {
+            if err.is_none() {
+                match crate::sim::write_csv_row(&mut w, s) {
+                    Ok(()) => n += 1,
+                    Err(e) => err = Some(e),
+                }
+            }
+        },
+        &mut |_| {},
+    )?;
+    if let Some(e) = err {
+        return Err(io(e).into());
+    }
+    w.flush().map_err(io)?;
+    drop(w);
+    rec.trusted()?;
+    {
+        use std::os::unix::fs::PermissionsExt;
+        tmp.as_file()
+            .set_permissions(std::fs::Permissions::from_mode(0o644))
+            .map_err(io)?;
+    }
+    tmp.persist(out).map_err(|e| io(e.error))?;
+    Ok(n)
 }
 
 /// Result of `replay drive`.

@@ -260,21 +260,19 @@ pub fn delay_study_png(d: &emslev_cosim::study::DelayStudy, path: &Path) -> Resu
 }
 
 /// A recorded run: five time series (gap, current, voltage, force, beam deflection) with the
-/// equilibrium dashed, and the phase portrait gap vs gap rate (thesis Fig. 6.8 style).
-pub fn run_png(
-    rec: &emslev_cosim::log::Recording,
+/// equilibrium dashed, and the phase portrait gap vs gap rate (thesis Fig. 6.8 style), drawn
+/// from its samples (every tick or a decimated set) and its sensor messages.
+fn draw_run(
+    name: &str,
+    samples: &[emslev_cosim::sim::Sample],
+    sensor: &[emslev_cosim::msg::SensorMsg],
     s: &emslev_cosim::Scenario,
     path: &Path,
 ) -> Result<()> {
-    use emslev_cosim::msg::SensorMsg;
     register_font();
-    let samples = rec.samples().map_err(|e| anyhow!("{e}"))?;
     if samples.is_empty() {
-        return Err(anyhow!("{}: no /plant/state samples to draw", rec.path));
+        return Err(anyhow!("{name}: no /plant/state samples to draw"));
     }
-    let sensor = rec
-        .decode::<SensorMsg>(emslev_cosim::msg::names::SENSOR)
-        .map_err(|e| anyhow!("{e}"))?;
     let step = (samples.len() / 4000).max(1);
     let p = s.params();
     let m = emslev_cosim::model::Model::from_scenario(s);
@@ -304,7 +302,7 @@ pub fn run_png(
         .titled(
             &format!(
                 "{} — {} model, K_p {}, K_d {}",
-                rec.path,
+                name,
                 s.model.kind.name(),
                 s.controller.kp,
                 s.controller.kd
@@ -367,7 +365,7 @@ pub fn run_png(
     if pts.is_empty() {
         errln!(
             "plot: {} has no {} samples: the phase portrait is left out",
-            rec.path,
+            name,
             emslev_cosim::msg::names::SENSOR
         );
         right
@@ -646,18 +644,31 @@ pub fn interaction_png(
 }
 
 /// `emslev plot MCAP --out PNG`.
+/// The record is streamed a chunk at a time and decimated to 4 000–8 000 points per series
+/// (evenly spaced ticks), so any record length draws in bounded memory.
 pub(crate) fn command(mcap: &Path, out: &Path) -> Result<()> {
-    let rec = emslev_cosim::log::Recording::read(mcap).map_err(crate::usage)?;
+    use emslev_cosim::replay::Decimator;
+    let mut samples = Decimator::new(4000);
+    let mut sensor = Decimator::new(4000);
+    let mut ticks = 0u64;
+    let rec = emslev_cosim::replay::stream_samples(
+        mcap,
+        &mut |k, x| {
+            ticks += 1;
+            samples.push(k, *x);
+        },
+        &mut |m| sensor.push(m.header.tick, *m),
+    )
+    .map_err(crate::usage)?;
+    let rec = rec.trusted().map_err(crate::usage)?;
     let s = emslev_cosim::replay::scenario_of(&rec, &[]).map_err(crate::usage)?;
-    run_png(&rec, &s, out)?;
+    let samples: Vec<_> = samples.kept.into_iter().map(|(_, x)| x).collect();
+    let sensor: Vec<_> = sensor.kept.into_iter().map(|(_, m)| m).collect();
+    draw_run(&rec.path, &samples, &sensor, &s, out)?;
     println!(
-        "{} drawn from {} ({} ticks)",
+        "{} drawn from {} ({ticks} ticks)",
         out.display(),
         mcap.display(),
-        rec.counts()
-            .get(emslev_cosim::msg::names::STATE)
-            .copied()
-            .unwrap_or(0)
     );
     Ok(())
 }

@@ -85,3 +85,59 @@ fn soak_10m_ticks_every_sample_counted_memory_flat() {
     );
     assert!(leftovers(&id).is_empty(), "{:?}", leftovers(&id));
 }
+
+/// Largest resident set of the children this test process has waited for  [kB].
+fn children_max_rss_kb() -> i64 {
+    nix::sys::resource::getrusage(nix::sys::resource::UsageWho::RUSAGE_CHILDREN)
+        .unwrap()
+        .max_rss()
+}
+
+/// A long record (1 M ticks, some 600 MB as messages in memory) is drawn and exported in
+/// bounded memory (streamed a chunk at a time, the plot decimated), and a command that holds a
+/// record in memory (`replay drive`) refuses one past its budget with one line instead of
+/// being killed by the kernel. (Here, not in the e2e binary: RUSAGE_CHILDREN covers every
+/// child of the test process, and this binary's only other test is ignored.)
+#[test]
+fn long_records_are_read_in_bounded_memory() {
+    let d = TempDir::new("bounded");
+    let mcap = d.path("long.mcap");
+    let sc = scenario("ch6-pd.toml");
+    let o = short_run(&sc, &format!("bm{}", std::process::id()), "10", &mcap);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let before = children_max_rss_kb();
+    let png = d.path("long.png");
+    let o = emslev(&["plot", &mcap, "--out", &png]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(std::fs::metadata(&png).unwrap().len() > 10_000);
+    let csv = d.path("long.csv");
+    let o = emslev(&["replay", "export", &mcap, "--csv", &csv]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows = std::io::BufRead::lines(std::io::BufReader::new(std::fs::File::open(&csv).unwrap()))
+        .count();
+    assert_eq!(rows, 1_000_002, "header + every tick");
+    let after = children_max_rss_kb();
+    // The emslev run before may have set the maximum; plot and export must stay below 64 MB.
+    assert!(
+        after <= before.max(64 * 1024),
+        "plot/export peaked at {after} kB (before: {before} kB)"
+    );
+    let o = std::process::Command::new(bin("emslev"))
+        .args(["replay", "drive", &mcap, "--node", "controller"])
+        .env("EMSLEV_MEMORY_MB", "64")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("too large to hold in memory") && err.lines().count() == 1,
+        "{err}"
+    );
+    // With the default budget the same record drives, bit for bit.
+    let o = emslev(&["replay", "drive", &mcap, "--node", "controller"]);
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("bit for bit"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+}
