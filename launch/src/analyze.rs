@@ -61,6 +61,18 @@ pub enum Analyze {
     /// Exact delay margin of the linearised loop with the delay on the controller output,
     /// beside the chapter-9 Taylor approximation.
     DelayMargin(ScenarioArgs),
+    /// The guideway of `[guideway]`: the section from the tube's geometry (EI, mass per
+    /// metre), the natural frequencies of a simply supported span and of continuous beams
+    /// over the layout's spans, the critical speeds 2·f₁·L/i of a moving load, and where the
+    /// thesis's own arithmetic (§3.1) differs from its formulas.
+    Guideway {
+        /// Scenario.
+        #[command(flatten)]
+        s: ScenarioArgs,
+        /// How many critical speeds to list (i = 1 …).
+        #[arg(long, default_value_t = 4)]
+        speeds: usize,
+    },
     /// The Hopf point on a K_d line and the limit cycle just past it (nonlinear simulation).
     Hopf {
         /// Scenario.
@@ -116,6 +128,7 @@ fn fmt_opt(v: Option<f64>, unit: &str) -> String {
 
 pub(crate) fn analyze(what: Analyze) -> Result<()> {
     match what {
+        Analyze::Guideway { s: a, speeds } => guideway(&load(&a)?, a.json, speeds.clamp(1, 50)),
         Analyze::Equilibrium(a) => {
             let s = load(&a)?;
             let m = Model::from_scenario(&s);
@@ -402,4 +415,119 @@ pub(crate) fn analyze(what: Analyze) -> Result<()> {
             })
         }
     }
+}
+
+/// `emslev analyze guideway`.
+fn guideway(s: &Scenario, json_mode: bool, speeds: usize) -> Result<()> {
+    use emslev_cosim::guideway::{
+        continuous_modes, critical_speeds, rail_offset_for_inertia, simply_supported_omega,
+    };
+    let gw = &s.guideway;
+    let geom = gw.geometry();
+    let sec = geom.section();
+    let given = gw.bending_stiffness_n_m2.is_some();
+    let (ei, mp) = gw.beam();
+    let l = gw.span_m;
+    let two_pi = 2.0 * std::f64::consts::PI;
+    let n = gw.modes;
+    let ss: Vec<f64> = (1..=n)
+        .map(|i| simply_supported_omega(i, l, ei, mp) / two_pi)
+        .collect();
+    let k = gw.spans_per_beam.max(2);
+    let cont = continuous_modes(k, l, ei, mp, n * k);
+    let f1 = ss[0];
+    let v = critical_speeds(f1, l, speeds);
+    // The thesis's arithmetic, recomputed from its own formulas (§3.1, eqs. 3.1–3.7).
+    let sdof_k = 48.0 * ei / l.powi(3);
+    let sdof_m = mp * 1.0;
+    let sdof_f = (sdof_k / sdof_m).sqrt() / two_pi;
+    let (b, h) = (gw.rail_width_m, gw.rail_height_m);
+    let k_rail = 48.0 * gw.youngs_modulus_pa * (b * h.powi(3) / 12.0) / l.powi(3);
+    let m_rail = b * h * gw.density_kg_m3;
+    let c_beam = 2.0 * 0.005 * (k_rail * m_rail * l).sqrt();
+    let c_tube =
+        0.03 * sec.tube_area_m2 * l * 1.27 * (1.0 - gw.tube_wall_m / gw.tube_inner_radius_m);
+    let c_eq = 2.0 * c_beam + c_tube;
+    let c_eq_thesis = 2.0 * 32.2492 + 0.2250;
+    let xi_eq = c_eq_thesis / (2.0 * (1.2892e8 * 1941.7f64).sqrt());
+    let d_for_035 = rail_offset_for_inertia(&geom, 0.35);
+    let value = json!({
+        "section": if given { Value::Null } else { serde_json::to_value(sec)? },
+        "bending_stiffness_n_m2": ei,
+        "mass_per_m_kg": mp,
+        "span_m": l,
+        "layout": match gw.layout {
+            emslev_cosim::scenario::GuidewayLayout::SimplySupported => "simply-supported",
+            emslev_cosim::scenario::GuidewayLayout::Continuous => "continuous",
+        },
+        "simply_supported_hz": ss,
+        "continuous": {
+            "spans_per_beam": k,
+            "frequencies_hz": cont.iter().map(|m| m.frequency_hz()).collect::<Vec<_>>(),
+            "beta_l": cont.iter().map(|m| m.beta_l()).collect::<Vec<_>>(),
+        },
+        "critical_speeds_m_s": v,
+        "thesis": {
+            "sdof_stiffness_n_m": sdof_k,
+            "sdof_mass_kg": sdof_m,
+            "sdof_frequency_hz": sdof_f,
+            "sdof_over_first_bending": sdof_f / f1,
+            "c_beam_from_eq_3_4": c_beam,
+            "c_beam_printed": 32.2492,
+            "c_tube_from_eq_3_5": c_tube,
+            "c_eq_from_its_parts": c_eq,
+            "damping_ratio_from_eq_3_7_c_eq": xi_eq,
+            "damping_ratio_printed": 0.01,
+            "rail_offset_for_i_eq_0_35_m": d_for_035,
+        },
+    });
+    print(json_mode, &value, || {
+        let mut t = String::new();
+        let list = |f: &[f64]| {
+            f.iter()
+                .map(|x| format!("{x:.3}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        if given {
+            t += &format!(
+                "guideway: EI {ei:.5e} N·m², mass per metre {mp:.2} kg/m (given), span {l} m\n"
+            );
+        } else {
+            t += &format!(
+                "guideway: tube r {} m, wall {} m; two rails {} × {} m at {} m from the axis; E {:.4e} Pa, ρ {} kg/m³\n",
+                geom.inner_radius_m, geom.wall_m, b, h, geom.rail_offset_m, geom.youngs_modulus_pa, geom.density_kg_m3
+            );
+            t += &format!(
+                "  area        tube {:.6} m², rails {:.6} m² → mass per metre {:.2} kg/m\n  inertia     tube {:.5} m⁴, rails {:.5} m⁴ → I {:.5} m⁴, EI {:.5e} N·m²\n  span        {l} m\n",
+                sec.tube_area_m2, sec.rail_area_m2, mp, sec.tube_inertia_m4, sec.rail_inertia_m4, sec.inertia_m4, ei
+            );
+        }
+        t += &format!("simply supported span: f_n = {} Hz\n", list(&ss));
+        t += &format!(
+            "continuous over {k} spans: f = {} Hz (βL = {})\n",
+            list(&cont.iter().map(|m| m.frequency_hz()).collect::<Vec<_>>()),
+            list(&cont.iter().map(|m| m.beta_l()).collect::<Vec<_>>())
+        );
+        t += "critical speeds of a moving load, 2·f₁·L/i:";
+        for (i, v) in v.iter().enumerate() {
+            t += &format!("  i={} {:.1} m/s ({:.0} km/h)", i + 1, v, v * 3.6);
+        }
+        t += "\nthe thesis's arithmetic (§3.1), recomputed from its formulas:\n";
+        t += &format!(
+            "  SDOF beam: k_eq = 48EI/L³ = {sdof_k:.5e} N/m with M_eq = m' × 1 m = {sdof_m:.1} kg (eq. 3.1, l = 1 m, not a modal mass) → {sdof_f:.2} Hz, {:.2} × the span's first bending frequency {f1:.2} Hz\n",
+            sdof_f / f1
+        );
+        t += &format!(
+            "  c_beam (eq. 3.4) = 2·0.005·√(k_rail·M_rail·L) = {c_beam:.4} N·s/m; the thesis prints 32.2492\n  c_tube (eq. 3.5) = {c_tube:.4} N·s/m (printed 0.2250); c_eq = 2 c_beam + c_tube = {c_eq:.4} N·s/m\n"
+        );
+        t += &format!(
+            "  ξ_eq: its own c_eq = 64.7234 N·s/m gives c_eq/(2√(k_eq M_eq)) = {xi_eq:.3e}; the thesis takes 0.01 (eq. 3.7 adds two damping ratios instead)\n"
+        );
+        t += &format!(
+            "  I_eq: the rails' offset d is not stated; I_eq = 0.35 m⁴ (eq. 3.2) needs d = {} m, k_eq = 1.2892e8 N/m (eq. 3.3) needs 0.866 m (the default)\n",
+            d_for_035.map_or("-".into(), |d| format!("{d:.4}"))
+        );
+        t
+    })
 }

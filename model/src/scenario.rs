@@ -171,6 +171,185 @@ impl Default for TrackSection {
     }
 }
 
+/// How the guideway's spans are supported.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum GuidewayLayout {
+    /// A series of simply supported spans (the default).
+    #[default]
+    SimplySupported,
+    /// Continuous beams over `spans_per_beam` equal spans each.
+    Continuous,
+}
+
+/// `[guideway]`: the track as an Euler–Bernoulli beam (docs/GUIDEWAY-MODEL.md). Its section
+/// comes from the tube's geometry (thesis §3.1) unless `bending_stiffness_n_m2` and
+/// `mass_per_m_kg` are given. The thesis's models (`rigid`, `coupled`) do not use it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GuidewaySection {
+    /// Span length L  [m] (default 30).
+    pub span_m: f64,
+    /// Support layout (default `simply-supported`).
+    pub layout: GuidewayLayout,
+    /// Spans per continuous beam, for `layout = "continuous"` (default 2).
+    pub spans_per_beam: usize,
+    /// Bending modes per span (default 5).
+    pub modes: usize,
+    /// Modal damping ratio of every mode (default 0.005, the thesis's rail).
+    pub damping_ratio: f64,
+    /// Tube inner radius r  [m] (default 1.75).
+    pub tube_inner_radius_m: f64,
+    /// Tube wall t  [m] (default 0.018).
+    pub tube_wall_m: f64,
+    /// Rail width b  [m] (default 0.25).
+    pub rail_width_m: f64,
+    /// Rail height h  [m] (default 0.1).
+    pub rail_height_m: f64,
+    /// Rails' centroid offset d from the tube's axis  [m] (default 0.866: the value that
+    /// gives the thesis's k_eq; its I_eq = 0.35 m⁴ would need 0.9185).
+    pub rail_offset_m: f64,
+    /// Young's modulus E  [Pa] (default 210e9, S355).
+    pub youngs_modulus_pa: f64,
+    /// Density ρ  [kg/m³] (default 7800).
+    pub density_kg_m3: f64,
+    /// EI given directly  [N·m²] (instead of the geometry; with `mass_per_m_kg`).
+    pub bending_stiffness_n_m2: Option<f64>,
+    /// Mass per metre given directly  [kg/m] (with `bending_stiffness_n_m2`).
+    pub mass_per_m_kg: Option<f64>,
+}
+
+impl Default for GuidewaySection {
+    fn default() -> Self {
+        let g = crate::guideway::TubeGeometry::thesis();
+        Self {
+            span_m: 30.0,
+            layout: GuidewayLayout::default(),
+            spans_per_beam: 2,
+            modes: 5,
+            damping_ratio: 0.005,
+            tube_inner_radius_m: g.inner_radius_m,
+            tube_wall_m: g.wall_m,
+            rail_width_m: g.rail_width_m,
+            rail_height_m: g.rail_height_m,
+            rail_offset_m: g.rail_offset_m,
+            youngs_modulus_pa: g.youngs_modulus_pa,
+            density_kg_m3: g.density_kg_m3,
+            bending_stiffness_n_m2: None,
+            mass_per_m_kg: None,
+        }
+    }
+}
+
+impl GuidewaySection {
+    /// The tube's geometry.
+    pub fn geometry(&self) -> crate::guideway::TubeGeometry {
+        crate::guideway::TubeGeometry {
+            inner_radius_m: self.tube_inner_radius_m,
+            wall_m: self.tube_wall_m,
+            rail_width_m: self.rail_width_m,
+            rail_height_m: self.rail_height_m,
+            rail_offset_m: self.rail_offset_m,
+            youngs_modulus_pa: self.youngs_modulus_pa,
+            density_kg_m3: self.density_kg_m3,
+        }
+    }
+
+    /// (EI  [N·m²], m'  [kg/m]): given directly, or from the geometry.
+    pub fn beam(&self) -> (f64, f64) {
+        match (self.bending_stiffness_n_m2, self.mass_per_m_kg) {
+            (Some(ei), Some(m)) => (ei, m),
+            _ => {
+                let s = self.geometry().section();
+                (s.bending_stiffness_n_m2, s.mass_per_m_kg)
+            }
+        }
+    }
+
+    /// Spans per beam of the layout (1 for simply supported).
+    pub fn spans_per_beam(&self) -> usize {
+        match self.layout {
+            GuidewayLayout::SimplySupported => 1,
+            GuidewayLayout::Continuous => self.spans_per_beam,
+        }
+    }
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        let positive = [
+            ("guideway.span_m", self.span_m),
+            ("guideway.tube_inner_radius_m", self.tube_inner_radius_m),
+            ("guideway.tube_wall_m", self.tube_wall_m),
+            ("guideway.youngs_modulus_pa", self.youngs_modulus_pa),
+            ("guideway.density_kg_m3", self.density_kg_m3),
+        ];
+        for (key, v) in positive {
+            finite(key, v)?;
+            if v <= 0.0 {
+                return Err(invalid(key, v, "must be greater than zero"));
+            }
+        }
+        let non_negative = [
+            ("guideway.damping_ratio", self.damping_ratio),
+            ("guideway.rail_width_m", self.rail_width_m),
+            ("guideway.rail_height_m", self.rail_height_m),
+            ("guideway.rail_offset_m", self.rail_offset_m),
+        ];
+        for (key, v) in non_negative {
+            finite(key, v)?;
+            if v < 0.0 {
+                return Err(invalid(key, v, "must not be negative"));
+            }
+        }
+        if self.damping_ratio >= 1.0 {
+            return Err(invalid(
+                "guideway.damping_ratio",
+                self.damping_ratio,
+                "must be below 1 (an underdamped mode)",
+            ));
+        }
+        for (key, v) in [
+            (
+                "guideway.bending_stiffness_n_m2",
+                self.bending_stiffness_n_m2,
+            ),
+            ("guideway.mass_per_m_kg", self.mass_per_m_kg),
+        ] {
+            if let Some(v) = v {
+                finite(key, v)?;
+                if v <= 0.0 {
+                    return Err(invalid(key, v, "must be greater than zero"));
+                }
+            }
+        }
+        if self.bending_stiffness_n_m2.is_some() != self.mass_per_m_kg.is_some() {
+            return Err(ConfigError::Invalid {
+                key: "guideway.bending_stiffness_n_m2".into(),
+                value: "only one of the two".into(),
+                reason: "give both bending_stiffness_n_m2 and mass_per_m_kg, or neither (then the geometry gives them)".into(),
+            });
+        }
+        let max_spans = crate::guideway::MAX_SPANS_PER_BEAM;
+        if self.spans_per_beam == 0 || self.spans_per_beam > max_spans {
+            return Err(ConfigError::Invalid {
+                key: "guideway.spans_per_beam".into(),
+                value: self.spans_per_beam.to_string(),
+                reason: format!("must be 1 to {max_spans}"),
+            });
+        }
+        let max_modes = crate::guideway::MAX_MODES;
+        if self.modes == 0 || self.modes * self.spans_per_beam() > max_modes {
+            return Err(ConfigError::Invalid {
+                key: "guideway.modes".into(),
+                value: self.modes.to_string(),
+                reason: format!(
+                    "must be at least 1, and modes × spans per beam at most {max_modes}"
+                ),
+            });
+        }
+        Ok(())
+    }
+}
+
 /// `[controller]`: u = u₀ + K_p e + K_d ė + K_i ∫e dt.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -356,6 +535,8 @@ pub struct Scenario {
     pub sim: SimSection,
     /// `[latency]`
     pub latency: LatencySection,
+    /// `[guideway]`
+    pub guideway: GuidewaySection,
 }
 
 /// Sections an override may name; anything else is refused before deserialising.
@@ -368,6 +549,7 @@ const SECTIONS: &[&str] = &[
     "initial",
     "sim",
     "latency",
+    "guideway",
 ];
 
 impl Scenario {
@@ -581,6 +763,7 @@ impl Scenario {
                 return Err(invalid("initial.gap_m", g, "must be below sim.gap_limit_m"));
             }
         }
+        self.guideway.validate()?;
         self.validate_latency()
     }
 

@@ -1,0 +1,454 @@
+//! The guideway as an Euler–Bernoulli beam (docs/GUIDEWAY-MODEL.md): the section from the
+//! tube's geometry (thesis §3.1, eqs. 3.1–3.3), the bending modes of a simply supported span
+//! and of a continuous beam over k equal spans (computed, not tabulated), and the speeds at
+//! which a moving load excites them.
+//!
+//! Conventions: x along the track from a beam's first support, deflection w positive
+//! downward, modes normalised so that the modal mass is m'·(beam length)/2 for every mode (the
+//! simply supported span's sin(nπx/L) has exactly that).
+
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+
+/// The tube and its two rails (thesis Fig. 3.6), all of one steel.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TubeGeometry {
+    /// Inner radius r  [m].
+    pub inner_radius_m: f64,
+    /// Wall thickness t  [m].
+    pub wall_m: f64,
+    /// Rail width b  [m].
+    pub rail_width_m: f64,
+    /// Rail height h  [m].
+    pub rail_height_m: f64,
+    /// Distance d of each rail's centroid from the tube's axis  [m] (not stated in the thesis;
+    /// see [`rail_offset_for_inertia`]).
+    pub rail_offset_m: f64,
+    /// Young's modulus E  [Pa].
+    pub youngs_modulus_pa: f64,
+    /// Density ρ  [kg/m³].
+    pub density_kg_m3: f64,
+}
+
+/// The section's properties.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Section {
+    /// Tube wall area π((r+t)² − r²)  [m²].
+    pub tube_area_m2: f64,
+    /// Both rails' area 2bh  [m²].
+    pub rail_area_m2: f64,
+    /// Tube second moment π((r+t)⁴ − r⁴)/4  [m⁴].
+    pub tube_inertia_m4: f64,
+    /// Both rails' second moment 2(bh³/12 + bh d²)  [m⁴].
+    pub rail_inertia_m4: f64,
+    /// Total second moment I  [m⁴].
+    pub inertia_m4: f64,
+    /// Bending stiffness EI  [N·m²].
+    pub bending_stiffness_n_m2: f64,
+    /// Mass per metre m' = ρ(A_tube + A_rails)  [kg/m].
+    pub mass_per_m_kg: f64,
+}
+
+impl TubeGeometry {
+    /// The thesis's tube: t 0.018 m, r 1.75 m, rails 0.25 × 0.1 m, S355 (E 210 GPa, ρ 7800
+    /// kg/m³), d = 0.866 m (the offset that gives the thesis's k_eq = 1.2892·10⁸ N/m).
+    pub fn thesis() -> Self {
+        Self {
+            inner_radius_m: 1.75,
+            wall_m: 0.018,
+            rail_width_m: 0.25,
+            rail_height_m: 0.1,
+            rail_offset_m: 0.866,
+            youngs_modulus_pa: 210e9,
+            density_kg_m3: 7800.0,
+        }
+    }
+
+    /// The section (thesis eqs. 3.1 and 3.2 per metre).
+    pub fn section(&self) -> Section {
+        let (r, t) = (self.inner_radius_m, self.wall_m);
+        let (b, h, d) = (self.rail_width_m, self.rail_height_m, self.rail_offset_m);
+        let pi = std::f64::consts::PI;
+        let tube_area = pi * ((r + t).powi(2) - r * r);
+        let rail_area = 2.0 * b * h;
+        let tube_i = pi * ((r + t).powi(4) - r.powi(4)) / 4.0;
+        let rail_i = 2.0 * (b * h.powi(3) / 12.0 + b * h * d * d);
+        let i = tube_i + rail_i;
+        Section {
+            tube_area_m2: tube_area,
+            rail_area_m2: rail_area,
+            tube_inertia_m4: tube_i,
+            rail_inertia_m4: rail_i,
+            inertia_m4: i,
+            bending_stiffness_n_m2: self.youngs_modulus_pa * i,
+            mass_per_m_kg: self.density_kg_m3 * (tube_area + rail_area),
+        }
+    }
+}
+
+/// The rail offset d that makes the section's second moment equal to `inertia_m4` (the
+/// thesis states I_eq but not d): `None` if the tube alone is already stiffer.
+pub fn rail_offset_for_inertia(g: &TubeGeometry, inertia_m4: f64) -> Option<f64> {
+    let s = TubeGeometry {
+        rail_offset_m: 0.0,
+        ..*g
+    }
+    .section();
+    let bh = g.rail_width_m * g.rail_height_m;
+    let d2 = (inertia_m4 - s.tube_inertia_m4 - s.rail_inertia_m4) / (2.0 * bh);
+    (d2 >= 0.0).then(|| d2.sqrt())
+}
+
+/// Circular frequency of bending mode n (1, 2, …) of a simply supported span:
+/// ω_n = (nπ/L)² √(EI/m')  [rad/s].
+pub fn simply_supported_omega(n: usize, span_m: f64, ei: f64, mass_per_m: f64) -> f64 {
+    let beta = n as f64 * std::f64::consts::PI / span_m;
+    beta * beta * (ei / mass_per_m).sqrt()
+}
+
+/// A bending mode of a continuous beam over `spans` equal spans of length L, pinned at every
+/// support: per span, φ(ξ) = a sin βξ + b cos βξ + c e^{−βξ} + d e^{−β(L−ξ)} (ξ from the
+/// span's left support; the decaying exponentials span the same space as sinh and cosh and
+/// keep the equations well conditioned at high β).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BeamMode {
+    /// Wavenumber β  [1/m]; βL is the tabulated frequency parameter.
+    pub beta_per_m: f64,
+    /// Circular frequency ω = β² √(EI/m')  [rad/s].
+    pub omega_rad_s: f64,
+    /// Span length L  [m].
+    pub span_m: f64,
+    /// Per span [a, b, c, d], scaled so that ∫ φ² dx over the beam = (beam length)/2.
+    pub coefficients: Vec<[f64; 4]>,
+}
+
+impl BeamMode {
+    /// Frequency  [Hz].
+    pub fn frequency_hz(&self) -> f64 {
+        self.omega_rad_s / (2.0 * std::f64::consts::PI)
+    }
+
+    /// βL.
+    pub fn beta_l(&self) -> f64 {
+        self.beta_per_m * self.span_m
+    }
+
+    /// Number of spans of the beam.
+    pub fn spans(&self) -> usize {
+        self.coefficients.len()
+    }
+
+    /// The mode shape at x (0 ≤ x ≤ spans·L; 0 outside).
+    pub fn shape(&self, x: f64) -> f64 {
+        self.derivative(x, 0)
+    }
+
+    /// The `order`-th derivative (0, 1, 2) of the shape at x.
+    pub fn derivative(&self, x: f64, order: u32) -> f64 {
+        let l = self.span_m;
+        let total = l * self.spans() as f64;
+        if !(0.0..=total).contains(&x) {
+            return 0.0;
+        }
+        let i = ((x / l).floor() as usize).min(self.spans() - 1);
+        let xi = x - i as f64 * l;
+        let [a, b, c, d] = self.coefficients[i];
+        let bt = self.beta_per_m;
+        let (s, co) = (bt * xi).sin_cos();
+        let e1 = (-bt * xi).exp();
+        let e2 = (-bt * (l - xi)).exp();
+        let v = match order {
+            0 => a * s + b * co + c * e1 + d * e2,
+            1 => a * co - b * s - c * e1 + d * e2,
+            _ => -a * s - b * co + c * e1 + d * e2,
+        };
+        v * bt.powi(order as i32)
+    }
+}
+
+/// The 4k × 4k matrix of the support and continuity conditions at βL = `bl` (rows of
+/// derivatives divided by β, β²).
+fn conditions(spans: usize, bl: f64) -> DMatrix<f64> {
+    let (s, c) = bl.sin_cos();
+    let e = (-bl).exp();
+    let n = 4 * spans;
+    let mut m = DMatrix::<f64>::zeros(n, n);
+    // Values, slopes/β, moments/β² at ξ = 0 and ξ = L, as rows over [a, b, c, d].
+    let w0 = [0.0, 1.0, 1.0, e];
+    let wl = [s, c, e, 1.0];
+    let d0 = [1.0, 0.0, -1.0, e];
+    let dl = [c, -s, -e, 1.0];
+    let m0 = [0.0, -1.0, 1.0, e];
+    let ml = [-s, -c, e, 1.0];
+    let mut row = 0;
+    let put = |m: &mut DMatrix<f64>, row: usize, span: usize, v: [f64; 4], sign: f64| {
+        for (j, x) in v.iter().enumerate() {
+            m[(row, 4 * span + j)] += sign * x;
+        }
+    };
+    for i in 0..spans {
+        put(&mut m, row, i, w0, 1.0);
+        put(&mut m, row + 1, i, wl, 1.0);
+        row += 2;
+    }
+    put(&mut m, row, 0, m0, 1.0);
+    put(&mut m, row + 1, spans - 1, ml, 1.0);
+    row += 2;
+    for i in 0..spans - 1 {
+        put(&mut m, row, i, dl, 1.0);
+        put(&mut m, row, i + 1, d0, -1.0);
+        put(&mut m, row + 1, i, ml, 1.0);
+        put(&mut m, row + 1, i + 1, m0, -1.0);
+        row += 2;
+    }
+    m
+}
+
+fn det(spans: usize, bl: f64) -> f64 {
+    conditions(spans, bl).determinant()
+}
+
+/// Largest number of spans of one continuous beam.
+pub const MAX_SPANS_PER_BEAM: usize = 12;
+/// Largest number of modes asked for.
+pub const MAX_MODES: usize = 200;
+
+/// The lowest `count` bending modes of a continuous beam over `spans` (1 ..=
+/// [`MAX_SPANS_PER_BEAM`]) equal spans of length `span_m`: the roots βL of the conditions'
+/// determinant, found by a scan in steps of 0.002 and bisection, with each mode's shape from
+/// the null vector of the conditions and normalised to ∫φ² = (beam length)/2. For one span
+/// they are sin(nπx/L).
+pub fn continuous_modes(
+    spans: usize,
+    span_m: f64,
+    ei: f64,
+    mass_per_m: f64,
+    count: usize,
+) -> Vec<BeamMode> {
+    let spans = spans.clamp(1, MAX_SPANS_PER_BEAM);
+    let count = count.min(MAX_MODES);
+    let step = 0.002;
+    let mut roots = Vec::new();
+    let mut x0 = 0.5;
+    let mut f0 = det(spans, x0);
+    // A beam of k spans has k roots in every band (nπ, (n+1)π]: the count-th lies below this.
+    let end = std::f64::consts::PI * (count as f64 / spans as f64 + 2.0);
+    while roots.len() < count && x0 < end {
+        let x1 = x0 + step;
+        let f1 = det(spans, x1);
+        if f0 == 0.0 {
+            roots.push(x0);
+        } else if f0.signum() != f1.signum() && f1 != 0.0 {
+            let (mut a, mut b, mut fa) = (x0, x1, f0);
+            for _ in 0..80 {
+                let m = 0.5 * (a + b);
+                let fm = det(spans, m);
+                if fm == 0.0 {
+                    a = m;
+                    b = m;
+                    break;
+                }
+                if fm.signum() == fa.signum() {
+                    a = m;
+                    fa = fm;
+                } else {
+                    b = m;
+                }
+            }
+            roots.push(0.5 * (a + b));
+        }
+        x0 = x1;
+        f0 = f1;
+    }
+    roots
+        .into_iter()
+        .map(|bl| mode_at(spans, span_m, ei, mass_per_m, bl))
+        .collect()
+}
+
+fn mode_at(spans: usize, span_m: f64, ei: f64, mass_per_m: f64, bl: f64) -> BeamMode {
+    let m = conditions(spans, bl);
+    let svd = m.svd(false, true);
+    let vt = svd
+        .v_t
+        .unwrap_or_else(|| DMatrix::identity(4 * spans, 4 * spans));
+    let (imin, _) =
+        svd.singular_values
+            .iter()
+            .enumerate()
+            .fold(
+                (0, f64::INFINITY),
+                |(bi, bv), (i, v)| {
+                    if *v < bv {
+                        (i, *v)
+                    } else {
+                        (bi, bv)
+                    }
+                },
+            );
+    let coefficients: Vec<[f64; 4]> = (0..spans)
+        .map(|i| {
+            [
+                vt[(imin, 4 * i)],
+                vt[(imin, 4 * i + 1)],
+                vt[(imin, 4 * i + 2)],
+                vt[(imin, 4 * i + 3)],
+            ]
+        })
+        .collect();
+    let beta = bl / span_m;
+    let mut mode = BeamMode {
+        beta_per_m: beta,
+        omega_rad_s: beta * beta * (ei / mass_per_m).sqrt(),
+        span_m,
+        coefficients,
+    };
+    // Normalise: ∫φ² = (beam length)/2, the largest deflection positive.
+    let total = span_m * spans as f64;
+    let n = 400 * spans * (1 + bl.ceil() as usize);
+    let h = total / n as f64;
+    let (mut sq, mut peak) = (0.0, 0.0f64);
+    for j in 0..=n {
+        let v = mode.shape(j as f64 * h);
+        let w = if j == 0 || j == n {
+            1.0
+        } else if j % 2 == 1 {
+            4.0
+        } else {
+            2.0
+        };
+        sq += w * v * v;
+        if v.abs() > peak.abs() {
+            peak = v;
+        }
+    }
+    sq *= h / 3.0;
+    let scale = (total / 2.0 / sq).sqrt() * peak.signum();
+    for c in &mut mode.coefficients {
+        for v in c.iter_mut() {
+            *v *= scale;
+        }
+    }
+    mode
+}
+
+/// Speeds at which a single moving load resonates with the first mode: v_i = 2 f₁ L / i
+/// (Frýba's α = v/(2 f₁ L) = 1/i)  [m/s].
+pub fn critical_speeds(f1_hz: f64, span_m: f64, count: usize) -> Vec<f64> {
+    (1..=count)
+        .map(|i| 2.0 * f1_hz * span_m / i as f64)
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::PI;
+
+    #[test]
+    fn the_thesis_tube_gives_its_mass_per_metre_and_stiffness() {
+        let g = TubeGeometry::thesis();
+        let s = g.section();
+        // Thesis eq. 3.1: M_eq = 1941.7 kg for l = 1 m.
+        assert!((s.mass_per_m_kg - 1941.7).abs() < 0.05, "{s:?}");
+        // Eq. 3.3: k_eq = 48 E I / L³ = 1.2892e8 N/m with L = 30 m.
+        let k = 48.0 * s.bending_stiffness_n_m2 / 30f64.powi(3);
+        assert!((k / 1.2892e8 - 1.0).abs() < 2e-4, "{k}");
+        // Eq. 3.2 states I_eq = 0.35 m⁴: that needs d = 0.9185 m.
+        let d = rail_offset_for_inertia(&g, 0.35).unwrap();
+        assert!((d - 0.9185).abs() < 1e-3, "{d}");
+    }
+
+    #[test]
+    fn one_span_modes_are_the_simply_supported_ones() {
+        let modes = continuous_modes(1, 30.0, 7.25e10, 1941.7, 4);
+        for (n, m) in modes.iter().enumerate() {
+            let want = (n + 1) as f64 * PI;
+            assert!((m.beta_l() - want).abs() < 1e-9, "{} vs {want}", m.beta_l());
+            let w = simply_supported_omega(n + 1, 30.0, 7.25e10, 1941.7);
+            assert!((m.omega_rad_s / w - 1.0).abs() < 1e-9);
+            // sin(nπx/L), unit amplitude with this normalisation.
+            let x = 30.0 * 0.3;
+            let s = ((n + 1) as f64 * PI * x / 30.0).sin();
+            assert!(
+                (m.shape(x).abs() - s.abs()).abs() < 1e-6,
+                "{} {s}",
+                m.shape(x)
+            );
+        }
+    }
+
+    /// Two equal spans: the antisymmetric modes are the single span's (βL = nπ), the
+    /// symmetric ones those of a span clamped at the middle support, tan βL = tanh βL —
+    /// solved here independently by bisection.
+    #[test]
+    fn two_spans_match_the_clamped_pinned_roots() {
+        let modes = continuous_modes(2, 30.0, 7.25e10, 1941.7, 6);
+        let clamped_pinned = |lo: f64, hi: f64| {
+            let f = |x: f64| x.tan() - x.tanh();
+            let (mut a, mut b) = (lo, hi);
+            for _ in 0..100 {
+                let m = 0.5 * (a + b);
+                if f(a).signum() == f(m).signum() {
+                    a = m
+                } else {
+                    b = m
+                }
+            }
+            0.5 * (a + b)
+        };
+        let want = [
+            PI,
+            clamped_pinned(PI + 0.1, 1.5 * PI - 1e-9),
+            2.0 * PI,
+            clamped_pinned(2.0 * PI + 0.1, 2.5 * PI - 1e-9),
+            3.0 * PI,
+            clamped_pinned(3.0 * PI + 0.1, 3.5 * PI - 1e-9),
+        ];
+        for (m, w) in modes.iter().zip(want) {
+            assert!((m.beta_l() - w).abs() < 1e-8, "{} vs {w}", m.beta_l());
+        }
+        assert!((want[1] - 3.9266).abs() < 1e-4);
+    }
+
+    /// Three equal spans (Blevins, Formulas for Natural Frequency and Mode Shape, table of
+    /// continuous beams on equal spans: λ = 3.142, 3.556, 4.297, 6.283, 6.707, 7.430), every
+    /// mode orthogonal to the others, and each frequency equal to its shape's Rayleigh
+    /// quotient EI∫φ''²/(m'∫φ²) computed by quadrature.
+    #[test]
+    fn three_spans_match_blevins_and_their_rayleigh_quotients() {
+        let (ei, mp, l) = (7.25e10, 1941.7, 30.0);
+        let modes = continuous_modes(3, l, ei, mp, 6);
+        // As printed in the table (3 digits), so not the constants π and 2π.
+        #[allow(clippy::approx_constant)]
+        let blevins = [3.142, 3.556, 4.297, 6.283, 6.707, 7.430];
+        for (m, b) in modes.iter().zip(blevins) {
+            assert!((m.beta_l() - b).abs() < 1.5e-3, "{} vs {b}", m.beta_l());
+        }
+        let total = 3.0 * l;
+        let n = 30_000;
+        let h = total / n as f64;
+        let integral = |f: &dyn Fn(f64) -> f64| -> f64 {
+            (0..n).map(|j| f((j as f64 + 0.5) * h)).sum::<f64>() * h
+        };
+        for (i, a) in modes.iter().enumerate() {
+            let num = integral(&|x| a.derivative(x, 2).powi(2));
+            let den = integral(&|x| a.shape(x).powi(2));
+            assert!((den / (total / 2.0) - 1.0).abs() < 1e-6, "{den}");
+            let rayleigh = (ei * num / (mp * den)).sqrt();
+            assert!(
+                (rayleigh / a.omega_rad_s - 1.0).abs() < 1e-5,
+                "{rayleigh} vs {}",
+                a.omega_rad_s
+            );
+            // Zero deflection at every support, zero moment at the ends.
+            for s in 0..=3 {
+                assert!(a.shape(s as f64 * l - 1e-12 * (s as f64).signum()).abs() < 1e-7);
+            }
+            for b in modes.iter().skip(i + 1) {
+                let o = integral(&|x| a.shape(x) * b.shape(x));
+                assert!(o.abs() < 1e-5 * total, "modes {i}: {o}");
+            }
+        }
+    }
+}
