@@ -71,6 +71,28 @@ pub enum Study {
         #[arg(long, value_name = "FILE")]
         png: Option<PathBuf>,
     },
+    /// A constant force crossing the guideway of `[guideway]` (one beam: a simply supported
+    /// span, or a continuous beam over `spans_per_beam` spans) at each speed: the dynamic
+    /// amplification of the deflection at the first span's middle and the free vibration
+    /// left behind (Frýba's moving-load problem, the guideway's validation case).
+    MovingLoad {
+        /// Scenario.
+        #[command(flatten)]
+        s: ScenarioArgs,
+        /// Speeds START:END:N [km/h].
+        #[arg(long, value_name = "A:B:N", default_value = "50:2500:50")]
+        speed_kmh: GridRange,
+        /// The force [N].
+        #[arg(long, default_value_t = 1.0e5)]
+        force_n: f64,
+        /// Time step [s] (each mode is stepped exactly; the force's position is held over a
+        /// step).
+        #[arg(long, default_value_t = 1e-5)]
+        step_s: f64,
+        /// Write one CSV row per speed.
+        #[arg(long, value_name = "FILE")]
+        csv: Option<PathBuf>,
+    },
     /// Batch runs over a grid of any scenario keys; one CSV row of metrics per point.
     /// Resumable (points already in the CSV are skipped) and shardable for a batch scheduler.
     Sweep {
@@ -94,6 +116,13 @@ pub enum Study {
 
 pub(crate) fn study(what: Study) -> Result<()> {
     match what {
+        Study::MovingLoad {
+            s: a,
+            speed_kmh,
+            force_n,
+            step_s,
+            csv,
+        } => moving_load(&load(&a)?, a.json, speed_kmh, force_n, step_s, csv),
         Study::Basin {
             s: a,
             gap,
@@ -363,5 +392,125 @@ fn sweep(
             done.len(),
             csv.display()
         )
+    })
+}
+
+/// Largest number of time steps of one moving-load crossing.
+const MAX_CROSSING_STEPS: f64 = 1e8;
+
+/// `emslev study moving-load`.
+fn moving_load(
+    s: &emslev_cosim::Scenario,
+    json_mode: bool,
+    speeds: GridRange,
+    force_n: f64,
+    step_s: f64,
+    csv: Option<PathBuf>,
+) -> Result<()> {
+    use emslev_cosim::guideway::{continuous_modes, moving_force};
+    use rayon::prelude::*;
+    if !(force_n.is_finite() && force_n > 0.0) {
+        return Err(usage(format!("--force-n = {force_n}: must be positive")));
+    }
+    if !(step_s.is_finite() && step_s > 0.0 && step_s <= 0.01) {
+        return Err(usage(format!(
+            "--step-s = {step_s}: must be positive and at most 0.01 s"
+        )));
+    }
+    let g = &s.guideway;
+    let (ei, mp) = g.beam();
+    let k = g.spans_per_beam();
+    let modes = continuous_modes(k, g.span_m, ei, mp, g.modes * k);
+    let length = g.span_m * k as f64;
+    let v: Vec<f64> = (0..speeds.n).map(|i| speeds.at(i) / 3.6).collect();
+    for &x in &v {
+        if !(x.is_finite() && x > 0.0) {
+            return Err(usage(format!(
+                "--speed-kmh: every speed must be positive (got {} km/h)",
+                x * 3.6
+            )));
+        }
+        let steps = length / x / step_s;
+        if steps > MAX_CROSSING_STEPS {
+            return Err(usage(format!(
+                "--speed-kmh {:.3}: a crossing of {length} m takes {steps:.3e} steps of {step_s} s; at most 1e8 (a faster speed or a longer --step-s)",
+                x * 3.6
+            )));
+        }
+    }
+    let rows: Vec<_> = v
+        .par_iter()
+        .map(|&x| {
+            moving_force(
+                &modes,
+                mp,
+                g.damping_ratio,
+                force_n,
+                x,
+                g.span_m / 2.0,
+                step_s,
+            )
+        })
+        .collect();
+    if let Some(p) = &csv {
+        let mut t = String::from(
+            "speed_kmh,speed_m_s,alpha,max_deflection_m,static_deflection_m,amplification,residual_m\n",
+        );
+        for r in &rows {
+            t += &format!(
+                "{},{},{},{},{},{},{}\n",
+                r.speed_m_s * 3.6,
+                r.speed_m_s,
+                r.alpha,
+                r.max_deflection_m,
+                r.static_deflection_m,
+                r.amplification,
+                r.residual_m
+            );
+        }
+        std::fs::write(p, t).with_context(|| format!("writing {}", p.display()))?;
+    }
+    let peak = rows
+        .iter()
+        .max_by(|a, b| a.amplification.total_cmp(&b.amplification));
+    let value = json!({
+        "force_n": force_n,
+        "span_m": g.span_m,
+        "spans_per_beam": k,
+        "modes": modes.len(),
+        "damping_ratio": g.damping_ratio,
+        "first_frequency_hz": modes.first().map(|m| m.frequency_hz()),
+        "points": rows,
+    });
+    print(json_mode, &value, || {
+        let mut t = format!(
+            "moving force {force_n} N over {} ({} m spans, {} modes, ζ {}; f₁ {:.3} Hz); deflection at x = {} m\n  speed km/h    α      max mm    static mm   amplification   residual mm\n",
+            if k == 1 { "a simply supported span".to_string() } else { format!("a continuous beam of {k} spans") },
+            g.span_m,
+            modes.len(),
+            g.damping_ratio,
+            modes.first().map_or(0.0, |m| m.frequency_hz()),
+            g.span_m / 2.0
+        );
+        for r in &rows {
+            t += &format!(
+                "  {:>9.1} {:>7.4} {:>10.4} {:>10.4} {:>12.4} {:>14.4}\n",
+                r.speed_m_s * 3.6,
+                r.alpha,
+                r.max_deflection_m * 1e3,
+                r.static_deflection_m * 1e3,
+                r.amplification,
+                r.residual_m * 1e3
+            );
+        }
+        if let Some(p) = peak {
+            t += &format!(
+                "largest amplification {:.4} at {:.1} km/h (α {:.4})\n",
+                p.amplification,
+                p.speed_m_s * 3.6,
+                p.alpha
+            );
+        }
+        t
     })
 }

@@ -340,6 +340,123 @@ pub fn critical_speeds(f1_hz: f64, span_m: f64, count: usize) -> Vec<f64> {
         .collect()
 }
 
+/// One damped modal oscillator q̈ + 2ζω q̇ + ω² q = p, stepped exactly over a step of
+/// length h with p held (the zero-order hold of every emslev coupling).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ModalStep {
+    omega: f64,
+    // e(h) = a11 e0 + a12 ė0, ė(h) = a21 e0 + a22 ė0, for the deviation e = q − p/ω².
+    a11: f64,
+    a12: f64,
+    a21: f64,
+    a22: f64,
+}
+
+impl ModalStep {
+    /// The exact step of an underdamped mode (0 ≤ ζ < 1).
+    pub fn new(omega: f64, zeta: f64, h: f64) -> Self {
+        let sigma = zeta * omega;
+        let wd = omega * (1.0 - zeta * zeta).sqrt();
+        let (s, c) = (wd * h).sin_cos();
+        let e = (-sigma * h).exp();
+        Self {
+            omega,
+            a11: e * (c + sigma / wd * s),
+            a12: e * s / wd,
+            a21: -e * omega * omega / wd * s,
+            a22: e * (c - sigma / wd * s),
+        }
+    }
+
+    /// Advances (q, q̇) over one step with the modal load p (force / modal mass) held.
+    pub fn advance(&self, q: &mut f64, qd: &mut f64, p: f64) {
+        let qs = p / (self.omega * self.omega);
+        let e0 = *q - qs;
+        let e1 = self.a11 * e0 + self.a12 * *qd;
+        *qd = self.a21 * e0 + self.a22 * *qd;
+        *q = e1 + qs;
+    }
+}
+
+/// What a constant force crossing a beam does at one point.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MovingForce {
+    /// Speed  [m/s].
+    pub speed_m_s: f64,
+    /// Frýba's speed parameter α = v / (2 f₁ L).
+    pub alpha: f64,
+    /// Largest deflection at the observed point while the force is on the beam or after  [m].
+    pub max_deflection_m: f64,
+    /// Static deflection there with the force standing at the observed point (same modes)
+    /// [m].
+    pub static_deflection_m: f64,
+    /// Dynamic amplification max / static.
+    pub amplification: f64,
+    /// Amplitude of the free vibration left at the observed point once the force has left
+    /// (largest |w| over the next period of the first mode)  [m].
+    pub residual_m: f64,
+}
+
+/// A constant downward force `force_n` crossing `modes` (all of one beam of `beam_length_m`,
+/// mass per metre `mass_per_m`) at `speed`, entering at x = 0; the deflection at `x_obs`.
+/// Each mode is stepped exactly with the force's modal share held over a step of `h` (the
+/// force's position taken at the step's start).
+pub fn moving_force(
+    modes: &[BeamMode],
+    mass_per_m: f64,
+    zeta: f64,
+    force_n: f64,
+    speed: f64,
+    x_obs: f64,
+    h: f64,
+) -> MovingForce {
+    let length = modes.first().map_or(0.0, |m| m.span_m * m.spans() as f64);
+    let modal_mass = mass_per_m * length / 2.0;
+    let steps: Vec<ModalStep> = modes
+        .iter()
+        .map(|m| ModalStep::new(m.omega_rad_s, zeta, h))
+        .collect();
+    let at_obs: Vec<f64> = modes.iter().map(|m| m.shape(x_obs)).collect();
+    let mut q = vec![0.0; modes.len()];
+    let mut qd = vec![0.0; modes.len()];
+    let crossing = (length / speed / h).ceil() as usize;
+    let period = modes.first().map_or(0, |m| {
+        (2.0 * std::f64::consts::PI / m.omega_rad_s / h).ceil() as usize
+    });
+    let (mut max_w, mut residual) = (0.0f64, 0.0f64);
+    for k in 0..crossing + period {
+        let x = k as f64 * h * speed;
+        for (j, m) in modes.iter().enumerate() {
+            let p = if x <= length {
+                force_n * m.shape(x) / modal_mass
+            } else {
+                0.0
+            };
+            steps[j].advance(&mut q[j], &mut qd[j], p);
+        }
+        let w: f64 = q.iter().zip(&at_obs).map(|(q, f)| q * f).sum();
+        max_w = max_w.max(w);
+        if k >= crossing {
+            residual = residual.max(w.abs());
+        }
+    }
+    let static_w: f64 = modes
+        .iter()
+        .zip(&at_obs)
+        .map(|(m, f)| force_n * f * f / (modal_mass * m.omega_rad_s * m.omega_rad_s))
+        .sum();
+    let f1 = modes.first().map_or(1.0, BeamMode::frequency_hz);
+    let span = modes.first().map_or(1.0, |m| m.span_m);
+    MovingForce {
+        speed_m_s: speed,
+        alpha: speed / (2.0 * f1 * span),
+        max_deflection_m: max_w,
+        static_deflection_m: static_w,
+        amplification: max_w / static_w,
+        residual_m: residual,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -450,5 +567,123 @@ mod tests {
                 assert!(o.abs() < 1e-5 * total, "modes {i}: {o}");
             }
         }
+    }
+
+    /// Frýba's closed-form response of an undamped simply supported beam to a constant force
+    /// F moving at v (L. Frýba, Vibration of Solids and Structures under Moving Loads, ch. 1):
+    /// w(x,t) = (2FL³/(π⁴EI)) Σ 1/(n²(n²−α²)) [sin(nΩt) − (α/n) sin(ω_n t)] sin(nπx/L),
+    /// Ω = πv/L — summed here and compared with the exactly stepped modes.
+    #[test]
+    fn a_moving_force_matches_frybas_series() {
+        let (ei, mp, l) = (7.25e10, 1941.7, 30.0);
+        let n = 6;
+        let modes = continuous_modes(1, l, ei, mp, n);
+        let w1 = modes[0].omega_rad_s;
+        let f = 1.0e5;
+        for alpha in [0.05, 0.2, 0.5, 0.8, 1.2] {
+            let v = alpha * w1 * l / PI;
+            let r = moving_force(&modes, mp, 0.0, f, v, l / 2.0, 1e-5);
+            assert!((r.alpha - alpha).abs() < 1e-9);
+            let big_omega = PI * v / l;
+            let mut max = 0.0f64;
+            let t_end = l / v;
+            let samples = 20_000;
+            for i in 0..=samples {
+                let t = t_end * i as f64 / samples as f64;
+                let w: f64 = (1..=n)
+                    .map(|k| {
+                        let k = k as f64;
+                        let wn = k * k * w1;
+                        (1.0 / (k * k * (k * k - alpha * alpha)))
+                            * ((k * big_omega * t).sin() - alpha / k * (wn * t).sin())
+                            * (k * PI / 2.0).sin()
+                    })
+                    .sum::<f64>()
+                    * 2.0
+                    * f
+                    * l.powi(3)
+                    / (PI.powi(4) * ei);
+                max = max.max(w);
+            }
+            // The series' maximum while the force is on the beam; after it leaves the
+            // stepped response may still grow (α > 0.5), so compare with the on-beam part.
+            let on_beam = moving_force_on_beam_max(&modes, mp, f, v, l);
+            assert!(
+                (on_beam / max - 1.0).abs() < 2e-3,
+                "α {alpha}: stepped {on_beam} vs series {max}"
+            );
+            assert!(r.max_deflection_m >= on_beam * (1.0 - 1e-12));
+            // The static deflection of the same six modes is within 0.2 % of FL³/48EI.
+            let exact = f * l.powi(3) / (48.0 * ei);
+            assert!((r.static_deflection_m / exact - 1.0).abs() < 2e-3);
+        }
+        // Slowly, the force is quasi-static.
+        let slow = moving_force(&modes, mp, 0.0, f, 0.01 * w1 * l / PI, l / 2.0, 1e-4);
+        assert!(
+            (slow.amplification - 1.0).abs() < 0.02,
+            "{}",
+            slow.amplification
+        );
+    }
+
+    fn moving_force_on_beam_max(modes: &[BeamMode], mp: f64, f: f64, v: f64, l: f64) -> f64 {
+        let h = 1e-5;
+        let steps: Vec<ModalStep> = modes
+            .iter()
+            .map(|m| ModalStep::new(m.omega_rad_s, 0.0, h))
+            .collect();
+        let (mut q, mut qd) = (vec![0.0; modes.len()], vec![0.0; modes.len()]);
+        let mut max = 0.0f64;
+        let mut k = 0;
+        while (k as f64) * h * v <= l {
+            let x = k as f64 * h * v;
+            for (j, m) in modes.iter().enumerate() {
+                steps[j].advance(&mut q[j], &mut qd[j], f * m.shape(x) / (mp * l / 2.0));
+            }
+            let w: f64 = q.iter().zip(modes).map(|(q, m)| q * m.shape(l / 2.0)).sum();
+            max = max.max(w);
+            k += 1;
+        }
+        max
+    }
+
+    /// The first mode keeps no free vibration after the force has left at α = 1/3 and 1/5
+    /// (its residual amplitude ∝ |cos(π/(2α))|), and plenty at α = 1/4.
+    #[test]
+    fn no_residual_vibration_at_the_cancellation_speeds() {
+        let (ei, mp, l) = (7.25e10, 1941.7, 30.0);
+        let modes = continuous_modes(1, l, ei, mp, 1);
+        let w1 = modes[0].omega_rad_s;
+        let res = |alpha: f64| {
+            let v = alpha * w1 * l / PI;
+            moving_force(&modes, mp, 0.0, 1e5, v, l / 2.0, 2e-6).residual_m
+        };
+        let (r3, r4, r5) = (res(1.0 / 3.0), res(0.25), res(0.2));
+        assert!(r3 < 2e-3 * r4 && r5 < 2e-3 * r4, "{r3} {r4} {r5}");
+    }
+
+    /// The exact modal step against a fine RK4 integration of the same oscillator.
+    #[test]
+    fn the_modal_step_is_exact() {
+        let (w, z, h) = (67.0, 0.02, 1e-3);
+        let s = ModalStep::new(w, z, h);
+        let (mut q, mut qd) = (0.0, 0.3);
+        let (mut y0, mut y1) = (0.0f64, 0.3f64);
+        let p = 50.0;
+        let f = |a: f64, b: f64| (b, p - 2.0 * z * w * b - w * w * a);
+        for _ in 0..1000 {
+            s.advance(&mut q, &mut qd, p);
+            let hh = h / 100.0;
+            for _ in 0..100 {
+                let k1 = f(y0, y1);
+                let k2 = f(y0 + hh / 2.0 * k1.0, y1 + hh / 2.0 * k1.1);
+                let k3 = f(y0 + hh / 2.0 * k2.0, y1 + hh / 2.0 * k2.1);
+                let k4 = f(y0 + hh * k3.0, y1 + hh * k3.1);
+                y0 += hh / 6.0 * (k1.0 + 2.0 * k2.0 + 2.0 * k3.0 + k4.0);
+                y1 += hh / 6.0 * (k1.1 + 2.0 * k2.1 + 2.0 * k3.1 + k4.1);
+            }
+        }
+        assert!((q - y0).abs() < 1e-9 * (1.0 + y0.abs()), "{q} {y0}");
+        assert!((qd - y1).abs() < 1e-7 * (1.0 + y1.abs()), "{qd} {y1}");
     }
 }

@@ -93,3 +93,57 @@ fn the_thesis_tube_and_bad_guideway_input() {
         );
     }
 }
+
+/// `emslev study moving-load` of the first mode only, undamped, with `extra` arguments.
+fn first_mode_undamped(extra: &[&str]) -> serde_json::Value {
+    let mut a = vec![
+        "study",
+        "moving-load",
+        "--set",
+        "guideway.modes=1",
+        "--set",
+        "guideway.damping_ratio=0",
+    ];
+    a.extend_from_slice(extra);
+    emslev_json(&a)
+}
+
+/// Frýba's moving constant force on a simply supported span (L. Frýba, Vibration of Solids and
+/// Structures under Moving Loads, ch. 1, first-mode solution): the largest mid-span deflection
+/// is about 1.743 × the static FL³/48EI, near α = v/(2 f₁ L) ≈ 0.62; slow crossings are
+/// quasi-static; at α = 1/3 the first mode keeps no free vibration.
+#[test]
+fn study_moving_load_reproduces_frybas_amplification() {
+    let d = TempDir::new("movingload");
+    let csv = d.path("ml.csv");
+    let v = first_mode_undamped(&["--speed-kmh", "1250:1650:81", "--csv", &csv]);
+    let g = emslev_json(&["analyze", "guideway"]);
+    let ei = g["bending_stiffness_n_m2"].as_f64().unwrap();
+    let f1 = g["simply_supported_hz"][0].as_f64().unwrap();
+    let static_exact = 1e5 * 30f64.powi(3) / (48.0 * ei);
+    let (mut best, mut at) = (0.0f64, 0.0);
+    for p in v["points"].as_array().unwrap() {
+        let r = p["max_deflection_m"].as_f64().unwrap() / static_exact;
+        if r > best {
+            best = r;
+            at = p["alpha"].as_f64().unwrap();
+        }
+        let speed = p["speed_m_s"].as_f64().unwrap();
+        let alpha = p["alpha"].as_f64().unwrap();
+        assert!((alpha - speed / (2.0 * f1 * 30.0)).abs() < 1e-12);
+    }
+    assert!((best - 1.743).abs() < 0.003, "largest {best} at α {at}");
+    assert!((0.58..0.66).contains(&at), "α {at}");
+    assert_eq!(std::fs::read_to_string(&csv).unwrap().lines().count(), 82);
+    // α = 1/3 against α = 1/4: the first mode's residual vibration vanishes.
+    let speed = |alpha: f64| format!("{0}:{0}:1", alpha * 2.0 * f1 * 30.0 * 3.6);
+    let residual = |alpha: f64| {
+        first_mode_undamped(&["--step-s", "2e-6", "--speed-kmh", &speed(alpha)])["points"][0]
+            ["residual_m"]
+            .as_f64()
+            .unwrap()
+    };
+    assert!(residual(1.0 / 3.0) < 2e-3 * residual(0.25));
+    let o = emslev(&["study", "moving-load", "--speed-kmh", "0:100:3"]);
+    assert_eq!(o.status.code(), Some(2));
+}
