@@ -20,7 +20,9 @@ pub mod sim;
 pub mod study;
 pub mod transport;
 
-pub use emslev_model::{analysis, control, guideway, integrate, model, params, poly, scenario};
+pub use emslev_model::{
+    analysis, control, guideway, integrate, irregularity, model, params, poly, scenario,
+};
 pub use emslev_model::{ConfigError, Feedback, ModelKind, Scenario};
 #[cfg(test)]
 mod thesis_tests;

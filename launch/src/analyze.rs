@@ -73,6 +73,22 @@ pub enum Analyze {
         #[arg(long, default_value_t = 4)]
         speeds: usize,
     },
+    /// The rail irregularity of `[irregularity]`: its rms (from the PSD's integral over the
+    /// band, and sampled along the track), the band, and the profile as CSV.
+    Irregularity {
+        /// Scenario.
+        #[command(flatten)]
+        s: ScenarioArgs,
+        /// Length of track sampled [m].
+        #[arg(long, default_value_t = 10_000.0)]
+        length_m: f64,
+        /// Sample spacing [m].
+        #[arg(long, default_value_t = 0.05)]
+        step_m: f64,
+        /// Write x, p as CSV.
+        #[arg(long, value_name = "FILE")]
+        csv: Option<PathBuf>,
+    },
     /// The Hopf point on a K_d line and the limit cycle just past it (nonlinear simulation).
     Hopf {
         /// Scenario.
@@ -128,6 +144,12 @@ fn fmt_opt(v: Option<f64>, unit: &str) -> String {
 
 pub(crate) fn analyze(what: Analyze) -> Result<()> {
     match what {
+        Analyze::Irregularity {
+            s: a,
+            length_m,
+            step_m,
+            csv,
+        } => irregularity(&load(&a)?, a.json, length_m, step_m, csv),
         Analyze::Guideway { s: a, speeds } => guideway(&load(&a)?, a.json, speeds.clamp(1, 50)),
         Analyze::Equilibrium(a) => {
             let s = load(&a)?;
@@ -527,6 +549,95 @@ fn guideway(s: &Scenario, json_mode: bool, speeds: usize) -> Result<()> {
         t += &format!(
             "  I_eq: the rails' offset d is not stated; I_eq = 0.35 m⁴ (eq. 3.2) needs d = {} m, k_eq = 1.2892e8 N/m (eq. 3.3) needs 0.866 m (the default)\n",
             d_for_035.map_or("-".into(), |d| format!("{d:.4}"))
+        );
+        t
+    })
+}
+
+/// Most samples `analyze irregularity` takes.
+const MAX_PROFILE_SAMPLES: f64 = 1e8;
+
+/// `emslev analyze irregularity`.
+fn irregularity(
+    s: &Scenario,
+    json_mode: bool,
+    length_m: f64,
+    step_m: f64,
+    csv: Option<PathBuf>,
+) -> Result<()> {
+    use emslev_cosim::irregularity::psd_variance;
+    use emslev_cosim::scenario::IrregularityKind;
+    use std::io::Write;
+    if !(length_m.is_finite() && length_m > 0.0 && step_m.is_finite() && step_m > 0.0) {
+        return Err(usage(format!(
+            "--length-m {length_m}, --step-m {step_m}: both must be positive"
+        )));
+    }
+    let n = (length_m / step_m).floor();
+    if n > MAX_PROFILE_SAMPLES {
+        return Err(usage(format!(
+            "--length-m / --step-m = {n:.3e} samples; at most 1e8"
+        )));
+    }
+    let n = n as usize;
+    let ir = &s.irregularity;
+    let p = ir.profile(s.guideway.span_m);
+    let mut out = match &csv {
+        Some(f) => Some(std::io::BufWriter::new(
+            std::fs::File::create(f).with_context(|| format!("creating {}", f.display()))?,
+        )),
+        None => None,
+    };
+    if let Some(w) = out.as_mut() {
+        writeln!(w, "x_m,p_m")?;
+    }
+    let (mut sum2, mut peak) = (0.0f64, 0.0f64);
+    for i in 0..=n {
+        let x = i as f64 * step_m;
+        let v = p.at(x);
+        sum2 += v * v;
+        peak = peak.max(v.abs());
+        if let Some(w) = out.as_mut() {
+            writeln!(w, "{x},{v}")?;
+        }
+    }
+    if let Some(mut w) = out {
+        w.flush()?;
+    }
+    let sampled_rms = (sum2 / (n + 1) as f64).sqrt();
+    let two_pi = 2.0 * std::f64::consts::PI;
+    let band = (two_pi / ir.max_wavelength_m, two_pi / ir.min_wavelength_m);
+    let psd_rms = (ir.kind == IrregularityKind::Random)
+        .then(|| psd_variance(ir.a_v(), band.0, band.1).sqrt());
+    let kind = match ir.kind {
+        IrregularityKind::None => "none",
+        IrregularityKind::Sine => "sine",
+        IrregularityKind::JointStep => "joint-step",
+        IrregularityKind::Random => "random",
+    };
+    let v = json!({
+        "kind": kind,
+        "rms_m": p.variance().sqrt(),
+        "psd_rms_m": psd_rms,
+        "sampled_rms_m": sampled_rms,
+        "peak_m": peak,
+        "a_v_m_rad": (ir.kind == IrregularityKind::Random).then(|| ir.a_v()),
+        "band_rad_m": (ir.kind == IrregularityKind::Random).then_some([band.0, band.1]),
+        "samples": n + 1,
+    });
+    print(json_mode, &v, || {
+        let mut t = format!("rail irregularity: {kind}\n");
+        if let Some(r) = psd_rms {
+            t += &format!(
+                "  PSD S(Ω) = A_v Ω_c²/((Ω²+Ω_c²)Ω²), A_v {:.4e} m·rad, Ω_c 0.8242 rad/m; band {:.4}–{:.4} rad/m (wavelengths {}–{} m), {} cosines, seed {}\n  rms from the PSD's integral over the band {:.4} mm\n",
+                ir.a_v(), band.0, band.1, ir.min_wavelength_m, ir.max_wavelength_m, ir.components, ir.seed, r * 1e3
+            );
+        }
+        t += &format!(
+            "  rms of the profile {:.4} mm; sampled over {length_m} m every {step_m} m: rms {:.4} mm, peak {:.4} mm\n",
+            p.variance().sqrt() * 1e3,
+            sampled_rms * 1e3,
+            peak * 1e3
         );
         t
     })

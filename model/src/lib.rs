@@ -7,6 +7,7 @@ pub mod analysis;
 pub mod control;
 pub mod guideway;
 pub mod integrate;
+pub mod irregularity;
 pub mod model;
 pub mod params;
 pub mod poly;

@@ -350,6 +350,149 @@ impl GuidewaySection {
     }
 }
 
+/// Kind of rail irregularity.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum IrregularityKind {
+    /// A perfect rail (the default).
+    #[default]
+    None,
+    /// p = amplitude · sin(2πx/wavelength).
+    Sine,
+    /// Every other span `step_m` lower: a step at every joint.
+    JointStep,
+    /// A seeded random profile of the vertical PSD (docs/GUIDEWAY-MODEL.md).
+    Random,
+}
+
+/// Track grade of a random profile: the PSD's A_v.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum TrackGrade {
+    /// A_v = 4.032·10⁻⁷ m·rad (good track; the default).
+    #[default]
+    Low,
+    /// A_v = 1.080·10⁻⁶ m·rad (poor track).
+    High,
+}
+
+/// `[irregularity]`: the rail's deviation p(x) from its design line (downward positive).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IrregularitySection {
+    /// Kind (default `none`).
+    pub kind: IrregularityKind,
+    /// Sine amplitude  [m] (default 0.001).
+    pub amplitude_m: f64,
+    /// Sine wavelength  [m] (default 20).
+    pub wavelength_m: f64,
+    /// Joint step  [m] (default 0.0005).
+    pub step_m: f64,
+    /// Grade of a random profile (default `low`).
+    pub grade: TrackGrade,
+    /// A_v given directly  [m·rad] (instead of the grade).
+    pub a_v_m_rad: Option<f64>,
+    /// Shortest wavelength of a random profile  [m] (default 1: shorter ones are filtered by
+    /// the magnet's pole length and, at 300 m/s, last fewer than 400 ticks of 10 µs).
+    pub min_wavelength_m: f64,
+    /// Longest wavelength  [m] (default 100).
+    pub max_wavelength_m: f64,
+    /// Number of cosines (log-spaced bins; default 400).
+    pub components: usize,
+    /// Seed of the phases (default 1).
+    pub seed: u64,
+}
+
+impl Default for IrregularitySection {
+    fn default() -> Self {
+        Self {
+            kind: IrregularityKind::None,
+            amplitude_m: 0.001,
+            wavelength_m: 20.0,
+            step_m: 0.0005,
+            grade: TrackGrade::Low,
+            a_v_m_rad: None,
+            min_wavelength_m: 1.0,
+            max_wavelength_m: 100.0,
+            components: 400,
+            seed: 1,
+        }
+    }
+}
+
+/// Most cosines of a random profile.
+pub const MAX_IRREGULARITY_COMPONENTS: usize = 100_000;
+
+impl IrregularitySection {
+    /// A_v of the profile  [m·rad].
+    pub fn a_v(&self) -> f64 {
+        self.a_v_m_rad.unwrap_or(match self.grade {
+            TrackGrade::Low => crate::irregularity::A_V_LOW,
+            TrackGrade::High => crate::irregularity::A_V_HIGH,
+        })
+    }
+
+    /// The profile over a guideway of `span_m` spans.
+    pub fn profile(&self, span_m: f64) -> crate::irregularity::Profile {
+        use crate::irregularity::Profile;
+        match self.kind {
+            IrregularityKind::None => Profile::Flat,
+            IrregularityKind::Sine => Profile::sine(self.amplitude_m, self.wavelength_m),
+            IrregularityKind::JointStep => Profile::JointSteps {
+                span_m,
+                height_m: self.step_m,
+            },
+            IrregularityKind::Random => Profile::random(
+                self.a_v(),
+                self.min_wavelength_m,
+                self.max_wavelength_m,
+                self.components,
+                self.seed,
+            ),
+        }
+    }
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        for (key, v) in [
+            ("irregularity.amplitude_m", self.amplitude_m),
+            ("irregularity.step_m", self.step_m),
+        ] {
+            finite(key, v)?;
+        }
+        for (key, v) in [
+            ("irregularity.wavelength_m", self.wavelength_m),
+            ("irregularity.min_wavelength_m", self.min_wavelength_m),
+            ("irregularity.max_wavelength_m", self.max_wavelength_m),
+        ] {
+            finite(key, v)?;
+            if v <= 0.0 {
+                return Err(invalid(key, v, "must be greater than zero"));
+            }
+        }
+        if let Some(a) = self.a_v_m_rad {
+            finite("irregularity.a_v_m_rad", a)?;
+            if a < 0.0 {
+                return Err(invalid("irregularity.a_v_m_rad", a, "must not be negative"));
+            }
+        }
+        if self.max_wavelength_m <= self.min_wavelength_m {
+            return Err(invalid(
+                "irregularity.max_wavelength_m",
+                self.max_wavelength_m,
+                "must exceed irregularity.min_wavelength_m",
+            ));
+        }
+        if self.components == 0 || self.components > MAX_IRREGULARITY_COMPONENTS {
+            return Err(ConfigError::Invalid {
+                key: "irregularity.components".into(),
+                value: self.components.to_string(),
+                reason: format!("must be 1 to {MAX_IRREGULARITY_COMPONENTS}"),
+            });
+        }
+        Ok(())
+    }
+}
+
 /// `[controller]`: u = u₀ + K_p e + K_d ė + K_i ∫e dt.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -537,6 +680,8 @@ pub struct Scenario {
     pub latency: LatencySection,
     /// `[guideway]`
     pub guideway: GuidewaySection,
+    /// `[irregularity]`
+    pub irregularity: IrregularitySection,
 }
 
 /// Sections an override may name; anything else is refused before deserialising.
@@ -550,6 +695,7 @@ const SECTIONS: &[&str] = &[
     "sim",
     "latency",
     "guideway",
+    "irregularity",
 ];
 
 impl Scenario {
@@ -764,6 +910,7 @@ impl Scenario {
             }
         }
         self.guideway.validate()?;
+        self.irregularity.validate()?;
         self.validate_latency()
     }
 

@@ -147,3 +147,61 @@ fn study_moving_load_reproduces_frybas_amplification() {
     let o = emslev(&["study", "moving-load", "--speed-kmh", "0:100:3"]);
     assert_eq!(o.status.code(), Some(2));
 }
+
+/// A random rail profile of another A_v and band: its rms from the PSD (checked here by a
+/// quadrature of S(Ω) = A_v Ω_c²/((Ω²+Ω_c²)Ω²)) and sampled along 20 km agree; the CSV holds
+/// the profile; bad input is refused.
+#[test]
+fn analyze_irregularity_matches_its_psd() {
+    let d = TempDir::new("irreg");
+    let csv = d.path("p.csv");
+    let (a_v, lmin, lmax) = (7.0e-7f64, 2.0f64, 60.0f64);
+    let set = |k: &str, v: String| ["--set".to_string(), format!("irregularity.{k}={v}")];
+    let mut args: Vec<String> = vec!["analyze".into(), "irregularity".into()];
+    args.extend(set("kind", "\"random\"".into()));
+    args.extend(set("a_v_m_rad", a_v.to_string()));
+    args.extend(set("min_wavelength_m", lmin.to_string()));
+    args.extend(set("max_wavelength_m", lmax.to_string()));
+    args.extend(set("seed", "42".into()));
+    args.extend(["--length-m", "20000", "--step-m", "0.1", "--csv", &csv].map(String::from));
+    let a: Vec<&str> = args.iter().map(String::as_str).collect();
+    let v = emslev_json(&a);
+    let two_pi = 2.0 * std::f64::consts::PI;
+    let (w1, w2) = (two_pi / lmax, two_pi / lmin);
+    let oc = 0.8242f64;
+    let n = 100_000;
+    let var: f64 = (0..n)
+        .map(|i| {
+            let w = w1 + (w2 - w1) * (i as f64 + 0.5) / n as f64;
+            a_v * oc * oc / ((w * w + oc * oc) * w * w)
+        })
+        .sum::<f64>()
+        * (w2 - w1)
+        / n as f64;
+    let psd_rms = v["psd_rms_m"].as_f64().unwrap();
+    assert!(
+        (psd_rms / var.sqrt() - 1.0).abs() < 1e-3,
+        "{psd_rms} vs {}",
+        var.sqrt()
+    );
+    let sampled = v["sampled_rms_m"].as_f64().unwrap();
+    assert!(
+        (sampled / psd_rms - 1.0).abs() < 0.05,
+        "{sampled} vs {psd_rms}"
+    );
+    let lines = std::fs::read_to_string(&csv).unwrap().lines().count();
+    assert_eq!(lines, 200_002);
+    for (set, needle) in [
+        (
+            "irregularity.max_wavelength_m=0.5",
+            "irregularity.max_wavelength_m",
+        ),
+        ("irregularity.components=0", "irregularity.components"),
+        ("irregularity.kind=\"bumpy\"", "irregularity.kind"),
+    ] {
+        let o = emslev(&["analyze", "irregularity", "--set", set]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{set}: {err}");
+        assert!(err.contains(needle), "{set}: {err}");
+    }
+}
