@@ -592,7 +592,21 @@ async fn supervise(
                 c.status.is_some_and(|st| st.success())
                     && !prog.get(&c.code).is_some_and(|p| p.done)
             });
-            let msg = if let Some(c) = early {
+            // An external process in a node's place that never attached: say so, not "hung".
+            let absent = a.external.as_deref().filter(|_| max_tick == 0).filter(|x| {
+                g.blocks.iter().filter(|b| b.kind == *x).all(|b| {
+                    b.outputs.iter().all(|p| {
+                        emslev_cosim::transport::iox::publishers_of(bus.node(), &p.topic, p.kind)
+                            .is_ok_and(|n| n == 0)
+                    })
+                })
+            });
+            let msg = if let Some(x) = absent {
+                format!(
+                    "no {x} attached: the external {x} never connected to run {run_id} within {limit:.1} s (start it with the same --run-id, e.g. python3 examples/python/pd_controller.py --run-id {run_id} --scenario {})",
+                    a.s.scenario.as_deref().unwrap_or(resolved).display()
+                )
+            } else if let Some(c) = early {
                 format!(
                     "{} exited early (exit status 0) at tick {}; the run stalled",
                     c.bin,

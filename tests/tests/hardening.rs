@@ -845,3 +845,34 @@ fn a_second_user_runs_after_root_and_files_of_others_are_refused() {
     let _ = std::fs::remove_dir_all(&user_dir);
     assert!(leftovers(&id).is_empty(), "{:?}", leftovers(&id));
 }
+
+/// `--external controller` with no controller ever started: the run fails naming what is
+/// missing ("no controller attached"), not "plant-node hung", and leaves nothing behind.
+#[test]
+fn a_missing_external_controller_is_named() {
+    let id = format!("ext{}", std::process::id());
+    let d = TempDir::new("external");
+    let sc = scenario("ch6-pd.toml");
+    let out = d.path("ext.mcap");
+    let o = emslev(&[
+        "run",
+        &sc,
+        "--external",
+        "controller",
+        "--run-id",
+        &id,
+        "--hang-timeout-s",
+        "1",
+        "--out",
+        &out,
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    let last = err.lines().last().unwrap_or("");
+    assert!(
+        last.contains("no controller attached") && last.contains(&sc) && !last.contains("hung"),
+        "{last}"
+    );
+    std::thread::sleep(std::time::Duration::from_millis(200));
+    assert!(leftovers(&id).is_empty(), "{:?}", leftovers(&id));
+}

@@ -194,6 +194,25 @@ pub fn pubsub_service<M: Message>(
         .map_err(|e| err("open pub/sub service", topic, e))
 }
 
+/// How many publishers a topic of message kind `kind` has now (without a port of one's own:
+/// the launcher asks whether an external process has attached).
+pub fn publishers_of(
+    node: &Node<ipc::Service>,
+    topic: &str,
+    kind: crate::msg::MsgKind,
+) -> Result<usize, TransportError> {
+    struct V<'a>(&'a Node<ipc::Service>, &'a str);
+    impl crate::msg::KindVisitor for V<'_> {
+        type Out = Result<usize, TransportError>;
+        fn visit<M: Message>(self) -> Self::Out {
+            Ok(pubsub_service::<M>(self.0, self.1)?
+                .dynamic_config()
+                .number_of_publishers())
+        }
+    }
+    kind.visit(V(node, topic))
+}
+
 /// The one place that creates or opens a topic's wake-up event service.
 pub fn event_service(
     node: &Node<ipc::Service>,
