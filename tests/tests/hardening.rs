@@ -525,6 +525,7 @@ fn kill_matrix() {
             pids[nodes.iter().position(|n| *n == node).unwrap()]
         };
         signal(target, sig);
+        let mut killed_recorder_tick: Option<u64> = None;
         let t0 = std::time::Instant::now();
         let what = format!("case {i}: {sig} of {node} at {at} bytes");
         if node == "emslev" {
@@ -576,9 +577,27 @@ fn kill_matrix() {
                 format!("{node} hung")
             };
             assert!(last.contains(&named), "{what}: {last}");
+            if node == "recorder" && sig == "KILL" {
+                killed_recorder_tick = last
+                    .split("near tick ")
+                    .nth(1)
+                    .and_then(|r| r.split_whitespace().next())
+                    .and_then(|t| t.parse::<u64>().ok());
+                assert!(killed_recorder_tick.is_some(), "{what}: {last}");
+            }
         }
         let rec = emslev_cosim::log::Recording::read(std::path::Path::new(&out))
             .unwrap_or_else(|e| panic!("{what}: {e}"));
+        // A killed recorder loses at most what README says: its chunk in progress (0.1 s =
+        // 10 000 ticks) and what the nodes ran ahead of it (the credit window, 4096 ticks, and
+        // one progress interval, 512).
+        if let Some(at) = killed_recorder_tick {
+            let kept = rec.counts()["/plant/state"] as u64;
+            assert!(
+                at.saturating_sub(kept) <= 10_000 + 4096 + 512,
+                "{what}: the nodes reached tick {at}, the record holds {kept} ticks"
+            );
+        }
         // A killed recorder loses at most its chunk in progress (0.1 s = 10 000 ticks).
         assert!(
             rec.counts()["/plant/state"] >= 10_000,
