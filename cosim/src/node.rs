@@ -335,7 +335,7 @@ fn watch_launcher(pid: u32, stop: crate::transport::StopFlag, name: String) {
                     );
                     return;
                 }
-                if process_is_stopped(pid) {
+                if process_is_stopped(pid as i32) {
                     stopped_samples += 1;
                     if stopped_samples >= LAUNCHER_STOPPED_SAMPLES {
                         stop.set();
@@ -358,13 +358,20 @@ const LAUNCHER_WATCH: Duration = Duration::from_millis(200);
 /// Samples in a row of a stopped launcher before the node stops (2 s).
 const LAUNCHER_STOPPED_SAMPLES: u32 = 10;
 
+/// State letter and CPU seconds (user + system) of a process, from `/proc/PID/stat`.
+pub fn proc_stat(pid: i32) -> Option<(char, f64)> {
+    let text = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let rest = &text[text.rfind(')')? + 1..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let state = f.first()?.chars().next()?;
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    // USER_HZ is 100 on Linux for every architecture emslev builds for.
+    Some((state, ticks / 100.0))
+}
+
 /// Whether process `pid` is stopped by a signal (state `T`) or traced (`t`).
-fn process_is_stopped(pid: u32) -> bool {
-    std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|s| {
-        s.rfind(')')
-            .and_then(|i| s[i + 1..].split_whitespace().next())
-            .is_some_and(|st| st == "T" || st == "t")
-    })
+pub fn process_is_stopped(pid: i32) -> bool {
+    proc_stat(pid).is_some_and(|(st, _)| st == 'T' || st == 't')
 }
 
 /// After the launcher was killed: the last node out removes the run's lock (free once the

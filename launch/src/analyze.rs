@@ -455,7 +455,12 @@ fn guideway(s: &Scenario, json_mode: bool, speeds: usize) -> Result<()> {
     let ss: Vec<f64> = (1..=n)
         .map(|i| simply_supported_omega(i, l, ei, mp) / two_pi)
         .collect();
-    let k = gw.spans_per_beam.max(2);
+    // The layout's beams, or (simply supported) a continuous beam of spans_per_beam ≥ 2 spans
+    // beside it for comparison.
+    let k = match gw.layout {
+        emslev_cosim::scenario::GuidewayLayout::Continuous => gw.spans_per_beam,
+        emslev_cosim::scenario::GuidewayLayout::SimplySupported => gw.spans_per_beam.max(2),
+    };
     let cont = continuous_modes(k, l, ei, mp, n * k);
     let f1 = ss[0];
     let v = critical_speeds(f1, l, speeds);

@@ -9,6 +9,7 @@ use emslev_cosim::codec::Encoding;
 use emslev_cosim::graph::Graph;
 use emslev_cosim::log::Recording;
 use emslev_cosim::msg::{progress_topic, Header, RECORDER_NODE};
+use emslev_cosim::node::{proc_stat, process_is_stopped};
 use emslev_cosim::transport::iox::{remove_run_files, run_files, validate_run_id, Iceoryx2};
 use emslev_cosim::transport::{Receive, StopFlag, Transport, TransportError, WaitStrategy};
 use emslev_cosim::Scenario;
@@ -619,7 +620,7 @@ async fn supervise(
                 // waiting for input.
                 let stuck = running
                     .iter()
-                    .find(|c| proc_stat(c.pid).is_some_and(|(st, _)| st == 'T' || st == 't'))
+                    .find(|c| process_is_stopped(c.pid))
                     .or_else(|| {
                         running
                             .iter()
@@ -632,7 +633,7 @@ async fn supervise(
                         c.bin,
                         limit,
                         max_tick as f64 * s.sim.tick_s,
-                        if proc_stat(c.pid).is_some_and(|(st, _)| st == 'T' || st == 't') {
+                        if process_is_stopped(c.pid) {
                             "; the process is stopped (SIGSTOP or a debugger)"
                         } else {
                             ""
@@ -718,17 +719,6 @@ async fn supervise(
         }
     };
     Ok((outcome, wall, overruns))
-}
-
-/// State letter and CPU seconds (user + system) of a process, from `/proc/PID/stat`.
-fn proc_stat(pid: i32) -> Option<(char, f64)> {
-    let text = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    let rest = &text[text.rfind(')')? + 1..];
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let state = f.first()?.chars().next()?;
-    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
-    // USER_HZ is 100 on Linux for every architecture emslev builds for.
-    Some((state, ticks / 100.0))
 }
 
 /// SIGTERM to every running node (the recorder closes its file), SIGKILL after 5 s.

@@ -117,24 +117,17 @@ fn ensure_root_dir() -> Result<(), TransportError> {
     }
 }
 
-/// Refuses a run whose shared-memory files another user holds (a run of theirs with the same
-/// id, or files made in advance to break this run).
-fn check_shm_owner(run_id: &str) -> Result<(), TransportError> {
+/// Refuses a run whose files another user holds (a run of theirs with the same id, or files
+/// made in advance to break this run).
+fn check_owner(run_id: &str) -> Result<(), TransportError> {
     use std::os::unix::fs::MetadataExt;
     let me = nix::unistd::geteuid().as_raw();
-    let prefix = prefix(run_id);
-    let Ok(rd) = std::fs::read_dir("/dev/shm") else {
-        return Ok(());
-    };
-    for e in rd.flatten() {
-        if !e.file_name().to_string_lossy().starts_with(&prefix) {
-            continue;
-        }
-        if let Ok(m) = std::fs::symlink_metadata(e.path()) {
+    for f in run_files(run_id) {
+        if let Ok(m) = std::fs::symlink_metadata(&f) {
             if m.uid() != me {
                 return Err(TransportError::NotOurs(format!(
                     "run id {run_id}: {} belongs to uid {} (another user's run with this id, or a file left to break it): choose another --run-id",
-                    e.path().display(),
+                    f.display(),
                     m.uid()
                 )));
             }
@@ -148,18 +141,13 @@ fn check_shm_owner(run_id: &str) -> Result<(), TransportError> {
 /// as it exists.
 fn restrict_global_mgmt(run_id: &str) {
     use std::os::unix::fs::PermissionsExt;
-    let prefix = prefix(run_id);
-    let Ok(rd) = std::fs::read_dir("/dev/shm") else {
-        return;
-    };
-    for e in rd.flatten() {
-        let name = e.file_name().to_string_lossy().to_string();
-        if name.starts_with(&prefix) && name.ends_with("global_mgmt") {
-            if let Ok(m) = std::fs::symlink_metadata(e.path()) {
-                if m.is_file() && m.permissions().mode() & 0o077 != 0 {
-                    let _ =
-                        std::fs::set_permissions(e.path(), std::fs::Permissions::from_mode(0o600));
-                }
+    for f in run_files(run_id) {
+        let global = f
+            .file_name()
+            .is_some_and(|n| n.to_string_lossy().ends_with("global_mgmt"));
+        if let Ok(m) = std::fs::symlink_metadata(&f) {
+            if global && m.is_file() && m.permissions().mode() & 0o077 != 0 {
+                let _ = std::fs::set_permissions(&f, std::fs::Permissions::from_mode(0o600));
             }
         }
     }
@@ -246,7 +234,7 @@ impl Iceoryx2 {
         quiet_logs();
         let cfg = config(run_id)?;
         ensure_root_dir()?;
-        check_shm_owner(run_id)?;
+        check_owner(run_id)?;
         let node = NodeBuilder::new()
             .name(&NodeName::new(name).map_err(|e| err("node name", name, e))?)
             .config(&cfg)
