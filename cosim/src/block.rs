@@ -350,6 +350,23 @@ impl ControllerBlock {
     }
 }
 
+impl ControllerBlock {
+    /// Controller `controller/j` of the guideway model: the scenario's law around magnet j's
+    /// equilibrium (its share of the weight sets its bias voltage u₀ = R i₀,j). `None` if the
+    /// name carries no magnet number.
+    pub fn for_magnet(spec: &BlockSpec, s: &Scenario) -> Option<Self> {
+        let j: usize = spec.name.strip_prefix("controller/")?.parse().ok()?;
+        let v = crate::vehicle::Vehicle::of(s);
+        if j == 0 || j > v.magnets() {
+            return None;
+        }
+        let mut c = Self::new(spec, s);
+        c.step.pid.u0 = v.magnet_params(s, j - 1).eq_voltage_v();
+        c.step.signal.target_position_m = s.magnet.target_gap_m;
+        Some(c)
+    }
+}
+
 impl Block for ControllerBlock {
     fn spec(&self) -> &BlockSpec {
         &self.spec
@@ -381,8 +398,17 @@ impl Block for ControllerBlock {
 }
 
 /// The block of a standard type (`plant`, `track`, `controller`) for its spec; `None` for a
-/// type this crate does not know.
+/// type this crate does not know. The guideway model has its own plant and track, and one
+/// controller per magnet.
 pub fn standard(spec: &BlockSpec, s: &Scenario) -> Option<Box<dyn Block>> {
+    if s.model.kind == ModelKind::Guideway {
+        return Some(match spec.kind.as_str() {
+            "plant" => Box::new(crate::guideway_blocks::VehicleBlock::new(spec, s)),
+            "track" => Box::new(crate::guideway_blocks::GuidewayBlock::new(spec, s)),
+            "controller" => Box::new(ControllerBlock::for_magnet(spec, s)?),
+            _ => return None,
+        });
+    }
     Some(match spec.kind.as_str() {
         "plant" => Box::new(PlantBlock::new(spec, s)),
         "track" => Box::new(TrackBlock::new(spec, s)),

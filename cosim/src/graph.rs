@@ -360,6 +360,9 @@ impl Graph {
     /// The graph of a scenario: the thesis's one magnet — plant and controller, and the track
     /// for the coupled model — with the scenario's latency on its links.
     pub fn of(s: &Scenario) -> Result<Self, GraphError> {
+        if s.model.kind == ModelKind::Guideway {
+            return Self::guideway(s);
+        }
         use MsgKind as K;
         let coupled = s.model.kind == ModelKind::Coupled;
         let mut blocks = Vec::new();
@@ -419,6 +422,141 @@ impl Graph {
                 p.link = plan.link(l);
             }
         }
+        g.link_entries(s)?;
+        Ok(g)
+    }
+
+    /// The graph of the guideway model: the track, the vehicle (plant) with n magnets, and,
+    /// for a levitated vehicle, one controller instance per magnet (`controller/j`), every
+    /// magnet on its own topics (`/magnet/j/…`). The named `[latency]` keys apply to every
+    /// magnet's link of that kind (magnet 1 with the run's draws, the others with their own
+    /// seeds); `[[latency.link]]` entries name one link.
+    pub fn guideway(s: &Scenario) -> Result<Self, GraphError> {
+        use crate::latency::Link;
+        use MsgKind as K;
+        let n = s.vehicle.magnets_m.len();
+        let levitated = s.vehicle.kind == crate::scenario::VehicleKind::Levitated;
+        let mut track = BlockSpec::new("track", "track");
+        for j in 1..=n {
+            track = track.output(
+                "rail",
+                &names::magnet(j, "rail"),
+                K::RailMsg,
+                Stage::Output,
+                true,
+            );
+        }
+        track = track.output(
+            "watch",
+            names::TRACK_WATCH,
+            K::TrackWatchMsg,
+            Stage::Output,
+            true,
+        );
+        for j in 1..=n {
+            track = track.input(
+                "force",
+                &names::magnet(j, "force"),
+                K::ForceMsg,
+                Stage::Advance,
+            );
+        }
+        let mut plant = BlockSpec::new("plant", "plant");
+        for j in 1..=n {
+            plant = plant.input("rail", &names::magnet(j, "rail"), K::RailMsg, Stage::Output);
+        }
+        for j in 1..=n {
+            if levitated {
+                plant = plant.output(
+                    "sensor",
+                    &names::magnet(j, "sensor"),
+                    K::SensorMsg,
+                    Stage::Output,
+                    true,
+                );
+            }
+            plant = plant.output(
+                "force",
+                &names::magnet(j, "force"),
+                K::ForceMsg,
+                Stage::Output,
+                true,
+            );
+        }
+        plant = plant.output("events", names::EVENTS, K::EventMsg, Stage::Output, false);
+        if levitated {
+            for j in 1..=n {
+                plant = plant.input(
+                    "voltage",
+                    &names::magnet(j, "voltage"),
+                    K::VoltageMsg,
+                    Stage::Advance,
+                );
+            }
+        }
+        for j in 1..=n {
+            plant = plant.output(
+                "state",
+                &names::magnet(j, "state"),
+                K::PlantStateMsg,
+                Stage::Advance,
+                true,
+            );
+        }
+        plant = plant.output(
+            "vehicle",
+            names::VEHICLE_STATE,
+            K::VehicleStateMsg,
+            Stage::Advance,
+            true,
+        );
+        let mut blocks = vec![track, plant];
+        if levitated {
+            for j in 1..=n {
+                blocks.push(
+                    BlockSpec::new("controller", &format!("controller/{j}"))
+                        .input(
+                            "sensor",
+                            &names::magnet(j, "sensor"),
+                            K::SensorMsg,
+                            Stage::Output,
+                        )
+                        .output(
+                            "voltage",
+                            &names::magnet(j, "voltage"),
+                            K::VoltageMsg,
+                            Stage::Output,
+                            true,
+                        ),
+                );
+            }
+        }
+        let mut g = Self::new(blocks)?;
+        let plan = crate::latency::LatencyPlan::of(s);
+        for j in 1..=n {
+            for l in Link::ALL {
+                let (block, topic) = match l {
+                    Link::Sensor => (format!("controller/{j}"), names::magnet(j, "sensor")),
+                    Link::Actuator => ("plant".to_string(), names::magnet(j, "voltage")),
+                    Link::Force => ("track".to_string(), names::magnet(j, "force")),
+                    Link::Deflection => ("plant".to_string(), names::magnet(j, "rail")),
+                };
+                if let Some(p) = g.port_mut(&block, &topic) {
+                    let mut link = plan.link(l);
+                    if j > 1 {
+                        link.seed = crate::latency::splitmix(link.seed ^ j as u64);
+                    }
+                    p.link = link;
+                }
+            }
+        }
+        g.link_entries(s)?;
+        Ok(g)
+    }
+
+    /// Puts the scenario's `[[latency.link]]` entries on their links.
+    fn link_entries(&mut self, s: &Scenario) -> Result<(), GraphError> {
+        let g = self;
         for (i, e) in s.latency.links.iter().enumerate() {
             let link = crate::latency::LinkPlan::of_entry(e, s.sim.tick_s, s.sim.seed, i);
             match g.port_mut(&e.to, &e.topic) {
@@ -431,7 +569,7 @@ impl Graph {
                 }
             }
         }
-        Ok(g)
+        Ok(())
     }
 
     /// The input port of `block` on `topic`.

@@ -7,6 +7,7 @@
 pub mod block;
 pub mod codec;
 pub mod graph;
+pub mod guideway_blocks;
 pub mod handshake;
 pub mod latency;
 pub mod log;
@@ -21,7 +22,7 @@ pub mod study;
 pub mod transport;
 
 pub use emslev_model::{
-    analysis, control, guideway, integrate, irregularity, model, params, poly, scenario,
+    analysis, control, guideway, integrate, irregularity, model, params, poly, scenario, vehicle,
 };
 pub use emslev_model::{ConfigError, Feedback, ModelKind, Scenario};
 #[cfg(test)]

@@ -44,7 +44,13 @@ pub fn scenario_of(rec: &Recording, overrides: &[String]) -> Result<Scenario, Re
 }
 
 /// The channels a summary decodes.
-pub const SUMMARY_TOPICS: [&str; 3] = [names::STATE, names::DEFLECTION, names::EVENTS];
+pub const SUMMARY_TOPICS: [&str; 5] = [
+    names::STATE,
+    names::DEFLECTION,
+    names::EVENTS,
+    names::MAGNET1_STATE,
+    names::MAGNET1_RAIL,
+];
 
 /// `replay summary`.
 #[derive(Debug, Clone, Serialize)]
@@ -129,7 +135,7 @@ pub fn stream_summary(path: &Path, scenario: Option<&Scenario>) -> Result<Stream
         let enc = crate::codec::Encoding::from_message_encoding(&c.data.encoding);
         let Some(enc) = enc else { return };
         match c.topic {
-            names::STATE => {
+            names::STATE | names::MAGNET1_STATE => {
                 let Ok(m) = crate::codec::decode::<PlantStateMsg>(enc, data) else {
                     bad_decode.get_or_insert_with(|| format!("{} at t = {t} ns", c.topic));
                     return;
@@ -188,6 +194,18 @@ pub fn stream_summary(path: &Path, scenario: Option<&Scenario>) -> Result<Stream
             names::DEFLECTION => {
                 if let Ok(d) = crate::codec::decode::<DeflectionMsg>(enc, data) {
                     defl = (d.header.tick, d);
+                }
+            }
+            names::MAGNET1_RAIL => {
+                if let Ok(r) = crate::codec::decode::<crate::msg::RailMsg>(enc, data) {
+                    defl = (
+                        r.header.tick,
+                        DeflectionMsg {
+                            header: r.header,
+                            deflection_m: r.deflection_m + r.irregularity_m,
+                            deflection_rate_m_s: r.rate_m_s,
+                        },
+                    );
                 }
             }
             names::EVENTS => {

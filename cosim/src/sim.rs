@@ -32,8 +32,12 @@ fn simulate_tick(
     let mut eng = crate::runner::TickEngine::of(s, opts.actuator_delay_ticks)
         .map_err(|e| SimError::Setup(e.to_string()))?;
     let g = eng.graph.clone();
-    let state = g.channel(names::STATE);
+    // The guideway model reports its first magnet (every magnet is in the record).
+    let state = g
+        .channel(names::STATE)
+        .or_else(|| g.channel(&names::magnet(1, "state")));
     let defl = g.channel(names::DEFLECTION);
+    let rail = g.channel(&names::magnet(1, "rail"));
     let ev = g.channel(names::EVENTS);
     let mut metrics = Metrics::new(s.magnet.target_gap_m, ticks);
     let mut samples = Vec::new();
@@ -47,10 +51,17 @@ fn simulate_tick(
             .and_then(|c| view.first(c))
             .and_then(|m| m.get())
             .unwrap_or_default();
-        let d: DeflectionMsg = defl
+        let mut d: DeflectionMsg = defl
             .and_then(|c| view.first(c))
             .and_then(|m| m.get())
             .unwrap_or_default();
+        if let Some(r) = rail
+            .and_then(|c| view.first(c))
+            .and_then(|m| m.get::<crate::msg::RailMsg>())
+        {
+            d.deflection_m = r.deflection_m + r.irregularity_m;
+            d.deflection_rate_m_s = r.rate_m_s;
+        }
         let t = st.header.time_ns as f64 * 1e-9;
         let smp = Sample {
             t_s: t,

@@ -90,6 +90,15 @@ impl Profile {
         }
     }
 
+    /// dp/dx  [m/m] (0 for joint steps: a step changes the gap at once, its rate sees no
+    /// impulse).
+    pub fn slope(&self, x: f64) -> f64 {
+        match self {
+            Profile::Waves(w) => w.iter().map(|(a, o, p)| -a * o * (o * x + p).sin()).sum(),
+            Profile::Flat | Profile::JointSteps { .. } => 0.0,
+        }
+    }
+
     /// The variance of the profile over a long stretch: Σ a²/2 (waves)  [m²].
     pub fn variance(&self) -> f64 {
         match self {
@@ -97,6 +106,75 @@ impl Profile {
             Profile::Waves(w) => w.iter().map(|(a, _, _)| a * a / 2.0).sum(),
             Profile::JointSteps { height_m, .. } => height_m * height_m / 4.0,
         }
+    }
+}
+
+/// The profile along one magnet's path x(t_k) = x₀ + v k h, tick after tick: each cosine is
+/// advanced by a rotation through Ω v h instead of being evaluated afresh (a random profile has
+/// hundreds), and recomputed exactly every [`PathSampler::RESYNC`] ticks so rounding cannot
+/// accumulate.
+#[derive(Debug, Clone)]
+pub struct PathSampler {
+    profile: Profile,
+    x0: f64,
+    v: f64,
+    h: f64,
+    /// Per cosine: (a, Ω, φ, cos Δ, sin Δ) with Δ = Ω v h.
+    waves: Vec<[f64; 5]>,
+    /// Per cosine: (cos, sin) of Ω x + φ at tick `next − 1`.
+    phase: Vec<(f64, f64)>,
+    next: u64,
+}
+
+impl PathSampler {
+    /// Ticks between exact recomputations.
+    pub const RESYNC: u64 = 1024;
+
+    /// The sampler of `profile` along x₀ + v t with tick h.
+    pub fn new(profile: &Profile, x0: f64, v: f64, h: f64) -> Self {
+        let waves = match profile {
+            Profile::Waves(w) => w
+                .iter()
+                .map(|&(a, o, p)| {
+                    let (s, c) = (o * v * h).sin_cos();
+                    [a, o, p, c, s]
+                })
+                .collect(),
+            _ => Vec::new(),
+        };
+        Self {
+            profile: profile.clone(),
+            x0,
+            v,
+            h,
+            phase: vec![(1.0, 0.0); waves.len()],
+            waves,
+            next: u64::MAX,
+        }
+    }
+
+    /// (p, dp/dx) at tick k; cheapest when called for k, k + 1, k + 2, ….
+    pub fn at(&mut self, k: u64) -> (f64, f64) {
+        let x = self.x0 + self.v * (k as f64 * self.h);
+        if self.waves.is_empty() {
+            return (self.profile.at(x), self.profile.slope(x));
+        }
+        let exact = k != self.next || k.is_multiple_of(Self::RESYNC);
+        let (mut p, mut d) = (0.0, 0.0);
+        for (w, ph) in self.waves.iter().zip(self.phase.iter_mut()) {
+            let [a, o, phi, cd, sd] = *w;
+            *ph = if exact {
+                let (s, c) = (o * x + phi).sin_cos();
+                (c, s)
+            } else {
+                let (c, s) = *ph;
+                (c * cd - s * sd, s * cd + c * sd)
+            };
+            p += a * ph.0;
+            d -= a * o * ph.1;
+        }
+        self.next = k + 1;
+        (p, d)
     }
 }
 
@@ -115,6 +193,29 @@ impl SplitMix {
     /// Uniform on [0, 1).
     fn unit(&mut self) -> f64 {
         (self.next() >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+#[cfg(test)]
+mod path_tests {
+    use super::*;
+
+    /// The rotated cosines stay on the profile evaluated afresh, between and at the exact
+    /// recomputations, and a jump in k is evaluated exactly.
+    #[test]
+    fn the_path_sampler_follows_the_profile() {
+        let prof = Profile::random(A_V_HIGH, 1.0, 100.0, 300, 7);
+        let (x0, v, h) = (-12.5, 300.0, 1e-5);
+        let mut ps = PathSampler::new(&prof, x0, v, h);
+        let mut worst: f64 = 0.0;
+        for k in (0..5000).chain(90_000..90_010) {
+            let (p, d) = ps.at(k);
+            let x = x0 + v * (k as f64 * h);
+            worst = worst
+                .max((p - prof.at(x)).abs())
+                .max((d - prof.slope(x)).abs() * 1e-2);
+        }
+        assert!(worst < 1e-12, "{worst}");
     }
 }
 

@@ -13,5 +13,6 @@ pub mod params;
 pub mod poly;
 pub mod scenario;
 pub mod sim;
+pub mod vehicle;
 
 pub use scenario::{ConfigError, Feedback, ModelKind, Scenario};

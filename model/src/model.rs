@@ -84,7 +84,10 @@ impl Model {
     pub fn active(&self) -> Vec<usize> {
         let mut v = match self.kind {
             ModelKind::RigidFixedCurrent => return vec![Z, ZD],
-            ModelKind::Rigid => vec![Z, ZD, I],
+            // A guideway scenario's thesis-style model is its one magnet on a rigid rail; the
+            // front doors refuse the guideway kind where they would use it
+            // (`crate::vehicle` has its equations).
+            ModelKind::Rigid | ModelKind::Guideway => vec![Z, ZD, I],
             ModelKind::Coupled => vec![Z, ZD, W, WD, I],
         };
         if self.pid.ki != 0.0 {

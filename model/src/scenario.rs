@@ -67,6 +67,9 @@ pub enum ModelKind {
     Rigid,
     /// z, ż, w, ẇ, i with the rail as an SDOF beam (thesis §8).
     Coupled,
+    /// A vehicle at speed with n magnets (heave and pitch) over the modal guideway of
+    /// `[guideway]` with the rail irregularity of `[irregularity]` (docs/GUIDEWAY-MODEL.md).
+    Guideway,
 }
 
 impl ModelKind {
@@ -76,6 +79,7 @@ impl ModelKind {
             ModelKind::RigidFixedCurrent => "rigid-fixed-current",
             ModelKind::Rigid => "rigid",
             ModelKind::Coupled => "coupled",
+            ModelKind::Guideway => "guideway",
         }
     }
 }
@@ -110,17 +114,141 @@ impl Default for ModelSection {
     }
 }
 
+/// What travels over the guideway (`model.kind = "guideway"`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum VehicleKind {
+    /// A rigid body in heave and pitch held by its magnets and their controllers (default).
+    #[default]
+    Levitated,
+    /// Constant forces (each magnet's static share of the weight): the bridge-dynamics
+    /// literature's moving load.
+    MovingForce,
+    /// The body on a spring and damper at every magnet station, whose contact point follows
+    /// the rail: the literature's moving sprung mass.
+    SprungMass,
+}
+
+/// Most spans of one guideway (3 000 km of 30 m spans).
+pub const MAX_SPANS: usize = 100_000;
+
+/// Most magnets on one vehicle.
+pub const MAX_MAGNETS: usize = 16;
+
 /// `[vehicle]`
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct VehicleSection {
-    /// Lumped oscillator mass m  [kg] (default 15 300).
+    /// Lumped oscillator mass m  [kg] (default 15 300); for `model.kind = "guideway"` the car
+    /// body's mass, carried by all its magnets.
     pub mass_kg: f64,
+    /// Guideway model: what travels (default `levitated`).
+    pub kind: VehicleKind,
+    /// Guideway model: the magnets' longitudinal positions from the body's centre of mass,
+    /// forward positive  [m] (default `[0]`: the thesis's one magnet).
+    pub magnets_m: Vec<f64>,
+    /// Guideway model: pitch inertia J about the centre of mass  [kg·m²] (default: the body's
+    /// mass shared out over its magnet stations, J = m Σ a_j² / n).
+    pub pitch_inertia_kg_m2: Option<f64>,
+    /// Guideway model: constant speed v  [m/s] (default 0).
+    pub speed_m_s: f64,
+    /// Guideway model: the centre of mass's position along the track at t = 0  [m] (default:
+    /// the middle of the first span standing still, the front magnet at the track's start
+    /// moving).
+    pub entry_m: Option<f64>,
+    /// Sprung mass: suspension stiffness per station  [N/m] (default 2·10⁶).
+    pub suspension_stiffness_n_m: f64,
+    /// Sprung mass: suspension damping per station  [N·s/m] (default 2·10⁴).
+    pub suspension_damping_n_s_m: f64,
 }
 
 impl Default for VehicleSection {
     fn default() -> Self {
-        Self { mass_kg: 15_300.0 }
+        Self {
+            mass_kg: 15_300.0,
+            kind: VehicleKind::default(),
+            magnets_m: vec![0.0],
+            pitch_inertia_kg_m2: None,
+            speed_m_s: 0.0,
+            entry_m: None,
+            suspension_stiffness_n_m: 2.0e6,
+            suspension_damping_n_s_m: 2.0e4,
+        }
+    }
+}
+
+impl VehicleSection {
+    fn validate(&self) -> Result<(), ConfigError> {
+        let n = self.magnets_m.len();
+        if n == 0 || n > MAX_MAGNETS {
+            return Err(ConfigError::Invalid {
+                key: "vehicle.magnets_m".into(),
+                value: format!("{} positions", n),
+                reason: format!("must list 1 to {MAX_MAGNETS} magnet positions"),
+            });
+        }
+        for &a in &self.magnets_m {
+            finite("vehicle.magnets_m", a)?;
+            if a.abs() > 1000.0 {
+                return Err(invalid(
+                    "vehicle.magnets_m",
+                    a,
+                    "must lie within 1 km of the centre of mass",
+                ));
+            }
+        }
+        finite("vehicle.speed_m_s", self.speed_m_s)?;
+        if !(0.0..=2000.0).contains(&self.speed_m_s) {
+            return Err(invalid(
+                "vehicle.speed_m_s",
+                self.speed_m_s,
+                "must be 0 to 2000 m/s",
+            ));
+        }
+        if let Some(x) = self.entry_m {
+            finite("vehicle.entry_m", x)?;
+        }
+        if let Some(j) = self.pitch_inertia_kg_m2 {
+            finite("vehicle.pitch_inertia_kg_m2", j)?;
+            if j <= 0.0 {
+                return Err(invalid(
+                    "vehicle.pitch_inertia_kg_m2",
+                    j,
+                    "must be greater than zero",
+                ));
+            }
+        }
+        for (key, v) in [
+            (
+                "vehicle.suspension_stiffness_n_m",
+                self.suspension_stiffness_n_m,
+            ),
+            (
+                "vehicle.suspension_damping_n_s_m",
+                self.suspension_damping_n_s_m,
+            ),
+        ] {
+            finite(key, v)?;
+            if v < 0.0 {
+                return Err(invalid(key, v, "must not be negative"));
+            }
+        }
+        // The weight must be carried without a moment: the magnets cannot all stand on one
+        // side of the centre of mass, nor all at one point away from it.
+        let lo = self.magnets_m.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = self
+            .magnets_m
+            .iter()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max);
+        if lo > 0.0 || hi < 0.0 || (lo == hi && lo != 0.0) {
+            return Err(ConfigError::Invalid {
+                key: "vehicle.magnets_m".into(),
+                value: format!("{:?}", self.magnets_m),
+                reason: "the magnets must stand on both sides of the centre of mass (or one at it) to carry the weight without pitching".into(),
+            });
+        }
+        Ok(())
     }
 }
 
@@ -217,6 +345,16 @@ pub struct GuidewaySection {
     pub bending_stiffness_n_m2: Option<f64>,
     /// Mass per metre given directly  [kg/m] (with `bending_stiffness_n_m2`).
     pub mass_per_m_kg: Option<f64>,
+    /// Number of spans of the track (default 1); the track is `spans × span_m` long.
+    pub spans: usize,
+    /// The first mode's modal mass, instead of m'·(beam length)/2  [kg] (with
+    /// `mode_stiffness_n_m`: the thesis's SDOF beam as one mode).
+    pub mode_mass_kg: Option<f64>,
+    /// The first mode's modal stiffness, instead of M₁ω₁²  [N/m].
+    pub mode_stiffness_n_m: Option<f64>,
+    /// The span whose mid-span deflection is published on `/track/watch` (1-based; default
+    /// the middle span of the track).
+    pub watch_span: Option<usize>,
 }
 
 impl Default for GuidewaySection {
@@ -237,6 +375,10 @@ impl Default for GuidewaySection {
             density_kg_m3: g.density_kg_m3,
             bending_stiffness_n_m2: None,
             mass_per_m_kg: None,
+            spans: 1,
+            mode_mass_kg: None,
+            mode_stiffness_n_m: None,
+            watch_span: None,
         }
     }
 }
@@ -313,6 +455,8 @@ impl GuidewaySection {
                 self.bending_stiffness_n_m2,
             ),
             ("guideway.mass_per_m_kg", self.mass_per_m_kg),
+            ("guideway.mode_mass_kg", self.mode_mass_kg),
+            ("guideway.mode_stiffness_n_m", self.mode_stiffness_n_m),
         ] {
             if let Some(v) = v {
                 finite(key, v)?;
@@ -911,6 +1055,10 @@ impl Scenario {
         }
         self.guideway.validate()?;
         self.irregularity.validate()?;
+        self.vehicle.validate()?;
+        if self.model.kind == ModelKind::Guideway {
+            self.validate_guideway_run()?;
+        }
         self.validate_latency()
     }
 
@@ -993,6 +1141,74 @@ impl Scenario {
         Ok(())
     }
 
+    /// What a guideway run needs beyond each section's own checks.
+    fn validate_guideway_run(&self) -> Result<(), ConfigError> {
+        let g = &self.guideway;
+        if g.spans == 0 || g.spans > MAX_SPANS {
+            return Err(ConfigError::Invalid {
+                key: "guideway.spans".into(),
+                value: g.spans.to_string(),
+                reason: format!("must be 1 to {MAX_SPANS}"),
+            });
+        }
+        if !g.spans.is_multiple_of(g.spans_per_beam()) {
+            return Err(ConfigError::Invalid {
+                key: "guideway.spans".into(),
+                value: g.spans.to_string(),
+                reason: format!(
+                    "must be a multiple of guideway.spans_per_beam = {} (continuous beams of equal length)",
+                    g.spans_per_beam()
+                ),
+            });
+        }
+        if g.mode_mass_kg.is_some() != g.mode_stiffness_n_m.is_some() {
+            return Err(ConfigError::Invalid {
+                key: "guideway.mode_mass_kg".into(),
+                value: format!("{:?}", g.mode_mass_kg),
+                reason: "give guideway.mode_mass_kg and guideway.mode_stiffness_n_m together"
+                    .into(),
+            });
+        }
+        if let Some(w) = g.watch_span {
+            if w == 0 || w > g.spans {
+                return Err(ConfigError::Invalid {
+                    key: "guideway.watch_span".into(),
+                    value: w.to_string(),
+                    reason: format!("must be 1 to guideway.spans = {}", g.spans),
+                });
+            }
+        }
+        let v = crate::vehicle::Vehicle::of(self);
+        if let Some(j) = v.loads_n.iter().position(|&f| f <= 0.0) {
+            return Err(ConfigError::Invalid {
+                key: "vehicle.magnets_m".into(),
+                value: format!("{:?}", self.vehicle.magnets_m),
+                reason: format!(
+                    "magnet {} at {} m would have to push (its share of the weight is {:.1} N): place the magnets around the centre of mass",
+                    j + 1,
+                    v.offsets_m[j],
+                    v.loads_n[j]
+                ),
+            });
+        }
+        let length = g.span_m * g.spans as f64;
+        if v.leaves_at_s(length).is_some_and(|t| t <= 0.0) {
+            return Err(ConfigError::Invalid {
+                key: "vehicle.entry_m".into(),
+                value: format!("{}", v.entry_m),
+                reason: format!("the vehicle starts past the end of the {length} m track"),
+            });
+        }
+        if self.controller.feedback != Feedback::Gap {
+            return Err(ConfigError::Invalid {
+                key: "controller.feedback".into(),
+                value: "vehicle".into(),
+                reason: "the guideway model's controllers measure their magnet's gap (feedback = \"gap\")".into(),
+            });
+        }
+        Ok(())
+    }
+
     /// The physical parameters.
     pub fn params(&self) -> Params {
         Params {
@@ -1020,9 +1236,17 @@ impl Scenario {
         (self.sim.tick_s * 1e9).round() as u64
     }
 
-    /// Number of ticks in the run, ⌈duration / tick⌉.
+    /// Number of ticks in the run, ⌈duration / tick⌉; a vehicle at speed on the guideway ends
+    /// its run earlier once its last magnet has left the track.
     pub fn ticks(&self) -> u64 {
-        let n = self.sim.duration_s / self.sim.tick_s;
+        let mut d = self.sim.duration_s;
+        if self.model.kind == ModelKind::Guideway {
+            let length = self.guideway.span_m * self.guideway.spans as f64;
+            if let Some(t) = crate::vehicle::Vehicle::of(self).leaves_at_s(length) {
+                d = d.min(t.max(self.sim.tick_s));
+            }
+        }
+        let n = d / self.sim.tick_s;
         let r = n.round();
         if (n - r).abs() < 1e-9 * n.max(1.0) {
             r as u64

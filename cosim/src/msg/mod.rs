@@ -400,6 +400,45 @@ messages! {
         /// Voltage applied over [t_k, t_{k+1}]  [V].
         voltage_v: f64 ["V"],
     }
+    /// guideway track → plant: the rail under magnet j at tick k (`/magnet/j/rail`), held by
+    /// the plant over [t_k, t_{k+1}].
+    RailMsg = "EmsRailV1", "emslev_msgs/msg/Rail", true {
+        /// The magnet's place along the track x_j  [m].
+        x_m: f64 ["m"],
+        /// Beam deflection w(x_j), downward  [m].
+        deflection_m: f64 ["m"],
+        /// Rail irregularity p(x_j), downward  [m].
+        irregularity_m: f64 ["m"],
+        /// Rate of the rail position w + p along the magnet's path, ∂w/∂t + v(∂w/∂x + p')
+        /// [m/s].
+        rate_m_s: f64 ["m/s"],
+    }
+    /// guideway plant → recorder: the car body at t_k (`/vehicle/state`).
+    VehicleStateMsg = "EmsVehicleStateV1", "emslev_msgs/msg/VehicleState", true {
+        /// Centre of mass along the track  [m].
+        x_m: f64 ["m"],
+        /// Heave z below the design line  [m].
+        heave_m: f64 ["m"],
+        /// ż  [m/s].
+        heave_rate_m_s: f64 ["m/s"],
+        /// Pitch θ, nose down positive  [rad].
+        pitch_rad: f64 ["rad"],
+        /// θ̇  [rad/s].
+        pitch_rate_rad_s: f64 ["rad/s"],
+        /// z̈ at t_k, downward  [m/s²].
+        heave_acc_m_s2: f64 ["m/s²"],
+        /// θ̈ at t_k  [rad/s²].
+        pitch_acc_rad_s2: f64 ["rad/s²"],
+    }
+    /// guideway track → recorder: the watched span's mid-span deflection (`/track/watch`).
+    TrackWatchMsg = "EmsTrackWatchV1", "emslev_msgs/msg/TrackWatch", true {
+        /// The span (1-based).
+        span: u64 ["1"],
+        /// Mid-span deflection, downward  [m].
+        deflection_m: f64 ["m"],
+        /// Its rate ∂w/∂t  [m/s].
+        deflection_rate_m_s: f64 ["m/s"],
+    }
     /// any node → recorder: physical and run events ([`EventKindCode`]).
     EventMsg = "EmsEventV1", "emslev_msgs/msg/Event", true {
         /// [`EventKindCode`] as u64.
@@ -523,6 +562,20 @@ pub mod names {
     pub const VOLTAGE: &str = "/controller/voltage";
     /// [`super::EventMsg`] of the run.
     pub const EVENTS: &str = "/events";
+    /// [`super::VehicleStateMsg`] of the guideway model's plant.
+    pub const VEHICLE_STATE: &str = "/vehicle/state";
+    /// [`super::TrackWatchMsg`] of the guideway model's track.
+    pub const TRACK_WATCH: &str = "/track/watch";
+    /// The first magnet's state: what summaries of a guideway record report (like
+    /// [`STATE`] of the thesis's models).
+    pub const MAGNET1_STATE: &str = "/magnet/1/state";
+    /// The rail under the first magnet.
+    pub const MAGNET1_RAIL: &str = "/magnet/1/rail";
+    /// A topic of magnet j (1-based) of the guideway model: `/magnet/j/<what>` (`sensor`,
+    /// `force`, `state` of the plant, `rail` of the track, `voltage` of controller j).
+    pub fn magnet(j: usize, what: &str) -> String {
+        format!("/magnet/{j}/{what}")
+    }
     /// [`super::ProgressMsg`] of every node (lossy, not recorded).
     pub const PROGRESS: &str = "/progress";
 }

@@ -1,0 +1,340 @@
+//! The guideway model's plant and track blocks (`model.kind = "guideway"`): the vehicle with n
+//! magnets and the modal guideway under it, each magnet on its own topics (`/magnet/j/…`).
+//! Their step logic is `emslev_model::vehicle`; these blocks move it through ports.
+//!
+//! Both are Moore blocks, like the thesis's plant and track: the track publishes the rail
+//! under every magnet at t_k from its state at t_k and advances holding the magnets' forces
+//! and places of tick k; the plant publishes every magnet's gap and force from its state at
+//! t_k and the rail samples, then its state sample once the voltages of tick k are in, and
+//! advances holding voltages and rail samples.
+
+use crate::block::{input, Block, Flow, Outbox};
+use crate::graph::BlockSpec;
+use crate::msg::{
+    names, AnyMsg, EventKindCode, EventMsg, ForceMsg, Header, PlantStateMsg, RailMsg, SensorMsg,
+    TrackWatchMsg, VehicleStateMsg, VoltageMsg,
+};
+use crate::scenario::{Scenario, VehicleKind};
+use emslev_model::irregularity::PathSampler;
+use emslev_model::vehicle::{GuidewayTrack, MagnetSample, RailSample, Vehicle, VehicleStep};
+
+fn out_port(spec: &BlockSpec, topic: &str) -> usize {
+    spec.outputs
+        .iter()
+        .position(|p| p.topic == topic)
+        .unwrap_or(usize::MAX)
+}
+
+fn in_port(spec: &BlockSpec, topic: &str) -> usize {
+    spec.inputs
+        .iter()
+        .position(|p| p.topic == topic)
+        .unwrap_or(usize::MAX)
+}
+
+/// The rail under every magnet at t = 0 (the track's static start plus the irregularity),
+/// as the plant needs it to place the body before tick 0.
+fn rail_at_start(s: &Scenario) -> Vec<f64> {
+    let v = Vehicle::of(s);
+    let mut t = GuidewayTrack::new(s);
+    let profile = s.irregularity.profile(s.guideway.span_m);
+    (0..v.magnets())
+        .map(|j| {
+            let x = v.x(j, 0.0);
+            t.deflection(0, x).0 + profile.at(x)
+        })
+        .collect()
+}
+
+/// The track of the guideway model.
+pub struct GuidewayBlock {
+    spec: BlockSpec,
+    rail: Vec<usize>,
+    watch: usize,
+    force: Vec<usize>,
+    track: GuidewayTrack,
+    vehicle: Vehicle,
+    paths: Vec<PathSampler>,
+    /// Watched span (1-based) and its middle's place  [m].
+    watched: (u64, f64),
+    tick_ns: u64,
+    /// Places of tick k, held for the advance.
+    places: Vec<f64>,
+    loads: Vec<(f64, f64)>,
+}
+
+impl GuidewayBlock {
+    /// The track of a guideway scenario for the graph's spec of it.
+    pub fn new(spec: &BlockSpec, s: &Scenario) -> Self {
+        let vehicle = Vehicle::of(s);
+        let n = vehicle.magnets();
+        let profile = s.irregularity.profile(s.guideway.span_m);
+        let paths = (0..n)
+            .map(|j| PathSampler::new(&profile, vehicle.x(j, 0.0), vehicle.speed_m_s, s.sim.tick_s))
+            .collect();
+        let spans = s.guideway.spans;
+        let w = s.guideway.watch_span.unwrap_or(spans.div_ceil(2).max(1));
+        Self {
+            rail: (1..=n)
+                .map(|j| out_port(spec, &names::magnet(j, "rail")))
+                .collect(),
+            watch: out_port(spec, names::TRACK_WATCH),
+            force: (1..=n)
+                .map(|j| in_port(spec, &names::magnet(j, "force")))
+                .collect(),
+            spec: spec.clone(),
+            track: GuidewayTrack::new(s),
+            paths,
+            watched: (w as u64, (w as f64 - 0.5) * s.guideway.span_m),
+            tick_ns: s.tick_ns(),
+            places: vec![0.0; n],
+            loads: Vec::with_capacity(n),
+            vehicle,
+        }
+    }
+
+    /// The track's state (for tests and benchmarks).
+    pub fn track(&self) -> &GuidewayTrack {
+        &self.track
+    }
+}
+
+impl Block for GuidewayBlock {
+    fn spec(&self) -> &BlockSpec {
+        &self.spec
+    }
+
+    fn output(&mut self, k: u64, _inputs: &[AnyMsg], out: &mut Outbox) -> Flow {
+        let t = (k * self.tick_ns) as f64 * 1e-9;
+        let v = self.vehicle.speed_m_s;
+        for j in 0..self.rail.len() {
+            let x = self.vehicle.x(j, t);
+            self.places[j] = x;
+            let (w, wt, wx) = self.track.deflection(k, x);
+            let (p, dp) = self.paths[j].at(k);
+            out.put(
+                self.rail[j],
+                RailMsg {
+                    header: Header::default(),
+                    x_m: x,
+                    deflection_m: w,
+                    irregularity_m: p,
+                    rate_m_s: wt + v * (wx + dp),
+                },
+            );
+        }
+        let (w, wt, _) = self.track.deflection(k, self.watched.1);
+        out.put(
+            self.watch,
+            TrackWatchMsg {
+                header: Header::default(),
+                span: self.watched.0,
+                deflection_m: w,
+                deflection_rate_m_s: wt,
+            },
+        );
+        Flow::Continue
+    }
+
+    fn advance(&mut self, k: u64, inputs: &[AnyMsg]) {
+        self.loads.clear();
+        for j in 0..self.force.len() {
+            let f: ForceMsg = input(inputs, self.force[j]);
+            self.loads.push((self.places[j], f.force_n));
+        }
+        self.track.advance(k, &self.loads);
+    }
+}
+
+/// The vehicle (plant) of the guideway model.
+pub struct VehicleBlock {
+    spec: BlockSpec,
+    rail: Vec<usize>,
+    voltage: Vec<usize>,
+    sensor: Vec<usize>,
+    force: Vec<usize>,
+    state: Vec<usize>,
+    events: usize,
+    vehicle_out: usize,
+    step: VehicleStep,
+    last_tick: u64,
+    tick_s: f64,
+    tick_ns: u64,
+    gap_limit_m: f64,
+    levitated: bool,
+    held_rail: Vec<RailSample>,
+    held_u: Vec<f64>,
+    y: Vec<MagnetSample>,
+    forces: Vec<f64>,
+    acc: (f64, f64),
+}
+
+impl VehicleBlock {
+    /// The vehicle of a guideway scenario for the graph's spec of it.
+    pub fn new(spec: &BlockSpec, s: &Scenario) -> Self {
+        let step = VehicleStep::new(s, &rail_at_start(s));
+        let n = step.vehicle.magnets();
+        let levitated = step.vehicle.kind == VehicleKind::Levitated;
+        let outs = |what: &str| -> Vec<usize> {
+            (1..=n)
+                .map(|j| out_port(spec, &names::magnet(j, what)))
+                .collect()
+        };
+        Self {
+            rail: (1..=n)
+                .map(|j| in_port(spec, &names::magnet(j, "rail")))
+                .collect(),
+            voltage: (1..=n)
+                .map(|j| in_port(spec, &names::magnet(j, "voltage")))
+                .collect(),
+            sensor: outs("sensor"),
+            force: outs("force"),
+            state: outs("state"),
+            events: out_port(spec, names::EVENTS),
+            vehicle_out: out_port(spec, names::VEHICLE_STATE),
+            spec: spec.clone(),
+            last_tick: s.ticks(),
+            tick_s: s.sim.tick_s,
+            tick_ns: s.tick_ns(),
+            gap_limit_m: s.gap_limit_m(),
+            levitated,
+            held_rail: vec![RailSample::default(); n],
+            held_u: vec![0.0; n],
+            y: vec![MagnetSample::default(); n],
+            forces: vec![0.0; n],
+            acc: (0.0, 0.0),
+            step,
+        }
+    }
+
+    /// The plant's state (for tests).
+    pub fn step(&self) -> &VehicleStep {
+        &self.step
+    }
+}
+
+impl Block for VehicleBlock {
+    fn spec(&self) -> &BlockSpec {
+        &self.spec
+    }
+
+    fn output(&mut self, k: u64, inputs: &[AnyMsg], out: &mut Outbox) -> Flow {
+        let mut event = None;
+        for j in 0..self.rail.len() {
+            let r: RailMsg = input(inputs, self.rail[j]);
+            let rail = RailSample {
+                position_m: r.deflection_m + r.irregularity_m,
+                rate_m_s: r.rate_m_s,
+            };
+            self.held_rail[j] = rail;
+            let y = self.step.magnet(j, &rail);
+            self.y[j] = y;
+            self.forces[j] = y.force_n;
+            let finite =
+                y.gap_m.is_finite() && y.current_a.is_finite() && y.velocity_m_s.is_finite();
+            if !finite {
+                event = event.or(Some((EventKindCode::Diverged, y.gap_m)));
+            } else if self.levitated && y.gap_m <= 0.0 {
+                event = event.or(Some((EventKindCode::RailContact, y.gap_m)));
+            } else if self.levitated && y.gap_m >= self.gap_limit_m {
+                event = event.or(Some((EventKindCode::FellAway, y.gap_m)));
+            }
+            if self.levitated {
+                out.put(
+                    self.sensor[j],
+                    SensorMsg {
+                        header: Header::default(),
+                        gap_m: y.gap_m,
+                        gap_rate_m_s: y.gap_rate_m_s,
+                        current_a: y.current_a,
+                        position_m: y.position_m,
+                        velocity_m_s: y.velocity_m_s,
+                    },
+                );
+            }
+            out.put(
+                self.force[j],
+                ForceMsg {
+                    header: Header::default(),
+                    force_n: y.force_n,
+                },
+            );
+        }
+        self.acc = self.step.accelerations(&self.forces);
+        if k == 0 {
+            out.put(
+                self.events,
+                EventMsg {
+                    header: Header::default(),
+                    kind: EventKindCode::RunStarted as u64,
+                    value: self.last_tick as f64,
+                },
+            );
+        }
+        let event = event
+            .or((k == self.last_tick)
+                .then_some((EventKindCode::RunCompleted, self.last_tick as f64)));
+        match event {
+            Some((e, value)) => {
+                out.put(
+                    self.events,
+                    EventMsg {
+                        header: Header {
+                            flags: Header::FINAL,
+                            ..Header::default()
+                        },
+                        kind: e as u64,
+                        value,
+                    },
+                );
+                Flow::Last
+            }
+            None => Flow::Continue,
+        }
+    }
+
+    fn hold(&mut self, k: u64, inputs: &[AnyMsg], out: &mut Outbox) {
+        for j in 0..self.state.len() {
+            let u = if self.levitated {
+                let v: VoltageMsg = input(inputs, self.voltage[j]);
+                v.voltage_v
+            } else {
+                0.0
+            };
+            self.held_u[j] = u;
+            let y = self.y[j];
+            out.put(
+                self.state[j],
+                PlantStateMsg {
+                    header: Header::default(),
+                    position_m: y.position_m,
+                    velocity_m_s: y.velocity_m_s,
+                    current_a: y.current_a,
+                    gap_m: y.gap_m,
+                    force_n: y.force_n,
+                    voltage_v: u,
+                },
+            );
+        }
+        let x = &self.step.state;
+        let t = (k * self.tick_ns) as f64 * 1e-9;
+        out.put(
+            self.vehicle_out,
+            VehicleStateMsg {
+                header: Header::default(),
+                x_m: self.step.vehicle.entry_m + self.step.vehicle.speed_m_s * t,
+                heave_m: x[0],
+                heave_rate_m_s: x[1],
+                pitch_rad: x[2],
+                pitch_rate_rad_s: x[3],
+                heave_acc_m_s2: self.acc.0,
+                pitch_acc_rad_s2: self.acc.1,
+            },
+        );
+    }
+
+    fn advance(&mut self, _k: u64, _inputs: &[AnyMsg]) {
+        self.step
+            .advance(&self.held_u, &self.held_rail, self.tick_s);
+    }
+}

@@ -1,0 +1,784 @@
+//! A vehicle at speed with n magnets over the modal guideway (`model.kind = "guideway"`;
+//! docs/GUIDEWAY-MODEL.md has the equations and conventions).
+//!
+//! Vertical axis positive downward (MODEL.md). The car body heaves (z, at its centre of mass)
+//! and pitches (θ, nose down positive); magnet j sits at a_j along the body (forward positive),
+//! so its position below the design line is z_j = z + a_j θ and its place on the track
+//! x_j(t) = x₀ + v t + a_j. Its gap is δ_j = z_j − r_j with the rail position under it
+//! r_j = w(x_j) + p(x_j) (deflection plus irregularity). The magnets' attractions F_j act up
+//! on the body and down on the rail:
+//!
+//! m z̈ = m g − Σ F_j,   J θ̈ = −Σ a_j F_j,
+//! q̈_n + 2ζω_n q̇_n + ω_n² q_n = Σ_j F_j φ_n(ξ_j) / M_n   (per beam, per mode).
+//!
+//! Deflection is measured from the beam's line under its own weight (the rail is laid on the
+//! loaded beam), so the beam's weight does not appear; the thesis's SDOF beam includes it, a
+//! constant offset M_eq g / k_eq of w (and z) that leaves gap, current and force unchanged.
+//!
+//! The three step machines here ([`GuidewayTrack`], [`VehicleStep`]) are the guideway model's
+//! track and plant nodes, driven one tick at a time with every coupling held over the tick.
+
+use crate::guideway::{continuous_modes, BeamMode, ModalStep};
+use crate::irregularity::Profile;
+use crate::params::Params;
+use crate::scenario::{GuidewayLayout, Scenario, VehicleKind};
+
+/// The static shares of the weight `weight_n` on magnets at `offsets` that carry it without
+/// a moment (Σ s_j = W, Σ a_j s_j = 0), the smallest in the least-squares sense (unique for
+/// one or two magnets)  [N].
+pub fn static_shares(offsets: &[f64], weight_n: f64) -> Vec<f64> {
+    let n = offsets.len() as f64;
+    let sa: f64 = offsets.iter().sum();
+    let saa: f64 = offsets.iter().map(|a| a * a).sum();
+    let det = n * saa - sa * sa;
+    if det.abs() <= 1e-12 * (n * saa).max(1.0) {
+        return vec![weight_n / n; offsets.len()];
+    }
+    offsets
+        .iter()
+        .map(|a| weight_n * (saa - sa * a) / det)
+        .collect()
+}
+
+/// The vehicle of a guideway scenario: body, magnet stations and motion.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Vehicle {
+    /// What travels.
+    pub kind: VehicleKind,
+    /// Body mass m  [kg].
+    pub mass_kg: f64,
+    /// Pitch inertia J  [kg·m²]; 0 when every magnet sits at the centre of mass (no pitch).
+    pub pitch_inertia_kg_m2: f64,
+    /// Magnet positions a_j along the body, forward positive  [m].
+    pub offsets_m: Vec<f64>,
+    /// Static share of the weight per magnet  [N].
+    pub loads_n: Vec<f64>,
+    /// Speed v  [m/s].
+    pub speed_m_s: f64,
+    /// Centre of mass at t = 0  [m].
+    pub entry_m: f64,
+    /// Gravity  [m/s²].
+    pub gravity_m_s2: f64,
+    /// Sprung mass: stiffness per station  [N/m].
+    pub suspension_stiffness_n_m: f64,
+    /// Sprung mass: damping per station  [N·s/m].
+    pub suspension_damping_n_s_m: f64,
+}
+
+impl Vehicle {
+    /// The vehicle of a scenario.
+    pub fn of(s: &Scenario) -> Self {
+        let v = &s.vehicle;
+        let a = v.magnets_m.clone();
+        let n = a.len() as f64;
+        let weight = v.mass_kg * s.sim.gravity_m_s2;
+        let j_default = v.mass_kg * a.iter().map(|x| x * x).sum::<f64>() / n;
+        let pitch = if a.iter().all(|&x| x == 0.0) {
+            0.0
+        } else {
+            v.pitch_inertia_kg_m2.unwrap_or(j_default)
+        };
+        let front = a.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let entry = v.entry_m.unwrap_or(if v.speed_m_s == 0.0 {
+            s.guideway.span_m / 2.0
+        } else {
+            -front
+        });
+        Self {
+            kind: v.kind,
+            mass_kg: v.mass_kg,
+            pitch_inertia_kg_m2: pitch,
+            loads_n: static_shares(&a, weight),
+            offsets_m: a,
+            speed_m_s: v.speed_m_s,
+            entry_m: entry,
+            gravity_m_s2: s.sim.gravity_m_s2,
+            suspension_stiffness_n_m: v.suspension_stiffness_n_m,
+            suspension_damping_n_s_m: v.suspension_damping_n_s_m,
+        }
+    }
+
+    /// Number of magnets n.
+    pub fn magnets(&self) -> usize {
+        self.offsets_m.len()
+    }
+
+    /// Magnet j's place on the track at time t  [m].
+    #[inline]
+    pub fn x(&self, j: usize, t: f64) -> f64 {
+        self.entry_m + self.speed_m_s * t + self.offsets_m[j]
+    }
+
+    /// When the last magnet passes the end of a track of `length_m`  [s] (`None` standing
+    /// still).
+    pub fn leaves_at_s(&self, length_m: f64) -> Option<f64> {
+        if self.speed_m_s <= 0.0 {
+            return None;
+        }
+        let rear = self.offsets_m.iter().copied().fold(f64::INFINITY, f64::min);
+        Some((length_m - (self.entry_m + rear)) / self.speed_m_s)
+    }
+
+    /// The thesis magnet of station j: the scenario's magnet carrying its share of the weight
+    /// (its `mass_kg` is the share's mass, so its equilibrium current and voltage follow).
+    pub fn magnet_params(&self, s: &Scenario, j: usize) -> Params {
+        Params {
+            mass_kg: self.loads_n[j] / self.gravity_m_s2,
+            ..s.params()
+        }
+    }
+}
+
+/// Mode shapes of one beam of the guideway.
+#[derive(Debug, Clone, PartialEq)]
+enum Shapes {
+    /// sin(nπξ/L), n = 1…N.
+    Sine { span_m: f64 },
+    /// Continuous beam modes.
+    Continuous(Vec<BeamMode>),
+}
+
+/// The modes of the guideway's beams (every beam alike): frequencies, modal masses, shapes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackModes {
+    /// Circular frequency per mode  [rad/s].
+    pub omega_rad_s: Vec<f64>,
+    /// Modal mass per mode  [kg].
+    pub modal_mass_kg: Vec<f64>,
+    /// Modal damping ratio.
+    pub damping_ratio: f64,
+    /// Span length  [m].
+    pub span_m: f64,
+    /// Beam length (spans per beam × span)  [m].
+    pub beam_m: f64,
+    /// Number of beams.
+    pub beams: usize,
+    shapes: Shapes,
+}
+
+impl TrackModes {
+    /// The guideway of a scenario.
+    pub fn of(s: &Scenario) -> Self {
+        let g = &s.guideway;
+        let (ei, mpm) = g.beam();
+        let k = g.spans_per_beam();
+        let beam_m = g.span_m * k as f64;
+        let (mut omega, shapes) = match g.layout {
+            GuidewayLayout::SimplySupported => (
+                (1..=g.modes)
+                    .map(|n| crate::guideway::simply_supported_omega(n, g.span_m, ei, mpm))
+                    .collect::<Vec<_>>(),
+                Shapes::Sine { span_m: g.span_m },
+            ),
+            GuidewayLayout::Continuous => {
+                let modes = continuous_modes(k, g.span_m, ei, mpm, g.modes);
+                (
+                    modes.iter().map(|m| m.omega_rad_s).collect(),
+                    Shapes::Continuous(modes),
+                )
+            }
+        };
+        let mut mass = vec![mpm * beam_m / 2.0; omega.len()];
+        if let (Some(m1), Some(k1)) = (g.mode_mass_kg, g.mode_stiffness_n_m) {
+            mass[0] = m1;
+            omega[0] = (k1 / m1).sqrt();
+        }
+        Self {
+            omega_rad_s: omega,
+            modal_mass_kg: mass,
+            damping_ratio: g.damping_ratio,
+            span_m: g.span_m,
+            beam_m,
+            beams: g.spans / k,
+            shapes,
+        }
+    }
+
+    /// Number of modes per beam.
+    pub fn modes(&self) -> usize {
+        self.omega_rad_s.len()
+    }
+
+    /// Track length  [m].
+    pub fn length_m(&self) -> f64 {
+        self.beam_m * self.beams as f64
+    }
+
+    /// The beam under track position x and the position ξ along it; `None` off the track.
+    #[inline]
+    pub fn locate(&self, x: f64) -> Option<(usize, f64)> {
+        if !(0.0..=self.length_m()).contains(&x) {
+            return None;
+        }
+        let b = ((x / self.beam_m).floor() as usize).min(self.beams - 1);
+        Some((b, x - b as f64 * self.beam_m))
+    }
+
+    /// φ_n(ξ) and φ_n'(ξ) of every mode at ξ along a beam.
+    #[inline]
+    pub fn eval(&self, xi: f64, phi: &mut [f64], dphi: &mut [f64]) {
+        match &self.shapes {
+            Shapes::Sine { span_m } => {
+                for (n, (p, d)) in phi.iter_mut().zip(dphi.iter_mut()).enumerate() {
+                    let kn = (n + 1) as f64 * std::f64::consts::PI / span_m;
+                    let (s, c) = (kn * xi).sin_cos();
+                    *p = s;
+                    *d = kn * c;
+                }
+            }
+            Shapes::Continuous(modes) => {
+                for (m, (p, d)) in modes.iter().zip(phi.iter_mut().zip(dphi.iter_mut())) {
+                    *p = m.derivative(xi, 0);
+                    *d = m.derivative(xi, 1);
+                }
+            }
+        }
+    }
+
+    /// Static deflection at track position `x_obs` under forces `(x, F)` standing still
+    /// (the same modes)  [m].
+    pub fn static_deflection(&self, loads: &[(f64, f64)], x_obs: f64) -> f64 {
+        let n = self.modes();
+        let (mut phi, mut dphi) = (vec![0.0; n], vec![0.0; n]);
+        let Some((bo, xo)) = self.locate(x_obs) else {
+            return 0.0;
+        };
+        self.eval(xo, &mut phi, &mut dphi);
+        let at_obs = phi.clone();
+        let mut w = 0.0;
+        for &(x, f) in loads {
+            let Some((b, xi)) = self.locate(x) else {
+                continue;
+            };
+            if b != bo {
+                continue;
+            }
+            self.eval(xi, &mut phi, &mut dphi);
+            for m in 0..n {
+                w += f * phi[m] * at_obs[m]
+                    / (self.modal_mass_kg[m] * self.omega_rad_s[m] * self.omega_rad_s[m]);
+            }
+        }
+        w
+    }
+}
+
+/// The guideway's track node logic: every beam's modal state, advanced only where needed.
+///
+/// A beam that no magnet loads vibrates freely: its state is brought forward exactly (the
+/// closed-form free damped vibration over any number of ticks) only when a magnet reaches it
+/// or it is read, so a long track costs what its loaded beams cost.
+#[derive(Debug, Clone)]
+pub struct GuidewayTrack {
+    /// The modes.
+    pub modes: TrackModes,
+    /// Modal displacements, beam-major  [m].
+    q: Vec<f64>,
+    /// Modal velocities  [m/s].
+    qd: Vec<f64>,
+    /// The tick each beam's state is at.
+    at: Vec<u64>,
+    /// Whether a beam has moved at all (a beam at rest needs no catching up).
+    moved: Vec<bool>,
+    /// The exact one-tick step of every mode.
+    step: Vec<ModalStep>,
+    h: f64,
+    phi: Vec<f64>,
+    dphi: Vec<f64>,
+    load: Vec<f64>,
+    loaded: Vec<usize>,
+}
+
+impl GuidewayTrack {
+    /// The track of a scenario at rest in the static deflection under the vehicle's static
+    /// loads at t = 0 (magnets off the track load nothing).
+    pub fn new(s: &Scenario) -> Self {
+        let modes = TrackModes::of(s);
+        let v = Vehicle::of(s);
+        let n = modes.modes();
+        let beams = modes.beams;
+        let h = s.sim.tick_s;
+        let step = (0..n)
+            .map(|m| ModalStep::new(modes.omega_rad_s[m], modes.damping_ratio, h))
+            .collect();
+        let mut t = Self {
+            q: vec![0.0; beams * n],
+            qd: vec![0.0; beams * n],
+            at: vec![0; beams],
+            moved: vec![false; beams],
+            step,
+            h,
+            phi: vec![0.0; n],
+            dphi: vec![0.0; n],
+            load: vec![0.0; beams.min(v.magnets() + 1) * n],
+            loaded: Vec::with_capacity(v.magnets() + 1),
+            modes,
+        };
+        for (j, f) in v.loads_n.iter().enumerate() {
+            if let Some((b, xi)) = t.modes.locate(v.x(j, 0.0)) {
+                t.modes.eval(xi, &mut t.phi, &mut t.dphi);
+                for m in 0..n {
+                    let w2 = t.modes.omega_rad_s[m] * t.modes.omega_rad_s[m];
+                    t.q[b * n + m] += f * t.phi[m] / (t.modes.modal_mass_kg[m] * w2);
+                }
+                t.moved[b] = true;
+            }
+        }
+        t
+    }
+
+    /// Brings beam b's state to tick k (free vibration since it was last loaded).
+    fn catch_up(&mut self, b: usize, k: u64) {
+        let from = self.at[b];
+        if from >= k {
+            return;
+        }
+        self.at[b] = k;
+        if !self.moved[b] {
+            return;
+        }
+        let n = self.modes.modes();
+        let ticks = k - from;
+        for m in 0..n {
+            let i = b * n + m;
+            if ticks == 1 {
+                self.step[m].advance(&mut self.q[i], &mut self.qd[i], 0.0);
+            } else {
+                let st = ModalStep::new(
+                    self.modes.omega_rad_s[m],
+                    self.modes.damping_ratio,
+                    ticks as f64 * self.h,
+                );
+                st.advance(&mut self.q[i], &mut self.qd[i], 0.0);
+            }
+        }
+    }
+
+    /// At tick k: (w, ∂w/∂t, ∂w/∂x) at track position x (zeros off the track).
+    pub fn deflection(&mut self, k: u64, x: f64) -> (f64, f64, f64) {
+        let Some((b, xi)) = self.modes.locate(x) else {
+            return (0.0, 0.0, 0.0);
+        };
+        self.catch_up(b, k);
+        let n = self.modes.modes();
+        self.modes.eval(xi, &mut self.phi, &mut self.dphi);
+        let (mut w, mut wt, mut wx) = (0.0, 0.0, 0.0);
+        for m in 0..n {
+            let i = b * n + m;
+            w += self.phi[m] * self.q[i];
+            wt += self.phi[m] * self.qd[i];
+            wx += self.dphi[m] * self.q[i];
+        }
+        (w, wt, wx)
+    }
+
+    /// Advances over [t_k, t_{k+1}] holding the forces `(x, F)` (F > 0 down on the rail) at
+    /// their places of tick k. Beams that no force loads stay where they are (caught up when
+    /// next needed).
+    pub fn advance(&mut self, k: u64, loads: &[(f64, f64)]) {
+        let n = self.modes.modes();
+        self.loaded.clear();
+        for &(x, f) in loads {
+            let Some((b, xi)) = self.modes.locate(x) else {
+                continue;
+            };
+            let slot = match self.loaded.iter().position(|&l| l == b) {
+                Some(s) => s,
+                None => {
+                    self.loaded.push(b);
+                    let s = self.loaded.len() - 1;
+                    if self.load.len() < (s + 1) * n {
+                        self.load.resize((s + 1) * n, 0.0);
+                    }
+                    self.load[s * n..(s + 1) * n].fill(0.0);
+                    s
+                }
+            };
+            self.modes.eval(xi, &mut self.phi, &mut self.dphi);
+            for m in 0..n {
+                self.load[slot * n + m] += f * self.phi[m] / self.modes.modal_mass_kg[m];
+            }
+        }
+        for s in 0..self.loaded.len() {
+            let b = self.loaded[s];
+            self.catch_up(b, k);
+            self.moved[b] = true;
+            for m in 0..n {
+                let i = b * n + m;
+                self.step[m].advance(&mut self.q[i], &mut self.qd[i], self.load[s * n + m]);
+            }
+            self.at[b] = k + 1;
+        }
+    }
+
+    /// How many beams have been touched so far (loaded or read; the rest never cost a thing).
+    pub fn beams_touched(&self) -> usize {
+        self.moved.iter().filter(|&&m| m).count()
+    }
+}
+
+/// What the plant reads of the rail under magnet j at tick k.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RailSample {
+    /// Rail position r = w + p under the magnet  [m].
+    pub position_m: f64,
+    /// Its rate along the magnet's path, ∂w/∂t + v ∂w/∂x + v p'  [m/s].
+    pub rate_m_s: f64,
+}
+
+/// What magnet (or station) j does at tick k.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct MagnetSample {
+    /// Gap δ_j = z_j − r_j (for a sprung mass: the spring's compression from its static
+    /// length)  [m].
+    pub gap_m: f64,
+    /// δ̇_j  [m/s].
+    pub gap_rate_m_s: f64,
+    /// Coil current  [A] (0 without a magnet).
+    pub current_a: f64,
+    /// z_j  [m].
+    pub position_m: f64,
+    /// ż_j  [m/s].
+    pub velocity_m_s: f64,
+    /// Force on the rail, downward  [N].
+    pub force_n: f64,
+}
+
+/// The plant node's logic of the guideway model: the body (levitated or sprung) or the moving
+/// forces. Moore: its outputs of tick k come from its state at t_k and the rail under each
+/// magnet; it advances over the tick holding the voltages and the rail samples (RK4 with
+/// `sim.substeps` steps).
+#[derive(Debug, Clone)]
+pub struct VehicleStep {
+    /// The vehicle.
+    pub vehicle: Vehicle,
+    /// Each magnet's parameters (its share of the weight as its mass).
+    pub magnets: Vec<Params>,
+    /// Force switch on.
+    pub force_switch: bool,
+    /// RK4 steps per tick.
+    pub substeps: u32,
+    /// [z, ż, θ, θ̇, i_1 … i_n] (levitated) or [z, ż, θ, θ̇] (sprung; z from its static
+    /// position).
+    pub state: Vec<f64>,
+    k: [Vec<f64>; 4],
+    tmp: Vec<f64>,
+}
+
+/// Index of the first current in [`VehicleStep::state`].
+pub const CURRENTS: usize = 4;
+
+impl VehicleStep {
+    /// The plant of a guideway scenario at its initial state over the rail positions `rail`
+    /// under the magnets at t = 0 (what the track publishes at tick 0).
+    pub fn new(s: &Scenario, rail: &[f64]) -> Self {
+        let v = Vehicle::of(s);
+        let n = v.magnets();
+        let magnets: Vec<Params> = (0..n).map(|j| v.magnet_params(s, j)).collect();
+        let gap0 = s.initial.gap_m.unwrap_or(s.magnet.target_gap_m);
+        let levitated = v.kind == VehicleKind::Levitated;
+        // The body's place that puts every magnet nearest its target (least squares in z, θ).
+        let target: Vec<f64> = rail
+            .iter()
+            .map(|r| r + if levitated { gap0 } else { 0.0 })
+            .collect();
+        let (z, theta) = fit_heave_pitch(&v.offsets_m, &target, v.pitch_inertia_kg_m2 > 0.0);
+        let mut state = vec![0.0; CURRENTS + if levitated { n } else { 0 }];
+        state[0] = z;
+        state[1] = s.initial.gap_rate_m_s.unwrap_or(0.0);
+        state[2] = theta;
+        if levitated {
+            for (j, p) in magnets.iter().enumerate() {
+                state[CURRENTS + j] = s.initial.current_a.unwrap_or(p.eq_current_a());
+            }
+        }
+        let len = state.len();
+        Self {
+            vehicle: v,
+            magnets,
+            force_switch: s.model.force_switch,
+            substeps: s.sim.substeps,
+            state,
+            k: std::array::from_fn(|_| vec![0.0; len]),
+            tmp: vec![0.0; len],
+        }
+    }
+
+    /// Magnet j at tick k over the rail sample under it.
+    pub fn magnet(&self, j: usize, rail: &RailSample) -> MagnetSample {
+        magnet_of(
+            &self.vehicle,
+            &self.magnets,
+            self.force_switch,
+            &self.state,
+            j,
+            rail,
+        )
+    }
+
+    /// Heave and pitch accelerations at tick k (z̈, θ̈) from the forces of every magnet.
+    pub fn accelerations(&self, forces: &[f64]) -> (f64, f64) {
+        body_acc(&self.vehicle, forces)
+    }
+
+    /// Advances one tick of `h` seconds holding the voltages `u` and the rail samples.
+    pub fn advance(&mut self, u: &[f64], rail: &[RailSample], h: f64) {
+        let n = self.substeps.max(1);
+        let dt = h / f64::from(n);
+        let (v, mags, sw) = (&self.vehicle, &self.magnets, self.force_switch);
+        let f = |x: &[f64], dx: &mut [f64]| rhs(v, mags, sw, x, u, rail, dx);
+        for _ in 0..n {
+            rk4(&f, &mut self.state, dt, &mut self.k, &mut self.tmp);
+        }
+    }
+}
+
+/// (z, θ) that best put z + a_j θ on `target_j` (θ = 0 without pitch).
+fn fit_heave_pitch(a: &[f64], target: &[f64], pitch: bool) -> (f64, f64) {
+    let n = a.len() as f64;
+    let mean_t = target.iter().sum::<f64>() / n;
+    if !pitch {
+        return (mean_t, 0.0);
+    }
+    let mean_a = a.iter().sum::<f64>() / n;
+    let (mut sat, mut saa) = (0.0, 0.0);
+    for (ai, ti) in a.iter().zip(target) {
+        sat += (ai - mean_a) * (ti - mean_t);
+        saa += (ai - mean_a) * (ai - mean_a);
+    }
+    let theta = sat / saa;
+    (mean_t - mean_a * theta, theta)
+}
+
+#[inline]
+fn magnet_of(
+    v: &Vehicle,
+    mags: &[Params],
+    sw: bool,
+    x: &[f64],
+    j: usize,
+    rail: &RailSample,
+) -> MagnetSample {
+    let a = v.offsets_m[j];
+    let zj = x[0] + a * x[2];
+    let zdj = x[1] + a * x[3];
+    let gap = zj - rail.position_m;
+    let gap_rate = zdj - rail.rate_m_s;
+    match v.kind {
+        VehicleKind::Levitated => {
+            let i = x[CURRENTS + j];
+            MagnetSample {
+                gap_m: gap,
+                gap_rate_m_s: gap_rate,
+                current_a: i,
+                position_m: zj,
+                velocity_m_s: zdj,
+                force_n: mags[j].force_n(gap, i, sw),
+            }
+        }
+        VehicleKind::SprungMass => MagnetSample {
+            gap_m: gap,
+            gap_rate_m_s: gap_rate,
+            current_a: 0.0,
+            position_m: zj,
+            velocity_m_s: zdj,
+            force_n: v.loads_n[j]
+                + v.suspension_stiffness_n_m * gap
+                + v.suspension_damping_n_s_m * gap_rate,
+        },
+        VehicleKind::MovingForce => MagnetSample {
+            force_n: v.loads_n[j],
+            ..MagnetSample::default()
+        },
+    }
+}
+
+#[inline]
+fn body_acc(v: &Vehicle, forces: &[f64]) -> (f64, f64) {
+    if v.kind == VehicleKind::MovingForce {
+        return (0.0, 0.0);
+    }
+    let total: f64 = forces.iter().sum();
+    let zdd = v.gravity_m_s2 - total / v.mass_kg;
+    let tdd = if v.pitch_inertia_kg_m2 > 0.0 {
+        -forces
+            .iter()
+            .zip(&v.offsets_m)
+            .map(|(f, a)| a * f)
+            .sum::<f64>()
+            / v.pitch_inertia_kg_m2
+    } else {
+        0.0
+    };
+    (zdd, tdd)
+}
+
+/// ẋ of the plant with voltages and rail samples held.
+fn rhs(
+    v: &Vehicle,
+    mags: &[Params],
+    sw: bool,
+    x: &[f64],
+    u: &[f64],
+    rail: &[RailSample],
+    dx: &mut [f64],
+) {
+    dx.fill(0.0);
+    if v.kind == VehicleKind::MovingForce {
+        return;
+    }
+    let (mut total, mut moment) = (0.0, 0.0);
+    for j in 0..v.magnets() {
+        let m = magnet_of(v, mags, sw, x, j, &rail[j]);
+        total += m.force_n;
+        moment += v.offsets_m[j] * m.force_n;
+        if v.kind == VehicleKind::Levitated {
+            dx[CURRENTS + j] = crate::model::coil_di_dt(
+                &mags[j],
+                m.gap_m,
+                m.gap_rate_m_s,
+                m.current_a,
+                u.get(j).copied().unwrap_or(0.0),
+            );
+        }
+    }
+    dx[0] = x[1];
+    dx[1] = v.gravity_m_s2 - total / v.mass_kg;
+    if v.pitch_inertia_kg_m2 > 0.0 {
+        dx[2] = x[3];
+        dx[3] = -moment / v.pitch_inertia_kg_m2;
+    }
+}
+
+/// One classical RK4 step of a state vector in place (scratch buffers kept by the caller).
+fn rk4<F: Fn(&[f64], &mut [f64])>(
+    f: &F,
+    x: &mut [f64],
+    h: f64,
+    k: &mut [Vec<f64>; 4],
+    tmp: &mut [f64],
+) {
+    let n = x.len();
+    f(x, &mut k[0]);
+    for i in 0..n {
+        tmp[i] = x[i] + 0.5 * h * k[0][i];
+    }
+    f(tmp, &mut k[1]);
+    for i in 0..n {
+        tmp[i] = x[i] + 0.5 * h * k[1][i];
+    }
+    f(tmp, &mut k[2]);
+    for i in 0..n {
+        tmp[i] = x[i] + h * k[2][i];
+    }
+    f(tmp, &mut k[3]);
+    for i in 0..n {
+        x[i] += h / 6.0 * (k[0][i] + 2.0 * k[1][i] + 2.0 * k[2][i] + k[3][i]);
+    }
+}
+
+/// The rail under magnet j at tick k: deflection from the track plus the irregularity.
+pub fn rail_sample(w: (f64, f64, f64), profile: &Profile, x: f64, speed: f64) -> RailSample {
+    let (w, wt, wx) = w;
+    RailSample {
+        position_m: w + profile.at(x),
+        rate_m_s: wt + speed * wx + speed * profile.slope(x),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scenario(o: &[&str]) -> Scenario {
+        let mut v = vec!["model.kind=guideway".to_string()];
+        v.extend(o.iter().map(|s| s.to_string()));
+        Scenario::from_toml_str("", "t", &v).unwrap()
+    }
+
+    #[test]
+    fn shares_carry_the_weight_without_a_moment() {
+        for a in [
+            vec![0.0],
+            vec![-7.5, -2.5, 2.5, 7.5],
+            vec![-3.0, 1.0, 9.0],
+            vec![-1.0, 10.0],
+        ] {
+            let s = static_shares(&a, 1000.0);
+            let sum: f64 = s.iter().sum();
+            let m: f64 = s.iter().zip(&a).map(|(s, a)| s * a).sum();
+            assert!(
+                (sum - 1000.0).abs() < 1e-9 && m.abs() < 1e-9,
+                "{a:?}: {s:?}"
+            );
+        }
+        // Two magnets: the lever rule.
+        let s = static_shares(&[-1.0, 3.0], 400.0);
+        assert!((s[0] - 300.0).abs() < 1e-9 && (s[1] - 100.0).abs() < 1e-9);
+    }
+
+    /// The track's static start is a fixed point: with the static loads held, the modal state
+    /// does not move, on a simply supported and on a continuous layout.
+    #[test]
+    fn the_static_start_is_at_rest_under_the_static_loads() {
+        for layout in ["simply-supported", "continuous"] {
+            let s = scenario(&[
+                "vehicle.magnets_m=[-7.5, -2.5, 2.5, 7.5]",
+                "vehicle.mass_kg=61200",
+                "guideway.spans=4",
+                &format!("guideway.layout={layout}"),
+                "vehicle.entry_m=35",
+            ]);
+            let v = Vehicle::of(&s);
+            let mut t = GuidewayTrack::new(&s);
+            let loads: Vec<(f64, f64)> = (0..4).map(|j| (v.x(j, 0.0), v.loads_n[j])).collect();
+            let w0: Vec<f64> = loads.iter().map(|l| t.deflection(0, l.0).0).collect();
+            for k in 0..2000 {
+                t.advance(k, &loads);
+            }
+            for (j, l) in loads.iter().enumerate() {
+                let (w, wt, _) = t.deflection(2000, l.0);
+                assert!((w - w0[j]).abs() < 1e-15 + 1e-9 * w0[j].abs(), "{layout}");
+                assert!(wt.abs() < 1e-12, "{layout}: {wt}");
+            }
+            // The static deflection agrees with the independent sum over modes.
+            let direct = t.modes.static_deflection(&loads, loads[1].0);
+            assert!((direct - w0[1]).abs() < 1e-12 * direct.abs().max(1e-9));
+        }
+    }
+
+    /// A beam left alone for many ticks and caught up in one exact step is where a beam
+    /// stepped tick by tick is.
+    #[test]
+    fn a_lazy_beam_catches_up_exactly() {
+        let s = scenario(&[
+            "guideway.spans=3",
+            "vehicle.speed_m_s=0",
+            "vehicle.entry_m=15",
+        ]);
+        let v = Vehicle::of(&s);
+        let mut lazy = GuidewayTrack::new(&s);
+        let mut eager = GuidewayTrack::new(&s);
+        // Excite the first beam for a while, then let both vibrate freely.
+        let load = [(v.x(0, 0.0), 3.0 * v.loads_n[0])];
+        for k in 0..300 {
+            lazy.advance(k, &load);
+            eager.advance(k, &load);
+        }
+        for k in 300..5000 {
+            eager.deflection(k, 15.0);
+            eager.advance(k, &[]);
+        }
+        let a = lazy.deflection(5000, 12.0);
+        let b = eager.deflection(5000, 12.0);
+        assert!(
+            (a.0 - b.0).abs() < 1e-12 * b.0.abs().max(1e-6),
+            "{a:?} {b:?}"
+        );
+        assert!(
+            (a.1 - b.1).abs() < 1e-9 * b.1.abs().max(1e-6),
+            "{a:?} {b:?}"
+        );
+        assert_eq!(lazy.beams_touched(), 1);
+    }
+}

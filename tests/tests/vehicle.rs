@@ -1,0 +1,325 @@
+#![allow(clippy::unwrap_used, clippy::disallowed_methods)] // tests: panics are failures
+//! Issue 9: the vehicle at speed over the modal guideway, in the graph. Checked against
+//! independent references: the thesis's `coupled` model (n = 1, v = 0, one mode with the SDOF's
+//! modal mass and stiffness), Frýba's closed-form series for a constant force crossing a
+//! simply supported span, and an independent fine-step integration of a moving sprung mass;
+//! and the co-simulation (real binaries) against the tick engine, bit for bit.
+
+mod harness;
+use emslev_cosim::codec::{encode_any, Encoding};
+use emslev_cosim::log::Recording;
+use emslev_cosim::msg::{names, PlantStateMsg, TrackWatchMsg, VehicleStateMsg};
+use emslev_cosim::runner::TickEngine;
+use emslev_cosim::Scenario;
+use harness::*;
+use std::collections::BTreeMap;
+use std::f64::consts::PI;
+
+fn scenario(o: &[&str]) -> Scenario {
+    let v: Vec<String> = o.iter().map(|s| s.to_string()).collect();
+    Scenario::from_toml_str("", "vehicle test", &v).unwrap()
+}
+
+/// Every channel of every tick of the tick engine: (topic → messages).
+fn run_engine(s: &Scenario) -> BTreeMap<String, Vec<emslev_cosim::msg::AnyMsg>> {
+    let mut eng = TickEngine::of(s, 0).unwrap();
+    let topics: Vec<String> = eng.graph.channels.iter().map(|c| c.topic.clone()).collect();
+    let mut out: BTreeMap<String, Vec<_>> = BTreeMap::new();
+    while let Some(v) = eng.tick() {
+        for (c, t) in topics.iter().enumerate() {
+            for m in v.channel(c) {
+                out.entry(t.clone()).or_default().push(*m);
+            }
+        }
+    }
+    out
+}
+
+fn series<M: emslev_cosim::msg::Message>(
+    run: &BTreeMap<String, Vec<emslev_cosim::msg::AnyMsg>>,
+    topic: &str,
+) -> Vec<M> {
+    run[topic].iter().map(|m| m.get::<M>().unwrap()).collect()
+}
+
+/// The thesis's one magnet standing on one mode whose modal mass and stiffness are the SDOF's
+/// is today's `coupled` model: the same gap and current at every tick within the integrators'
+/// tolerance (the coupled beam is RK4-stepped, the modal beam stepped exactly), for the thesis
+/// defaults and for parameter sets the thesis never used. The deflections differ by the
+/// beam's own weight, M_eq g / k_eq, which the SDOF includes and the guideway leaves out.
+#[test]
+fn one_magnet_on_one_mode_is_the_coupled_model() {
+    let cases: &[&[&str]] = &[
+        &[
+            "initial.gap_m=0.0165",
+            "controller.kp=40000",
+            "controller.kd=56000",
+        ],
+        &[
+            "initial.gap_m=0.014",
+            "vehicle.mass_kg=9000",
+            "track.mass_kg=3000",
+            "track.stiffness_n_per_m=6e7",
+            "track.damping_ratio=0.03",
+            "controller.kp=30000",
+            "controller.kd=40000",
+            "controller.ki=2000",
+            "magnet.turns=700",
+        ],
+    ];
+    for case in cases {
+        let mut common = vec!["sim.duration_s=0.4"];
+        common.extend_from_slice(case);
+        let mut c = common.clone();
+        c.push("model.kind=coupled");
+        let coupled = scenario(&c);
+        let m = format!("guideway.mode_mass_kg={}", coupled.track.mass_kg);
+        let k = format!(
+            "guideway.mode_stiffness_n_m={}",
+            coupled.track.stiffness_n_per_m
+        );
+        let z = format!("guideway.damping_ratio={}", coupled.track.damping_ratio);
+        let mut g = common.clone();
+        g.extend_from_slice(&["model.kind=guideway", "guideway.modes=1", &m, &k, &z]);
+        let guideway = scenario(&g);
+        let a = run_engine(&coupled);
+        let b = run_engine(&guideway);
+        let sa: Vec<PlantStateMsg> = series(&a, names::STATE);
+        let sb: Vec<PlantStateMsg> = series(&b, names::MAGNET1_STATE);
+        assert_eq!(sa.len(), sb.len(), "{case:?}");
+        let self_weight = coupled.track.mass_kg * 9.81 / coupled.track.stiffness_n_per_m;
+        let (mut dg, mut di, mut dz, mut swing) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+        for (x, y) in sa.iter().zip(&sb) {
+            dg = dg.max((x.gap_m - y.gap_m).abs());
+            di = di.max((x.current_a - y.current_a).abs());
+            dz = dz.max((x.position_m - self_weight - y.position_m).abs());
+            swing = swing.max((x.gap_m - coupled.magnet.target_gap_m).abs());
+        }
+        assert!(swing > 5e-4, "{case:?}: the run must move ({swing})");
+        assert!(
+            dg < 1e-9 && dz < 1e-9 && di < 1e-6,
+            "{case:?}: gap {dg}, z {dz}, current {di}"
+        );
+    }
+}
+
+/// Frýba's moving constant force on a simply supported span, undamped (L. Frýba, Vibration of
+/// Solids and Structures under Moving Loads, 3rd ed., §1.3, eq. 1.30): at mid-span
+/// w(L/2, t) = (2FL³/π⁴EI) Σ_n sin(nπ/2)/(n²(n² − α²)) [sin(nωt) − (α/n) sin(ω_n t)],
+/// ω = πv/L, α = v/(2f₁L). Run as a scenario (the moving-force vehicle over the guideway
+/// track block, the track's `/track/watch` at mid-span), for another beam than the thesis's.
+#[test]
+fn a_constant_force_crossing_a_span_follows_frybas_series() {
+    let (l, ei, mp, mass) = (24.0f64, 4.0e10f64, 1500.0f64, 8000.0f64);
+    let f = mass * 9.81;
+    let w1 = (PI / l).powi(2) * (ei / mp).sqrt();
+    let f1 = w1 / (2.0 * PI);
+    for alpha in [0.1, 0.25, 0.5] {
+        let v = alpha * 2.0 * f1 * l;
+        let s = scenario(&[
+            "model.kind=guideway",
+            "vehicle.kind=moving-force",
+            &format!("vehicle.mass_kg={mass}"),
+            &format!("vehicle.speed_m_s={v}"),
+            "vehicle.entry_m=0",
+            &format!("guideway.span_m={l}"),
+            &format!("guideway.bending_stiffness_n_m2={ei}"),
+            &format!("guideway.mass_per_m_kg={mp}"),
+            "guideway.modes=9",
+            "guideway.damping_ratio=0",
+            "sim.tick_s=1e-5",
+            "sim.duration_s=10",
+        ]);
+        let run = run_engine(&s);
+        let watch: Vec<TrackWatchMsg> = series(&run, names::TRACK_WATCH);
+        let w_fryba = |t: f64| {
+            let om = PI * v / l;
+            (1..=99)
+                .step_by(2)
+                .map(|n| {
+                    let n = n as f64;
+                    let wn = n * n * w1;
+                    (n * PI / 2.0).sin() / (n * n * (n * n - alpha * alpha))
+                        * ((n * om * t).sin() - alpha / n * (wn * t).sin())
+                })
+                .sum::<f64>()
+                * 2.0
+                * f
+                * l.powi(3)
+                / (PI.powi(4) * ei)
+        };
+        let static_mid = f * l.powi(3) / (48.0 * ei);
+        let (mut max_e, mut max_w) = (0.0f64, 0.0f64);
+        for m in &watch {
+            let t = m.header.time_ns as f64 * 1e-9;
+            max_e = max_e.max((m.deflection_m - w_fryba(t)).abs());
+            max_w = max_w.max(m.deflection_m);
+        }
+        let max_f = (0..watch.len())
+            .map(|k| w_fryba(k as f64 * 1e-5))
+            .fold(0.0, f64::max);
+        assert!(
+            max_e < 0.002 * static_mid,
+            "α {alpha}: largest difference {max_e} of {static_mid}"
+        );
+        assert!(
+            (max_w / max_f - 1.0).abs() < 0.002,
+            "α {alpha}: {max_w} vs {max_f}"
+        );
+        // The run ends as the force leaves the span: L / v.
+        let t_end = watch.last().unwrap().header.time_ns as f64 * 1e-9;
+        assert!((t_end - l / v).abs() <= 1e-5, "{t_end} vs {}", l / v);
+    }
+}
+
+/// A moving sprung mass (mass M on spring k and damper c, its contact point following the
+/// beam) crossing a simply supported span, against an independent integration: the coupled
+/// continuous equations (modes and the mass in one state, the contact force at the exact
+/// moving position) stepped by RK4 at a tenth of the tick, with no zero-order hold. The
+/// soft-suspension case approaches the moving force (Frýba's amplification at the same α).
+#[test]
+fn a_moving_sprung_mass_matches_an_independent_fine_integration() {
+    let (l, ei, mp) = (25.0f64, 2.87e9f64, 2303.0f64);
+    let (mass, k, c, v) = (5750.0f64, 1.595e6f64, 1.0e4f64, 27.78f64);
+    let n_modes = 5;
+    let s = scenario(&[
+        "model.kind=guideway",
+        "vehicle.kind=sprung-mass",
+        &format!("vehicle.mass_kg={mass}"),
+        &format!("vehicle.suspension_stiffness_n_m={k}"),
+        &format!("vehicle.suspension_damping_n_s_m={c}"),
+        &format!("vehicle.speed_m_s={v}"),
+        "vehicle.entry_m=0",
+        &format!("guideway.span_m={l}"),
+        &format!("guideway.bending_stiffness_n_m2={ei}"),
+        &format!("guideway.mass_per_m_kg={mp}"),
+        &format!("guideway.modes={n_modes}"),
+        "guideway.damping_ratio=0.02",
+        "sim.tick_s=1e-4",
+        "sim.duration_s=10",
+    ]);
+    let run = run_engine(&s);
+    let watch: Vec<TrackWatchMsg> = series(&run, names::TRACK_WATCH);
+    let body: Vec<VehicleStateMsg> = series(&run, names::VEHICLE_STATE);
+    // Independent: y = [q_1..q_N, q̇_1..q̇_N, z, ż], z from the mass's static place.
+    let g = 9.81;
+    let mm = mp * l / 2.0;
+    let om: Vec<f64> = (1..=n_modes)
+        .map(|n| (n as f64 * PI / l).powi(2) * (ei / mp).sqrt())
+        .collect();
+    let rhs = |t: f64, y: &[f64], dy: &mut [f64]| {
+        let x = v * t;
+        let on = (0.0..=l).contains(&x);
+        let (mut w, mut wd) = (0.0, 0.0);
+        for n in 0..n_modes {
+            let kn = (n + 1) as f64 * PI / l;
+            if on {
+                w += (kn * x).sin() * y[n];
+                wd += (kn * x).sin() * y[n_modes + n] + v * kn * (kn * x).cos() * y[n];
+            }
+        }
+        let z = y[2 * n_modes];
+        let zd = y[2 * n_modes + 1];
+        let force = mass * g + k * (z - w) + c * (zd - wd);
+        for n in 0..n_modes {
+            let kn = (n + 1) as f64 * PI / l;
+            let p = if on { force * (kn * x).sin() / mm } else { 0.0 };
+            dy[n] = y[n_modes + n];
+            dy[n_modes + n] = p - 2.0 * 0.02 * om[n] * y[n_modes + n] - om[n] * om[n] * y[n];
+        }
+        dy[2 * n_modes] = zd;
+        dy[2 * n_modes + 1] = g - force / mass;
+    };
+    let dim = 2 * n_modes + 2;
+    let mut y = vec![0.0; dim];
+    let h = 1e-5;
+    let steps = (watch.len() - 1) * 10;
+    let mut mid = vec![0.0; watch.len()];
+    let mut zs = vec![0.0; watch.len()];
+    let mid_of = |y: &[f64]| -> f64 {
+        (0..n_modes)
+            .map(|n| ((n + 1) as f64 * PI / 2.0).sin() * y[n])
+            .sum()
+    };
+    let (mut k1, mut k2, mut k3, mut k4, mut tmp) = (
+        vec![0.0; dim],
+        vec![0.0; dim],
+        vec![0.0; dim],
+        vec![0.0; dim],
+        vec![0.0; dim],
+    );
+    for i in 0..=steps {
+        if i % 10 == 0 {
+            mid[i / 10] = mid_of(&y);
+            zs[i / 10] = y[2 * n_modes];
+        }
+        if i == steps {
+            break;
+        }
+        let t = i as f64 * h;
+        rhs(t, &y, &mut k1);
+        for j in 0..dim {
+            tmp[j] = y[j] + 0.5 * h * k1[j];
+        }
+        rhs(t + 0.5 * h, &tmp, &mut k2);
+        for j in 0..dim {
+            tmp[j] = y[j] + 0.5 * h * k2[j];
+        }
+        rhs(t + 0.5 * h, &tmp, &mut k3);
+        for j in 0..dim {
+            tmp[j] = y[j] + h * k3[j];
+        }
+        rhs(t + h, &tmp, &mut k4);
+        for j in 0..dim {
+            y[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]);
+        }
+    }
+    let peak_ref = mid.iter().copied().fold(0.0, f64::max);
+    let peak = watch.iter().map(|m| m.deflection_m).fold(0.0, f64::max);
+    let z_ref = zs.iter().map(|z| z.abs()).fold(0.0, f64::max);
+    let (mut dw, mut dz) = (0.0f64, 0.0f64);
+    for i in 0..watch.len() {
+        dw = dw.max((watch[i].deflection_m - mid[i]).abs());
+        dz = dz.max((body[i].heave_m - zs[i]).abs());
+    }
+    // The held contact point moves v·h = 2.8 mm a tick: a first-order error, about 1 %.
+    assert!(dw < 0.02 * peak_ref, "mid-span {dw} of {peak_ref}");
+    assert!(dz < 0.02 * z_ref, "body {dz} of {z_ref}");
+    assert!((peak / peak_ref - 1.0).abs() < 0.01, "{peak} vs {peak_ref}");
+}
+
+/// The 4-magnet vehicle at speed over two simply supported spans with a random irregularity,
+/// as a co-simulation of 7 processes (track, plant, 4 controllers, recorder) over iceoryx2:
+/// every recorded payload equals the tick engine's, bit for bit.
+#[test]
+fn the_four_magnet_cosimulation_is_the_tick_engine_bit_for_bit() {
+    let dir = TempDir::new("vehicle-bits");
+    let sc = dir.path("v.toml");
+    std::fs::write(
+        &sc,
+        "[model]\nkind = \"guideway\"\n[vehicle]\nmass_kg = 61200\nmagnets_m = [-7.5, -2.5, 2.5, 7.5]\nspeed_m_s = 150\n[guideway]\nspans = 2\nmodes = 3\n[irregularity]\nkind = \"random\"\ncomponents = 50\n[controller]\nkp = 40000\nkd = 56000\n[latency]\nsensor_ticks = 2\n[sim]\nduration_s = 0.05\n",
+    )
+    .unwrap();
+    let out = dir.path("v.mcap");
+    let r = emslev(&["run", &sc, "--out", &out, "--run-id", "vehbits1"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let s = Scenario::load(Some(std::path::Path::new(&sc)), &[]).unwrap();
+    let engine = run_engine(&s);
+    let rec = Recording::read(std::path::Path::new(&out)).unwrap();
+    assert_eq!(rec.channels.len(), engine.len());
+    for (topic, msgs) in &engine {
+        let ch = &rec.channels[topic];
+        assert_eq!(ch.messages.len(), msgs.len(), "{topic}");
+        for (i, (m, (_, bytes))) in msgs.iter().zip(&ch.messages).enumerate() {
+            let mut b = Vec::new();
+            encode_any(Encoding::Cdr, m, &mut b);
+            assert_eq!(&b, bytes, "{topic} message {i}");
+        }
+    }
+    assert!(engine.contains_key("/magnet/4/voltage") && engine.contains_key("/magnet/3/rail"));
+    assert!(
+        leftovers("vehbits1").is_empty(),
+        "{:?}",
+        leftovers("vehbits1")
+    );
+}
