@@ -30,7 +30,11 @@ pub fn validate(s: &Scenario) -> Result<(), crate::ConfigError> {
     Graph::of(s)
         .map(|_| ())
         .map_err(|e| crate::ConfigError::Schema {
-            key: "latency.link".into(),
+            key: match e {
+                GraphError::BadProcess(_) => "processes.groups",
+                _ => "latency.link",
+            }
+            .into(),
             reason: e.to_string(),
         })
 }
@@ -210,6 +214,9 @@ pub enum GraphError {
         /// Topic.
         topic: String,
     },
+    /// `[processes]` cannot be followed.
+    #[error("{0}")]
+    BadProcess(String),
     /// A latency entry names no link of the graph.
     #[error("latency: no link into {block} on {topic}")]
     NoSuchLink {
@@ -231,6 +238,25 @@ pub struct Graph {
     pub order: Vec<usize>,
     /// For every block and input port: the channel it reads.
     pub sources: Vec<Vec<usize>>,
+    /// The co-simulation's processes: each a group of blocks of one type run in one thread
+    /// (every block alone unless the scenario's `[processes]` groups it).
+    pub processes: Vec<Process>,
+}
+
+/// One process of a co-simulation: its name and its blocks, in schedule order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Process {
+    /// Its name: the block's name, or the members' joined with `+` (`controller/1+controller/2`).
+    pub name: String,
+    /// Block indices, in schedule order.
+    pub members: Vec<usize>,
+}
+
+impl Process {
+    /// The progress code the process reports under besides its members' (its first member).
+    pub fn code(&self) -> u64 {
+        self.members.first().copied().unwrap_or(0) as u64
+    }
 }
 
 impl Graph {
@@ -349,12 +375,98 @@ impl Graph {
                     .collect()
             })
             .collect();
+        let processes = order
+            .iter()
+            .map(|&b| Process {
+                name: blocks[b].name.clone(),
+                members: vec![b],
+            })
+            .collect();
         Ok(Self {
             blocks,
             channels,
             order,
             sources,
+            processes,
         })
+    }
+
+    /// Groups blocks into processes as the scenario's `[processes]` says.
+    fn group_processes(&mut self, s: &Scenario) -> Result<(), GraphError> {
+        let mut owner: Vec<Option<usize>> = vec![None; self.blocks.len()];
+        let mut groups: Vec<Vec<usize>> = Vec::new();
+        for (gi, names) in s.processes.groups.iter().enumerate() {
+            let mut members = Vec::new();
+            for n in names {
+                let found: Vec<usize> = match n.strip_suffix("/*") {
+                    Some(kind) => self.instances_of(kind).collect(),
+                    None => self.block(n).into_iter().collect(),
+                };
+                if found.is_empty() {
+                    return Err(GraphError::BadProcess(format!(
+                        "processes.groups names `{n}`, which is no block of this scenario's graph (it has: {})",
+                        self.blocks.iter().map(|b| b.name.as_str()).collect::<Vec<_>>().join(", ")
+                    )));
+                }
+                for b in found {
+                    if let Some(o) = owner[b] {
+                        if o != gi {
+                            return Err(GraphError::BadProcess(format!(
+                                "processes.groups puts `{}` in two groups",
+                                self.blocks[b].name
+                            )));
+                        }
+                        continue;
+                    }
+                    owner[b] = Some(gi);
+                    members.push(b);
+                }
+            }
+            if let Some(&first) = members.first() {
+                if let Some(&other) = members
+                    .iter()
+                    .find(|&&b| self.blocks[b].kind != self.blocks[first].kind)
+                {
+                    return Err(GraphError::BadProcess(format!(
+                        "processes.groups puts a {} and a {} in one process: a process runs blocks of one type",
+                        self.blocks[first].kind, self.blocks[other].kind
+                    )));
+                }
+            }
+            groups.push(members);
+        }
+        let pos = |b: usize| self.order.iter().position(|&x| x == b).unwrap_or(0);
+        let mut procs = Vec::new();
+        let mut placed = vec![false; groups.len()];
+        for &b in &self.order {
+            match owner[b] {
+                None => procs.push(Process {
+                    name: self.blocks[b].name.clone(),
+                    members: vec![b],
+                }),
+                Some(gi) if !placed[gi] => {
+                    placed[gi] = true;
+                    let mut m = groups[gi].clone();
+                    m.sort_by_key(|&x| pos(x));
+                    procs.push(Process {
+                        name: m
+                            .iter()
+                            .map(|&x| self.blocks[x].name.as_str())
+                            .collect::<Vec<_>>()
+                            .join("+"),
+                        members: m,
+                    });
+                }
+                Some(_) => {}
+            }
+        }
+        self.processes = procs;
+        Ok(())
+    }
+
+    /// The process that runs block `b`.
+    pub fn process_of(&self, b: usize) -> Option<&Process> {
+        self.processes.iter().find(|p| p.members.contains(&b))
     }
 
     /// The graph of a scenario: the thesis's one magnet — plant and controller, and the track
@@ -423,6 +535,7 @@ impl Graph {
             }
         }
         g.link_entries(s)?;
+        g.group_processes(s)?;
         Ok(g)
     }
 
@@ -551,6 +664,7 @@ impl Graph {
             }
         }
         g.link_entries(s)?;
+        g.group_processes(s)?;
         Ok(g)
     }
 

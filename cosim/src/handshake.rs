@@ -142,14 +142,19 @@ pub struct Peer {
 /// The node processes of a run: every block of the graph, the recorder when there is one,
 /// less those an external process replaces (named by block name or type).
 pub fn peers(g: &crate::graph::Graph, recorder: bool, external: &[String]) -> Vec<Peer> {
+    // One peer per process (a process of several blocks shakes hands once).
     let mut out: Vec<Peer> = g
-        .blocks
+        .processes
         .iter()
-        .enumerate()
-        .filter(|(_, b)| !external.iter().any(|x| *x == b.name || *x == b.kind))
-        .map(|(i, b)| Peer {
-            name: b.name.clone(),
-            code: i as u64,
+        .filter(|p| {
+            !p.members.iter().any(|&b| {
+                let b = &g.blocks[b];
+                external.iter().any(|x| *x == b.name || *x == b.kind)
+            })
+        })
+        .map(|p| Peer {
+            name: p.name.clone(),
+            code: p.code(),
         })
         .collect();
     if recorder && !external.iter().any(|x| x == "recorder") {
@@ -185,6 +190,13 @@ pub fn run<T: Transport>(
     timeout: Duration,
 ) -> Result<Handshake<T>, HandshakeError> {
     let mine = entries(s)?;
+    if mine.len() > crate::transport::iox::HELLO_DEPTH {
+        return Err(HandshakeError::Serialize(format!(
+            "the scenario has {} values; the start handshake takes at most {}",
+            mine.len(),
+            crate::transport::iox::HELLO_DEPTH
+        )));
+    }
     let stop: &StopFlag = t.stop();
     let mut publisher = t.publisher(&hello_topic(&me.name))?;
     let others: Vec<&Peer> = peers.iter().filter(|p| *p != me).collect();

@@ -140,7 +140,8 @@ pub struct NodeArgs {
     #[arg(long, value_name = "ID")]
     pub run_id: String,
     /// Which instance of this node type to run, by its name in the graph (default: the only
-    /// one).
+    /// one); a process of the scenario's `[processes]` groups by its name
+    /// (`controller/1+controller/2`) runs all its instances.
     #[arg(long, value_name = "NAME")]
     pub instance: Option<String>,
     /// Run without a recorder (publishers do not wait for one).
@@ -212,7 +213,7 @@ where
         &crate::transport::iox::Iceoryx2,
         &crate::Scenario,
         &crate::graph::Graph,
-        usize,
+        &[usize],
         &NodeOptions,
     ) -> Result<NodeReport, NodeError>,
 {
@@ -235,10 +236,10 @@ where
             return exit::USAGE;
         }
     };
-    let (index, name) = match kind {
-        None => (graph.blocks.len(), "recorder".to_string()),
-        Some(kind) => match pick_instance(&graph, kind, args.instance.as_deref()) {
-            Ok(i) => (i, graph.blocks[i].name.clone()),
+    let (members, name) = match kind {
+        None => (vec![graph.blocks.len()], "recorder".to_string()),
+        Some(kind) => match pick_process(&graph, kind, args.instance.as_deref()) {
+            Ok(p) => (p.members.clone(), p.name.clone()),
             Err(e) => {
                 eprintln!("error: {e}");
                 return exit::USAGE;
@@ -271,7 +272,7 @@ where
     let result = match peers.iter().find(|p| p.name == name) {
         Some(me) => match crate::handshake::run(&t, &scenario, &peers, me, BARRIER_TIMEOUT) {
             Ok(hello) => {
-                let r = body(&t, &scenario, &graph, index, &opts);
+                let r = body(&t, &scenario, &graph, &members, &opts);
                 drop(hello);
                 r
             }
@@ -280,7 +281,7 @@ where
                 source: e,
             }),
         },
-        None => body(&t, &scenario, &graph, index, &opts),
+        None => body(&t, &scenario, &graph, &members, &opts),
     };
     drop(t);
     if args
@@ -408,6 +409,36 @@ fn orphan_cleanup(run_id: &str, scenario: Option<&std::path::Path>) {
             let _ = std::fs::remove_dir_all(dir);
         }
     }
+}
+
+/// The process of block type `kind` to run: the one named (a grouped process by its name, or
+/// by any member's name when the group has that one member), or the only one.
+pub fn pick_process<'g>(
+    g: &'g crate::graph::Graph,
+    kind: &str,
+    name: Option<&str>,
+) -> Result<&'g crate::graph::Process, String> {
+    let of_kind: Vec<&crate::graph::Process> = g
+        .processes
+        .iter()
+        .filter(|p| p.members.iter().all(|&b| g.blocks[b].kind == kind))
+        .collect();
+    if let Some(n) = name {
+        if let Some(p) = of_kind.iter().find(|p| p.name == n) {
+            return Ok(p);
+        }
+        if let Some(b) = g.block(n).filter(|&b| g.blocks[b].kind == kind) {
+            let p = g.process_of(b).ok_or("no process")?;
+            return Err(format!(
+                "--instance {n}: the scenario's [processes] runs it in the process {}; start that one",
+                p.name
+            ));
+        }
+    }
+    pick_instance(g, kind, name).and_then(|i| {
+        g.process_of(i)
+            .ok_or_else(|| format!("no process runs {}", g.blocks[i].name))
+    })
 }
 
 /// The instance of block type `kind` to run: the one named, or the only one.

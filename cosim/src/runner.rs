@@ -338,25 +338,27 @@ pub fn standard_blocks(g: &Graph, s: &Scenario) -> Result<Vec<Box<dyn Block>>, G
         .collect()
 }
 
-/// Runs instance `index` of a graph, a block of a standard type (plant, track, controller), over
-/// a transport for the whole scenario: what each node binary does.
+/// Runs instances `members` of a graph (one process), blocks of a standard type (plant,
+/// track, controller), over a transport for the whole scenario: what each node binary does.
 pub fn run_standard<T: Transport>(
     t: &T,
     s: &Scenario,
     g: &Graph,
-    index: usize,
+    members: &[usize],
     o: &NodeOptions,
 ) -> Result<NodeReport, NodeError> {
-    let spec = &g.blocks[index];
-    let block = crate::block::standard(spec, s)
-        .ok_or_else(|| GraphError::UnknownBlock(spec.kind.clone()))?;
-    run_node(t, g, index, block, Clock::of(s), o)
+    let mut blocks = Vec::new();
+    for &b in members {
+        let spec = &g.blocks[b];
+        let block = crate::block::standard(spec, s)
+            .ok_or_else(|| GraphError::UnknownBlock(spec.kind.clone()))?;
+        blocks.push((b, block));
+    }
+    run_group(t, g, blocks, Clock::of(s), o)
 }
 
 /// Runs block `b` of a graph over a transport, in lockstep with the others: the process (and
-/// thread) runner. Publishers wait at the start barrier for every consumer (and the recorder);
-/// at the end the node stays until the recorder acknowledges the run (its final report), or,
-/// without a recorder, until every consumer of its outputs has left.
+/// thread) runner of one block ([`run_group`] of one).
 pub fn run_node<T: Transport>(
     t: &T,
     g: &Graph,
@@ -365,16 +367,58 @@ pub fn run_node<T: Transport>(
     clock: Clock,
     o: &NodeOptions,
 ) -> Result<NodeReport, NodeError> {
-    let spec = &g.blocks[b];
-    let name = spec.name.as_str();
+    run_group(t, g, vec![(b, block)], clock, o)
+}
+
+/// One member of a process: its block run and its ports.
+struct Member {
+    b: usize,
+    run: BlockRun,
+    subs: Vec<AnySub>,
+    pubs: Vec<AnyPub>,
+    done: bool,
+}
+
+/// Runs blocks of a graph (one process: `(index, block)`) over a transport, in lockstep with
+/// the others. Every tick the members take their turns in schedule order, outputs first, then
+/// holds, then every advance — the order the tick engine uses — so a member's input from
+/// another member of the process is already there when it reads it. Publishers wait at the
+/// start barrier for every consumer (and the recorder); at the end the process stays until
+/// the recorder acknowledges the run (its final report), or, without a recorder, until every
+/// consumer of its outputs has left. Progress is reported under every member's code.
+pub fn run_group<T: Transport>(
+    t: &T,
+    g: &Graph,
+    mut blocks: Vec<(usize, Box<dyn Block>)>,
+    clock: Clock,
+    o: &NodeOptions,
+) -> Result<NodeReport, NodeError> {
+    let pos = |b: usize| g.order.iter().position(|&x| x == b).unwrap_or(usize::MAX);
+    blocks.sort_by_key(|(b, _)| pos(*b));
+    let first = blocks.first().map_or(0, |(b, _)| *b);
+    let name = g
+        .process_of(first)
+        .map_or_else(|| g.blocks[first].name.clone(), |p| p.name.clone());
+    let name = name.as_str();
     let rec = usize::from(o.recorder);
-    let mut subs: Vec<AnySub> = Vec::new();
-    for p in &spec.inputs {
-        subs.push(any_subscriber(t, &p.topic, p.kind).map_err(at(name, 0))?);
-    }
-    let mut pubs: Vec<AnyPub> = Vec::new();
-    for p in &spec.outputs {
-        pubs.push(any_publisher(t, &p.topic, p.kind).map_err(at(name, 0))?);
+    let mut members: Vec<Member> = Vec::new();
+    for (b, block) in blocks {
+        let spec = &g.blocks[b];
+        let mut subs: Vec<AnySub> = Vec::new();
+        for p in &spec.inputs {
+            subs.push(any_subscriber(t, &p.topic, p.kind).map_err(at(name, 0))?);
+        }
+        let mut pubs: Vec<AnyPub> = Vec::new();
+        for p in &spec.outputs {
+            pubs.push(any_publisher(t, &p.topic, p.kind).map_err(at(name, 0))?);
+        }
+        members.push(Member {
+            b,
+            run: BlockRun::new(block, clock),
+            subs,
+            pubs,
+            done: false,
+        });
     }
     let mut progress = t
         .publisher(&crate::msg::progress_topic())
@@ -388,17 +432,17 @@ pub fn run_node<T: Transport>(
         None
     });
     let stop = t.stop();
-    for (p, port) in pubs.iter().zip(&spec.outputs) {
-        await_subscribers(
-            p.as_ref(),
-            g.consumers(&port.topic) + rec,
-            stop,
-            BARRIER_TIMEOUT,
-        )
-        .map_err(at(name, 0))?;
+    for m in &members {
+        for (p, port) in m.pubs.iter().zip(&g.blocks[m.b].outputs) {
+            await_subscribers(
+                p.as_ref(),
+                g.consumers(&port.topic) + rec,
+                stop,
+                BARRIER_TIMEOUT,
+            )
+            .map_err(at(name, 0))?;
+        }
     }
-    let mut run = BlockRun::new(block, clock);
-    let code = b as u64;
     let tick_ns = clock.tick_ns;
     let mut pacer = o.realtime.then(|| Pacer::new(tick_ns));
     let mut k: u64 = 0;
@@ -412,48 +456,55 @@ pub fn run_node<T: Transport>(
             .wait_for(k, stop, o.input_timeout)
             .map_err(at(name, k))?;
         for stage in [Stage::Output, Stage::Advance] {
-            let n_in = match stage {
-                Stage::Output => run.output_in.len(),
-                Stage::Advance => run.advance_in.len(),
-            };
-            for j in 0..n_in {
-                let i = match stage {
-                    Stage::Output => run.output_in[j],
-                    Stage::Advance => run.advance_in[j],
+            for m in members.iter_mut().filter(|m| !m.done) {
+                let code = m.b as u64;
+                let n_in = match stage {
+                    Stage::Output => m.run.output_in.len(),
+                    Stage::Advance => m.run.advance_in.len(),
                 };
-                let m = wait_input(
-                    subs[i].as_mut(),
-                    &mut progress,
-                    t,
-                    o,
-                    name,
-                    code,
-                    tick_ns,
-                    k,
-                )?;
-                run.feed(i, &m);
-            }
-            let items = match stage {
-                Stage::Output => run.output(k),
-                Stage::Advance => run.hold(k),
-            };
-            for (port, m) in items {
-                pubs[*port].send(m).map_err(at(name, k))?;
+                for j in 0..n_in {
+                    let i = match stage {
+                        Stage::Output => m.run.output_in[j],
+                        Stage::Advance => m.run.advance_in[j],
+                    };
+                    let msg = wait_input(
+                        m.subs[i].as_mut(),
+                        &mut progress,
+                        t,
+                        o,
+                        name,
+                        code,
+                        tick_ns,
+                        k,
+                    )?;
+                    m.run.feed(i, &msg);
+                }
+                let items = match stage {
+                    Stage::Output => m.run.output(k),
+                    Stage::Advance => m.run.hold(k),
+                };
+                for (port, msg) in items {
+                    m.pubs[*port].send(msg).map_err(at(name, k))?;
+                }
             }
         }
         let overruns = pacer.as_ref().map_or(0, |p| p.overruns);
-        if run.is_last() {
+        for m in members.iter_mut().filter(|m| !m.done && m.run.is_last()) {
+            m.done = true;
+            m.subs.clear();
             report(
                 &mut progress,
-                code,
+                m.b as u64,
                 Header::new(k, tick_ns, true),
                 overruns,
                 0,
             );
-            subs.clear();
+        }
+        if members.iter().all(|m| m.done) {
             if o.recorder {
                 credits.linger(stop, LINGER_TIMEOUT);
             } else {
+                let pubs: Vec<AnyPub> = members.iter_mut().flat_map(|m| m.pubs.drain(..)).collect();
                 crate::node::await_consumers_gone(&pubs, stop, LINGER_TIMEOUT);
             }
             return Ok(NodeReport {
@@ -468,25 +519,31 @@ pub fn run_node<T: Transport>(
             || (k.is_multiple_of(8) && since_report.elapsed_s() > 0.5);
         if due {
             since_report = Stopwatch::start();
-            report(
-                &mut progress,
-                code,
-                Header::new(k, tick_ns, false),
-                overruns,
-                0,
-            );
+            for m in members.iter().filter(|m| !m.done) {
+                report(
+                    &mut progress,
+                    m.b as u64,
+                    Header::new(k, tick_ns, false),
+                    overruns,
+                    0,
+                );
+            }
         }
-        run.advance(k);
+        for m in members.iter_mut().filter(|m| !m.done) {
+            m.run.advance(k);
+        }
         k += 1;
     };
     let result = ticks();
     if result.is_err() {
         // Stopped (Ctrl-C) or failed: tell the recorder that nothing more comes from this
-        // node, and keep the ports until it has taken everything sent and closed the record
-        // (iceoryx2 drops what a subscriber has not taken when its publisher goes away).
+        // process, and keep the ports until it has taken everything sent and closed the
+        // record (iceoryx2 drops what a subscriber has not taken when its publisher goes away).
         let mut h = Header::new(k, tick_ns, true);
         h.flags |= Header::STOPPED;
-        report(&mut progress, code, h, 0, 0);
+        for m in &members {
+            report(&mut progress, m.b as u64, h, 0, 0);
+        }
         if o.recorder {
             credits.linger(&crate::transport::StopFlag::new(), STOP_LINGER);
         }

@@ -374,7 +374,10 @@ async fn supervise(
     // (progress code, instance, binary): the recorder first, then every block of the graph.
     let mut roles: Vec<(u64, String, String)> =
         vec![(RECORDER_NODE, "recorder".into(), "recorder".into())];
-    for (i, b) in g.blocks.iter().enumerate() {
+    // One process per entry of the graph's processes (a `[processes]` group runs its blocks in
+    // one).
+    for p in &g.processes {
+        let b = &g.blocks[p.members[0]];
         if a.external.as_deref() == Some(b.kind.as_str()) {
             errln!(
                 "[launch] waiting for the external {}: python3 examples/python/pd_controller.py --run-id {run_id} --scenario {}",
@@ -383,7 +386,7 @@ async fn supervise(
             );
             continue;
         }
-        roles.push((i as u64, b.name.clone(), format!("{}-node", b.kind)));
+        roles.push((p.code(), p.name.clone(), format!("{}-node", b.kind)));
     }
     let paced = g.instances_of("plant").next().map(|i| i as u64);
 

@@ -801,6 +801,17 @@ pub struct LinkLatency {
 /// Largest delay + jitter of a link  [ticks].
 pub const MAX_LATENCY_TICKS: u64 = 1_000_000;
 
+/// `[processes]`: which block instances of a co-simulation share one process (every other
+/// instance runs in its own). A process runs its blocks in the schedule's order in one thread;
+/// the recorded bytes are the same however the blocks are grouped.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct ProcessesSection {
+    /// Groups of instance names of one block type (`[["controller/1", "controller/2"]]`;
+    /// `"controller/*"` names every instance of the type).
+    pub groups: Vec<Vec<String>>,
+}
+
 /// A whole scenario. `Scenario::default()` is the thesis case of chapter 6 (K_p 20 000,
 /// K_d 28 000, rigid rail, equilibrium start).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -826,6 +837,8 @@ pub struct Scenario {
     pub guideway: GuidewaySection,
     /// `[irregularity]`
     pub irregularity: IrregularitySection,
+    /// `[processes]`
+    pub processes: ProcessesSection,
 }
 
 /// Sections an override may name; anything else is refused before deserialising.
@@ -840,6 +853,7 @@ const SECTIONS: &[&str] = &[
     "latency",
     "guideway",
     "irregularity",
+    "processes",
 ];
 
 impl Scenario {

@@ -300,26 +300,54 @@ fn the_four_magnet_cosimulation_is_the_tick_engine_bit_for_bit() {
         "[model]\nkind = \"guideway\"\n[vehicle]\nmass_kg = 61200\nmagnets_m = [-7.5, -2.5, 2.5, 7.5]\nspeed_m_s = 150\n[guideway]\nspans = 2\nmodes = 3\n[irregularity]\nkind = \"random\"\ncomponents = 50\n[controller]\nkp = 40000\nkd = 56000\n[latency]\nsensor_ticks = 2\n[sim]\nduration_s = 0.05\n",
     )
     .unwrap();
-    let out = dir.path("v.mcap");
-    let r = emslev(&["run", &sc, "--out", &out, "--run-id", "vehbits1"]);
-    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let s = Scenario::load(Some(std::path::Path::new(&sc)), &[]).unwrap();
     let engine = run_engine(&s);
-    let rec = Recording::read(std::path::Path::new(&out)).unwrap();
-    assert_eq!(rec.channels.len(), engine.len());
-    for (topic, msgs) in &engine {
-        let ch = &rec.channels[topic];
-        assert_eq!(ch.messages.len(), msgs.len(), "{topic}");
-        for (i, (m, (_, bytes))) in msgs.iter().zip(&ch.messages).enumerate() {
-            let mut b = Vec::new();
-            encode_any(Encoding::Cdr, m, &mut b);
-            assert_eq!(&b, bytes, "{topic} message {i}");
-        }
-    }
     assert!(engine.contains_key("/magnet/4/voltage") && engine.contains_key("/magnet/3/rail"));
-    assert!(
-        leftovers("vehbits1").is_empty(),
-        "{:?}",
-        leftovers("vehbits1")
-    );
+    // One process per controller (7 processes), then the four controllers in one (4).
+    for (id, group, controllers) in [
+        ("vehbits1", None, 4),
+        ("vehbits2", Some("processes.groups=[[\"controller/*\"]]"), 1),
+    ] {
+        let out = dir.path(&format!("{id}.mcap"));
+        let mut args = vec!["run", sc.as_str(), "--out", &out, "--run-id", id];
+        if let Some(g) = group {
+            args.extend(["--set", g]);
+        }
+        let r = emslev(&args);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert!(r.status.success(), "{err}");
+        assert_eq!(
+            err.matches("started controller-node").count(),
+            controllers,
+            "{err}"
+        );
+        let rec = Recording::read(std::path::Path::new(&out)).unwrap();
+        assert_eq!(rec.channels.len(), engine.len());
+        for (topic, msgs) in &engine {
+            let ch = &rec.channels[topic];
+            assert_eq!(ch.messages.len(), msgs.len(), "{id} {topic}");
+            for (i, (m, (_, bytes))) in msgs.iter().zip(&ch.messages).enumerate() {
+                let mut b = Vec::new();
+                encode_any(Encoding::Cdr, m, &mut b);
+                assert_eq!(&b, bytes, "{id} {topic} message {i}");
+            }
+        }
+        assert!(leftovers(id).is_empty(), "{:?}", leftovers(id));
+    }
+    // A group naming no block, or mixing types, is refused before anything starts.
+    for (g, want) in [
+        (
+            "processes.groups=[[\"controller/9\"]]",
+            "names `controller/9`",
+        ),
+        (
+            "processes.groups=[[\"plant\", \"track\"]]",
+            "blocks of one type",
+        ),
+    ] {
+        let r = emslev(&["run", &sc, "--set", g, "--run-id", "vehbits3"]);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{err}");
+        assert!(err.contains(want), "{err}");
+    }
 }

@@ -164,20 +164,42 @@ fn service_name(topic: &str) -> Result<ServiceName, TransportError> {
     ServiceName::new(&format!("emslev{topic}")).map_err(|e| err("service name", topic, e))
 }
 
+/// Most processes of one run on the topics every process uses (progress, the start
+/// handshake): 16 controllers, plant, track, recorder and the launcher, with room to spare.
+pub const MAX_PROCESSES: usize = 24;
+
+/// Most entries a process sends in the start handshake (its flattened scenario).
+pub const HELLO_DEPTH: usize = 2048;
+
+/// Port limits of a topic: (subscriber buffer, publishers, subscribers, nodes). Per-tick data
+/// has one producer and few consumers; progress has a publisher in every process and the
+/// launcher, the recorder and every process reading it; a handshake topic is read by every
+/// other process.
+fn limits(topic: &str, lossless: bool) -> (usize, usize, usize, usize) {
+    if topic.starts_with("/hello/") {
+        (HELLO_DEPTH, 2, MAX_PROCESSES, MAX_PROCESSES + 8)
+    } else if topic == crate::msg::names::PROGRESS {
+        (16, MAX_PROCESSES, MAX_PROCESSES, MAX_PROCESSES + 8)
+    } else {
+        (if lossless { QUEUE_DEPTH } else { 16 }, 8, 8, 16)
+    }
+}
+
 /// The one place that creates or opens a topic's publish-subscribe service.
 pub fn pubsub_service<M: Message>(
     node: &Node<ipc::Service>,
     topic: &str,
 ) -> Result<PortFactory<ipc::Service, M, ()>, TransportError> {
     let lossless = M::LOSSLESS;
+    let (buffer, pubs, subs, nodes) = limits(topic, lossless);
     node.service_builder(&service_name(topic)?)
         .publish_subscribe::<M>()
         .enable_safe_overflow(!lossless)
-        .subscriber_max_buffer_size(if lossless { QUEUE_DEPTH } else { 16 })
+        .subscriber_max_buffer_size(buffer)
         .history_size(0)
-        .max_publishers(8)
-        .max_subscribers(8)
-        .max_nodes(16)
+        .max_publishers(pubs)
+        .max_subscribers(subs)
+        .max_nodes(nodes)
         .open_or_create()
         .map_err(|e| err("open pub/sub service", topic, e))
 }
@@ -206,11 +228,12 @@ pub fn event_service(
     node: &Node<ipc::Service>,
     topic: &str,
 ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, TransportError> {
+    let (_, pubs, subs, nodes) = limits(topic, true);
     node.service_builder(&service_name(topic)?)
         .event()
-        .max_notifiers(8)
-        .max_listeners(8)
-        .max_nodes(16)
+        .max_notifiers(pubs)
+        .max_listeners(subs)
+        .max_nodes(nodes)
         .open_or_create()
         .map_err(|e| err("open event service", topic, e))
 }
@@ -430,7 +453,7 @@ impl Transport for Iceoryx2 {
         let service = pubsub_service::<M>(&self.node, name)?;
         let subscriber = service
             .subscriber_builder()
-            .buffer_size(if M::LOSSLESS { QUEUE_DEPTH } else { 16 })
+            .buffer_size(limits(name, M::LOSSLESS).0)
             .create()
             .map_err(|e| err("create subscriber", name, e))?;
         let listener = event_service(&self.node, name)?
