@@ -3,7 +3,7 @@
 /// Largest stability map: 16 M cells (each an eigenvalue problem; ~1 GB of output).
 const MAX_MAP_CELLS: usize = 16_000_000;
 
-use crate::{load, plot, print, usage, ScenarioArgs};
+use crate::{load, load_thesis, plot, print, usage, ScenarioArgs};
 use anyhow::{Context, Result};
 use clap::Subcommand;
 use emslev_cosim::analysis::{self, Gains, GridRange, Interval, Linear};
@@ -152,7 +152,7 @@ pub(crate) fn analyze(what: Analyze) -> Result<()> {
         } => irregularity(&load(&a)?, a.json, length_m, step_m, csv),
         Analyze::Guideway { s: a, speeds } => guideway(&load(&a)?, a.json, speeds.clamp(1, 50)),
         Analyze::Equilibrium(a) => {
-            let s = load(&a)?;
+            let s = load_thesis(&a, "analyze equilibrium")?;
             let m = Model::from_scenario(&s);
             let x = m.equilibrium();
             let p = &m.params;
@@ -175,7 +175,7 @@ pub(crate) fn analyze(what: Analyze) -> Result<()> {
             })
         }
         Analyze::Eigen { s: a, open_loop } => {
-            let s = load(&a)?;
+            let s = load_thesis(&a, "analyze eigen")?;
             let m = Model::from_scenario(&s);
             let l = Linear::of(&m);
             let g = if open_loop {
@@ -217,7 +217,7 @@ pub(crate) fn analyze(what: Analyze) -> Result<()> {
             })
         }
         Analyze::Stability { s: a, kd } => {
-            let s = load(&a)?;
+            let s = load_thesis(&a, "analyze stability")?;
             controlled(&s)?;
             let kd = finite_arg("kd", kd.unwrap_or(s.controller.kd))?;
             let l = Linear::of(&Model::from_scenario(&s));
@@ -278,7 +278,7 @@ pub(crate) fn analyze(what: Analyze) -> Result<()> {
             csv,
             png,
         } => {
-            let s = load(&a)?;
+            let s = load_thesis(&a, "analyze stability-map")?;
             controlled(&s)?;
             let l = Linear::of(&Model::from_scenario(&s));
             let cells = kp.n.saturating_mul(kd.n);
@@ -358,7 +358,7 @@ pub(crate) fn analyze(what: Analyze) -> Result<()> {
             })
         }
         Analyze::DelayMargin(a) => {
-            let s = load(&a)?;
+            let s = load_thesis(&a, "analyze delay-margin")?;
             controlled(&s)?;
             let m = Model::from_scenario(&s);
             let l = Linear::of(&m);
@@ -391,7 +391,7 @@ pub(crate) fn analyze(what: Analyze) -> Result<()> {
             past,
             max_duration_s,
         } => {
-            let s = load(&a)?;
+            let s = load_thesis(&a, "analyze hopf")?;
             controlled(&s)?;
             let kd = finite_arg("kd", kd.unwrap_or(s.controller.kd))?;
             if !(past.is_finite() && past > 0.0 && past < 1.0) {

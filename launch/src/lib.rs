@@ -171,3 +171,15 @@ pub(crate) fn print(json_mode: bool, v: &Value, text: impl FnOnce() -> String) -
 pub(crate) fn load(s: &ScenarioArgs) -> Result<Scenario> {
     s.load().map_err(usage)
 }
+
+/// Loads a scenario for a command built on the thesis's one-magnet model; the guideway model
+/// (several magnets, a modal track) is refused by name with the commands that take it.
+pub(crate) fn load_thesis(s: &ScenarioArgs, command: &str) -> Result<Scenario> {
+    let sc = load(s)?;
+    if sc.model.kind == emslev_cosim::ModelKind::Guideway {
+        return Err(usage(format!(
+            "{command} works on the thesis's models (rigid-fixed-current, rigid, coupled); for model.kind = \"guideway\" use `emslev simulate --engine tick`, `emslev run`, `emslev study speed` or `emslev analyze guideway`"
+        )));
+    }
+    Ok(sc)
+}

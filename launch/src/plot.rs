@@ -672,3 +672,128 @@ pub(crate) fn command(mcap: &Path, out: &Path) -> Result<()> {
     );
     Ok(())
 }
+
+/// `study speed`: the dynamic amplification and the worst magnet's largest gap deviation
+/// against speed, the critical speeds 2 f₁ L / i marked.
+pub fn speed_study_png(
+    rows: &[emslev_cosim::study::SpeedRow],
+    critical_m_s: &[f64],
+    path: &Path,
+) -> Result<()> {
+    register_font();
+    let daf: Vec<(f64, f64)> = rows
+        .iter()
+        .filter(|r| r.amplification.is_finite())
+        .map(|r| (r.speed_kmh, r.amplification))
+        .collect();
+    let dev: Vec<(f64, f64)> = rows
+        .iter()
+        .map(|r| {
+            (
+                r.speed_kmh,
+                r.max_gap_deviation_m.iter().copied().fold(0.0, f64::max) * 1e3,
+            )
+        })
+        .filter(|p| p.1.is_finite())
+        .collect();
+    let x_hi = rows.iter().map(|r| r.speed_kmh).fold(1.0f64, f64::max) * 1.02;
+    let y1 = daf.iter().map(|p| p.1).fold(1.2f64, f64::max) * 1.1;
+    let y2 = dev.iter().map(|p| p.1).fold(0.1f64, f64::max) * 1.1;
+    let root = BitMapBackend::new(path, (1000, 650)).into_drawing_area();
+    root.fill(&WHITE).map_err(draw_err)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            "Speed study: guideway amplification and gap deviation",
+            ("sans-serif", 22),
+        )
+        .margin(15)
+        .x_label_area_size(50)
+        .y_label_area_size(70)
+        .right_y_label_area_size(70)
+        .build_cartesian_2d(0.0..x_hi, 0.0..y1)
+        .map_err(draw_err)?
+        .set_secondary_coord(0.0..x_hi, 0.0..y2);
+    chart
+        .configure_mesh()
+        .x_desc("speed  [km/h]")
+        .y_desc("dynamic amplification (mid-span)")
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 16))
+        .draw()
+        .map_err(draw_err)?;
+    chart
+        .configure_secondary_axes()
+        .y_desc("largest |gap − target|, worst magnet  [mm]")
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 16))
+        .draw()
+        .map_err(draw_err)?;
+    let marks: Vec<f64> = critical_m_s
+        .iter()
+        .map(|c| c * 3.6)
+        .filter(|x| *x <= x_hi)
+        .collect();
+    for (i, &x) in marks.iter().enumerate() {
+        let series = chart
+            .draw_series(DashedLineSeries::new(
+                vec![(x, 0.0), (x, y1)],
+                6,
+                4,
+                BLACK.mix(0.5).stroke_width(1),
+            ))
+            .map_err(draw_err)?;
+        if i == 0 {
+            series
+                .label("critical speeds 2f₁L/i")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], BLACK.mix(0.5)));
+        }
+    }
+    let ended: Vec<(f64, f64)> = rows
+        .iter()
+        .filter(|r| r.event.is_some())
+        .map(|r| {
+            (
+                r.speed_kmh,
+                r.max_gap_deviation_m.iter().copied().fold(0.0, f64::max) * 1e3,
+            )
+        })
+        .collect();
+    if !ended.is_empty() {
+        chart
+            .draw_secondary_series(
+                ended
+                    .iter()
+                    .map(|p| Cross::new((p.0, p.1.min(y2)), 7, BLACK.stroke_width(2))),
+            )
+            .map_err(draw_err)?
+            .label("run ended by an event (rail contact, falling away)")
+            .legend(|(x, y)| Cross::new((x + 7, y), 5, BLACK.stroke_width(2)));
+    }
+    chart
+        .draw_series(LineSeries::new(daf.clone(), BLUE.stroke_width(2)))
+        .map_err(draw_err)?
+        .label("amplification")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], BLUE.stroke_width(2)));
+    chart
+        .draw_series(daf.iter().map(|p| Circle::new(*p, 3, BLUE.filled())))
+        .map_err(draw_err)?;
+    chart
+        .draw_secondary_series(LineSeries::new(dev.clone(), RED.stroke_width(2)))
+        .map_err(draw_err)?
+        .label("gap deviation (right axis)")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], RED.stroke_width(2)));
+    chart
+        .draw_secondary_series(dev.iter().map(|p| Circle::new(*p, 3, RED.filled())))
+        .map_err(draw_err)?;
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .position(SeriesLabelPosition::UpperLeft)
+        .draw()
+        .map_err(draw_err)?;
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}

@@ -22,9 +22,10 @@ pub struct SimulateArgs {
     /// Scenario.
     #[command(flatten)]
     pub s: ScenarioArgs,
-    /// Solver.
-    #[arg(long, value_enum, default_value_t = EngineArg::Reference)]
-    pub engine: EngineArg,
+    /// Solver (default: reference; tick for the guideway model, which only the tick engine
+    /// and the co-simulation run).
+    #[arg(long, value_enum)]
+    pub engine: Option<EngineArg>,
     /// Write t, z, ż, w, ẇ, i, u, gap, force as CSV.
     #[arg(long, value_name = "FILE")]
     pub csv: Option<PathBuf>,
@@ -103,10 +104,18 @@ pub(crate) fn simulate(a: SimulateArgs) -> Result<()> {
             a.sample_s
         )));
     }
+    let guideway = s.model.kind == emslev_cosim::ModelKind::Guideway;
     let engine = match a.engine {
-        EngineArg::Reference => Engine::Reference,
-        EngineArg::Tick => Engine::Tick,
+        Some(EngineArg::Reference) => Engine::Reference,
+        Some(EngineArg::Tick) => Engine::Tick,
+        None if guideway => Engine::Tick,
+        None => Engine::Reference,
     };
+    if engine == Engine::Reference && s.model.kind == emslev_cosim::ModelKind::Guideway {
+        return Err(usage(
+            "the reference engine integrates the thesis's models; the guideway model runs in the tick engine (--engine tick) and the co-simulation (emslev run)",
+        ));
+    }
     let opts = SimOptions {
         engine,
         sample_s: a.csv.as_ref().map(|_| a.sample_s),

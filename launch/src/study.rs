@@ -2,7 +2,7 @@
 
 use crate::analyze::controlled;
 use crate::simulate::{engine_of, EngineArg};
-use crate::{load, plot, print, usage, ScenarioArgs};
+use crate::{load, load_thesis, plot, print, usage, ScenarioArgs};
 use anyhow::{Context, Result};
 use clap::Subcommand;
 use emslev_cosim::analysis::GridRange;
@@ -93,6 +93,28 @@ pub enum Study {
         #[arg(long, value_name = "FILE")]
         csv: Option<PathBuf>,
     },
+    /// A vehicle of the guideway model (`model.kind = "guideway"`) at each speed, in the tick
+    /// engine (the co-simulation's exact semantics), in parallel: the guideway's dynamic
+    /// amplification of the watched span's mid-span deflection, per magnet the largest gap
+    /// deviation and peak current, the car body's vertical acceleration (rms, peak,
+    /// Sperling's W_z) and any event (rail contact, falling away). Shardable like `sweep`.
+    Speed {
+        /// Scenario (`model.kind = "guideway"`).
+        #[command(flatten)]
+        s: ScenarioArgs,
+        /// Speeds START:END:N [km/h].
+        #[arg(long, value_name = "A:B:N", default_value = "0:1000:11")]
+        speed: GridRange,
+        /// Write one CSV row per speed.
+        #[arg(long, value_name = "FILE")]
+        csv: Option<PathBuf>,
+        /// Draw amplification and gap deviation against speed, critical speeds marked.
+        #[arg(long, value_name = "FILE")]
+        png: Option<PathBuf>,
+        /// Run only the speeds with index % N == I.
+        #[arg(long, value_name = "I/N")]
+        shard: Option<String>,
+    },
     /// Batch runs over a grid of any scenario keys; one CSV row of metrics per point.
     /// Resumable (points already in the CSV are skipped) and shardable for a batch scheduler.
     Sweep {
@@ -116,6 +138,13 @@ pub enum Study {
 
 pub(crate) fn study(what: Study) -> Result<()> {
     match what {
+        Study::Speed {
+            s: a,
+            speed,
+            csv,
+            png,
+            shard,
+        } => speed_study(&a, speed, csv, png, shard.as_deref()),
         Study::MovingLoad {
             s: a,
             speed_kmh,
@@ -130,7 +159,7 @@ pub(crate) fn study(what: Study) -> Result<()> {
             engine,
             png,
         } => {
-            let s = load(&a)?;
+            let s = load_thesis(&a, "study basin")?;
             controlled(&s)?;
             let b = emslev_cosim::study::basin(&s, gap, gap_rate, engine_of(engine))?;
             if let Some(p) = &png {
@@ -164,7 +193,7 @@ pub(crate) fn study(what: Study) -> Result<()> {
             sample_s,
             png,
         } => {
-            let s = load(&a)?;
+            let s = load_thesis(&a, "study delay")?;
             controlled(&s)?;
             if !(sample_s.is_finite() && sample_s >= s.sim.tick_s) {
                 return Err(usage(format!(
@@ -223,7 +252,7 @@ pub(crate) fn study(what: Study) -> Result<()> {
             duration_s,
             png,
         } => {
-            let s = load(&a)?;
+            let s = load_thesis(&a, "study interaction")?;
             controlled(&s)?;
             if !(duration_s.is_finite() && duration_s > 0.0) {
                 return Err(usage(format!(
@@ -272,6 +301,176 @@ pub(crate) fn study(what: Study) -> Result<()> {
     }
 }
 
+/// `--shard I/N` as (I, N).
+fn parse_shard(shard: Option<&str>) -> Result<(usize, usize)> {
+    match shard {
+        None => Ok((0, 1)),
+        Some(t) => {
+            let bad = || usage(format!("--shard {t}: expected I/N with 0 <= I < N"));
+            let (i, n) = t.split_once('/').ok_or_else(bad)?;
+            let (i, n): (usize, usize) =
+                (i.parse().map_err(|_| bad())?, n.parse().map_err(|_| bad())?);
+            if n == 0 || i >= n {
+                return Err(bad());
+            }
+            Ok((i, n))
+        }
+    }
+}
+
+/// Most speeds of one speed study.
+const MAX_SPEEDS: usize = 10_000;
+
+/// `emslev study speed`.
+fn speed_study(
+    a: &ScenarioArgs,
+    speeds: GridRange,
+    csv: Option<PathBuf>,
+    png: Option<PathBuf>,
+    shard: Option<&str>,
+) -> Result<()> {
+    use rayon::prelude::*;
+    let s = load(a)?;
+    if s.model.kind != emslev_cosim::ModelKind::Guideway {
+        return Err(usage(format!(
+            "study speed runs the guideway model; this scenario's model.kind is `{}` (set model.kind = \"guideway\")",
+            s.model.kind.name()
+        )));
+    }
+    let (si, sn) = parse_shard(shard)?;
+    if speeds.n > MAX_SPEEDS {
+        return Err(usage(format!(
+            "--speed: {} speeds; at most {MAX_SPEEDS}",
+            speeds.n
+        )));
+    }
+    let v: Vec<(usize, f64)> = (0..speeds.n)
+        .filter(|i| i % sn == si)
+        .map(|i| (i, speeds.at(i) / 3.6))
+        .collect();
+    for &(_, x) in &v {
+        if !(x.is_finite() && (0.0..=2000.0).contains(&x)) {
+            return Err(usage(format!(
+                "--speed: {} km/h is outside 0 to 7200 km/h",
+                x * 3.6
+            )));
+        }
+        let mut t = s.clone();
+        t.vehicle.speed_m_s = x;
+        t.validate().map_err(usage)?;
+    }
+    let total = v.len();
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let rows: Vec<(usize, emslev_cosim::study::SpeedRow)> = v
+        .par_iter()
+        .map(|&(i, x)| -> Result<_> {
+            let r = emslev_cosim::study::speed_point(&s, x)?;
+            let c = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
+            eprintln!(
+                "speed: {c}/{total} done ({:.1} km/h: amplification {:.4}{})",
+                r.speed_kmh,
+                r.amplification,
+                r.event
+                    .as_ref()
+                    .map_or(String::new(), |(e, t)| format!(", {e} at {t:.4} s"))
+            );
+            Ok((i, r))
+        })
+        .collect::<Result<_>>()?;
+    let n = s.vehicle.magnets_m.len();
+    let f1 =
+        emslev_cosim::vehicle::TrackModes::of(&s).omega_rad_s[0] / (2.0 * std::f64::consts::PI);
+    let critical = emslev_cosim::guideway::critical_speeds(f1, s.guideway.span_m, 4);
+    if let Some(p) = &csv {
+        let mut t = String::from(
+            "index,speed_kmh,speed_m_s,max_deflection_m,static_deflection_m,amplification",
+        );
+        for j in 1..=n {
+            t += &format!(",max_gap_deviation_{j}_m,peak_current_{j}_a");
+        }
+        t += ",acc_rms_m_s2,acc_peak_m_s2,sperling_wz,event,event_t_s,duration_s\n";
+        for (i, r) in &rows {
+            t += &format!(
+                "{i},{},{},{},{},{}",
+                r.speed_kmh,
+                r.speed_m_s,
+                r.max_deflection_m,
+                r.static_deflection_m,
+                r.amplification
+            );
+            for j in 0..n {
+                t += &format!(",{},{}", r.max_gap_deviation_m[j], r.peak_current_a[j]);
+            }
+            t += &format!(
+                ",{},{},{},{},{},{}\n",
+                r.acc_rms_m_s2,
+                r.acc_peak_m_s2,
+                r.sperling_wz,
+                r.event.as_ref().map_or("", |e| e.0.as_str()),
+                r.event.as_ref().map_or(String::new(), |e| e.1.to_string()),
+                r.duration_s
+            );
+        }
+        std::fs::write(p, t).with_context(|| format!("writing {}", p.display()))?;
+    }
+    if let Some(p) = &png {
+        plot::speed_study_png(
+            &rows.iter().map(|r| r.1.clone()).collect::<Vec<_>>(),
+            &critical,
+            p,
+        )?;
+    }
+    let value = json!({
+        "magnets": n,
+        "span_m": s.guideway.span_m,
+        "spans": s.guideway.spans,
+        "layout": format!("{:?}", s.guideway.layout),
+        "modes": s.guideway.modes,
+        "first_frequency_hz": f1,
+        "critical_speeds_kmh": critical.iter().map(|c| c * 3.6).collect::<Vec<_>>(),
+        "shard": format!("{si}/{sn}"),
+        "points": rows.iter().map(|r| &r.1).collect::<Vec<_>>(),
+    });
+    print(a.json, &value, || {
+        let mut t = format!(
+            "vehicle of {n} magnets over {} spans of {} m ({:?}, {} modes; f₁ {:.3} Hz; critical speeds 2f₁L/i: {})\n  speed km/h  amplification  max gap dev mm (worst magnet)  peak A   acc rms  acc peak m/s²   Wz   event\n",
+            s.guideway.spans,
+            s.guideway.span_m,
+            s.guideway.layout,
+            s.guideway.modes,
+            f1,
+            critical.iter().map(|c| format!("{:.0}", c * 3.6)).collect::<Vec<_>>().join(", ") + " km/h"
+        );
+        for (_, r) in &rows {
+            let (jw, dw) = r
+                .max_gap_deviation_m
+                .iter()
+                .enumerate()
+                .fold((0, 0.0f64), |b, (j, &d)| if d > b.1 { (j, d) } else { b });
+            t +=
+                &format!(
+                "  {:>9.1} {:>13.4} {:>14.4} (magnet {}) {:>12.3} {:>9.4} {:>10.4} {:>6.3}   {}\n",
+                r.speed_kmh,
+                r.amplification,
+                dw * 1e3,
+                jw + 1,
+                r.peak_current_a.iter().copied().fold(0.0, f64::max),
+                r.acc_rms_m_s2,
+                r.acc_peak_m_s2,
+                r.sperling_wz,
+                r.event.as_ref().map_or("none".to_string(), |(e, t)| format!("{e} at {t:.4} s"))
+            );
+        }
+        if let Some(p) = &csv {
+            t += &format!("csv: {}\n", p.display());
+        }
+        if let Some(p) = &png {
+            t += &format!("png: {}\n", p.display());
+        }
+        t
+    })
+}
+
 fn sweep(
     a: &ScenarioArgs,
     axes: &[emslev_cosim::study::SweepAxis],
@@ -281,7 +480,7 @@ fn sweep(
 ) -> Result<()> {
     use rayon::prelude::*;
     use std::io::Write;
-    let base = load(a)?;
+    let base = load_thesis(a, "study sweep")?;
     let text = base.to_toml();
     let (si, sn) = match shard {
         None => (0, 1),
