@@ -351,3 +351,168 @@ fn the_four_magnet_cosimulation_is_the_tick_engine_bit_for_bit() {
         assert!(err.contains(want), "{err}");
     }
 }
+
+/// Frýba's mid-span deflection of an undamped simply supported span under a constant force F
+/// crossing at v (the series of the test above).
+fn fryba_mid(f: f64, l: f64, ei: f64, mp: f64, v: f64, t: f64) -> f64 {
+    let w1 = (PI / l).powi(2) * (ei / mp).sqrt();
+    let alpha = v / (2.0 * (w1 / (2.0 * PI)) * l);
+    let om = PI * v / l;
+    (1..=99)
+        .step_by(2)
+        .map(|n| {
+            let n = n as f64;
+            (n * PI / 2.0).sin() / (n * n * (n * n - alpha * alpha))
+                * ((n * om * t).sin() - alpha / n * (n * n * w1 * t).sin())
+        })
+        .sum::<f64>()
+        * 2.0
+        * f
+        * l.powi(3)
+        / (PI.powi(4) * ei)
+}
+
+/// The load's place held over a tick is a first-order error: halving the tick halves the
+/// largest deviation from Frýba's series (α = 0.3, 12 modes, ticks 80, 40, 20 µs).
+#[test]
+fn the_held_load_place_converges_at_first_order_in_the_tick() {
+    let (l, ei, mp, mass) = (30.0f64, 7.2516e10f64, 1941.72f64, 15300.0f64);
+    let w1 = (PI / l).powi(2) * (ei / mp).sqrt();
+    let v = 0.3 * 2.0 * (w1 / (2.0 * PI)) * l;
+    let errs: Vec<f64> = [8e-5, 4e-5, 2e-5]
+        .iter()
+        .map(|&h| {
+            let s = scenario(&[
+                "model.kind=guideway",
+                "vehicle.kind=moving-force",
+                &format!("vehicle.mass_kg={mass}"),
+                &format!("vehicle.speed_m_s={v}"),
+                "vehicle.entry_m=0",
+                &format!("guideway.bending_stiffness_n_m2={ei}"),
+                &format!("guideway.mass_per_m_kg={mp}"),
+                "guideway.modes=12",
+                "guideway.damping_ratio=0",
+                &format!("sim.tick_s={h}"),
+                "sim.duration_s=10",
+            ]);
+            let run = run_engine(&s);
+            let watch: Vec<TrackWatchMsg> = series(&run, names::TRACK_WATCH);
+            watch
+                .iter()
+                .map(|m| {
+                    let t = m.header.time_ns as f64 * 1e-9;
+                    (m.deflection_m - fryba_mid(mass * 9.81, l, ei, mp, v, t)).abs()
+                })
+                .fold(0.0, f64::max)
+        })
+        .collect();
+    for w in errs.windows(2) {
+        let ratio = w[0] / w[1];
+        assert!((1.6..2.5).contains(&ratio), "{errs:?}");
+    }
+}
+
+/// `emslev study speed`: one row per speed with every magnet, CSV columns per magnet, shards
+/// that split the speeds, and the amplification of a moving force against Frýba's series
+/// (its largest mid-span deflection while crossing over FL³/48EI).
+#[test]
+fn study_speed_reports_every_magnet_and_frybas_amplification() {
+    let dir = TempDir::new("study-speed");
+    let csv = dir.path("speed.csv");
+    let png = dir.path("speed.png");
+    let v = emslev_json(&[
+        "study",
+        "speed",
+        "--set",
+        "model.kind=guideway",
+        "--set",
+        "vehicle.mass_kg=61200",
+        "--set",
+        "vehicle.magnets_m=[-7.5, -2.5, 2.5, 7.5]",
+        "--set",
+        "guideway.spans=3",
+        "--set",
+        "guideway.modes=3",
+        "--set",
+        "controller.kp=40000",
+        "--set",
+        "controller.kd=56000",
+        "--set",
+        "sim.duration_s=1",
+        "--speed",
+        "0:400:3",
+        "--csv",
+        &csv,
+        "--png",
+        &png,
+    ]);
+    let pts = v["points"].as_array().unwrap();
+    assert_eq!(pts.len(), 3);
+    for p in pts {
+        assert_eq!(p["max_gap_deviation_m"].as_array().unwrap().len(), 4);
+        assert_eq!(p["peak_current_a"].as_array().unwrap().len(), 4);
+        assert!(p["event"].is_null(), "{p}");
+    }
+    // Standing on span 1, the vehicle never loads the watched middle span.
+    assert!(pts[0]["amplification"].is_null());
+    let daf = pts[2]["amplification"].as_f64().unwrap();
+    assert!(daf > 1.0 && daf < 2.0, "{daf}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert!(text
+        .lines()
+        .next()
+        .unwrap()
+        .contains("max_gap_deviation_4_m,peak_current_4_a"));
+    assert_eq!(text.lines().count(), 4);
+    assert!(std::fs::metadata(&png).unwrap().len() > 10_000);
+    let shard = emslev_json(&[
+        "study",
+        "speed",
+        "--set",
+        "model.kind=guideway",
+        "--set",
+        "sim.duration_s=0.05",
+        "--speed",
+        "10:30:3",
+        "--shard",
+        "1/2",
+    ]);
+    let sp = shard["points"].as_array().unwrap();
+    assert_eq!(sp.len(), 1);
+    assert!((sp[0]["speed_kmh"].as_f64().unwrap() - 20.0).abs() < 1e-9);
+    // A moving force over one undamped span, α = 0.4: Frýba's amplification.
+    let (l, ei, mp, mass) = (30.0f64, 7.2516e10f64, 1941.72f64, 20000.0f64);
+    let w1 = (PI / l).powi(2) * (ei / mp).sqrt();
+    let speed = 0.4 * 2.0 * (w1 / (2.0 * PI)) * l;
+    let f = mass * 9.81;
+    let t_cross = l / speed;
+    let fryba = (0..=20_000)
+        .map(|i| fryba_mid(f, l, ei, mp, speed, t_cross * i as f64 / 20_000.0))
+        .fold(0.0, f64::max)
+        / (f * l.powi(3) / (48.0 * ei));
+    let kmh = format!("{0}:{0}:1", speed * 3.6);
+    let v = emslev_json(&[
+        "study",
+        "speed",
+        "--set",
+        "model.kind=guideway",
+        "--set",
+        "vehicle.kind=moving-force",
+        "--set",
+        &format!("vehicle.mass_kg={mass}"),
+        "--set",
+        "guideway.modes=15",
+        "--set",
+        "guideway.damping_ratio=0",
+        "--set",
+        "sim.duration_s=5",
+        "--speed",
+        &kmh,
+    ]);
+    let got = v["points"][0]["amplification"].as_f64().unwrap();
+    assert!((got / fryba - 1.0).abs() < 3e-3, "{got} vs Frýba {fryba}");
+    // A scenario of another model is refused by name.
+    let r = emslev(&["study", "speed", "--speed", "0:10:2"]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("model.kind"));
+}
