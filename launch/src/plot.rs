@@ -648,6 +648,32 @@ pub fn interaction_png(
 /// (evenly spaced ticks), so any record length draws in bounded memory.
 pub(crate) fn command(mcap: &Path, out: &Path) -> Result<()> {
     use emslev_cosim::replay::Decimator;
+    // A guideway record (one channel per magnet) gets its per-magnet plots.
+    let seen = std::cell::Cell::new(0u32);
+    let mut guideway = false;
+    let probe = emslev_cosim::log::Recording::scan_until(
+        mcap,
+        &mut |c, _, _| {
+            seen.set(seen.get() + 1);
+            guideway |= c.topic == emslev_cosim::msg::names::MAGNET1_STATE;
+        },
+        &|| seen.get() >= 200,
+    )
+    .map_err(crate::usage)?;
+    if guideway {
+        let ticks = emslev_cosim::replay::scenario_of(&probe, &[])
+            .map(|s| s.ticks())
+            .unwrap_or(3000);
+        let (g, read, name) = read_guideway(mcap, (ticks / 3000).max(1))?;
+        draw_guideway(&name, &g, out)?;
+        println!(
+            "{} drawn from {} ({read} ticks, {} magnets)",
+            out.display(),
+            mcap.display(),
+            g.magnets.len()
+        );
+        return Ok(());
+    }
     let mut samples = Decimator::new(4000);
     let mut sensor = Decimator::new(4000);
     let mut ticks = 0u64;
@@ -793,6 +819,213 @@ pub fn speed_study_png(
         .position(SeriesLabelPosition::UpperLeft)
         .draw()
         .map_err(draw_err)?;
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// One magnet's sample: (t, gap, current, voltage, force).
+type MagnetPoint = (f64, f64, f64, f64, f64);
+
+/// What a guideway record holds per tick, decimated for drawing.
+#[derive(Default)]
+struct GuidewaySeries {
+    /// Per magnet.
+    magnets: Vec<Vec<MagnetPoint>>,
+    /// Per magnet: (t, deflection, irregularity) under it.
+    rail: Vec<Vec<(f64, f64, f64)>>,
+    /// (t, heave, pitch).
+    body: Vec<(f64, f64, f64)>,
+    /// (t, mid-span deflection of the watched span).
+    watch: Vec<(f64, f64)>,
+}
+
+/// Every `every`-th tick of a guideway record (per magnet and per topic), in one pass.
+fn read_guideway(mcap: &Path, every: u64) -> Result<(GuidewaySeries, u64, String)> {
+    use emslev_cosim::codec::{decode, Encoding};
+    use emslev_cosim::msg::{PlantStateMsg, RailMsg, TrackWatchMsg, VehicleStateMsg};
+    let mut g = GuidewaySeries::default();
+    let mut ticks = 0u64;
+    let magnet_of = |topic: &str, what: &str| -> Option<usize> {
+        let rest = topic.strip_prefix("/magnet/")?;
+        let (j, w) = rest.split_once('/')?;
+        (w == what).then(|| j.parse::<usize>().ok()).flatten()
+    };
+    let rec = emslev_cosim::log::Recording::scan(mcap, &mut |c, _t, data| {
+        let Some(enc) = Encoding::from_message_encoding(&c.data.encoding) else {
+            return;
+        };
+        if let Some(j) = magnet_of(c.topic, "state").filter(|j| (1..=64).contains(j)) {
+            if let Ok(m) = decode::<PlantStateMsg>(enc, data) {
+                if j == 1 {
+                    ticks += 1;
+                }
+                if m.header.tick.is_multiple_of(every) {
+                    if g.magnets.len() < j {
+                        g.magnets.resize(j, Vec::new());
+                    }
+                    g.magnets[j - 1].push((
+                        m.header.time_ns as f64 * 1e-9,
+                        m.gap_m,
+                        m.current_a,
+                        m.voltage_v,
+                        m.force_n,
+                    ));
+                }
+            }
+        } else if let Some(j) = magnet_of(c.topic, "rail").filter(|j| (1..=64).contains(j)) {
+            if let Ok(m) = decode::<RailMsg>(enc, data) {
+                if m.header.tick.is_multiple_of(every) {
+                    if g.rail.len() < j {
+                        g.rail.resize(j, Vec::new());
+                    }
+                    g.rail[j - 1].push((
+                        m.header.time_ns as f64 * 1e-9,
+                        m.deflection_m,
+                        m.irregularity_m,
+                    ));
+                }
+            }
+        } else if c.topic == emslev_cosim::msg::names::VEHICLE_STATE {
+            if let Ok(m) = decode::<VehicleStateMsg>(enc, data) {
+                if m.header.tick.is_multiple_of(every) {
+                    g.body
+                        .push((m.header.time_ns as f64 * 1e-9, m.heave_m, m.pitch_rad));
+                }
+            }
+        } else if c.topic == emslev_cosim::msg::names::TRACK_WATCH {
+            if let Ok(m) = decode::<TrackWatchMsg>(enc, data) {
+                if m.header.tick.is_multiple_of(every) {
+                    g.watch
+                        .push((m.header.time_ns as f64 * 1e-9, m.deflection_m));
+                }
+            }
+        }
+    })
+    .map_err(crate::usage)?;
+    let rec = rec.trusted().map_err(crate::usage)?;
+    Ok((g, ticks, rec.path.clone()))
+}
+
+/// A guideway record: per magnet gap, current, voltage and force, the rail under each magnet
+/// (deflection and irregularity), the car body's heave and pitch, and the watched span's
+/// mid-span deflection, against simulated time.
+fn draw_guideway(name: &str, g: &GuidewaySeries, path: &Path) -> Result<()> {
+    register_font();
+    if g.magnets.iter().all(Vec::is_empty) {
+        return Err(anyhow!("{name}: no /magnet/j/state samples to draw"));
+    }
+    let t_hi = g
+        .magnets
+        .iter()
+        .flat_map(|m| m.last().map(|x| x.0))
+        .fold(1e-9f64, f64::max);
+    let root = BitMapBackend::new(path, (1400, 1200)).into_drawing_area();
+    root.fill(&WHITE).map_err(draw_err)?;
+    let (title, body) = root.split_vertically(40);
+    title
+        .titled(
+            &format!("{name}: {} magnets", g.magnets.len()),
+            ("sans-serif", 22),
+        )
+        .map_err(draw_err)?;
+    let panels = body.split_evenly((3, 2));
+    let colours = [&BLUE, &RED, &GREEN, &MAGENTA, &CYAN, &BLACK];
+    type Line = (String, Vec<(f64, f64)>);
+    let draw = |area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
+                label: &str,
+                lines: Vec<Line>|
+     -> Result<()> {
+        let finite = lines
+            .iter()
+            .flat_map(|l| l.1.iter().map(|p| p.1))
+            .filter(|v| v.is_finite());
+        let (lo, hi) = finite.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
+            (l.min(v), h.max(v))
+        });
+        let (lo, hi) = if lo.is_finite() && hi > lo {
+            let pad = 0.05 * (hi - lo);
+            (lo - pad, hi + pad)
+        } else if lo.is_finite() {
+            (lo - 1.0, lo + 1.0)
+        } else {
+            (-1.0, 1.0)
+        };
+        let mut c = ChartBuilder::on(area)
+            .margin(10)
+            .x_label_area_size(35)
+            .y_label_area_size(70)
+            .build_cartesian_2d(0.0..t_hi, lo..hi)
+            .map_err(draw_err)?;
+        c.configure_mesh()
+            .x_desc("t  [s]")
+            .y_desc(label)
+            .label_style(("sans-serif", 12))
+            .axis_desc_style(("sans-serif", 14))
+            .draw()
+            .map_err(draw_err)?;
+        for (i, (name, pts)) in lines.into_iter().enumerate() {
+            let col = colours[i % colours.len()];
+            let pts: Vec<(f64, f64)> = pts.into_iter().filter(|p| p.1.is_finite()).collect();
+            c.draw_series(LineSeries::new(pts, col.stroke_width(1)))
+                .map_err(draw_err)?
+                .label(name)
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 15, y)], col.stroke_width(2))
+                });
+        }
+        c.configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 12))
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()
+            .map_err(draw_err)?;
+        Ok(())
+    };
+    let per_magnet = |f: fn(&MagnetPoint) -> f64| -> Vec<Line> {
+        g.magnets
+            .iter()
+            .enumerate()
+            .map(|(j, m)| {
+                (
+                    format!("magnet {}", j + 1),
+                    m.iter().map(|x| (x.0, f(x))).collect(),
+                )
+            })
+            .collect()
+    };
+    draw(&panels[0], "gap  [mm]", per_magnet(|x| x.1 * 1e3))?;
+    draw(&panels[1], "current  [A]", per_magnet(|x| x.2))?;
+    draw(&panels[2], "voltage  [V]", per_magnet(|x| x.3))?;
+    draw(&panels[3], "force  [kN]", per_magnet(|x| x.4 * 1e-3))?;
+    let rail: Vec<Line> = g
+        .rail
+        .iter()
+        .enumerate()
+        .map(|(j, r)| {
+            (
+                format!("rail under magnet {} (w + p)", j + 1),
+                r.iter().map(|x| (x.0, (x.1 + x.2) * 1e3)).collect(),
+            )
+        })
+        .collect();
+    draw(&panels[4], "rail position  [mm]", rail)?;
+    let mut body_lines: Vec<Line> = vec![
+        (
+            "body heave [mm]".into(),
+            g.body.iter().map(|x| (x.0, x.1 * 1e3)).collect(),
+        ),
+        (
+            "body pitch [mrad]".into(),
+            g.body.iter().map(|x| (x.0, x.2 * 1e3)).collect(),
+        ),
+    ];
+    body_lines.push((
+        "watched mid-span deflection [mm]".into(),
+        g.watch.iter().map(|x| (x.0, x.1 * 1e3)).collect(),
+    ));
+    draw(&panels[5], "body and span", body_lines)?;
     root.present()
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(())

@@ -333,6 +333,16 @@ fn the_four_magnet_cosimulation_is_the_tick_engine_bit_for_bit() {
             }
         }
         assert!(leftovers(id).is_empty(), "{:?}", leftovers(id));
+        // The record replays: every block re-driven bit for bit, the plot per magnet.
+        for node in ["plant", "track", "controller/3"] {
+            let d = emslev_json(&["replay", "drive", &out, "--node", node]);
+            assert_eq!(d["identical"], true, "{id} {node}: {d}");
+        }
+        let png = dir.path(&format!("{id}.png"));
+        let p = emslev(&["plot", &out, "--out", &png]);
+        assert!(p.status.success(), "{}", String::from_utf8_lossy(&p.stderr));
+        assert!(String::from_utf8_lossy(&p.stdout).contains("4 magnets"));
+        assert!(std::fs::metadata(&png).unwrap().len() > 20_000);
     }
     // A group naming no block, or mixing types, is refused before anything starts.
     for (g, want) in [
