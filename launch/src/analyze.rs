@@ -61,6 +61,22 @@ pub enum Analyze {
     /// Exact delay margin of the linearised loop with the delay on the controller output,
     /// beside the chapter-9 Taylor approximation.
     DelayMargin(ScenarioArgs),
+    /// Linear stability of the guideway model's vehicle standing at `vehicle.entry_m`: the
+    /// eigenvalues of the whole loop (body in heave and pitch, every magnet's current and
+    /// controller, every mode of the beams it stands on) at its fixed point; with `--gain`,
+    /// the intervals of one scenario value where the loop is stable (the spectral abscissa
+    /// swept over the grid and bisected at every sign change).
+    Standing {
+        /// Scenario (`model.kind = "guideway"`).
+        #[command(flatten)]
+        s: ScenarioArgs,
+        /// A scenario value KEY=A:B:N to sweep, e.g. --gain controller.kd=5000:100000:40.
+        #[arg(long, value_name = "KEY=A:B:N")]
+        gain: Option<emslev_cosim::study::SweepAxis>,
+        /// How many eigenvalues to print (rightmost first).
+        #[arg(long, default_value_t = 12)]
+        show: usize,
+    },
     /// The guideway of `[guideway]`: the section from the tube's geometry (EI, mass per
     /// metre), the natural frequencies of a simply supported span and of continuous beams
     /// over the layout's spans, the critical speeds 2·f₁·L/i of a moving load, and where the
@@ -151,6 +167,7 @@ pub(crate) fn analyze(what: Analyze) -> Result<()> {
             csv,
         } => irregularity(&load(&a)?, a.json, length_m, step_m, csv),
         Analyze::Guideway { s: a, speeds } => guideway(&load(&a)?, a.json, speeds.clamp(1, 50)),
+        Analyze::Standing { s: a, gain, show } => standing(&a, gain, show),
         Analyze::Equilibrium(a) => {
             let s = load_thesis(&a, "analyze equilibrium")?;
             let m = Model::from_scenario(&s);
@@ -644,6 +661,152 @@ fn irregularity(
             sampled_rms * 1e3,
             peak * 1e3
         );
+        t
+    })
+}
+
+/// The spectral abscissa of the standing loop of a scenario (`None`: no fixed point).
+fn standing_abscissa(s: &emslev_cosim::Scenario) -> Option<f64> {
+    let l = emslev_cosim::vehicle::StandingLoop::of(s);
+    let e = l.eigenvalues().ok()?;
+    e.iter().map(|c| c.re).reduce(f64::max)
+}
+
+/// `analyze standing`.
+fn standing(
+    a: &crate::ScenarioArgs,
+    gain: Option<emslev_cosim::study::SweepAxis>,
+    show: usize,
+) -> Result<()> {
+    use emslev_cosim::vehicle::StandingLoop;
+    let s = load(a)?;
+    if s.model.kind != emslev_cosim::ModelKind::Guideway {
+        return Err(usage(format!(
+            "analyze standing analyses the guideway model; this scenario's model.kind is `{}` (analyze eigen and analyze stability cover it)",
+            s.model.kind.name()
+        )));
+    }
+    let l = StandingLoop::of(&s);
+    let eig = l.eigenvalues().map_err(anyhow::Error::msg)?;
+    let abscissa = eig.iter().map(|c| c.re).fold(f64::NEG_INFINITY, f64::max);
+    let mut right: Vec<_> = eig.clone();
+    right.sort_by(|x, y| y.re.total_cmp(&x.re).then(y.im.total_cmp(&x.im)));
+    let text_base = s.to_toml();
+    let mut sweep = Vec::new();
+    let mut intervals: Vec<(Option<f64>, Option<f64>)> = Vec::new();
+    if let Some(g) = &gain {
+        if g.range.n > 2000 {
+            return Err(usage(format!("--gain: {} points; at most 2000", g.range.n)));
+        }
+        let at = |v: f64| -> Result<Option<f64>> {
+            let sc = emslev_cosim::Scenario::from_toml_str(
+                &text_base,
+                "the scenario",
+                &[format!("{}={v}", g.key)],
+            )
+            .map_err(usage)?;
+            Ok(standing_abscissa(&sc))
+        };
+        let vals = g.range.values();
+        for &v in &vals {
+            sweep.push((v, at(v)?));
+        }
+        // Bisect every sign change of the spectral abscissa between neighbours.
+        let mut start: Option<f64> = sweep
+            .first()
+            .and_then(|p| p.1)
+            .filter(|x| *x < 0.0)
+            .map(|_| f64::NEG_INFINITY);
+        for w in sweep.windows(2) {
+            let ((x0, a0), (x1, a1)) = (w[0], w[1]);
+            let (Some(a0), Some(a1)) = (a0, a1) else {
+                continue;
+            };
+            if (a0 < 0.0) == (a1 < 0.0) {
+                continue;
+            }
+            let (mut lo, mut hi) = (x0, x1);
+            for _ in 0..60 {
+                // At a real root through 0 the fixed point's Jacobian is singular: where
+                // Newton fails at the middle, try beside it.
+                let mut probe = None;
+                for f in [0.5, 0.3, 0.7] {
+                    let mid = lo + f * (hi - lo);
+                    if let Some(am) = at(mid)? {
+                        probe = Some((mid, am));
+                        break;
+                    }
+                }
+                match probe {
+                    Some((mid, am)) if (am < 0.0) == (a0 < 0.0) => lo = mid,
+                    Some((mid, _)) => hi = mid,
+                    None => break,
+                }
+                if (hi - lo).abs() <= 1e-9 * hi.abs().max(lo.abs()).max(1e-300) {
+                    break;
+                }
+            }
+            let b = 0.5 * (lo + hi);
+            if a0 >= 0.0 {
+                start = Some(b);
+            } else {
+                intervals.push((start.filter(|x| x.is_finite()), Some(b)));
+                start = None;
+            }
+        }
+        if let Some(st) = start {
+            intervals.push((Some(st).filter(|x| x.is_finite()), None));
+        }
+    }
+    let names = l.state_names();
+    let v = json!({
+        "states": l.dim(),
+        "state_names": names,
+        "spectral_abscissa_per_s": abscissa,
+        "stable": abscissa < 0.0,
+        "eigenvalues": right.iter().map(|c| [c.re, c.im]).collect::<Vec<_>>(),
+        "gain": gain.as_ref().map(|g| g.key.clone()),
+        "sweep": sweep.iter().map(|(v, a)| json!({"value": v, "spectral_abscissa_per_s": a})).collect::<Vec<_>>(),
+        "stable_intervals": intervals.iter().map(|(lo, hi)| json!({"from": lo, "to": hi})).collect::<Vec<_>>(),
+    });
+    print(a.json, &v, || {
+        let mut t = format!(
+            "standing vehicle: {} magnets at x = {:.3} m over {} ({} modes per beam): {} states\n  spectral abscissa {:.6} 1/s: {}\n  rightmost eigenvalues (1/s; frequency Hz, damping ratio):\n",
+            s.vehicle.magnets_m.len(),
+            emslev_cosim::vehicle::Vehicle::of(&s).entry_m,
+            match s.guideway.layout {
+                emslev_cosim::scenario::GuidewayLayout::SimplySupported => "simply supported spans".to_string(),
+                emslev_cosim::scenario::GuidewayLayout::Continuous => format!("continuous beams of {} spans", s.guideway.spans_per_beam),
+            },
+            s.guideway.modes,
+            l.dim(),
+            abscissa,
+            if abscissa < 0.0 { "stable" } else { "UNSTABLE" }
+        );
+        for c in right.iter().filter(|c| c.im >= 0.0).take(show) {
+            let w = c.norm();
+            t += &format!(
+                "    {:>+14.6} {:>+14.6}i   {:>9.3} Hz  ζ {:>+.5}\n",
+                c.re,
+                c.im,
+                c.im / (2.0 * std::f64::consts::PI),
+                if w > 0.0 { -c.re / w } else { 0.0 }
+            );
+        }
+        if let Some(g) = &gain {
+            t += &format!("  {} swept over {} points:\n", g.key, sweep.len());
+            if intervals.is_empty() {
+                t += "    no stable value on the grid\n";
+            }
+            for (lo, hi) in &intervals {
+                t += &format!(
+                    "    stable for {} < {} < {}\n",
+                    lo.map_or("(below the grid)".to_string(), |x| format!("{x:.6}")),
+                    g.key,
+                    hi.map_or("(above the grid)".to_string(), |x| format!("{x:.6}"))
+                );
+            }
+        }
         t
     })
 }

@@ -526,3 +526,116 @@ fn study_speed_reports_every_magnet_and_frybas_amplification() {
     assert_eq!(r.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&r.stderr).contains("model.kind"));
 }
+
+/// `analyze standing`: one magnet standing on one mode with the SDOF's modal mass and
+/// stiffness has the coupled model's stable K_p interval (`analyze stability`, found by
+/// D-decomposition — an independent method) by sweeping and bisecting the spectral abscissa,
+/// for the thesis values and for another parameter set.
+#[test]
+fn the_standing_vehicles_stable_interval_is_the_coupled_models() {
+    for extra in [
+        vec!["controller.kd=28000"],
+        vec![
+            "controller.kd=20000",
+            "vehicle.mass_kg=9000",
+            "track.mass_kg=3000",
+            "track.stiffness_n_per_m=6e7",
+            "track.damping_ratio=0.03",
+        ],
+    ] {
+        let mut c = vec!["analyze", "stability", "--set", "model.kind=coupled"];
+        for e in &extra {
+            c.extend(["--set", e]);
+        }
+        let want = emslev_json(&c);
+        let s = scenario(&[&["model.kind=coupled"][..], &extra[..]].concat());
+        let mm = format!("guideway.mode_mass_kg={}", s.track.mass_kg);
+        let kk = format!("guideway.mode_stiffness_n_m={}", s.track.stiffness_n_per_m);
+        let zz = format!("guideway.damping_ratio={}", s.track.damping_ratio);
+        let (lo, hi) = (
+            want["kp_min"].as_f64().unwrap(),
+            want["kp_max"].as_f64().unwrap(),
+        );
+        let grid = format!("controller.kp={}:{}:17", 0.5 * lo, 1.5 * hi);
+        let mut g = vec![
+            "analyze",
+            "standing",
+            "--set",
+            "model.kind=guideway",
+            "--set",
+            "guideway.modes=1",
+            "--set",
+            &mm,
+            "--set",
+            &kk,
+            "--set",
+            &zz,
+            "--gain",
+            &grid,
+        ];
+        for e in &extra {
+            g.extend(["--set", e]);
+        }
+        let got = emslev_json(&g);
+        let iv = got["stable_intervals"].as_array().unwrap();
+        assert_eq!(iv.len(), 1, "{got}");
+        let (a, b) = (
+            iv[0]["from"].as_f64().unwrap(),
+            iv[0]["to"].as_f64().unwrap(),
+        );
+        assert!(
+            (a / lo - 1.0).abs() < 1e-5 && (b / hi - 1.0).abs() < 1e-5,
+            "{a}..{b} vs {lo}..{hi}"
+        );
+    }
+}
+
+/// The 4-magnet vehicle standing on a continuous beam: the K_d boundary of the linear
+/// analysis separates runs of the nonlinear co-simulation semantics (tick engine) whose gap
+/// oscillation decays from runs where it grows.
+#[test]
+fn the_standing_vehicles_boundary_separates_decaying_and_growing_runs() {
+    let base = [
+        "model.kind=guideway",
+        "vehicle.mass_kg=61200",
+        "vehicle.magnets_m=[-7.5, -2.5, 2.5, 7.5]",
+        "vehicle.entry_m=30",
+        "guideway.layout=continuous",
+        "guideway.spans=2",
+        "guideway.modes=3",
+        "controller.kp=40000",
+    ];
+    let mut args = vec![
+        "analyze",
+        "standing",
+        "--gain",
+        "controller.kd=10000:90000:9",
+    ];
+    for b in &base {
+        args.extend(["--set", b]);
+    }
+    let v = emslev_json(&args);
+    let kd = v["stable_intervals"][0]["from"].as_f64().unwrap();
+    assert!(v["stable_intervals"][0]["to"].is_null(), "{v}");
+    let swing = |kd_run: f64| -> (f64, f64) {
+        let k = format!("controller.kd={kd_run}");
+        let mut o: Vec<&str> = base.to_vec();
+        o.extend([k.as_str(), "initial.gap_m=0.0152", "sim.duration_s=6"]);
+        let run = run_engine(&scenario(&o));
+        let st: Vec<PlantStateMsg> = series(&run, names::MAGNET1_STATE);
+        let n = st.len();
+        let amp = |r: std::ops::Range<usize>| {
+            let (lo, hi) = st[r]
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), m| {
+                    (l.min(m.gap_m), h.max(m.gap_m))
+                });
+            hi - lo
+        };
+        (amp(n / 6..2 * n / 6), amp(5 * n / 6..n))
+    };
+    let (early, late) = swing(1.3 * kd);
+    assert!(late < 0.5 * early, "K_d {}: {early} → {late}", 1.3 * kd);
+    let (early, late) = swing(0.7 * kd);
+    assert!(late > 2.0 * early, "K_d {}: {early} → {late}", 0.7 * kd);
+}
