@@ -145,7 +145,8 @@ pub struct VehicleSection {
     /// Guideway model: what travels (default `levitated`).
     pub kind: VehicleKind,
     /// Guideway model: the magnets' longitudinal positions from the body's centre of mass,
-    /// forward positive  [m] (default `[0]`: the thesis's one magnet).
+    /// forward positive  [m] (default `[-7.5, -2.5, 2.5, 7.5]`: four magnets 5 m apart;
+    /// `[0]` is the thesis's one magnet).
     pub magnets_m: Vec<f64>,
     /// Guideway model: pitch inertia J about the centre of mass  [kg·m²] (default: the body's
     /// mass shared out over its magnet stations, J = m Σ a_j² / n).
@@ -167,7 +168,7 @@ impl Default for VehicleSection {
         Self {
             mass_kg: 15_300.0,
             kind: VehicleKind::default(),
-            magnets_m: vec![0.0],
+            magnets_m: vec![-7.5, -2.5, 2.5, 7.5],
             pitch_inertia_kg_m2: None,
             speed_m_s: 0.0,
             entry_m: None,

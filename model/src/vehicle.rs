@@ -775,6 +775,7 @@ mod tests {
             let mut g: Vec<String> = extra.iter().map(|x| x.to_string()).collect();
             g.extend([
                 "model.kind=guideway".to_string(),
+                "vehicle.magnets_m=[0]".into(),
                 "guideway.modes=1".into(),
                 format!("guideway.mode_mass_kg={}", coupled.track.mass_kg),
                 format!(

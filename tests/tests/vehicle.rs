@@ -80,7 +80,14 @@ fn one_magnet_on_one_mode_is_the_coupled_model() {
         );
         let z = format!("guideway.damping_ratio={}", coupled.track.damping_ratio);
         let mut g = common.clone();
-        g.extend_from_slice(&["model.kind=guideway", "guideway.modes=1", &m, &k, &z]);
+        g.extend_from_slice(&[
+            "model.kind=guideway",
+            "vehicle.magnets_m=[0]",
+            "guideway.modes=1",
+            &m,
+            &k,
+            &z,
+        ]);
         let guideway = scenario(&g);
         let a = run_engine(&coupled);
         let b = run_engine(&guideway);
@@ -119,6 +126,7 @@ fn a_constant_force_crossing_a_span_follows_frybas_series() {
         let s = scenario(&[
             "model.kind=guideway",
             "vehicle.kind=moving-force",
+            "vehicle.magnets_m=[0]",
             &format!("vehicle.mass_kg={mass}"),
             &format!("vehicle.speed_m_s={v}"),
             "vehicle.entry_m=0",
@@ -185,6 +193,7 @@ fn a_moving_sprung_mass_matches_an_independent_fine_integration() {
     let s = scenario(&[
         "model.kind=guideway",
         "vehicle.kind=sprung-mass",
+        "vehicle.magnets_m=[0]",
         &format!("vehicle.mass_kg={mass}"),
         &format!("vehicle.suspension_stiffness_n_m={k}"),
         &format!("vehicle.suspension_damping_n_s_m={c}"),
@@ -297,12 +306,31 @@ fn the_four_magnet_cosimulation_is_the_tick_engine_bit_for_bit() {
     let sc = dir.path("v.toml");
     std::fs::write(
         &sc,
-        "[model]\nkind = \"guideway\"\n[vehicle]\nmass_kg = 61200\nmagnets_m = [-7.5, -2.5, 2.5, 7.5]\nspeed_m_s = 150\n[guideway]\nspans = 2\nmodes = 3\n[irregularity]\nkind = \"random\"\ncomponents = 50\n[controller]\nkp = 40000\nkd = 56000\n[latency]\nsensor_ticks = 2\n[sim]\nduration_s = 0.05\n",
+        "[model]\nkind = \"guideway\"\n[vehicle]\nmass_kg = 61200\nmagnets_m = [-7.5, -2.5, 2.5, 7.5]\nspeed_m_s = 150\n[guideway]\nspans = 2\nmodes = 3\n[irregularity]\nkind = \"random\"\ncomponents = 50\n[controller]\nkp = 40000\nkd = 56000\n[latency]\nsensor_ticks = 2\n[[latency.link]]\nto = \"controller/3\"\ntopic = \"/magnet/3/sensor\"\ndelay_ticks = 7\n[sim]\nduration_s = 0.05\n",
     )
     .unwrap();
     let s = Scenario::load(Some(std::path::Path::new(&sc)), &[]).unwrap();
     let engine = run_engine(&s);
     assert!(engine.contains_key("/magnet/4/voltage") && engine.contains_key("/magnet/3/rail"));
+    // The one delayed link acts on its magnet alone: controller 3 answers at tick k what
+    // magnet 3 measured at k − 7; controller 2 what magnet 2 measured at k − 2.
+    let g = emslev_cosim::graph::Graph::of(&s).unwrap();
+    let delay = |b: &str, t: &str| {
+        g.links()
+            .find(|(x, p)| x.name == b && p.topic == t)
+            .unwrap()
+            .1
+            .link
+            .delay_ticks
+    };
+    assert_eq!(delay("controller/3", "/magnet/3/sensor"), 7);
+    assert_eq!(delay("controller/2", "/magnet/2/sensor"), 2);
+    let sensor3: Vec<emslev_cosim::msg::SensorMsg> = series(&engine, "/magnet/3/sensor");
+    let volt3: Vec<emslev_cosim::msg::VoltageMsg> = series(&engine, "/magnet/3/voltage");
+    for k in [100, 2000, 4000] {
+        let e = sensor3[k - 7].gap_m - s.magnet.target_gap_m;
+        assert!((volt3[k].error_m - e).abs() < 1e-15, "tick {k}");
+    }
     // One process per controller (7 processes), then the four controllers in one (4).
     for (id, group, controllers) in [
         ("vehbits1", None, 4),
@@ -395,6 +423,7 @@ fn the_held_load_place_converges_at_first_order_in_the_tick() {
             let s = scenario(&[
                 "model.kind=guideway",
                 "vehicle.kind=moving-force",
+                "vehicle.magnets_m=[0]",
                 &format!("vehicle.mass_kg={mass}"),
                 &format!("vehicle.speed_m_s={v}"),
                 "vehicle.entry_m=0",
@@ -509,6 +538,8 @@ fn study_speed_reports_every_magnet_and_frybas_amplification() {
         "--set",
         "vehicle.kind=moving-force",
         "--set",
+        "vehicle.magnets_m=[0]",
+        "--set",
         &format!("vehicle.mass_kg={mass}"),
         "--set",
         "guideway.modes=15",
@@ -564,6 +595,8 @@ fn the_standing_vehicles_stable_interval_is_the_coupled_models() {
             "model.kind=guideway",
             "--set",
             "guideway.modes=1",
+            "--set",
+            "vehicle.magnets_m=[0]",
             "--set",
             &mm,
             "--set",
