@@ -61,6 +61,24 @@ pub enum Analyze {
     /// Exact delay margin of the linearised loop with the delay on the controller output,
     /// beside the chapter-9 Taylor approximation.
     DelayMargin(ScenarioArgs),
+    /// Root locus: the closed loop's eigenvalues against any scenario value (the thesis's
+    /// figures of eigenvalues against K_p and K_d), at each value's fixed point — the thesis
+    /// models by their analytic Jacobian, the guideway model by its standing loop — with the
+    /// values where the rightmost eigenvalue crosses the imaginary axis (bisected).
+    Locus {
+        /// Scenario.
+        #[command(flatten)]
+        s: ScenarioArgs,
+        /// The value to vary, KEY=A:B:N (e.g. --param controller.kp=15000:26000:45).
+        #[arg(long, value_name = "KEY=A:B:N")]
+        param: emslev_cosim::study::SweepAxis,
+        /// Write value, index, re, im per eigenvalue.
+        #[arg(long, value_name = "FILE")]
+        csv: Option<PathBuf>,
+        /// Draw the eigenvalues in the complex plane, coloured by the value.
+        #[arg(long, value_name = "FILE")]
+        png: Option<PathBuf>,
+    },
     /// Linear stability of the guideway model's vehicle standing at `vehicle.entry_m`: the
     /// eigenvalues of the whole loop (body in heave and pitch, every magnet's current and
     /// controller, every mode of the beams it stands on) at its fixed point; with `--gain`,
@@ -168,6 +186,12 @@ pub(crate) fn analyze(what: Analyze) -> Result<()> {
         } => irregularity(&load(&a)?, a.json, length_m, step_m, csv),
         Analyze::Guideway { s: a, speeds } => guideway(&load(&a)?, a.json, speeds.clamp(1, 50)),
         Analyze::Standing { s: a, gain, show } => standing(&a, gain, show),
+        Analyze::Locus {
+            s: a,
+            param,
+            csv,
+            png,
+        } => locus(&a, &param, csv, png),
         Analyze::Equilibrium(a) => {
             let s = load_thesis(&a, "analyze equilibrium")?;
             let m = Model::from_scenario(&s);
@@ -806,6 +830,175 @@ fn standing(
                     hi.map_or("(above the grid)".to_string(), |x| format!("{x:.6}"))
                 );
             }
+        }
+        t
+    })
+}
+
+/// Closed-loop eigenvalues of a scenario at its fixed point (thesis models: analytic Jacobian
+/// at the equilibrium; guideway: the standing loop).
+fn closed_eigenvalues(
+    s: &emslev_cosim::Scenario,
+) -> std::result::Result<Vec<emslev_cosim::analysis::Complex<f64>>, String> {
+    if s.model.kind == emslev_cosim::ModelKind::Guideway {
+        return emslev_cosim::vehicle::StandingLoop::of(s).eigenvalues();
+    }
+    let m = Model::from_scenario(s);
+    let l = Linear::of(&m);
+    Ok(analysis::eigenvalues(&l.closed_matrix(Gains::of(&m))))
+}
+
+/// Bisects a sign change of `f` between `lo` (sign of `f_lo`) and `hi` to 1e-10 relative.
+fn bisect_sign(
+    f: &dyn Fn(f64) -> Result<Option<f64>>,
+    mut lo: f64,
+    mut hi: f64,
+    f_lo_negative: bool,
+) -> Result<f64> {
+    for _ in 0..80 {
+        let mut probe = None;
+        for frac in [0.5, 0.3, 0.7] {
+            let mid = lo + frac * (hi - lo);
+            if let Some(v) = f(mid)? {
+                probe = Some((mid, v));
+                break;
+            }
+        }
+        match probe {
+            Some((mid, v)) if (v < 0.0) == f_lo_negative => lo = mid,
+            Some((mid, _)) => hi = mid,
+            None => break,
+        }
+        if (hi - lo).abs() <= 1e-10 * hi.abs().max(lo.abs()).max(1e-300) {
+            break;
+        }
+    }
+    Ok(0.5 * (lo + hi))
+}
+
+/// `analyze locus`.
+fn locus(
+    a: &crate::ScenarioArgs,
+    param: &emslev_cosim::study::SweepAxis,
+    csv: Option<PathBuf>,
+    png: Option<PathBuf>,
+) -> Result<()> {
+    let base = load(a)?;
+    if param.range.n > 5000 {
+        return Err(usage(format!(
+            "--param: {} values; at most 5000",
+            param.range.n
+        )));
+    }
+    let text = base.to_toml();
+    let scenario_at = |v: f64| -> Result<emslev_cosim::Scenario> {
+        emslev_cosim::Scenario::from_toml_str(
+            &text,
+            "the scenario",
+            &[format!("{}={v}", param.key)],
+        )
+        .map_err(usage)
+    };
+    let values = param.range.values();
+    let mut rows: Vec<(f64, Vec<emslev_cosim::analysis::Complex<f64>>)> = Vec::new();
+    for &v in &values {
+        let sc = scenario_at(v)?;
+        let e = closed_eigenvalues(&sc).unwrap_or_default();
+        rows.push((v, e));
+    }
+    let abscissa = |v: f64| -> Result<Option<f64>> {
+        let sc = scenario_at(v)?;
+        Ok(closed_eigenvalues(&sc)
+            .ok()
+            .and_then(|e| e.iter().map(|c| c.re).reduce(f64::max)))
+    };
+    let mut crossings = Vec::new();
+    for w in rows.windows(2) {
+        let a0 = w[0].1.iter().map(|c| c.re).reduce(f64::max);
+        let a1 = w[1].1.iter().map(|c| c.re).reduce(f64::max);
+        let (Some(a0), Some(a1)) = (a0, a1) else {
+            continue;
+        };
+        if (a0 < 0.0) != (a1 < 0.0) {
+            let x = bisect_sign(&abscissa, w[0].0, w[1].0, a0 < 0.0)?;
+            let e = closed_eigenvalues(&scenario_at(x)?).unwrap_or_default();
+            let omega = e
+                .iter()
+                .max_by(|p, q| p.re.total_cmp(&q.re))
+                .map_or(0.0, |c| c.im.abs());
+            crossings.push((
+                x,
+                omega,
+                if a0 < 0.0 {
+                    "becomes unstable"
+                } else {
+                    "becomes stable"
+                },
+            ));
+        }
+    }
+    if let Some(p) = &csv {
+        let mut t = format!("{},index,re,im\n", param.key);
+        for (v, e) in &rows {
+            for (i, c) in e.iter().enumerate() {
+                t += &format!("{v},{i},{},{}\n", c.re, c.im);
+            }
+        }
+        std::fs::write(p, t).with_context(|| format!("writing {}", p.display()))?;
+    }
+    if let Some(p) = &png {
+        plot::locus_png(
+            &param.key,
+            &rows,
+            &crossings.iter().map(|c| c.0).collect::<Vec<_>>(),
+            p,
+        )?;
+    }
+    let v = json!({
+        "model": base.model.kind.name(),
+        "param": param.key,
+        "points": rows.iter().map(|(v, e)| json!({
+            "value": v,
+            "eigenvalues": e.iter().map(|c| [c.re, c.im]).collect::<Vec<_>>(),
+            "spectral_abscissa_per_s": e.iter().map(|c| c.re).reduce(f64::max),
+        })).collect::<Vec<_>>(),
+        "crossings": crossings.iter().map(|(x, w, k)| json!({"value": x, "omega_rad_s": w, "what": k})).collect::<Vec<_>>(),
+    });
+    print(a.json, &v, || {
+        let mut t = format!(
+            "root locus of the {} model over {} = {} … {} ({} values)\n  {:>14}  {:>14}  rightmost eigenvalue\n",
+            base.model.kind.name(),
+            param.key,
+            param.range.start,
+            param.range.end,
+            rows.len(),
+            param.key,
+            "abscissa 1/s"
+        );
+        for (v, e) in &rows {
+            match e.iter().max_by(|p, q| {
+                p.re.total_cmp(&q.re)
+                    .then(p.im.abs().total_cmp(&q.im.abs()))
+            }) {
+                Some(c) => {
+                    t += &format!(
+                        "  {v:>14.6}  {:>+14.6}  {:+.6} {:+.6}j\n",
+                        c.re,
+                        c.re,
+                        c.im.abs()
+                    )
+                }
+                None => t += &format!("  {v:>14.6}  no fixed point\n"),
+            }
+        }
+        for (x, w, k) in &crossings {
+            t += &format!("  {} = {x:.6}: {k} (ω = {w:.4} rad/s)\n", param.key);
+        }
+        if let Some(p) = &csv {
+            t += &format!("csv: {}\n", p.display());
+        }
+        if let Some(p) = &png {
+            t += &format!("png: {}\n", p.display());
         }
         t
     })

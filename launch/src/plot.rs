@@ -1030,3 +1030,89 @@ fn draw_guideway(name: &str, g: &GuidewaySeries, path: &Path) -> Result<()> {
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }
+
+/// `analyze locus`: the eigenvalues in the complex plane, each value's set coloured from the
+/// first value (blue) to the last (red); the imaginary axis drawn; crossings listed.
+pub fn locus_png(
+    key: &str,
+    rows: &[(f64, Vec<emslev_cosim::analysis::Complex<f64>>)],
+    crossings: &[f64],
+    path: &Path,
+) -> Result<()> {
+    register_font();
+    let pts: Vec<(usize, f64, f64)> = rows
+        .iter()
+        .enumerate()
+        .flat_map(|(i, (_, e))| e.iter().map(move |c| (i, c.re, c.im)))
+        .filter(|p| p.1.is_finite() && p.2.is_finite())
+        .collect();
+    if pts.is_empty() {
+        return Err(anyhow!("no eigenvalues to draw"));
+    }
+    // Zoom on the slow roots: the real axis from the 10th percentile of the real parts.
+    let mut re: Vec<f64> = pts.iter().map(|p| p.1).collect();
+    re.sort_by(f64::total_cmp);
+    let lo = re[re.len() / 10].min(-1.0);
+    let hi = re[re.len() - 1].max(1.0);
+    let span = hi - lo;
+    let (x0, x1) = (lo - 0.05 * span, hi + 0.05 * span);
+    let ymax = pts
+        .iter()
+        .filter(|p| p.1 >= x0)
+        .map(|p| p.2.abs())
+        .fold(1.0f64, f64::max)
+        * 1.1;
+    let root = BitMapBackend::new(path, (1000, 750)).into_drawing_area();
+    root.fill(&WHITE).map_err(draw_err)?;
+    let first = rows.first().map_or(0.0, |r| r.0);
+    let last = rows.last().map_or(0.0, |r| r.0);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!("Root locus: {key} = {first} (blue) … {last} (red)"),
+            ("sans-serif", 22),
+        )
+        .margin(15)
+        .x_label_area_size(50)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x0..x1, -ymax..ymax)
+        .map_err(draw_err)?;
+    chart
+        .configure_mesh()
+        .x_desc("Re λ  [1/s]")
+        .y_desc("Im λ  [rad/s]")
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 16))
+        .draw()
+        .map_err(draw_err)?;
+    chart
+        .draw_series(LineSeries::new(
+            vec![(0.0, -ymax), (0.0, ymax)],
+            BLACK.stroke_width(1),
+        ))
+        .map_err(draw_err)?;
+    let n = rows.len().max(2) - 1;
+    chart
+        .draw_series(pts.iter().filter(|p| p.1 >= x0).map(|&(i, x, y)| {
+            let f = i as f64 / n as f64;
+            let c = RGBColor((255.0 * f) as u8, 40, (255.0 * (1.0 - f)) as u8);
+            Circle::new((x, y), 2, c.filled())
+        }))
+        .map_err(draw_err)?;
+    let note = if crossings.is_empty() {
+        "no crossing of the imaginary axis".to_string()
+    } else {
+        format!(
+            "crosses the imaginary axis at {key} = {}",
+            crossings
+                .iter()
+                .map(|c| format!("{c:.4}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    };
+    root.draw(&Text::new(note, (90, 60), ("sans-serif", 15)))
+        .map_err(draw_err)?;
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}

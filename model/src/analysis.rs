@@ -8,7 +8,8 @@
 
 use crate::model::{Model, INT};
 use crate::poly::Poly;
-use nalgebra::{Complex, DMatrix, DVector};
+pub use nalgebra::Complex;
+use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::f64::consts::PI;
