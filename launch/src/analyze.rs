@@ -61,6 +61,9 @@ pub enum Analyze {
     /// Exact delay margin of the linearised loop with the delay on the controller output,
     /// beside the chapter-9 Taylor approximation.
     DelayMargin(ScenarioArgs),
+    /// Every fixed point of the closed loop — the operating point and the negative-current
+    /// branch of the force law (thesis eq. 5.3) — with its eigenvalues and stability.
+    FixedPoints(ScenarioArgs),
     /// Root locus: the closed loop's eigenvalues against any scenario value (the thesis's
     /// figures of eigenvalues against K_p and K_d), at each value's fixed point — the thesis
     /// models by their analytic Jacobian, the guideway model by its standing loop — with the
@@ -192,6 +195,51 @@ pub(crate) fn analyze(what: Analyze) -> Result<()> {
             csv,
             png,
         } => locus(&a, &param, csv, png),
+        Analyze::FixedPoints(a) => {
+            let s = load_thesis(&a, "analyze fixed-points")?;
+            let m = Model::from_scenario(&s);
+            let fps = analysis::fixed_points(&m);
+            let v = json!({
+                "model": s.model.kind.name(),
+                "force_switch": s.model.force_switch,
+                "fixed_points": fps,
+            });
+            print(a.json, &v, || {
+                let mut t = format!(
+                    "fixed points of the {} model (K_p {}, K_d {}, K_i {}, force switch {}): {}\n",
+                    s.model.kind.name(),
+                    s.controller.kp,
+                    s.controller.kd,
+                    s.controller.ki,
+                    if s.model.force_switch { "on" } else { "off" },
+                    fps.len()
+                );
+                for f in &fps {
+                    t += &format!(
+                        "  {}: gap {:.6} mm, current {:+.6} A, voltage {:+.4} V, deflection {:.6} mm — {}\n",
+                        f.branch,
+                        f.gap_m * 1e3,
+                        f.current_a,
+                        f.voltage_v,
+                        f.deflection_m * 1e3,
+                        if f.unstable_count == 0 {
+                            "stable".to_string()
+                        } else {
+                            format!("unstable ({} eigenvalues in the right half-plane)", f.unstable_count)
+                        }
+                    );
+                    t += &format!(
+                        "    eigenvalues: {}\n",
+                        f.eigenvalues
+                            .iter()
+                            .map(|c| format!("{:+.4}{:+.4}j", c.re, c.im))
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    );
+                }
+                t
+            })
+        }
         Analyze::Equilibrium(a) => {
             let s = load_thesis(&a, "analyze equilibrium")?;
             let m = Model::from_scenario(&s);

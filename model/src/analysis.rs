@@ -6,7 +6,7 @@
 //! Everything is computed from the model's Jacobian, for any parameter set; the thesis
 //! numbers appear only in tests.
 
-use crate::model::{Model, INT};
+use crate::model::{Model, State, INT};
 use crate::poly::Poly;
 pub use nalgebra::Complex;
 use nalgebra::{DMatrix, DVector};
@@ -632,4 +632,115 @@ mod tests {
         assert!("0:x:3".parse::<GridRange>().is_err());
         assert!("0:1:0".parse::<GridRange>().is_err());
     }
+}
+
+/// A fixed point of the closed loop with its linear stability.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FixedPoint {
+    /// Which branch: `positive current` (the operating point) or `negative current` (the
+    /// mirror branch of the force law C i²/δ², thesis eq. 5.3; gone with the force switch).
+    pub branch: &'static str,
+    /// Air gap  [m].
+    pub gap_m: f64,
+    /// Coil current  [A].
+    pub current_a: f64,
+    /// Voltage  [V].
+    pub voltage_v: f64,
+    /// Beam deflection  [m] (0 on a rigid rail).
+    pub deflection_m: f64,
+    /// Controller integral  [m·s].
+    pub integral_m_s: f64,
+    /// Eigenvalues of the linearisation there, sorted by real part.
+    #[serde(skip)]
+    pub eigenvalues: Vec<Complex<f64>>,
+    /// The same as [re, im] pairs.
+    pub eigenvalues_re_im: Vec<[f64; 2]>,
+    /// Eigenvalues in the right half-plane.
+    pub unstable_count: usize,
+}
+
+/// Newton on f(x) = 0 over the model's active states from `x0` (analytic Jacobian).
+fn newton(m: &Model, x0: State) -> Option<State> {
+    let act = m.active();
+    let mut x = x0;
+    let mut f = State::zeros();
+    for _ in 0..100 {
+        m.rhs(0.0, &x, &mut f);
+        let j = m.jacobian(&x);
+        let a = DMatrix::from_fn(act.len(), act.len(), |r, c| j[(act[r], act[c])]);
+        let b = DVector::from_iterator(act.len(), act.iter().map(|&i| -f[i]));
+        let step = a.lu().solve(&b)?;
+        let mut size = 0.0f64;
+        for (k, &i) in act.iter().enumerate() {
+            x[i] += step[k];
+            size = size.max(step[k].abs() / x[i].abs().max(1e-9));
+        }
+        if !x.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        if size < 1e-14 {
+            break;
+        }
+    }
+    m.rhs(0.0, &x, &mut f);
+    let scale = m.params.eq_current_a().max(1.0) * 1e3;
+    (act.iter().all(|&i| f[i].abs() < 1e-8 * scale) && m.gap(&x).0 > 0.0).then_some(x)
+}
+
+/// Every fixed point of the closed loop on both branches of the force law, with its
+/// eigenvalues. The operating point is the equilibrium; the negative-current branch starts
+/// Newton from the closed form of the PD loop with gap feedback, δ = δ₀ (K_p − R s)/(K_p + R s),
+/// i = −s δ with s = √(m g / C) (other loops converge from there or from δ₀/2).
+pub fn fixed_points(m: &Model) -> Vec<FixedPoint> {
+    use crate::model::{I, W, Z};
+    let mut starts = vec![("positive current", m.equilibrium())];
+    if m.has_input() {
+        let p = &m.params;
+        let sq = (p.mass_kg * p.gravity_m_s2 / p.magnet_constant()).sqrt();
+        let rs = p.resistance_ohm * sq;
+        let d0 = p.target_gap_m;
+        for gap in [d0 * (m.pid.kp - rs) / (m.pid.kp + rs), 0.5 * d0, 0.9 * d0] {
+            if gap > 0.0 {
+                let mut x = m.equilibrium();
+                x[Z] = gap + x[W];
+                x[I] = -sq * gap;
+                if m.pid.ki != 0.0 {
+                    x[INT] = (-p.resistance_ohm * sq * gap - m.pid.u0) / m.pid.ki;
+                }
+                starts.push(("negative current", x));
+            }
+        }
+    }
+    let act = m.active();
+    let mut out: Vec<FixedPoint> = Vec::new();
+    for (branch, x0) in starts {
+        let Some(x) = newton(m, x0) else { continue };
+        let (gap, _) = m.gap(&x);
+        if out
+            .iter()
+            .any(|f| (f.gap_m - gap).abs() < 1e-9 && (f.current_a - x[I]).abs() < 1e-6)
+        {
+            continue;
+        }
+        let branch = if x[I] < 0.0 {
+            "negative current"
+        } else {
+            branch
+        };
+        let j = m.jacobian(&x);
+        let a = DMatrix::from_fn(act.len(), act.len(), |r, c| j[(act[r], act[c])]);
+        let e = eigenvalues(&a);
+        out.push(FixedPoint {
+            branch,
+            gap_m: gap,
+            current_a: x[I],
+            voltage_v: m.voltage(&x),
+            deflection_m: x[W],
+            integral_m_s: x[INT],
+            unstable_count: e.iter().filter(|c| c.re > 0.0).count(),
+            eigenvalues_re_im: e.iter().map(|c| [c.re, c.im]).collect(),
+            eigenvalues: e,
+        });
+    }
+    out
 }

@@ -106,3 +106,54 @@ fn locus_crossings_are_the_stability_boundaries() {
     let r = emslev(&["analyze", "locus", "--param", "controller.nope=1:2:3"]);
     assert_eq!(r.status.code(), Some(2));
 }
+
+/// `analyze fixed-points`: the negative-current branch of the PD loop with gap feedback sits
+/// where the closed form says, δ = δ₀ (K_p − R s)/(K_p + R s), i = −s δ, s = √(m g / C) (derived
+/// by hand from R i = u₀ + K_p (δ − δ₀) and C i²/δ² = m g), with a saddle's eigenvalue in the
+/// right half-plane; the force switch removes it (its force is zero there).
+#[test]
+fn fixed_points_include_the_negative_current_branch() {
+    for extra in [
+        vec!["model.kind=rigid"],
+        vec![
+            "model.kind=coupled",
+            "controller.kp=30000",
+            "controller.kd=40000",
+            "vehicle.mass_kg=9000",
+            "magnet.resistance_ohm=7",
+        ],
+    ] {
+        let mut a = vec!["analyze", "fixed-points"];
+        for e in &extra {
+            a.extend(["--set", e]);
+        }
+        let v = emslev_json(&a);
+        let fp = v["fixed_points"].as_array().unwrap();
+        assert_eq!(fp.len(), 2, "{v}");
+        let s = emslev_cosim::Scenario::from_toml_str(
+            "",
+            "t",
+            &extra.iter().map(|x| x.to_string()).collect::<Vec<_>>(),
+        )
+        .unwrap();
+        let p = s.params();
+        let sq = (p.mass_kg * p.gravity_m_s2 / p.magnet_constant()).sqrt();
+        let rs = p.resistance_ohm * sq;
+        let (kp, d0) = (s.controller.kp, p.target_gap_m);
+        let gap = d0 * (kp - rs) / (kp + rs);
+        let neg = &fp[1];
+        assert_eq!(neg["branch"], "negative current");
+        assert!(
+            (neg["gap_m"].as_f64().unwrap() / gap - 1.0).abs() < 1e-9,
+            "{neg} vs {gap}"
+        );
+        assert!((neg["current_a"].as_f64().unwrap() / (-sq * gap) - 1.0).abs() < 1e-9);
+        assert!(neg["unstable_count"].as_u64().unwrap() >= 1);
+        assert_eq!(fp[0]["unstable_count"], 0);
+        assert!((fp[0]["gap_m"].as_f64().unwrap() - d0).abs() < 1e-12);
+        let mut b = a.clone();
+        b.extend(["--set", "model.force_switch=true"]);
+        let v = emslev_json(&b);
+        assert_eq!(v["fixed_points"].as_array().unwrap().len(), 1, "{v}");
+    }
+}
