@@ -482,19 +482,7 @@ fn sweep(
     use std::io::Write;
     let base = load_thesis(a, "study sweep")?;
     let text = base.to_toml();
-    let (si, sn) = match shard {
-        None => (0, 1),
-        Some(t) => {
-            let bad = || usage(format!("--shard {t}: expected I/N with 0 <= I < N"));
-            let (i, n) = t.split_once('/').ok_or_else(bad)?;
-            let (i, n): (usize, usize) =
-                (i.parse().map_err(|_| bad())?, n.parse().map_err(|_| bad())?);
-            if n == 0 || i >= n {
-                return Err(bad());
-            }
-            (i, n)
-        }
-    };
+    let (si, sn) = parse_shard(shard)?;
     let total = axes
         .iter()
         .try_fold(1usize, |t, x| t.checked_mul(x.range.n))
