@@ -118,6 +118,45 @@ pub trait Block: Send {
     fn advance(&mut self, k: u64, inputs: &[AnyMsg]);
 }
 
+/// A plant's run events of tick k on its `events` port: `RunStarted` (value: the planned last
+/// tick) at tick 0, then the event that ends the run at this tick, if any (FINAL), which makes
+/// this tick the last. Every plant block writes them through here.
+pub fn run_events(
+    out: &mut Outbox,
+    port: usize,
+    k: u64,
+    last_tick: u64,
+    event: Option<(EventKindCode, f64)>,
+) -> Flow {
+    if k == 0 {
+        out.put(
+            port,
+            EventMsg {
+                header: Header::default(),
+                kind: EventKindCode::RunStarted as u64,
+                value: last_tick as f64,
+            },
+        );
+    }
+    match event {
+        Some((e, value)) => {
+            out.put(
+                port,
+                EventMsg {
+                    header: Header {
+                        flags: Header::FINAL,
+                        ..Header::default()
+                    },
+                    kind: e as u64,
+                    value,
+                },
+            );
+            Flow::Last
+        }
+        None => Flow::Continue,
+    }
+}
+
 /// Port indices the plant looks up once.
 #[derive(Debug, Clone, Copy)]
 struct PlantPorts {
@@ -220,38 +259,15 @@ impl Block for PlantBlock {
                 },
             );
         }
-        if k == 0 {
-            out.put(
-                self.ports.events,
-                EventMsg {
-                    header: Header::default(),
-                    kind: EventKindCode::RunStarted as u64,
-                    value: self.last_tick as f64,
-                },
-            );
-        }
-        match event {
-            Some(e) => {
-                let value = if e == EventKindCode::RunCompleted {
-                    self.last_tick as f64
-                } else {
-                    y.gap_m
-                };
-                out.put(
-                    self.ports.events,
-                    EventMsg {
-                        header: Header {
-                            flags: Header::FINAL,
-                            ..Header::default()
-                        },
-                        kind: e as u64,
-                        value,
-                    },
-                );
-                Flow::Last
-            }
-            None => Flow::Continue,
-        }
+        let event = event.map(|e| {
+            let value = if e == EventKindCode::RunCompleted {
+                self.last_tick as f64
+            } else {
+                y.gap_m
+            };
+            (e, value)
+        });
+        run_events(out, self.ports.events, k, self.last_tick, event)
     }
 
     fn hold(&mut self, _k: u64, inputs: &[AnyMsg], out: &mut Outbox) {

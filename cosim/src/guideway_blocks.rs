@@ -11,7 +11,7 @@
 use crate::block::{input, Block, Flow, Outbox};
 use crate::graph::BlockSpec;
 use crate::msg::{
-    names, AnyMsg, EventKindCode, EventMsg, ForceMsg, Header, PlantStateMsg, RailMsg, SensorMsg,
+    names, AnyMsg, EventKindCode, ForceMsg, Header, PlantStateMsg, RailMsg, SensorMsg,
     TrackWatchMsg, VehicleStateMsg, VoltageMsg,
 };
 use crate::scenario::{Scenario, VehicleKind};
@@ -261,36 +261,10 @@ impl Block for VehicleBlock {
             );
         }
         self.acc = self.step.accelerations(&self.forces);
-        if k == 0 {
-            out.put(
-                self.events,
-                EventMsg {
-                    header: Header::default(),
-                    kind: EventKindCode::RunStarted as u64,
-                    value: self.last_tick as f64,
-                },
-            );
-        }
         let event = event
             .or((k == self.last_tick)
                 .then_some((EventKindCode::RunCompleted, self.last_tick as f64)));
-        match event {
-            Some((e, value)) => {
-                out.put(
-                    self.events,
-                    EventMsg {
-                        header: Header {
-                            flags: Header::FINAL,
-                            ..Header::default()
-                        },
-                        kind: e as u64,
-                        value,
-                    },
-                );
-                Flow::Last
-            }
-            None => Flow::Continue,
-        }
+        crate::block::run_events(out, self.events, k, self.last_tick, event)
     }
 
     fn hold(&mut self, k: u64, inputs: &[AnyMsg], out: &mut Outbox) {
