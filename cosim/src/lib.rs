@@ -22,7 +22,8 @@ pub mod study;
 pub mod transport;
 
 pub use emslev_model::{
-    analysis, control, guideway, integrate, irregularity, model, params, poly, scenario, vehicle,
+    analysis, control, cycles, guideway, integrate, irregularity, model, params, poly, scenario,
+    vehicle,
 };
 pub use emslev_model::{ConfigError, Feedback, ModelKind, Scenario};
 #[cfg(test)]

@@ -38,8 +38,47 @@ pub struct LimitCycle {
     pub period_s: Option<f64>,
     /// Amplitude of the ten periods before those  [m].
     pub previous_amplitude_m: f64,
-    /// The two amplitudes agree within 2 %: the run has reached a limit cycle.
+    /// Growth rate of the amplitude between the two windows, ln(last/previous)/window  [1/s].
+    pub growth_rate_per_s: f64,
+    /// The two amplitudes agree within 2 % and the amplitude grows at less than a tenth of the
+    /// linear rate: the run has reached a limit cycle (a run capped while it still grows
+    /// linearly, slowly, is not settled however little it grew over twenty periods).
     pub settled: bool,
+}
+
+/// The normal form at the Hopf point.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct NormalForm {
+    /// First Lyapunov coefficient l₁ (the critical eigenvector normalised in the state scale:
+    /// gap and position in δ₀, rates in 20 δ₀/s, current in i₀)  [dimensionless·s].
+    pub l1: f64,
+    /// Re c₁ of ż = (α + iω) z + c₁ z|z|²  [1/s].
+    pub re_c1: f64,
+    /// dα/dK_p of the critical pair  [1/(s·V/m)].
+    pub dalpha_dkp: f64,
+    /// `supercritical` or `subcritical`.
+    pub kind: &'static str,
+    /// Gap amplitude the normal form predicts at the simulated K_p, 2|q_δ|√(−α/Re c₁)  [m]
+    /// (`None` on the side without a small cycle).
+    pub predicted_amplitude_m: Option<f64>,
+}
+
+/// The periodic orbits found directly (shooting, continued from the Hopf point).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct HopfCycles {
+    /// Every orbit of the branch at the simulated K_p (smallest first).
+    pub at_simulated: Vec<crate::cycles::Orbit>,
+    /// Every orbit at K_p,H·(1 − past): on the stable side, where a subcritical point has its
+    /// unstable cycle, the edge of the region of attraction.
+    pub at_mirror: Vec<crate::cycles::Orbit>,
+    /// K_p of the mirror point.
+    pub kp_mirror: f64,
+    /// Folds of cycles on the continued branch.
+    pub folds: Vec<crate::cycles::Fold>,
+    /// Orbits computed on the branch.
+    pub branch_points: usize,
+    /// Why the continuation ended.
+    pub branch_stopped: String,
 }
 
 /// `hopf --kd X`.
@@ -63,6 +102,10 @@ pub struct HopfStudy {
     pub limit_cycle: Option<LimitCycle>,
     /// The event that ended the run, if any (the cycle is then not a bounded one).
     pub event: Option<Event>,
+    /// The Lyapunov coefficient and what it predicts.
+    pub normal_form: Option<NormalForm>,
+    /// The cycles found directly.
+    pub cycles: Option<HopfCycles>,
 }
 
 /// Finds the Hopf point at K_d and simulates the nonlinear model at K_p = K_p,H·(1 + past).
@@ -115,10 +158,11 @@ pub fn hopf_study(
     )?;
     let event = res.summary.events.first().copied();
     let limit_cycle = if event.is_none() {
-        measure_cycle(&res.samples, period)
+        measure_cycle(&res.samples, period, growth)
     } else {
         None
     };
+    let (normal_form, cycles) = hopf_orbits(&model, kd, hp.kp, kp, past);
     Ok(HopfStudy {
         kd,
         kp_hopf: hp.kp,
@@ -129,11 +173,80 @@ pub fn hopf_study(
         duration_s: duration,
         limit_cycle,
         event,
+        normal_form,
+        cycles,
     })
 }
 
+/// The normal form at K_p,H on the K_d line and the branch of cycles continued from it over K_p,H·(1 ± 5 past)
+/// (at least ± 5 %), with the orbits at `kp` and at the mirror point.
+fn hopf_orbits(
+    model: &Model,
+    kd: f64,
+    kp_h: f64,
+    kp: f64,
+    past: f64,
+) -> (Option<NormalForm>, Option<HopfCycles>) {
+    use crate::cycles::{
+        continue_from_hopf, cycles_at, lyapunov, ContinueOptions, ModelFlow, ShootOptions,
+    };
+    let make = |v: f64| {
+        let mut m = model.clone();
+        m.pid.kp = v;
+        m.pid.kd = kd;
+        m
+    };
+    let f = ModelFlow::new(make, kp_h);
+    let x = f.equilibrium(kp_h);
+    let Ok(nf) = lyapunov(&f, kp_h, &x, &|p| f.alpha(p)) else {
+        return (None, None);
+    };
+    let normal = NormalForm {
+        l1: nf.l1,
+        re_c1: nf.re_c1,
+        dalpha_dkp: nf.dalpha_dp,
+        kind: nf.kind,
+        predicted_amplitude_m: f.alpha(kp).and_then(|a| nf.predicted_amplitude(a)),
+    };
+    let span = (5.0 * past).max(0.05);
+    let d0 = model.params.target_gap_m;
+    let branch = continue_from_hopf(
+        &f,
+        nf,
+        &ContinueOptions {
+            p_range: [kp_h * (1.0 - span), kp_h * (1.0 + span)],
+            observe_range: [0.02 * d0, 3.0 * d0],
+            max_points: 150,
+            first_r: 1e-3,
+            shoot: ShootOptions::default(),
+        },
+        &mut |_| {},
+    );
+    let opt = ShootOptions::default();
+    let kp_mirror = kp_h * (1.0 - past);
+    let mut at = cycles_at(&f, &branch, kp, &opt);
+    let mut mirror = cycles_at(&f, &branch, kp_mirror, &opt);
+    at.sort_by(|a, b| a.amplitude.total_cmp(&b.amplitude));
+    mirror.sort_by(|a, b| a.amplitude.total_cmp(&b.amplitude));
+    (
+        Some(normal),
+        Some(HopfCycles {
+            at_simulated: at,
+            at_mirror: mirror,
+            kp_mirror,
+            folds: branch.folds,
+            branch_points: branch.orbits.len(),
+            branch_stopped: branch.stopped,
+        }),
+    )
+}
+
 /// Amplitude and period over the last ten nominal periods, compared with the ten before.
-pub fn measure_cycle(samples: &[crate::sim::Sample], nominal_period: f64) -> Option<LimitCycle> {
+pub fn measure_cycle(
+    samples: &[crate::sim::Sample],
+    nominal_period: f64,
+    linear_growth_per_s: f64,
+) -> Option<LimitCycle> {
     let t_end = samples.last()?.t_s;
     let window = 10.0 * nominal_period;
     if t_end < 2.0 * window {
@@ -159,11 +272,18 @@ pub fn measure_cycle(samples: &[crate::sim::Sample], nominal_period: f64) -> Opt
         .map(|w| w[0].t_s + (mean - w[0].gap_m) / (w[1].gap_m - w[0].gap_m) * (w[1].t_s - w[0].t_s))
         .collect();
     let period_s = (ups.len() >= 2).then(|| (ups[ups.len() - 1] - ups[0]) / (ups.len() - 1) as f64);
+    let rate = if last > 0.0 && prev > 0.0 {
+        (last / prev).ln() / window
+    } else {
+        f64::NAN
+    };
+    let slow = rate.abs() < 0.1 * linear_growth_per_s.abs() || linear_growth_per_s == 0.0;
     Some(LimitCycle {
         amplitude_m: last,
         period_s,
         previous_amplitude_m: prev,
-        settled: last > 0.0 && ((last - prev) / last).abs() < 0.02,
+        growth_rate_per_s: rate,
+        settled: last > 0.0 && ((last - prev) / last).abs() < 0.02 && slow,
     })
 }
 

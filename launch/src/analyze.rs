@@ -82,6 +82,28 @@ pub enum Analyze {
         #[arg(long, value_name = "FILE")]
         png: Option<PathBuf>,
     },
+    /// Periodic orbits and the bifurcation diagram over one scenario value: every Hopf point
+    /// of the equilibrium on KEY=A:B (located on N values, bisected), its first Lyapunov
+    /// coefficient (super- or subcritical), and the branch of cycles born there found directly
+    /// by shooting and continued by pseudo-arclength through any fold, each orbit with its
+    /// Floquet multipliers (thesis models).
+    Cycles {
+        /// Scenario.
+        #[command(flatten)]
+        s: ScenarioArgs,
+        /// The value to vary, KEY=A:B:N (e.g. --param controller.kp=20000:30000:50).
+        #[arg(long, value_name = "KEY=A:B:N")]
+        param: emslev_cosim::study::SweepAxis,
+        /// Most orbits per branch.
+        #[arg(long, default_value_t = 200)]
+        max_points: usize,
+        /// Write branch, value, amplitude, gap range, period, largest multiplier, stable per orbit.
+        #[arg(long, value_name = "FILE")]
+        csv: Option<PathBuf>,
+        /// Draw the bifurcation diagram (gap amplitude against the value).
+        #[arg(long, value_name = "FILE")]
+        png: Option<PathBuf>,
+    },
     /// Linear stability of the guideway model's vehicle standing at `vehicle.entry_m`: the
     /// eigenvalues of the whole loop (body in heave and pitch, every magnet's current and
     /// controller, every mode of the beams it stands on) at its fixed point; with `--gain`,
@@ -195,6 +217,13 @@ pub(crate) fn analyze(what: Analyze) -> Result<()> {
             csv,
             png,
         } => locus(&a, &param, csv, png),
+        Analyze::Cycles {
+            s: a,
+            param,
+            max_points,
+            csv,
+            png,
+        } => cycles(&a, &param, max_points, csv, png),
         Analyze::FixedPoints(a) => {
             let s = load_thesis(&a, "analyze fixed-points")?;
             let m = Model::from_scenario(&s);
@@ -510,17 +539,60 @@ pub(crate) fn analyze(what: Analyze) -> Result<()> {
                     }
                     (Some(c), None) => {
                         t += &format!(
-                            "  limit cycle      gap amplitude {:.4} mm, period {} ({})\n",
+                            "  simulated cycle  gap amplitude {:.4} mm, period {} ({})\n",
                             c.amplitude_m * 1e3,
                             c.period_s.map_or("-".into(), |p| format!("{p:.4} s")),
                             if c.settled {
-                                "settled"
+                                "settled".to_string()
                             } else {
-                                "still changing: raise --max-duration-s"
+                                format!(
+                                    "not settled: amplitude still grows at {:.4} 1/s; raise --max-duration-s",
+                                    c.growth_rate_per_s
+                                )
                             }
                         )
                     }
                     (None, None) => t += "  run too short to measure a cycle\n",
+                }
+                if let Some(nf) = &h.normal_form {
+                    t += &format!(
+                        "  normal form      l1 = {:.6e} ({}), Re c1 = {:.6e} 1/s, dα/dK_p = {:.4e}\n",
+                        nf.l1, nf.kind, nf.re_c1, nf.dalpha_dkp
+                    );
+                    t += &match nf.predicted_amplitude_m {
+                        Some(a) => format!("  predicted cycle  gap amplitude {:.4} mm at K_p = {:.4} (small-amplitude theory)\n", a * 1e3, h.kp_simulated),
+                        None => format!("  predicted cycle  none at K_p = {:.4}: a subcritical point has its small cycle on the stable side\n", h.kp_simulated),
+                    };
+                }
+                if let Some(c) = &h.cycles {
+                    let list = |t: &mut String, kp: f64, os: &[emslev_cosim::cycles::Orbit]| {
+                        if os.is_empty() {
+                            *t += &format!(
+                                "  periodic orbits  none on the branch at K_p = {kp:.4}\n"
+                            );
+                        }
+                        for o in os {
+                            let mu = o.multipliers.first().map_or(0.0, |m| m.norm());
+                            *t += &format!(
+                                "  periodic orbit   K_p = {kp:.4}: gap amplitude {:.4} mm (gap {:.4} … {:.4} mm), period {:.5} s, largest Floquet multiplier |μ| {:.5}: {}\n",
+                                o.amplitude * 1e3, o.range[0] * 1e3, o.range[1] * 1e3, o.period_s, mu,
+                                if o.stable { "stable" } else { "unstable" }
+                            );
+                        }
+                    };
+                    list(&mut t, h.kp_simulated, &c.at_simulated);
+                    list(&mut t, c.kp_mirror, &c.at_mirror);
+                    for f in &c.folds {
+                        t += &format!(
+                            "  fold of cycles   K_p = {:.4}, gap amplitude {:.4} mm\n",
+                            f.p,
+                            f.amplitude * 1e3
+                        );
+                    }
+                    t += &format!(
+                        "  branch           {} orbits by shooting from the Hopf point; ended: {}\n",
+                        c.branch_points, c.branch_stopped
+                    );
                 }
                 t
             })
@@ -1041,6 +1113,199 @@ fn locus(
         }
         for (x, w, k) in &crossings {
             t += &format!("  {} = {x:.6}: {k} (ω = {w:.4} rad/s)\n", param.key);
+        }
+        if let Some(p) = &csv {
+            t += &format!("csv: {}\n", p.display());
+        }
+        if let Some(p) = &png {
+            t += &format!("png: {}\n", p.display());
+        }
+        t
+    })
+}
+
+/// `analyze cycles`.
+fn cycles(
+    a: &crate::ScenarioArgs,
+    param: &emslev_cosim::study::SweepAxis,
+    max_points: usize,
+    csv: Option<PathBuf>,
+    png: Option<PathBuf>,
+) -> Result<()> {
+    use emslev_cosim::cycles::{
+        continue_from_hopf, lyapunov, ContinueOptions, Flow, ModelFlow, ShootOptions,
+    };
+    let base = load_thesis(a, "analyze cycles")?;
+    controlled(&base)?;
+    if !(2..=5000).contains(&param.range.n) {
+        return Err(usage(format!(
+            "--param: {} values; between 2 and 5000",
+            param.range.n
+        )));
+    }
+    if !(3..=5000).contains(&max_points) {
+        return Err(usage(format!(
+            "--max-points {max_points}: between 3 and 5000"
+        )));
+    }
+    let text = base.to_toml();
+    let scenario_at = |v: f64| -> Result<emslev_cosim::Scenario> {
+        emslev_cosim::Scenario::from_toml_str(
+            &text,
+            "the scenario",
+            &[format!("{}={v}", param.key)],
+        )
+        .map_err(usage)
+    };
+    let values = param.range.values();
+    // Every value of the grid must be a valid scenario (the constraints are intervals, so the
+    // values between them are too).
+    let layout = Model::from_scenario(&base).active();
+    for &v in &values {
+        if Model::from_scenario(&scenario_at(v)?).active() != layout {
+            return Err(usage(format!(
+                "{} = {v} changes the model's state (K_i from 0 adds the integral); vary another value",
+                param.key
+            )));
+        }
+    }
+    let make = |v: f64| Model::from_scenario(&scenario_at(v).expect("validated over the range"));
+    let p0 = values[0];
+    let f = ModelFlow::new(make, p0);
+    let abscissa = |v: f64| -> Option<f64> {
+        let x = f.equilibrium(v);
+        analysis::eigenvalues(&f.jacobian(v, &x))
+            .iter()
+            .map(|c| c.re)
+            .reduce(f64::max)
+    };
+    let eq: Vec<(f64, Option<f64>)> = values.iter().map(|&v| (v, abscissa(v))).collect();
+    let mut hopfs = Vec::new();
+    for w in eq.windows(2) {
+        let (Some(a0), Some(a1)) = (w[0].1, w[1].1) else {
+            continue;
+        };
+        if (a0 < 0.0) == (a1 < 0.0) {
+            continue;
+        }
+        let g = |v: f64| -> Result<Option<f64>> { Ok(abscissa(v)) };
+        let x = bisect_sign(&g, w[0].0, w[1].0, a0 < 0.0)?;
+        let xe = f.equilibrium(x);
+        match lyapunov(&f, x, &xe, &|p| f.alpha(p)) {
+            Ok(nf) if nf.re_lambda.abs() < 1e-6 * nf.omega_rad_s.max(1.0) => hopfs.push(nf),
+            // A real eigenvalue crossed: a fold of equilibria or a transcritical point, no cycle.
+            _ => {}
+        }
+    }
+    let (lo, hi) = (
+        param.range.start.min(param.range.end),
+        param.range.start.max(param.range.end),
+    );
+    let d0 = base.magnet.target_gap_m;
+    let bar = indicatif::ProgressBar::new((hopfs.len() * max_points) as u64);
+    if a.json || !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    let branches: Vec<_> = hopfs
+        .into_iter()
+        .map(|nf| {
+            continue_from_hopf(
+                &f,
+                nf,
+                &ContinueOptions {
+                    p_range: [lo, hi],
+                    observe_range: [0.02 * d0, 3.0 * d0],
+                    max_points,
+                    first_r: 1e-3,
+                    shoot: ShootOptions::default(),
+                },
+                &mut |_| bar.inc(1),
+            )
+        })
+        .collect();
+    bar.finish_and_clear();
+    if let Some(p) = &csv {
+        let mut t = format!(
+            "branch,{},amplitude_m,gap_min_m,gap_max_m,period_s,max_multiplier,stable\n",
+            param.key
+        );
+        for (k, b) in branches.iter().enumerate() {
+            for o in &b.orbits {
+                t += &format!(
+                    "{k},{},{},{},{},{},{},{}\n",
+                    o.p,
+                    o.amplitude,
+                    o.range[0],
+                    o.range[1],
+                    o.period_s,
+                    o.multipliers.first().map_or(0.0, |m| m.norm()),
+                    o.stable
+                );
+            }
+        }
+        std::fs::write(p, t).with_context(|| format!("writing {}", p.display()))?;
+    }
+    if let Some(p) = &png {
+        plot::bifurcation_png(&param.key, &eq, &branches, p)?;
+    }
+    let v = json!({
+        "model": base.model.kind.name(),
+        "param": param.key,
+        "equilibrium": eq.iter().map(|(v, a)| json!({"value": v, "spectral_abscissa_per_s": a})).collect::<Vec<_>>(),
+        "branches": branches.iter().map(|b| json!({
+            "hopf": {"value": b.hopf.p, "omega_rad_s": b.hopf.omega_rad_s, "l1": b.hopf.l1,
+                     "re_c1": b.hopf.re_c1, "dalpha_dp": b.hopf.dalpha_dp, "kind": b.hopf.kind},
+            "orbits": b.orbits,
+            "folds": b.folds,
+            "stopped": b.stopped,
+        })).collect::<Vec<_>>(),
+    });
+    print(a.json, &v, || {
+        let mut t = format!(
+            "periodic orbits of the {} model over {} = {} … {}\n",
+            base.model.kind.name(),
+            param.key,
+            param.range.start,
+            param.range.end
+        );
+        if branches.is_empty() {
+            t += "  no Hopf point of the equilibrium in the range\n";
+        }
+        for (k, b) in branches.iter().enumerate() {
+            let h = &b.hopf;
+            t += &format!(
+                "branch {k}: Hopf point at {} = {:.6} (ω = {:.4} rad/s), l1 = {:.4e}: {}\n",
+                param.key, h.p, h.omega_rad_s, h.l1, h.kind
+            );
+            t += &format!(
+                "  {:>14}  {:>12}  {:>19}  {:>10}  {:>9}  stability\n",
+                param.key, "amplitude mm", "gap range mm", "period s", "max |μ|"
+            );
+            let step = (b.orbits.len() / 25).max(1);
+            for (i, o) in b.orbits.iter().enumerate() {
+                if i % step != 0 && i + 1 != b.orbits.len() {
+                    continue;
+                }
+                t += &format!(
+                    "  {:>14.4}  {:>12.5}  {:>8.4} … {:>8.4}  {:>10.6}  {:>9.5}  {}\n",
+                    o.p,
+                    o.amplitude * 1e3,
+                    o.range[0] * 1e3,
+                    o.range[1] * 1e3,
+                    o.period_s,
+                    o.multipliers.first().map_or(0.0, |m| m.norm()),
+                    if o.stable { "stable" } else { "unstable" }
+                );
+            }
+            for fo in &b.folds {
+                t += &format!(
+                    "  fold of cycles at {} = {:.4}, amplitude {:.4} mm\n",
+                    param.key,
+                    fo.p,
+                    fo.amplitude * 1e3
+                );
+            }
+            t += &format!("  {} orbits; ended: {}\n", b.orbits.len(), b.stopped);
         }
         if let Some(p) = &csv {
             t += &format!("csv: {}\n", p.display());

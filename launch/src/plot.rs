@@ -1116,3 +1116,105 @@ pub fn locus_png(
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }
+
+/// Bifurcation diagram: the equilibrium on the value axis (thick where stable) and each branch
+/// of cycles as gap amplitude against the value (blue stable, red unstable), folds marked.
+pub fn bifurcation_png(
+    key: &str,
+    eq: &[(f64, Option<f64>)],
+    branches: &[emslev_cosim::cycles::Branch],
+    path: &Path,
+) -> Result<()> {
+    register_font();
+    let xs: Vec<f64> = eq
+        .iter()
+        .map(|e| e.0)
+        .chain(branches.iter().flat_map(|b| b.orbits.iter().map(|o| o.p)))
+        .collect();
+    let (x0, x1) = xs
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
+            (l.min(x), h.max(x))
+        });
+    if !(x0.is_finite() && x1 > x0) {
+        return Err(anyhow!("nothing to draw"));
+    }
+    let ymax = branches
+        .iter()
+        .flat_map(|b| b.orbits.iter().map(|o| o.amplitude * 1e3))
+        .fold(0.1f64, f64::max)
+        * 1.1;
+    let root = BitMapBackend::new(path, (1000, 700)).into_drawing_area();
+    root.fill(&WHITE).map_err(draw_err)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!("Bifurcation diagram over {key}"),
+            ("sans-serif", 22),
+        )
+        .margin(15)
+        .x_label_area_size(50)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x0..x1, -0.02 * ymax..ymax)
+        .map_err(draw_err)?;
+    chart
+        .configure_mesh()
+        .x_desc(key)
+        .y_desc("gap amplitude of the cycle  [mm]")
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 16))
+        .draw()
+        .map_err(draw_err)?;
+    for w in eq.windows(2) {
+        let stable = w[0].1.is_some_and(|a| a < 0.0) && w[1].1.is_some_and(|a| a < 0.0);
+        let style = if stable {
+            BLACK.stroke_width(4)
+        } else {
+            RED.mix(0.5).stroke_width(1)
+        };
+        chart
+            .draw_series(LineSeries::new(vec![(w[0].0, 0.0), (w[1].0, 0.0)], style))
+            .map_err(draw_err)?;
+    }
+    let blue = RGBColor(30, 80, 220);
+    for b in branches {
+        for w in b.orbits.windows(2) {
+            let stable = w[0].stable && w[1].stable;
+            let pts = vec![
+                (w[0].p, w[0].amplitude * 1e3),
+                (w[1].p, w[1].amplitude * 1e3),
+            ];
+            if stable {
+                chart
+                    .draw_series(LineSeries::new(pts, blue.stroke_width(3)))
+                    .map_err(draw_err)?;
+            } else {
+                chart
+                    .draw_series(DashedLineSeries::new(pts, 6, 4, RED.stroke_width(2)))
+                    .map_err(draw_err)?;
+            }
+        }
+        chart
+            .draw_series(
+                b.folds
+                    .iter()
+                    .map(|f| Cross::new((f.p, f.amplitude * 1e3), 6, BLACK.stroke_width(2))),
+            )
+            .map_err(draw_err)?;
+        chart
+            .draw_series(std::iter::once(Circle::new(
+                (b.hopf.p, 0.0),
+                5,
+                BLACK.filled(),
+            )))
+            .map_err(draw_err)?;
+    }
+    root.draw(&Text::new(
+        "equilibrium: thick black stable, thin red unstable; cycles: blue stable, red dashed unstable; × fold, • Hopf",
+        (90, 60),
+        ("sans-serif", 14),
+    ))
+    .map_err(draw_err)?;
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}

@@ -5,6 +5,7 @@
 
 pub mod analysis;
 pub mod control;
+pub mod cycles;
 pub mod guideway;
 pub mod integrate;
 pub mod irregularity;
