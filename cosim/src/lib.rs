@@ -22,8 +22,8 @@ pub mod study;
 pub mod transport;
 
 pub use emslev_model::{
-    analysis, control, cycles, guideway, integrate, irregularity, model, params, poly, scenario,
-    vehicle,
+    analysis, control, cycles, delay, guideway, integrate, irregularity, model, params, poly,
+    scenario, vehicle,
 };
 pub use emslev_model::{ConfigError, Feedback, ModelKind, Scenario};
 #[cfg(test)]

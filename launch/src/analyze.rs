@@ -59,8 +59,37 @@ pub enum Analyze {
         png: Option<PathBuf>,
     },
     /// Exact delay margin of the linearised loop with the delay on the controller output,
-    /// beside the chapter-9 Taylor approximation.
+    /// beside the chapter-9 Taylor approximation, and the same for the thesis's placement of
+    /// the delay (eqs. 9.5–9.7).
     DelayMargin(ScenarioArgs),
+    /// The rightmost characteristic roots of the loop with a dead time against the delay
+    /// (thesis Figs. 9.3–9.5): Chebyshev collocation of the delay equation, each root refined
+    /// by Newton on the quasi-polynomial; the delay where the rightmost root crosses the
+    /// imaginary axis, bisected, beside the exact delay margin.
+    DelaySpectrum {
+        /// Scenario.
+        #[command(flatten)]
+        s: ScenarioArgs,
+        /// Delays START:END:N [µs].
+        #[arg(long, value_name = "A:B:N", default_value = "0:600:61")]
+        delay_us: GridRange,
+        /// Where the delay sits: output (the controller output, as the co-simulation's
+        /// actuator link) or thesis (eqs. 9.5–9.7).
+        #[arg(long, default_value = "output")]
+        placement: emslev_cosim::delay::Placement,
+        /// Roots reported per delay.
+        #[arg(long, default_value_t = 4)]
+        roots: usize,
+        /// Chebyshev collocation points.
+        #[arg(long, default_value_t = 40)]
+        nodes: usize,
+        /// Write delay_s, index, re, im per root.
+        #[arg(long, value_name = "FILE")]
+        csv: Option<PathBuf>,
+        /// Draw the real parts of the roots against the delay.
+        #[arg(long, value_name = "FILE")]
+        png: Option<PathBuf>,
+    },
     /// Every fixed point of the closed loop — the operating point and the negative-current
     /// branch of the force law (thesis eq. 5.3) — with its eigenvalues and stability.
     FixedPoints(ScenarioArgs),
@@ -224,6 +253,15 @@ pub(crate) fn analyze(what: Analyze) -> Result<()> {
             csv,
             png,
         } => cycles(&a, &param, max_points, csv, png),
+        Analyze::DelaySpectrum {
+            s: a,
+            delay_us,
+            placement,
+            roots,
+            nodes,
+            csv,
+            png,
+        } => delay_spectrum(&a, delay_us, placement, roots, nodes, csv, png),
         Analyze::FixedPoints(a) => {
             let s = load_thesis(&a, "analyze fixed-points")?;
             let m = Model::from_scenario(&s);
@@ -482,24 +520,49 @@ pub(crate) fn analyze(what: Analyze) -> Result<()> {
             let l = Linear::of(&m);
             let g = Gains::of(&m);
             let d = analysis::delay_margin(&l, g).map_err(usage)?;
+            let th = emslev_cosim::delay::DelayedLoop::new(
+                &l,
+                g,
+                emslev_cosim::delay::Placement::Thesis,
+            )
+            .and_then(|t| t.margin())
+            .map_err(usage)?;
             let v = json!({
                 "model": s.model.kind.name(),
                 "kp": g.kp, "kd": g.kd, "ki": g.ki,
+                "placement": "output",
+                "meaning": emslev_cosim::delay::Placement::Output.meaning(),
                 "delay_margin_s": d.delay_margin_s,
                 "crossover_rad_s": d.crossover_rad_s,
                 "taylor_delay_margin_s": d.taylor_delay_margin_s,
                 "tick_s": s.sim.tick_s,
                 "delay_margin_ticks": d.delay_margin_s.map(|t| t / s.sim.tick_s),
+                "thesis_placement": {
+                    "meaning": emslev_cosim::delay::Placement::Thesis.meaning(),
+                    "delay_margin_s": th.delay_margin_s,
+                    "crossover_rad_s": th.crossover_rad_s,
+                    "taylor_delay_margin_s": th.taylor_delay_margin_s,
+                    "ratio_to_output": match (th.delay_margin_s, d.delay_margin_s) { (Some(a), Some(b)) => Some(a / b), _ => None },
+                },
             });
+            let us = |t: Option<f64>| {
+                t.map_or("none (no delay destabilises)".to_string(), |t| {
+                    format!("{:.3} µs", t * 1e6)
+                })
+            };
             print(a.json, &v, || {
                 format!(
-                    "delay margin of the {} loop (K_p {}, K_d {}, K_i {}), dead time on the controller output:\n  exact            {}\n  crossover        {}\n  Taylor (ch. 9)   {}\n  in ticks of {} s: {}\n",
+                    "delay margin of the {} loop (K_p {}, K_d {}, K_i {}), dead time on the controller output:\n  exact            {}\n  crossover        {}\n  Taylor (ch. 9)   {}\n  in ticks of {} s: {}\nwith the delay placed as the thesis does (eqs. 9.5–9.7: the current equation's gap and gap-rate terms delayed, back-EMF included):\n  exact            {}\n  crossover        {}\n  Taylor (eq. 9.8) {}\n  ratio to the output placement: {}\n",
                     s.model.kind.name(), g.kp, g.kd, g.ki,
-                    d.delay_margin_s.map_or("none (no delay destabilises)".into(), |t| format!("{:.3} µs", t * 1e6)),
+                    us(d.delay_margin_s),
                     fmt_opt(d.crossover_rad_s, "rad/s"),
                     d.taylor_delay_margin_s.map_or("none".into(), |t| format!("{:.3} µs", t * 1e6)),
                     s.sim.tick_s,
                     d.delay_margin_s.map_or("-".into(), |t| format!("{:.2}", t / s.sim.tick_s)),
+                    us(th.delay_margin_s),
+                    fmt_opt(th.crossover_rad_s, "rad/s"),
+                    th.taylor_delay_margin_s.map_or("none".into(), |t| format!("{:.3} µs", t * 1e6)),
+                    match (th.delay_margin_s, d.delay_margin_s) { (Some(a), Some(b)) => format!("{:.3}", a / b), _ => "-".into() },
                 )
             })
         }
@@ -1307,6 +1370,133 @@ fn cycles(
             }
             t += &format!("  {} orbits; ended: {}\n", b.orbits.len(), b.stopped);
         }
+        if let Some(p) = &csv {
+            t += &format!("csv: {}\n", p.display());
+        }
+        if let Some(p) = &png {
+            t += &format!("png: {}\n", p.display());
+        }
+        t
+    })
+}
+
+/// `analyze delay-spectrum`.
+fn delay_spectrum(
+    a: &crate::ScenarioArgs,
+    delays: GridRange,
+    placement: emslev_cosim::delay::Placement,
+    roots: usize,
+    nodes: usize,
+    csv: Option<PathBuf>,
+    png: Option<PathBuf>,
+) -> Result<()> {
+    let s = load_thesis(a, "analyze delay-spectrum")?;
+    controlled(&s)?;
+    if !(1..=20).contains(&roots) {
+        return Err(usage(format!("--roots {roots}: between 1 and 20")));
+    }
+    if !(8..=200).contains(&nodes) {
+        return Err(usage(format!("--nodes {nodes}: between 8 and 200")));
+    }
+    if delays.start < 0.0 || delays.end < 0.0 || delays.n > 5000 {
+        return Err(usage("--delay-us: delays ≥ 0, at most 5000 values"));
+    }
+    let m = Model::from_scenario(&s);
+    let l = Linear::of(&m);
+    let g = Gains::of(&m);
+    let dl = emslev_cosim::delay::DelayedLoop::new(&l, g, placement).map_err(usage)?;
+    let margin = dl.margin().map_err(usage)?;
+    let taus: Vec<f64> = delays.values().iter().map(|us| us * 1e-6).collect();
+    let rows: Vec<(f64, Vec<analysis::Complex<f64>>)> = taus
+        .iter()
+        .map(|&t| (t, dl.rightmost_roots(t, nodes, roots)))
+        .collect();
+    // The first sign change of the rightmost root's real part, bisected.
+    let mut crossing = None;
+    for w in rows.windows(2) {
+        let (Some(a0), Some(a1)) = (w[0].1.first(), w[1].1.first()) else {
+            continue;
+        };
+        if (a0.re < 0.0) != (a1.re < 0.0) {
+            let f = |t: f64| -> Result<Option<f64>> { Ok(dl.abscissa(t, nodes)) };
+            let t = bisect_sign(&f, w[0].0, w[1].0, a0.re < 0.0)?;
+            let w = dl
+                .rightmost_roots(t, nodes, 1)
+                .first()
+                .map_or(0.0, |c| c.im.abs());
+            crossing = Some((t, w));
+            break;
+        }
+    }
+    if let Some(p) = &csv {
+        let mut t = String::from("delay_s,index,re,im\n");
+        for (tau, r) in &rows {
+            for (i, c) in r.iter().enumerate() {
+                t += &format!("{tau},{i},{},{}\n", c.re, c.im);
+            }
+        }
+        std::fs::write(p, t).with_context(|| format!("writing {}", p.display()))?;
+    }
+    if let Some(p) = &png {
+        plot::delay_spectrum_png(
+            &rows,
+            crossing.map(|c| c.0),
+            margin.delay_margin_s,
+            placement,
+            p,
+        )?;
+    }
+    let v = json!({
+        "model": s.model.kind.name(),
+        "kp": g.kp, "kd": g.kd, "ki": g.ki,
+        "placement": placement,
+        "meaning": placement.meaning(),
+        "nodes": nodes,
+        "points": rows.iter().map(|(t, r)| json!({
+            "delay_s": t,
+            "roots": r.iter().map(|c| [c.re, c.im]).collect::<Vec<_>>(),
+        })).collect::<Vec<_>>(),
+        "crossing_delay_s": crossing.map(|c| c.0),
+        "crossing_omega_rad_s": crossing.map(|c| c.1),
+        "exact_delay_margin_s": margin.delay_margin_s,
+        "exact_crossover_rad_s": margin.crossover_rad_s,
+    });
+    print(a.json, &v, || {
+        let mut t = format!(
+            "rightmost roots of the {} loop (K_p {}, K_d {}, K_i {}) against the delay\n  placement: {}\n  {:>10}  rightmost roots (re ± im j, 1/s)\n",
+            s.model.kind.name(), g.kp, g.kd, g.ki, placement.meaning(), "delay µs"
+        );
+        for (tau, r) in &rows {
+            t += &format!(
+                "  {:>10.3}  {}\n",
+                tau * 1e6,
+                r.iter()
+                    .filter(|c| c.im >= 0.0)
+                    .map(|c| if c.im > 0.0 {
+                        format!("{:+.4} ± {:.4}j", c.re, c.im)
+                    } else {
+                        format!("{:+.4}", c.re)
+                    })
+                    .collect::<Vec<_>>()
+                    .join(",  ")
+            );
+        }
+        t += &match crossing {
+            Some((d, w)) => format!(
+                "  the rightmost root crosses the imaginary axis at {:.4} µs (ω = {:.4} rad/s)\n",
+                d * 1e6,
+                w
+            ),
+            None => "  no crossing in the range\n".into(),
+        };
+        t += &format!(
+            "  exact delay margin (|p(jω)| = |n(jω)|): {}\n",
+            margin.delay_margin_s.map_or("none".into(), |m| format!(
+                "{:.4} µs (ω = {:.4} rad/s)",
+                m * 1e6,
+                margin.crossover_rad_s.unwrap_or(0.0)
+            ))
+        );
         if let Some(p) = &csv {
             t += &format!("csv: {}\n", p.display());
         }

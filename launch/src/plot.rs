@@ -1218,3 +1218,94 @@ pub fn bifurcation_png(
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }
+
+/// Real parts of the rightmost characteristic roots against the delay (thesis Figs. 9.3–9.5).
+pub fn delay_spectrum_png(
+    rows: &[(f64, Vec<emslev_cosim::analysis::Complex<f64>>)],
+    crossing_s: Option<f64>,
+    exact_s: Option<f64>,
+    placement: emslev_cosim::delay::Placement,
+    path: &Path,
+) -> Result<()> {
+    register_font();
+    let pts: Vec<(f64, f64, f64)> = rows
+        .iter()
+        .flat_map(|(t, r)| r.iter().map(move |c| (t * 1e6, c.re, c.im.abs())))
+        .collect();
+    if pts.is_empty() {
+        return Err(anyhow!("no roots to draw"));
+    }
+    let x1 = rows.last().map_or(1.0, |r| r.0 * 1e6).max(1e-3);
+    let x0 = rows.first().map_or(0.0, |r| r.0 * 1e6);
+    let (lo, hi) = pts
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| {
+            (l.min(p.1), h.max(p.1))
+        });
+    let pad = 0.05 * (hi - lo).max(1e-3);
+    let root = BitMapBackend::new(path, (1000, 650)).into_drawing_area();
+    root.fill(&WHITE).map_err(draw_err)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!(
+                "Rightmost roots against the delay ({})",
+                match placement {
+                    emslev_cosim::delay::Placement::Output => "delay on the controller output",
+                    emslev_cosim::delay::Placement::Thesis => "thesis eqs. 9.5–9.7",
+                }
+            ),
+            ("sans-serif", 22),
+        )
+        .margin(15)
+        .x_label_area_size(50)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x0..x1, (lo - pad).min(-pad)..(hi + pad).max(pad))
+        .map_err(draw_err)?;
+    chart
+        .configure_mesh()
+        .x_desc("delay  [µs]")
+        .y_desc("Re λ  [1/s]")
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 16))
+        .draw()
+        .map_err(draw_err)?;
+    chart
+        .draw_series(LineSeries::new(
+            vec![(x0, 0.0), (x1, 0.0)],
+            BLACK.stroke_width(1),
+        ))
+        .map_err(draw_err)?;
+    chart
+        .draw_series(pts.iter().map(|&(t, re, im)| {
+            let c = if im > 0.0 {
+                RGBColor(30, 80, 220)
+            } else {
+                RGBColor(220, 120, 0)
+            };
+            Circle::new((t, re), 2, c.filled())
+        }))
+        .map_err(draw_err)?;
+    if let Some(m) = exact_s {
+        let m = m * 1e6;
+        if m >= x0 && m <= x1 {
+            chart
+                .draw_series(DashedLineSeries::new(
+                    vec![(m, lo - pad), (m, hi + pad)],
+                    6,
+                    4,
+                    RED.stroke_width(2),
+                ))
+                .map_err(draw_err)?;
+        }
+    }
+    let note = format!(
+        "blue: complex pairs, orange: real roots; red dashed: exact delay margin {}; crossing found {}",
+        exact_s.map_or("none".into(), |m| format!("{:.2} µs", m * 1e6)),
+        crossing_s.map_or("none".into(), |m| format!("{:.2} µs", m * 1e6)),
+    );
+    root.draw(&Text::new(note, (90, 60), ("sans-serif", 14)))
+        .map_err(draw_err)?;
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}

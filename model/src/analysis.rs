@@ -143,7 +143,7 @@ impl Linear {
 }
 
 /// Faddeev–LeVerrier: det(sI − A) and the matrices M_j of adj(sI − A) = Σ M_j s^{n−j}.
-fn faddeev_leverrier(a: &DMatrix<f64>) -> (Poly, Vec<DMatrix<f64>>) {
+pub(crate) fn faddeev_leverrier(a: &DMatrix<f64>) -> (Poly, Vec<DMatrix<f64>>) {
     let n = a.nrows();
     let mut c = vec![0.0; n + 1];
     c[n] = 1.0;
@@ -392,8 +392,18 @@ pub fn delay_margin(lin: &Linear, g: Gains) -> Result<DelayMargin, AnalysisError
             kind: "rigid-fixed-current",
         });
     }
-    let p = lin.open_poly();
-    let n = lin.loop_poly(g);
+    margin_of_quasi_polynomial(&lin.open_poly(), &lin.loop_poly(g), g)
+}
+
+/// Delay margin of p(s) − e^{−sτ} n(s) = 0 (stable at τ = 0): the roots of |p(jω)|² =
+/// |n(jω)|² are the only frequencies where a root can cross; at each, e^{−jωτ} = p(jω)/n(jω)
+/// fixes the smallest positive τ. The Taylor figure solves p − (1 − sτ) n = 0 instead.
+pub fn margin_of_quasi_polynomial(
+    p: &Poly,
+    n: &Poly,
+    g: Gains,
+) -> Result<DelayMargin, AnalysisError> {
+    let (p, n) = (p.clone(), n.clone());
     let closed = Poly::axpy(&p, -1.0, &n);
     if !closed.is_hurwitz() {
         return Err(AnalysisError::UnstableWithoutDelay { kp: g.kp, kd: g.kd });

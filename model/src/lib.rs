@@ -6,6 +6,7 @@
 pub mod analysis;
 pub mod control;
 pub mod cycles;
+pub mod delay;
 pub mod guideway;
 pub mod integrate;
 pub mod irregularity;
