@@ -25,6 +25,10 @@ pub enum Analyze {
         /// Open loop: the voltage held at u₀ (gains ignored).
         #[arg(long)]
         open_loop: bool,
+        /// Also the eigenvectors over the model's states (z, ż, [w, ẇ,] i[, ∫e]), scaled so
+        /// that the z component is 1 (or, where it is 0, the largest component).
+        #[arg(long)]
+        vectors: bool,
     },
     /// The exact stable K_p interval at a K_d (Routh–Hurwitz/Liénard–Chipart, checked by
     /// eigenvalues).
@@ -87,6 +91,31 @@ pub enum Analyze {
         #[arg(long, value_name = "FILE")]
         csv: Option<PathBuf>,
         /// Draw the real parts of the roots against the delay.
+        #[arg(long, value_name = "FILE")]
+        png: Option<PathBuf>,
+    },
+    /// The open-loop vehicle with its current held (thesis §4.1, Fig. 4.3): the saddle, its
+    /// separatrices and the four behaviour classes over a grid of starts, decided exactly by
+    /// the energy against the saddle's level.
+    OpenLoop {
+        /// Scenario (its parameters; the current is held at `initial.current_a` or i₀).
+        #[command(flatten)]
+        s: ScenarioArgs,
+        /// Initial gaps START:END:N [m].
+        #[arg(long, value_name = "A:B:N", default_value = "0.001:0.04:40")]
+        gap: GridRange,
+        /// Initial gap rates START:END:N [m/s].
+        #[arg(
+            long,
+            value_name = "A:B:N",
+            default_value = "-1:1:41",
+            allow_hyphen_values = true
+        )]
+        gap_rate: GridRange,
+        /// Write gap, gap rate and class per start.
+        #[arg(long, value_name = "FILE")]
+        csv: Option<PathBuf>,
+        /// Draw the phase portrait with the classes and the separatrices.
         #[arg(long, value_name = "FILE")]
         png: Option<PathBuf>,
     },
@@ -253,6 +282,13 @@ pub(crate) fn analyze(what: Analyze) -> Result<()> {
             csv,
             png,
         } => cycles(&a, &param, max_points, csv, png),
+        Analyze::OpenLoop {
+            s: a,
+            gap,
+            gap_rate,
+            csv,
+            png,
+        } => open_loop(&a, gap, gap_rate, csv, png),
         Analyze::DelaySpectrum {
             s: a,
             delay_us,
@@ -330,7 +366,11 @@ pub(crate) fn analyze(what: Analyze) -> Result<()> {
                 )
             })
         }
-        Analyze::Eigen { s: a, open_loop } => {
+        Analyze::Eigen {
+            s: a,
+            open_loop,
+            vectors,
+        } => {
             let s = load_thesis(&a, "analyze eigen")?;
             let m = Model::from_scenario(&s);
             let l = Linear::of(&m);
@@ -343,15 +383,56 @@ pub(crate) fn analyze(what: Analyze) -> Result<()> {
             } else {
                 Gains::of(&m)
             };
-            let e = analysis::eigenvalues(&l.closed_matrix(g));
+            let a_cl = l.closed_matrix(g);
+            let e = analysis::eigenvalues(&a_cl);
             let stable = e.iter().all(|c| c.re < 0.0);
-            let v = json!({
+            let names: Vec<&str> = l
+                .states
+                .iter()
+                .map(|&i| emslev_cosim::model::STATE_NAMES[i])
+                .collect();
+            let vecs: Vec<Vec<analysis::Complex<f64>>> = if vectors {
+                e.iter()
+                    .map(|&lam| {
+                        let v = emslev_cosim::cycles::eigenvector(&a_cl, lam).unwrap_or_default();
+                        let pivot = if !v.is_empty() && v[0].norm() > 1e-12 * v.norm() {
+                            v[0]
+                        } else {
+                            v.iter()
+                                .copied()
+                                .max_by(|a, b| a.norm().total_cmp(&b.norm()))
+                                .unwrap_or(analysis::Complex::new(1.0, 0.0))
+                        };
+                        // A real eigenvalue has a real vector: drop the rounding's imaginary parts.
+                        v.iter()
+                            .map(|c| c / pivot)
+                            .map(|c| {
+                                if lam.im == 0.0 {
+                                    analysis::Complex::new(c.re, 0.0)
+                                } else {
+                                    c
+                                }
+                            })
+                            .collect()
+                    })
+                    .collect()
+            } else {
+                Vec::new()
+            };
+            let mut v = json!({
                 "model": s.model.kind.name(),
                 "open_loop": open_loop || !m.has_input(),
                 "kp": g.kp, "kd": g.kd, "ki": g.ki,
                 "eigenvalues": e.iter().map(|c| [c.re, c.im]).collect::<Vec<_>>(),
                 "stable": stable,
             });
+            if vectors {
+                v["states"] = json!(names);
+                v["eigenvectors"] = json!(vecs
+                    .iter()
+                    .map(|v| v.iter().map(|c| [c.re, c.im]).collect::<Vec<_>>())
+                    .collect::<Vec<_>>());
+            }
             print(a.json, &v, || {
                 let mut t = format!(
                     "eigenvalues of the {} model{} (K_p {}, K_d {}, K_i {})\n",
@@ -365,8 +446,22 @@ pub(crate) fn analyze(what: Analyze) -> Result<()> {
                     g.kd,
                     g.ki
                 );
-                for c in &e {
+                for (k, c) in e.iter().enumerate() {
                     t += &format!("  {:+.6} {:+.6}j\n", c.re, c.im);
+                    if let Some(v) = vecs.get(k) {
+                        t += &format!(
+                            "      vector [{}]\n",
+                            v.iter()
+                                .zip(&names)
+                                .map(|(c, n)| if c.im == 0.0 {
+                                    format!("{n} {:+.6}", c.re)
+                                } else {
+                                    format!("{n} {:+.6}{:+.6}j", c.re, c.im)
+                                })
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        );
+                    }
                 }
                 t += &format!("  {}\n", if stable { "stable" } else { "unstable" });
                 t
@@ -1497,6 +1592,126 @@ fn delay_spectrum(
                 margin.crossover_rad_s.unwrap_or(0.0)
             ))
         );
+        if let Some(p) = &csv {
+            t += &format!("csv: {}\n", p.display());
+        }
+        if let Some(p) = &png {
+            t += &format!("png: {}\n", p.display());
+        }
+        t
+    })
+}
+
+/// `analyze open-loop`.
+fn open_loop(
+    a: &crate::ScenarioArgs,
+    gaps: GridRange,
+    rates: GridRange,
+    csv: Option<PathBuf>,
+    png: Option<PathBuf>,
+) -> Result<()> {
+    use analysis::{OpenLoopClass, OpenLoopPortrait};
+    let s = load_thesis(a, "analyze open-loop")?;
+    if gaps.n * rates.n > 4_000_000 {
+        return Err(usage("--gap × --gap-rate: at most 4 000 000 starts"));
+    }
+    let p = s.params();
+    let current = s.initial.current_a.unwrap_or(p.eq_current_a());
+    if !(current.is_finite() && current != 0.0) {
+        return Err(usage(format!(
+            "held current {current} A: must be finite and non-zero"
+        )));
+    }
+    let op = OpenLoopPortrait::new(&p, current);
+    let classes: Vec<Vec<OpenLoopClass>> = (0..rates.n)
+        .map(|j| {
+            (0..gaps.n)
+                .map(|i| op.classify(gaps.at(i), rates.at(j), 1e-12))
+                .collect()
+        })
+        .collect();
+    let all = [
+        OpenLoopClass::FallsAway,
+        OpenLoopClass::FallsThrough,
+        OpenLoopClass::PulledToRail,
+        OpenLoopClass::StuckAtRail,
+        OpenLoopClass::Separatrix,
+    ];
+    let count = |c: OpenLoopClass| classes.iter().flatten().filter(|&&x| x == c).count();
+    if let Some(path) = &csv {
+        let mut t = String::from("gap_m,gap_rate_m_s,class,region\n");
+        for (j, row) in classes.iter().enumerate() {
+            for (i, c) in row.iter().enumerate() {
+                t += &format!(
+                    "{},{},{},{}\n",
+                    gaps.at(i),
+                    rates.at(j),
+                    serde_json::to_value(c)?.as_str().unwrap_or(""),
+                    c.number()
+                );
+            }
+        }
+        std::fs::write(path, t).with_context(|| format!("writing {}", path.display()))?;
+    }
+    if let Some(path) = &png {
+        plot::open_loop_png(&op, &gaps, &rates, &classes, path)?;
+    }
+    let v = json!({
+        "model": "single degree of freedom, current held",
+        "current_a": current,
+        "saddle_gap_m": op.saddle_m,
+        "saddle_energy_m2_s2": op.saddle_energy,
+        "eigenvalues_per_s": [-op.eigenvalue_per_s, op.eigenvalue_per_s],
+        "eigenvectors": [[1.0, -op.eigenvalue_per_s], [1.0, op.eigenvalue_per_s]],
+        "counts": all.iter().map(|&c| (serde_json::to_value(c).unwrap_or_default().as_str().unwrap_or("").to_string(), count(c))).collect::<std::collections::BTreeMap<_, _>>(),
+        "gaps_m": gaps.values(),
+        "gap_rates_m_s": rates.values(),
+        "regions": classes.iter().map(|r| r.iter().map(|c| c.number()).collect::<Vec<_>>()).collect::<Vec<_>>(),
+    });
+    print(a.json, &v, || {
+        let mut t = format!(
+            "open-loop vehicle, current held at {current:.4} A (thesis §4.1): z̈ = g − K/z², K = C i²/m = {:.6e} m³/s²\n  saddle at gap {:.4} mm, eigenvalues ±{:.4} 1/s, eigenvectors [1, ∓{:.4}] (z, ż)\n  separatrices: ż = ±√(2(E* − V(z))), V(z) = −g z − K/z, E* = V(z*) = {:.6} m²/s²\n",
+            op.k, op.saddle_m * 1e3, op.eigenvalue_per_s, op.eigenvalue_per_s, op.saddle_energy
+        );
+        for (c, what) in [
+            (
+                OpenLoopClass::FallsAway,
+                "falls away without passing the saddle gap (weight wins)",
+            ),
+            (
+                OpenLoopClass::FallsThrough,
+                "passes the saddle gap downwards and falls away",
+            ),
+            (
+                OpenLoopClass::PulledToRail,
+                "carried up over the barrier, strikes the rail",
+            ),
+            (
+                OpenLoopClass::StuckAtRail,
+                "trapped on the rail side (or above the rail), strikes it",
+            ),
+        ] {
+            t += &format!("  region {}: {:>7} starts — {what}\n", c.number(), count(c));
+        }
+        if count(OpenLoopClass::Separatrix) > 0 {
+            t += &format!("  on a separatrix: {}\n", count(OpenLoopClass::Separatrix));
+        }
+        t += "  gap rate [m/s] ↓  gap [mm] → (region number)\n";
+        let step_j = (rates.n / 25).max(1);
+        let step_i = (gaps.n / 70).max(1);
+        for (j, row) in classes.iter().enumerate().rev() {
+            if j % step_j != 0 {
+                continue;
+            }
+            t += &format!(
+                "  {:>+7.3} {}\n",
+                rates.at(j),
+                row.iter()
+                    .step_by(step_i)
+                    .map(|c| char::from(b'0' + c.number()))
+                    .collect::<String>()
+            );
+        }
         if let Some(p) = &csv {
             t += &format!("csv: {}\n", p.display());
         }

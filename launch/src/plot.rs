@@ -1309,3 +1309,101 @@ pub fn delay_spectrum_png(
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }
+
+/// The open-loop phase portrait: the four classes as coloured cells, the separatrices and the
+/// saddle (thesis Fig. 4.3).
+pub fn open_loop_png(
+    op: &emslev_cosim::analysis::OpenLoopPortrait,
+    gaps: &emslev_cosim::analysis::GridRange,
+    rates: &emslev_cosim::analysis::GridRange,
+    classes: &[Vec<emslev_cosim::analysis::OpenLoopClass>],
+    path: &Path,
+) -> Result<()> {
+    register_font();
+    let (g0, g1) = (
+        gaps.start.min(gaps.end) * 1e3,
+        gaps.start.max(gaps.end) * 1e3,
+    );
+    let (r0, r1) = (rates.start.min(rates.end), rates.start.max(rates.end));
+    if !(g1 > g0 && r1 > r0) {
+        return Err(anyhow!("the grid needs a range in both gap and rate"));
+    }
+    let root = BitMapBackend::new(path, (1000, 750)).into_drawing_area();
+    root.fill(&WHITE).map_err(draw_err)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            "Open-loop vehicle, current held: behaviour classes (thesis Fig. 4.3)",
+            ("sans-serif", 22),
+        )
+        .margin(15)
+        .x_label_area_size(50)
+        .y_label_area_size(70)
+        .build_cartesian_2d(g0..g1, r0..r1)
+        .map_err(draw_err)?;
+    chart
+        .configure_mesh()
+        .x_desc("initial gap  [mm]")
+        .y_desc("initial gap rate  [m/s] (positive: away from the rail)")
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 16))
+        .draw()
+        .map_err(draw_err)?;
+    let colour = |n: u8| match n {
+        1 => RGBColor(250, 200, 120),
+        2 => RGBColor(250, 150, 150),
+        3 => RGBColor(150, 190, 250),
+        4 => RGBColor(170, 230, 170),
+        _ => RGBColor(0, 0, 0),
+    };
+    let dg = if gaps.n > 1 {
+        (gaps.at(1) - gaps.at(0)).abs() * 1e3
+    } else {
+        g1 - g0
+    };
+    let dr = if rates.n > 1 {
+        (rates.at(1) - rates.at(0)).abs()
+    } else {
+        r1 - r0
+    };
+    chart
+        .draw_series(classes.iter().enumerate().flat_map(|(j, row)| {
+            row.iter().enumerate().map(move |(i, c)| {
+                let (x, y) = (gaps.at(i) * 1e3, rates.at(j));
+                Rectangle::new(
+                    [(x - dg / 2.0, y - dr / 2.0), (x + dg / 2.0, y + dr / 2.0)],
+                    colour(c.number()).filled(),
+                )
+            })
+        }))
+        .map_err(draw_err)?;
+    let zs: Vec<f64> = (0..=800)
+        .map(|k| g0 + (g1 - g0) * k as f64 / 800.0)
+        .filter(|z| *z > 0.0)
+        .collect();
+    for sign in [1.0, -1.0] {
+        chart
+            .draw_series(LineSeries::new(
+                zs.iter()
+                    .map(|&z| (z, sign * op.separatrix_rate(z * 1e-3)))
+                    .filter(|p| p.1 >= r0 && p.1 <= r1),
+                BLACK.stroke_width(2),
+            ))
+            .map_err(draw_err)?;
+    }
+    chart
+        .draw_series(std::iter::once(Circle::new(
+            (op.saddle_m * 1e3, 0.0),
+            6,
+            BLACK.filled(),
+        )))
+        .map_err(draw_err)?;
+    root.draw(&Text::new(
+        "1 falls away (orange) · 2 falls through the saddle gap (red) · 3 pulled to the rail (blue) · 4 stuck at the rail (green); black: separatrices, • saddle",
+        (90, 60),
+        ("sans-serif", 13),
+    ))
+    .map_err(draw_err)?;
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}

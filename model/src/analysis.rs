@@ -754,3 +754,110 @@ pub fn fixed_points(m: &Model) -> Vec<FixedPoint> {
     }
     out
 }
+
+/// The four behaviour classes of the open-loop vehicle with the current held (thesis §4.1,
+/// Fig. 4.3), decided exactly by the energy E = ż²/2 + V(z), V(z) = −g z − K/z with
+/// K = C i²/m, against the saddle's level E* = V(z*) = −2√(gK) at z* = √(K/g): the saddle's
+/// stable and unstable manifolds E = E* separate them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum OpenLoopClass {
+    /// 1: below the saddle's level on the far side, or moving down on the far side: the
+    /// weight wins and the vehicle falls away without passing the equilibrium gap.
+    FallsAway,
+    /// 2: above the level, near side, moving down: passes the equilibrium gap downwards and
+    /// falls away.
+    FallsThrough,
+    /// 3: above the level, moving up: carried up until it strikes the rail.
+    PulledToRail,
+    /// 4: below the level on the near side (trapped by the force barrier whatever its
+    /// velocity), or above the rail (z ≤ 0): strikes the rail.
+    StuckAtRail,
+    /// On the separatrix E = E* (the saddle's stable manifold when moving towards it).
+    Separatrix,
+}
+
+impl OpenLoopClass {
+    /// Thesis region number (0 for the separatrix).
+    pub fn number(self) -> u8 {
+        match self {
+            Self::FallsAway => 1,
+            Self::FallsThrough => 2,
+            Self::PulledToRail => 3,
+            Self::StuckAtRail => 4,
+            Self::Separatrix => 0,
+        }
+    }
+
+    /// Whether the vehicle ends at the rail (else it falls away; the separatrix does neither).
+    pub fn ends_at_rail(self) -> Option<bool> {
+        match self {
+            Self::FallsAway | Self::FallsThrough => Some(false),
+            Self::PulledToRail | Self::StuckAtRail => Some(true),
+            Self::Separatrix => None,
+        }
+    }
+}
+
+/// The open-loop single-degree-of-freedom vehicle z̈ = g − K/z² (current held).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct OpenLoopPortrait {
+    /// g  [m/s²].
+    pub g: f64,
+    /// K = C i²/m  [m³/s²].
+    pub k: f64,
+    /// Saddle gap z* = √(K/g)  [m].
+    pub saddle_m: f64,
+    /// Energy of the saddle E* = −2√(gK)  [m²/s²].
+    pub saddle_energy: f64,
+    /// Eigenvalues ±√(2g/z*) of the saddle  [1/s].
+    pub eigenvalue_per_s: f64,
+}
+
+impl OpenLoopPortrait {
+    /// The portrait of parameters `p` with the current held at `current_a`.
+    pub fn new(p: &crate::params::Params, current_a: f64) -> Self {
+        let k = p.magnet_constant() * current_a * current_a / p.mass_kg;
+        let g = p.gravity_m_s2;
+        let zs = (k / g).sqrt();
+        Self {
+            g,
+            k,
+            saddle_m: zs,
+            saddle_energy: -2.0 * (g * k).sqrt(),
+            eigenvalue_per_s: (2.0 * g / zs).sqrt(),
+        }
+    }
+
+    /// V(z)  [m²/s²].
+    pub fn potential(&self, z: f64) -> f64 {
+        -self.g * z - self.k / z
+    }
+
+    /// The class of a start (z, ż); `tol` is the relative energy band counted as separatrix.
+    pub fn classify(&self, z: f64, zd: f64, tol: f64) -> OpenLoopClass {
+        if z <= 0.0 {
+            return OpenLoopClass::StuckAtRail;
+        }
+        let e = 0.5 * zd * zd + self.potential(z);
+        let de = e - self.saddle_energy;
+        if de.abs() <= tol * self.saddle_energy.abs() {
+            return OpenLoopClass::Separatrix;
+        }
+        let near = z < self.saddle_m;
+        match (de > 0.0, near) {
+            (false, true) => OpenLoopClass::StuckAtRail,
+            (false, false) => OpenLoopClass::FallsAway,
+            (true, _) if zd < 0.0 => OpenLoopClass::PulledToRail,
+            (true, true) => OpenLoopClass::FallsThrough,
+            (true, false) => OpenLoopClass::FallsAway,
+        }
+    }
+
+    /// The separatrix's velocities at gap z: ±√(2(E* − V(z))) (real for every z > 0).
+    pub fn separatrix_rate(&self, z: f64) -> f64 {
+        (2.0 * (self.saddle_energy - self.potential(z)))
+            .max(0.0)
+            .sqrt()
+    }
+}

@@ -222,8 +222,9 @@ fn cheb_diff(m: usize, tau: f64) -> DMatrix<f64> {
     let x: Vec<f64> = (0..=m)
         .map(|j| (std::f64::consts::PI * j as f64 / m as f64).cos())
         .collect();
-    let c =
-        |j: usize| (if j == 0 || j == m { 2.0 } else { 1.0 }) * if j.is_multiple_of(2) { 1.0 } else { -1.0 };
+    let c = |j: usize| {
+        (if j == 0 || j == m { 2.0 } else { 1.0 }) * if j.is_multiple_of(2) { 1.0 } else { -1.0 }
+    };
     let mut d = DMatrix::zeros(m + 1, m + 1);
     for i in 0..=m {
         for j in 0..=m {
