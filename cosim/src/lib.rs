@@ -20,6 +20,7 @@ pub mod runner;
 pub mod sim;
 pub mod study;
 pub mod transport;
+pub mod tune;
 
 pub use emslev_model::{
     analysis, control, cycles, delay, guideway, integrate, irregularity, model, params, poly,

@@ -40,6 +40,7 @@ pub mod replay;
 pub mod run;
 pub mod simulate;
 pub mod study;
+pub mod tune;
 
 pub use analyze::Analyze;
 pub use replay::Replay;
@@ -82,6 +83,11 @@ pub enum Command {
         #[command(subcommand)]
         what: Study,
     },
+    /// Gain tuning (thesis §10.2): the K_p, K_d (K_i) that minimise an objective over a set
+    /// of initial disturbances subject to delay-margin, stability-distance, voltage and
+    /// held-from-every-start constraints (COBYLA), beside the scenario's gains, checked in the
+    /// fixed-tick engine.
+    Tune(tune::TuneArgs),
     /// Replay recorded MCAP runs: summary, recover, export, drive one node, re-simulate.
     Replay {
         /// Which verb.
@@ -155,6 +161,7 @@ pub fn run(cli: Cli) -> Result<i32> {
         Command::Clean { run_id } => run::clean(&run_id).map(|_| 0),
         Command::Study { what } => study::study(what).map(|_| 0),
         Command::Replay { what } => replay::replay(what),
+        Command::Tune(a) => tune::run(a).map(|_| 0),
         Command::Plot { mcap, out } => plot::command(&mcap, &out).map(|_| 0),
     }
 }
