@@ -432,6 +432,7 @@ fn draw_run(
 pub fn basin_png(
     b: &emslev_cosim::study::Basin,
     s: &emslev_cosim::Scenario,
+    edge: Option<&emslev_cosim::study::BasinEdge>,
     path: &Path,
 ) -> Result<()> {
     register_font();
@@ -524,6 +525,44 @@ pub fn basin_png(
             .map(|e| PathElement::new(e, BLACK.stroke_width(2))),
     )
     .map_err(draw_err)?;
+    if let Some(e) = edge {
+        let (x0, x1) = (g[0] * 1e3 - dg / 2.0, g[g.len() - 1] * 1e3 + dg / 2.0);
+        let (y0, y1) = (r[0] - dr / 2.0, r[r.len() - 1] + dr / 2.0);
+        let inside = move |p: &(f64, f64)| p.0 >= x0 && p.0 <= x1 && p.1 >= y0 && p.1 <= y1;
+        let blue = RGBColor(30, 80, 220);
+        c.draw_series(
+            e.points
+                .iter()
+                .map(|p| (p[0] * 1e3, p[1]))
+                .filter(inside)
+                .map(|p| Circle::new(p, 3, blue.filled())),
+        )
+        .map_err(draw_err)?
+        .label("edge (bisected)")
+        .legend(move |(x, y)| Circle::new((x + 7, y), 3, blue.filled()));
+        for cy in &e.unstable_cycles {
+            let mut pts: Vec<(f64, f64)> = cy.trace.iter().map(|q| (q[0] * 1e3, q[1])).collect();
+            if let Some(&p0) = pts.first() {
+                pts.push(p0);
+            }
+            c.draw_series(LineSeries::new(
+                pts.into_iter().filter(inside),
+                RED.stroke_width(2),
+            ))
+            .map_err(draw_err)?
+            .label("unstable cycle (projection)")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], RED.stroke_width(2)));
+        }
+        if let Some(sd) = e.saddle {
+            let p = (sd[0] * 1e3, 0.0);
+            if inside(&p) {
+                c.draw_series(std::iter::once(TriangleMarker::new(p, 7, BLACK.filled())))
+                    .map_err(draw_err)?
+                    .label("negative-current saddle")
+                    .legend(|(x, y)| TriangleMarker::new((x + 7, y), 5, BLACK.filled()));
+            }
+        }
+    }
     c.draw_series(std::iter::once(Cross::new(
         (s.magnet.target_gap_m * 1e3, 0.0),
         7,

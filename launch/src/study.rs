@@ -70,6 +70,11 @@ pub enum Study {
         /// Draw the map with its outer boundary.
         #[arg(long, value_name = "FILE")]
         png: Option<PathBuf>,
+        /// Also trace the edge of the region (bisected between differing neighbours) and name
+        /// what lies on it: the negative-current saddle's or an unstable cycle's stable
+        /// manifold (thesis §6–7); the unstable cycles at the scenario's gains are drawn.
+        #[arg(long)]
+        edge: bool,
     },
     /// A constant force crossing the guideway of `[guideway]` (one beam: a simply supported
     /// span, or a continuous beam over `spans_per_beam` spans) at each speed: the dynamic
@@ -158,14 +163,20 @@ pub(crate) fn study(what: Study) -> Result<()> {
             gap_rate,
             engine,
             png,
+            edge,
         } => {
             let s = load_thesis(&a, "study basin")?;
             controlled(&s)?;
             let b = emslev_cosim::study::basin(&s, gap, gap_rate, engine_of(engine))?;
+            let e = edge.then(|| emslev_cosim::study::basin_edge(&s, &b, engine_of(engine)));
             if let Some(p) = &png {
-                plot::basin_png(&b, &s, p)?;
+                plot::basin_png(&b, &s, e.as_ref(), p)?;
             }
-            print(a.json, &serde_json::to_value(&b)?, || {
+            let mut v = serde_json::to_value(&b)?;
+            if let Some(e) = &e {
+                v["edge"] = serde_json::to_value(e)?;
+            }
+            print(a.json, &v, || {
                 let mut t = format!(
                     "basin of attraction ({} model, K_p {}, K_d {}, force switch {}): {} of {} starts caught and held{}\n",
                     s.model.kind.name(), s.controller.kp, s.controller.kd, if s.model.force_switch { "on" } else { "off" },
@@ -181,6 +192,15 @@ pub(crate) fn study(what: Study) -> Result<()> {
                             .map(|c| if *c { '#' } else { '.' })
                             .collect::<String>()
                     );
+                }
+                if let Some(e) = &e {
+                    t += &format!("  edge: {} points bisected; runs from just inside pass the negative-current saddle: {}, follow an unstable cycle: {}, neither: {}\n", e.points.len(), e.via_saddle, e.via_cycle, e.via_neither);
+                    if let Some(sd) = e.saddle {
+                        t += &format!("  saddle (negative-current fixed point): gap {:.4} mm, current {:+.4} A\n", sd[0] * 1e3, sd[1]);
+                    }
+                    for c in &e.unstable_cycles {
+                        t += &format!("  unstable cycle at these gains: gap amplitude {:.4} mm, period {:.4} s\n", c.amplitude_m * 1e3, c.period_s);
+                    }
                 }
                 if let Some(p) = &png {
                     t += &format!("  map drawn to {}\n", p.display());

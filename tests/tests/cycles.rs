@@ -194,3 +194,73 @@ fn bifurcation_diagram_of_the_subcritical_coupled_loop() {
     assert_eq!(rows, orbits.len() + 1);
     assert!(std::fs::metadata(&png).unwrap().len() > 10_000);
 }
+
+/// `study basin --edge`: between the fold (K_p 111 516) and the Hopf point (112 481) of the
+/// coupled K_d 80 000 loop the equilibrium is ringed by unstable cycles; the study finds the
+/// ones `analyze hopf` finds at that K_p, and runs started just inside the bisected edge
+/// follow one of them for a period or more (the edge is its stable manifold there). The thesis
+/// loop has no unstable cycle; its edge runs pass neither it nor the negative-current saddle
+/// (they graze the rail), which the study says.
+#[test]
+fn basin_edge_names_the_unstable_cycle_that_bounds_it() {
+    let sc = scenario("ch8-coupled.toml");
+    let v = emslev_json(&[
+        "study",
+        "basin",
+        &sc,
+        "--set",
+        "controller.kd=80000",
+        "--set",
+        "controller.kp=112000",
+        "--set",
+        "sim.duration_s=30",
+        "--edge",
+        "--gap",
+        "0.0125:0.0175:5",
+        "--gap-rate=-0.14:0.14:5",
+    ]);
+    let e = &v["edge"];
+    let amps: Vec<f64> = e["unstable_cycles"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| f(&c["amplitude_m"]))
+        .collect();
+    let h = emslev_json(&[
+        "analyze",
+        "hopf",
+        &sc,
+        "--kd",
+        "80000",
+        "--max-duration-s",
+        "1",
+        "--past",
+        &format!("{}", 1.0 - 112000.0 / 112481.43568710449),
+    ]);
+    let mirror: Vec<f64> = h["cycles"]["at_mirror"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|o| o["stable"] == false)
+        .map(|o| f(&o["amplitude"]))
+        .collect();
+    assert_eq!(amps.len(), mirror.len(), "{amps:?} vs {mirror:?}");
+    for (a, b) in amps.iter().zip(&mirror) {
+        assert!((a - b).abs() < 1e-3 * b, "{amps:?} vs {mirror:?}");
+    }
+    assert!(f(&e["via_cycle"]) >= 1.0, "{e}");
+    let t = emslev_json(&[
+        "study",
+        "basin",
+        &scenario("ch6-pd.toml"),
+        "--edge",
+        "--gap",
+        "0.01:0.03:6",
+        "--gap-rate=-0.6:0.6:5",
+    ]);
+    let te = &t["edge"];
+    assert!(te["unstable_cycles"].as_array().unwrap().is_empty());
+    assert!((f(&te["saddle"][0]) - 1.313684e-3).abs() < 1e-8, "{te}");
+    assert_eq!(f(&te["via_cycle"]), 0.0);
+    assert!(f(&te["via_neither"]) > 0.0);
+}
