@@ -37,6 +37,7 @@ macro_rules! err {
 pub mod analyze;
 pub mod plot;
 pub mod replay;
+pub mod reproduce;
 pub mod run;
 pub mod simulate;
 pub mod study;
@@ -88,6 +89,14 @@ pub enum Command {
     /// held-from-every-start constraints (COBYLA), beside the scenario's gains, checked in the
     /// fixed-tick engine.
     Tune(tune::TuneArgs),
+    /// Regenerate every quantitative result of a source: `reproduce thesis --out DIR` writes
+    /// a Markdown report (thesis value, emslev value, difference, command, verdict per item)
+    /// and its figures; exits 1 if a row's verdict regresses.
+    Reproduce {
+        /// Which source.
+        #[command(subcommand)]
+        what: reproduce::Reproduce,
+    },
     /// Replay recorded MCAP runs: summary, recover, export, drive one node, re-simulate.
     Replay {
         /// Which verb.
@@ -162,6 +171,7 @@ pub fn run(cli: Cli) -> Result<i32> {
         Command::Study { what } => study::study(what).map(|_| 0),
         Command::Replay { what } => replay::replay(what),
         Command::Tune(a) => tune::run(a).map(|_| 0),
+        Command::Reproduce { what } => reproduce::run(what),
         Command::Plot { mcap, out } => plot::command(&mcap, &out).map(|_| 0),
     }
 }

@@ -1,0 +1,579 @@
+//! `emslev reproduce thesis`: every quantitative result of the thesis emslev can compute,
+//! beside the thesis's value, with the command that gives it and a verdict; a Markdown report
+//! and PNGs. The expected verdict of each row is part of the table: a row whose computed
+//! verdict differs from it is a regression and the command exits 1 (`--fast` skips the slow
+//! rows and figures, for CI).
+
+use crate::{plot, usage};
+use anyhow::{Context, Result};
+use clap::{Args, Subcommand};
+use emslev_cosim::analysis::{
+    self, fixed_points, hopf_points, kp_stability, spectral_abscissa, Gains, Linear,
+    OpenLoopPortrait,
+};
+use emslev_cosim::delay::{DelayedLoop, Placement};
+use emslev_cosim::guideway::TubeGeometry;
+use emslev_cosim::model::Model;
+use emslev_cosim::Scenario;
+use std::path::{Path, PathBuf};
+
+/// `emslev reproduce` verbs.
+#[derive(Debug, Subcommand)]
+pub enum Reproduce {
+    /// The source thesis (Hardt Hyperloop EMS levitation): its tables, equations and figures.
+    Thesis(ThesisArgs),
+}
+
+/// `emslev reproduce thesis` arguments.
+#[derive(Debug, Args)]
+pub struct ThesisArgs {
+    /// Directory for the report (thesis-report.md) and its figures.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Skip the rows and figures that need long simulations (basins, limit cycles): seconds
+    /// instead of minutes; still exits 1 if a computed row's verdict regresses.
+    #[arg(long)]
+    pub fast: bool,
+}
+
+/// A row's verdict.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Verdict {
+    Agrees,
+    Differs,
+    NotComputable,
+}
+
+impl Verdict {
+    fn name(self) -> &'static str {
+        match self {
+            Self::Agrees => "agrees",
+            Self::Differs => "differs",
+            Self::NotComputable => "not computable",
+        }
+    }
+}
+
+/// What emslev computed for a row.
+enum Value {
+    /// A number compared with the thesis's within the row's relative tolerance.
+    Num(f64),
+    /// A statement, with whether it matches the thesis's.
+    Text(String, bool),
+    /// Nothing (the row explains why).
+    None,
+}
+
+struct Row {
+    id: &'static str,
+    place: &'static str,
+    what: &'static str,
+    thesis: &'static str,
+    thesis_num: Option<f64>,
+    unit: &'static str,
+    tol: f64,
+    command: &'static str,
+    expected: Verdict,
+    /// Who is right and why, for a row that differs or cannot be computed.
+    note: &'static str,
+    slow: bool,
+    compute: Box<dyn Fn() -> Result<Value>>,
+}
+
+fn scenario(name: &str, set: &[&str]) -> Result<Scenario> {
+    let text = match name {
+        "ch4" => include_str!("../../scenarios/ch4-open-loop.toml"),
+        "ch6" => include_str!("../../scenarios/ch6-pd.toml"),
+        "ch8" => include_str!("../../scenarios/ch8-coupled.toml"),
+        _ => "",
+    };
+    Scenario::from_toml_str(
+        text,
+        name,
+        &set.iter().map(|s| s.to_string()).collect::<Vec<_>>(),
+    )
+    .map_err(usage)
+}
+
+fn lin(name: &str, set: &[&str]) -> Result<(Scenario, Linear)> {
+    let s = scenario(name, set)?;
+    let l = Linear::of(&Model::from_scenario(&s));
+    Ok((s, l))
+}
+
+fn stable(name: &str, kp: f64, kd: f64) -> Result<bool> {
+    let (_, l) = lin(name, &[])?;
+    Ok(spectral_abscissa(&l.closed_matrix(Gains { kp, kd, ki: 0.0 })) < 0.0)
+}
+
+fn kp_range(name: &str, kd: f64) -> Result<(Option<f64>, Option<f64>)> {
+    let (_, l) = lin(name, &[])?;
+    let st = kp_stability(&l, kd, 0.0)?;
+    Ok(st.main().map_or((None, None), |iv| {
+        (iv.lo.map(|c| c.value), iv.hi.map(|c| c.value))
+    }))
+}
+
+fn rows() -> Vec<Row> {
+    let num = |v: f64| Ok(Value::Num(v));
+    vec![
+        Row {
+            id: "T3.1-i0", place: "Tab. 3.1, eq. 4.22", what: "equilibrium current i₀ = δ₀√(mg/C)",
+            thesis: "25.92", thesis_num: Some(25.92), unit: "A", tol: 5e-4,
+            command: "emslev analyze equilibrium", expected: Verdict::Agrees, note: "", slow: false,
+            compute: Box::new(move || num(scenario("ch6", &[])?.params().eq_current_a())),
+        },
+        Row {
+            id: "T3.1-u0", place: "Tab. 3.1", what: "equilibrium voltage u₀ = R i₀",
+            thesis: "251.7479", thesis_num: Some(251.7479), unit: "V", tol: 1e-5,
+            command: "emslev analyze equilibrium", expected: Verdict::Differs,
+            note: "0.025 %: R i₀ from the table's own R, N, A, m, g is 251.6841 V; the thesis's figure corresponds to i₀ = 25.9266 A, a rounding in its computation. emslev is consistent with the table; the same 0.025 % shifts the thesis's left boundary (rows E6.12-left, E8.9-left).",
+            slow: false,
+            compute: Box::new(move || num(scenario("ch6", &[])?.params().eq_voltage_v())),
+        },
+        Row {
+            id: "E3.2", place: "eq. 3.2", what: "second moment of area of tube and rails I_eq",
+            thesis: "0.35", thesis_num: Some(0.35), unit: "m⁴", tol: 5e-3,
+            command: "emslev analyze guideway", expected: Verdict::Differs,
+            note: "The thesis does not state the rails' offset d. emslev takes d = 0.866 m, the offset that reproduces the thesis's own k_eq (eq. 3.3), which needs I = 0.3453 m⁴; I_eq = 0.35 would need d = 0.9185 m and k_eq = 1.3067·10⁸. The thesis's two numbers are inconsistent with each other by 1.3 %; emslev keeps the one it computes with.",
+            slow: false,
+            compute: Box::new(move || num(TubeGeometry::thesis().section().inertia_m4)),
+        },
+        Row {
+            id: "E3.3", place: "eq. 3.3", what: "mid-span stiffness k_eq = 48EI/L³ (L = 30 m)",
+            thesis: "1.2892·10⁸", thesis_num: Some(1.2892e8), unit: "N/m", tol: 1e-4,
+            command: "emslev analyze guideway", expected: Verdict::Agrees,
+            note: "By the choice of d (row E3.2).", slow: false,
+            compute: Box::new(move || num(48.0 * TubeGeometry::thesis().section().bending_stiffness_n_m2 / 30f64.powi(3))),
+        },
+        Row {
+            id: "E4.18", place: "eq. 4.18", what: "open loop, current held: saddle eigenvalue",
+            thesis: "±36.1663", thesis_num: Some(36.1663), unit: "1/s", tol: 2e-6,
+            command: "emslev analyze eigen scenarios/ch4-open-loop.toml --set model.kind=rigid-fixed-current --vectors",
+            expected: Verdict::Agrees, note: "", slow: false,
+            compute: Box::new(move || {
+                let s = scenario("ch4", &[])?;
+                num(OpenLoopPortrait::new(&s.params(), s.params().eq_current_a()).eigenvalue_per_s)
+            }),
+        },
+        Row {
+            id: "E4.18-v", place: "§4.1", what: "eigenvectors [−1, ∓36.1663] (z, ż)",
+            thesis: "[−1, ∓36.1663]", thesis_num: None, unit: "", tol: 0.0,
+            command: "emslev analyze eigen scenarios/ch4-open-loop.toml --set model.kind=rigid-fixed-current --vectors",
+            expected: Verdict::Agrees, note: "", slow: false,
+            compute: Box::new(move || {
+                let (_, l) = lin("ch4", &["model.kind=rigid-fixed-current"])?;
+                let a = l.closed_matrix(Gains { kp: 0.0, kd: 0.0, ki: 0.0 });
+                let mut ok = true;
+                let mut txt = Vec::new();
+                for e in analysis::eigenvalues(&a) {
+                    let v = emslev_cosim::cycles::eigenvector(&a, e).unwrap_or_default();
+                    let r = (v[1] / v[0]).re;
+                    ok &= (r - e.re).abs() < 1e-6 && (e.re.abs() - 36.1663).abs() < 1e-4;
+                    txt.push(format!("[1, {r:+.4}]"));
+                }
+                Ok(Value::Text(txt.join(", "), ok))
+            }),
+        },
+        Row {
+            id: "F4.3", place: "Fig. 4.3", what: "four behaviour classes of the open-loop vehicle",
+            thesis: "four regions, drawn from random trajectories", thesis_num: None, unit: "", tol: 0.0,
+            command: "emslev analyze open-loop scenarios/ch4-open-loop.toml --png open-loop.png",
+            expected: Verdict::Agrees, note: "emslev decides them exactly by energy against the saddle's level (the separatrices).", slow: false,
+            compute: Box::new(move || {
+                let s = scenario("ch4", &[])?;
+                let op = OpenLoopPortrait::new(&s.params(), s.params().eq_current_a());
+                let mut seen = [false; 5];
+                for i in 0..40 {
+                    for j in 0..41 {
+                        let c = op.classify(0.001 + i as f64 * 0.001, -1.0 + j as f64 * 0.05, 1e-12);
+                        seen[c.number() as usize] = true;
+                    }
+                }
+                let n = seen[1..].iter().filter(|b| **b).count();
+                Ok(Value::Text(format!("{n} classes over gap 1–40 mm × rate ±1 m/s, separated by E = E*"), n == 4))
+            }),
+        },
+        Row {
+            id: "E4.25-1", place: "eq. 4.25", what: "open loop with the coil (voltage held): eigenvalue s₁",
+            thesis: "−51.5155", thesis_num: Some(-51.5155), unit: "1/s", tol: 2e-6,
+            command: "emslev analyze eigen scenarios/ch4-open-loop.toml", expected: Verdict::Agrees, note: "", slow: false,
+            compute: Box::new(move || { let (_, l) = lin("ch4", &[])?; let mut e: Vec<f64> = analysis::eigenvalues(&l.closed_matrix(Gains { kp: 0.0, kd: 0.0, ki: 0.0 })).iter().map(|c| c.re).collect(); e.sort_by(f64::total_cmp); num(e[0]) }),
+        },
+        Row {
+            id: "E4.25-2", place: "eq. 4.25", what: "… eigenvalue s₂",
+            thesis: "−0.7243", thesis_num: Some(-0.7243), unit: "1/s", tol: 1e-4,
+            command: "emslev analyze eigen scenarios/ch4-open-loop.toml", expected: Verdict::Agrees, note: "", slow: false,
+            compute: Box::new(move || { let (_, l) = lin("ch4", &[])?; let mut e: Vec<f64> = analysis::eigenvalues(&l.closed_matrix(Gains { kp: 0.0, kd: 0.0, ki: 0.0 })).iter().map(|c| c.re).collect(); e.sort_by(f64::total_cmp); num(e[1]) }),
+        },
+        Row {
+            id: "E4.25-3", place: "eq. 4.25", what: "… eigenvalue s₃ (unstable)",
+            thesis: "+50.7910", thesis_num: Some(50.7910), unit: "1/s", tol: 2e-6,
+            command: "emslev analyze eigen scenarios/ch4-open-loop.toml", expected: Verdict::Agrees, note: "", slow: false,
+            compute: Box::new(move || { let (_, l) = lin("ch4", &[])?; let mut e: Vec<f64> = analysis::eigenvalues(&l.closed_matrix(Gains { kp: 0.0, kd: 0.0, ki: 0.0 })).iter().map(|c| c.re).collect(); e.sort_by(f64::total_cmp); num(e[2]) }),
+        },
+        Row {
+            id: "C5", place: "ch. 5, §6.1", what: "P control (K_d = 0) cannot stabilise",
+            thesis: "no stable K_p", thesis_num: None, unit: "", tol: 0.0,
+            command: "emslev analyze stability --kd 0", expected: Verdict::Agrees, note: "", slow: false,
+            compute: Box::new(move || {
+                let (_, l) = lin("ch6", &[])?;
+                let st = kp_stability(&l, 0.0, 0.0)?;
+                Ok(Value::Text(if st.intervals.is_empty() { "no stable K_p at K_d = 0".into() } else { format!("{} stable intervals", st.intervals.len()) }, st.intervals.is_empty()))
+            }),
+        },
+        Row {
+            id: "E6.12-left", place: "eq. 6.12, §6.2", what: "left stability boundary K_p = R√(mg/C)",
+            thesis: "16 783.35", thesis_num: Some(16783.35), unit: "V/m", tol: 1e-5,
+            command: "emslev analyze stability scenarios/ch6-pd.toml", expected: Verdict::Differs,
+            note: "0.026 %: the same rounding as u₀ (row T3.1-u0); emslev's 16 778.94 is R√(mg/C) from the table and the real root through 0 of the exact characteristic polynomial.", slow: false,
+            compute: Box::new(move || num(kp_range("ch6", 28000.0)?.0.unwrap_or(f64::NAN))),
+        },
+        Row {
+            id: "E6.12-right", place: "eq. 6.12, §6.2", what: "right boundary at K_d = 28 000 (thesis: K_p = 1.4496236 K_d − 16 785.332)",
+            thesis: "23 804.13", thesis_num: Some(1.4496236 * 28000.0 - 16785.332), unit: "V/m", tol: 1e-4,
+            command: "emslev analyze stability scenarios/ch6-pd.toml", expected: Verdict::Differs,
+            note: "0.07 %: the thesis's boundary is a straight-line fit to plotted eigenvalues; emslev's 23 787.67 is the exact Hopf crossing (D-decomposition, confirmed by eigenvalues and by `analyze locus`). The thesis's \"exactly at the threshold\" case K_p = 23 804 is 0.07 % past it.", slow: false,
+            compute: Box::new(move || num(kp_range("ch6", 28000.0)?.1.unwrap_or(f64::NAN))),
+        },
+        Row {
+            id: "C6-cases", place: "§6.2, Figs. 6.7–6.19", what: "stability of the K_d = 28 000 cases K_p 16 600 / 17 000 / 20 000 / 23 700 / 24 200",
+            thesis: "unstable / stable / stable / stable / unstable", thesis_num: None, unit: "", tol: 0.0,
+            command: "emslev analyze eigen --set controller.kp=…", expected: Verdict::Agrees, note: "", slow: false,
+            compute: Box::new(move || {
+                let want = [false, true, true, true, false];
+                let got: Vec<bool> = [16600.0, 17000.0, 20000.0, 23700.0, 24200.0].iter().map(|&kp| stable("ch6", kp, 28000.0)).collect::<Result<_>>()?;
+                Ok(Value::Text(got.iter().map(|b| if *b { "stable" } else { "unstable" }).collect::<Vec<_>>().join(" / "), got == want))
+            }),
+        },
+        Row {
+            id: "H6-type", place: "§6.2, §10.1", what: "type of the Hopf bifurcation on the right boundary (rigid, K_d 28 000)",
+            thesis: "subcritical", thesis_num: None, unit: "", tol: 0.0,
+            command: "emslev analyze hopf scenarios/ch6-pd.toml", expected: Verdict::Differs,
+            note: "emslev: supercritical (first Lyapunov coefficient −0.125; a stable cycle of 1.331 mm at 1 % past, by shooting and by a 1 021 s simulation; amplitude ∝ √(K_p − K_p,H)). The thesis infers the type from time plots; its own Fig. 6.16 (\"marginally stable, a limit cycle\") is what a supercritical point shows.", slow: false,
+            compute: Box::new(move || {
+                let s = scenario("ch6", &[])?;
+                let m = Model::from_scenario(&s);
+                let hp = hopf_points(&Linear::of(&m), 28000.0, 0.0)?.into_iter().last().ok_or_else(|| anyhow::anyhow!("no Hopf point"))?;
+                let make = |kp: f64| { let mut mm = m.clone(); mm.pid.kp = kp; mm.pid.kd = 28000.0; mm };
+                let f = emslev_cosim::cycles::ModelFlow::new(make, hp.kp);
+                let x = f.equilibrium(hp.kp);
+                let nf = emslev_cosim::cycles::lyapunov(&f, hp.kp, &x, &|p| f.alpha(p))?;
+                Ok(Value::Text(format!("{} (l₁ = {:.4})", nf.kind, nf.l1), nf.kind == "subcritical"))
+            }),
+        },
+        Row {
+            id: "F6.29", place: "Fig. 6.29", what: "small stable orbit around the equilibrium (K_p 20 000, K_d 28 000), r_z",
+            thesis: "≈ 10⁻⁸", thesis_num: Some(1e-8), unit: "m", tol: 0.5,
+            command: "emslev analyze eigen scenarios/ch6-pd.toml", expected: Verdict::Differs,
+            note: "The equilibrium is a stable focus (eigenvalues −0.3912 ± 23.36j, −0.6665): every trajectory near it spirals in, there is no orbit of any radius. A 10⁻⁸ m \"orbit\" that shrinks with artificial damping is the MATLAB integrator's tolerance. emslev gives 0.",
+            slow: false,
+            compute: Box::new(move || {
+                let (_, l) = lin("ch6", &[])?;
+                let a = spectral_abscissa(&l.closed_matrix(Gains { kp: 20000.0, kd: 28000.0, ki: 0.0 }));
+                num(if a < 0.0 { 0.0 } else { f64::NAN })
+            }),
+        },
+        Row {
+            id: "F7.3", place: "Figs. 6.28, 7.3", what: "the force switch enlarges the region caught and held (K_p 60 000, K_d 100 000)",
+            thesis: "larger with the switch", thesis_num: None, unit: "", tol: 0.0,
+            command: "emslev study basin --set controller.kp=60000 --set controller.kd=100000 --set model.force_switch=true", expected: Verdict::Agrees,
+            note: "emslev counts the starts of a 33 × 25 grid.", slow: true,
+            compute: Box::new(move || {
+                let count = |sw: &str| -> Result<usize> {
+                    let s = scenario("ch6", &["controller.kp=60000", "controller.kd=100000", &format!("model.force_switch={sw}")])?;
+                    let b = emslev_cosim::study::basin(&s, "0.003:0.035:33".parse().map_err(usage)?, "-1.2:1.2:25".parse().map_err(usage)?, emslev_cosim::sim::Engine::Reference)?;
+                    Ok(b.caught_count)
+                };
+                let (on, off) = (count("true")?, count("false")?);
+                Ok(Value::Text(format!("{on} vs {off} of 825 starts"), on > off))
+            }),
+        },
+        Row {
+            id: "E8.9-left", place: "eq. 8.9", what: "coupled loop: left boundary",
+            thesis: "16 783.35", thesis_num: Some(16783.35), unit: "V/m", tol: 1e-5,
+            command: "emslev analyze stability scenarios/ch8-coupled.toml", expected: Verdict::Differs,
+            note: "As row E6.12-left (the beam does not move the real root through 0).", slow: false,
+            compute: Box::new(move || num(kp_range("ch8", 56000.0)?.0.unwrap_or(f64::NAN))),
+        },
+        Row {
+            id: "E8.9-right", place: "eq. 8.9", what: "coupled loop: right boundary at K_d 56 000 (thesis: −8 715.1169 + 1.0133 K_d + 6.257·10⁻⁶ K_d²)",
+            thesis: "67 652", thesis_num: Some(-8715.1169 + 1.0133 * 56000.0 + 6.257e-6 * 56000.0 * 56000.0), unit: "V/m", tol: 1e-4,
+            command: "emslev analyze stability scenarios/ch8-coupled.toml", expected: Verdict::Differs,
+            note: "0.3 %: a quadratic fit in the thesis; emslev's 67 443.49 is exact (checked by eigenvalues and the locus). The thesis's \"stable\" case K_p 67 600 lies beyond it (row C8-cases).", slow: false,
+            compute: Box::new(move || num(kp_range("ch8", 56000.0)?.1.unwrap_or(f64::NAN))),
+        },
+        Row {
+            id: "E8.9-kd", place: "eq. 8.9, §8.3", what: "coupled loop: lowest K_d that can be stabilised",
+            thesis: "35 177.95", thesis_num: Some(35177.95), unit: "V·s/m", tol: 1e-3,
+            command: "emslev analyze stability scenarios/ch8-coupled.toml --kd 23170", expected: Verdict::Differs,
+            note: "emslev: 23 162.4, bisected on whether any K_p is stable (none at K_d 23 160; 16 778.94 < K_p < 16 789.93 at 23 170, eigenvalue-confirmed). The thesis's bound comes from its fitted right boundary meeting the left one, not from the exact boundary.", slow: false,
+            compute: Box::new(move || {
+                let (_, l) = lin("ch8", &[])?;
+                let ok = |kd: f64| kp_stability(&l, kd, 0.0).map(|st| !st.intervals.is_empty()).unwrap_or(false);
+                let (mut lo, mut hi) = (15000.0, 35000.0);
+                if ok(lo) || !ok(hi) { return Ok(Value::None); }
+                for _ in 0..40 { let m = 0.5 * (lo + hi); if ok(m) { hi = m } else { lo = m } }
+                num(hi)
+            }),
+        },
+        Row {
+            id: "C8-cases", place: "§8.4, Figs. 8.2–8.6", what: "stability of the K_d = 56 000 cases K_p 20 000 / 40 000 / 67 600",
+            thesis: "stable / stable / stable", thesis_num: None, unit: "", tol: 0.0,
+            command: "emslev analyze eigen scenarios/ch8-coupled.toml --set controller.kp=67600", expected: Verdict::Differs,
+            note: "K_p 67 600 is 0.23 % past the exact Hopf point 67 443.49: unstable, growing at 0.0016 1/s — too slowly to show in the thesis's 10 s plots.", slow: false,
+            compute: Box::new(move || {
+                let got: Vec<bool> = [20000.0, 40000.0, 67600.0].iter().map(|&kp| stable("ch8", kp, 56000.0)).collect::<Result<_>>()?;
+                Ok(Value::Text(got.iter().map(|b| if *b { "stable" } else { "unstable" }).collect::<Vec<_>>().join(" / "), got.iter().all(|b| *b)))
+            }),
+        },
+        Row {
+            id: "C9-order", place: "§9, Figs. 9.3–9.5", what: "delay margin largest near the left boundary, smallest near the right (K_d 28 000, K_p 17 000 / 20 000 / 23 700)",
+            thesis: "decreasing left → right", thesis_num: None, unit: "", tol: 0.0,
+            command: "emslev analyze delay-margin --set controller.kp=…", expected: Verdict::Agrees,
+            note: "With the thesis's placement of the delay (eqs. 9.5–9.7); the controller-output placement orders them the same way.", slow: false,
+            compute: Box::new(move || {
+                let (_, l) = lin("ch6", &[])?;
+                let m: Vec<f64> = [17000.0, 20000.0, 23700.0].iter().map(|&kp| {
+                    DelayedLoop::new(&l, Gains { kp, kd: 28000.0, ki: 0.0 }, Placement::Thesis).and_then(|d| d.margin()).map(|d| d.delay_margin_s.unwrap_or(f64::INFINITY))
+                }).collect::<Result<_, _>>()?;
+                Ok(Value::Text(format!("{:.1} / {:.1} / {:.1} µs", m[0] * 1e6, m[1] * 1e6, m[2] * 1e6), m[0] > m[1] && m[1] > m[2]))
+            }),
+        },
+        Row {
+            id: "C9-value", place: "§9", what: "the delay margin of a case, as a number",
+            thesis: "figures only (eigenvalues against Δt, Taylor e^{−sΔt} ≈ 1 − sΔt)", thesis_num: None, unit: "", tol: 0.0,
+            command: "emslev analyze delay-margin scenarios/ch6-pd.toml", expected: Verdict::NotComputable,
+            note: "The thesis gives no number to compare with. emslev: 247.38 µs with the delay on the controller output, 421.66 µs with the thesis's placement (exact; its Taylor figure 421.60 µs), K_p 20 000, K_d 28 000.", slow: false,
+            compute: Box::new(move || Ok(Value::None)),
+        },
+        Row {
+            id: "E5.3", place: "eq. 5.3", what: "fixed points of the controlled loop",
+            thesis: "the operating point and a negative-current branch", thesis_num: None, unit: "", tol: 0.0,
+            command: "emslev analyze fixed-points scenarios/ch6-pd.toml", expected: Verdict::Agrees,
+            note: "emslev: the negative branch at δ = δ₀(K_p − R s)/(K_p + R s) is a saddle (1.3137 mm, −2.270 A at K_p 20 000); the force switch removes it.", slow: false,
+            compute: Box::new(move || {
+                let fps = fixed_points(&Model::from_scenario(&scenario("ch6", &[])?));
+                let neg = fps.iter().find(|f| f.branch == "negative current");
+                Ok(Value::Text(format!("{} fixed points{}", fps.len(), neg.map_or(String::new(), |f| format!("; negative branch gap {:.4} mm, {:+.3} A, {} unstable eigenvalue(s)", f.gap_m * 1e3, f.current_a, f.unstable_count))), fps.len() == 2 && neg.is_some()))
+            }),
+        },
+    ]
+}
+
+/// Runs `emslev reproduce`.
+pub fn run(r: Reproduce) -> Result<i32> {
+    let Reproduce::Thesis(a) = r;
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let mut md = String::new();
+    let mut counts = [0usize; 3];
+    let mut regressions = Vec::new();
+    let mut table = String::from("| item | where | thesis | emslev | rel. diff | command | verdict |\n|---|---|---|---|---|---|---|\n");
+    let mut notes = String::new();
+    for row in rows() {
+        if a.fast && row.slow {
+            table += &format!(
+                "| {} — {} | {} | {} | (skipped: --fast) | | `{}` | {} (expected) |\n",
+                row.id,
+                row.what,
+                row.place,
+                row.thesis,
+                row.command,
+                row.expected.name()
+            );
+            continue;
+        }
+        let v = (row.compute)()?;
+        let (shown, rel, verdict) = match &v {
+            Value::Num(x) => {
+                let t = row.thesis_num.unwrap_or(f64::NAN);
+                let rel = (x - t).abs() / t.abs().max(1e-300);
+                let verdict = if !x.is_finite() {
+                    Verdict::NotComputable
+                } else if rel <= row.tol {
+                    Verdict::Agrees
+                } else {
+                    Verdict::Differs
+                };
+                (
+                    format!("{} {}", fmt_num(*x), row.unit),
+                    if x.is_finite() {
+                        format!("{:.2e}", rel)
+                    } else {
+                        "-".into()
+                    },
+                    verdict,
+                )
+            }
+            Value::Text(t, ok) => (
+                t.clone(),
+                "-".into(),
+                if *ok {
+                    Verdict::Agrees
+                } else {
+                    Verdict::Differs
+                },
+            ),
+            Value::None => ("-".into(), "-".into(), Verdict::NotComputable),
+        };
+        counts[match verdict {
+            Verdict::Agrees => 0,
+            Verdict::Differs => 1,
+            Verdict::NotComputable => 2,
+        }] += 1;
+        if verdict != row.expected {
+            regressions.push(format!(
+                "{}: {} (expected {})",
+                row.id,
+                verdict.name(),
+                row.expected.name()
+            ));
+        }
+        table += &format!(
+            "| {} — {} | {} | {} {} | {} | {} | `{}` | **{}**{} |\n",
+            row.id,
+            row.what,
+            row.place,
+            row.thesis,
+            row.unit,
+            shown,
+            rel,
+            row.command,
+            verdict.name(),
+            if verdict != row.expected {
+                " (REGRESSION)"
+            } else {
+                ""
+            }
+        );
+        if !row.note.is_empty() {
+            notes += &format!("- **{}** ({}): {}\n", row.id, verdict.name(), row.note);
+        }
+    }
+    md += "# The thesis, reproduced\n\nGenerated by `emslev reproduce thesis --out DIR` from the source thesis (`../shared/seed/`). Each row: the thesis's value, emslev's, the relative difference, the command that gives it, and a verdict — *agrees* (within the row's tolerance), *differs* (the note says who is right and why), *not computable*.\n\n";
+    md += &format!(
+        "**{} agree · {} differ · {} not computable**{}\n\n",
+        counts[0],
+        counts[1],
+        counts[2],
+        if a.fast {
+            " (fast mode: slow rows skipped)"
+        } else {
+            ""
+        }
+    );
+    md += &table;
+    md += "\n## Notes\n\n";
+    md += &notes;
+    if !a.fast {
+        md += "\n## Figures\n\n";
+        for (f, cap) in figures(&a.out)? {
+            md += &format!("![{cap}]({f})\n\n*{cap}*\n\n");
+        }
+    }
+    let path = a.out.join("thesis-report.md");
+    std::fs::write(&path, md).with_context(|| format!("writing {}", path.display()))?;
+    outln!(
+        "{} agree, {} differ, {} not computable; report {}",
+        counts[0],
+        counts[1],
+        counts[2],
+        path.display()
+    );
+    if regressions.is_empty() {
+        Ok(0)
+    } else {
+        for r in &regressions {
+            errln!("regression: {r}");
+        }
+        Ok(1)
+    }
+}
+
+fn fmt_num(x: f64) -> String {
+    if x != 0.0 && (x.abs() >= 1e6 || x.abs() < 1e-3) {
+        format!("{x:.5e}")
+    } else {
+        format!("{x:.6}")
+    }
+}
+
+/// The thesis's figures emslev redraws: file names relative to the report and captions.
+fn figures(dir: &Path) -> Result<Vec<(String, String)>> {
+    let mut out = Vec::new();
+    let s4 = scenario("ch4", &[])?;
+    let op = OpenLoopPortrait::new(&s4.params(), s4.params().eq_current_a());
+    let (g, r): (analysis::GridRange, analysis::GridRange) = (
+        "0.001:0.04:80".parse().map_err(usage)?,
+        "-1:1:81".parse().map_err(usage)?,
+    );
+    let classes: Vec<Vec<_>> = (0..r.n)
+        .map(|j| {
+            (0..g.n)
+                .map(|i| op.classify(g.at(i), r.at(j), 1e-12))
+                .collect()
+        })
+        .collect();
+    plot::open_loop_png(
+        &op,
+        &g,
+        &r,
+        &classes,
+        &dir.join("thesis-fig4.3-open-loop.png"),
+    )?;
+    out.push((
+        "thesis-fig4.3-open-loop.png".into(),
+        "Fig. 4.3: open-loop behaviour classes, decided by energy".into(),
+    ));
+    for (name, kp, fig) in [
+        ("left", 17000.0, "9.3"),
+        ("middle", 20000.0, "9.4"),
+        ("right", 23700.0, "9.5"),
+    ] {
+        let (_, l) = lin("ch6", &[])?;
+        let dl = DelayedLoop::new(
+            &l,
+            Gains {
+                kp,
+                kd: 28000.0,
+                ki: 0.0,
+            },
+            Placement::Thesis,
+        )?;
+        let m = dl.margin()?;
+        let end = m.delay_margin_s.unwrap_or(1e-3) * 2.0;
+        let rows: Vec<_> = (0..=60)
+            .map(|k| {
+                let t = end * k as f64 / 60.0;
+                (t, dl.rightmost_roots(t, 40, 4))
+            })
+            .collect();
+        let f = format!("thesis-fig{fig}-delay-spectrum-{name}.png");
+        plot::delay_spectrum_png(
+            &rows,
+            m.delay_margin_s,
+            m.delay_margin_s,
+            Placement::Thesis,
+            &dir.join(&f),
+        )?;
+        out.push((f, format!("Fig. {fig}: rightmost roots against the delay, K_p {kp} (K_d 28 000), thesis placement")));
+    }
+    let s8 = scenario("ch8", &[])?;
+    let map = analysis::stability_map(
+        &Linear::of(&Model::from_scenario(&s8)),
+        "0:160000:160".parse().map_err(usage)?,
+        "0:100000:100".parse().map_err(usage)?,
+        0.0,
+        400,
+    )?;
+    plot::stability_map_png(
+        &map,
+        "coupled",
+        &dir.join("thesis-fig8.1-stability-map.png"),
+    )?;
+    out.push((
+        "thesis-fig8.1-stability-map.png".into(),
+        "Fig. 8.1: the coupled loop's stable region (exact boundaries)".into(),
+    ));
+    Ok(out)
+}
