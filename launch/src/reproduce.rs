@@ -84,6 +84,7 @@ fn scenario(name: &str, set: &[&str]) -> Result<Scenario> {
     let text = match name {
         "ch4" => include_str!("../../scenarios/ch4-open-loop.toml"),
         "ch6" => include_str!("../../scenarios/ch6-pd.toml"),
+        "ch7" => include_str!("../../scenarios/ch7-force-switch.toml"),
         "ch8" => include_str!("../../scenarios/ch8-coupled.toml"),
         _ => "",
     };
@@ -113,6 +114,28 @@ fn kp_range(name: &str, kd: f64) -> Result<(Option<f64>, Option<f64>)> {
         (iv.lo.map(|c| c.value), iv.hi.map(|c| c.value))
     }))
 }
+
+/// A reference-engine run of a scenario with overrides.
+fn sim(name: &str, set: &[&str], sample: f64) -> Result<emslev_cosim::sim::SimResult> {
+    let s = scenario(name, set)?;
+    Ok(emslev_cosim::sim::simulate(
+        &s,
+        &emslev_cosim::sim::SimOptions {
+            engine: emslev_cosim::sim::Engine::Reference,
+            sample_s: Some(sample),
+            actuator_delay_ticks: 0,
+        },
+        &mut |_| {},
+    )?)
+}
+
+/// The four starts of thesis Tab. 6.2: (gap  [m], gap rate  [m/s]).
+const TAB_6_2: [(f64, f64); 4] = [
+    (0.030, 0.0),
+    (0.015 * 1.01, 0.03),
+    (0.015 * 1.01, -0.03),
+    (0.015 * 0.98, 0.0),
+];
 
 fn rows() -> Vec<Row> {
     let num = |v: f64| Ok(Value::Num(v));
@@ -272,6 +295,83 @@ fn rows() -> Vec<Row> {
                 let (_, l) = lin("ch6", &[])?;
                 let a = spectral_abscissa(&l.closed_matrix(Gains { kp: 20000.0, kd: 28000.0, ki: 0.0 }));
                 num(if a < 0.0 { 0.0 } else { f64::NAN })
+            }),
+        },
+        Row {
+            id: "C6-conv", place: "§6.2, Figs. 6.7–6.12", what: "convergence fastest in the middle of the stable interval (K_d 28 000: K_p 17 000 / 20 000 / 23 700)",
+            thesis: "middle case fastest", thesis_num: None, unit: "", tol: 0.0,
+            command: "emslev analyze eigen --set controller.kp=…", expected: Verdict::Agrees,
+            note: "By the spectral abscissa (the slowest decay rate).", slow: false,
+            compute: Box::new(move || {
+                let (_, l) = lin("ch6", &[])?;
+                let a: Vec<f64> = [17000.0, 20000.0, 23700.0].iter().map(|&kp| spectral_abscissa(&l.closed_matrix(Gains { kp, kd: 28000.0, ki: 0.0 }))).collect();
+                Ok(Value::Text(format!("slowest decay {:.4} / {:.4} / {:.4} 1/s", a[0], a[1], a[2]), a[1] < a[0] && a[1] < a[2]))
+            }),
+        },
+        Row {
+            id: "T6.2-regions", place: "Tab. 6.2", what: "open-loop region (Fig. 4.3) of the four starts 2δ₀; δ₀(1+10⁻²), ±0.03 m/s; δ₀(1−2·10⁻²)",
+            thesis: "1, 2, 3, 4", thesis_num: None, unit: "", tol: 0.0,
+            command: "emslev analyze open-loop scenarios/ch4-open-loop.toml", expected: Verdict::Differs,
+            note: "The second start (0.15 mm beyond the saddle gap, moving away from the rail) falls away without passing the saddle gap: region 1 in the exact partition (energy and side), region 2 only by the thesis's eye, whose regions 1 and 2 both fall away. The other three agree.",
+            slow: false,
+            compute: Box::new(move || {
+                let s = scenario("ch4", &[])?;
+                let op = OpenLoopPortrait::new(&s.params(), s.params().eq_current_a());
+                let got: Vec<u8> = TAB_6_2.iter().map(|&(z, zd)| op.classify(z, zd, 1e-12).number()).collect();
+                Ok(Value::Text(got.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(", "), got == [1, 2, 3, 4]))
+            }),
+        },
+        Row {
+            id: "T6.2-held", place: "§6.2, Figs. 6.20–6.26", what: "PD control (K_p 20 000, K_d 28 000) catches and holds all four starts of Tab. 6.2",
+            thesis: "all four stabilised", thesis_num: None, unit: "", tol: 0.0,
+            command: "emslev simulate scenarios/ch6-pd.toml --set initial.gap_m=0.03 --set sim.duration_s=40", expected: Verdict::Agrees,
+            note: "", slow: false,
+            compute: Box::new(move || {
+                let mut ends = Vec::new();
+                for &(z, zd) in &TAB_6_2 {
+                    let g = format!("initial.gap_m={z}");
+                    let r = format!("initial.gap_rate_m_s={zd}");
+                    let run = sim("ch6", &[&g, &r, "sim.duration_s=40"], 0.01)?;
+                    let dev = (run.summary.last.gap_m - 0.015).abs();
+                    ends.push(run.summary.events.is_empty() && dev < 1e-5);
+                }
+                Ok(Value::Text(ends.iter().map(|b| if *b { "held" } else { "lost" }).collect::<Vec<_>>().join(", "), ends.iter().all(|b| *b)))
+            }),
+        },
+        Row {
+            id: "F6.27-cycle", place: "§6.2, Figs. 6.27–6.28", what: "an outer unstable limit cycle bounds the region of attraction (K_p 20 000, K_d 28 000)",
+            thesis: "exists", thesis_num: None, unit: "", tol: 0.0,
+            command: "emslev study basin scenarios/ch6-pd.toml --edge", expected: Verdict::Differs,
+            note: "No periodic orbit exists at these gains: the branch of cycles born at the (supercritical) Hopf point K_p 23 787.67 lies beyond it, and runs from the bisected edge of the region pass no cycle and not the saddle — they graze the rail. The thesis's \"cycle\" is the envelope of the trajectories it drew.",
+            slow: false,
+            compute: Box::new(move || {
+                let s = scenario("ch6", &[])?;
+                let m = Model::from_scenario(&s);
+                let hp = hopf_points(&Linear::of(&m), 28000.0, 0.0)?.into_iter().last().ok_or_else(|| anyhow::anyhow!("no Hopf point"))?;
+                let make = |kp: f64| { let mut mm = m.clone(); mm.pid.kp = kp; mm };
+                let f = emslev_cosim::cycles::ModelFlow::new(make, hp.kp);
+                let x = f.equilibrium(hp.kp);
+                let nf = emslev_cosim::cycles::lyapunov(&f, hp.kp, &x, &|p| f.alpha(p))?;
+                let opt = emslev_cosim::cycles::ShootOptions::default();
+                let b = emslev_cosim::cycles::continue_from_hopf(&f, nf, &emslev_cosim::cycles::ContinueOptions {
+                    p_range: [15000.0, 30000.0], observe_range: [0.0003, 0.045], max_points: 120, first_r: 1e-3, shoot: opt,
+                }, &mut |_| {});
+                let at = emslev_cosim::cycles::cycles_at(&f, &b, 20000.0, &opt);
+                Ok(Value::Text(format!("{} periodic orbits at K_p 20 000", at.len()), !at.is_empty()))
+            }),
+        },
+        Row {
+            id: "F7.1-2", place: "§7, Figs. 7.1–7.2", what: "the coil current goes negative; without the switch the force still attracts, with it the force is zero meanwhile",
+            thesis: "as stated", thesis_num: None, unit: "", tol: 0.0,
+            command: "emslev simulate scenarios/ch7-force-switch.toml [--set model.force_switch=false]", expected: Verdict::Agrees,
+            note: "", slow: false,
+            compute: Box::new(move || {
+                let off = sim("ch7", &["model.force_switch=false"], 1e-4)?;
+                let on = sim("ch7", &[], 1e-4)?;
+                let neg_off: Vec<_> = off.samples.iter().filter(|x| x.current_a < 0.0).collect();
+                let neg_on: Vec<_> = on.samples.iter().filter(|x| x.current_a < 0.0).collect();
+                let ok = !neg_off.is_empty() && neg_off.iter().all(|x| x.force_n > 0.0) && !neg_on.is_empty() && neg_on.iter().all(|x| x.force_n == 0.0);
+                Ok(Value::Text(format!("negative current for {:.1} ms (off) / {:.1} ms (on); force > 0 / = 0 meanwhile", neg_off.len() as f64 * 0.1, neg_on.len() as f64 * 0.1), ok))
             }),
         },
         Row {
