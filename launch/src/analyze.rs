@@ -206,7 +206,9 @@ pub enum Analyze {
         #[arg(long, value_name = "FILE")]
         csv: Option<PathBuf>,
     },
-    /// The Hopf point on a K_d line and the limit cycle just past it (nonlinear simulation).
+    /// The Hopf point on a K_d line: its first Lyapunov coefficient (sub- or supercritical, the
+    /// amplitude it predicts), the periodic orbits just past it and at the mirror point found by
+    /// shooting with their Floquet multipliers, and the cycle a nonlinear simulation settles on.
     Hopf {
         /// Scenario.
         #[command(flatten)]

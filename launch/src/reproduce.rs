@@ -170,6 +170,14 @@ fn rows() -> Vec<Row> {
             compute: Box::new(move || num(48.0 * TubeGeometry::thesis().section().bending_stiffness_n_m2 / 30f64.powi(3))),
         },
         Row {
+            id: "E3.c", place: "§3.2 (after eq. 3.3)", what: "beam damping c_beam = 2·0.005·√(7.7778·10³ · 195 · 30), the thesis's own formula and numbers",
+            thesis: "32.2492", thesis_num: Some(32.2492), unit: "N·s/m", tol: 1e-4,
+            command: "(arithmetic)", expected: Verdict::Differs,
+            note: "The thesis's formula with its own numbers gives 67.454 N·s/m, 2.09× its figure (and c_eq = 2 c_beam + 0.2250 = 64.7234 follows the figure, not the formula). emslev does not use either: the coupled model takes the thesis's damping ratio ξ_eq = 0.01 directly (`track.damping_ratio`).",
+            slow: false,
+            compute: Box::new(move || num(2.0 * 0.005 * (7.7778e3f64 * 195.0 * 30.0).sqrt())),
+        },
+        Row {
             id: "E4.18", place: "eq. 4.18", what: "open loop, current held: saddle eigenvalue",
             thesis: "±36.1663", thesis_num: Some(36.1663), unit: "1/s", tol: 2e-6,
             command: "emslev analyze eigen scenarios/ch4-open-loop.toml --set model.kind=rigid-fixed-current --vectors",
@@ -657,6 +665,53 @@ fn figures(dir: &Path) -> Result<Vec<(String, String)>> {
             &dir.join(&f),
         )?;
         out.push((f, format!("Fig. {fig}: rightmost roots against the delay, K_p {kp} (K_d 28 000), thesis placement")));
+    }
+    for (kd, lo, hi, fig, cap) in [
+        (0.0, 0.0, 40000.0, "5.8", "Fig. 5.8–5.9: eigenvalues against K_p with P control (K_d = 0): never all in the left half-plane"),
+        (28000.0, 15000.0, 26000.0, "6.13", "Fig. 6.13: eigenvalues against K_p at K_d 28 000: stable between the real root through 0 and the Hopf pair"),
+    ] {
+        let (_, l) = lin("ch6", &[])?;
+        let rows: Vec<_> = (0..=80)
+            .map(|k| {
+                let kp = lo + (hi - lo) * k as f64 / 80.0;
+                (kp, analysis::eigenvalues(&l.closed_matrix(Gains { kp, kd, ki: 0.0 })))
+            })
+            .collect();
+        let crossings: Vec<f64> = kp_stability(&l, kd, 0.0)?
+            .intervals
+            .iter()
+            .flat_map(|iv| [iv.lo, iv.hi])
+            .flatten()
+            .map(|c| c.value)
+            .collect();
+        let f = format!("thesis-fig{fig}-locus.png");
+        plot::locus_png("controller.kp", &rows, &crossings, &dir.join(&f))?;
+        out.push((f, cap.to_string()));
+    }
+    for (sw, fig) in [("false", "6.28"), ("true", "7.3")] {
+        let s = scenario(
+            "ch6",
+            &[
+                "controller.kp=60000",
+                "controller.kd=100000",
+                &format!("model.force_switch={sw}"),
+            ],
+        )?;
+        let b = emslev_cosim::study::basin(
+            &s,
+            "0.003:0.035:33".parse().map_err(usage)?,
+            "-1.2:1.2:25".parse().map_err(usage)?,
+            emslev_cosim::sim::Engine::Reference,
+        )?;
+        let f = format!("thesis-fig{fig}-basin.png");
+        plot::basin_png(&b, &s, None, &dir.join(&f))?;
+        out.push((
+            f,
+            format!(
+                "Fig. {fig}: starts caught and held, K_p 60 000, K_d 100 000, force switch {}",
+                if sw == "true" { "on" } else { "off" }
+            ),
+        ));
     }
     let s8 = scenario("ch8", &[])?;
     let map = analysis::stability_map(

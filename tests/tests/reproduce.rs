@@ -55,7 +55,7 @@ fn fast_reproduction_matches_the_committed_report() {
     );
     // The verdicts are counted at the top.
     assert!(
-        committed.contains("**16 agree · 12 differ · 1 not computable**"),
+        committed.contains("**16 agree · 13 differ · 1 not computable**"),
         "{committed}"
     );
 }
