@@ -1502,7 +1502,16 @@ fn delay_spectrum(
     let l = Linear::of(&m);
     let g = Gains::of(&m);
     let dl = emslev_cosim::delay::DelayedLoop::new(&l, g, placement).map_err(usage)?;
-    let margin = dl.margin().map_err(usage)?;
+    // An unstable loop has no margin, but its roots against the delay still show how far.
+    let margin = match dl.margin() {
+        Ok(m) => m,
+        Err(analysis::AnalysisError::UnstableWithoutDelay { .. }) => analysis::DelayMargin {
+            delay_margin_s: None,
+            crossover_rad_s: None,
+            taylor_delay_margin_s: None,
+        },
+        Err(e) => return Err(usage(e)),
+    };
     let taus: Vec<f64> = delays.values().iter().map(|us| us * 1e-6).collect();
     let rows: Vec<(f64, Vec<analysis::Complex<f64>>)> = taus
         .iter()
@@ -1588,11 +1597,22 @@ fn delay_spectrum(
         };
         t += &format!(
             "  exact delay margin (|p(jω)| = |n(jω)|): {}\n",
-            margin.delay_margin_s.map_or("none".into(), |m| format!(
-                "{:.4} µs (ω = {:.4} rad/s)",
-                m * 1e6,
-                margin.crossover_rad_s.unwrap_or(0.0)
-            ))
+            margin.delay_margin_s.map_or(
+                if rows
+                    .first()
+                    .and_then(|r| r.1.first())
+                    .is_some_and(|c| c.re > 0.0)
+                {
+                    "none: unstable without delay".to_string()
+                } else {
+                    "none".to_string()
+                },
+                |m| format!(
+                    "{:.4} µs (ω = {:.4} rad/s)",
+                    m * 1e6,
+                    margin.crossover_rad_s.unwrap_or(0.0)
+                )
+            )
         );
         if let Some(p) = &csv {
             t += &format!("csv: {}\n", p.display());
