@@ -262,7 +262,7 @@ pub fn delay_study_png(d: &emslev_cosim::study::DelayStudy, path: &Path) -> Resu
 /// A recorded run: five time series (gap, current, voltage, force, beam deflection) with the
 /// equilibrium dashed, and the phase portrait gap vs gap rate (thesis Fig. 6.8 style), drawn
 /// from its samples (every tick or a decimated set) and its sensor messages.
-fn draw_run(
+pub(crate) fn draw_run(
     name: &str,
     samples: &[emslev_cosim::sim::Sample],
     sensor: &[emslev_cosim::msg::SensorMsg],

@@ -713,6 +713,41 @@ fn figures(dir: &Path) -> Result<Vec<(String, String)>> {
             ),
         ));
     }
+    for (name, kp, fig, what) in [
+        ("ch6", 17000.0, "6.7", "near the left boundary"),
+        ("ch6", 20000.0, "6.9", "mid-interval"),
+        ("ch6", 23700.0, "6.11", "near the right boundary"),
+        ("ch8", 20000.0, "8.2", "near the left boundary"),
+        ("ch8", 40000.0, "8.4", "mid-interval"),
+        (
+            "ch8",
+            67600.0,
+            "8.5",
+            "the thesis's near-right case, 0.23 % past the exact boundary",
+        ),
+    ] {
+        let set = format!("controller.kp={kp}");
+        let s = scenario(name, &[&set])?;
+        let r = sim(name, &[&set], 1e-3)?;
+        let sensor: Vec<emslev_cosim::msg::SensorMsg> = r
+            .samples
+            .iter()
+            .map(|x| emslev_cosim::msg::SensorMsg {
+                gap_m: x.gap_m,
+                gap_rate_m_s: x.zdot_m_s - x.wdot_m_s,
+                ..Default::default()
+            })
+            .collect();
+        let f = format!("thesis-fig{fig}-response.png");
+        plot::draw_run(&f, &r.samples, &sensor, &s, &dir.join(&f))?;
+        out.push((
+            f,
+            format!(
+                "Fig. {fig}: response and phase portrait, K_p {kp}, K_d {} — {what}",
+                s.controller.kd
+            ),
+        ));
+    }
     let s8 = scenario("ch8", &[])?;
     let map = analysis::stability_map(
         &Linear::of(&Model::from_scenario(&s8)),
