@@ -78,4 +78,86 @@ fn main() {
             });
         }
     }
+    // Issue 10: periodic orbits, delay spectra, tuning.
+    let ch8 = scenario(&[
+        "model.kind=coupled",
+        "model.force_switch=true",
+        "controller.kp=40000",
+        "controller.kd=80000",
+    ]);
+    let m8 = Model::from_scenario(&ch8);
+    let hp = emslev_cosim::analysis::hopf_points(&Linear::of(&m8), 80000.0, 0.0)
+        .expect("hopf")
+        .into_iter()
+        .last()
+        .expect("a Hopf point");
+    time(
+        "cycles: coupled K_d 80 000 branch, 200 orbits by shooting",
+        3,
+        || {
+            use emslev_cosim::cycles::*;
+            let make = |kp: f64| {
+                let mut m = m8.clone();
+                m.pid.kp = kp;
+                m
+            };
+            let f = ModelFlow::new(make, hp.kp);
+            let x = f.equilibrium(hp.kp);
+            let nf = lyapunov(&f, hp.kp, &x, &|p| f.alpha(p)).expect("l1");
+            let b = continue_from_hopf(
+                &f,
+                nf,
+                &ContinueOptions {
+                    p_range: [100000.0, 200000.0],
+                    observe_range: [0.0003, 0.045],
+                    max_points: 200,
+                    first_r: 1e-3,
+                    shoot: ShootOptions::default(),
+                },
+                &mut |_| {},
+            );
+            assert!(b.orbits.len() > 100);
+        },
+    );
+    let rigid = scenario(&[]);
+    let lr = Linear::of(&Model::from_scenario(&rigid));
+    time(
+        "delay spectrum: rigid loop, 61 delays, 40 Chebyshev nodes",
+        5,
+        || {
+            use emslev_cosim::delay::*;
+            let d = DelayedLoop::new(
+                &lr,
+                emslev_cosim::analysis::Gains {
+                    kp: 20000.0,
+                    kd: 28000.0,
+                    ki: 0.0,
+                },
+                Placement::Output,
+            )
+            .expect("loop");
+            for k in 0..61 {
+                let r = d.rightmost_roots(k as f64 * 1e-5, 40, 4);
+                assert!(!r.is_empty());
+            }
+        },
+    );
+    time(
+        "tune: rigid thesis gains, settling, 2 starts x 50 evaluations",
+        3,
+        || {
+            use emslev_cosim::tune::*;
+            let spec = TuneSpec {
+                objective: Objective::Settling,
+                min_delay_margin_s: Some(150e-6),
+                min_boundary_distance: 0.05,
+                voltage_limit_v: None,
+                disturbances: vec![(1e-4, 0.0), (-1e-4, 0.0), (1e-3, 0.0), (-3e-4, 0.0)],
+                max_evals: 50,
+                starts: 2,
+            };
+            let r = tune(&rigid, &spec, &|_| {});
+            assert!(r.best.is_some());
+        },
+    );
 }
