@@ -96,14 +96,7 @@ fn main() {
         3,
         || {
             use emslev_cosim::cycles::*;
-            let make = |kp: f64| {
-                let mut m = m8.clone();
-                m.pid.kp = kp;
-                m
-            };
-            let f = ModelFlow::new(make, hp.kp);
-            let x = f.equilibrium(hp.kp);
-            let nf = lyapunov(&f, hp.kp, &x, &|p| f.alpha(p)).expect("l1");
+            let (f, nf) = ModelFlow::kp_line(&m8, 80000.0, hp.kp).expect("l1");
             let b = continue_from_hopf(
                 &f,
                 nf,

@@ -187,18 +187,8 @@ fn hopf_orbits(
     kp: f64,
     past: f64,
 ) -> (Option<NormalForm>, Option<HopfCycles>) {
-    use crate::cycles::{
-        continue_from_hopf, cycles_at, lyapunov, ContinueOptions, ModelFlow, ShootOptions,
-    };
-    let make = |v: f64| {
-        let mut m = model.clone();
-        m.pid.kp = v;
-        m.pid.kd = kd;
-        m
-    };
-    let f = ModelFlow::new(make, kp_h);
-    let x = f.equilibrium(kp_h);
-    let Ok(nf) = lyapunov(&f, kp_h, &x, &|p| f.alpha(p)) else {
+    use crate::cycles::{continue_from_hopf, cycles_at, ContinueOptions, ModelFlow, ShootOptions};
+    let Ok((f, nf)) = ModelFlow::kp_line(model, kd, kp_h) else {
         return (None, None);
     };
     let normal = NormalForm {
@@ -821,7 +811,7 @@ pub fn basin_edge(s: &Scenario, b: &Basin, engine: Engine) -> BasinEdge {
 /// point on the scenario's K_d line over K_p,H(1 ± 10 %), orbits at the scenario's K_p.
 fn scenario_unstable_cycles(s: &Scenario) -> Vec<CycleTrace> {
     use crate::cycles::{
-        continue_from_hopf, cycles_at, flow, lyapunov, ContinueOptions, ModelFlow, ShootOptions,
+        continue_from_hopf, cycles_at, flow, ContinueOptions, ModelFlow, ShootOptions,
     };
     let model = Model::from_scenario(s);
     let lin = Linear::of(&model);
@@ -835,14 +825,7 @@ fn scenario_unstable_cycles(s: &Scenario) -> Vec<CycleTrace> {
         if (kp - hp.kp).abs() > 0.1 * hp.kp {
             continue;
         }
-        let make = |v: f64| {
-            let mut m = model.clone();
-            m.pid.kp = v;
-            m
-        };
-        let f = ModelFlow::new(make, hp.kp);
-        let x = f.equilibrium(hp.kp);
-        let Ok(nf) = lyapunov(&f, hp.kp, &x, &|p| f.alpha(p)) else {
+        let Ok((f, nf)) = ModelFlow::kp_line(&model, s.controller.kd, hp.kp) else {
             continue;
         };
         let branch = continue_from_hopf(

@@ -286,10 +286,7 @@ fn rows() -> Vec<Row> {
                 let s = scenario("ch6", &[])?;
                 let m = Model::from_scenario(&s);
                 let hp = hopf_points(&Linear::of(&m), 28000.0, 0.0)?.into_iter().last().ok_or_else(|| anyhow::anyhow!("no Hopf point"))?;
-                let make = |kp: f64| { let mut mm = m.clone(); mm.pid.kp = kp; mm.pid.kd = 28000.0; mm };
-                let f = emslev_cosim::cycles::ModelFlow::new(make, hp.kp);
-                let x = f.equilibrium(hp.kp);
-                let nf = emslev_cosim::cycles::lyapunov(&f, hp.kp, &x, &|p| f.alpha(p))?;
+                let (_, nf) = emslev_cosim::cycles::ModelFlow::kp_line(&m, 28000.0, hp.kp)?;
                 Ok(Value::Text(format!("{} (l₁ = {:.4})", nf.kind, nf.l1), nf.kind == "subcritical"))
             }),
         },
@@ -356,10 +353,7 @@ fn rows() -> Vec<Row> {
                 let s = scenario("ch6", &[])?;
                 let m = Model::from_scenario(&s);
                 let hp = hopf_points(&Linear::of(&m), 28000.0, 0.0)?.into_iter().last().ok_or_else(|| anyhow::anyhow!("no Hopf point"))?;
-                let make = |kp: f64| { let mut mm = m.clone(); mm.pid.kp = kp; mm };
-                let f = emslev_cosim::cycles::ModelFlow::new(make, hp.kp);
-                let x = f.equilibrium(hp.kp);
-                let nf = emslev_cosim::cycles::lyapunov(&f, hp.kp, &x, &|p| f.alpha(p))?;
+                let (f, nf) = emslev_cosim::cycles::ModelFlow::kp_line(&m, 28000.0, hp.kp)?;
                 let opt = emslev_cosim::cycles::ShootOptions::default();
                 let b = emslev_cosim::cycles::continue_from_hopf(&f, nf, &emslev_cosim::cycles::ContinueOptions {
                     p_range: [15000.0, 30000.0], observe_range: [0.0003, 0.045], max_points: 120, first_r: 1e-3, shoot: opt,

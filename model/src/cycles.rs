@@ -1072,6 +1072,30 @@ impl<'a> ModelFlow<'a> {
     }
 }
 
+impl ModelFlow<'static> {
+    /// The loop as a flow in K_p on the line K_d = `kd` (everything else of `model` kept), with
+    /// its normal form at the Hopf point `kp_h`.
+    pub fn kp_line(
+        model: &Model,
+        kd: f64,
+        kp_h: f64,
+    ) -> Result<(Self, HopfNormalForm), CycleError> {
+        let base = model.clone();
+        let f = ModelFlow::new(
+            move |v: f64| {
+                let mut m = base.clone();
+                m.pid.kp = v;
+                m.pid.kd = kd;
+                m
+            },
+            kp_h,
+        );
+        let x = f.equilibrium(kp_h);
+        let nf = lyapunov(&f, kp_h, &x, &|p| f.alpha(p))?;
+        Ok((f, nf))
+    }
+}
+
 impl Flow for ModelFlow<'_> {
     fn dim(&self) -> usize {
         self.active.len()
