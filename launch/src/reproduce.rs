@@ -137,6 +137,55 @@ const TAB_6_2: [(f64, f64); 4] = [
     (0.015 * 0.98, 0.0),
 ];
 
+/// The k-th eigenvalue (ascending) of the ch. 4 open loop with the coil, voltage held.
+fn open_loop_eigenvalue(k: usize) -> Result<Value> {
+    let (_, l) = lin("ch4", &[])?;
+    let mut e: Vec<f64> = analysis::eigenvalues(&l.closed_matrix(Gains {
+        kp: 0.0,
+        kd: 0.0,
+        ki: 0.0,
+    }))
+    .iter()
+    .map(|c| c.re)
+    .collect();
+    e.sort_by(f64::total_cmp);
+    Ok(Value::Num(e[k]))
+}
+
+/// The ch. 6–7 basin at K_p 60 000, K_d 100 000 with the force switch on or off, computed once
+/// per report (row F7.3 counts it, the figures draw it).
+fn switch_basin(on: bool) -> Result<(Scenario, emslev_cosim::study::Basin)> {
+    static CACHE: std::sync::Mutex<Vec<(bool, Scenario, emslev_cosim::study::Basin)>> =
+        std::sync::Mutex::new(Vec::new());
+    if let Some((_, s, b)) = CACHE
+        .lock()
+        .expect("not poisoned")
+        .iter()
+        .find(|c| c.0 == on)
+    {
+        return Ok((s.clone(), b.clone()));
+    }
+    let s = scenario(
+        "ch6",
+        &[
+            "controller.kp=60000",
+            "controller.kd=100000",
+            &format!("model.force_switch={on}"),
+        ],
+    )?;
+    let b = emslev_cosim::study::basin(
+        &s,
+        "0.003:0.035:33".parse().map_err(usage)?,
+        "-1.2:1.2:25".parse().map_err(usage)?,
+        emslev_cosim::sim::Engine::Reference,
+    )?;
+    CACHE
+        .lock()
+        .expect("not poisoned")
+        .push((on, s.clone(), b.clone()));
+    Ok((s, b))
+}
+
 fn rows() -> Vec<Row> {
     let num = |v: f64| Ok(Value::Num(v));
     vec![
@@ -229,19 +278,19 @@ fn rows() -> Vec<Row> {
             id: "E4.25-1", place: "eq. 4.25", what: "open loop with the coil (voltage held): eigenvalue s₁",
             thesis: "−51.5155", thesis_num: Some(-51.5155), unit: "1/s", tol: 2e-6,
             command: "emslev analyze eigen scenarios/ch4-open-loop.toml", expected: Verdict::Agrees, note: "", slow: false,
-            compute: Box::new(move || { let (_, l) = lin("ch4", &[])?; let mut e: Vec<f64> = analysis::eigenvalues(&l.closed_matrix(Gains { kp: 0.0, kd: 0.0, ki: 0.0 })).iter().map(|c| c.re).collect(); e.sort_by(f64::total_cmp); num(e[0]) }),
+            compute: Box::new(move || open_loop_eigenvalue(0)),
         },
         Row {
             id: "E4.25-2", place: "eq. 4.25", what: "… eigenvalue s₂",
             thesis: "−0.7243", thesis_num: Some(-0.7243), unit: "1/s", tol: 1e-4,
             command: "emslev analyze eigen scenarios/ch4-open-loop.toml", expected: Verdict::Agrees, note: "", slow: false,
-            compute: Box::new(move || { let (_, l) = lin("ch4", &[])?; let mut e: Vec<f64> = analysis::eigenvalues(&l.closed_matrix(Gains { kp: 0.0, kd: 0.0, ki: 0.0 })).iter().map(|c| c.re).collect(); e.sort_by(f64::total_cmp); num(e[1]) }),
+            compute: Box::new(move || open_loop_eigenvalue(1)),
         },
         Row {
             id: "E4.25-3", place: "eq. 4.25", what: "… eigenvalue s₃ (unstable)",
             thesis: "+50.7910", thesis_num: Some(50.7910), unit: "1/s", tol: 2e-6,
             command: "emslev analyze eigen scenarios/ch4-open-loop.toml", expected: Verdict::Agrees, note: "", slow: false,
-            compute: Box::new(move || { let (_, l) = lin("ch4", &[])?; let mut e: Vec<f64> = analysis::eigenvalues(&l.closed_matrix(Gains { kp: 0.0, kd: 0.0, ki: 0.0 })).iter().map(|c| c.re).collect(); e.sort_by(f64::total_cmp); num(e[2]) }),
+            compute: Box::new(move || open_loop_eigenvalue(2)),
         },
         Row {
             id: "C5", place: "ch. 5, §6.1", what: "P control (K_d = 0) cannot stabilise",
@@ -382,12 +431,7 @@ fn rows() -> Vec<Row> {
             command: "emslev study basin --set controller.kp=60000 --set controller.kd=100000 --set model.force_switch=true", expected: Verdict::Agrees,
             note: "emslev counts the starts of a 33 × 25 grid.", slow: true,
             compute: Box::new(move || {
-                let count = |sw: &str| -> Result<usize> {
-                    let s = scenario("ch6", &["controller.kp=60000", "controller.kd=100000", &format!("model.force_switch={sw}")])?;
-                    let b = emslev_cosim::study::basin(&s, "0.003:0.035:33".parse().map_err(usage)?, "-1.2:1.2:25".parse().map_err(usage)?, emslev_cosim::sim::Engine::Reference)?;
-                    Ok(b.caught_count)
-                };
-                let (on, off) = (count("true")?, count("false")?);
+                let (on, off) = (switch_basin(true)?.1.caught_count, switch_basin(false)?.1.caught_count);
                 Ok(Value::Text(format!("{on} vs {off} of 825 starts"), on > off))
             }),
         },
@@ -682,28 +726,15 @@ fn figures(dir: &Path) -> Result<Vec<(String, String)>> {
         plot::locus_png("controller.kp", &rows, &crossings, &dir.join(&f))?;
         out.push((f, cap.to_string()));
     }
-    for (sw, fig) in [("false", "6.28"), ("true", "7.3")] {
-        let s = scenario(
-            "ch6",
-            &[
-                "controller.kp=60000",
-                "controller.kd=100000",
-                &format!("model.force_switch={sw}"),
-            ],
-        )?;
-        let b = emslev_cosim::study::basin(
-            &s,
-            "0.003:0.035:33".parse().map_err(usage)?,
-            "-1.2:1.2:25".parse().map_err(usage)?,
-            emslev_cosim::sim::Engine::Reference,
-        )?;
+    for (on, fig) in [(false, "6.28"), (true, "7.3")] {
+        let (s, b) = switch_basin(on)?;
         let f = format!("thesis-fig{fig}-basin.png");
         plot::basin_png(&b, &s, None, &dir.join(&f))?;
         out.push((
             f,
             format!(
                 "Fig. {fig}: starts caught and held, K_p 60 000, K_d 100 000, force switch {}",
-                if sw == "true" { "on" } else { "off" }
+                if on { "on" } else { "off" }
             ),
         ));
     }
