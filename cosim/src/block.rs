@@ -388,14 +388,17 @@ impl Block for ControllerBlock {
         &self.spec
     }
 
-    fn output(&mut self, _k: u64, inputs: &[AnyMsg], out: &mut Outbox) -> Flow {
+    fn output(&mut self, k: u64, inputs: &[AnyMsg], out: &mut Outbox) -> Flow {
         let y: SensorMsg = input(inputs, self.sensor);
-        let u = self.step.step(&crate::control::Measurement {
-            gap_m: y.gap_m,
-            gap_rate_m_s: y.gap_rate_m_s,
-            position_m: y.position_m,
-            velocity_m_s: y.velocity_m_s,
-        });
+        let u = self.step.step(
+            k,
+            &crate::control::Measurement {
+                gap_m: y.gap_m,
+                gap_rate_m_s: y.gap_rate_m_s,
+                position_m: y.position_m,
+                velocity_m_s: y.velocity_m_s,
+            },
+        );
         out.put(
             self.voltage,
             VoltageMsg {

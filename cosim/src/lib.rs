@@ -24,7 +24,7 @@ pub mod tune;
 
 pub use emslev_model::{
     analysis, control, cycles, delay, guideway, integrate, irregularity, model, params, poly,
-    scenario, vehicle,
+    sampled, scenario, vehicle,
 };
 pub use emslev_model::{ConfigError, Feedback, ModelKind, Scenario};
 #[cfg(test)]

@@ -310,12 +310,20 @@ pub struct DelayStudy {
     pub critical_delay_ticks: Option<u64>,
     /// The same in seconds.
     pub critical_delay_s: Option<f64>,
-    /// Total loop delay at the critical point: injected on the loop + the hold's h/2  [s].
+    /// Total loop delay at the critical point: injected on the loop + half the hold (h/2, or
+    /// T/2 for a digital controller)  [s].
     pub loop_delay_s: Option<f64>,
     /// Exact margin of the linearised loop (`analyze delay-margin`)  [s].
     pub analytic_delay_margin_s: Option<f64>,
     /// Chapter-9 Taylor figure  [s].
     pub taylor_delay_margin_s: Option<f64>,
+    /// Controller period  [ticks].
+    pub period_ticks: u64,
+    /// The exact answer of the sampled loop (`analyze sampled`: the continuous plant under a
+    /// controller sampling every `period_ticks` with a zero-order hold): the smallest injected
+    /// delay per varied link at which it is unstable  [ticks]; `None` when no delay up to the
+    /// search limit destabilises it, or when it is unstable without delay.
+    pub sampled_critical_delay_ticks: Option<u64>,
     /// [injected ticks, envelope growth rate 1/s] of every run, ascending (∞ for a run that
     /// touched the rail or fell away).
     pub growth_rate_per_delay: Vec<(u64, f64)>,
@@ -382,7 +390,25 @@ pub fn delay_study(
     let h = s.sim.tick_s;
     let per_tick = if link == DelayLink::Both { 2.0 } else { 1.0 };
     let base = crate::latency::LatencyPlan::of(s);
-    let base_loop = base.loop_delay_ticks() as f64 * h + 0.5 * h;
+    let n = s.controller.period_ticks.max(1);
+    // The hold adds about half its period: h/2 for the tick, T/2 for a digital controller.
+    let base_loop = base.loop_delay_ticks() as f64 * h + 0.5 * n as f64 * h;
+    let search = dm.delay_margin_s.map_or(2_000, |t| {
+        ((2.0 * t / h) as u64 + 50).clamp(50, crate::scenario::MAX_LATENCY_TICKS.min(5_000))
+    });
+    let sampled = crate::sampled::sampled_delay_margin(
+        &lin,
+        h,
+        n,
+        crate::analysis::Gains::of(&model),
+        base.loop_delay_ticks() + search,
+    )
+    .ok()
+    .and_then(|m| m.critical_delay_ticks)
+    .map(|total| {
+        let extra = total.saturating_sub(base.loop_delay_ticks());
+        extra.div_ceil(per_tick as u64)
+    });
     let window = dm
         .crossover_rad_s
         .map_or(0.25, |w| (4.0 * 2.0 * std::f64::consts::PI / w).max(0.02))
@@ -416,10 +442,14 @@ pub fn delay_study(
             envelope_growth(&r.samples, window, !r.summary.events.is_empty()),
         ))
     };
-    // Start around the analytic prediction, then bisect on whole ticks.
-    let guess = dm
-        .delay_margin_s
-        .map_or(10.0, |t| ((t - base_loop) / (per_tick * h)).max(0.0));
+    // Start around the analytic prediction (the sampled loop's, exact in ticks), then bisect
+    // on whole ticks.
+    let guess = match sampled {
+        Some(d) => d as f64,
+        None => dm
+            .delay_margin_s
+            .map_or(10.0, |t| ((t - base_loop) / (per_tick * h)).max(0.0)),
+    };
     let g = guess.round() as u64;
     let mut probes: Vec<u64> = (g.saturating_sub(3)..=g + 3).collect();
     probes.extend([0, g / 4, g / 2, (3 * g) / 4, g + g / 4 + 4]);
@@ -469,6 +499,8 @@ pub fn delay_study(
         loop_delay_s: crit.map(|d| base_loop + per_tick * d as f64 * h),
         analytic_delay_margin_s: dm.delay_margin_s,
         taylor_delay_margin_s: dm.taylor_delay_margin_s,
+        period_ticks: n,
+        sampled_critical_delay_ticks: sampled,
         growth_rate_per_delay: results,
         tick_s: h,
         duration_s,

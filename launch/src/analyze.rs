@@ -66,6 +66,28 @@ pub enum Analyze {
     /// beside the chapter-9 Taylor approximation, and the same for the thesis's placement of
     /// the delay (eqs. 9.5–9.7).
     DelayMargin(ScenarioArgs),
+    /// The digital controller's loop (`controller.period_ticks`): exact stable K_p range and
+    /// delay margin of the discrete-time closed loop (continuous plant, controller sampling
+    /// every n ticks with a zero-order hold, total loop delay in whole ticks), beside the
+    /// continuous figures.
+    Sampled {
+        /// Scenario.
+        #[command(flatten)]
+        s: ScenarioArgs,
+        /// Controller period n [ticks] (default: the scenario's controller.period_ticks).
+        #[arg(long)]
+        period_ticks: Option<u64>,
+        /// Total loop delay d [ticks] (sensor + actuator; default: the scenario's fixed
+        /// latency on the two links).
+        #[arg(long)]
+        delay_ticks: Option<u64>,
+        /// K_d of the K_p line [V·s/m] (default: the scenario's).
+        #[arg(long)]
+        kd: Option<f64>,
+        /// Search the critical delay up to this many ticks.
+        #[arg(long, default_value_t = 2000)]
+        max_delay_ticks: u64,
+    },
     /// The rightmost characteristic roots of the loop with a dead time against the delay
     /// (thesis Figs. 9.3–9.5): Chebyshev collocation of the delay equation, each root refined
     /// by Newton on the quasi-polynomial; the delay where the rightmost root crosses the
@@ -610,6 +632,13 @@ pub(crate) fn analyze(what: Analyze) -> Result<()> {
                 t
             })
         }
+        Analyze::Sampled {
+            s: a,
+            period_ticks,
+            delay_ticks,
+            kd,
+            max_delay_ticks,
+        } => sampled(&a, period_ticks, delay_ticks, kd, max_delay_ticks),
         Analyze::DelayMargin(a) => {
             let s = load_thesis(&a, "analyze delay-margin")?;
             controlled(&s)?;
@@ -1741,5 +1770,147 @@ fn open_loop(
             t += &format!("png: {}\n", p.display());
         }
         t
+    })
+}
+
+/// `analyze sampled`: the digital controller's loop.
+fn sampled(
+    a: &ScenarioArgs,
+    period_ticks: Option<u64>,
+    delay_ticks: Option<u64>,
+    kd: Option<f64>,
+    max_delay_ticks: u64,
+) -> Result<()> {
+    use emslev_cosim::sampled;
+    let s = load_thesis(a, "analyze sampled")?;
+    controlled(&s)?;
+    let n = period_ticks.unwrap_or(s.controller.period_ticks);
+    if n == 0 || n > emslev_cosim::scenario::MAX_CONTROLLER_PERIOD_TICKS {
+        return Err(usage(format!(
+            "--period-ticks {n}: must be 1 to {}",
+            emslev_cosim::scenario::MAX_CONTROLLER_PERIOD_TICKS
+        )));
+    }
+    if max_delay_ticks == 0 || max_delay_ticks > 20_000 {
+        return Err(usage(format!(
+            "--max-delay-ticks {max_delay_ticks}: must be 1 to 20000 (each tick of delay is one more state)"
+        )));
+    }
+    let plan = emslev_cosim::latency::LatencyPlan::of(&s);
+    let d = delay_ticks.unwrap_or(plan.loop_delay_ticks());
+    if d > max_delay_ticks {
+        return Err(usage(format!(
+            "--delay-ticks {d}: must not exceed --max-delay-ticks {max_delay_ticks}"
+        )));
+    }
+    let kd = finite_arg("kd", kd.unwrap_or(s.controller.kd))?;
+    let m = Model::from_scenario(&s);
+    let l = Linear::of(&m);
+    let h = s.sim.tick_s;
+    let t = n as f64 * h;
+    let st = sampled::sampled_kp_stability(&l, h, n, d, kd, s.controller.ki).map_err(usage)?;
+    let cont = analysis::kp_stability(&l, kd, s.controller.ki).map_err(usage)?;
+    let g = Gains::of(&m);
+    let sl = sampled::SampledLoop::new(&l, h, n, d).map_err(usage)?;
+    let radius = sl.spectral_radius(g);
+    let margin = match sampled::sampled_delay_margin(&l, h, n, g, max_delay_ticks) {
+        Ok(m) => Some(m),
+        Err(analysis::AnalysisError::UnstableWithoutDelay { .. }) => None,
+        Err(e) => return Err(usage(e)),
+    };
+    let cont_margin = analysis::delay_margin(&l, g).ok();
+    // Where a root crosses the unit circle: z = 1, z = −1, or a pair at angle ωT.
+    let end_json = |c: Option<analysis::Crossing>| match c {
+        None => Value::Null,
+        Some(c) => json!({
+            "kp": c.value,
+            "omega_rad_s": c.omega_rad_s,
+            "z": if c.omega_rad_s == 0.0 { "1" } else if (c.omega_rad_s * t - std::f64::consts::PI).abs() < 1e-9 { "-1" } else { "pair" },
+        }),
+    };
+    let v = json!({
+        "model": s.model.kind.name(),
+        "period_ticks": n,
+        "period_s": t,
+        "sample_rate_hz": 1.0 / t,
+        "delay_ticks": d,
+        "tick_s": h,
+        "kd": kd,
+        "ki": s.controller.ki,
+        "intervals": st.intervals.iter().map(|iv| json!({"lo": end_json(iv.lo), "hi": end_json(iv.hi)})).collect::<Vec<_>>(),
+        "confirmed_by_eigenvalues": st.confirmed_by_eigenvalues,
+        "continuous_intervals": cont.intervals.iter().map(interval_json).collect::<Vec<_>>(),
+        "gains": {"kp": g.kp, "kd": g.kd, "ki": g.ki},
+        "spectral_radius": radius,
+        "stable": radius < 1.0,
+        "equivalent_abscissa_per_s": radius.ln() / t,
+        "critical_delay_ticks": margin.and_then(|m| m.critical_delay_ticks),
+        "critical_delay_s": margin.and_then(|m| m.critical_delay_ticks).map(|d| d as f64 * h),
+        "delay_searched_to_ticks": margin.map(|m| m.searched_to_ticks),
+        "continuous_delay_margin_s": cont_margin.and_then(|m| m.delay_margin_s),
+    });
+    print(a.json, &v, || {
+        let mut o = format!(
+            "sampled loop of the {} model: controller every {n} ticks (T = {:.3} µs, {:.1} Hz), zero-order hold, total loop delay {d} ticks ({:.3} µs)\n",
+            s.model.kind.name(),
+            t * 1e6,
+            1.0 / t,
+            d as f64 * h * 1e6
+        );
+        o += &format!("stable K_p at K_d = {kd} (K_i {}):\n", s.controller.ki);
+        if st.intervals.is_empty() {
+            o += "  none: no K_p stabilises the sampled loop at this K_d\n";
+        }
+        let end = |c: Option<analysis::Crossing>, inf: &str| match c {
+            None => inf.to_string(),
+            Some(c) if c.omega_rad_s == 0.0 => format!("{:.4} (z = 1)", c.value),
+            Some(c) if (c.omega_rad_s * t - std::f64::consts::PI).abs() < 1e-9 => {
+                format!("{:.4} (z = -1)", c.value)
+            }
+            Some(c) => format!("{:.4} (pair at {:.4} rad/s)", c.value, c.omega_rad_s),
+        };
+        for iv in &st.intervals {
+            o += &format!("  {} < K_p < {}\n", end(iv.lo, "-inf"), end(iv.hi, "+inf"));
+        }
+        for iv in &cont.intervals {
+            o += &format!(
+                "  continuous loop, no delay: {} < K_p < {}\n",
+                iv.lo.map_or("-inf".into(), |c| format!("{:.4}", c.value)),
+                iv.hi.map_or("+inf".into(), |c| format!("{:.4}", c.value))
+            );
+        }
+        o += &format!(
+            "  eigenvalue check: {}\n",
+            if st.confirmed_by_eigenvalues {
+                "agrees"
+            } else {
+                "DISAGREES"
+            }
+        );
+        o += &format!(
+            "at the scenario's gains (K_p {}, K_d {}, K_i {}): spectral radius {:.9} ({}; ln ρ / T = {:.4} 1/s)\n",
+            g.kp, g.kd, g.ki, radius,
+            if radius < 1.0 { "stable" } else { "unstable" },
+            radius.ln() / t
+        );
+        o += &match margin {
+            None => "delay margin: the sampled loop is unstable without delay\n".to_string(),
+            Some(m) => match m.critical_delay_ticks {
+                Some(c) => format!(
+                    "delay margin: unstable from a total loop delay of {c} ticks ({:.3} µs); stable up to {} ticks\n",
+                    c as f64 * h * 1e6,
+                    c - 1
+                ),
+                None => format!("delay margin: stable for every total loop delay up to {} ticks\n", m.searched_to_ticks),
+            },
+        };
+        if let Some(cm) = cont_margin.and_then(|m| m.delay_margin_s) {
+            o += &format!(
+                "  continuous controller: {:.3} µs of dead time on the output ({:.2} ticks)\n",
+                cm * 1e6,
+                cm / h
+            );
+        }
+        o
     })
 }

@@ -108,9 +108,15 @@ pub(crate) fn simulate(a: SimulateArgs) -> Result<()> {
     let engine = match a.engine {
         Some(EngineArg::Reference) => Engine::Reference,
         Some(EngineArg::Tick) => Engine::Tick,
-        None if guideway => Engine::Tick,
+        None if guideway || s.controller.period_ticks > 1 => Engine::Tick,
         None => Engine::Reference,
     };
+    if engine == Engine::Reference && s.controller.period_ticks > 1 {
+        return Err(usage(format!(
+            "controller.period_ticks = {}: the reference engine integrates a continuous controller; a digital controller runs in the tick engine (--engine tick) and the co-simulation (emslev run)",
+            s.controller.period_ticks
+        )));
+    }
     if engine == Engine::Reference && s.model.kind == emslev_cosim::ModelKind::Guideway {
         return Err(usage(
             "the reference engine integrates the thesis's models; the guideway model runs in the tick engine (--engine tick) and the co-simulation (emslev run)",

@@ -304,9 +304,11 @@ pub(crate) fn study(what: Study) -> Result<()> {
                 let us =
                     |x: Option<f64>| x.map_or("none".to_string(), |t| format!("{:.3} µs", t * 1e6));
                 let mut t = format!(
-                    "delay study, {:?} link, tick {} µs, {} s per run:\n  critical injected delay  {} ticks ({})\n  loop delay at critical   {} (injected + h/2)\n  exact delay margin       {}\n  Taylor (ch. 9)           {}\n  runs (ticks: growth 1/s):",
-                    d.link, d.tick_s * 1e6, d.duration_s,
-                    d.critical_delay_ticks.map_or("-".into(), |c| c.to_string()), us(d.critical_delay_s), us(d.loop_delay_s), us(d.analytic_delay_margin_s), us(d.taylor_delay_margin_s)
+                    "delay study, {:?} link, tick {} µs, controller every {} ticks, {} s per run:\n  critical injected delay  {} ticks ({})\n  sampled loop (exact)     {} ticks (analyze sampled)\n  loop delay at critical   {} (injected + half the hold)\n  exact delay margin       {} (continuous controller)\n  Taylor (ch. 9)           {}\n  runs (ticks: growth 1/s):",
+                    d.link, d.tick_s * 1e6, d.period_ticks, d.duration_s,
+                    d.critical_delay_ticks.map_or("-".into(), |c| c.to_string()), us(d.critical_delay_s),
+                    d.sampled_critical_delay_ticks.map_or("-".into(), |c| c.to_string()),
+                    us(d.loop_delay_s), us(d.analytic_delay_margin_s), us(d.taylor_delay_margin_s)
                 );
                 for (k, g) in &d.growth_rate_per_delay {
                     t += &format!(" {k}: {g:+.4}");

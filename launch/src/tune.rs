@@ -81,6 +81,12 @@ fn line(name: &str, e: &Evaluation) -> String {
 pub fn run(a: TuneArgs) -> Result<()> {
     let s = load_thesis(&a.s, "tune")?;
     crate::analyze::controlled(&s)?;
+    if s.controller.period_ticks > 1 {
+        return Err(usage(format!(
+            "controller.period_ticks = {}: tune's runs and constraints (delay margin, distance to the boundary) are the continuous controller's; for a digital controller check gains with `emslev analyze sampled` and `study delay`",
+            s.controller.period_ticks
+        )));
+    }
     if !(s.controller.kp > 0.0 && s.controller.kd > 0.0) {
         return Err(usage(
             "tune starts from the scenario's gains: K_p and K_d must be positive",

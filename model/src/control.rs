@@ -139,6 +139,10 @@ pub struct Measurement {
 
 /// The controller node's logic: a Mealy machine u_k = f(y_k) with a rectangle-rule integrator
 /// I_{k+1} = I_k + h e_k (the integral used at tick k holds the errors of ticks before k).
+///
+/// A digital controller (`controller.period_ticks = n > 1`) samples only at the ticks
+/// k ≡ 0 (mod n) and holds its whole output (voltage and parts) until the next sample — a
+/// zero-order hold; its integrator steps by n·h per sample, I_{j+1} = I_j + n h e_{jn}.
 #[derive(Debug, Clone)]
 pub struct ControllerStep {
     /// The law.
@@ -147,8 +151,11 @@ pub struct ControllerStep {
     pub signal: ErrorSignal,
     /// Tick h  [s].
     pub tick_s: f64,
+    /// Sampling period n  [ticks].
+    pub period_ticks: u64,
     /// ∫e dt so far  [m·s].
     pub integral: f64,
+    held: Option<PidOutput>,
 }
 
 impl ControllerStep {
@@ -158,17 +165,29 @@ impl ControllerStep {
             pid: Pid::from_scenario(s),
             signal: ErrorSignal::from_scenario(s),
             tick_s: s.sim.tick_s,
+            period_ticks: s.controller.period_ticks.max(1),
             integral: 0.0,
+            held: None,
         }
     }
 
-    /// Computes u_k from y_k and advances the integrator to tick k + 1.
-    pub fn step(&mut self, y: &Measurement) -> PidOutput {
+    /// Whether tick k is a sampling instant.
+    pub fn samples_at(&self, k: u64) -> bool {
+        k.is_multiple_of(self.period_ticks)
+    }
+
+    /// u_k for tick k: at a sampling instant (or before any sample was taken) computed from
+    /// y_k, the integrator advanced to the next sample; otherwise the held output.
+    pub fn step(&mut self, k: u64, y: &Measurement) -> PidOutput {
+        if let (false, Some(out)) = (self.samples_at(k), self.held) {
+            return out;
+        }
         let (e, edot) = self
             .signal
             .error(y.gap_m, y.gap_rate_m_s, y.position_m, y.velocity_m_s);
         let out = self.pid.output(e, edot, self.integral);
-        self.integral += self.tick_s * self.pid.integrand(e, &out);
+        self.integral += self.period_ticks as f64 * self.tick_s * self.pid.integrand(e, &out);
+        self.held = Some(out);
         out
     }
 }
@@ -231,12 +250,48 @@ mod tests {
             ..Default::default()
         };
         let u0 = c.pid.u0;
-        assert_eq!(c.step(&y).voltage_v, u0);
-        let second = c.step(&y).voltage_v;
+        assert_eq!(c.step(0, &y).voltage_v, u0);
+        let second = c.step(1, &y).voltage_v;
         approx::assert_relative_eq!(
             second - u0,
             100.0 * 0.001 * s.sim.tick_s,
             max_relative = 1e-8
+        );
+    }
+
+    #[test]
+    fn digital_controller_samples_every_nth_tick_and_holds() {
+        let s = Scenario::from_toml_str(
+            "",
+            "t",
+            &[
+                "controller.ki=100".into(),
+                "controller.period_ticks=4".into(),
+            ],
+        )
+        .unwrap();
+        let mut c = ControllerStep::new(&s);
+        let at = |gap: f64| Measurement {
+            gap_m: s.magnet.target_gap_m + gap,
+            ..Default::default()
+        };
+        let u: Vec<f64> = (0..9)
+            .map(|k| c.step(k, &at(1e-3 * (k + 1) as f64)).voltage_v)
+            .collect();
+        let (kp, ki, h, u0) = (s.controller.kp, s.controller.ki, s.sim.tick_s, c.pid.u0);
+        // Samples at k = 0, 4, 8 (errors 1, 5, 9 mm); held in between.
+        assert_eq!(u[0], u0 + kp * 1e-3);
+        assert!(u[1..4].iter().all(|&v| v == u[0]));
+        approx::assert_relative_eq!(
+            u[4],
+            u0 + kp * 5e-3 + ki * 4.0 * h * 1e-3,
+            max_relative = 1e-12
+        );
+        assert!(u[5..8].iter().all(|&v| v == u[4]));
+        approx::assert_relative_eq!(
+            u[8],
+            u0 + kp * 9e-3 + ki * 4.0 * h * 6e-3,
+            max_relative = 1e-12
         );
     }
 }

@@ -13,6 +13,7 @@ pub mod irregularity;
 pub mod model;
 pub mod params;
 pub mod poly;
+pub mod sampled;
 pub mod scenario;
 pub mod sim;
 pub mod vehicle;

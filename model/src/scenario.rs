@@ -654,7 +654,14 @@ pub struct ControllerSection {
     /// while the limit holds the output.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub voltage_limit_v: Option<f64>,
+    /// Sampling period of a digital controller  [ticks] (default 1): the controller samples
+    /// its input at every `period_ticks`-th tick (k ≡ 0 mod n) and holds its output in between
+    /// (zero-order hold); its integrator steps by n·h per sample.
+    pub period_ticks: u64,
 }
+
+/// Largest controller period accepted  [ticks].
+pub const MAX_CONTROLLER_PERIOD_TICKS: u64 = 1_000_000;
 
 impl Default for ControllerSection {
     fn default() -> Self {
@@ -664,6 +671,7 @@ impl Default for ControllerSection {
             ki: 0.0,
             feedback: Feedback::Gap,
             voltage_limit_v: None,
+            period_ticks: 1,
         }
     }
 }
@@ -950,6 +958,15 @@ impl Scenario {
                 "track.damping_ratio",
                 self.track.damping_ratio,
                 "must not be negative",
+            ));
+        }
+        if self.controller.period_ticks == 0
+            || self.controller.period_ticks > MAX_CONTROLLER_PERIOD_TICKS
+        {
+            return Err(invalid(
+                "controller.period_ticks",
+                self.controller.period_ticks as f64,
+                &format!("must be 1 to {MAX_CONTROLLER_PERIOD_TICKS} ticks"),
             ));
         }
         if let Some(v) = self.controller.voltage_limit_v {

@@ -302,6 +302,12 @@ fn simulate_reference(
     opts: &SimOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<SimResult, SimError> {
+    if s.controller.period_ticks > 1 {
+        return Err(SimError::Setup(format!(
+            "controller.period_ticks = {}: the reference engine integrates a continuous controller; a digital controller runs in the tick engine (--engine tick) and the co-simulation",
+            s.controller.period_ticks
+        )));
+    }
     let model = Model::from_scenario(s);
     let x0 = model.initial_state(s);
     let ticks = s.ticks();

@@ -19,6 +19,7 @@ const KEYS: &[&str] = &[
     "controller.kd",
     "controller.ki",
     "controller.voltage_limit_v",
+    "controller.period_ticks",
     "initial.gap_m",
     "sim.tick_s",
     "sim.duration_s",
