@@ -139,6 +139,27 @@ pub enum Study {
         #[arg(long, value_enum, default_value_t = EngineArg::Reference)]
         engine: EngineArg,
     },
+    /// Merges the CSVs of a sharded `study sweep` or `study speed` (`--shard I/N`, e.g. a
+    /// Slurm job array) into one, sorted by point index, after checking that every shard has
+    /// the same columns and that no point is missing or doubled.
+    Merge {
+        /// The merged CSV (written beside itself under a temporary name, then renamed).
+        #[arg(long, value_name = "FILE")]
+        out: PathBuf,
+        /// The shards' CSVs.
+        #[arg(required = true, value_name = "SHARD.csv")]
+        shards: Vec<PathBuf>,
+        /// The sweep's axes as given to `study sweep` (repeatable): the number of points, and
+        /// every row's axis values are checked against its index.
+        #[arg(long, value_name = "KEY=A:B:N")]
+        grid: Vec<emslev_cosim::study::SweepAxis>,
+        /// The number of points (instead of --grid; for `study speed`: its --speed N).
+        #[arg(long)]
+        points: Option<usize>,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 pub(crate) fn study(what: Study) -> Result<()> {
@@ -266,6 +287,13 @@ pub(crate) fn study(what: Study) -> Result<()> {
             shard,
             engine,
         } => sweep(&a, &grid, &csv, shard.as_deref(), engine_of(engine)),
+        Study::Merge {
+            out,
+            shards,
+            grid,
+            points,
+            json,
+        } => merge(&out, &shards, &grid, points, json),
         Study::Delay {
             s: a,
             link,
@@ -527,7 +555,22 @@ fn sweep(
         axes.iter().map(|x| x.key.as_str()).collect::<Vec<_>>().join(",")
     );
     let mut done = std::collections::HashSet::new();
-    if let Ok(existing) = std::fs::read_to_string(csv) {
+    if let Ok(mut existing) = std::fs::read_to_string(csv) {
+        if !existing.is_empty() && !existing.ends_with('\n') {
+            // A row cut short by a crash mid-write: drop it (its point runs again).
+            let keep = existing.rfind('\n').map_or(0, |i| i + 1);
+            eprintln!(
+                "sweep: {}: dropping a last row cut short ({} bytes); its point runs again",
+                csv.display(),
+                existing.len() - keep
+            );
+            std::fs::OpenOptions::new()
+                .write(true)
+                .open(csv)
+                .and_then(|f| f.set_len(keep as u64))
+                .with_context(|| format!("truncating {}", csv.display()))?;
+            existing.truncate(keep);
+        }
         let mut lines = existing.lines();
         if let Some(h) = lines.next() {
             if h != header {
@@ -600,6 +643,190 @@ fn sweep(
             "sweep: ran {n_todo} of {total} points ({} already done) into {}\n",
             done.len(),
             csv.display()
+        )
+    })
+}
+
+/// `emslev study merge`: shard CSVs → one, every point exactly once.
+fn merge(
+    out: &std::path::Path,
+    shards: &[PathBuf],
+    axes: &[emslev_cosim::study::SweepAxis],
+    points: Option<usize>,
+    json_mode: bool,
+) -> Result<()> {
+    use std::io::Write;
+    let total = match (axes.is_empty(), points) {
+        (false, Some(_)) => return Err(usage("give --grid or --points, not both")),
+        (true, None) => {
+            return Err(usage(
+                "give the sweep's --grid (as given to study sweep) or --points N: without them a missing last point cannot be seen",
+            ))
+        }
+        (true, Some(n)) => n,
+        (false, None) => axes
+            .iter()
+            .try_fold(1usize, |t, x| t.checked_mul(x.range.n))
+            .filter(|t| *t <= MAX_SWEEP_POINTS)
+            .ok_or_else(|| usage(format!("--grid: more than {MAX_SWEEP_POINTS} points")))?,
+    };
+    if total == 0 || total > MAX_SWEEP_POINTS {
+        return Err(usage(format!(
+            "--points {total}: must be 1 to {MAX_SWEEP_POINTS}"
+        )));
+    }
+    for (i, p) in shards.iter().enumerate() {
+        if shards[..i].contains(p) {
+            return Err(usage(format!("{}: given twice", p.display())));
+        }
+        if p.as_path() == out {
+            return Err(usage(format!(
+                "--out {}: is also a shard; write the merge to another file",
+                out.display()
+            )));
+        }
+    }
+    emslev_cosim::outfile::check(out, &[]).map_err(usage)?;
+    let mut header: Option<(String, PathBuf)> = None;
+    // index → (line, file, line number)
+    let mut rows: std::collections::BTreeMap<usize, (String, usize, usize)> = Default::default();
+    let mut axis_cols: Vec<usize> = Vec::new();
+    for (fi, p) in shards.iter().enumerate() {
+        let text =
+            std::fs::read_to_string(p).with_context(|| format!("reading shard {}", p.display()))?;
+        let mut lines = text.lines();
+        let Some(h) = lines.next() else {
+            return Err(usage(format!(
+                "{}: empty (not even a header): did this shard start?",
+                p.display()
+            )));
+        };
+        match &header {
+            None => {
+                let cols: Vec<&str> = h.split(',').collect();
+                if cols.first() != Some(&"index") {
+                    return Err(usage(format!(
+                        "{}: the first column is `{}`, not `index`: not a sweep or speed CSV",
+                        p.display(),
+                        cols.first().unwrap_or(&"")
+                    )));
+                }
+                for a in axes {
+                    let c = cols.iter().position(|c| *c == a.key).ok_or_else(|| {
+                        usage(format!(
+                            "{}: no column `{}` of --grid (columns: {h})",
+                            p.display(),
+                            a.key
+                        ))
+                    })?;
+                    axis_cols.push(c);
+                }
+                header = Some((h.to_string(), p.clone()));
+            }
+            Some((h0, p0)) if h0 != h => {
+                return Err(usage(format!(
+                    "{}: other columns than {}:\n  {h}\n  {h0}",
+                    p.display(),
+                    p0.display()
+                )))
+            }
+            Some(_) => {}
+        }
+        let width = h.split(',').count();
+        if !text.ends_with('\n') {
+            return Err(usage(format!(
+                "{}:{}: the last row is cut short (no line end: a crash mid-write?); re-run that shard: it resumes",
+                p.display(),
+                text.lines().count()
+            )));
+        }
+        for (ln, l) in lines.enumerate() {
+            let ln = ln + 2;
+            if l.trim().is_empty() {
+                continue;
+            }
+            let f: Vec<&str> = l.split(',').collect();
+            if f.len() != width {
+                return Err(usage(format!(
+                    "{}:{ln}: {} fields, the header has {width} (a row cut short by a crash? re-run that shard: it resumes)",
+                    p.display(),
+                    f.len()
+                )));
+            }
+            let idx: usize = f[0].parse().map_err(|_| {
+                usage(format!(
+                    "{}:{ln}: index `{}` is not a number",
+                    p.display(),
+                    f[0]
+                ))
+            })?;
+            if idx >= total {
+                return Err(usage(format!(
+                    "{}:{ln}: point {idx} is outside the sweep's {total} points",
+                    p.display()
+                )));
+            }
+            if !axes.is_empty() {
+                let mut rem = idx;
+                let mut want = vec![0.0; axes.len()];
+                for (i, a) in axes.iter().enumerate().rev() {
+                    want[i] = a.range.at(rem % a.range.n);
+                    rem /= a.range.n;
+                }
+                for ((a, &c), w) in axes.iter().zip(&axis_cols).zip(&want) {
+                    let got: f64 = f[c].parse().unwrap_or(f64::NAN);
+                    if got != *w {
+                        return Err(usage(format!(
+                            "{}:{ln}: point {idx} has {} = {}, the grid says {w}: a shard of another sweep?",
+                            p.display(),
+                            a.key,
+                            f[c]
+                        )));
+                    }
+                }
+            }
+            if let Some((_, f0, l0)) = rows.get(&idx) {
+                return Err(usage(format!(
+                    "point {idx} is doubled: {}:{l0} and {}:{ln} (overlapping --shard values?)",
+                    shards[*f0].display(),
+                    p.display()
+                )));
+            }
+            rows.insert(idx, (l.to_string(), fi, ln));
+        }
+    }
+    let missing: Vec<usize> = (0..total).filter(|i| !rows.contains_key(i)).collect();
+    if !missing.is_empty() {
+        let shown: Vec<String> = missing.iter().take(20).map(|i| i.to_string()).collect();
+        return Err(usage(format!(
+            "{} of {total} points missing: {}{} (a shard not run, or cut short: re-run it, it resumes)",
+            missing.len(),
+            shown.join(", "),
+            if missing.len() > 20 { ", …" } else { "" }
+        )));
+    }
+    let (h, _) = header.ok_or_else(|| usage("no shard given"))?;
+    let part = emslev_cosim::outfile::create_part(out)
+        .with_context(|| format!("creating a temporary file beside {}", out.display()))?;
+    let write = || -> std::io::Result<()> {
+        let mut w = std::io::BufWriter::new(emslev_cosim::outfile::open_part(&part)?);
+        writeln!(w, "{h}")?;
+        for (l, _, _) in rows.values() {
+            writeln!(w, "{l}")?;
+        }
+        w.into_inner().map_err(|e| e.into_error())?.sync_all()?;
+        emslev_cosim::outfile::commit(&part, out)
+    };
+    if let Err(e) = write() {
+        let _ = std::fs::remove_file(&part);
+        return Err(anyhow::Error::new(e).context(format!("writing {}", out.display())));
+    }
+    let v = json!({"points": total, "shards": shards.len(), "out": out.display().to_string()});
+    print(json_mode, &v, || {
+        format!(
+            "merge: {total} points from {} shards, none missing or doubled, into {}\n",
+            shards.len(),
+            out.display()
         )
     })
 }
