@@ -318,12 +318,24 @@ impl<M: Stamped> DelayLine<M> {
     /// Takes the sample of consumer tick k (the lockstep one) and returns the one to use.
     pub fn push(&mut self, raw: M) -> M {
         let k = raw.header().tick;
+        self.push_raw(raw);
+        self.select(k).unwrap_or(raw)
+    }
+
+    /// Keeps a producer sample (in tick order; a consumer with lookahead pushes them before
+    /// the tick that uses them).
+    pub fn push_raw(&mut self, raw: M) {
         self.hist.push_back(raw);
+    }
+
+    /// The sample consumer tick k uses, j*(k) (call with k = 0, 1, 2, … in order); `None`
+    /// before any sample was pushed. Every sample of a tick ≤ k − d must have been pushed.
+    pub fn select(&mut self, k: u64) -> Option<M> {
         let j = self.src.at(k);
         while self.hist.len() > 1 && self.hist.front().is_some_and(|m| m.header().tick < j) {
             self.hist.pop_front();
         }
-        self.hist.front().copied().unwrap_or(raw)
+        self.hist.front().copied()
     }
 }
 
@@ -393,6 +405,37 @@ mod tests {
             (0..2000).map(|k| d.push(f(k)).header.tick).collect()
         };
         assert_ne!(used, other);
+    }
+
+    #[test]
+    fn lookahead_feeding_selects_what_lockstep_feeding_does() {
+        // A consumer that pushes producer samples only up to k − d before tick k (lookahead)
+        // uses exactly the samples of one that pushes the sample of tick k at tick k.
+        for plan in [
+            LinkPlan {
+                delay_ticks: 7,
+                ..Default::default()
+            },
+            LinkPlan {
+                delay_ticks: 3,
+                jitter_ticks: 6,
+                drop_probability: 0.1,
+                seed: 9,
+                ..Default::default()
+            },
+        ] {
+            let mut lock = DelayLine::new(plan);
+            let mut ahead = DelayLine::new(plan);
+            let mut fed = 0u64;
+            for k in 0..5000u64 {
+                let want = k.saturating_sub(plan.delay_ticks);
+                while fed <= want {
+                    ahead.push_raw(f(fed));
+                    fed += 1;
+                }
+                assert_eq!(ahead.select(k), Some(lock.push(f(k))), "tick {k}");
+            }
+        }
     }
 
     #[test]

@@ -17,6 +17,10 @@ pub struct NodeOptions {
     pub realtime: bool,
     /// How receivers wait.
     pub strategy: WaitStrategy,
+    /// Let a block run ahead of a producer by its link's fixed delay (conservative
+    /// lookahead: it waits only for the sample it will use). Off: plain lockstep, the same
+    /// results with more waiting.
+    pub lookahead: bool,
 }
 
 impl Default for NodeOptions {
@@ -26,6 +30,7 @@ impl Default for NodeOptions {
             input_timeout: Duration::from_secs(30),
             realtime: false,
             strategy: WaitStrategy::default(),
+            lookahead: true,
         }
     }
 }
@@ -165,6 +170,10 @@ pub struct NodeArgs {
     /// controller): it takes no part in the start handshake (repeatable).
     #[arg(long, value_name = "NAME")]
     pub external: Vec<String>,
+    /// Plain lockstep: take every input's sample of tick k before tick k, even on a link with
+    /// a delay (by default a block runs ahead of a producer by the link's fixed delay).
+    #[arg(long)]
+    pub no_lookahead: bool,
 }
 
 impl NodeArgs {
@@ -175,6 +184,7 @@ impl NodeArgs {
             input_timeout: Duration::from_secs_f64(self.input_timeout_s.clamp(0.01, 1e6)),
             realtime: self.realtime,
             strategy: self.wait,
+            lookahead: !self.no_lookahead,
         }
     }
 }

@@ -46,6 +46,11 @@ pub struct BlockRun {
     lines: Vec<DelayLine<AnyMsg>>,
     plans: Vec<LinkPlan>,
     identity: Vec<bool>,
+    /// Per input: how many ticks the producer may lag (the link's fixed delay, when the
+    /// runner uses lookahead), the newest producer tick fed, and its FINAL tick.
+    lookahead: Vec<u64>,
+    have: Vec<Option<u64>>,
+    raw_end: Vec<Option<u64>>,
     inputs: Vec<AnyMsg>,
     /// The outputs of the current tick: [output phase, hold phase].
     outs: [Outbox; 2],
@@ -68,9 +73,13 @@ impl BlockRun {
                 .map(|(i, _)| i)
                 .collect()
         };
+        let n = plans.len();
         Self {
             lines: plans.iter().map(|p| DelayLine::new(*p)).collect(),
             identity: plans.iter().map(LinkPlan::is_identity).collect(),
+            lookahead: plans.iter().map(|p| p.delay_ticks).collect(),
+            have: vec![None; n],
+            raw_end: vec![None; n],
             inputs: spec
                 .inputs
                 .iter()
@@ -89,6 +98,30 @@ impl BlockRun {
         }
     }
 
+    /// Turns lookahead off: the runner then takes every input's sample of tick k before tick
+    /// k, as a plain lockstep (same results, more waiting).
+    pub fn without_lookahead(mut self) -> Self {
+        self.lookahead.iter_mut().for_each(|l| *l = 0);
+        self
+    }
+
+    /// The producer tick a runner must still feed on input `i` before tick `k`'s phase of
+    /// that input, or `None` when it has all it needs. With lookahead a link of fixed delay d
+    /// needs only the sample of tick k − d (jitter and drops only make the used sample
+    /// older); after the producer's FINAL sample nothing more comes.
+    #[inline]
+    pub fn need(&self, i: usize, k: u64) -> Option<u64> {
+        if self.raw_end[i].is_some() {
+            return None;
+        }
+        let want = k.saturating_sub(self.lookahead[i]);
+        match self.have[i] {
+            Some(h) if h >= want => None,
+            Some(h) => Some(h + 1),
+            None => Some(0),
+        }
+    }
+
     /// Inputs read by the outputs of a tick.
     pub fn output_inputs(&self) -> &[usize] {
         &self.output_in
@@ -99,20 +132,52 @@ impl BlockRun {
         &self.advance_in
     }
 
-    /// Takes the lockstep sample of the current tick on input `i`: through the link's delay
-    /// line (and gap noise), and a FINAL sample makes this tick the last.
+    /// Takes the producer's next sample on input `i` (runners feed each input's samples in
+    /// tick order: the lockstep one of tick k, or with lookahead up to d ticks older). On a
+    /// link without latency it is what the block sees, and a FINAL sample makes this tick the
+    /// last; on a delayed link the sample the block sees is chosen at its tick, and the end of
+    /// the run travels with the link's delay (the consumer ends when it uses the FINAL
+    /// sample).
     #[inline]
     pub fn feed(&mut self, i: usize, raw: &AnyMsg) {
-        self.last |= raw.header().is_final();
-        self.inputs[i] = if self.identity[i] {
-            *raw
+        let h = raw.header();
+        self.have[i] = Some(h.tick);
+        if h.is_final() {
+            self.raw_end[i] = Some(h.tick);
+        }
+        if self.identity[i] {
+            self.last |= h.is_final();
+            self.inputs[i] = *raw;
         } else {
-            noisy_any(&self.plans[i], self.lines[i].push(*raw))
+            self.lines[i].push_raw(*raw);
+        }
+    }
+
+    /// Chooses the sample of tick k on every delayed input of a phase.
+    fn select(&mut self, stage: Stage, k: u64) {
+        let list = match stage {
+            Stage::Output => &self.output_in,
+            Stage::Advance => &self.advance_in,
         };
+        for &i in list {
+            if self.identity[i] {
+                continue;
+            }
+            if let Some(m) = self.lines[i].select(k) {
+                let m = noisy_any(&self.plans[i], m);
+                let plan = &self.plans[i];
+                // The FINAL sample used, or (dropped) every sample up to it has arrived.
+                self.last |= m.header().is_final()
+                    || self.raw_end[i]
+                        .is_some_and(|e| k >= e + plan.delay_ticks + plan.jitter_ticks);
+                self.inputs[i] = m;
+            }
+        }
     }
 
     /// The outputs of tick k, stamped.
     pub fn output(&mut self, k: u64) -> &[(usize, AnyMsg)] {
+        self.select(Stage::Output, k);
         self.last |= k >= self.clock.last_tick;
         let t = k * self.clock.tick_ns;
         self.outs[1].clear();
@@ -127,6 +192,7 @@ impl BlockRun {
 
     /// The outputs of tick k that need the advance inputs, stamped.
     pub fn hold(&mut self, k: u64) -> &[(usize, AnyMsg)] {
+        self.select(Stage::Advance, k);
         let out = &mut self.outs[1];
         out.begin(k, k * self.clock.tick_ns, self.last);
         self.block.hold(k, &self.inputs, out);
@@ -412,9 +478,14 @@ pub fn run_group<T: Transport>(
         for p in &spec.outputs {
             pubs.push(any_publisher(t, &p.topic, p.kind).map_err(at(name, 0))?);
         }
+        let run = BlockRun::new(block, clock);
         members.push(Member {
             b,
-            run: BlockRun::new(block, clock),
+            run: if o.lookahead {
+                run
+            } else {
+                run.without_lookahead()
+            },
             subs,
             pubs,
             done: false,
@@ -467,17 +538,19 @@ pub fn run_group<T: Transport>(
                         Stage::Output => m.run.output_in[j],
                         Stage::Advance => m.run.advance_in[j],
                     };
-                    let msg = wait_input(
-                        m.subs[i].as_mut(),
-                        &mut progress,
-                        t,
-                        o,
-                        name,
-                        code,
-                        tick_ns,
-                        k,
-                    )?;
-                    m.run.feed(i, &msg);
+                    while let Some(want) = m.run.need(i, k) {
+                        let msg = wait_input(
+                            m.subs[i].as_mut(),
+                            &mut progress,
+                            t,
+                            o,
+                            name,
+                            code,
+                            tick_ns,
+                            want,
+                        )?;
+                        m.run.feed(i, &msg);
+                    }
                 }
                 let items = match stage {
                     Stage::Output => m.run.output(k),

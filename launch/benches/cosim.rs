@@ -45,7 +45,20 @@ fn scenario(kind: &str, seconds: f64) -> (Scenario, Vec<String>) {
 
 /// Starts the node processes by hand (like a user in four shells) and times them.
 fn processes(kind: &str, seconds: f64, recorder: bool, wait: &str) -> f64 {
-    let (s, sets) = scenario(kind, seconds);
+    processes_with(kind, seconds, recorder, wait, &[], &[])
+}
+
+/// The same with extra scenario overrides and node arguments.
+fn processes_with(
+    kind: &str,
+    seconds: f64,
+    recorder: bool,
+    wait: &str,
+    extra_sets: &[&str],
+    node_args: &[&str],
+) -> f64 {
+    let (s, mut sets) = scenario(kind, seconds);
+    sets.extend(extra_sets.iter().map(|x| x.to_string()));
     let dir = bins();
     let id = format!("bench{}_{kind}_{recorder}", std::process::id());
     let out = std::env::temp_dir().join(format!("{id}.mcap"));
@@ -69,6 +82,8 @@ fn processes(kind: &str, seconds: f64, recorder: bool, wait: &str) -> f64 {
         }
         if n == "recorder" {
             c.arg("--out").arg(&out);
+        } else {
+            c.args(node_args);
         }
         kids.push(c.stderr(std::process::Stdio::null()).spawn().unwrap());
     }
@@ -84,9 +99,14 @@ fn processes(kind: &str, seconds: f64, recorder: bool, wait: &str) -> f64 {
 fn inprocess(kind: &str, seconds: f64) -> f64 {
     let (s, _) = scenario(kind, seconds);
     let out = std::env::temp_dir().join(format!("bench-inproc-{}.mcap", std::process::id()));
-    let wall =
-        emslev_launch::run::run_inprocess(&s, &out, emslev_cosim::codec::Encoding::Cdr, "bench")
-            .unwrap();
+    let wall = emslev_launch::run::run_inprocess(
+        &s,
+        &out,
+        emslev_cosim::codec::Encoding::Cdr,
+        "bench",
+        true,
+    )
+    .unwrap();
     let _ = std::fs::remove_file(&out);
     (s.ticks() + 1) as f64 / wall
 }
@@ -168,5 +188,23 @@ fn main() {
         let c = best(&|| processes(kind, 5.0, true, "yield:200"));
         let d = best(&|| processes(kind, 5.0, true, "sleep"));
         println!("{kind:<8} in-process {a:>9.0}   iceoryx2 nodes {b:>9.0}   + recorder {c:>9.0}   + recorder, wait=sleep {d:>9.0}");
+    }
+    println!("\n## lookahead: iceoryx2 nodes + recorder, delay d on the actuator link (the loop held at its equilibrium, so every run lasts 5 s simulated; best of 3)");
+    for kind in ["rigid", "coupled"] {
+        let best = |f: &dyn Fn() -> f64| (0..3).map(|_| f()).fold(0.0, f64::max);
+        for d in [0u64, 25, 250] {
+            let set = [
+                format!("latency.actuator_ticks={d}"),
+                "initial.gap_m=0.015".into(),
+            ];
+            let set: Vec<&str> = set.iter().map(String::as_str).collect();
+            let with = best(&|| processes_with(kind, 5.0, true, "yield:200", &set, &[]));
+            let without =
+                best(&|| processes_with(kind, 5.0, true, "yield:200", &set, &["--no-lookahead"]));
+            println!(
+                "{kind:<8} d = {d:>3} ticks   lookahead {with:>9.0}   plain lockstep {without:>9.0}   ratio {:.2}",
+                with / without
+            );
+        }
     }
 }

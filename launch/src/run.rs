@@ -54,6 +54,11 @@ pub struct RunArgs {
     /// nodes as threads of this process over in-process queues (for comparison and tests).
     #[arg(long, default_value = "iceoryx2", value_name = "TRANSPORT")]
     pub transport: TransportArg,
+    /// Plain lockstep: every node takes each input's sample of tick k before tick k. By
+    /// default a node runs ahead of a producer by the link's fixed delay (lookahead), waiting
+    /// only for the sample it will use; the record is the same either way.
+    #[arg(long)]
+    pub no_lookahead: bool,
 }
 
 /// Transport choice.
@@ -73,6 +78,7 @@ pub fn run_inprocess(
     out: &std::path::Path,
     encoding: Encoding,
     run_id: &str,
+    lookahead: bool,
 ) -> Result<f64> {
     use emslev_cosim::node::{NodeError, NodeOptions, NodeReport};
     use emslev_cosim::runner::{run_node, standard_blocks, Clock};
@@ -81,7 +87,10 @@ pub fn run_inprocess(
     let blocks = standard_blocks(&g, s).map_err(usage)?;
     let stop = StopFlag::new();
     let bus = InProcess::new(stop.clone());
-    let o = NodeOptions::default();
+    let o = NodeOptions {
+        lookahead,
+        ..NodeOptions::default()
+    };
     let ro = recorder::RecorderOptions {
         out: out.to_path_buf(),
         part: None,
@@ -309,7 +318,7 @@ pub fn run(a: RunArgs) -> Result<i32> {
         if a.realtime {
             return Err(usage("--realtime needs --transport iceoryx2"));
         }
-        let wall = run_inprocess(&s, &a.out, a.encoding, &run_id)?;
+        let wall = run_inprocess(&s, &a.out, a.encoding, &run_id, !a.no_lookahead)?;
         return report(&a, &s, &run_id, Outcome::Completed, wall, 0);
     }
     let _lock = lock_run_id(&run_id, Some(&a.out))?;
@@ -434,6 +443,9 @@ async fn supervise(
         }
         if *code != RECORDER_NODE {
             cmd.args(["--instance", name]);
+            if a.no_lookahead {
+                cmd.arg("--no-lookahead");
+            }
         }
         if *code == RECORDER_NODE {
             cmd.arg("--out")
