@@ -1,7 +1,8 @@
 //! Bench binary for the co-simulation: ticks per second for the in-process transport, for
 //! three node processes over iceoryx2, and for three nodes plus the recorder, each for the
 //! rigid and the coupled model; plus the iceoryx2 round-trip latency between two processes
-//! for each wait strategy, measured with the same transport the nodes use.
+//! for each wait strategy, measured with the same transport the nodes use, and the Zenoh round
+//! trip over TCP on loopback (`-- --zenoh-only` for that alone).
 //!
 //! `cargo build --release --workspace && cargo bench -p emslev --bench cosim`
 #![allow(clippy::disallowed_methods, clippy::unwrap_used)] // a benchmark reads the wall clock
@@ -168,10 +169,101 @@ fn roundtrip(wait: &str) -> (f64, f64) {
     (rtt[rtt.len() / 2], rtt[rtt.len() * 99 / 100])
 }
 
+/// The pong side over Zenoh, in a child process listening on `ep`.
+fn zpong(run: &str, ep: &str) {
+    use emslev_cosim::transport::zenoh::{Endpoints, Zenoh};
+    let wait = WaitStrategy::default();
+    let t = Zenoh::new(
+        run,
+        "pong",
+        StopFlag::new(),
+        wait,
+        &Endpoints {
+            listen: vec![ep.to_string()],
+            connect: vec![],
+        },
+    )
+    .unwrap();
+    let mut sub = t
+        .subscriber(&Topic::<SensorMsg>::new(names::SENSOR))
+        .unwrap();
+    let mut publ = t
+        .publisher(&Topic::<VoltageMsg>::new(names::VOLTAGE))
+        .unwrap();
+    await_subscribers(&publ, 1, t.stop(), Duration::from_secs(10)).unwrap();
+    for k in 0..ROUNDS {
+        let m = recv_tick(&mut sub, wait, t.stop(), Duration::from_secs(10), k).unwrap();
+        publ.send(&VoltageMsg {
+            header: m.header,
+            ..Default::default()
+        })
+        .unwrap();
+    }
+    std::thread::sleep(Duration::from_millis(300));
+}
+
+/// Round trip over Zenoh (TCP on loopback) between two processes: median and p99.
+fn zroundtrip() -> (f64, f64) {
+    use emslev_cosim::transport::zenoh::{Endpoints, Zenoh};
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let run = format!("zrtt{}", std::process::id());
+    let mut child = Command::new(std::env::current_exe().unwrap())
+        .args(["zpong", &run, &ep])
+        .spawn()
+        .unwrap();
+    let wait = WaitStrategy::default();
+    let t = Zenoh::new(
+        &run,
+        "ping",
+        StopFlag::new(),
+        wait,
+        &Endpoints {
+            listen: vec![],
+            connect: vec![ep],
+        },
+    )
+    .unwrap();
+    let mut sub = t
+        .subscriber(&Topic::<VoltageMsg>::new(names::VOLTAGE))
+        .unwrap();
+    let mut publ = t
+        .publisher(&Topic::<SensorMsg>::new(names::SENSOR))
+        .unwrap();
+    await_subscribers(&publ, 1, t.stop(), Duration::from_secs(10)).unwrap();
+    let mut rtt = Vec::with_capacity(ROUNDS as usize);
+    for k in 0..ROUNDS {
+        let s = Instant::now();
+        publ.send(&SensorMsg {
+            header: Header::new(k, 1, false),
+            ..Default::default()
+        })
+        .unwrap();
+        recv_tick(&mut sub, wait, t.stop(), Duration::from_secs(10), k).unwrap();
+        rtt.push(s.elapsed().as_secs_f64() * 1e6);
+    }
+    child.wait().unwrap();
+    rtt.sort_by(f64::total_cmp);
+    (rtt[rtt.len() / 2], rtt[rtt.len() * 99 / 100])
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     if args.len() >= 4 && args[1] == "pong" {
         pong(&args[2], args[3].parse().unwrap());
+        return;
+    }
+    if args.len() >= 4 && args[1] == "zpong" {
+        zpong(&args[2], &args[3]);
+        return;
+    }
+    if args.iter().any(|a| a == "--zenoh-only") {
+        let (med, p99) = zroundtrip();
+        println!("zenoh (TCP, loopback) median {med:>7.1} µs   p99 {p99:>7.1} µs");
         return;
     }
     emslev_cosim::transport::iox::quiet_logs();
@@ -180,6 +272,8 @@ fn main() {
         let (med, p99) = roundtrip(w);
         println!("{w:<10} median {med:>7.1} µs   p99 {p99:>7.1} µs");
     }
+    let (med, p99) = zroundtrip();
+    println!("zenoh (TCP, loopback, yield:200) median {med:>7.1} µs   p99 {p99:>7.1} µs");
     println!("\n## ticks per second (10 µs tick, 5 s simulated = 500 001 ticks; best of 3)");
     for kind in ["rigid", "coupled"] {
         let best = |f: &dyn Fn() -> f64| (0..3).map(|_| f()).fold(0.0, f64::max);

@@ -19,6 +19,37 @@ fn sensor(k: u64) -> SensorMsg {
 trait Backend: Send + Sync {
     type T: Transport;
     fn node(&self, name: &str) -> Self::T;
+    /// Samples a network link holds on the way (socket buffers, the sender's queue) beyond
+    /// the subscriber's queue: 0 for shared memory and threads, where a full queue blocks the
+    /// publisher at exactly [`QUEUE_DEPTH`].
+    fn in_flight(&self) -> u64 {
+        0
+    }
+}
+
+/// Checks that a publisher sending `n` samples to a subscriber that takes none is blocked:
+/// at exactly the queue depth without a network, or (with one) at a count that stays put,
+/// short of `n`.
+fn assert_blocked<B: Backend>(b: &B, sent: &AtomicU64, n: u64, what: &str) {
+    let first = sent.load(Ordering::SeqCst);
+    if b.in_flight() == 0 {
+        assert_eq!(first, QUEUE_DEPTH as u64, "{what}");
+        return;
+    }
+    // The link's buffers (TCP autotuning grows them) fill a while longer; then it holds.
+    let (mut before, mut now) = (first, first);
+    for _ in 0..8 {
+        std::thread::sleep(Duration::from_millis(200));
+        now = sent.load(Ordering::SeqCst);
+        if now == before {
+            break;
+        }
+        before = now;
+    }
+    assert!(
+        now == before && now >= QUEUE_DEPTH as u64 && now < n,
+        "{what}: sent {first}, then {before} and {now} of {n}"
+    );
 }
 
 struct InBackend(InProcess);
@@ -104,7 +135,7 @@ fn await_attach(ready: &AtomicU64) {
 /// A full lossless queue blocks the publisher until the subscriber takes samples; nothing is
 /// lost or reordered on the way.
 fn full_queue_blocks_the_publisher<B: Backend>(b: &B) {
-    let n = (QUEUE_DEPTH + 500) as u64;
+    let n = (QUEUE_DEPTH + 500) as u64 + b.in_flight();
     let sent = AtomicU64::new(0);
     let received = AtomicU64::new(0);
     let ready = AtomicU64::new(0);
@@ -130,11 +161,7 @@ fn full_queue_blocks_the_publisher<B: Backend>(b: &B) {
         });
         attach(&mut sub, &ready);
         std::thread::sleep(Duration::from_millis(300));
-        assert_eq!(
-            sent.load(Ordering::SeqCst),
-            QUEUE_DEPTH as u64,
-            "publisher must stop at a full queue"
-        );
+        assert_blocked(b, &sent, n, "publisher must stop at a full queue");
         take_in_order(&mut sub, n, &received);
     });
 }
@@ -144,7 +171,7 @@ fn full_queue_blocks_the_publisher<B: Backend>(b: &B) {
 /// (`replay republish --max` to an external subscriber once lost everything past the queue
 /// depth this way).
 fn late_attaching_subscriber_loses_nothing<B: Backend>(b: &B) {
-    let n = (QUEUE_DEPTH + 500) as u64;
+    let n = (QUEUE_DEPTH + 500) as u64 + b.in_flight();
     let sent = AtomicU64::new(0);
     let received = AtomicU64::new(0);
     let rx = b.node("rx5");
@@ -171,10 +198,11 @@ fn late_attaching_subscriber_loses_nothing<B: Backend>(b: &B) {
             std::thread::sleep(Duration::from_millis(1));
         }
         std::thread::sleep(Duration::from_millis(300));
-        assert_eq!(
-            sent.load(Ordering::SeqCst),
-            QUEUE_DEPTH as u64,
-            "publisher must hold at the full queue of a subscriber that has not attached"
+        assert_blocked(
+            b,
+            &sent,
+            n,
+            "publisher must hold at the full queue of a subscriber that has not attached",
         );
         take_in_order(&mut sub, n, &received);
     });
@@ -194,25 +222,41 @@ fn stop_releases_a_blocked_publisher<B: Backend>(b: &B) {
     await_subscribers(&p, 1, tx.stop(), Duration::from_secs(5)).unwrap();
     let ready = AtomicU64::new(1);
     attach(&mut sub, &ready);
-    for k in 0..QUEUE_DEPTH as u64 {
-        p.send(&sensor(k)).unwrap();
-    }
-    let mut t0 = crate::pacing::Stopwatch::start();
+    let sent = AtomicU64::new(0);
     let flag = tx.stop().clone();
+    let limit = QUEUE_DEPTH as u64 + 500 + b.in_flight();
+    let mut since_last_send = 0.0;
     std::thread::scope(|s| {
-        s.spawn(move || {
+        s.spawn(|| {
+            // Once the publisher is blocked (the queue full, and over a network the link's
+            // buffers too), request the stop.
+            while sent.load(Ordering::SeqCst) < QUEUE_DEPTH as u64 {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            assert_blocked(b, &sent, limit, "the publisher did not block");
             std::thread::sleep(Duration::from_millis(200));
             flag.set();
         });
-        match p.send(&sensor(QUEUE_DEPTH as u64)) {
-            Err(TransportError::Stopped) => {}
-            other => panic!("blocked send not released by the stop flag: {other:?}"),
+        let mut k = 0;
+        loop {
+            let mut t = crate::pacing::Stopwatch::start();
+            match p.send(&sensor(k)) {
+                Ok(()) => {
+                    k += 1;
+                    sent.store(k, Ordering::SeqCst);
+                    assert!(k < limit, "never blocked");
+                }
+                Err(TransportError::Stopped) => {
+                    since_last_send = t.elapsed_s();
+                    break;
+                }
+                other => panic!("blocked send not released by the stop flag: {other:?}"),
+            }
         }
     });
-    let waited = t0.elapsed_s();
     assert!(
-        waited >= 0.15,
-        "the send did not block on the full queue ({waited} s)"
+        since_last_send >= 0.15,
+        "the send did not block on the full queue ({since_last_send} s)"
     );
 }
 
@@ -226,6 +270,8 @@ fn lockstep_checks<B: Backend>(b: &B) {
         .publisher(&Topic::<ForceMsg>::new("/test/force"))
         .unwrap();
     let stop = StopFlag::new();
+    // Samples sent before a route exists vanish on a network: the start barrier first.
+    await_subscribers(&p, 1, tx.stop(), Duration::from_secs(5)).unwrap();
     p.send(&ForceMsg {
         header: Header::new(5, 1, false),
         force_n: 1.0,
@@ -315,6 +361,72 @@ fn iceoryx2_backend_conforms_and_cleans_up() {
     }
     remove_run_files(&id).unwrap();
     assert!(run_files(&id).is_empty(), "{:?}", run_files(&id));
+}
+
+/// The Zenoh backend: every node a session of its own on loopback (listening on a free port,
+/// connected to a hub session; gossip makes the mesh), as nodes on several hosts are.
+#[cfg(feature = "zenoh")]
+struct ZBackend {
+    run: String,
+    hub: String,
+    stop: StopFlag,
+}
+
+#[cfg(feature = "zenoh")]
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("a free port")
+}
+
+#[cfg(feature = "zenoh")]
+impl Backend for ZBackend {
+    type T = super::zenoh::Zenoh;
+    fn node(&self, name: &str) -> Self::T {
+        super::zenoh::Zenoh::new(
+            &self.run,
+            name,
+            self.stop.clone(),
+            WaitStrategy::default(),
+            &super::zenoh::Endpoints {
+                listen: vec![format!("tcp/127.0.0.1:{}", free_port())],
+                connect: vec![self.hub.clone()],
+            },
+        )
+        .expect("zenoh session")
+    }
+    fn in_flight(&self) -> u64 {
+        100_000
+    }
+}
+
+#[cfg(feature = "zenoh")]
+#[test]
+fn zenoh_backend_conforms() {
+    let hub = format!("tcp/127.0.0.1:{}", free_port());
+    let run = format!("conf{}", std::process::id());
+    let _hub = super::zenoh::Zenoh::new(
+        &run,
+        "hub",
+        StopFlag::new(),
+        WaitStrategy::default(),
+        &super::zenoh::Endpoints {
+            listen: vec![hub.clone()],
+            connect: vec![],
+        },
+    )
+    .unwrap();
+    let b = ZBackend {
+        run,
+        hub,
+        stop: StopFlag::new(),
+    };
+    ordering_within_the_queue_depth(&b);
+    lockstep_checks(&b);
+    full_queue_blocks_the_publisher(&b);
+    late_attaching_subscriber_loses_nothing(&b);
+    stop_releases_a_blocked_publisher(&b);
 }
 
 #[test]

@@ -16,6 +16,8 @@
 
 pub mod inproc;
 pub mod iox;
+#[cfg(feature = "zenoh")]
+pub mod zenoh;
 
 use crate::msg::{AnyMsg, Header, KindVisitor, Message, MsgKind, Stamped, Topic};
 use std::sync::atomic::{AtomicBool, Ordering};
