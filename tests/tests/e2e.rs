@@ -268,26 +268,8 @@ fn text_output_is_readable() {
 
 use emslev_cosim::log::Recording;
 use emslev_cosim::msg::{names, DeflectionMsg, EventMsg, ForceMsg, PlantStateMsg, Topic};
-use harness::{leftovers, signal, LongRun, RunningRun};
+use harness::{leftovers, payloads, run_ok, signal, LongRun, RunningRun};
 use std::path::Path;
-
-fn run_ok(args: &[&str]) -> serde_json::Value {
-    let mut a = vec!["run"];
-    a.extend_from_slice(args);
-    a.push("--json");
-    let out = emslev(&a);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(0), "emslev {a:?}: {err}");
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout)
-        .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&out.stdout)));
-    let id = v["run_id"].as_str().unwrap().to_string();
-    assert!(
-        leftovers(&id).is_empty(),
-        "run {id} left {:?}",
-        leftovers(&id)
-    );
-    v
-}
 
 fn reference_csv(dir: &TempDir, args: &[&str]) -> Vec<Vec<f64>> {
     let csv = dir.path("ref.csv");
@@ -407,15 +389,6 @@ fn cosim_holds_the_equilibrium_exactly() {
     let d = rec.decode::<DeflectionMsg>(names::DEFLECTION).unwrap();
     let w_star = (1941.7 + 15300.0) * 9.81 / 1.2892e8;
     assert!(d.iter().all(|m| (m.deflection_m - w_star).abs() < 1e-12));
-}
-
-fn payloads(path: &str) -> std::collections::BTreeMap<String, Vec<Vec<u8>>> {
-    Recording::read(Path::new(path))
-        .unwrap()
-        .channels
-        .into_iter()
-        .map(|(k, v)| (k, v.messages.into_iter().map(|m| m.1).collect()))
-        .collect()
 }
 
 /// Same scenario twice → byte-identical payloads; threads over in-process queues give the same

@@ -8,38 +8,8 @@
 mod harness;
 
 use emslev_cosim::log::Recording;
-use harness::{emslev, leftovers, scenario, TempDir};
+use harness::{emslev, payloads, run_ok, scenario, TempDir};
 use std::path::Path;
-
-fn payloads(path: &str) -> std::collections::BTreeMap<String, Vec<Vec<u8>>> {
-    Recording::read(Path::new(path))
-        .unwrap()
-        .channels
-        .into_iter()
-        .map(|(k, v)| (k, v.messages.into_iter().map(|m| m.1).collect()))
-        .collect()
-}
-
-fn run_ok(args: &[&str]) -> serde_json::Value {
-    let mut a = vec!["run"];
-    a.extend_from_slice(args);
-    a.push("--json");
-    let out = emslev(&a);
-    assert_eq!(
-        out.status.code(),
-        Some(0),
-        "emslev {a:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    let id = v["run_id"].as_str().unwrap();
-    assert!(
-        leftovers(id).is_empty(),
-        "run {id} left {:?}",
-        leftovers(id)
-    );
-    v
-}
 
 fn three_ways(dir: &TempDir, sc: &str, set: &[&str]) -> (serde_json::Value, String) {
     let (a, b, c) = (dir.path("a.mcap"), dir.path("b.mcap"), dir.path("c.mcap"));

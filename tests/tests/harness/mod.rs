@@ -315,3 +315,32 @@ pub fn private_dirs(run_id: &str) -> Vec<String> {
         })
         .unwrap_or_default()
 }
+
+/// Every channel's payload bytes of a record, in order (what "identical records" compares).
+pub fn payloads(path: &str) -> std::collections::BTreeMap<String, Vec<Vec<u8>>> {
+    emslev_cosim::log::Recording::read(std::path::Path::new(path))
+        .expect("a readable record")
+        .channels
+        .into_iter()
+        .map(|(k, v)| (k, v.messages.into_iter().map(|m| m.1).collect()))
+        .collect()
+}
+
+/// `emslev run ARGS --json`: asserts success and that the run left nothing behind; its JSON.
+pub fn run_ok(args: &[&str]) -> serde_json::Value {
+    let mut a = vec!["run"];
+    a.extend_from_slice(args);
+    a.push("--json");
+    let out = emslev(&a);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "emslev {a:?}: {err}");
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&out.stdout)));
+    let id = v["run_id"].as_str().expect("run_id").to_string();
+    assert!(
+        leftovers(&id).is_empty(),
+        "run {id} left {:?}",
+        leftovers(&id)
+    );
+    v
+}
