@@ -265,36 +265,43 @@ pub fn crossings(a: &Poly, b: &Poly) -> Vec<Crossing> {
 
 /// The maximal λ-intervals on which a + λb is Hurwitz (Liénard–Chipart between crossings).
 pub fn stable_intervals(a: &Poly, b: &Poly) -> Vec<Interval> {
-    let cand = crossings(a, b);
-    let test = |x: f64| Poly::axpy(a, x, b).is_hurwitz();
+    intervals_between(&crossings(a, b), |x| Poly::axpy(a, x, b).is_hurwitz())
+}
+
+/// The maximal intervals of λ on which `stable(λ)` holds, given every λ where stability can
+/// change (ascending): one test per piece between neighbouring candidates (and beyond the
+/// ends), neighbouring stable pieces merged (a candidate inside a stable stretch is no
+/// boundary).
+pub(crate) fn intervals_between(cand: &[Crossing], stable: impl Fn(f64) -> bool) -> Vec<Interval> {
     let mut pieces: Vec<(Option<Crossing>, Option<Crossing>, bool)> = Vec::new();
-    if cand.is_empty() {
-        return if test(0.0) {
+    let (Some(&first), Some(&last)) = (cand.first(), cand.last()) else {
+        return if stable(0.0) {
             vec![Interval { lo: None, hi: None }]
         } else {
             vec![]
         };
-    }
-    let first = cand[0].value;
-    pieces.push((None, Some(cand[0]), test(first - first.abs().max(1.0))));
+    };
+    pieces.push((
+        None,
+        Some(first),
+        stable(first.value - first.value.abs().max(1.0)),
+    ));
     for w in cand.windows(2) {
         let (l, h) = (w[0], w[1]);
         if h.value - l.value <= 1e-12 * l.value.abs().max(h.value.abs()) {
             continue;
         }
-        pieces.push((Some(l), Some(h), test(0.5 * (l.value + h.value))));
+        pieces.push((Some(l), Some(h), stable(0.5 * (l.value + h.value))));
     }
-    let last = cand[cand.len() - 1];
     pieces.push((
         Some(last),
         None,
-        test(last.value + last.value.abs().max(1.0)),
+        stable(last.value + last.value.abs().max(1.0)),
     ));
-    // Merge neighbouring stable pieces (a candidate inside a stable stretch is no boundary).
     let mut out: Vec<Interval> = Vec::new();
     let mut open: Option<Interval> = None;
-    for (lo, hi, stable) in pieces {
-        match (stable, open.as_mut()) {
+    for (lo, hi, st) in pieces {
+        match (st, open.as_mut()) {
             (true, Some(iv)) => iv.hi = hi,
             (true, None) => open = Some(Interval { lo, hi }),
             (false, Some(_)) => out.extend(open.take()),

@@ -389,41 +389,7 @@ pub fn sampled_kp_stability(
     let sl = SampledLoop::new(lin, tick_s, n, d)?;
     let cand = sl.crossings(kd, ki);
     let stable = |kp: f64| sl.spectral_radius(Gains { kp, kd, ki }) < 1.0;
-    let mut pieces: Vec<(Option<Crossing>, Option<Crossing>, bool)> = Vec::new();
-    if cand.is_empty() {
-        pieces.push((None, None, stable(0.0)));
-    } else {
-        let first = cand[0];
-        pieces.push((
-            None,
-            Some(first),
-            stable(first.value - first.value.abs().max(1.0)),
-        ));
-        for w in cand.windows(2) {
-            let (l, h) = (w[0], w[1]);
-            if h.value - l.value <= 1e-12 * l.value.abs().max(h.value.abs()) {
-                continue;
-            }
-            pieces.push((Some(l), Some(h), stable(0.5 * (l.value + h.value))));
-        }
-        let last = cand[cand.len() - 1];
-        pieces.push((
-            Some(last),
-            None,
-            stable(last.value + last.value.abs().max(1.0)),
-        ));
-    }
-    let mut intervals: Vec<Interval> = Vec::new();
-    let mut open: Option<Interval> = None;
-    for (lo, hi, st) in pieces {
-        match (st, open.as_mut()) {
-            (true, Some(iv)) => iv.hi = hi,
-            (true, None) => open = Some(Interval { lo, hi }),
-            (false, Some(_)) => intervals.extend(open.take()),
-            (false, None) => {}
-        }
-    }
-    intervals.extend(open);
+    let intervals = crate::analysis::intervals_between(&cand, stable);
     let mut ok = true;
     for iv in &intervals {
         ok &= stable(iv.interior());
