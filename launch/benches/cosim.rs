@@ -114,9 +114,8 @@ fn inprocess(kind: &str, seconds: f64) -> f64 {
 
 const ROUNDS: u64 = 20_000;
 
-/// The pong side, in a child process: echo every sensor sample as a voltage sample.
-fn pong(id: &str, wait: WaitStrategy) {
-    let t = Iceoryx2::new(id, "pong", StopFlag::new(), wait).unwrap();
+/// The pong loop on any transport: echo every sensor sample as a voltage sample.
+fn echo<T: Transport>(t: &T, wait: WaitStrategy) {
     let mut sub = t
         .subscriber(&Topic::<SensorMsg>::new(names::SENSOR))
         .unwrap();
@@ -132,102 +131,10 @@ fn pong(id: &str, wait: WaitStrategy) {
         })
         .unwrap();
     }
-    std::thread::sleep(Duration::from_millis(200));
 }
 
-/// Round trip through iceoryx2 between two processes with a wait strategy: median and p99.
-fn roundtrip(wait: &str) -> (f64, f64) {
-    let strategy: WaitStrategy = wait.parse().unwrap();
-    let id = format!("rtt{}", std::process::id());
-    let t = Iceoryx2::new(&id, "ping", StopFlag::new(), strategy).unwrap();
-    let mut sub = t
-        .subscriber(&Topic::<VoltageMsg>::new(names::VOLTAGE))
-        .unwrap();
-    let mut publ = t
-        .publisher(&Topic::<SensorMsg>::new(names::SENSOR))
-        .unwrap();
-    let mut child = Command::new(std::env::current_exe().unwrap())
-        .args(["pong", &id, wait])
-        .spawn()
-        .unwrap();
-    await_subscribers(&publ, 1, t.stop(), Duration::from_secs(10)).unwrap();
-    let mut rtt = Vec::with_capacity(ROUNDS as usize);
-    for k in 0..ROUNDS {
-        let s = Instant::now();
-        publ.send(&SensorMsg {
-            header: Header::new(k, 1, false),
-            ..Default::default()
-        })
-        .unwrap();
-        recv_tick(&mut sub, strategy, t.stop(), Duration::from_secs(10), k).unwrap();
-        rtt.push(s.elapsed().as_secs_f64() * 1e6);
-    }
-    child.wait().unwrap();
-    drop((sub, publ, t));
-    remove_run_files(&id).unwrap();
-    rtt.sort_by(f64::total_cmp);
-    (rtt[rtt.len() / 2], rtt[rtt.len() * 99 / 100])
-}
-
-/// The pong side over Zenoh, in a child process listening on `ep`.
-fn zpong(run: &str, ep: &str) {
-    use emslev_cosim::transport::zenoh::{Endpoints, Zenoh};
-    let wait = WaitStrategy::default();
-    let t = Zenoh::new(
-        run,
-        "pong",
-        StopFlag::new(),
-        wait,
-        &Endpoints {
-            listen: vec![ep.to_string()],
-            connect: vec![],
-        },
-    )
-    .unwrap();
-    let mut sub = t
-        .subscriber(&Topic::<SensorMsg>::new(names::SENSOR))
-        .unwrap();
-    let mut publ = t
-        .publisher(&Topic::<VoltageMsg>::new(names::VOLTAGE))
-        .unwrap();
-    await_subscribers(&publ, 1, t.stop(), Duration::from_secs(10)).unwrap();
-    for k in 0..ROUNDS {
-        let m = recv_tick(&mut sub, wait, t.stop(), Duration::from_secs(10), k).unwrap();
-        publ.send(&VoltageMsg {
-            header: m.header,
-            ..Default::default()
-        })
-        .unwrap();
-    }
-    std::thread::sleep(Duration::from_millis(300));
-}
-
-/// Round trip over Zenoh (TCP on loopback) between two processes: median and p99.
-fn zroundtrip() -> (f64, f64) {
-    use emslev_cosim::transport::zenoh::{Endpoints, Zenoh};
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
-    let ep = format!("tcp/127.0.0.1:{port}");
-    let run = format!("zrtt{}", std::process::id());
-    let mut child = Command::new(std::env::current_exe().unwrap())
-        .args(["zpong", &run, &ep])
-        .spawn()
-        .unwrap();
-    let wait = WaitStrategy::default();
-    let t = Zenoh::new(
-        &run,
-        "ping",
-        StopFlag::new(),
-        wait,
-        &Endpoints {
-            listen: vec![],
-            connect: vec![ep],
-        },
-    )
-    .unwrap();
+/// The ping loop on any transport, against a pong started beside it: sorted round trips [µs].
+fn ping<T: Transport>(t: &T, wait: WaitStrategy, mut child: std::process::Child) -> (f64, f64) {
     let mut sub = t
         .subscriber(&Topic::<VoltageMsg>::new(names::VOLTAGE))
         .unwrap();
@@ -249,6 +156,64 @@ fn zroundtrip() -> (f64, f64) {
     child.wait().unwrap();
     rtt.sort_by(f64::total_cmp);
     (rtt[rtt.len() / 2], rtt[rtt.len() * 99 / 100])
+}
+
+/// The pong side, in a child process.
+fn pong(id: &str, wait: WaitStrategy) {
+    let t = Iceoryx2::new(id, "pong", StopFlag::new(), wait).unwrap();
+    echo(&t, wait);
+    std::thread::sleep(Duration::from_millis(200));
+}
+
+/// Round trip through iceoryx2 between two processes with a wait strategy: median and p99.
+fn roundtrip(wait: &str) -> (f64, f64) {
+    let strategy: WaitStrategy = wait.parse().unwrap();
+    let id = format!("rtt{}", std::process::id());
+    let t = Iceoryx2::new(&id, "ping", StopFlag::new(), strategy).unwrap();
+    let child = Command::new(std::env::current_exe().unwrap())
+        .args(["pong", &id, wait])
+        .spawn()
+        .unwrap();
+    let r = ping(&t, strategy, child);
+    drop(t);
+    remove_run_files(&id).unwrap();
+    r
+}
+
+/// The pong side over Zenoh, in a child process listening on `ep`.
+fn zpong(run: &str, ep: &str) {
+    use emslev_cosim::transport::zenoh::{Endpoints, Zenoh};
+    let wait = WaitStrategy::default();
+    let e = Endpoints {
+        listen: vec![ep.to_string()],
+        connect: vec![],
+    };
+    let t = Zenoh::new(run, "pong", StopFlag::new(), wait, &e).unwrap();
+    echo(&t, wait);
+    std::thread::sleep(Duration::from_millis(300));
+}
+
+/// Round trip over Zenoh (TCP on loopback) between two processes: median and p99.
+fn zroundtrip() -> (f64, f64) {
+    use emslev_cosim::transport::zenoh::{Endpoints, Zenoh};
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let run = format!("zrtt{}", std::process::id());
+    let child = Command::new(std::env::current_exe().unwrap())
+        .args(["zpong", &run, &ep])
+        .spawn()
+        .unwrap();
+    let wait = WaitStrategy::default();
+    let e = Endpoints {
+        listen: vec![],
+        connect: vec![ep],
+    };
+    let t = Zenoh::new(&run, "ping", StopFlag::new(), wait, &e).unwrap();
+    ping(&t, wait, child)
 }
 
 fn main() {
