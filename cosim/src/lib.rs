@@ -15,6 +15,7 @@ pub mod msg;
 pub mod node;
 pub mod outfile;
 pub mod pacing;
+pub mod placement;
 pub mod replay;
 pub mod runner;
 pub mod sim;

@@ -214,19 +214,73 @@ pub fn init_logs() {
         .try_init();
 }
 
+/// What a node binary runs once its transport is up: generic over the transport, since a
+/// placed run's node speaks iceoryx2 and Zenoh ([`crate::transport::routed::Routed`]) and
+/// an all-local one iceoryx2 only.
+pub trait NodeBody {
+    /// Runs the process `members` of graph `g` over `t`.
+    fn run<T: crate::transport::Transport>(
+        self,
+        t: &T,
+        s: &crate::Scenario,
+        g: &crate::graph::Graph,
+        members: &[usize],
+        o: &NodeOptions,
+    ) -> Result<NodeReport, NodeError>;
+}
+
+/// The body of the plant, track and controller binaries: their standard blocks.
+pub struct StandardBody;
+
+impl NodeBody for StandardBody {
+    fn run<T: crate::transport::Transport>(
+        self,
+        t: &T,
+        s: &crate::Scenario,
+        g: &crate::graph::Graph,
+        members: &[usize],
+        o: &NodeOptions,
+    ) -> Result<NodeReport, NodeError> {
+        crate::runner::run_standard(t, s, g, members, o)
+    }
+}
+
+/// The start handshake, then the body, over one transport.
+#[allow(clippy::too_many_arguments)]
+fn handshake_then<T: crate::transport::Transport, B: NodeBody>(
+    t: &T,
+    scenario: &crate::Scenario,
+    graph: &crate::graph::Graph,
+    members: &[usize],
+    opts: &NodeOptions,
+    name: &str,
+    external: &[String],
+    body: B,
+) -> Result<NodeReport, NodeError> {
+    // Before tick 0: every node process of the run has the same resolved scenario.
+    let peers = crate::handshake::peers(graph, opts.recorder, external);
+    match peers.iter().find(|p| p.name == name) {
+        Some(me) => match crate::handshake::run(t, scenario, &peers, me, BARRIER_TIMEOUT) {
+            Ok(hello) => {
+                let r = body.run(t, scenario, graph, members, opts);
+                drop(hello);
+                r
+            }
+            Err(e) => Err(NodeError::Handshake {
+                node: name.to_string(),
+                source: e,
+            }),
+        },
+        None => body.run(t, scenario, graph, members, opts),
+    }
+}
+
 /// The body of every node binary: logs to stderr, scenario and graph, signals, iceoryx2 node
-/// named after the instance, run, exit code. `body` gets the graph and the instance index;
-/// `kind` is the block type this binary runs (`None`: the recorder). Returns the exit code.
-pub fn node_main<F>(kind: Option<&str>, args: &NodeArgs, body: F) -> i32
-where
-    F: FnOnce(
-        &crate::transport::iox::Iceoryx2,
-        &crate::Scenario,
-        &crate::graph::Graph,
-        &[usize],
-        &NodeOptions,
-    ) -> Result<NodeReport, NodeError>,
-{
+/// named after the instance (and, when `[placement]` puts a peer on another host, a Zenoh
+/// session for the ports that cross), run, exit code. `body` gets the graph and the instance
+/// index; `kind` is the block type this binary runs (`None`: the recorder). Returns the exit
+/// code.
+pub fn node_main<B: NodeBody>(kind: Option<&str>, args: &NodeArgs, body: B) -> i32 {
     init_logs();
     if let Err(e) = crate::transport::iox::validate_run_id(&args.run_id) {
         eprintln!("error: {e}");
@@ -256,6 +310,20 @@ where
             }
         },
     };
+    let opts = args.options();
+    let layout = if scenario.placement.is_distributed() {
+        match crate::placement::Layout::of(&scenario, &graph, opts.recorder)
+            .and_then(|l| l.check().map(|()| l))
+        {
+            Ok(l) => Some(std::sync::Arc::new(l)),
+            Err(e) => {
+                eprintln!("error: {e}");
+                return exit::USAGE;
+            }
+        }
+    } else {
+        None
+    };
     let stop = match crate::transport::StopFlag::on_signals() {
         Ok(s) => s,
         Err(e) => {
@@ -266,34 +334,51 @@ where
     if let Some(pid) = args.launcher_pid {
         watch_launcher(pid, stop.clone(), name.clone());
     }
-    let opts = args.options();
     let node_name = name.replace('/', "_");
-    let t =
-        match crate::transport::iox::Iceoryx2::new(&args.run_id, &node_name, stop, opts.strategy) {
-            Ok(t) => t,
-            Err(e) => {
-                eprintln!("error: {e}");
-                return exit::FAILED;
-            }
-        };
-    tracing::debug!(run_id = %args.run_id, "{name} node up");
-    // Before tick 0: every node process of the run has the same resolved scenario.
-    let peers = crate::handshake::peers(&graph, opts.recorder, &args.external);
-    let result = match peers.iter().find(|p| p.name == name) {
-        Some(me) => match crate::handshake::run(&t, &scenario, &peers, me, BARRIER_TIMEOUT) {
-            Ok(hello) => {
-                let r = body(&t, &scenario, &graph, &members, &opts);
-                drop(hello);
-                r
-            }
-            Err(e) => Err(NodeError::Handshake {
-                node: name.clone(),
-                source: e,
-            }),
-        },
-        None => body(&t, &scenario, &graph, &members, &opts),
+    let t = match crate::transport::iox::Iceoryx2::new(
+        &args.run_id,
+        &node_name,
+        stop.clone(),
+        opts.strategy,
+    ) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return exit::FAILED;
+        }
     };
-    drop(t);
+    tracing::debug!(run_id = %args.run_id, "{name} node up");
+    // The transport goes (its ports closed) before the cleanup below.
+    let result = match &layout {
+        None => handshake_then(
+            &{ t },
+            &scenario,
+            &graph,
+            &members,
+            &opts,
+            &name,
+            &args.external,
+            body,
+        ),
+        Some(layout) => {
+            match placed_transport(layout, &name, &args.run_id, &node_name, t, stop, &opts) {
+                Ok(routed) => handshake_then(
+                    &routed,
+                    &scenario,
+                    &graph,
+                    &members,
+                    &opts,
+                    &name,
+                    &args.external,
+                    body,
+                ),
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return exit::FAILED;
+                }
+            }
+        }
+    };
     if args
         .launcher_pid
         .is_some_and(|p| std::os::unix::process::parent_id() != p)
@@ -323,6 +408,74 @@ where
             exit::FAILED
         }
     }
+}
+
+/// The transport of a node of a placed run: its iceoryx2 node and, when one of its ports
+/// crosses to another host, a Zenoh session listening on its placement's endpoint and
+/// connected to the endpoints of the nodes on other hosts.
+#[cfg(feature = "zenoh")]
+fn placed_transport(
+    layout: &std::sync::Arc<crate::placement::Layout>,
+    name: &str,
+    run_id: &str,
+    node_name: &str,
+    local: crate::transport::iox::Iceoryx2,
+    stop: StopFlag,
+    opts: &NodeOptions,
+) -> Result<crate::transport::routed::Routed, String> {
+    let me = layout
+        .party(name)
+        .ok_or_else(|| format!("placement: no party {name}"))?;
+    let remote = if layout.speaks_zenoh(me) {
+        let (listen, connect) = layout.endpoints(me);
+        let p = &layout.parties[me];
+        tracing::info!(
+            host = %p.host,
+            listen = ?listen,
+            connect = ?connect,
+            "{name}: Zenoh session for the links to other hosts"
+        );
+        Some(
+            crate::transport::zenoh::Zenoh::new(
+                run_id,
+                node_name,
+                stop,
+                opts.strategy,
+                &crate::transport::zenoh::Endpoints { listen, connect },
+            )
+            .inspect(|z| {
+                // Samples leave in batches, flushed whenever the node waits (not for a paced
+                // run, which sleeps between ticks).
+                z.set_batching(!opts.realtime);
+            })
+            .map_err(|e| format!("{name} on host {}: {e}", p.host))?,
+        )
+    } else {
+        None
+    };
+    Ok(crate::transport::routed::Routed::new(
+        local,
+        remote,
+        layout.clone(),
+        me,
+    ))
+}
+
+/// Without the `zenoh` feature a placed run cannot start.
+#[cfg(not(feature = "zenoh"))]
+fn placed_transport(
+    _: &std::sync::Arc<crate::placement::Layout>,
+    _: &str,
+    _: &str,
+    _: &str,
+    _: crate::transport::iox::Iceoryx2,
+    _: StopFlag,
+    _: &NodeOptions,
+) -> Result<crate::transport::iox::Iceoryx2, String> {
+    Err(
+        "[placement] puts nodes on other hosts, and this build has no Zenoh (feature `zenoh`)"
+            .into(),
+    )
 }
 
 /// Stops the node (like SIGTERM) once its launcher is gone: a killed `emslev run` makes its

@@ -8,9 +8,12 @@ use anyhow::{anyhow, bail, Context, Result};
 use emslev_cosim::codec::Encoding;
 use emslev_cosim::graph::Graph;
 use emslev_cosim::log::Recording;
-use emslev_cosim::msg::{progress_topic, Header, RECORDER_NODE};
+use emslev_cosim::msg::{progress_topic, Header, ProgressMsg, RECORDER_NODE};
 use emslev_cosim::node::{proc_stat, process_is_stopped};
+use emslev_cosim::placement::Layout;
 use emslev_cosim::transport::iox::{remove_run_files, run_files, validate_run_id, Iceoryx2};
+use emslev_cosim::transport::routed::Routed;
+use emslev_cosim::transport::zenoh::{Endpoints, Zenoh};
 use emslev_cosim::transport::{Receive, StopFlag, Transport, TransportError, WaitStrategy};
 use emslev_cosim::Scenario;
 use nix::sys::signal::{kill, Signal};
@@ -59,6 +62,10 @@ pub struct RunArgs {
     /// only for the sample it will use; the record is the same either way.
     #[arg(long)]
     pub no_lookahead: bool,
+    /// Print the command line of every node process, host by host (`[placement]`), and
+    /// exit without running: start the nodes of the other hosts with these.
+    #[arg(long)]
+    pub print_commands: bool,
 }
 
 /// Transport choice.
@@ -309,6 +316,16 @@ pub fn run(a: RunArgs) -> Result<i32> {
     }
     let run_id = a.run_id.clone().unwrap_or_else(fresh_run_id);
     validate_run_id(&run_id).map_err(usage)?;
+    let layout = placement(&a, &s)?;
+    if a.print_commands {
+        print_commands(&a, &s, &run_id, layout.as_deref())?;
+        return Ok(0);
+    }
+    if layout.is_some() && a.transport == TransportArg::Inproc {
+        return Err(usage(
+            "[placement] puts nodes on other hosts: that needs --transport iceoryx2",
+        ));
+    }
     let scenario_file: Vec<&std::path::Path> = a.s.scenario.as_deref().into_iter().collect();
     emslev_cosim::outfile::check(&a.out, &scenario_file).map_err(usage)?;
     if a.transport == TransportArg::Inproc {
@@ -330,9 +347,17 @@ pub fn run(a: RunArgs) -> Result<i32> {
             emslev_cosim::log::io_text(&e)
         ))
     })?;
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()?;
+    // Zenoh (a placed run) refuses tokio's current-thread scheduler: one worker then.
+    let rt = match layout {
+        None => tokio::runtime::Builder::new_current_thread(),
+        Some(_) => {
+            let mut b = tokio::runtime::Builder::new_multi_thread();
+            b.worker_threads(1);
+            b
+        }
+    }
+    .enable_all()
+    .build()?;
     // A private directory (0700, created exclusively under a random name) for the resolved
     // scenario: nothing another user prepared at a predictable path is ever followed.
     let work = tempfile::Builder::new()
@@ -342,7 +367,7 @@ pub fn run(a: RunArgs) -> Result<i32> {
     let resolved = work.path().join("scenario.toml");
     std::fs::write(&resolved, s.to_toml())
         .with_context(|| format!("writing {}", resolved.display()))?;
-    let result = rt.block_on(supervise(&a, &s, &run_id, &resolved, &part));
+    let result = rt.block_on(supervise(&a, &s, &run_id, &resolved, &part, layout));
     // The recorder renames its part when it finishes; one it left (killed, or a write error)
     // is kept under the record's name or removed when empty.
     if let Err(e) = emslev_cosim::outfile::settle_part(&part, &a.out) {
@@ -373,6 +398,7 @@ async fn supervise(
     run_id: &str,
     resolved: &std::path::Path,
     part: &std::path::Path,
+    layout: Option<std::sync::Arc<Layout>>,
 ) -> Result<(Outcome, f64, u64)> {
     let exe = std::env::current_exe()?;
     let dir = exe
@@ -395,22 +421,63 @@ async fn supervise(
             );
             continue;
         }
+        if let Some(l) = &layout {
+            let host = l
+                .party(&p.name)
+                .map_or(l.launcher_host.as_str(), |q| l.parties[q].host.as_str());
+            if host != l.launcher_host {
+                errln!(
+                    "[launch] {} runs on host {host}: start it there with\n    {}",
+                    p.name,
+                    shell_line(&node_command(
+                        a,
+                        run_id,
+                        &format!("{}-node", b.kind),
+                        &p.name
+                    ))
+                );
+                continue;
+            }
+        }
         roles.push((p.code(), p.name.clone(), format!("{}-node", b.kind)));
     }
     let paced = g.instances_of("plant").next().map(|i| i as u64);
 
     // The launcher is an iceoryx2 node too: it watches /progress.
     let stop = StopFlag::new();
-    let bus = Iceoryx2::new(run_id, "launch", stop.clone(), WaitStrategy::Sleep).map_err(|e| {
+    let iox = Iceoryx2::new(run_id, "launch", stop.clone(), WaitStrategy::Sleep).map_err(|e| {
         match e {
             // Another user's files: refused before anything starts.
             TransportError::NotOurs(_) => usage(e),
             e => anyhow!("{e}"),
         }
     })?;
-    let mut progress_sub = bus
-        .subscriber(&progress_topic())
-        .map_err(|e| anyhow!("{e}"))?;
+    // A placed run: the launcher reads the progress of the other hosts' nodes over Zenoh.
+    let (bus, mut progress_sub): (LauncherBus, Box<dyn Receive<ProgressMsg>>) = match &layout {
+        None => {
+            let sub = iox
+                .subscriber(&progress_topic())
+                .map_err(|e| anyhow!("{e}"))?;
+            (LauncherBus::Local(iox), Box::new(sub))
+        }
+        Some(l) => {
+            let me = l.launcher;
+            let (listen, connect) = l.endpoints(me);
+            let z = Zenoh::new(
+                run_id,
+                emslev_cosim::placement::LAUNCHER,
+                stop.clone(),
+                WaitStrategy::Sleep,
+                &Endpoints { listen, connect },
+            )
+            .map_err(|e| anyhow!("{e}"))?;
+            let r = Routed::new(iox, Some(z), l.clone(), me);
+            let sub = r
+                .subscriber(&progress_topic())
+                .map_err(|e| anyhow!("{e}"))?;
+            (LauncherBus::Placed(Box::new(r)), Box::new(sub))
+        }
+    };
 
     let mut children: Vec<ChildState> = Vec::new();
     let wait = match a.wait {
@@ -612,8 +679,12 @@ async fn supervise(
             let absent = a.external.as_deref().filter(|_| max_tick == 0).filter(|x| {
                 g.blocks.iter().filter(|b| b.kind == *x).all(|b| {
                     b.outputs.iter().all(|p| {
-                        emslev_cosim::transport::iox::publishers_of(bus.node(), &p.topic, p.kind)
-                            .is_ok_and(|n| n == 0)
+                        emslev_cosim::transport::iox::publishers_of(
+                            bus.iox().node(),
+                            &p.topic,
+                            p.kind,
+                        )
+                        .is_ok_and(|n| n == 0)
                     })
                 })
             });
@@ -734,6 +805,119 @@ async fn supervise(
         }
     };
     Ok((outcome, wall, overruns))
+}
+
+/// The launcher's buses: iceoryx2, and Zenoh too in a placed run.
+enum LauncherBus {
+    Local(Iceoryx2),
+    Placed(Box<Routed>),
+}
+
+impl LauncherBus {
+    fn iox(&self) -> &Iceoryx2 {
+        match self {
+            LauncherBus::Local(i) => i,
+            LauncherBus::Placed(r) => r.local(),
+        }
+    }
+}
+
+/// The layout of a scenario whose `[placement]` puts nodes on other hosts (`None`: all here).
+fn placement(a: &RunArgs, s: &Scenario) -> Result<Option<std::sync::Arc<Layout>>> {
+    if !s.placement.is_distributed() {
+        return Ok(None);
+    }
+    if a.external.is_some() {
+        return Err(usage("--external cannot be combined with [placement]"));
+    }
+    let g = Graph::of(s).map_err(usage)?;
+    let l = Layout::of(s, &g, true).map_err(usage)?;
+    l.check().map_err(usage)?;
+    Ok(Some(std::sync::Arc::new(l)))
+}
+
+/// The command line that starts node process `name` (binary `bin`) of this run on any host:
+/// the user's scenario file and overrides (each host needs the same file), the run id.
+fn node_command(a: &RunArgs, run_id: &str, bin: &str, name: &str) -> Vec<String> {
+    let mut v = vec![bin.to_string()];
+    if let Some(p) = &a.s.scenario {
+        v.extend(["--scenario".into(), p.display().to_string()]);
+    }
+    for o in &a.s.set {
+        v.extend(["--set".into(), o.clone()]);
+    }
+    v.extend(["--run-id".into(), run_id.into()]);
+    if bin != "recorder" {
+        v.extend(["--instance".into(), name.into()]);
+        if a.no_lookahead {
+            v.push("--no-lookahead".into());
+        }
+    } else {
+        v.extend(["--out".into(), a.out.display().to_string()]);
+        v.extend(["--encoding".into(), a.encoding.message_encoding().into()]);
+    }
+    v.extend([
+        "--input-timeout-s".into(),
+        format!("{}", (a.hang_timeout_s * 3.0).max(30.0)),
+    ]);
+    v
+}
+
+/// One command line as a shell would take it (arguments quoted where needed).
+fn shell_line(v: &[String]) -> String {
+    v.iter()
+        .map(|x| {
+            if !x.is_empty()
+                && x.chars()
+                    .all(|c| c.is_ascii_alphanumeric() || "-_./:=+@%,".contains(c))
+            {
+                x.clone()
+            } else {
+                format!("'{}'", x.replace('\'', "'\\''"))
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// `emslev run --print-commands`: every node process's command line, host by host.
+fn print_commands(a: &RunArgs, s: &Scenario, run_id: &str, layout: Option<&Layout>) -> Result<()> {
+    let g = Graph::of(s).map_err(usage)?;
+    let launcher_host = layout.map_or(s.placement.launcher.as_str(), |l| l.launcher_host.as_str());
+    let host_of = |name: &str| -> String {
+        layout
+            .and_then(|l| l.party(name).map(|q| l.parties[q].host.clone()))
+            .unwrap_or_else(|| launcher_host.to_string())
+    };
+    let mut lines: Vec<(String, String)> = vec![(
+        launcher_host.to_string(),
+        shell_line(&node_command(a, run_id, "recorder", "recorder")),
+    )];
+    for p in &g.processes {
+        let bin = format!("{}-node", g.blocks[p.members[0]].kind);
+        lines.push((
+            host_of(&p.name),
+            shell_line(&node_command(a, run_id, &bin, &p.name)),
+        ));
+    }
+    let hosts: Vec<String> = match layout {
+        Some(l) => l.hosts().into_iter().map(String::from).collect(),
+        None => vec![launcher_host.to_string()],
+    };
+    for h in hosts {
+        println!(
+            "# host {h}{}",
+            if h == launcher_host {
+                " (the launcher's)"
+            } else {
+                ""
+            }
+        );
+        for (_, l) in lines.iter().filter(|(x, _)| *x == h) {
+            println!("{l}");
+        }
+    }
+    Ok(())
 }
 
 /// SIGTERM to every running node (the recorder closes its file), SIGKILL after 5 s.

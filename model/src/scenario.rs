@@ -821,6 +821,126 @@ pub struct ProcessesSection {
     pub groups: Vec<Vec<String>>,
 }
 
+/// `[placement]`: which host runs which node process. Empty (the default): every node on the
+/// host of `emslev run`. Links between two nodes of one host stay on iceoryx2; a link between
+/// hosts goes over Zenoh, each end's node speaking Zenoh for that port.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlacementSection {
+    /// Name of the host `emslev run` runs on, with the recorder and every node not placed.
+    pub launcher: String,
+    /// Node processes placed by name (an instance such as `controller` or `controller/2`, or
+    /// a `[processes]` group's name `controller/1+controller/2`).
+    pub nodes: std::collections::BTreeMap<String, NodePlacement>,
+}
+
+/// Where one node process runs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NodePlacement {
+    /// Host name (any name; nodes with the same name share a host and iceoryx2).
+    pub host: String,
+    /// The Zenoh endpoint this node listens on, `tcp/ADDRESS:PORT` (the nodes of other hosts
+    /// connect to it).
+    pub endpoint: String,
+}
+
+/// The launcher's host name when `[placement]` does not name it.
+pub const DEFAULT_LAUNCHER_HOST: &str = "local";
+
+impl Default for PlacementSection {
+    fn default() -> Self {
+        Self {
+            launcher: DEFAULT_LAUNCHER_HOST.into(),
+            nodes: Default::default(),
+        }
+    }
+}
+
+impl PlacementSection {
+    /// Whether the section is the default one (nothing placed; not written out).
+    pub fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
+
+    /// Whether some node runs on another host than the launcher's.
+    pub fn is_distributed(&self) -> bool {
+        self.nodes.values().any(|n| n.host != self.launcher)
+    }
+
+    /// The host of a node process named `name` (or of one of its instances).
+    pub fn host_of<'a>(&'a self, names: &[&str]) -> &'a str {
+        names
+            .iter()
+            .find_map(|n| self.nodes.get(*n))
+            .map_or(self.launcher.as_str(), |p| p.host.as_str())
+    }
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        let host_ok = |h: &str| {
+            !h.is_empty()
+                && h.len() <= 64
+                && h.chars()
+                    .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+        };
+        if !host_ok(&self.launcher) {
+            return Err(ConfigError::Invalid {
+                key: "placement.launcher".into(),
+                value: format!("{:?}", self.launcher),
+                reason: "a host name is 1 to 64 letters, digits, `-`, `_` or `.`".into(),
+            });
+        }
+        let mut seen = std::collections::BTreeMap::new();
+        for (name, n) in &self.nodes {
+            if !host_ok(&n.host) {
+                return Err(ConfigError::Invalid {
+                    key: format!("placement.nodes.{name}.host"),
+                    value: format!("{:?}", n.host),
+                    reason: "a host name is 1 to 64 letters, digits, `-`, `_` or `.`".into(),
+                });
+            }
+            check_endpoint(&n.endpoint).map_err(|reason| ConfigError::Invalid {
+                key: format!("placement.nodes.{name}.endpoint"),
+                value: format!("{:?}", n.endpoint),
+                reason,
+            })?;
+            if let Some(other) = seen.insert(n.endpoint.clone(), name) {
+                return Err(ConfigError::Invalid {
+                    key: format!("placement.nodes.{name}.endpoint"),
+                    value: format!("{:?}", n.endpoint),
+                    reason: format!("{other} listens there already: every node has its own"),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Checks a Zenoh TCP endpoint `tcp/HOST:PORT` (an IPv4 or IPv6 address or a host name).
+pub fn check_endpoint(e: &str) -> Result<(), String> {
+    let Some(rest) = e.strip_prefix("tcp/") else {
+        return Err("must be tcp/ADDRESS:PORT (Zenoh over TCP)".into());
+    };
+    let Some((host, port)) = rest.rsplit_once(':') else {
+        return Err("must be tcp/ADDRESS:PORT (no port given)".into());
+    };
+    match port.parse::<u16>() {
+        Ok(p) if p > 0 => {}
+        _ => return Err(format!("port `{port}` must be 1 to 65535")),
+    }
+    let host = host.trim_start_matches('[').trim_end_matches(']');
+    let ok = host.parse::<std::net::IpAddr>().is_ok()
+        || (!host.is_empty()
+            && host
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '.')));
+    if ok {
+        Ok(())
+    } else {
+        Err(format!("`{host}` is no address or host name"))
+    }
+}
+
 /// A whole scenario. `Scenario::default()` is the thesis case of chapter 6 (K_p 20 000,
 /// K_d 28 000, rigid rail, equilibrium start).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -848,6 +968,9 @@ pub struct Scenario {
     pub irregularity: IrregularitySection,
     /// `[processes]`
     pub processes: ProcessesSection,
+    /// `[placement]`
+    #[serde(skip_serializing_if = "PlacementSection::is_default")]
+    pub placement: PlacementSection,
 }
 
 /// Sections an override may name; anything else is refused before deserialising.
@@ -863,6 +986,7 @@ const SECTIONS: &[&str] = &[
     "guideway",
     "irregularity",
     "processes",
+    "placement",
 ];
 
 impl Scenario {
@@ -1088,6 +1212,7 @@ impl Scenario {
         self.guideway.validate()?;
         self.irregularity.validate()?;
         self.vehicle.validate()?;
+        self.placement.validate()?;
         if self.model.kind == ModelKind::Guideway {
             self.validate_guideway_run()?;
         }

@@ -167,6 +167,22 @@ fn header_records<W: std::io::Write + std::io::Seek>(
         .map_err(log_err)
 }
 
+/// The recorder binary's body: [`run`] with these options over the node's transport.
+pub struct Body<'a>(pub &'a RecorderOptions);
+
+impl emslev_cosim::node::NodeBody for Body<'_> {
+    fn run<T: Transport>(
+        self,
+        t: &T,
+        s: &Scenario,
+        g: &Graph,
+        _members: &[usize],
+        o: &NodeOptions,
+    ) -> Result<NodeReport, NodeError> {
+        run(t, s, g, o, self.0)
+    }
+}
+
 /// Records a run until every per-tick channel delivered the run's last tick (or a stop), then
 /// closes the file and acknowledges. On a stop it writes everything received so far.
 pub fn run<T: Transport>(

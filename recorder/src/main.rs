@@ -64,9 +64,7 @@ fn main() {
             cli.attach.as_deref().or(cli.node.scenario.as_deref()),
         ),
     };
-    let code = emslev_cosim::node::node_main(None, &cli.node, |t, s, g, _, o| {
-        recorder::run(t, s, g, o, &ro)
-    });
+    let code = emslev_cosim::node::node_main(None, &cli.node, recorder::Body(&ro));
     // A record left unfinished by an error (a full disk): what reached the disk is kept
     // under its name, readable to its last chunk; an empty one is removed.
     if let Err(e) = emslev_cosim::outfile::settle_part(&part, &cli.out) {

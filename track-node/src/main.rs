@@ -17,6 +17,6 @@ fn main() {
     std::process::exit(emslev_cosim::node::node_main(
         Some("track"),
         &cli.node,
-        track_node::run,
+        emslev_cosim::node::StandardBody,
     ));
 }

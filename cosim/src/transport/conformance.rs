@@ -370,6 +370,7 @@ struct ZBackend {
     run: String,
     hub: String,
     stop: StopFlag,
+    batching: bool,
 }
 
 #[cfg(feature = "zenoh")]
@@ -394,18 +395,39 @@ impl Backend for ZBackend {
                 connect: vec![self.hub.clone()],
             },
         )
+        .inspect(|z| z.set_batching(self.batching))
         .expect("zenoh session")
     }
     fn in_flight(&self) -> u64 {
-        100_000
+        // A subscriber's FIFO counts Zenoh messages: batched, each holds up to MAX_BATCH
+        // samples, so the queue blocks that much later.
+        if self.batching {
+            (QUEUE_DEPTH * super::zenoh::MAX_BATCH) as u64 + 100_000
+        } else {
+            100_000
+        }
     }
 }
 
+/// Plain, then with batching (placed runs' nodes: samples held until the node waits, or
+/// 5 ms). One after the other in one test: a full FIFO blocks the Zenoh reception task that
+/// delivers into it, and the tasks are shared by every session of a process, so two suites
+/// filling queues at once in one process starve each other (a node process has one session).
 #[cfg(feature = "zenoh")]
 #[test]
 fn zenoh_backend_conforms() {
+    zenoh_suite(false);
+    zenoh_suite(true);
+}
+
+#[cfg(feature = "zenoh")]
+fn zenoh_suite(batching: bool) {
     let hub = format!("tcp/127.0.0.1:{}", free_port());
-    let run = format!("conf{}", std::process::id());
+    let run = format!(
+        "conf{}{}",
+        std::process::id(),
+        if batching { "b" } else { "u" }
+    );
     let _hub = super::zenoh::Zenoh::new(
         &run,
         "hub",
@@ -421,6 +443,7 @@ fn zenoh_backend_conforms() {
         run,
         hub,
         stop: StopFlag::new(),
+        batching,
     };
     ordering_within_the_queue_depth(&b);
     lockstep_checks(&b);

@@ -17,6 +17,8 @@
 pub mod inproc;
 pub mod iox;
 #[cfg(feature = "zenoh")]
+pub mod routed;
+#[cfg(feature = "zenoh")]
 pub mod zenoh;
 
 use crate::msg::{AnyMsg, Header, KindVisitor, Message, MsgKind, Stamped, Topic};

@@ -105,6 +105,14 @@ pub struct Zenoh {
 
 struct Inner {
     session: zenoh::Session,
+    /// The node's stop flag (a put released by closing the session reports Stopped).
+    stop: StopFlag,
+    /// Coalesce samples into one Zenoh message until the node waits (see [`Zenoh::flush`]).
+    batching: std::sync::atomic::AtomicBool,
+    /// Some publisher holds samples not yet put.
+    pending: std::sync::atomic::AtomicBool,
+    /// Every publisher's batch, for [`Zenoh::flush`].
+    batches: Mutex<Vec<std::sync::Weak<Mutex<Batch>>>>,
     /// Sends begun and sends ended: a send is in progress while they differ.
     sends: AtomicU64,
     sent: AtomicU64,
@@ -124,6 +132,10 @@ impl Zenoh {
             .map_err(|e| err("open zenoh session", node, e))?;
         let inner = Arc::new(Inner {
             session,
+            stop: stop.clone(),
+            batching: Default::default(),
+            pending: Default::default(),
+            batches: Default::default(),
             sends: AtomicU64::new(0),
             sent: AtomicU64::new(0),
         });
@@ -167,6 +179,44 @@ impl Zenoh {
             strategy,
             ports: Arc::new(AtomicU64::new(0)),
         })
+    }
+
+    /// Coalesce samples: a publisher keeps what it sends until [`MAX_BATCH`] samples or
+    /// [`MAX_BATCH_BYTES`] are together, or until this node waits for input (any of its
+    /// subscribers finds nothing: [`Zenoh::flush`]), then puts them as one Zenoh message. A
+    /// node never waits holding samples, so the lockstep cannot deadlock and a round trip is
+    /// not delayed; a node running ahead on a lookahead link sends its samples by the
+    /// hundred instead of one TCP write each (the cost per sample on this host: ~80 µs of CPU
+    /// one by one). A stream's last sample (FINAL) and lossy topics (`/progress`) are never
+    /// held. Off by default; not for paced (realtime) runs, which sleep between ticks.
+    pub fn set_batching(&self, on: bool) {
+        let was = self.inner.batching.swap(on, Ordering::SeqCst);
+        if !on {
+            let _ = self.flush();
+            return;
+        }
+        if was {
+            return;
+        }
+        // A node may also wait for what is no input (a start barrier, the end of a run) or
+        // find every input there for a long while: no sample stays held for longer than
+        // FLUSH_EVERY. A put blocked here counts as a blocked send for the stop watcher.
+        let weak = Arc::downgrade(&self.inner);
+        let _ = std::thread::Builder::new()
+            .name("zenoh-flush".into())
+            .spawn(move || loop {
+                std::thread::sleep(FLUSH_EVERY);
+                let Some(i) = weak.upgrade() else { return };
+                if !i.batching.load(Ordering::Relaxed) || i.session.is_closed() {
+                    return;
+                }
+                let _ = flush_inner(&i);
+            });
+    }
+
+    /// Puts every sample a publisher of this session holds back.
+    pub fn flush(&self) -> Result<(), TransportError> {
+        flush_inner(&self.inner)
     }
 
     /// The session (for liveliness of whole nodes, agents).
@@ -228,9 +278,65 @@ impl Watch {
     }
 }
 
+/// Longest a sample is held in a batch while its node is busy  (see [`Zenoh::set_batching`]).
+pub const FLUSH_EVERY: Duration = Duration::from_millis(5);
+
+/// Most samples in one Zenoh message.
+pub const MAX_BATCH: usize = 256;
+/// Most bytes in one Zenoh message (a batch is put once it reaches this).
+pub const MAX_BATCH_BYTES: usize = 16 * 1024;
+
+/// The samples a publisher holds: each its CDR bytes after a little-endian u32 length.
+struct Batch {
+    publ: zenoh::pubsub::Publisher<'static>,
+    buf: Vec<u8>,
+    n: usize,
+    topic: String,
+}
+
+fn put_batch(inner: &Inner, b: &mut Batch) -> Result<(), TransportError> {
+    if b.n == 0 {
+        return Ok(());
+    }
+    if inner.stop.is_set() && inner.session.is_closed() {
+        return Err(TransportError::Stopped);
+    }
+    inner.sends.fetch_add(1, Ordering::SeqCst);
+    let r = b.publ.put(b.buf.as_slice()).wait();
+    inner.sent.fetch_add(1, Ordering::SeqCst);
+    b.buf.clear();
+    b.n = 0;
+    match r {
+        Ok(()) if !inner.session.is_closed() => Ok(()),
+        _ if inner.stop.is_set() => Err(TransportError::Stopped),
+        Ok(()) => Err(err("send", &b.topic, "the zenoh session is closed")),
+        Err(e) => Err(err("send", &b.topic, e)),
+    }
+}
+
+fn flush_inner(inner: &Inner) -> Result<(), TransportError> {
+    if !inner.pending.swap(false, Ordering::SeqCst) {
+        return Ok(());
+    }
+    let batches: Vec<Arc<Mutex<Batch>>> = {
+        let mut g = inner.batches.lock().unwrap_or_else(|p| p.into_inner());
+        g.retain(|w| w.strong_count() > 0);
+        g.iter().filter_map(|w| w.upgrade()).collect()
+    };
+    let mut first = Ok(());
+    for b in batches {
+        let mut b = b.lock().unwrap_or_else(|p| p.into_inner());
+        let r = put_batch(inner, &mut b);
+        if first.is_ok() {
+            first = r;
+        }
+    }
+    first
+}
+
 /// A publisher.
 pub struct ZPub<M: Message> {
-    publ: zenoh::pubsub::Publisher<'static>,
+    batch: Arc<Mutex<Batch>>,
     inner: Arc<Inner>,
     stop: StopFlag,
     subs: Watch,
@@ -240,20 +346,36 @@ pub struct ZPub<M: Message> {
     _m: std::marker::PhantomData<fn(M)>,
 }
 
+impl<M: Message> Drop for ZPub<M> {
+    fn drop(&mut self) {
+        let mut b = self.batch.lock().unwrap_or_else(|p| p.into_inner());
+        let _ = put_batch(&self.inner, &mut b);
+    }
+}
+
 impl<M: Message> Publish<M> for ZPub<M> {
     fn send(&mut self, m: &M) -> Result<(), TransportError> {
         crate::codec::encode(crate::codec::Encoding::Cdr, m, &mut self.buf);
         if self.stop.is_set() && self.inner.session.is_closed() {
             return Err(TransportError::Stopped);
         }
-        self.inner.sends.fetch_add(1, Ordering::SeqCst);
-        let r = self.publ.put(self.buf.as_slice()).wait();
-        self.inner.sent.fetch_add(1, Ordering::SeqCst);
-        match r {
-            Ok(()) if !self.inner.session.is_closed() => Ok(()),
-            _ if self.stop.is_set() => Err(TransportError::Stopped),
-            Ok(()) => Err(err("send", &self.topic, "the zenoh session is closed")),
-            Err(e) => Err(err("send", &self.topic, e)),
+        let mut b = self.batch.lock().unwrap_or_else(|p| p.into_inner());
+        b.buf
+            .extend_from_slice(&(self.buf.len() as u32).to_le_bytes());
+        b.buf.extend_from_slice(&self.buf);
+        b.n += 1;
+        // The last sample of a stream and the lossy reports (the recorder's acknowledgement)
+        // leave at once: their sender may wait next on something that is no input.
+        if !self.inner.batching.load(Ordering::Relaxed)
+            || !M::LOSSLESS
+            || m.header().is_final()
+            || b.n >= MAX_BATCH
+            || b.buf.len() >= MAX_BATCH_BYTES
+        {
+            put_batch(&self.inner, &mut b)
+        } else {
+            self.inner.pending.store(true, Ordering::SeqCst);
+            Ok(())
         }
     }
     fn subscribers(&self) -> usize {
@@ -288,49 +410,78 @@ impl Handler {
 /// A subscriber.
 pub struct ZSub<M: Message> {
     sub: Handler,
+    inner: Arc<Inner>,
     pubs: Watch,
     _token: zenoh::liveliness::LivelinessToken,
-    pending: Option<Sample>,
+    /// Samples of batches received and not yet taken.
+    queue: std::collections::VecDeque<M>,
     seen_publisher: bool,
     topic: String,
     _m: std::marker::PhantomData<fn() -> M>,
 }
 
 impl<M: Message> ZSub<M> {
-    fn decode(&self, s: &Sample) -> Result<M, TransportError> {
+    /// Splits a Zenoh message into its samples, in order, onto the queue.
+    fn unpack(&mut self, s: &Sample) -> Result<(), TransportError> {
         let bytes = s.payload().to_bytes();
-        crate::codec::decode::<M>(crate::codec::Encoding::Cdr, &bytes)
-            .map_err(|e| err("decode", &self.topic, e))
+        let mut rest: &[u8] = &bytes;
+        while !rest.is_empty() {
+            let bad = || err("decode", &self.topic, "a batch cut short");
+            let len = u32::from_le_bytes(
+                rest.get(..4)
+                    .ok_or_else(bad)?
+                    .try_into()
+                    .map_err(|_| bad())?,
+            ) as usize;
+            let one = rest.get(4..4 + len).ok_or_else(bad)?;
+            let m = crate::codec::decode::<M>(crate::codec::Encoding::Cdr, one)
+                .map_err(|e| err("decode", &self.topic, e))?;
+            self.queue.push_back(m);
+            rest = &rest[4 + len..];
+        }
+        Ok(())
     }
 
-    fn take(&mut self) -> Result<Option<Sample>, TransportError> {
-        if let Some(s) = self.pending.take() {
-            return Ok(Some(s));
+    fn fill(&mut self) -> Result<(), TransportError> {
+        while self.queue.is_empty() {
+            match self
+                .sub
+                .try_recv()
+                .map_err(|e| err("receive", &self.topic, e))?
+            {
+                Some(s) => self.unpack(&s)?,
+                None => return Ok(()),
+            }
         }
-        self.sub
-            .try_recv()
-            .map_err(|e| err("receive", &self.topic, e))
+        Ok(())
     }
 }
 
 impl<M: Message> Receive<M> for ZSub<M> {
     fn try_recv(&mut self) -> Result<Option<M>, TransportError> {
-        match self.take()? {
-            Some(s) => self.decode(&s).map(Some),
-            None => Ok(None),
+        self.fill()?;
+        match self.queue.pop_front() {
+            Some(m) => Ok(Some(m)),
+            None => {
+                // About to wait: nothing this node holds back may be what the others wait for.
+                flush_inner(&self.inner)?;
+                Ok(None)
+            }
         }
     }
     fn sleep(&mut self, timeout: Duration) -> Result<(), TransportError> {
-        if self.pending.is_some() {
+        self.fill()?;
+        if !self.queue.is_empty() {
             return Ok(());
         }
+        flush_inner(&self.inner)?;
         let n = self.pubs.count();
         self.seen_publisher |= n > 0;
         if n == 0 && self.seen_publisher && M::LOSSLESS {
             // Every producer of this topic left (its session closed or its lease ran out)
             // and nothing is queued: no sample will come.
-            if let Some(s) = self.take()? {
-                self.pending = Some(s);
+            self.fill()?;
+            if !self.queue.is_empty() {
                 return Ok(());
             }
             return Err(TransportError::Backend {
@@ -339,10 +490,13 @@ impl<M: Message> Receive<M> for ZSub<M> {
                 detail: "every producer of this topic left the run (session closed, lease expired or link down)".into(),
             });
         }
-        self.pending = self
+        if let Some(s) = self
             .sub
             .recv_timeout(timeout)
-            .map_err(|e| err("receive", &self.topic, e))?;
+            .map_err(|e| err("receive", &self.topic, e))?
+        {
+            self.unpack(&s)?;
+        }
         Ok(())
     }
     fn publishers(&self) -> usize {
@@ -379,8 +533,19 @@ impl Transport for Zenoh {
             .declare_token(self.token_key("pub", name))
             .wait()
             .map_err(|e| err("liveliness token", name, e))?;
-        Ok(ZPub {
+        let batch = Arc::new(Mutex::new(Batch {
             publ,
+            buf: Vec::with_capacity(1024),
+            n: 0,
+            topic: name.to_string(),
+        }));
+        self.inner
+            .batches
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .push(Arc::downgrade(&batch));
+        Ok(ZPub {
+            batch,
             inner: self.inner.clone(),
             stop: self.stop.clone(),
             subs,
@@ -418,9 +583,10 @@ impl Transport for Zenoh {
             .map_err(|e| err("liveliness token", name, e))?;
         Ok(ZSub {
             sub,
+            inner: self.inner.clone(),
             pubs,
             _token: token,
-            pending: None,
+            queue: Default::default(),
             seen_publisher: false,
             topic: name.to_string(),
             _m: std::marker::PhantomData,
