@@ -226,6 +226,10 @@ fn main() {
         zpong(&args[2], &args[3]);
         return;
     }
+    if args.iter().any(|a| a == "--placed-only") {
+        placed_section();
+        return;
+    }
     if args.iter().any(|a| a == "--zenoh-only") {
         let (med, p99) = zroundtrip();
         println!("zenoh (TCP, loopback) median {med:>7.1} µs   p99 {p99:>7.1} µs");
@@ -263,6 +267,51 @@ fn main() {
             println!(
                 "{kind:<8} d = {d:>3} ticks   lookahead {with:>9.0}   plain lockstep {without:>9.0}   ratio {:.2}",
                 with / without
+            );
+        }
+    }
+    placed_section();
+}
+
+/// The controller placed on another "host" (`[placement]`, its links over Zenoh with
+/// batching, on loopback) against the same nodes all on iceoryx2, for delays on the actuator
+/// link of 0, 25 and 250 ticks (lookahead).
+fn placed_section() {
+    println!("\n## placed: controller on host `bench` over Zenoh (TCP loopback), the others on iceoryx2, + recorder; 0.5 s simulated = 50 001 ticks; best of 2");
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let placement = format!(
+        "placement.nodes={{controller={{host=\"bench\",endpoint=\"tcp/127.0.0.1:{port}\"}}}}"
+    );
+    for kind in ["rigid", "coupled"] {
+        let best = |f: &dyn Fn() -> f64| (0..2).map(|_| f()).fold(0.0, f64::max);
+        for d in [0u64, 25, 250] {
+            let delay = format!("latency.actuator_ticks={d}");
+            let local_set = [delay.as_str(), "initial.gap_m=0.015"];
+            let placed_set = [
+                delay.as_str(),
+                "initial.gap_m=0.015",
+                "placement.launcher=lab",
+                placement.as_str(),
+            ];
+            let local = best(&|| processes_with(kind, 0.5, true, "yield:200", &local_set, &[]));
+            let placed = best(&|| processes_with(kind, 0.5, true, "yield:200", &placed_set, &[]));
+            let placed_plain = best(&|| {
+                processes_with(
+                    kind,
+                    0.5,
+                    true,
+                    "yield:200",
+                    &placed_set,
+                    &["--no-lookahead"],
+                )
+            });
+            println!(
+                "{kind:<8} d = {d:>3} ticks   all-local {local:>9.0}   placed {placed:>9.0} ({:.2}x)   placed, no lookahead {placed_plain:>9.0}",
+                placed / local
             );
         }
     }

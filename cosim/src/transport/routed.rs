@@ -87,7 +87,8 @@ impl<M: Message> Publish<M> for RoutedPub<M> {
 
 /// A subscriber of a placed run.
 pub enum RoutedSub<M: Message> {
-    /// The producers are on this host (with the node's Zenoh session, flushed before a wait).
+    /// The producers are on this host (with the node's Zenoh session, flushed before it
+    /// sleeps).
     Local(IoxSub<M>, Option<Zenoh>),
     /// The producers are on other hosts (named in errors).
     Remote(ZSub<M>, String),
@@ -113,16 +114,7 @@ fn name_host(e: TransportError, producers: &str) -> TransportError {
 impl<M: Message> Receive<M> for RoutedSub<M> {
     fn try_recv(&mut self) -> Result<Option<M>, TransportError> {
         match self {
-            Self::Local(s, z) => match s.try_recv()? {
-                Some(m) => Ok(Some(m)),
-                None => {
-                    // About to wait: send what this node's Zenoh side holds back.
-                    if let Some(z) = z {
-                        z.flush()?;
-                    }
-                    Ok(None)
-                }
-            },
+            Self::Local(s, _) => s.try_recv(),
             Self::Remote(s, who) => s.try_recv().map_err(|e| name_host(e, who)),
             Self::Both(l, r) => match l.try_recv()? {
                 Some(m) => Ok(Some(m)),
@@ -132,7 +124,16 @@ impl<M: Message> Receive<M> for RoutedSub<M> {
     }
     fn sleep(&mut self, timeout: Duration) -> Result<(), TransportError> {
         match self {
-            Self::Local(s, _) => s.sleep(timeout),
+            // A wait on this host that outlasts its polling: send what this node's Zenoh
+            // side holds back (a wait on another host's input flushes at once; a producer
+            // here seldom waits on the remote end, so the batches stay whole — the plant
+            // and the track exchange every tick).
+            Self::Local(s, z) => {
+                if let Some(z) = z {
+                    z.flush()?;
+                }
+                s.sleep(timeout)
+            }
             Self::Remote(s, who) => s.sleep(timeout).map_err(|e| name_host(e, who)),
             // Two wake-ups cannot be awaited at once: a short nap on each.
             Self::Both(l, r) => {
