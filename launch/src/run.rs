@@ -648,7 +648,10 @@ async fn supervise(
         // Before the first progress report the nodes are still starting (and waiting for each
         // other at the start barrier): allow at least 30 s for that.
         let limit = if max_tick == 0 {
-            a.hang_timeout_s.max(30.0)
+            // A placed run waits for nodes someone starts by hand on other hosts: the nodes'
+            // own start barrier (30 s) names the missing ones first.
+            a.hang_timeout_s
+                .max(if layout.is_some() { 40.0 } else { 30.0 })
         } else {
             a.hang_timeout_s
         };

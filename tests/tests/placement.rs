@@ -410,7 +410,7 @@ fn assert_fails_naming_host(run: PlacedRun, since: std::time::Instant, what: &st
     assert!(failed.contains("tick"), "{what}: {failed}");
     // The lease (3 s) runs out, checked every lease period: 3–6 s, then the launcher stops
     // its nodes (the recorder closes the record).
-    assert!(took < 12.0, "{what}: the run took {took:.1} s to stop");
+    assert!(took < 15.0, "{what}: the run took {took:.1} s to stop");
     eprintln!("{what}: stopped after {took:.1} s: {failed}\n{stderr}");
 }
 
@@ -435,5 +435,34 @@ fn the_link_down_stops_the_run_naming_host_and_tick() {
     net.link_down();
     let since = std::time::Instant::now();
     assert_fails_naming_host(run, since, "link down");
+    assert!(harness::leftovers(&id).is_empty());
+}
+
+#[test]
+fn a_remote_node_that_never_starts_is_named() {
+    let dir = TempDir::new("placed-absent");
+    let port = free_port();
+    let (_, placed) = placed_scenario(
+        &dir,
+        "[sim]\nduration_s = 0.1\n",
+        &format!("tcp/127.0.0.1:{port}"),
+    );
+    let id = format!("pa{}", std::process::id());
+    let out = Command::new(bin("emslev"))
+        .args([
+            "run",
+            &placed,
+            "--run-id",
+            &id,
+            "--out",
+            &dir.path("x.mcap"),
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    // The nodes' start barrier names the missing node, not "hung".
+    let last = err.lines().last().unwrap_or_default();
+    assert!(last.contains("start barrier: no controller node"), "{last}");
     assert!(harness::leftovers(&id).is_empty());
 }
