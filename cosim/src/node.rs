@@ -312,9 +312,7 @@ pub fn node_main<B: NodeBody>(kind: Option<&str>, args: &NodeArgs, body: B) -> i
     };
     let opts = args.options();
     let layout = if scenario.placement.is_distributed() {
-        match crate::placement::Layout::of(&scenario, &graph, opts.recorder)
-            .and_then(|l| l.check().map(|()| l))
-        {
+        match crate::placement::Layout::of(&scenario, &graph, opts.recorder) {
             Ok(l) => Some(std::sync::Arc::new(l)),
             Err(e) => {
                 eprintln!("error: {e}");

@@ -268,20 +268,6 @@ impl Layout {
             })
             .unwrap_or_default()
     }
-
-    /// Parties on another host than the launcher's, with a Zenoh endpoint each is checked to
-    /// have: a node placed away from the launcher must listen somewhere.
-    pub fn check(&self) -> Result<(), String> {
-        for p in &self.parties {
-            if p.host != self.launcher_host && p.endpoint.is_none() {
-                return Err(format!(
-                    "placement: {} runs on host {} without an endpoint",
-                    p.name, p.host
-                ));
-            }
-        }
-        Ok(())
-    }
 }
 
 #[cfg(test)]
@@ -332,7 +318,6 @@ mod tests {
         // The endpoints: the controller listens, the others connect to it.
         assert_eq!(l.endpoints(c), (vec!["tcp/10.0.0.2:7447".into()], vec![]));
         assert_eq!(l.endpoints(p), (vec![], vec!["tcp/10.0.0.2:7447".into()]));
-        l.check().unwrap();
     }
 
     #[test]

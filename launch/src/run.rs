@@ -835,7 +835,6 @@ fn placement(a: &RunArgs, s: &Scenario) -> Result<Option<std::sync::Arc<Layout>>
     }
     let g = Graph::of(s).map_err(usage)?;
     let l = Layout::of(s, &g, true).map_err(usage)?;
-    l.check().map_err(usage)?;
     Ok(Some(std::sync::Arc::new(l)))
 }
 

@@ -461,8 +461,14 @@ fn a_remote_node_that_never_starts_is_named() {
         .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{err}");
-    // The nodes' start barrier names the missing node, not "hung".
+    // The nodes' start barrier names the missing node, not "hung". (A local node still
+    // opening its Zenoh session to the absent one may be listed with it: "no plant,
+    // controller node".)
     let last = err.lines().last().unwrap_or_default();
-    assert!(last.contains("start barrier: no controller node"), "{last}");
+    assert!(
+        last.contains("start barrier: no ") && last.contains("controller node after"),
+        "{last}"
+    );
+    assert!(!last.contains("hung"), "{last}");
     assert!(harness::leftovers(&id).is_empty());
 }
