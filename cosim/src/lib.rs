@@ -4,6 +4,8 @@
 //! studies built on runs. The physics is `emslev-model`, re-exported here.
 #![warn(missing_docs)]
 
+#[cfg(feature = "zenoh")]
+pub mod agent;
 pub mod block;
 pub mod codec;
 pub mod graph;

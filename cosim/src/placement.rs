@@ -21,6 +21,8 @@ pub struct Party {
     pub host: String,
     /// The Zenoh endpoint it listens on (placed nodes).
     pub endpoint: Option<String>,
+    /// The endpoint the other hosts connect to (`endpoint` unless `connect` names a relay).
+    pub reach: Option<String>,
     /// Progress code (graph index of its first block, or [`RECORDER_NODE`]).
     pub code: u64,
 }
@@ -99,6 +101,7 @@ impl Layout {
                     .first()
                     .map_or(pl.launcher.clone(), |(_, e)| e.host.clone()),
                 endpoint: entries.first().map(|(_, e)| e.endpoint.clone()),
+                reach: entries.first().map(|(_, e)| e.reach().to_string()),
                 code: p.code(),
             });
         }
@@ -108,6 +111,7 @@ impl Layout {
                 name: "recorder".into(),
                 host: pl.launcher.clone(),
                 endpoint: None,
+                reach: None,
                 code: RECORDER_NODE,
             });
         }
@@ -116,6 +120,7 @@ impl Layout {
             name: LAUNCHER.into(),
             host: pl.launcher.clone(),
             endpoint: None,
+            reach: None,
             code: u64::MAX,
         });
         let process_of_block = |b: usize| {
@@ -239,7 +244,7 @@ impl Layout {
         let listen: Vec<String> = mine.endpoint.iter().cloned().collect();
         let mut connect = Vec::new();
         for (q, p) in self.parties.iter().enumerate() {
-            let Some(e) = &p.endpoint else { continue };
+            let Some(e) = &p.reach else { continue };
             if q == me || p.host == mine.host {
                 continue;
             }

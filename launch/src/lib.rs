@@ -34,6 +34,7 @@ macro_rules! err {
     }};
 }
 
+pub mod agent;
 pub mod analyze;
 pub mod plot;
 pub mod replay;
@@ -112,6 +113,10 @@ pub enum Command {
         #[arg(long, value_name = "FILE", default_value = "run.png")]
         out: PathBuf,
     },
+    /// On a host of a placed run: start the node processes `[placement]` puts on this host
+    /// when an authenticated `emslev run` asks (node binaries only, a validated scenario),
+    /// stream their output, stop them when the launcher goes.
+    Agent(agent::AgentArgs),
     /// Remove what a run left in /dev/shm and iceoryx2's directories (for nodes started by
     /// hand; `emslev run` cleans up by itself). Refuses while a node of the run is alive.
     Clean {
@@ -167,6 +172,7 @@ pub fn run(cli: Cli) -> Result<i32> {
         Command::Analyze { what } => analyze::analyze(what).map(|_| 0),
         Command::Simulate(a) => simulate::simulate(a).map(|_| 0),
         Command::Run(a) => run::run(a),
+        Command::Agent(a) => agent::agent(a),
         Command::Clean { run_id } => run::clean(&run_id).map(|_| 0),
         Command::Study { what } => study::study(what).map(|_| 0),
         Command::Replay { what } => replay::replay(what),

@@ -66,6 +66,11 @@ pub struct RunArgs {
     /// exit without running: start the nodes of the other hosts with these.
     #[arg(long)]
     pub print_commands: bool,
+    /// The launcher's credentials for the agents of `[placement.hosts]`: a file holding one
+    /// line `user:password` (a user of each agent's `--users` file), readable by its owner
+    /// only.
+    #[arg(long, value_name = "FILE")]
+    pub credentials: Option<PathBuf>,
 }
 
 /// Transport choice.
@@ -326,6 +331,18 @@ pub fn run(a: RunArgs) -> Result<i32> {
             "[placement] puts nodes on other hosts: that needs --transport iceoryx2",
         ));
     }
+    let creds = match (s.placement.hosts.keys().next(), &a.credentials) {
+        (_, Some(p)) => Some(
+            emslev_cosim::agent::read_credentials(p)
+                .map_err(|e| usage(format!("--credentials {e}")))?,
+        ),
+        (Some(h), None) if layout.is_some() => {
+            return Err(usage(format!(
+                "host {h} has an agent ([placement.hosts.{h}]): give --credentials FILE (one line user:password that the agent's --users file holds)"
+            )))
+        }
+        _ => None,
+    };
     let scenario_file: Vec<&std::path::Path> = a.s.scenario.as_deref().into_iter().collect();
     emslev_cosim::outfile::check(&a.out, &scenario_file).map_err(usage)?;
     if a.transport == TransportArg::Inproc {
@@ -367,7 +384,15 @@ pub fn run(a: RunArgs) -> Result<i32> {
     let resolved = work.path().join("scenario.toml");
     std::fs::write(&resolved, s.to_toml())
         .with_context(|| format!("writing {}", resolved.display()))?;
-    let result = rt.block_on(supervise(&a, &s, &run_id, &resolved, &part, layout));
+    let result = rt.block_on(supervise(
+        &a,
+        &s,
+        &run_id,
+        &resolved,
+        &part,
+        layout,
+        creds.as_ref(),
+    ));
     // The recorder renames its part when it finishes; one it left (killed, or a write error)
     // is kept under the record's name or removed when empty.
     if let Err(e) = emslev_cosim::outfile::settle_part(&part, &a.out) {
@@ -399,6 +424,7 @@ async fn supervise(
     resolved: &std::path::Path,
     part: &std::path::Path,
     layout: Option<std::sync::Arc<Layout>>,
+    creds: Option<&emslev_cosim::agent::Credentials>,
 ) -> Result<(Outcome, f64, u64)> {
     let exe = std::env::current_exe()?;
     let dir = exe
@@ -409,6 +435,8 @@ async fn supervise(
     // (progress code, instance, binary): the recorder first, then every block of the graph.
     let mut roles: Vec<(u64, String, String)> =
         vec![(RECORDER_NODE, "recorder".into(), "recorder".into())];
+    // Node processes an agent starts on their host.
+    let mut remote: Vec<Remote> = Vec::new();
     // One process per entry of the graph's processes (a `[processes]` group runs its blocks in
     // one).
     for p in &g.processes {
@@ -425,6 +453,17 @@ async fn supervise(
             let host = l
                 .party(&p.name)
                 .map_or(l.launcher_host.as_str(), |q| l.parties[q].host.as_str());
+            if host != l.launcher_host && s.placement.hosts.contains_key(host) {
+                remote.push(Remote {
+                    process: p.name.clone(),
+                    host: host.to_string(),
+                    bin: format!("{}-node", b.kind),
+                    code: p.code(),
+                    status: None,
+                    last_error: None,
+                });
+                continue;
+            }
             if host != l.launcher_host {
                 errln!(
                     "[launch] {} runs on host {host}: start it there with\n    {}",
@@ -485,6 +524,41 @@ async fn supervise(
         WaitStrategy::BusyPoll => "busy".to_string(),
         WaitStrategy::YieldThenSleep { spin_us } => format!("yield:{spin_us}"),
     };
+    let input_timeout_s = (a.hang_timeout_s * 3.0).max(30.0);
+    // The agents start their hosts' nodes first (they wait at the start barrier for ours).
+    let mut agents = if remote.is_empty() {
+        None
+    } else {
+        let list: Vec<(String, String)> = s
+            .placement
+            .hosts
+            .iter()
+            .filter(|(h, _)| remote.iter().any(|r| r.host == **h))
+            .map(|(h, x)| (h.clone(), x.agent.clone()))
+            .collect();
+        let c = emslev_cosim::agent::AgentClient::connect(run_id, &list, creds)
+            .map_err(|e| anyhow!(e))?;
+        let text = s.to_toml();
+        for r in &remote {
+            let req = emslev_cosim::agent::StartRequest {
+                run_id: run_id.to_string(),
+                scenario: text.clone(),
+                process: r.process.clone(),
+                wait: wait.clone(),
+                input_timeout_s,
+                no_lookahead: a.no_lookahead,
+            };
+            let pid = c
+                .start(&r.host, &req, Duration::from_secs(10))
+                .map_err(|e| anyhow!("starting {} on host {}: {e}", r.process, r.host))?;
+            errln!(
+                "[launch] the agent on host {} started {} pid {pid} (run {run_id})",
+                r.host,
+                r.bin
+            );
+        }
+        Some(c)
+    };
     for (code, name, bin) in &roles {
         let path = dir.join(bin);
         if !path.exists() {
@@ -498,10 +572,7 @@ async fn supervise(
         cmd.arg("--scenario")
             .arg(resolved)
             .args(["--run-id", run_id, "--wait", &wait]);
-        cmd.args([
-            "--input-timeout-s",
-            &format!("{}", (a.hang_timeout_s * 3.0).max(30.0)),
-        ]);
+        cmd.args(["--input-timeout-s", &format!("{input_timeout_s}")]);
         // A killed launcher: its nodes notice and stop in order.
         cmd.args(["--launcher-pid", &std::process::id().to_string()]);
         if let Some(x) = &a.external {
@@ -543,14 +614,7 @@ async fn supervise(
             tokio::spawn(async move {
                 let mut lines = tokio::io::BufReader::new(err).lines();
                 while let Ok(Some(l)) = lines.next_line().await {
-                    // `error: …` (argument errors) or a tracing line `… ERROR node: …`.
-                    let e = l.strip_prefix("error: ").or_else(|| {
-                        l.find(" ERROR ").map(|i| {
-                            let rest = &l[i + 7..];
-                            rest.split_once(": ").map_or(rest, |x| x.1)
-                        })
-                    });
-                    if let Some(e) = e {
+                    if let Some(e) = error_of(&l) {
                         if let Ok(mut g) = last.lock() {
                             *g = Some(e.to_string());
                         }
@@ -586,6 +650,7 @@ async fn supervise(
     let mut interval = tokio::time::interval(Duration::from_millis(50));
     let mut outcome: Option<Outcome> = None;
     let mut failed_child: Option<u64> = None;
+    let mut failed_remote: Option<usize> = None;
     // CPU seconds of each node when the run last advanced (slow vs stuck).
     let mut cpu_at_advance: HashMap<u64, f64> = HashMap::new();
     loop {
@@ -642,7 +707,23 @@ async fn supervise(
                 }
             }
         }
-        if children.iter().all(|c| c.status.is_some()) {
+        if let Some(c) = &agents {
+            for (i, fail) in absorb(c, &mut remote) {
+                if outcome.is_none() {
+                    let tick = prog
+                        .get(&remote[i].code)
+                        .map_or(max_tick, |p| p.tick)
+                        .max(max_tick);
+                    failed_remote = Some(i);
+                    outcome = Some(Outcome::Failed(format!(
+                        "{fail} near tick {tick} (t = {:.6} s)",
+                        tick as f64 * s.sim.tick_s
+                    )));
+                }
+            }
+        }
+        if children.iter().all(|c| c.status.is_some()) && remote.iter().all(|r| r.status.is_some())
+        {
             break;
         }
         // Before the first progress report the nodes are still starting (and waiting for each
@@ -769,6 +850,23 @@ async fn supervise(
     if tty {
         errln!();
     }
+    // The agents stop what still runs of this run on their hosts; their reports follow.
+    if let Some(c) = agents.as_mut() {
+        c.release();
+        let until = now() + Duration::from_secs(7);
+        while remote.iter().any(|r| r.status.is_none()) && now() < until {
+            absorb(c, &mut remote);
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        for r in remote.iter().filter(|r| r.status.is_none()) {
+            errln!(
+                "[launch] warning: no word of {} on host {} after the run",
+                r.process,
+                r.host
+            );
+        }
+    }
+    drop(agents);
     // Let the log forwarders drain.
     tokio::time::sleep(Duration::from_millis(50)).await;
     // A node that failed is named with its own words.
@@ -780,6 +878,12 @@ async fn supervise(
         if let Some(cause) = cause {
             m.push_str(": ");
             m.push_str(&emslev_cosim::scenario::cut(&cause, 300));
+        }
+    }
+    if let (Some(Outcome::Failed(m)), Some(i)) = (&mut outcome, failed_remote) {
+        if let Some(cause) = &remote[i].last_error {
+            m.push_str(": ");
+            m.push_str(&emslev_cosim::scenario::cut(cause, 300));
         }
     }
     let wall = start.elapsed().as_secs_f64();
@@ -808,6 +912,96 @@ async fn supervise(
         }
     };
     Ok((outcome, wall, overruns))
+}
+
+/// The cause in a node's stderr line: `error: …` (argument errors) or a tracing line
+/// `… ERROR node: …`.
+fn error_of(l: &str) -> Option<String> {
+    l.strip_prefix("error: ")
+        .or_else(|| {
+            l.find(" ERROR ").map(|i| {
+                let rest = &l[i + 7..];
+                rest.split_once(": ").map_or(rest, |x| x.1)
+            })
+        })
+        .map(String::from)
+}
+
+/// A node process an agent started on another host.
+struct Remote {
+    process: String,
+    host: String,
+    bin: String,
+    /// Its progress code.
+    code: u64,
+    /// How it ended (`None`: running).
+    status: Option<String>,
+    /// The last error line it wrote.
+    last_error: Option<String>,
+}
+
+/// Takes the agents' reports: prints the remote nodes' lines, notes their ends; returns the
+/// failures as `(remote index, text)`.
+fn absorb(c: &emslev_cosim::agent::AgentClient, remote: &mut [Remote]) -> Vec<(usize, String)> {
+    use emslev_cosim::agent::Event;
+    let mut fails = Vec::new();
+    for (host, e) in c.events() {
+        match e {
+            Event::Line { process, line } => {
+                errln!("[{process}@{host}] {line}");
+                if let Some(r) = remote
+                    .iter_mut()
+                    .find(|r| r.host == host && r.process == process)
+                {
+                    if let Some(e) = error_of(&line) {
+                        r.last_error = Some(e);
+                    }
+                }
+            }
+            Event::Exit {
+                process,
+                code,
+                status,
+            } => {
+                if let Some(i) = remote
+                    .iter()
+                    .position(|r| r.host == host && r.process == process && r.status.is_none())
+                {
+                    let r = &mut remote[i];
+                    if code != Some(0) {
+                        fails.push((
+                            i,
+                            format!(
+                                "{} on host {host} {} ({status})",
+                                r.bin,
+                                if code == Some(3) {
+                                    "was stopped"
+                                } else {
+                                    "failed"
+                                }
+                            ),
+                        ));
+                    }
+                    r.status = Some(status);
+                }
+            }
+            Event::AgentGone => {
+                for (i, r) in remote.iter_mut().enumerate() {
+                    if r.host == host && r.status.is_none() {
+                        fails.push((
+                            i,
+                            format!(
+                                "the agent on host {host} is gone (stopped, or the link to it is down) while {} ran",
+                                r.bin
+                            ),
+                        ));
+                        r.status = Some("agent gone".into());
+                    }
+                }
+            }
+        }
+    }
+    fails
 }
 
 /// The launcher's buses: iceoryx2, and Zenoh too in a placed run.

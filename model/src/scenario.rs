@@ -832,6 +832,18 @@ pub struct PlacementSection {
     /// Node processes placed by name (an instance such as `controller` or `controller/2`, or
     /// a `[processes]` group's name `controller/1+controller/2`).
     pub nodes: std::collections::BTreeMap<String, NodePlacement>,
+    /// Hosts by name: where each host's `emslev agent` listens (a host without one has its
+    /// nodes started by hand: `emslev run` prints their command lines).
+    pub hosts: std::collections::BTreeMap<String, HostPlacement>,
+}
+
+/// One host of a placed run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HostPlacement {
+    /// The Zenoh endpoint `emslev agent --listen` listens on there, `tcp/ADDRESS:PORT`:
+    /// `emslev run` asks it to start the nodes placed on the host.
+    pub agent: String,
 }
 
 /// Where one node process runs.
@@ -843,6 +855,17 @@ pub struct NodePlacement {
     /// The Zenoh endpoint this node listens on, `tcp/ADDRESS:PORT` (the nodes of other hosts
     /// connect to it).
     pub endpoint: String,
+    /// The endpoint the other hosts connect to when it is not `endpoint` (a relay, a NAT or a
+    /// tunnel in between); by default `endpoint`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub connect: Option<String>,
+}
+
+impl NodePlacement {
+    /// The endpoint the nodes of other hosts connect to.
+    pub fn reach(&self) -> &str {
+        self.connect.as_deref().unwrap_or(&self.endpoint)
+    }
 }
 
 /// The launcher's host name when `[placement]` does not name it.
@@ -853,6 +876,7 @@ impl Default for PlacementSection {
         Self {
             launcher: DEFAULT_LAUNCHER_HOST.into(),
             nodes: Default::default(),
+            hosts: Default::default(),
         }
     }
 }
@@ -904,12 +928,48 @@ impl PlacementSection {
                 value: format!("{:?}", n.endpoint),
                 reason,
             })?;
-            if let Some(other) = seen.insert(n.endpoint.clone(), name) {
+            if let Some(other) = seen.insert(n.endpoint.clone(), name.clone()) {
                 return Err(ConfigError::Invalid {
                     key: format!("placement.nodes.{name}.endpoint"),
                     value: format!("{:?}", n.endpoint),
                     reason: format!("{other} listens there already: every node has its own"),
                 });
+            }
+            if let Some(c) = &n.connect {
+                check_endpoint(c).map_err(|reason| ConfigError::Invalid {
+                    key: format!("placement.nodes.{name}.connect"),
+                    value: format!("{c:?}"),
+                    reason,
+                })?;
+            }
+        }
+        for (host, h) in &self.hosts {
+            let key = format!("placement.hosts.{host}.agent");
+            if !host_ok(host) {
+                return Err(ConfigError::Invalid {
+                    key,
+                    value: format!("{host:?}"),
+                    reason: "a host name is 1 to 64 letters, digits, `-`, `_` or `.`".into(),
+                });
+            }
+            let invalid = |reason: String| ConfigError::Invalid {
+                key: key.clone(),
+                value: format!("{:?}", h.agent),
+                reason,
+            };
+            check_endpoint(&h.agent).map_err(&invalid)?;
+            if *host == self.launcher {
+                return Err(invalid(format!(
+                    "{host} is the launcher's host: emslev run starts its nodes itself"
+                )));
+            }
+            if !self.nodes.values().any(|n| n.host == *host) {
+                return Err(invalid(format!("no node is placed on host {host}")));
+            }
+            if let Some(other) = seen.get(&h.agent) {
+                return Err(invalid(format!(
+                    "{other} listens there: the agent needs an endpoint of its own"
+                )));
             }
         }
         Ok(())

@@ -62,9 +62,58 @@ fn command(prefix: &[&str], program: &std::path::Path) -> Command {
 /// launcher printed for host `bench`.
 struct PlacedRun {
     launcher: std::process::Child,
+    /// The controller started by hand, or the agent that started it.
     controller: std::process::Child,
     lines: std::sync::mpsc::Receiver<String>,
     seen: Vec<String>,
+    /// The agent's stderr file (agent mode).
+    agent_log: Option<String>,
+}
+
+/// An agent for host `bench` (its stderr to `log`), listening once it says so.
+fn start_agent(prefix: &[&str], endpoint: &str, users: &str, log: &str) -> std::process::Child {
+    let f = std::fs::File::create(log).unwrap();
+    let agent = command(prefix, &bin("emslev"))
+        .args([
+            "agent", "--host", "bench", "--listen", endpoint, "--users", users,
+        ])
+        .stdout(Stdio::null())
+        .stderr(f)
+        .spawn()
+        .unwrap();
+    let t = std::time::Instant::now();
+    while !std::fs::read_to_string(log)
+        .unwrap_or_default()
+        .contains("listening on")
+    {
+        assert!(
+            t.elapsed().as_secs() < 20,
+            "the agent did not start: {}",
+            std::fs::read_to_string(log).unwrap_or_default()
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    agent
+}
+
+/// A private file (0600) holding `text`.
+fn secret(path: &str, text: &str) -> String {
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::write(path, text).unwrap();
+    std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o600)).unwrap();
+    path.to_string()
+}
+
+/// `[placement.hosts.bench]` with the agent at `agent` appended to a placed scenario.
+fn with_agent(placed: &str, agent: &str) -> String {
+    let text = std::fs::read_to_string(placed).unwrap();
+    let p = placed.replace(".toml", "-agent.toml");
+    std::fs::write(
+        &p,
+        format!("{text}[placement.hosts.bench]\nagent = \"{agent}\"\n"),
+    )
+    .unwrap();
+    p
 }
 
 impl PlacedRun {
@@ -112,6 +161,63 @@ impl PlacedRun {
             controller,
             lines,
             seen,
+            agent_log: None,
+        }
+    }
+
+    /// The placed run with the controller started by an agent in `hosts.bench` (listening on
+    /// `agent`); the launcher authenticates with `credentials`.
+    fn start_with_agent(
+        hosts: Hosts,
+        placed: &str,
+        agent: &str,
+        dir: &TempDir,
+        id: &str,
+        out: &str,
+    ) -> Self {
+        let users = secret(&dir.path("users"), "lab-launcher:Zq8-p4ss\n");
+        let creds = secret(&dir.path("credentials"), "lab-launcher:Zq8-p4ss\n");
+        let log = dir.path("agent.log");
+        let agent_child = start_agent(hosts.bench, agent, &users, &log);
+        let placed = with_agent(placed, agent);
+        let mut launcher = command(hosts.lab, &bin("emslev"))
+            .args(["run", &placed, "--run-id", id, "--out", out, "--json"])
+            .args(["--credentials", &creds])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let err = launcher.stderr.take().unwrap();
+        let (tx, lines) = std::sync::mpsc::channel::<String>();
+        std::thread::spawn(move || {
+            use std::io::BufRead;
+            for l in std::io::BufReader::new(err).lines().map_while(Result::ok) {
+                let _ = tx.send(l);
+            }
+        });
+        Self {
+            launcher,
+            controller: agent_child,
+            lines,
+            seen: Vec::new(),
+            agent_log: Some(log),
+        }
+    }
+
+    /// The pid of the controller the agent started (from the launcher's line).
+    fn agent_started_pid(&mut self) -> i32 {
+        loop {
+            let l = self
+                .lines
+                .recv_timeout(std::time::Duration::from_secs(30))
+                .unwrap_or_else(|_| panic!("no start reported: {:?}", self.seen));
+            self.seen.push(l.clone());
+            if let Some(rest) = l
+                .split("the agent on host bench started controller-node pid ")
+                .nth(1)
+            {
+                return rest.split_whitespace().next().unwrap().parse().unwrap();
+            }
         }
     }
 
@@ -131,13 +237,31 @@ impl PlacedRun {
     ) {
         let lout = self.launcher.wait_with_output().unwrap();
         let ended = std::time::Instant::now();
+        if let Some(log) = &self.agent_log {
+            // The agent reports the node's end (within the lease after a lost link), serves
+            // on until stopped, and stops in order on SIGTERM.
+            let t = std::time::Instant::now();
+            while !std::fs::read_to_string(log)
+                .unwrap_or_default()
+                .contains(" ended (")
+                && t.elapsed().as_secs() < 10
+            {
+                std::thread::sleep(std::time::Duration::from_millis(50));
+            }
+            harness::signal(self.controller.id() as i32, "TERM");
+        }
         let ctl = self.controller.wait_with_output().unwrap();
         self.seen.extend(self.lines.try_iter());
+        let agent = self
+            .agent_log
+            .as_deref()
+            .map(|l| std::fs::read_to_string(l).unwrap_or_default())
+            .unwrap_or_default();
         (
             (
                 lout.status.code(),
                 String::from_utf8_lossy(&lout.stdout).into_owned(),
-                self.seen.join("\n") + "\n" + &String::from_utf8_lossy(&ctl.stderr),
+                self.seen.join("\n") + "\n" + &String::from_utf8_lossy(&ctl.stderr) + &agent,
                 ctl.status.code(),
             ),
             ended,
@@ -366,14 +490,25 @@ fn across_a_veth_pair_the_record_is_the_all_local_one() {
         lab: &refs(&lab),
         bench: &refs(&bench),
     };
-    let (code, stdout, stderr, ctl) = run_placed(hosts, &placed, &id, &b, &[]);
+    // The controller behind an agent in the other namespace.
+    let agent = format!("tcp/{}:7446", net.addr_b);
+    let run = PlacedRun::start_with_agent(hosts, &placed, &agent, &dir, &id, &b);
+    let (code, stdout, stderr, ctl) = run.finish();
     assert_eq!(code, Some(0), "{stderr}");
-    assert_eq!(ctl, Some(0), "{stderr}");
+    assert_eq!(ctl, Some(0), "the agent's exit: {stderr}");
     assert!(stdout.contains("\"completed\""), "{stdout}");
     assert!(
         payloads(&a) == payloads(&b),
         "placed across the veth != all-local"
     );
+    // The agent started the node, forwarded its lines, saw it end, and stopped in order.
+    assert!(
+        stderr.contains("started controller (")
+            && stderr.contains("controller ended (exit status 0)"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("[controller@bench]"), "{stderr}");
+    assert!(stderr.contains("agent stopped"), "{stderr}");
     assert!(
         stderr.contains(&format!("listen=[\"tcp/{}:7447\"]", net.addr_b)),
         "{stderr}"
@@ -391,13 +526,15 @@ fn long_placed_run(net: &Netns, dir: &TempDir, id: &str) -> PlacedRun {
         lab: &refs(&lab),
         bench: &refs(&bench),
     };
-    let run = PlacedRun::start(hosts, &placed, id, &out, &[]);
+    let agent = format!("tcp/{}:7446", net.addr_b);
+    let run = PlacedRun::start_with_agent(hosts, &placed, &agent, dir, id, &out);
     harness::wait_for_record(&out, 400_000, 60.0);
     run
 }
 
-/// The failure names the controller's host and a tick, and comes within a few seconds.
-fn assert_fails_naming_host(run: PlacedRun, since: std::time::Instant, what: &str) {
+/// The failure names the controller's host and a tick, and comes within a few seconds;
+/// returns all stderr.
+fn assert_fails_naming_host(run: PlacedRun, since: std::time::Instant, what: &str) -> String {
     let ((code, stdout, stderr, _), ended) = run.finish_timed();
     let took = (ended - since).as_secs_f64();
     assert_eq!(code, Some(1), "{what}: {stdout}\n{stderr}");
@@ -412,6 +549,7 @@ fn assert_fails_naming_host(run: PlacedRun, since: std::time::Instant, what: &st
     // its nodes (the recorder closes the record).
     assert!(took < 15.0, "{what}: the run took {took:.1} s to stop");
     eprintln!("{what}: stopped after {took:.1} s: {failed}\n{stderr}");
+    stderr
 }
 
 #[test]
@@ -419,10 +557,16 @@ fn a_killed_remote_controller_stops_the_run_naming_host_and_tick() {
     let net = Netns::new("kl");
     let dir = TempDir::new("netns-kill");
     let id = format!("nk{}", std::process::id());
-    let run = long_placed_run(&net, &dir, &id);
-    harness::signal(run.controller.id() as i32, "KILL");
+    let mut run = long_placed_run(&net, &dir, &id);
+    let pid = run.agent_started_pid();
+    harness::signal(pid, "KILL");
     let since = std::time::Instant::now();
-    assert_fails_naming_host(run, since, "controller killed");
+    let stderr = assert_fails_naming_host(run, since, "controller killed");
+    // The agent saw it die and said so.
+    assert!(
+        stderr.contains("controller ended (signal 9 (SIGKILL))"),
+        "{stderr}"
+    );
     assert!(harness::leftovers(&id).is_empty());
 }
 
@@ -434,7 +578,11 @@ fn the_link_down_stops_the_run_naming_host_and_tick() {
     let run = long_placed_run(&net, &dir, &id);
     net.link_down();
     let since = std::time::Instant::now();
-    assert_fails_naming_host(run, since, "link down");
+    let stderr = assert_fails_naming_host(run, since, "link down");
+    // The controller ended by itself (its peers lost) or by its agent (the launcher lost),
+    // before the test stopped the agent.
+    assert!(stderr.contains("controller ended ("), "{stderr}");
+    assert!(!stderr.contains("the agent stops; stopping"), "{stderr}");
     assert!(harness::leftovers(&id).is_empty());
 }
 
@@ -471,4 +619,130 @@ fn a_remote_node_that_never_starts_is_named() {
     );
     assert!(!last.contains("hung"), "{last}");
     assert!(harness::leftovers(&id).is_empty());
+}
+
+#[test]
+fn an_agent_starts_only_nodes_and_only_for_an_authenticated_launcher() {
+    use emslev_cosim::agent::{AgentClient, Credentials, StartRequest};
+    let dir = TempDir::new("agent-auth");
+    let (port, agent_port) = (free_port(), free_port());
+    let (_, placed) = placed_scenario(
+        &dir,
+        "[sim]\nduration_s = 0.05\n",
+        &format!("tcp/127.0.0.1:{port}"),
+    );
+    let endpoint = format!("tcp/127.0.0.1:{agent_port}");
+    let placed = with_agent(&placed, &endpoint);
+    let users = secret(&dir.path("users"), "lab-launcher:Zq8-p4ss\nother:x\n");
+    let good = secret(&dir.path("good"), "lab-launcher:Zq8-p4ss\n");
+    let wrong = secret(&dir.path("wrong"), "lab-launcher:guess\n");
+    let log = dir.path("agent.log");
+    let mut agent = start_agent(&[], &endpoint, &users, &log);
+    let id = format!("aa{}", std::process::id());
+    let run = |extra: &[&str]| {
+        let out = Command::new(bin("emslev"))
+            .args([
+                "run",
+                &placed,
+                "--run-id",
+                &id,
+                "--out",
+                &dir.path("x.mcap"),
+            ])
+            .args(extra)
+            .output()
+            .unwrap();
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    // A wrong password: the agent's session refuses the link; nothing starts.
+    let (code, err) = run(&["--credentials", &wrong]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(err.contains("refused this session"), "{err}");
+    // No credentials at all: refused before anything is tried.
+    let (code, err) = run(&[]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("--credentials"), "{err}");
+    let scenario = std::fs::read_to_string(&placed).unwrap();
+    let request = |process: &str| StartRequest {
+        run_id: id.clone(),
+        scenario: scenario.clone(),
+        process: process.into(),
+        wait: "sleep".into(),
+        input_timeout_s: 30.0,
+        no_lookahead: false,
+    };
+    let agents = [("bench".to_string(), endpoint.clone())];
+    let t = std::time::Duration::from_secs(3);
+    // A session that presents no user: refused at the link, the request never arrives.
+    let anon = AgentClient::connect(&id, &agents, None).unwrap();
+    let e = anon.start("bench", &request("controller"), t).unwrap_err();
+    assert!(e.contains("refused this session"), "{e}");
+    drop(anon);
+    // Authenticated, but asking for what is not a node placed here.
+    let c = AgentClient::connect(
+        &id,
+        &agents,
+        Some(&Credentials::new("lab-launcher", "Zq8-p4ss").unwrap()),
+    )
+    .unwrap();
+    let pwned = dir.path("pwned");
+    for (body, want) in [
+        (b"touch /tmp/x".to_vec(), "not a start request"),
+        (
+            format!(r#"{{"command":"touch {pwned}"}}"#).into_bytes(),
+            "not a start request",
+        ),
+        (
+            serde_json::to_vec(&request(&format!("controller; touch {pwned}"))).unwrap(),
+            "not a node process",
+        ),
+        (
+            serde_json::to_vec(&request("recorder")).unwrap(),
+            "not a node process",
+        ),
+        (
+            serde_json::to_vec(&request("/bin/sh")).unwrap(),
+            "not a node process",
+        ),
+        (
+            serde_json::to_vec(&request("plant")).unwrap(),
+            "placed on host lab",
+        ),
+        (
+            serde_json::to_vec(&StartRequest {
+                wait: format!("sleep; touch {pwned}"),
+                ..request("controller")
+            })
+            .unwrap(),
+            "wait",
+        ),
+    ] {
+        let e = c.request_raw("bench", body, t).unwrap_err();
+        assert!(e.contains("refused") && e.contains(want), "{want}: {e}");
+    }
+    drop(c);
+    assert!(!std::path::Path::new(&pwned).exists());
+    let text = std::fs::read_to_string(&log).unwrap();
+    assert!(!text.contains("started"), "{text}");
+    // The right credentials: the run completes with the controller started by the agent.
+    let (code, err) = run(&["--credentials", &good]);
+    assert_eq!(code, Some(0), "{err}");
+    assert!(
+        err.contains("the agent on host bench started controller-node pid"),
+        "{err}"
+    );
+    harness::signal(agent.id() as i32, "TERM");
+    let st = agent.wait().unwrap();
+    assert!(st.success());
+    let text = std::fs::read_to_string(&log).unwrap();
+    assert!(text.contains("controller ended (exit status 0)"), "{text}");
+    assert!(text.contains("refused a start request"), "{text}");
+    assert!(
+        harness::leftovers(&id).is_empty(),
+        "{:?}",
+        harness::leftovers(&id)
+    );
 }
