@@ -353,6 +353,41 @@ mod tests {
     }
 
     #[test]
+    fn agents_and_relays_are_checked_and_relays_are_dialled() {
+        let node = "[placement.nodes.controller]\nhost = \"bench\"\nendpoint = \"tcp/10.0.0.2:7447\"\n";
+        let err = |extra: &str| {
+            Scenario::from_toml_str(
+                &format!("[placement]\nlauncher = \"lab\"\n{node}{extra}"),
+                "t",
+                &[],
+            )
+            .unwrap_err()
+            .to_string()
+        };
+        for (extra, want) in [
+            ("[placement.hosts.bench]\nagent = \"tcp/10.0.0.2\"\n", "no port"),
+            ("[placement.hosts.lab]\nagent = \"tcp/10.0.0.1:7000\"\n", "launcher's host"),
+            ("[placement.hosts.far]\nagent = \"tcp/10.0.0.3:7000\"\n", "no node is placed on host far"),
+            ("[placement.hosts.bench]\nagent = \"tcp/10.0.0.2:7447\"\n", "endpoint of its own"),
+        ] {
+            let e = err(extra);
+            assert!(e.contains("placement.hosts.") && e.contains(want), "{want}: {e}");
+        }
+        // A relay in between: the lab's nodes dial `connect`, the controller listens on its
+        // own endpoint.
+        let (s, g) = placed(
+            "[placement.nodes.controller]\nhost = \"bench\"\nendpoint = \"tcp/10.0.0.2:7447\"\nconnect = \"tcp/10.0.0.1:9447\"\n[placement.hosts.bench]\nagent = \"tcp/10.0.0.2:7446\"\n",
+        );
+        let l = Layout::of(&s, &g, true).unwrap();
+        let (c, p) = (l.party("controller").unwrap(), l.party("plant").unwrap());
+        assert_eq!(l.endpoints(c), (vec!["tcp/10.0.0.2:7447".into()], vec![]));
+        assert_eq!(l.endpoints(p), (vec![], vec!["tcp/10.0.0.1:9447".into()]));
+        // Written out and read back the same.
+        let back = Scenario::from_toml_str(&s.to_toml(), "t", &[]).unwrap();
+        assert_eq!(back.placement, s.placement);
+    }
+
+    #[test]
     fn nothing_placed_is_all_local() {
         let s = Scenario::default();
         let g = Graph::of(&s).unwrap();
