@@ -354,7 +354,8 @@ mod tests {
 
     #[test]
     fn agents_and_relays_are_checked_and_relays_are_dialled() {
-        let node = "[placement.nodes.controller]\nhost = \"bench\"\nendpoint = \"tcp/10.0.0.2:7447\"\n";
+        let node =
+            "[placement.nodes.controller]\nhost = \"bench\"\nendpoint = \"tcp/10.0.0.2:7447\"\n";
         let err = |extra: &str| {
             Scenario::from_toml_str(
                 &format!("[placement]\nlauncher = \"lab\"\n{node}{extra}"),
@@ -365,13 +366,28 @@ mod tests {
             .to_string()
         };
         for (extra, want) in [
-            ("[placement.hosts.bench]\nagent = \"tcp/10.0.0.2\"\n", "no port"),
-            ("[placement.hosts.lab]\nagent = \"tcp/10.0.0.1:7000\"\n", "launcher's host"),
-            ("[placement.hosts.far]\nagent = \"tcp/10.0.0.3:7000\"\n", "no node is placed on host far"),
-            ("[placement.hosts.bench]\nagent = \"tcp/10.0.0.2:7447\"\n", "endpoint of its own"),
+            (
+                "[placement.hosts.bench]\nagent = \"tcp/10.0.0.2\"\n",
+                "no port",
+            ),
+            (
+                "[placement.hosts.lab]\nagent = \"tcp/10.0.0.1:7000\"\n",
+                "launcher's host",
+            ),
+            (
+                "[placement.hosts.far]\nagent = \"tcp/10.0.0.3:7000\"\n",
+                "no node is placed on host far",
+            ),
+            (
+                "[placement.hosts.bench]\nagent = \"tcp/10.0.0.2:7447\"\n",
+                "endpoint of its own",
+            ),
         ] {
             let e = err(extra);
-            assert!(e.contains("placement.hosts.") && e.contains(want), "{want}: {e}");
+            assert!(
+                e.contains("placement.hosts.") && e.contains(want),
+                "{want}: {e}"
+            );
         }
         // A relay in between: the lab's nodes dial `connect`, the controller listens on its
         // own endpoint.

@@ -2,7 +2,9 @@
 //! three node processes over iceoryx2, and for three nodes plus the recorder, each for the
 //! rigid and the coupled model; plus the iceoryx2 round-trip latency between two processes
 //! for each wait strategy, measured with the same transport the nodes use, and the Zenoh round
-//! trip over TCP on loopback (`-- --zenoh-only` for that alone).
+//! trip over TCP on loopback (`-- --zenoh-only` for that alone). `-- --veth-only` (root: it
+//! makes two network namespaces): the Zenoh round trip across a veth pair and a controller
+//! placed in the other namespace behind an agent, with and without 100 µs added each way.
 //!
 //! `cargo build --release --workspace && cargo bench -p emslev --bench cosim`
 #![allow(clippy::disallowed_methods, clippy::unwrap_used)] // a benchmark reads the wall clock
@@ -134,7 +136,7 @@ fn echo<T: Transport>(t: &T, wait: WaitStrategy) {
 }
 
 /// The ping loop on any transport, against a pong started beside it: sorted round trips [µs].
-fn ping<T: Transport>(t: &T, wait: WaitStrategy, mut child: std::process::Child) -> (f64, f64) {
+fn ping<T: Transport>(t: &T, wait: WaitStrategy, child: Option<std::process::Child>) -> (f64, f64) {
     let mut sub = t
         .subscriber(&Topic::<VoltageMsg>::new(names::VOLTAGE))
         .unwrap();
@@ -153,7 +155,9 @@ fn ping<T: Transport>(t: &T, wait: WaitStrategy, mut child: std::process::Child)
         recv_tick(&mut sub, wait, t.stop(), Duration::from_secs(10), k).unwrap();
         rtt.push(s.elapsed().as_secs_f64() * 1e6);
     }
-    child.wait().unwrap();
+    if let Some(mut c) = child {
+        c.wait().unwrap();
+    }
     rtt.sort_by(f64::total_cmp);
     (rtt[rtt.len() / 2], rtt[rtt.len() * 99 / 100])
 }
@@ -174,7 +178,7 @@ fn roundtrip(wait: &str) -> (f64, f64) {
         .args(["pong", &id, wait])
         .spawn()
         .unwrap();
-    let r = ping(&t, strategy, child);
+    let r = ping(&t, strategy, Some(child));
     drop(t);
     remove_run_files(&id).unwrap();
     r
@@ -213,7 +217,160 @@ fn zroundtrip() -> (f64, f64) {
         connect: vec![ep],
     };
     let t = Zenoh::new(&run, "ping", StopFlag::new(), wait, &e).unwrap();
-    ping(&t, wait, child)
+    ping(&t, wait, Some(child))
+}
+
+/// The ping side over Zenoh in a process of its own (another network namespace), against a
+/// pong listening at `ep`: prints the median and p99 [µs].
+fn zping(run: &str, ep: &str) {
+    use emslev_cosim::transport::zenoh::{Endpoints, Zenoh};
+    let wait = WaitStrategy::default();
+    let e = Endpoints {
+        listen: vec![],
+        connect: vec![ep.to_string()],
+    };
+    let t = Zenoh::new(run, "ping", StopFlag::new(), wait, &e).unwrap();
+    let (med, p99) = ping(&t, wait, None);
+    println!("{med} {p99}");
+}
+
+fn prefixed(prefix: &[String], program: &std::path::Path) -> Command {
+    let mut c = Command::new(&prefix[0]);
+    c.args(&prefix[1..]).arg(program);
+    c
+}
+
+/// Ticks per second that `emslev run --json` reports.
+fn run_rate(mut c: Command) -> f64 {
+    let out = c.output().unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap_or_else(|_| {
+        panic!(
+            "emslev run: {}\n{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        )
+    });
+    assert_eq!(v["outcome"], "completed", "{v}");
+    v["ticks_per_s"].as_f64().unwrap()
+}
+
+/// Across a veth pair between two network namespaces (made here; root): the Zenoh round trip
+/// (the floor), and the controller placed behind an agent in the other namespace against the
+/// all-local run, with and without 100 µs added each way by a delaying relay.
+fn veth_section() {
+    use emslev_tests::{netns::Netns, relay::Relay};
+    let net = Netns::new("bv");
+    let (lab, bench) = (net.lab(), net.bench());
+    let exe = std::env::current_exe().unwrap();
+    let relay = Relay::start(
+        Some(&net.a),
+        format!("{}:9447", net.addr_a).parse().unwrap(),
+        format!("{}:7447", net.addr_b).parse().unwrap(),
+        Duration::from_micros(100),
+    );
+    let listen = format!("tcp/{}:7447", net.addr_b);
+    let via_relay = format!("tcp/{}:9447", net.addr_a);
+    println!("\n## veth between two network namespaces: Zenoh round trip, 64-byte samples, {ROUNDS} rounds");
+    for (label, connect) in [
+        ("direct", &listen),
+        ("+100 µs each way (relay)", &via_relay),
+    ] {
+        let run = format!("vrtt{}", std::process::id());
+        let mut pong = prefixed(&bench, &exe)
+            .args(["zpong", &run, &listen])
+            .spawn()
+            .unwrap();
+        let out = prefixed(&lab, &exe)
+            .args(["zping", &run, connect])
+            .output()
+            .unwrap();
+        pong.wait().unwrap();
+        let text = String::from_utf8_lossy(&out.stdout);
+        let v: Vec<f64> = text
+            .split_whitespace()
+            .filter_map(|x| x.parse().ok())
+            .collect();
+        println!(
+            "zenoh {label:<26} median {:>7.1} µs   p99 {:>7.1} µs",
+            v[0], v[1]
+        );
+    }
+    let dir = std::env::temp_dir().join(format!("emslev-bench-veth-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let secret = |name: &str| {
+        use std::os::unix::fs::PermissionsExt;
+        let p = dir.join(name);
+        std::fs::write(&p, "bench:b3nch-pw\n").unwrap();
+        std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o600)).unwrap();
+        p
+    };
+    let (users, creds) = (secret("users"), secret("credentials"));
+    let agent_ep = format!("tcp/{}:7446", net.addr_b);
+    let mut agent = prefixed(&bench, &bins().join("emslev"))
+        .args(["agent", "--host", "bench", "--listen", &agent_ep, "--users"])
+        .arg(&users)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_secs(1));
+    let emslev = bins().join("emslev");
+    let mut n = 0;
+    let mut rate = |base: &str, connect: Option<&str>, extra: &[&str]| -> f64 {
+        n += 1;
+        let f = dir.join(format!("s{n}.toml"));
+        let mut text = base.to_string();
+        if let Some(c) = connect {
+            text += &format!(
+                "[placement]\nlauncher = \"lab\"\n[placement.nodes.controller]\nhost = \"bench\"\nendpoint = \"{listen}\"\nconnect = \"{c}\"\n[placement.hosts.bench]\nagent = \"{agent_ep}\"\n"
+            );
+        }
+        std::fs::write(&f, text).unwrap();
+        let out = dir.join(format!("s{n}.mcap"));
+        let mut c = match connect {
+            None => Command::new(&emslev),
+            Some(_) => prefixed(&lab, &emslev),
+        };
+        c.arg("run").arg(&f).arg("--out").arg(&out).arg("--json");
+        c.arg("--credentials").arg(&creds).args(extra);
+        let r = run_rate(c);
+        let _ = std::fs::remove_file(&out);
+        r
+    };
+    println!("\n## veth: controller behind an agent in the other namespace vs all-local, rigid, + recorder, loop held at its equilibrium; 10 001 ticks at d = 0, 200 001 else (the rates include the start: the nodes' Zenoh sessions find each other within ~0.1-0.5 s)");
+    for d in [0u64, 25, 250] {
+        let secs = if d == 0 { 0.1 } else { 2.0 };
+        let base = format!("[sim]\nduration_s = {secs}\n[initial]\ngap_m = 0.015\n[latency]\nactuator_ticks = {d}\n");
+        let local = rate(&base, None, &[]);
+        let direct = rate(&base, Some(&listen), &[]);
+        let delayed = rate(&base, Some(&via_relay), &[]);
+        println!(
+            "d = {d:>3} ticks   all-local {local:>9.0}   remote {direct:>9.0} ({:.2}x)   remote +100 µs each way {delayed:>9.0} ({:.2}x)",
+            direct / local,
+            delayed / local
+        );
+    }
+    // Gains whose delay margin (411 µs, `emslev analyze delay-margin`) allows a loop delay
+    // that covers the round trip through the relay (~360 µs): 380 ticks of 1 µs + h/2 =
+    // 380.5 µs; levitating, from 0.3 mm off the target gap. No lookahead: 10 001 ticks.
+    let base = |secs: f64| {
+        format!("[controller]\nkp = 17500\nkd = 28000\n[sim]\ntick_s = 1e-6\nduration_s = {secs}\n[initial]\ngap_m = 0.0153\n[latency]\nactuator_ticks = 380\n")
+    };
+    let local = rate(&base(0.5), None, &[]);
+    let ahead = rate(&base(0.5), Some(&via_relay), &[]);
+    let plain = rate(&base(0.01), Some(&via_relay), &["--no-lookahead"]);
+    println!(
+        "K_p 17500, K_d 28000, 1 µs tick, d = 380 ticks (380.5 µs loop delay), +100 µs each way, 500 001 ticks: all-local {local:>9.0}   remote, lookahead {ahead:>9.0} ({:.2}x)   remote, no lookahead {plain:>9.0} ({:.2}x)",
+        ahead / local,
+        plain / local
+    );
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(agent.id() as i32),
+        nix::sys::signal::Signal::SIGTERM,
+    )
+    .unwrap();
+    agent.wait().unwrap();
+    drop(relay);
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 fn main() {
@@ -224,6 +381,14 @@ fn main() {
     }
     if args.len() >= 4 && args[1] == "zpong" {
         zpong(&args[2], &args[3]);
+        return;
+    }
+    if args.len() >= 4 && args[1] == "zping" {
+        zping(&args[2], &args[3]);
+        return;
+    }
+    if args.iter().any(|a| a == "--veth-only") {
+        veth_section();
         return;
     }
     if args.iter().any(|a| a == "--placed-only") {

@@ -174,6 +174,7 @@ impl PlacedRun {
         dir: &TempDir,
         id: &str,
         out: &str,
+        extra: &[&str],
     ) -> Self {
         let users = secret(&dir.path("users"), "lab-launcher:Zq8-p4ss\n");
         let creds = secret(&dir.path("credentials"), "lab-launcher:Zq8-p4ss\n");
@@ -183,6 +184,7 @@ impl PlacedRun {
         let mut launcher = command(hosts.lab, &bin("emslev"))
             .args(["run", &placed, "--run-id", id, "--out", out, "--json"])
             .args(["--credentials", &creds])
+            .args(extra)
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
@@ -376,98 +378,7 @@ fn placement_errors_are_usage_errors() {
     }
 }
 
-/// Two network namespaces joined by a veth pair (made here, removed on drop): the launcher's
-/// host `lab` at .1 and the controller's `bench` at .2. The controller also gets its own
-/// /dev/shm and iceoryx2 directory (a mount namespace), as on another machine.
-struct Netns {
-    a: String,
-    b: String,
-    veth_b: String,
-    addr_b: String,
-}
-
-fn ip(args: &[&str]) {
-    let out = Command::new("ip")
-        .args(args)
-        .output()
-        .expect("ip (iproute2)");
-    assert!(
-        out.status.success(),
-        "ip {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
-
-impl Netns {
-    fn new(tag: &str) -> Self {
-        assert!(
-            nix::unistd::geteuid().is_root(),
-            "the network-namespace tests make namespaces and a veth pair: run them as root (CI does)"
-        );
-        // iproute2 on a fresh machine: installed here, as the Slurm test installs Slurm.
-        if Command::new("ip").arg("-V").output().is_err() {
-            let st = Command::new("sh")
-                .args(["-c", "apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq iproute2"])
-                .status()
-                .expect("apt-get");
-            assert!(st.success(), "cannot install iproute2");
-        }
-        let n = std::process::id() % 200 + 20;
-        let a = format!("emslev-{tag}-a{n}");
-        let b = format!("emslev-{tag}-b{n}");
-        let (va, vb) = (format!("ev{tag}a{n}"), format!("ev{tag}b{n}"));
-        let _ = Command::new("ip").args(["netns", "del", &a]).output();
-        let _ = Command::new("ip").args(["netns", "del", &b]).output();
-        ip(&["netns", "add", &a]);
-        ip(&["netns", "add", &b]);
-        ip(&["link", "add", &va, "type", "veth", "peer", "name", &vb]);
-        ip(&["link", "set", &va, "netns", &a]);
-        ip(&["link", "set", &vb, "netns", &b]);
-        let net = format!("10.231.{n}");
-        ip(&["-n", &a, "addr", "add", &format!("{net}.1/24"), "dev", &va]);
-        ip(&["-n", &b, "addr", "add", &format!("{net}.2/24"), "dev", &vb]);
-        for (ns, dev) in [(&a, &va), (&b, &vb)] {
-            ip(&["-n", ns, "link", "set", dev, "up"]);
-            ip(&["-n", ns, "link", "set", "lo", "up"]);
-        }
-        Self {
-            a,
-            b,
-            veth_b: vb,
-            addr_b: format!("{net}.2"),
-        }
-    }
-
-    fn lab(&self) -> Vec<String> {
-        ["ip", "netns", "exec", &self.a].map(String::from).to_vec()
-    }
-
-    /// `ip netns exec B unshare -m sh -c '…private /dev/shm and iceoryx2 dir… exec "$0" "$@"'`.
-    fn bench(&self) -> Vec<String> {
-        let iox = emslev_cosim::transport::iox::root_dir();
-        let script = format!(
-            "mount -t tmpfs -o mode=1777 tmpfs /dev/shm && mkdir -p -m 700 {d} && mount -t tmpfs -o mode=700 tmpfs {d} && exec \"$0\" \"$@\"",
-            d = iox.display()
-        );
-        [
-            "ip", "netns", "exec", &self.b, "unshare", "-m", "sh", "-c", &script,
-        ]
-        .map(String::from)
-        .to_vec()
-    }
-
-    fn link_down(&self) {
-        ip(&["-n", &self.b, "link", "set", &self.veth_b, "down"]);
-    }
-}
-
-impl Drop for Netns {
-    fn drop(&mut self) {
-        // Deleting a namespace removes its end of the veth pair, and with it the other.
-        let _ = Command::new("ip").args(["netns", "del", &self.a]).output();
-        let _ = Command::new("ip").args(["netns", "del", &self.b]).output();
-    }
-}
+use emslev_tests::netns::Netns;
 
 fn refs(v: &[String]) -> Vec<&str> {
     v.iter().map(String::as_str).collect()
@@ -492,7 +403,7 @@ fn across_a_veth_pair_the_record_is_the_all_local_one() {
     };
     // The controller behind an agent in the other namespace.
     let agent = format!("tcp/{}:7446", net.addr_b);
-    let run = PlacedRun::start_with_agent(hosts, &placed, &agent, &dir, &id, &b);
+    let run = PlacedRun::start_with_agent(hosts, &placed, &agent, &dir, &id, &b, &[]);
     let (code, stdout, stderr, ctl) = run.finish();
     assert_eq!(code, Some(0), "{stderr}");
     assert_eq!(ctl, Some(0), "the agent's exit: {stderr}");
@@ -527,7 +438,7 @@ fn long_placed_run(net: &Netns, dir: &TempDir, id: &str) -> PlacedRun {
         bench: &refs(&bench),
     };
     let agent = format!("tcp/{}:7446", net.addr_b);
-    let run = PlacedRun::start_with_agent(hosts, &placed, &agent, dir, id, &out);
+    let run = PlacedRun::start_with_agent(hosts, &placed, &agent, dir, id, &out, &[]);
     harness::wait_for_record(&out, 400_000, 60.0);
     run
 }
@@ -745,4 +656,73 @@ fn an_agent_starts_only_nodes_and_only_for_an_authenticated_launcher() {
         "{:?}",
         harness::leftovers(&id)
     );
+}
+
+/// 100 µs added each way on the link (a delaying relay in the launcher's namespace: this
+/// kernel has no netem). Gains whose delay margin (411 µs, `emslev analyze delay-margin`)
+/// allows a loop delay covering the round trip through the relay (~350 µs measured,
+/// BENCHMARKS.md): 380 ticks of 1 µs. With lookahead and without, each run's record is its
+/// all-local twin's, and the vehicle stays levitated from 0.3 mm off the target.
+#[test]
+fn with_100_us_added_each_way_the_lookahead_run_keeps_the_all_local_record() {
+    use emslev_tests::relay::Relay;
+    let net = Netns::new("rl");
+    let relay = Relay::start(
+        Some(&net.a),
+        format!("{}:9447", net.addr_a).parse().unwrap(),
+        format!("{}:7447", net.addr_b).parse().unwrap(),
+        std::time::Duration::from_micros(100),
+    );
+    let dir = TempDir::new("netns-relay");
+    let (lab, bench) = (net.lab(), net.bench());
+    let hosts = Hosts {
+        lab: &refs(&lab),
+        bench: &refs(&bench),
+    };
+    for (secs, extra) in [(0.1, &[][..]), (0.004, &["--no-lookahead"][..])] {
+        let base = format!(
+            "[controller]\nkp = 17500\nkd = 28000\n[sim]\ntick_s = 1e-6\nduration_s = {secs}\n[initial]\ngap_m = 0.0153\n[latency]\nactuator_ticks = 380\n"
+        );
+        let local = dir.path("local.toml");
+        std::fs::write(&local, &base).unwrap();
+        let placed = dir.path("placed.toml");
+        std::fs::write(
+            &placed,
+            format!(
+                "{base}[placement]\nlauncher = \"lab\"\n[placement.nodes.controller]\nhost = \"bench\"\nendpoint = \"tcp/{b}:7447\"\nconnect = \"tcp/{a}:9447\"\n",
+                a = net.addr_a,
+                b = net.addr_b
+            ),
+        )
+        .unwrap();
+        let (a, b) = (dir.path("local.mcap"), dir.path("placed.mcap"));
+        let v = run_ok(&[&local, "--out", &a]);
+        let before = relay.bytes.load(std::sync::atomic::Ordering::Relaxed);
+        let id = format!("rl{}{}", std::process::id(), extra.len());
+        let agent = format!("tcp/{}:7446", net.addr_b);
+        let run = PlacedRun::start_with_agent(hosts, &placed, &agent, &dir, &id, &b, extra);
+        let (code, stdout, stderr, _) = run.finish();
+        assert_eq!(code, Some(0), "{extra:?}: {stderr}");
+        let w: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+        assert!(
+            payloads(&a) == payloads(&b),
+            "{extra:?}: placed behind the relay != all-local"
+        );
+        // The samples went through the relay.
+        let through = relay.bytes.load(std::sync::atomic::Ordering::Relaxed) - before;
+        assert!(
+            through > 100_000,
+            "{extra:?}: {through} bytes through the relay"
+        );
+        // Levitating: no event, the gap within 2 mm of the target all along.
+        let sm = &v["summary"];
+        assert_eq!(sm["events"].as_array().map(Vec::len), Some(0), "{sm}");
+        assert!(sm["max_gap_deviation_m"].as_f64().unwrap() < 2e-3, "{sm}");
+        eprintln!(
+            "{extra:?}: all-local {:.0} ticks/s, remote behind the relay {:.0} ticks/s ({through} bytes relayed)",
+            v["ticks_per_s"].as_f64().unwrap_or(0.0),
+            w["ticks_per_s"].as_f64().unwrap_or(0.0)
+        );
+        assert!(harness::leftovers(&id).is_empty());
+    }
 }
