@@ -350,16 +350,16 @@ fn veth_section() {
         );
     }
     // Gains whose delay margin (411 µs, `emslev analyze delay-margin`) allows a loop delay
-    // that covers the round trip through the relay (~360 µs): 380 ticks of 1 µs + h/2 =
-    // 380.5 µs; levitating, from 0.3 mm off the target gap. No lookahead: 10 001 ticks.
+    // that covers the round trip through the relay (350-385 µs): 400 ticks of 1 µs + h/2 =
+    // 400.5 µs; levitating, from 0.3 mm off the target gap. No lookahead: 10 001 ticks.
     let base = |secs: f64| {
-        format!("[controller]\nkp = 17500\nkd = 28000\n[sim]\ntick_s = 1e-6\nduration_s = {secs}\n[initial]\ngap_m = 0.0153\n[latency]\nactuator_ticks = 380\n")
+        format!("[controller]\nkp = 17500\nkd = 28000\n[sim]\ntick_s = 1e-6\nduration_s = {secs}\n[initial]\ngap_m = 0.0153\n[latency]\nactuator_ticks = 400\n")
     };
     let local = rate(&base(0.5), None, &[]);
     let ahead = rate(&base(0.5), Some(&via_relay), &[]);
     let plain = rate(&base(0.01), Some(&via_relay), &["--no-lookahead"]);
     println!(
-        "K_p 17500, K_d 28000, 1 µs tick, d = 380 ticks (380.5 µs loop delay), +100 µs each way, 500 001 ticks: all-local {local:>9.0}   remote, lookahead {ahead:>9.0} ({:.2}x)   remote, no lookahead {plain:>9.0} ({:.2}x)",
+        "K_p 17500, K_d 28000, 1 µs tick, d = 400 ticks (400.5 µs loop delay), +100 µs each way, 500 001 ticks: all-local {local:>9.0}   remote, lookahead {ahead:>9.0} ({:.2}x)   remote, no lookahead {plain:>9.0} ({:.2}x)",
         ahead / local,
         plain / local
     );

@@ -660,8 +660,8 @@ fn an_agent_starts_only_nodes_and_only_for_an_authenticated_launcher() {
 
 /// 100 µs added each way on the link (a delaying relay in the launcher's namespace: this
 /// kernel has no netem). Gains whose delay margin (411 µs, `emslev analyze delay-margin`)
-/// allows a loop delay covering the round trip through the relay (~350 µs measured,
-/// BENCHMARKS.md): 380 ticks of 1 µs. With lookahead and without, each run's record is its
+/// allows a loop delay covering the round trip through the relay (350-385 µs measured,
+/// BENCHMARKS.md): 400 ticks of 1 µs. With lookahead and without, each run's record is its
 /// all-local twin's, and the vehicle stays levitated from 0.3 mm off the target.
 #[test]
 fn with_100_us_added_each_way_the_lookahead_run_keeps_the_all_local_record() {
@@ -681,7 +681,7 @@ fn with_100_us_added_each_way_the_lookahead_run_keeps_the_all_local_record() {
     };
     for (secs, extra) in [(0.1, &[][..]), (0.004, &["--no-lookahead"][..])] {
         let base = format!(
-            "[controller]\nkp = 17500\nkd = 28000\n[sim]\ntick_s = 1e-6\nduration_s = {secs}\n[initial]\ngap_m = 0.0153\n[latency]\nactuator_ticks = 380\n"
+            "[controller]\nkp = 17500\nkd = 28000\n[sim]\ntick_s = 1e-6\nduration_s = {secs}\n[initial]\ngap_m = 0.0153\n[latency]\nactuator_ticks = 400\n"
         );
         let local = dir.path("local.toml");
         std::fs::write(&local, &base).unwrap();
