@@ -472,4 +472,79 @@ mod tests {
         out.clear();
         assert_eq!(plant.output(5, &inputs, &mut out), Flow::Continue);
     }
+
+    /// A digital controller (period 5) needs its sensor only at sampling ticks when it runs
+    /// ahead, every tick in the plain lockstep; either way its output and its end are the
+    /// same: a FINAL sensor sample between samples ends it at the next sampling tick.
+    #[test]
+    fn a_sampled_input_is_needed_and_its_end_noticed_at_sampling_ticks_only() {
+        use crate::runner::{BlockRun, Clock};
+        let s = Scenario::from_toml_str("", "t", &["controller.period_ticks=5".into()]).unwrap();
+        let g = Graph::of(&s).unwrap();
+        let spec = &g.blocks[g.block("controller").unwrap()];
+        assert_eq!(spec.inputs[0].every, 5);
+        let sensor = |k: u64, fin: bool| -> AnyMsg {
+            SensorMsg {
+                header: crate::msg::Header::new(k, 10_000, fin),
+                gap_m: 0.015 + k as f64 * 1e-5,
+                ..Default::default()
+            }
+            .into()
+        };
+        let run = |ahead: bool| {
+            let b: Box<dyn Block> = Box::new(ControllerBlock::new(spec, &s));
+            let r = BlockRun::new(b, Clock::of(&s));
+            if ahead {
+                r
+            } else {
+                r.without_lookahead()
+            }
+        };
+        let (mut a, mut p) = (run(true), run(false));
+        let mut outs = [Vec::new(), Vec::new()];
+        let mut needed = [Vec::new(), Vec::new()];
+        for k in 0..12u64 {
+            for (j, r) in [&mut a, &mut p].into_iter().enumerate() {
+                if r.is_last() {
+                    continue;
+                }
+                while let Some(t) = r.need(0, k) {
+                    needed[j].push((k, t));
+                    // The plant's last sample is tick 7.
+                    r.feed(0, &sensor(t, t == 7));
+                }
+                let o: Vec<VoltageMsg> = r.output(k).iter().filter_map(|(_, m)| m.get()).collect();
+                outs[j].extend(o);
+            }
+        }
+        // Ahead: samples 0, then 1..=5 at tick 5, 6..=7 at tick 10 (FINAL 7 ends the need).
+        assert_eq!(
+            needed[0],
+            vec![
+                (0, 0),
+                (5, 1),
+                (5, 2),
+                (5, 3),
+                (5, 4),
+                (5, 5),
+                (10, 6),
+                (10, 7)
+            ]
+        );
+        // The lockstep takes one a tick.
+        assert_eq!(needed[1].len(), 8);
+        assert!(needed[1].iter().all(|(k, t)| k == t));
+        // Both end at tick 10 (the first sampling tick after the FINAL sample), bit for bit.
+        assert_eq!(outs[0].len(), 11);
+        assert!(outs[0].last().unwrap().header.is_final());
+        let bits = |v: &[VoltageMsg]| -> Vec<(u64, u64, u64)> {
+            v.iter()
+                .map(|m| (m.header.tick, m.header.flags, m.voltage_v.to_bits()))
+                .collect()
+        };
+        assert_eq!(bits(&outs[0]), bits(&outs[1]));
+        // Held between samples.
+        assert_eq!(outs[0][1].voltage_v, outs[0][4].voltage_v);
+        assert_ne!(outs[0][4].voltage_v, outs[0][5].voltage_v);
+    }
 }

@@ -62,6 +62,12 @@ pub struct InPort {
     pub stage: Stage,
     /// Latency on the link into this port.
     pub link: LinkPlan,
+    /// The block reads this input only at ticks k ≡ 0 (mod `every`) — a digital controller's
+    /// sampling instants — and its outputs between them do not depend on it (1: every tick).
+    /// A runner then needs the input only at those ticks, so the block may run up to
+    /// `every` − 1 ticks ahead of its producer: the lookahead a controller period gives the
+    /// links out of the controller. The end of the producer is noticed at a sampling tick too.
+    pub every: u64,
 }
 
 /// An output port of a block instance.
@@ -111,7 +117,16 @@ impl BlockSpec {
             kind,
             stage,
             link: LinkPlan::default(),
+            every: 1,
         });
+        self
+    }
+
+    /// The last input added is read only every `n` ticks ([`InPort::every`]).
+    pub fn every(mut self, n: u64) -> Self {
+        if let Some(p) = self.inputs.last_mut() {
+            p.every = n.max(1);
+        }
         self
     }
 
@@ -518,6 +533,7 @@ impl Graph {
         blocks.push(
             BlockSpec::new("controller", "controller")
                 .input("sensor", names::SENSOR, K::SensorMsg, Stage::Output)
+                .every(s.controller.period_ticks)
                 .output(
                     "voltage",
                     names::VOLTAGE,
@@ -634,6 +650,7 @@ impl Graph {
                             K::SensorMsg,
                             Stage::Output,
                         )
+                        .every(s.controller.period_ticks)
                         .output(
                             "voltage",
                             &names::magnet(j, "voltage"),

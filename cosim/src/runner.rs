@@ -49,6 +49,10 @@ pub struct BlockRun {
     /// Per input: how many ticks the producer may lag (the link's fixed delay, when the
     /// runner uses lookahead), the newest producer tick fed, and its FINAL tick.
     lookahead: Vec<u64>,
+    /// Per input: read only every n ticks ([`crate::graph::InPort::every`]).
+    every: Vec<u64>,
+    /// Whether `need` asks for a sampled input only at its sampling ticks (lookahead on).
+    sampled_ahead: bool,
     have: Vec<Option<u64>>,
     raw_end: Vec<Option<u64>>,
     inputs: Vec<AnyMsg>,
@@ -78,6 +82,8 @@ impl BlockRun {
             lines: plans.iter().map(|p| DelayLine::new(*p)).collect(),
             identity: plans.iter().map(LinkPlan::is_identity).collect(),
             lookahead: plans.iter().map(|p| p.delay_ticks).collect(),
+            every: spec.inputs.iter().map(|p| p.every.max(1)).collect(),
+            sampled_ahead: true,
             have: vec![None; n],
             raw_end: vec![None; n],
             inputs: spec
@@ -102,18 +108,25 @@ impl BlockRun {
     /// k, as a plain lockstep (same results, more waiting).
     pub fn without_lookahead(mut self) -> Self {
         self.lookahead.iter_mut().for_each(|l| *l = 0);
+        self.sampled_ahead = false;
         self
     }
 
     /// The producer tick a runner must still feed on input `i` before tick `k`'s phase of
     /// that input, or `None` when it has all it needs. With lookahead a link of fixed delay d
     /// needs only the sample of tick k − d (jitter and drops only make the used sample
-    /// older); after the producer's FINAL sample nothing more comes.
+    /// older), and an input read every n ticks only what its last sampling tick uses; after
+    /// the producer's FINAL sample nothing more comes.
     #[inline]
     pub fn need(&self, i: usize, k: u64) -> Option<u64> {
         if self.raw_end[i].is_some() {
             return None;
         }
+        let k = if self.sampled_ahead {
+            k - k % self.every[i]
+        } else {
+            k
+        };
         let want = k.saturating_sub(self.lookahead[i]);
         match self.have[i] {
             Some(h) if h >= want => None,
@@ -146,7 +159,9 @@ impl BlockRun {
             self.raw_end[i] = Some(h.tick);
         }
         if self.identity[i] {
-            self.last |= h.is_final();
+            // A sampled input's end counts at its next sampling tick ([`Self::select`]),
+            // whenever the runner happened to feed it.
+            self.last |= h.is_final() && self.every[i] == 1;
             self.inputs[i] = *raw;
         } else {
             self.lines[i].push_raw(*raw);
@@ -160,7 +175,14 @@ impl BlockRun {
             Stage::Advance => &self.advance_in,
         };
         for &i in list {
+            let every = self.every[i];
+            if every > 1 && !k.is_multiple_of(every) {
+                // Not read at this tick: nothing chosen, no end noticed (the lockstep and the
+                // lookahead runner know the same at sampling ticks only).
+                continue;
+            }
             if self.identity[i] {
+                self.last |= every > 1 && self.raw_end[i].is_some_and(|e| k >= e);
                 continue;
             }
             if let Some(m) = self.lines[i].select(k) {

@@ -480,4 +480,33 @@ fn placed_section() {
             );
         }
     }
+    // A digital controller (period n): between its samples it runs ahead of the plant, so a
+    // placed run pays a round trip per sample, not per tick — even with no delay.
+    let best = |f: &dyn Fn() -> f64| (0..2).map(|_| f()).fold(0.0, f64::max);
+    for n in [10u64, 50] {
+        let period = format!("controller.period_ticks={n}");
+        let local_set = [period.as_str(), "initial.gap_m=0.015"];
+        let placed_set = [
+            period.as_str(),
+            "initial.gap_m=0.015",
+            "placement.launcher=lab",
+            placement.as_str(),
+        ];
+        let local = best(&|| processes_with("rigid", 0.5, true, "yield:200", &local_set, &[]));
+        let placed = best(&|| processes_with("rigid", 0.5, true, "yield:200", &placed_set, &[]));
+        let plain = best(&|| {
+            processes_with(
+                "rigid",
+                0.5,
+                true,
+                "yield:200",
+                &placed_set,
+                &["--no-lookahead"],
+            )
+        });
+        println!(
+            "rigid    d =   0, controller period {n:>2} ticks   all-local {local:>9.0}   placed {placed:>9.0} ({:.2}x)   placed, no lookahead {plain:>9.0}",
+            placed / local
+        );
+    }
 }

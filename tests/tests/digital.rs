@@ -207,3 +207,58 @@ fn sampled_stable_range_brackets_decaying_and_growing_runs() {
         assert_eq!(g > 0.0, grows, "K_p {kp}: growth {g}");
     }
 }
+
+/// A digital controller runs ahead of the plant between its samples (the lookahead its
+/// period gives the links out of it); with a plant that ends between two samples (it falls
+/// away, 2 ticks of sensor delay) the record is the same in the lookahead runner, the plain
+/// lockstep and the threads.
+#[test]
+fn a_digital_controller_whose_plant_falls_away_records_the_same_in_every_runner() {
+    let dir = TempDir::new("digital-end");
+    let set = [
+        "--set",
+        "controller.kp=2000",
+        "--set",
+        "controller.period_ticks=7",
+        "--set",
+        "latency.sensor_ticks=2",
+        "--set",
+        "initial.gap_m=0.0153",
+        "--set",
+        "sim.duration_s=1",
+        "--set",
+        "sim.gap_limit_m=0.02",
+    ];
+    let mut recs = Vec::new();
+    for (name, extra) in [
+        ("ahead.mcap", &[][..]),
+        ("plain.mcap", &["--no-lookahead"][..]),
+        ("threads.mcap", &["--transport", "inproc"][..]),
+    ] {
+        let out = dir.path(name);
+        let mut a: Vec<&str> = vec!["run"];
+        a.extend_from_slice(&set);
+        a.extend_from_slice(&["--out", &out, "--json"]);
+        a.extend_from_slice(extra);
+        // The run reports the fall (exit 0: an event is a result, not a failure).
+        let o = emslev(&a);
+        assert!(
+            o.status.success(),
+            "{name}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        recs.push(out);
+    }
+    let p0 = payloads(&recs[0]);
+    for r in &recs[1..] {
+        assert!(payloads(r) == p0, "{r} differs from the lookahead run");
+    }
+    // The record ends with the plant (the recorder keeps every topic up to the plant's last
+    // state); the controller's own end rule is the unit test's
+    // (`a_sampled_input_is_needed_and_its_end_noticed_at_sampling_ticks_only`).
+    let rec = Recording::read(Path::new(&recs[0])).unwrap();
+    let states = rec.samples().unwrap();
+    assert!(states.len() < 99_000, "the plant did not fall away");
+    let u = rec.decode::<VoltageMsg>(names::VOLTAGE).unwrap();
+    assert_eq!(u.len(), states.len());
+}
