@@ -208,17 +208,26 @@ impl PlacedRun {
 
     /// The pid of the controller the agent started (from the launcher's line).
     fn agent_started_pid(&mut self) -> i32 {
+        self.pid_after("the agent on host bench started controller-node pid ")
+    }
+
+    /// The number after `needle` in the launcher's stderr (waiting for the line).
+    fn pid_after(&mut self, needle: &str) -> i32 {
+        let num = |l: &str| -> Option<i32> {
+            let rest = l.split(needle).nth(1)?;
+            rest.split_whitespace().next()?.parse().ok()
+        };
+        if let Some(p) = self.seen.iter().find_map(|l| num(l)) {
+            return p;
+        }
         loop {
             let l = self
                 .lines
                 .recv_timeout(std::time::Duration::from_secs(30))
-                .unwrap_or_else(|_| panic!("no start reported: {:?}", self.seen));
+                .unwrap_or_else(|_| panic!("no {needle:?}: {:?}", self.seen));
             self.seen.push(l.clone());
-            if let Some(rest) = l
-                .split("the agent on host bench started controller-node pid ")
-                .nth(1)
-            {
-                return rest.split_whitespace().next().unwrap().parse().unwrap();
+            if let Some(p) = num(&l) {
+                return p;
             }
         }
     }
@@ -724,5 +733,60 @@ fn with_100_us_added_each_way_the_lookahead_run_keeps_the_all_local_record() {
             w["ticks_per_s"].as_f64().unwrap_or(0.0)
         );
         assert!(harness::leftovers(&id).is_empty());
+    }
+}
+
+/// The agent stops its node when the run ends otherwise than by completing: the launcher
+/// interrupted (Ctrl-C), and a node of the launcher's host killed.
+#[test]
+fn an_interrupted_or_failed_run_has_the_agent_stop_its_node() {
+    for case in ["interrupted", "local node killed"] {
+        let dir = TempDir::new("agent-stop");
+        let (port, agent_port) = (free_port(), free_port());
+        let (_, placed) = placed_scenario(
+            &dir,
+            "[sim]\nduration_s = 200\n",
+            &format!("tcp/127.0.0.1:{port}"),
+        );
+        let out = dir.path("long.mcap");
+        let id = format!("as{}{}", std::process::id(), case.len());
+        let agent = format!("tcp/127.0.0.1:{agent_port}");
+        let mut run = PlacedRun::start_with_agent(LOOPBACK, &placed, &agent, &dir, &id, &out, &[]);
+        let controller = run.agent_started_pid();
+        harness::wait_for_record(&out, 400_000, 60.0);
+        if case == "interrupted" {
+            harness::signal(run.launcher.id() as i32, "INT");
+        } else {
+            let plant = run.pid_after("[launch] started plant-node pid ");
+            harness::signal(plant, "KILL");
+        }
+        let since = std::time::Instant::now();
+        let ((code, stdout, stderr, agent_code), _) = run.finish_timed();
+        assert_eq!(
+            code,
+            Some(if case == "interrupted" { 130 } else { 1 }),
+            "{case}: {stdout}\n{stderr}"
+        );
+        // The agent reported the node's end (finish waits for it up to 10 s) and stopped in
+        // order itself when the test was done with it.
+        let took = since.elapsed().as_secs_f64();
+        assert!(
+            stderr.contains("run ") && stderr.contains("controller ended ("),
+            "{case}: {stderr}"
+        );
+        assert_eq!(agent_code, Some(0), "{case}: {stderr}");
+        // The node is gone.
+        assert!(
+            !std::path::Path::new(&format!("/proc/{controller}")).exists()
+                || std::fs::read_to_string(format!("/proc/{controller}/stat"))
+                    .is_ok_and(|s| s.contains(") Z ")),
+            "{case}: controller {controller} still runs"
+        );
+        eprintln!("{case}: launcher and remote node stopped in {took:.1} s");
+        assert!(
+            harness::leftovers(&id).is_empty(),
+            "{case}: {:?}",
+            harness::leftovers(&id)
+        );
     }
 }
