@@ -54,6 +54,37 @@ impl std::fmt::Debug for Credentials {
 }
 
 impl Credentials {
+    /// The password.
+    pub fn password(&self) -> &str {
+        &self.password
+    }
+
+    /// A fresh random credential (16 bytes from the kernel's generator, hex), for one run's
+    /// links.
+    pub fn random(user: &str) -> Result<Self, String> {
+        use std::io::Read as _;
+        let mut b = [0u8; 16];
+        std::fs::File::open("/dev/urandom")
+            .and_then(|mut f| f.read_exact(&mut b))
+            .map_err(|e| format!("/dev/urandom: {e}"))?;
+        let hex: String = b.iter().map(|x| format!("{x:02x}")).collect();
+        Self::new(user, &hex)
+    }
+
+    /// Writes `user:password` to a new private file (0600).
+    pub fn write_private(&self, path: &Path) -> Result<(), String> {
+        use std::io::Write as _;
+        use std::os::unix::fs::OpenOptionsExt;
+        let mut f = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .mode(0o600)
+            .open(path)
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+        writeln!(f, "{}:{}", self.user, self.password)
+            .map_err(|e| format!("{}: {e}", path.display()))
+    }
+
     /// Credentials from their parts (tests, a key store).
     pub fn new(user: &str, password: &str) -> Result<Self, String> {
         check_pair(user, password)?;
@@ -168,6 +199,10 @@ pub struct StartRequest {
     pub input_timeout_s: f64,
     /// Plain lockstep (no lookahead).
     pub no_lookahead: bool,
+    /// The run's link credentials (`user:password`): the node's Zenoh session presents them
+    /// and requires them of its peers; `None`: unauthenticated links.
+    #[serde(default)]
+    pub link_auth: Option<String>,
 }
 
 /// What an agent reports of a node it started.
@@ -221,7 +256,12 @@ fn session_config(
     own: Option<&Credentials>,
     users: Option<&Path>,
 ) -> Result<zenoh::Config, String> {
-    let mut c = config(&Endpoints { listen, connect }).map_err(|e| e.to_string())?;
+    let mut c = config(&Endpoints {
+        listen,
+        connect,
+        link_auth: None,
+    })
+    .map_err(|e| e.to_string())?;
     // Agents and launchers meet only at the endpoints given: no peer learnt by gossip.
     set(&mut c, "scouting/gossip/enabled", "false")?;
     if let Some(cr) = own {
@@ -559,6 +599,22 @@ fn handle(
         .path()
         .join(format!("{}.toml", req.process.replace(['/', '+'], "_")));
     std::fs::write(&file, &req.scenario).map_err(|e| format!("{}: {e}", file.display()))?;
+    let link = match &req.link_auth {
+        None => None,
+        Some(text) => {
+            let (u, p) = text
+                .split_once(':')
+                .ok_or_else(|| "link_auth: expected user:password".to_string())?;
+            let c = Credentials::new(u, p).map_err(|e| format!("link_auth: {e}"))?;
+            let f = st
+                .dir
+                .path()
+                .join(format!("{}.link", req.process.replace(['/', '+'], "_")));
+            let _ = std::fs::remove_file(&f);
+            c.write_private(&f)?;
+            Some(f)
+        }
+    };
     let mut cmd = std::process::Command::new(&launch.bin);
     cmd.arg("--scenario")
         .arg(&file)
@@ -569,6 +625,9 @@ fn handle(
         .args(["--launcher-pid", &std::process::id().to_string()]);
     if req.no_lookahead {
         cmd.arg("--no-lookahead");
+    }
+    if let Some(f) = &link {
+        cmd.arg("--link-auth").arg(f);
     }
     cmd.current_dir(st.dir.path())
         .stdin(std::process::Stdio::null())
@@ -817,6 +876,7 @@ mod tests {
             wait: "sleep".into(),
             input_timeout_s: 30.0,
             no_lookahead: false,
+            link_auth: None,
         };
         assert!(check_request(&req("controller", placed), "bench", d.path()).is_ok());
         for (r, want) in [
@@ -863,5 +923,67 @@ mod tests {
         )
         .unwrap_err();
         assert!(e.to_string().contains("unknown field"), "{e}");
+    }
+}
+
+#[cfg(test)]
+mod link_tests {
+    use super::*;
+    use crate::msg::{names, SensorMsg, Topic};
+    use crate::transport::zenoh::Zenoh;
+    use crate::transport::{await_subscribers, Transport};
+
+    fn port() -> u16 {
+        std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port()
+    }
+
+    /// With link credentials, a node's session joins only peers presenting the same: one
+    /// without any, or with another password, never sees the subscriber.
+    #[test]
+    fn link_credentials_keep_foreign_sessions_out() {
+        let d = tempfile::tempdir().unwrap();
+        let run = format!("la{}", std::process::id());
+        let good = d.path().join("good");
+        let c = Credentials::random("emslev-run").unwrap();
+        c.write_private(&good).unwrap();
+        let other = d.path().join("other");
+        Credentials::random("emslev-run")
+            .unwrap()
+            .write_private(&other)
+            .unwrap();
+        let ep = format!("tcp/127.0.0.1:{}", port());
+        let session = |name: &str, listen: bool, auth: Option<&Path>| {
+            Zenoh::new(
+                &run,
+                name,
+                StopFlag::new(),
+                WaitStrategy::default(),
+                &Endpoints {
+                    listen: if listen { vec![ep.clone()] } else { vec![] },
+                    connect: if listen { vec![] } else { vec![ep.clone()] },
+                    link_auth: auth.map(Path::to_path_buf),
+                },
+            )
+            .unwrap()
+        };
+        let hub = session("hub", true, Some(&good));
+        let topic = Topic::<SensorMsg>::new(names::SENSOR);
+        let _sub = hub.subscriber(&topic).unwrap();
+        let t = Duration::from_secs(3);
+        for (name, auth) in [("none", None), ("other", Some(other.as_path()))] {
+            let z = session(name, false, auth);
+            let p = z.publisher(&topic).unwrap();
+            assert!(
+                await_subscribers(&p, 1, &StopFlag::new(), t).is_err(),
+                "{name}: a foreign session found the subscriber"
+            );
+        }
+        let z = session("friend", false, Some(&good));
+        let p = z.publisher(&topic).unwrap();
+        await_subscribers(&p, 1, &StopFlag::new(), Duration::from_secs(10)).unwrap();
     }
 }

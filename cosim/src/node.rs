@@ -174,6 +174,11 @@ pub struct NodeArgs {
     /// a delay (by default a block runs ahead of a producer by the link's fixed delay).
     #[arg(long)]
     pub no_lookahead: bool,
+    /// A placed run's link credentials: a private file (0600) with one line `user:password`
+    /// that every node's Zenoh session presents and requires of its peers (set by `emslev
+    /// run` and by agents).
+    #[arg(long, value_name = "FILE")]
+    pub link_auth: Option<std::path::PathBuf>,
 }
 
 impl NodeArgs {
@@ -358,24 +363,22 @@ pub fn node_main<B: NodeBody>(kind: Option<&str>, args: &NodeArgs, body: B) -> i
             &args.external,
             body,
         ),
-        Some(layout) => {
-            match placed_transport(layout, &name, &args.run_id, &node_name, t, stop, &opts) {
-                Ok(routed) => handshake_then(
-                    &routed,
-                    &scenario,
-                    &graph,
-                    &members,
-                    &opts,
-                    &name,
-                    &args.external,
-                    body,
-                ),
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return exit::FAILED;
-                }
+        Some(layout) => match placed_transport(layout, &name, args, &node_name, t, stop, &opts) {
+            Ok(routed) => handshake_then(
+                &routed,
+                &scenario,
+                &graph,
+                &members,
+                &opts,
+                &name,
+                &args.external,
+                body,
+            ),
+            Err(e) => {
+                eprintln!("error: {e}");
+                return exit::FAILED;
             }
-        }
+        },
     };
     if args
         .launcher_pid
@@ -415,12 +418,13 @@ pub fn node_main<B: NodeBody>(kind: Option<&str>, args: &NodeArgs, body: B) -> i
 fn placed_transport(
     layout: &std::sync::Arc<crate::placement::Layout>,
     name: &str,
-    run_id: &str,
+    args: &NodeArgs,
     node_name: &str,
     local: crate::transport::iox::Iceoryx2,
     stop: StopFlag,
     opts: &NodeOptions,
 ) -> Result<crate::transport::routed::Routed, String> {
+    let (run_id, link_auth) = (args.run_id.as_str(), args.link_auth.as_deref());
     let me = layout
         .party(name)
         .ok_or_else(|| format!("placement: no party {name}"))?;
@@ -439,7 +443,11 @@ fn placed_transport(
                 node_name,
                 stop,
                 opts.strategy,
-                &crate::transport::zenoh::Endpoints { listen, connect },
+                &crate::transport::zenoh::Endpoints {
+                    listen,
+                    connect,
+                    link_auth: link_auth.map(std::path::Path::to_path_buf),
+                },
             )
             .inspect(|z| {
                 // Samples leave in batches, flushed whenever the node waits (not for a paced
@@ -464,7 +472,7 @@ fn placed_transport(
 fn placed_transport(
     _: &std::sync::Arc<crate::placement::Layout>,
     _: &str,
-    _: &str,
+    _: &NodeArgs,
     _: &str,
     _: crate::transport::iox::Iceoryx2,
     _: StopFlag,

@@ -191,6 +191,7 @@ fn zpong(run: &str, ep: &str) {
     let e = Endpoints {
         listen: vec![ep.to_string()],
         connect: vec![],
+        link_auth: None,
     };
     let t = Zenoh::new(run, "pong", StopFlag::new(), wait, &e).unwrap();
     echo(&t, wait);
@@ -215,6 +216,7 @@ fn zroundtrip() -> (f64, f64) {
     let e = Endpoints {
         listen: vec![],
         connect: vec![ep],
+        link_auth: None,
     };
     let t = Zenoh::new(&run, "ping", StopFlag::new(), wait, &e).unwrap();
     ping(&t, wait, Some(child))
@@ -228,6 +230,7 @@ fn zping(run: &str, ep: &str) {
     let e = Endpoints {
         listen: vec![],
         connect: vec![ep.to_string()],
+        link_auth: None,
     };
     let t = Zenoh::new(run, "ping", StopFlag::new(), wait, &e).unwrap();
     let (med, p99) = ping(&t, wait, None);

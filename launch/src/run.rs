@@ -71,6 +71,12 @@ pub struct RunArgs {
     /// only.
     #[arg(long, value_name = "FILE")]
     pub credentials: Option<PathBuf>,
+    /// The credentials every node of a placed run presents to the others and requires of
+    /// them (one line `user:password`, private; the same file on every host). Without it a
+    /// run whose other hosts all have agents makes a fresh one per run; a run with nodes
+    /// started by hand has unauthenticated links between hosts.
+    #[arg(long, value_name = "FILE")]
+    pub link_auth: Option<PathBuf>,
 }
 
 /// Transport choice.
@@ -343,6 +349,9 @@ pub fn run(a: RunArgs) -> Result<i32> {
         }
         _ => None,
     };
+    if let Some(f) = &a.link_auth {
+        emslev_cosim::agent::read_credentials(f).map_err(|e| usage(format!("--link-auth {e}")))?;
+    }
     let scenario_file: Vec<&std::path::Path> = a.s.scenario.as_deref().into_iter().collect();
     emslev_cosim::outfile::check(&a.out, &scenario_file).map_err(usage)?;
     if a.transport == TransportArg::Inproc {
@@ -384,15 +393,41 @@ pub fn run(a: RunArgs) -> Result<i32> {
     let resolved = work.path().join("scenario.toml");
     std::fs::write(&resolved, s.to_toml())
         .with_context(|| format!("writing {}", resolved.display()))?;
-    let result = rt.block_on(supervise(
-        &a,
-        &s,
-        &run_id,
-        &resolved,
-        &part,
-        layout,
-        creds.as_ref(),
-    ));
+    // The links between hosts: the user's credentials, or a fresh pair for this run when
+    // every other host has an agent (which hands it to its nodes), or none.
+    let link = match (&layout, &a.link_auth) {
+        (None, _) => None,
+        (Some(_), Some(f)) => Some((
+            f.clone(),
+            emslev_cosim::agent::read_credentials(f).map_err(usage)?,
+        )),
+        (Some(l), None) => {
+            let by_hand: Vec<&str> = l
+                .hosts()
+                .into_iter()
+                .filter(|h| *h != l.launcher_host && !s.placement.hosts.contains_key(*h))
+                .collect();
+            if by_hand.is_empty() {
+                let c = emslev_cosim::agent::Credentials::random("emslev-run")
+                    .map_err(|e| anyhow!(e))?;
+                let f = work.path().join("link-auth");
+                c.write_private(&f).map_err(|e| anyhow!(e))?;
+                Some((f, c))
+            } else {
+                errln!(
+                    "[launch] warning: the Zenoh links to host{} {} are not authenticated (give --link-auth FILE, the same file on every host, or run an agent there)",
+                    if by_hand.len() == 1 { "" } else { "s" },
+                    by_hand.join(", ")
+                );
+                None
+            }
+        }
+    };
+    let auth = RunAuth {
+        agents: creds,
+        link,
+    };
+    let result = rt.block_on(supervise(&a, &s, &run_id, &resolved, &part, layout, &auth));
     // The recorder renames its part when it finishes; one it left (killed, or a write error)
     // is kept under the record's name or removed when empty.
     if let Err(e) = emslev_cosim::outfile::settle_part(&part, &a.out) {
@@ -424,8 +459,9 @@ async fn supervise(
     resolved: &std::path::Path,
     part: &std::path::Path,
     layout: Option<std::sync::Arc<Layout>>,
-    creds: Option<&emslev_cosim::agent::Credentials>,
+    auth: &RunAuth,
 ) -> Result<(Outcome, f64, u64)> {
+    let (creds, link) = (auth.agents.as_ref(), auth.link.as_ref());
     let exe = std::env::current_exe()?;
     let dir = exe
         .parent()
@@ -507,7 +543,11 @@ async fn supervise(
                 emslev_cosim::placement::LAUNCHER,
                 stop.clone(),
                 WaitStrategy::Sleep,
-                &Endpoints { listen, connect },
+                &Endpoints {
+                    listen,
+                    connect,
+                    link_auth: link.map(|(f, _)| f.clone()),
+                },
             )
             .map_err(|e| anyhow!("{e}"))?;
             let r = Routed::new(iox, Some(z), l.clone(), me);
@@ -547,6 +587,7 @@ async fn supervise(
                 wait: wait.clone(),
                 input_timeout_s,
                 no_lookahead: a.no_lookahead,
+                link_auth: link.map(|(_, c)| format!("{}:{}", c.user, c.password())),
             };
             let pid = c
                 .start(&r.host, &req, Duration::from_secs(10))
@@ -575,6 +616,9 @@ async fn supervise(
         cmd.args(["--input-timeout-s", &format!("{input_timeout_s}")]);
         // A killed launcher: its nodes notice and stop in order.
         cmd.args(["--launcher-pid", &std::process::id().to_string()]);
+        if let Some((f, _)) = link {
+            cmd.arg("--link-auth").arg(f);
+        }
         if let Some(x) = &a.external {
             // Another program in that node's place takes no part in the start handshake.
             cmd.args(["--external", x]);
@@ -914,6 +958,13 @@ async fn supervise(
     Ok((outcome, wall, overruns))
 }
 
+/// A placed run's secrets: the launcher's credentials for the agents, and the run's link
+/// credentials (file, pair) that every node's Zenoh session presents and requires.
+struct RunAuth {
+    agents: Option<emslev_cosim::agent::Credentials>,
+    link: Option<(PathBuf, emslev_cosim::agent::Credentials)>,
+}
+
 /// The cause in a node's stderr line: `error: …` (argument errors) or a tracing line
 /// `… ERROR node: …`.
 fn error_of(l: &str) -> Option<String> {
@@ -1056,6 +1107,9 @@ fn node_command(a: &RunArgs, run_id: &str, bin: &str, name: &str) -> Vec<String>
         "--input-timeout-s".into(),
         format!("{}", (a.hang_timeout_s * 3.0).max(30.0)),
     ]);
+    if let Some(f) = &a.link_auth {
+        v.extend(["--link-auth".into(), f.display().to_string()]);
+    }
     v
 }
 

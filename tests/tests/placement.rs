@@ -319,6 +319,11 @@ fn a_controller_on_another_host_records_what_the_all_local_run_records() {
         );
     }
     assert!(pa["/plant/sensor"].len() >= 30_000);
+    // Started by hand without --link-auth: the launcher says the links are open.
+    assert!(
+        stderr.contains("the Zenoh links to host bench are not authenticated"),
+        "{stderr}"
+    );
     // The controller spoke Zenoh, the plant and the track iceoryx2 between them.
     assert!(
         stderr.contains("Zenoh session for the links to other hosts host=bench"),
@@ -593,6 +598,7 @@ fn an_agent_starts_only_nodes_and_only_for_an_authenticated_launcher() {
         wait: "sleep".into(),
         input_timeout_s: 30.0,
         no_lookahead: false,
+        link_auth: None,
     };
     let agents = [("bench".to_string(), endpoint.clone())];
     let t = std::time::Duration::from_secs(3);
@@ -639,6 +645,14 @@ fn an_agent_starts_only_nodes_and_only_for_an_authenticated_launcher() {
             .unwrap(),
             "wait",
         ),
+        (
+            serde_json::to_vec(&StartRequest {
+                link_auth: Some(format!("u:p $(touch {pwned})")),
+                ..request("controller")
+            })
+            .unwrap(),
+            "link_auth",
+        ),
     ] {
         let e = c.request_raw("bench", body, t).unwrap_err();
         assert!(e.contains("refused") && e.contains(want), "{want}: {e}");
@@ -654,6 +668,8 @@ fn an_agent_starts_only_nodes_and_only_for_an_authenticated_launcher() {
         err.contains("the agent on host bench started controller-node pid"),
         "{err}"
     );
+    // Every other host has an agent: the run's links carry a fresh credential.
+    assert!(!err.contains("not authenticated"), "{err}");
     harness::signal(agent.id() as i32, "TERM");
     let st = agent.wait().unwrap();
     assert!(st.success());

@@ -393,6 +393,7 @@ impl Backend for ZBackend {
             &super::zenoh::Endpoints {
                 listen: vec![format!("tcp/127.0.0.1:{}", free_port())],
                 connect: vec![self.hub.clone()],
+                link_auth: None,
             },
         )
         .inspect(|z| z.set_batching(self.batching))
@@ -436,6 +437,7 @@ fn zenoh_suite(batching: bool) {
         &super::zenoh::Endpoints {
             listen: vec![hub.clone()],
             connect: vec![],
+            link_auth: None,
         },
     )
     .unwrap();

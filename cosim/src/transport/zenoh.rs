@@ -39,6 +39,10 @@ pub struct Endpoints {
     pub listen: Vec<String>,
     /// Endpoints this session connects to.
     pub connect: Vec<String>,
+    /// The run's link credentials: a private file with one line `user:password`, presented
+    /// to every peer and required of every peer (Zenoh user/password authentication); `None`:
+    /// links are not authenticated.
+    pub link_auth: Option<std::path::PathBuf>,
 }
 
 fn err(what: &'static str, topic: &str, e: impl std::fmt::Display) -> TransportError {
@@ -89,6 +93,16 @@ pub fn config(e: &Endpoints) -> Result<zenoh::Config, TransportError> {
     // closes it, and the lockstep then fails on the gap — never silently).
     set(&mut c, "transport/link/tcp/so_sndbuf", "131072")?;
     set(&mut c, "transport/link/tcp/so_rcvbuf", "131072")?;
+    if let Some(f) = &e.link_auth {
+        let cr = crate::agent::read_credentials(f).map_err(|d| err("link credentials", "", d))?;
+        let path = f
+            .to_str()
+            .ok_or_else(|| err("link credentials", "", "not a UTF-8 path"))?;
+        let q = |x: &str| serde_json::to_string(x).unwrap_or_default();
+        set(&mut c, "transport/auth/usrpwd/user", &q(&cr.user))?;
+        set(&mut c, "transport/auth/usrpwd/password", &q(cr.password()))?;
+        set(&mut c, "transport/auth/usrpwd/dictionary_file", &q(path))?;
+    }
     Ok(c)
 }
 
