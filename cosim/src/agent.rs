@@ -821,6 +821,11 @@ impl AgentClient {
         v
     }
 
+    /// Whether the session still has a link to any agent (a lost link ends within the lease).
+    pub fn reachable(&self) -> bool {
+        self.session.info().peers_zid().wait().next().is_some()
+    }
+
     /// Ends the run for the agents: they stop its nodes still running.
     pub fn release(&mut self) {
         if let Some(t) = self.token.take() {

@@ -898,7 +898,8 @@ async fn supervise(
     if let Some(c) = agents.as_mut() {
         c.release();
         let until = now() + Duration::from_secs(7);
-        while remote.iter().any(|r| r.status.is_none()) && now() < until {
+        // (Not past a lost link: no report can come then.)
+        while remote.iter().any(|r| r.status.is_none()) && now() < until && c.reachable() {
             absorb(c, &mut remote);
             tokio::time::sleep(Duration::from_millis(50)).await;
         }

@@ -116,24 +116,30 @@ fn with_agent(placed: &str, agent: &str) -> String {
     p
 }
 
+/// `emslev args…` on the launcher's host, its stderr line by line.
+fn launch(hosts: Hosts, args: &[&str]) -> (std::process::Child, std::sync::mpsc::Receiver<String>) {
+    let mut launcher = command(hosts.lab, &bin("emslev"))
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let err = launcher.stderr.take().unwrap();
+    let (tx, lines) = std::sync::mpsc::channel::<String>();
+    std::thread::spawn(move || {
+        use std::io::BufRead;
+        for l in std::io::BufReader::new(err).lines().map_while(Result::ok) {
+            let _ = tx.send(l);
+        }
+    });
+    (launcher, lines)
+}
+
 impl PlacedRun {
     fn start(hosts: Hosts, placed: &str, id: &str, out: &str, extra: &[&str]) -> Self {
         let mut args = vec!["run", placed, "--run-id", id, "--out", out, "--json"];
         args.extend_from_slice(extra);
-        let mut launcher = command(hosts.lab, &bin("emslev"))
-            .args(&args)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let err = launcher.stderr.take().unwrap();
-        let (tx, lines) = std::sync::mpsc::channel::<String>();
-        std::thread::spawn(move || {
-            use std::io::BufRead;
-            for l in std::io::BufReader::new(err).lines().map_while(Result::ok) {
-                let _ = tx.send(l);
-            }
-        });
+        let (launcher, lines) = launch(hosts, &args);
         // "[launch] controller runs on host bench: start it there with" and the command line.
         let mut seen: Vec<String> = Vec::new();
         let line = loop {
@@ -181,22 +187,10 @@ impl PlacedRun {
         let log = dir.path("agent.log");
         let agent_child = start_agent(hosts.bench, agent, &users, &log);
         let placed = with_agent(placed, agent);
-        let mut launcher = command(hosts.lab, &bin("emslev"))
-            .args(["run", &placed, "--run-id", id, "--out", out, "--json"])
-            .args(["--credentials", &creds])
-            .args(extra)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let err = launcher.stderr.take().unwrap();
-        let (tx, lines) = std::sync::mpsc::channel::<String>();
-        std::thread::spawn(move || {
-            use std::io::BufRead;
-            for l in std::io::BufReader::new(err).lines().map_while(Result::ok) {
-                let _ = tx.send(l);
-            }
-        });
+        let mut args = vec!["run", &placed, "--run-id", id, "--out", out, "--json"];
+        args.extend_from_slice(&["--credentials", &creds]);
+        args.extend_from_slice(extra);
+        let (launcher, lines) = launch(hosts, &args);
         Self {
             launcher,
             controller: agent_child,
