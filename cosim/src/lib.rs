@@ -12,6 +12,8 @@ pub mod graph;
 pub mod guideway_blocks;
 pub mod handshake;
 pub mod latency;
+#[cfg(feature = "live")]
+pub mod live;
 pub mod log;
 pub mod msg;
 pub mod node;

@@ -78,6 +78,15 @@ pub enum NodeError {
         /// Error.
         source: crate::handshake::HandshakeError,
     },
+    /// The live view could not start.
+    #[cfg(feature = "live")]
+    #[error("{node}: {source}")]
+    Live {
+        /// Node.
+        node: String,
+        /// Error.
+        source: crate::live::LiveError,
+    },
     /// A block thread panicked (in-process runs).
     #[error("{node}: panicked")]
     Panicked {

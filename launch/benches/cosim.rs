@@ -108,6 +108,7 @@ fn inprocess(kind: &str, seconds: f64) -> f64 {
         emslev_cosim::codec::Encoding::Cdr,
         "bench",
         true,
+        None,
     )
     .unwrap();
     let _ = std::fs::remove_file(&out);

@@ -1,4 +1,5 @@
-//! `emslev replay`: summary, republish, recover, export, drive one node, re-simulate.
+//! `emslev replay`: summary, republish, serve (Foxglove), recover, export, drive one node,
+//! re-simulate.
 
 use crate::simulate::summary_text;
 use crate::{print, run, usage};
@@ -40,6 +41,31 @@ pub enum Replay {
         /// not yet taken are lost when the publisher goes away).
         #[arg(long, value_name = "S", default_value_t = 10.0)]
         linger_s: f64,
+    },
+    /// Serve a record to Foxglove over its WebSocket protocol with a timeline (play, pause,
+    /// speed, seek), so the app opens it from another machine without copying it
+    /// (Foxglove: Open connection → Foxglove WebSocket → ws://ADDR). Starts paused: press play.
+    /// Ctrl-C ends it.
+    Serve {
+        /// Recorded MCAP file.
+        mcap: PathBuf,
+        /// Address to listen on (a port alone: loopback; another address than loopback is
+        /// printed as a warning).
+        #[arg(default_value = emslev_cosim::live::DEFAULT_ADDR)]
+        addr: String,
+        /// Playback speed, a factor of simulated time per wall time, until the app sets one.
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+        /// Keep at most this many samples per channel per second of simulated time (events
+        /// all): a long record then fits in memory. Default: every message.
+        #[arg(long, value_name = "HZ")]
+        rate_hz: Option<f64>,
+        /// Start playing as soon as a client connects (default: paused until it plays).
+        #[arg(long)]
+        play: bool,
+        /// Start again from the beginning at the end.
+        #[arg(long = "loop")]
+        repeat: bool,
     },
     /// Rewrite a file cut short by a crash as a valid MCAP.
     Recover {
@@ -96,6 +122,14 @@ pub(crate) fn replay(what: Replay) -> Result<i32> {
         other => anyhow::Error::new(other),
     };
     match what {
+        Replay::Serve {
+            mcap,
+            addr,
+            speed,
+            rate_hz,
+            play,
+            repeat,
+        } => serve(&mcap, &addr, speed, rate_hz, play, repeat),
         Replay::Summary { mcap, json } => {
             let r = rp::summary(&mcap).map_err(read_err)?;
             let v = serde_json::to_value(&r)?;
@@ -226,7 +260,7 @@ pub(crate) fn replay(what: Replay) -> Result<i32> {
                 .and_then(|m| m.get("run_id"))
                 .cloned()
                 .unwrap_or_default();
-            run::run_inprocess(&s, &tmp, enc, &run_id, true)?;
+            run::run_inprocess(&s, &tmp, enc, &run_id, true, None)?;
             let again = emslev_cosim::log::Recording::read(&tmp)?;
             drop(dir);
             let c = rp::compare(&rec, &again);
@@ -241,5 +275,64 @@ pub(crate) fn replay(what: Replay) -> Result<i32> {
             })?;
             Ok(if c.identical { 0 } else { 1 })
         }
+    }
+}
+
+/// `emslev replay serve`.
+fn serve(
+    mcap: &std::path::Path,
+    addr: &str,
+    speed: f64,
+    rate_hz: Option<f64>,
+    play: bool,
+    repeat: bool,
+) -> Result<i32> {
+    use emslev_cosim::live::{self, LiveError};
+    let addr = live::parse_addr(addr).map_err(usage)?;
+    if !(speed.is_finite() && speed > 0.0) {
+        return Err(usage(format!("--speed {speed}: must be a positive number")));
+    }
+    if let Some(w) = live::exposure_warning(&addr) {
+        eprintln!("{w}");
+    }
+    let stop = emslev_cosim::transport::StopFlag::on_signals()?;
+    let o = live::ServeOptions {
+        addr,
+        rate_hz,
+        speed,
+        play,
+        repeat,
+    };
+    let r = live::serve_record(
+        mcap,
+        &o,
+        &mut |s| {
+            eprintln!(
+                "serving {} on ws://{}: {} messages on {} channels, t = {:.6} .. {:.6} s \
+                 (Foxglove: Open connection → Foxglove WebSocket; Ctrl-C ends)",
+                mcap.display(),
+                s.addr,
+                s.messages,
+                s.channels,
+                s.range.0 as f64 * 1e-9,
+                s.range.1 as f64 * 1e-9
+            );
+        },
+        &|| stop.is_set(),
+    );
+    match r {
+        Ok(()) => Ok(0),
+        Err(
+            e @ (LiveError::Address { .. }
+            | LiveError::Start { .. }
+            | LiveError::Rate(_)
+            | LiveError::Empty(_)
+            | LiveError::Log(
+                emslev_cosim::log::LogError::Io { .. }
+                | emslev_cosim::log::LogError::NotMcap { .. }
+                | emslev_cosim::log::LogError::TooLarge { .. },
+            )),
+        ) => Err(usage(e)),
+        Err(e) => Err(anyhow::Error::new(e)),
     }
 }

@@ -77,6 +77,58 @@ pub struct RunArgs {
     /// started by hand has unauthenticated links between hosts.
     #[arg(long, value_name = "FILE")]
     pub link_auth: Option<PathBuf>,
+    /// Serve the run live to Foxglove (its WebSocket protocol; Foxglove: Open connection →
+    /// Foxglove WebSocket → ws://ADDR): the record's topics, schemas and CDR encoding,
+    /// decimated to --live-rate-hz, simulated time as the clock. ADDR defaults to
+    /// 127.0.0.1:8765; another than loopback is printed as a warning. A slow or vanished
+    /// client never slows the run.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1,
+          default_missing_value = emslev_cosim::live::DEFAULT_ADDR)]
+    pub live: Option<String>,
+    /// Live view: samples per channel per second of simulated time (events all; the record
+    /// stays complete).
+    #[arg(long, default_value_t = emslev_cosim::live::DEFAULT_RATE_HZ, value_name = "HZ")]
+    pub live_rate_hz: f64,
+}
+
+/// The live-view options of `emslev run`, checked: a parsable address that can be listened
+/// on now (before any node starts), a positive rate; the warning for a non-loopback address
+/// printed.
+fn live_options(a: &RunArgs) -> Result<Option<emslev_cosim::live::LiveOptions>> {
+    use emslev_cosim::live;
+    let Some(text) = &a.live else {
+        return Ok(None);
+    };
+    let addr = live::parse_addr(text).map_err(|e| {
+        if std::path::Path::new(text).exists() {
+            usage(format!(
+                "--live {text}: that is a file, not an address: put --live after the scenario \
+                 or write --live={}",
+                live::DEFAULT_ADDR
+            ))
+        } else {
+            usage(format!("--live: {e}"))
+        }
+    })?;
+    live::check_rate(a.live_rate_hz).map_err(|e| usage(format!("--live-rate-hz: {e}")))?;
+    // Port 0 asks the recorder to pick one: nothing to check.
+    if addr.port() != 0 {
+        std::net::TcpListener::bind(addr).map_err(|e| {
+            usage(format!(
+                "--live {addr}: cannot listen there: {} (another live view or program has it; \
+                 pick another port, e.g. --live 127.0.0.1:{})",
+                emslev_cosim::log::io_text(&e),
+                addr.port().wrapping_add(1).max(1024)
+            ))
+        })?;
+    }
+    if let Some(w) = live::exposure_warning(&addr) {
+        errln!("[launch] {w}");
+    }
+    Ok(Some(live::LiveOptions {
+        addr,
+        rate_hz: a.live_rate_hz,
+    }))
 }
 
 /// Transport choice.
@@ -97,6 +149,7 @@ pub fn run_inprocess(
     encoding: Encoding,
     run_id: &str,
     lookahead: bool,
+    live: Option<emslev_cosim::live::LiveOptions>,
 ) -> Result<f64> {
     use emslev_cosim::node::{NodeError, NodeOptions, NodeReport};
     use emslev_cosim::runner::{run_node, standard_blocks, Clock};
@@ -116,6 +169,7 @@ pub fn run_inprocess(
         chunk_s: 0.1,
         run_id: run_id.to_string(),
         scenario_text: None,
+        live,
     };
     let start = now();
     let clock = Clock::of(s);
@@ -354,6 +408,7 @@ pub fn run(a: RunArgs) -> Result<i32> {
     }
     let scenario_file: Vec<&std::path::Path> = a.s.scenario.as_deref().into_iter().collect();
     emslev_cosim::outfile::check(&a.out, &scenario_file).map_err(usage)?;
+    let live = live_options(&a)?;
     if a.transport == TransportArg::Inproc {
         if a.external.is_some() {
             return Err(usage("--external needs --transport iceoryx2"));
@@ -361,7 +416,7 @@ pub fn run(a: RunArgs) -> Result<i32> {
         if a.realtime {
             return Err(usage("--realtime needs --transport iceoryx2"));
         }
-        let wall = run_inprocess(&s, &a.out, a.encoding, &run_id, !a.no_lookahead)?;
+        let wall = run_inprocess(&s, &a.out, a.encoding, &run_id, !a.no_lookahead, live)?;
         return report(&a, &s, &run_id, Outcome::Completed, wall, 0);
     }
     let _lock = lock_run_id(&run_id, Some(&a.out))?;
@@ -637,6 +692,13 @@ async fn supervise(
                 .args(["--encoding", a.encoding.message_encoding()]);
             if let Some(p) = &a.s.scenario {
                 cmd.arg("--attach").arg(p);
+            }
+            // Checked by live_options before anything started.
+            if let Some(l) = a.live.as_deref() {
+                cmd.arg("--live")
+                    .arg(l)
+                    .arg("--live-rate-hz")
+                    .arg(format!("{}", a.live_rate_hz));
             }
         }
         if Some(*code) == paced && a.realtime {
@@ -1103,6 +1165,14 @@ fn node_command(a: &RunArgs, run_id: &str, bin: &str, name: &str) -> Vec<String>
     } else {
         v.extend(["--out".into(), a.out.display().to_string()]);
         v.extend(["--encoding".into(), a.encoding.message_encoding().into()]);
+        if let Some(l) = &a.live {
+            v.extend([
+                "--live".into(),
+                l.clone(),
+                "--live-rate-hz".into(),
+                format!("{}", a.live_rate_hz),
+            ]);
+        }
     }
     v.extend([
         "--input-timeout-s".into(),

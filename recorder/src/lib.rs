@@ -44,6 +44,25 @@ pub struct RecorderOptions {
     pub run_id: String,
     /// The scenario file as given (attached verbatim), if any.
     pub scenario_text: Option<String>,
+    /// Also serve the channels live (Foxglove WebSocket), decimated.
+    pub live: Option<emslev_cosim::live::LiveOptions>,
+}
+
+/// Where the recorder's samples go: the record, every one; the live view, if any, what it
+/// takes of them.
+struct Out<W: std::io::Write + std::io::Seek> {
+    sink: McapSink<W>,
+    live: Option<emslev_cosim::live::LiveServer>,
+}
+
+impl<W: std::io::Write + std::io::Seek> Out<W> {
+    fn write(&mut self, i: usize, m: &AnyMsg) -> Result<(), NodeError> {
+        self.sink.write(i, m).map_err(log_err)?;
+        if let Some(l) = &mut self.live {
+            l.offer(i, m);
+        }
+        Ok(())
+    }
 }
 
 /// One recorded channel: its subscription and what arrived but is not written yet.
@@ -223,6 +242,30 @@ pub fn run<T: Transport>(
         sink.add_channel(&c.topic, c.kind).map_err(log_err)?;
     }
     header_records(&mut sink, s, g, ro)?;
+    let live = match &ro.live {
+        None => None,
+        Some(lo) => {
+            let l = emslev_cosim::live::LiveServer::start(
+                lo,
+                g.channels
+                    .iter()
+                    .map(|c| (c.topic.as_str(), c.kind, c.per_tick)),
+            )
+            .map_err(|source| NodeError::Live {
+                node: "recorder".into(),
+                source,
+            })?;
+            eprintln!(
+                "recorder: live view on ws://{} ({} channels, {} samples per channel per \
+                 simulated second; Foxglove: Open connection → Foxglove WebSocket)",
+                l.addr(),
+                g.channels.len(),
+                lo.rate_hz
+            );
+            Some(l)
+        }
+    };
+    let mut sink = Out { sink, live };
 
     let tick_ns = s.tick_ns();
     let stop = t.stop().clone();
@@ -258,7 +301,7 @@ pub fn run<T: Transport>(
                     RECORDER_NODE,
                     Header::new(next, tick_ns, false),
                     0,
-                    sink.written,
+                    sink.sink.written,
                 );
             }
             next += 1;
@@ -314,7 +357,7 @@ pub fn run<T: Transport>(
                 last_wait_report = waited;
                 let mut h = Header::new(next, tick_ns, false);
                 h.flags |= Header::WAITING;
-                report(&mut progress, RECORDER_NODE, h, 0, sink.written);
+                report(&mut progress, RECORDER_NODE, h, 0, sink.sink.written);
             }
             if waited > o.input_timeout.as_secs_f64() {
                 let waiting = ch
@@ -359,6 +402,7 @@ pub fn run<T: Transport>(
         drain_events(&mut ch, &mut sink)?;
     }
     let complete = outcome.is_ok();
+    let Out { mut sink, live } = sink;
     sink.metadata(
         "result",
         BTreeMap::from([
@@ -387,6 +431,10 @@ pub fn run<T: Transport>(
         0,
         written,
     );
+    // The live view ends with the run (its clients see the connection close).
+    if let Some(l) = live {
+        l.stop();
+    }
     let subs: Vec<&dyn Receive<AnyMsg>> = ch.iter().map(|c| c.sub.as_ref()).collect();
     await_producers_gone(&subs, &stop, LINGER_TIMEOUT);
     outcome.map(|_| NodeReport {
@@ -399,13 +447,13 @@ pub fn run<T: Transport>(
 /// Writes the samples of tick k that are there, in channel order, then its events.
 fn write_tick<W: std::io::Write + std::io::Seek>(
     ch: &mut [Chan],
-    sink: &mut McapSink<W>,
+    sink: &mut Out<W>,
     k: u64,
 ) -> Result<(), NodeError> {
     for (i, c) in ch.iter_mut().enumerate() {
         if c.per_tick && c.front_tick() == Some(k) {
             if let Some(m) = c.q.pop_front() {
-                sink.write(i, &m).map_err(log_err)?;
+                sink.write(i, &m)?;
             }
         }
     }
@@ -413,7 +461,7 @@ fn write_tick<W: std::io::Write + std::io::Seek>(
         if !c.per_tick {
             while c.front_tick().is_some_and(|t| t <= k) {
                 if let Some(m) = c.q.pop_front() {
-                    sink.write(i, &m).map_err(log_err)?;
+                    sink.write(i, &m)?;
                 }
             }
         }
@@ -423,12 +471,12 @@ fn write_tick<W: std::io::Write + std::io::Seek>(
 
 fn drain_events<W: std::io::Write + std::io::Seek>(
     ch: &mut [Chan],
-    sink: &mut McapSink<W>,
+    sink: &mut Out<W>,
 ) -> Result<(), NodeError> {
     for (i, c) in ch.iter_mut().enumerate() {
         if !c.per_tick {
             while let Some(m) = c.q.pop_front() {
-                sink.write(i, &m).map_err(log_err)?;
+                sink.write(i, &m)?;
             }
         }
     }

@@ -28,6 +28,14 @@ struct Cli {
     /// Simulated time per MCAP chunk [s]: a killed recorder loses at most this much.
     #[arg(long, default_value_t = 0.1)]
     chunk_s: f64,
+    /// Also serve the run live to Foxglove (WebSocket protocol) on this address: same topics,
+    /// schemas and encoding as the record, decimated to --live-rate-hz, simulated time as the
+    /// clock. A port alone means loopback; 0 picks a free port.
+    #[arg(long, value_name = "ADDR")]
+    live: Option<String>,
+    /// Live view: samples per channel per second of simulated time (the record stays complete).
+    #[arg(long, default_value_t = emslev_cosim::live::DEFAULT_RATE_HZ, value_name = "HZ")]
+    live_rate_hz: f64,
 }
 
 fn main() {
@@ -36,6 +44,28 @@ fn main() {
         eprintln!("error: --chunk-s = {}: must be positive", cli.chunk_s);
         std::process::exit(emslev_cosim::node::exit::USAGE);
     }
+    let live = match cli.live.as_deref().map(emslev_cosim::live::parse_addr) {
+        None => None,
+        Some(Err(e)) => {
+            eprintln!("error: --live: {e}");
+            std::process::exit(emslev_cosim::node::exit::USAGE);
+        }
+        Some(Ok(addr)) => {
+            if let Err(e) = emslev_cosim::live::check_rate(cli.live_rate_hz) {
+                eprintln!("error: --live-rate-hz: {e}");
+                std::process::exit(emslev_cosim::node::exit::USAGE);
+            }
+            // Started by `emslev run`, which has said it.
+            let warn = cli.node.launcher_pid.is_none();
+            if let Some(w) = emslev_cosim::live::exposure_warning(&addr).filter(|_| warn) {
+                eprintln!("recorder: {w}");
+            }
+            Some(emslev_cosim::live::LiveOptions {
+                addr,
+                rate_hz: cli.live_rate_hz,
+            })
+        }
+    };
     if let Err(e) = emslev_cosim::outfile::check(&cli.out, &[]) {
         eprintln!("error: {e}");
         std::process::exit(emslev_cosim::node::exit::USAGE);
@@ -63,6 +93,7 @@ fn main() {
         scenario_text: recorder::scenario_text(
             cli.attach.as_deref().or(cli.node.scenario.as_deref()),
         ),
+        live,
     };
     let code = emslev_cosim::node::node_main(None, &cli.node, recorder::Body(&ro));
     // A record left unfinished by an error (a full disk): what reached the disk is kept

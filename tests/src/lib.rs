@@ -1,6 +1,6 @@
-//! Test kit of the integration tests and the network benchmarks: two network namespaces
-//! joined by a veth pair ([`netns::Netns`]) and a TCP relay that delays every byte
-//! ([`relay::Relay`], this kernel has no `netem`).
+//! Test kit of the integration tests and the benchmarks: two network namespaces joined by a
+//! veth pair ([`netns::Netns`]), a TCP relay that delays every byte ([`relay::Relay`], this
+//! kernel has no `netem`), and a Foxglove WebSocket client under Node ([`live_client`]).
 #![allow(clippy::unwrap_used, clippy::disallowed_methods)] // test kit: a failure is a panic; relay timing is wall clock
 
 pub mod netns {
@@ -245,5 +245,121 @@ pub mod relay {
                 let _ = a.join();
             }
         }
+    }
+}
+
+pub mod live_client {
+    //! The Foxglove WebSocket client of the live-view tests and benchmarks: `tests/live/
+    //! client.mjs` on Foxglove's own npm packages (@foxglove/ws-protocol, @foxglove/rosmsg,
+    //! @foxglove/rosmsg2-serialization) under Node. Node and npm are installed with apt-get
+    //! when missing (as root), the npm packages (pinned in tests/live/package.json) into
+    //! `target/live-client`, once.
+    use std::path::{Path, PathBuf};
+    use std::process::{Child, Command, Stdio};
+
+    fn have(cmd: &str) -> bool {
+        Command::new(cmd)
+            .arg("--version")
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success())
+    }
+
+    fn run(cmd: &mut Command) {
+        let out = cmd.output().unwrap_or_else(|e| panic!("{cmd:?}: {e}"));
+        assert!(
+            out.status.success(),
+            "{cmd:?}: {}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+
+    /// The directory holding client.mjs and its node_modules, made if needed.
+    pub fn dir() -> PathBuf {
+        static DIR: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+        DIR.get_or_init(install).clone()
+    }
+
+    fn install() -> PathBuf {
+        if !(have("node") && have("npm")) {
+            assert!(
+                nix::unistd::geteuid().is_root(),
+                "the live-view tests need Node and npm (apt-get install nodejs npm)"
+            );
+            run(Command::new("apt-get").args(["update", "-qq"]));
+            run(Command::new("apt-get")
+                .args([
+                    "install",
+                    "-y",
+                    "-qq",
+                    "--no-install-recommends",
+                    "nodejs",
+                    "npm",
+                ])
+                .env("DEBIAN_FRONTEND", "noninteractive"));
+        }
+        let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("live");
+        let target = Path::new(env!("CARGO_MANIFEST_DIR")).join("../target");
+        let dst = target.join("live-client");
+        let pkg = std::fs::read(src.join("package.json")).unwrap();
+        let fresh = std::fs::read(dst.join("package.json")).is_ok_and(|p| p == pkg)
+            && dst.join("node_modules/@foxglove/ws-protocol").exists();
+        if !fresh {
+            // Made aside and renamed: two test processes never see a half-made one.
+            let tmp = target.join(format!("live-client.{}", std::process::id()));
+            let _ = std::fs::remove_dir_all(&tmp);
+            std::fs::create_dir_all(&tmp).unwrap();
+            std::fs::write(tmp.join("package.json"), &pkg).unwrap();
+            run(Command::new("npm")
+                .args(["install", "--no-audit", "--no-fund", "--loglevel=error"])
+                .current_dir(&tmp));
+            let _ = std::fs::remove_dir_all(&dst);
+            if std::fs::rename(&tmp, &dst).is_err() {
+                let _ = std::fs::remove_dir_all(&tmp);
+            }
+        }
+        // The script itself is always the workspace's.
+        let script = std::fs::read(src.join("client.mjs")).unwrap();
+        let tmp = dst.join(format!("client.mjs.{}", std::process::id()));
+        std::fs::write(&tmp, script).unwrap();
+        std::fs::rename(&tmp, dst.join("client.mjs")).unwrap();
+        dst
+    }
+
+    /// Starts the client on `url` writing its JSON lines to `out`, with more arguments.
+    pub fn spawn(url: &str, out: &Path, args: &[&str]) -> Child {
+        let d = dir();
+        Command::new("node")
+            .arg(d.join("client.mjs"))
+            .arg(url)
+            .arg("--out")
+            .arg(out)
+            .args(args)
+            .current_dir(&d)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("start node")
+    }
+
+    /// The client's JSON lines.
+    pub fn lines(out: &Path) -> Vec<serde_json::Value> {
+        std::fs::read_to_string(out)
+            .unwrap_or_default()
+            .lines()
+            .filter_map(|l| serde_json::from_str(l).ok())
+            .collect()
+    }
+
+    /// A free port on loopback (bound and released: the caller binds it next).
+    pub fn free_port() -> u16 {
+        std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port()
     }
 }

@@ -143,6 +143,7 @@ fn threads<T: Transport>(
         chunk_s: 0.1,
         run_id: "graph-test".into(),
         scenario_text: None,
+        live: None,
     };
     let o = NodeOptions::default();
     let clock = Clock::of(s);
