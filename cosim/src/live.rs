@@ -27,6 +27,12 @@ pub const DEFAULT_ADDR: &str = "127.0.0.1:8765";
 /// Samples per channel per second of simulated time, by default.
 pub const DEFAULT_RATE_HZ: f64 = 1000.0;
 
+/// Wall time between two hand-overs of the live samples to the server (a display refreshes at
+/// 60 Hz at most).
+const FLUSH: Duration = Duration::from_millis(20);
+/// … or after this many samples, well inside a client's queue.
+const FLUSH_MESSAGES: usize = 1024;
+
 /// Per-client message queue of the server (messages; the oldest are dropped when full).
 const BACKLOG: usize = 4096;
 /// The same for a served record (a client that seeks takes a burst).
@@ -205,8 +211,11 @@ struct LiveChan {
 pub struct LiveServer {
     chans: Vec<LiveChan>,
     period_ns: u64,
-    next_clock: u64,
+    /// Encoded samples not yet handed to the server: (channel, time, end in `buf`).
+    pending: Vec<(usize, u64, usize)>,
     buf: Vec<u8>,
+    scratch: Vec<u8>,
+    last_flush: std::time::Instant,
     handle: Option<foxglove::WebSocketServerHandle>,
     addr: SocketAddr,
     sent: u64,
@@ -253,8 +262,10 @@ impl LiveServer {
         Ok(Self {
             chans,
             period_ns: ((1e9 / o.rate_hz).round() as u64).max(1),
-            next_clock: 0,
-            buf: Vec::with_capacity(256),
+            pending: Vec::with_capacity(1024),
+            buf: Vec::with_capacity(64 * 1024),
+            scratch: Vec::with_capacity(256),
+            last_flush: now(),
             handle: Some(handle),
             addr,
             sent: 0,
@@ -297,15 +308,37 @@ impl LiveServer {
         if !c.ch.has_sinks() {
             return;
         }
-        encode_any(Encoding::Cdr, m, &mut self.buf);
-        c.ch.log_with_meta(&self.buf, PartialMetadata::with_log_time(t));
-        self.sent += 1;
-        if t >= self.next_clock {
-            self.next_clock = t.saturating_add(self.period_ns);
-            if let Some(h) = &self.handle {
-                h.broadcast_time(t);
-            }
+        // Encoded into one buffer and handed over in bursts (FLUSH of wall time): the server's
+        // thread then wakes once per burst, not once per sample, and leaves the cores to the
+        // lockstep nodes.
+        let start = self.buf.len();
+        let mut one = std::mem::take(&mut self.scratch);
+        encode_any(Encoding::Cdr, m, &mut one);
+        self.buf.extend_from_slice(&one);
+        self.scratch = one;
+        self.pending.push((i, t, start));
+        if self.pending.len() >= FLUSH_MESSAGES || now().duration_since(self.last_flush) >= FLUSH {
+            self.flush();
         }
+    }
+
+    /// Hands the pending samples to the server, then the clock (the latest time).
+    fn flush(&mut self) {
+        self.last_flush = now();
+        let mut latest = None;
+        for (k, &(i, t, start)) in self.pending.iter().enumerate() {
+            let end = self.pending.get(k + 1).map_or(self.buf.len(), |p| p.2);
+            self.chans[i]
+                .ch
+                .log_with_meta(&self.buf[start..end], PartialMetadata::with_log_time(t));
+            self.sent += 1;
+            latest = latest.max(Some(t));
+        }
+        if let (Some(t), Some(h)) = (latest, &self.handle) {
+            h.broadcast_time(t);
+        }
+        self.pending.clear();
+        self.buf.clear();
     }
 
     /// Stops the server (clients see the connection close).
@@ -314,6 +347,9 @@ impl LiveServer {
     }
 
     fn shutdown(&mut self) {
+        if self.handle.is_some() {
+            self.flush();
+        }
         if let (Some(h), Some(rt)) = (self.handle.take(), self.rt.as_ref()) {
             let s = h.stop();
             let _ =

@@ -215,7 +215,8 @@ pub mod exit {
     pub const STOPPED: i32 = 3;
 }
 
-/// Sets up logging to stderr (`EMSLEV_LOG` filter, default info).
+/// Sets up logging to stderr (`EMSLEV_LOG` filter, default info; the Foxglove SDK's own
+/// per-client lines at warn).
 pub fn init_logs() {
     let _ = tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
@@ -223,7 +224,7 @@ pub fn init_logs() {
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_env("EMSLEV_LOG")
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,foxglove=warn")),
         )
         .try_init();
 }

@@ -48,7 +48,7 @@ fn scenario(kind: &str, seconds: f64) -> (Scenario, Vec<String>) {
 
 /// Starts the node processes by hand (like a user in four shells) and times them.
 fn processes(kind: &str, seconds: f64, recorder: bool, wait: &str) -> f64 {
-    processes_with(kind, seconds, recorder, wait, &[], &[])
+    processes_with(kind, seconds, recorder, wait, &[], &[], &[])
 }
 
 /// The same with extra scenario overrides and node arguments.
@@ -59,6 +59,7 @@ fn processes_with(
     wait: &str,
     extra_sets: &[&str],
     node_args: &[&str],
+    recorder_args: &[&str],
 ) -> f64 {
     let (s, mut sets) = scenario(kind, seconds);
     sets.extend(extra_sets.iter().map(|x| x.to_string()));
@@ -84,7 +85,7 @@ fn processes_with(
             c.arg("--no-recorder");
         }
         if n == "recorder" {
-            c.arg("--out").arg(&out);
+            c.arg("--out").arg(&out).args(recorder_args);
         } else {
             c.args(node_args);
         }
@@ -399,6 +400,10 @@ fn main() {
         placed_section();
         return;
     }
+    if args.iter().any(|a| a == "--live-only") {
+        live_section();
+        return;
+    }
     if args.iter().any(|a| a == "--zenoh-only") {
         let (med, p99) = zroundtrip();
         println!("zenoh (TCP, loopback) median {med:>7.1} µs   p99 {p99:>7.1} µs");
@@ -430,9 +435,10 @@ fn main() {
                 "initial.gap_m=0.015".into(),
             ];
             let set: Vec<&str> = set.iter().map(String::as_str).collect();
-            let with = best(&|| processes_with(kind, 5.0, true, "yield:200", &set, &[]));
-            let without =
-                best(&|| processes_with(kind, 5.0, true, "yield:200", &set, &["--no-lookahead"]));
+            let with = best(&|| processes_with(kind, 5.0, true, "yield:200", &set, &[], &[]));
+            let without = best(&|| {
+                processes_with(kind, 5.0, true, "yield:200", &set, &["--no-lookahead"], &[])
+            });
             println!(
                 "{kind:<8} d = {d:>3} ticks   lookahead {with:>9.0}   plain lockstep {without:>9.0}   ratio {:.2}",
                 with / without
@@ -440,6 +446,55 @@ fn main() {
         }
     }
     placed_section();
+    live_section();
+}
+
+/// The coupled 4-process run with the recorder, without and with the live view (issue 12):
+/// no client, a Foxglove client reading every channel (Foxglove's npm client under Node, the
+/// tests' client), a client that stops reading after 50 messages; at the default 1 000 samples
+/// per channel and simulated second, and with every sample offered (100 000 Hz).
+fn live_section() {
+    use emslev_tests::live_client;
+    println!("\n## live view: coupled, iceoryx2 nodes + recorder, 5 s simulated (best of 3)");
+    let best = |f: &dyn Fn() -> f64| (0..3).map(|_| f()).fold(0.0, f64::max);
+    let off = best(&|| processes("coupled", 5.0, true, "yield:200"));
+    println!("without --live                              {off:>9.0} ticks/s");
+    let topics = "/plant/state,/plant/sensor,/track/deflection,/plant/force,/controller/voltage";
+    for rate in ["1000", "100000"] {
+        for (what, client) in [
+            ("no client", None),
+            ("a client reading", Some(vec!["--quiet"])),
+            (
+                "a client stalled after 50",
+                Some(vec!["--quiet", "--stall-after", "50"]),
+            ),
+        ] {
+            let r = best(&|| {
+                let port = live_client::free_port();
+                let addr = format!("127.0.0.1:{port}");
+                let out = std::env::temp_dir().join(format!("bench-live-{port}.jsonl"));
+                let mut c = client.as_ref().map(|a| {
+                    let mut args = vec!["--topics", topics, "--timeout-s", "120"];
+                    args.extend_from_slice(a);
+                    live_client::spawn(&format!("ws://{addr}"), &out, &args)
+                });
+                // The client connects first (it retries until the server listens).
+                std::thread::sleep(Duration::from_millis(300));
+                let rate_arg = ["--live", &addr, "--live-rate-hz", rate];
+                let r = processes_with("coupled", 5.0, true, "yield:200", &[], &[], &rate_arg);
+                if let Some(c) = c.as_mut() {
+                    let _ = c.kill();
+                    let _ = c.wait();
+                }
+                let _ = std::fs::remove_file(&out);
+                r
+            });
+            println!(
+                "--live-rate-hz {rate:>6}, {what:<26} {r:>9.0} ticks/s   {:.2}× without",
+                r / off
+            );
+        }
+    }
 }
 
 /// The controller placed on another "host" (`[placement]`, its links over Zenoh with
@@ -466,8 +521,10 @@ fn placed_section() {
                 "placement.launcher=lab",
                 placement.as_str(),
             ];
-            let local = best(&|| processes_with(kind, 0.5, true, "yield:200", &local_set, &[]));
-            let placed = best(&|| processes_with(kind, 0.5, true, "yield:200", &placed_set, &[]));
+            let local =
+                best(&|| processes_with(kind, 0.5, true, "yield:200", &local_set, &[], &[]));
+            let placed =
+                best(&|| processes_with(kind, 0.5, true, "yield:200", &placed_set, &[], &[]));
             let placed_plain = best(&|| {
                 processes_with(
                     kind,
@@ -476,6 +533,7 @@ fn placed_section() {
                     "yield:200",
                     &placed_set,
                     &["--no-lookahead"],
+                    &[],
                 )
             });
             println!(
@@ -496,8 +554,9 @@ fn placed_section() {
             "placement.launcher=lab",
             placement.as_str(),
         ];
-        let local = best(&|| processes_with("rigid", 0.5, true, "yield:200", &local_set, &[]));
-        let placed = best(&|| processes_with("rigid", 0.5, true, "yield:200", &placed_set, &[]));
+        let local = best(&|| processes_with("rigid", 0.5, true, "yield:200", &local_set, &[], &[]));
+        let placed =
+            best(&|| processes_with("rigid", 0.5, true, "yield:200", &placed_set, &[], &[]));
         let plain = best(&|| {
             processes_with(
                 "rigid",
@@ -506,6 +565,7 @@ fn placed_section() {
                 "yield:200",
                 &placed_set,
                 &["--no-lookahead"],
+                &[],
             )
         });
         println!(

@@ -427,3 +427,72 @@ fn bad_live_options_are_refused_before_anything_starts() {
     assert_eq!(o.status.code(), Some(2));
     drop(taken);
 }
+
+#[test]
+fn the_foxglove_layout_plots_fields_that_the_bundled_graphs_publish() {
+    use emslev_cosim::graph::Graph;
+    use emslev_cosim::msg::KindVisitor;
+    struct Names;
+    impl KindVisitor for Names {
+        type Out = Vec<&'static str>;
+        fn visit<M: Message>(self) -> Self::Out {
+            M::FIELDS.iter().map(|f| f.name).collect()
+        }
+    }
+    let mut known = std::collections::BTreeSet::new();
+    for sc in [
+        "ch6-pd.toml",
+        "ch8-coupled.toml",
+        "guideway-simply-supported.toml",
+    ] {
+        let s = emslev_cosim::Scenario::load(Some(Path::new(&scenario(sc))), &[]).unwrap();
+        for c in Graph::of(&s).unwrap().channels {
+            for f in c.kind.visit(Names) {
+                known.insert(format!("{}.{f}", c.topic));
+            }
+            known.insert(c.topic.clone());
+        }
+    }
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/foxglove-layout.json");
+    let v: J = serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
+    let mut n = 0;
+    for (id, c) in v["configById"].as_object().unwrap() {
+        let mut paths: Vec<&str> = c["paths"]
+            .as_array()
+            .map(|a| a.iter().map(|p| p["value"].as_str().unwrap()).collect())
+            .unwrap_or_default();
+        paths.extend(c["xAxisPath"]["value"].as_str());
+        paths.extend(c["topicPath"].as_str());
+        assert!(!paths.is_empty(), "{id} shows nothing");
+        for p in paths {
+            assert!(
+                known.contains(p),
+                "{id}: {p} is published by no bundled scenario"
+            );
+            n += 1;
+        }
+    }
+    assert!(n >= 20, "{n} paths");
+    // Every panel the layout tree names is configured, and every configured one is placed.
+    fn leaves<'a>(t: &'a J, out: &mut Vec<&'a str>) {
+        match t {
+            J::String(s) => out.push(s),
+            J::Object(o) => {
+                leaves(&o["first"], out);
+                leaves(&o["second"], out);
+            }
+            _ => panic!("layout node {t}"),
+        }
+    }
+    let mut placed = Vec::new();
+    leaves(&v["layout"], &mut placed);
+    placed.sort();
+    let mut ids: Vec<&str> = v["configById"]
+        .as_object()
+        .unwrap()
+        .keys()
+        .map(String::as_str)
+        .collect();
+    ids.sort();
+    assert_eq!(placed, ids);
+}
