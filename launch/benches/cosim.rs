@@ -6,6 +6,8 @@
 //! makes two network namespaces): the Zenoh round trip across a veth pair and a controller
 //! placed in the other namespace behind an agent, with and without 100 µs added each way.
 //!
+//! `-- --rates-only`: the ticks-per-second table alone; `-- --live-only`: the live view's.
+//!
 //! `cargo build --release --workspace && cargo bench -p emslev --bench cosim`
 #![allow(clippy::disallowed_methods, clippy::unwrap_used)] // a benchmark reads the wall clock
 
@@ -400,6 +402,11 @@ fn main() {
         placed_section();
         return;
     }
+    if args.iter().any(|a| a == "--rates-only") {
+        emslev_cosim::transport::iox::quiet_logs();
+        rates_section();
+        return;
+    }
     if args.iter().any(|a| a == "--live-only") {
         live_section();
         return;
@@ -417,15 +424,7 @@ fn main() {
     }
     let (med, p99) = zroundtrip();
     println!("zenoh (TCP, loopback, yield:200) median {med:>7.1} µs   p99 {p99:>7.1} µs");
-    println!("\n## ticks per second (10 µs tick, 5 s simulated = 500 001 ticks; best of 3)");
-    for kind in ["rigid", "coupled"] {
-        let best = |f: &dyn Fn() -> f64| (0..3).map(|_| f()).fold(0.0, f64::max);
-        let a = best(&|| inprocess(kind, 5.0));
-        let b = best(&|| processes(kind, 5.0, false, "yield:200"));
-        let c = best(&|| processes(kind, 5.0, true, "yield:200"));
-        let d = best(&|| processes(kind, 5.0, true, "sleep"));
-        println!("{kind:<8} in-process {a:>9.0}   iceoryx2 nodes {b:>9.0}   + recorder {c:>9.0}   + recorder, wait=sleep {d:>9.0}");
-    }
+    rates_section();
     println!("\n## lookahead: iceoryx2 nodes + recorder, delay d on the actuator link (the loop held at its equilibrium, so every run lasts 5 s simulated; best of 3)");
     for kind in ["rigid", "coupled"] {
         let best = |f: &dyn Fn() -> f64| (0..3).map(|_| f()).fold(0.0, f64::max);
@@ -447,6 +446,19 @@ fn main() {
     }
     placed_section();
     live_section();
+}
+
+/// Ticks per second of each runner, rigid and coupled (issue 7's table).
+fn rates_section() {
+    println!("\n## ticks per second (10 µs tick, 5 s simulated = 500 001 ticks; best of 3)");
+    for kind in ["rigid", "coupled"] {
+        let best = |f: &dyn Fn() -> f64| (0..3).map(|_| f()).fold(0.0, f64::max);
+        let a = best(&|| inprocess(kind, 5.0));
+        let b = best(&|| processes(kind, 5.0, false, "yield:200"));
+        let c = best(&|| processes(kind, 5.0, true, "yield:200"));
+        let d = best(&|| processes(kind, 5.0, true, "sleep"));
+        println!("{kind:<8} in-process {a:>9.0}   iceoryx2 nodes {b:>9.0}   + recorder {c:>9.0}   + recorder, wait=sleep {d:>9.0}");
+    }
 }
 
 /// The coupled 4-process run with the recorder, without and with the live view (issue 12):
