@@ -33,6 +33,9 @@ const FLUSH: Duration = Duration::from_millis(20);
 /// … or after this many samples, well inside a client's queue.
 const FLUSH_MESSAGES: usize = 1024;
 
+/// How long a stopping live view waits for connected clients to take the last burst.
+const LINGER: Duration = Duration::from_millis(300);
+
 /// Per-client message queue of the server (messages; the oldest are dropped when full).
 const BACKLOG: usize = 4096;
 /// The same for a served record (a client that seeks takes a burst).
@@ -349,6 +352,11 @@ impl LiveServer {
     fn shutdown(&mut self) {
         if self.handle.is_some() {
             self.flush();
+            // A stopping server drops what its clients' queues still hold: a connected client
+            // gets a moment to take the last burst (the run's FINAL samples) first.
+            if self.clients() > 0 {
+                std::thread::sleep(LINGER);
+            }
         }
         if let (Some(h), Some(rt)) = (self.handle.take(), self.rt.as_ref()) {
             let s = h.stop();

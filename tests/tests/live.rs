@@ -176,6 +176,20 @@ fn advertised<'a>(lines: &'a [J], topic: &str) -> &'a J {
         .unwrap_or_else(|| panic!("{topic} not advertised"))
 }
 
+/// The server's capabilities as the client read them.
+fn capabilities(lines: &[J]) -> Vec<String> {
+    let i = lines
+        .iter()
+        .find(|l| l["kind"] == "serverInfo")
+        .expect("a serverInfo");
+    i["capabilities"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c.as_str().unwrap().to_string())
+        .collect()
+}
+
 /// The channel as the record has it: schema name, CDR, ros2msg.
 fn check_advertised(lines: &[J], rec: &Recording) {
     for (topic, c) in &rec.channels {
@@ -199,6 +213,8 @@ fn a_foxglove_client_sees_the_thesis_run_live_with_the_records_values_and_simula
         &[],
     );
     check_advertised(&lines, &rec);
+    // The server says it sends a clock (simulated time, checked below), and no timeline.
+    assert_eq!(capabilities(&lines), ["time"]);
     check_topic::<PlantStateMsg>(&lines, &rec, "/plant/state", 100, 10_000);
     check_topic::<VoltageMsg>(&lines, &rec, "/controller/voltage", 100, 10_000);
     check_clock(&lines, 3_000_000_000, 10_000);
@@ -313,6 +329,11 @@ fn replay_serve_plays_every_message_in_order_and_seeks_to_the_asked_time() {
     assert!(err.contains(&format!("on ws://{addr}")), "{err}");
     let lines = live_client::lines(Path::new(&got));
     check_advertised(&lines, &rec);
+    let caps = capabilities(&lines);
+    assert!(
+        caps.contains(&"playbackControl".to_string()) && caps.contains(&"time".to_string()),
+        "{caps:?}"
+    );
     let states: Vec<&J> = lines.iter().filter(|l| l["kind"] == "state").collect();
     // Paused until asked to play; Ended at the record's end; the seek answered where asked.
     assert_eq!(states[0]["status"], 1, "{states:?}");
