@@ -81,7 +81,8 @@ pub struct RunArgs {
     /// Foxglove WebSocket → ws://ADDR): the record's topics, schemas and CDR encoding,
     /// decimated to --live-rate-hz, simulated time as the clock. ADDR defaults to
     /// 127.0.0.1:8765; another than loopback is printed as a warning. A slow or vanished
-    /// client never slows the run.
+    /// client never holds the run back (a client on the same host takes CPU from it:
+    /// BENCHMARKS.md).
     #[arg(long, value_name = "ADDR", num_args = 0..=1,
           default_missing_value = emslev_cosim::live::DEFAULT_ADDR)]
     pub live: Option<String>,
