@@ -11,7 +11,7 @@
 
 use crate::codec::{encode_any, Encoding};
 use crate::log::{LogError, Recording};
-use crate::msg::{AnyMsg, KindVisitor, Message, MsgKind, Stamped};
+use crate::msg::{AnyMsg, MsgKind, Stamped};
 use foxglove::websocket::{
     Capability, PlaybackCommand, PlaybackControlRequest, PlaybackState, PlaybackStatus,
     ServerListener,
@@ -125,14 +125,7 @@ pub fn check_rate(rate_hz: f64) -> Result<(), LiveError> {
 
 /// The Foxglove channel of a topic of `kind`, as in the record (CDR, `ros2msg`).
 fn channel(ctx: &Arc<Context>, topic: &str, kind: MsgKind) -> Result<Arc<RawChannel>, String> {
-    struct S;
-    impl KindVisitor for S {
-        type Out = (&'static str, &'static str);
-        fn visit<M: Message>(self) -> Self::Out {
-            (M::SCHEMA, M::ROS2MSG)
-        }
-    }
-    let (name, text) = kind.visit(S);
+    let (name, text) = (kind.schema(), kind.ros2msg());
     raw_channel(
         ctx,
         topic,

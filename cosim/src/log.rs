@@ -3,7 +3,7 @@
 //! named as the topic; chunks zstd-compressed and sized to a span of simulated time.
 
 use crate::codec::{self, Encoding};
-use crate::msg::{names, AnyMsg, DeflectionMsg, KindVisitor, Message, MsgKind, PlantStateMsg};
+use crate::msg::{names, AnyMsg, DeflectionMsg, Message, MsgKind, PlantStateMsg};
 use std::borrow::Cow;
 use std::collections::{BTreeMap, HashMap};
 use std::io::{Seek, Write};
@@ -207,14 +207,7 @@ impl<W: Write + Seek> McapSink<W> {
     /// Declares a channel for messages of `kind` on `topic`; returns its index for
     /// [`McapSink::write`].
     pub fn add_channel(&mut self, topic: &str, kind: MsgKind) -> Result<usize, LogError> {
-        struct Schema;
-        impl KindVisitor for Schema {
-            type Out = (&'static str, &'static str);
-            fn visit<M: Message>(self) -> Self::Out {
-                (M::SCHEMA, M::ROS2MSG)
-            }
-        }
-        let (schema, ros2msg) = kind.visit(Schema);
+        let (schema, ros2msg) = (kind.schema(), kind.ros2msg());
         let schema_data: &[u8] = match self.enc {
             Encoding::Cdr => ros2msg.as_bytes(),
             Encoding::Bincode => b"",

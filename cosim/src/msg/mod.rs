@@ -297,6 +297,13 @@ macro_rules! messages {
                 }
             }
 
+            /// Its `ros2msg` schema text ([`Message::ROS2MSG`]).
+            pub fn ros2msg(self) -> &'static str {
+                match self {
+                    $( MsgKind::$name => <$name as Message>::ROS2MSG, )*
+                }
+            }
+
             /// The kind of a schema name (record channels).
             pub fn from_schema(s: &str) -> Option<Self> {
                 Self::ALL.iter().copied().find(|k| k.schema() == s)
