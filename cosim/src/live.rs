@@ -477,43 +477,30 @@ pub fn serve_record(
     let mut topics: Vec<String> = Vec::new();
     let mut due: Vec<u64> = Vec::new();
     let mut msgs: Vec<Msg> = Vec::new();
-    let held = std::cell::Cell::new(0usize);
-    let budget = crate::log::memory_budget();
-    let rec = Recording::scan_until(
-        path,
-        &mut |c, t, d| {
-            let i = match topics.iter().position(|x| x == c.topic) {
-                Some(i) => i,
-                None => {
-                    topics.push(c.topic.to_string());
-                    due.push(0);
-                    topics.len() - 1
-                }
-            };
-            // Events (emslev's /events) pass whatever the rate.
-            let every = c.topic.ends_with("events");
-            if let Some(p) = period.filter(|_| !every) {
-                if t < due[i] {
-                    return;
-                }
-                due[i] = (t / p + 1) * p;
+    let rec = Recording::scan_bounded(path, &mut |c, t, d| {
+        let i = match topics.iter().position(|x| x == c.topic) {
+            Some(i) => i,
+            None => {
+                topics.push(c.topic.to_string());
+                due.push(0);
+                topics.len() - 1
             }
-            held.set(held.get() + d.len() + 48);
-            msgs.push(Msg {
-                t,
-                chan: i,
-                data: d.to_vec(),
-            });
-        },
-        &|| held.get() > budget,
-    )?;
-    if held.get() > budget {
-        return Err(LogError::TooLarge {
-            path: path.display().to_string(),
-            budget_mb: budget >> 20,
+        };
+        // Events (emslev's /events) pass whatever the rate.
+        let every = c.topic.ends_with("events");
+        if let Some(p) = period.filter(|_| !every) {
+            if t < due[i] {
+                return 0;
+            }
+            due[i] = (t / p + 1) * p;
         }
-        .into());
-    }
+        msgs.push(Msg {
+            t,
+            chan: i,
+            data: d.to_vec(),
+        });
+        d.len() + 48
+    })?;
     // Time order, file order among equal times (a record's chunks are in time order already).
     msgs.sort_by_key(|m| m.t);
     let (Some(first), Some(last)) = (msgs.first(), msgs.last()) else {

@@ -562,17 +562,28 @@ impl Recording {
     /// ([`memory_budget`]): a larger record is [`LogError::TooLarge`], read no further,
     /// instead of a process the kernel kills.
     pub fn read_topics(path: &Path, keep: Option<&[&str]>) -> Result<Self, LogError> {
+        Self::scan_bounded(path, &mut |c, t, d| {
+            if keep.is_none_or(|k| k.contains(&c.topic)) {
+                c.data.messages.push((t, d.to_vec()));
+                // The payload, its Vec and the (time, Vec) slot.
+                d.len() + 40
+            } else {
+                0
+            }
+        })
+    }
+
+    /// [`Recording::scan`] for a caller that keeps what `on_message` returns the size of:
+    /// once that passes [`memory_budget`] the read stops and is [`LogError::TooLarge`].
+    pub fn scan_bounded(
+        path: &Path,
+        on_message: &mut dyn FnMut(MessageChannel<'_>, u64, &[u8]) -> usize,
+    ) -> Result<Self, LogError> {
         let budget = memory_budget();
         let held = std::cell::Cell::new(0usize);
         let r = Self::scan_until(
             path,
-            &mut |c, t, d| {
-                if keep.is_none_or(|k| k.contains(&c.topic)) {
-                    c.data.messages.push((t, d.to_vec()));
-                    // The payload, its Vec and the (time, Vec) slot.
-                    held.set(held.get() + d.len() + 40);
-                }
-            },
+            &mut |c, t, d| held.set(held.get() + on_message(c, t, d)),
             &|| held.get() > budget,
         )?;
         if held.get() > budget {
