@@ -29,6 +29,12 @@ use std::time::Duration;
 /// Fewer ticks than this written in one round: the recorder has caught up and pauses.
 const BATCH_TICKS: u64 = 256;
 
+/// Ticks written between two `sched_yield`s of a catching-up recorder. The kernel here does
+/// not preempt (`PREEMPT_NONE`, 250 Hz): a recorder writing a backlog of thousands of ticks
+/// holds its core for milliseconds, and a lockstep node that yielded to it waits that long.
+/// 32 ticks are ~0.1 ms of writing.
+const YIELD_EVERY_TICKS: u64 = 32;
+
 /// Recorder settings.
 #[derive(Debug, Clone)]
 pub struct RecorderOptions {
@@ -305,6 +311,9 @@ pub fn run<T: Transport>(
                 );
             }
             next += 1;
+            if next.is_multiple_of(YIELD_EVERY_TICKS) {
+                std::thread::yield_now();
+            }
         }
         if let Err(e) = check_order(&ch, g, next) {
             outcome = Err(tx(next)(e));

@@ -6,6 +6,7 @@ use super::{Publish, Receive, StopFlag, Transport, TransportError, WaitStrategy,
 use crate::msg::{Message, Topic};
 use std::any::Any;
 use std::collections::{HashMap, VecDeque};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::time::Duration;
 
@@ -13,6 +14,11 @@ struct Chan<M> {
     q: Mutex<VecDeque<M>>,
     data: Condvar,
     space: Condvar,
+    /// Threads waiting on `data` / `space`, counted under `q`'s lock: a push or pop notifies
+    /// only when someone waits (a condition variable's notify is a futex syscall even when
+    /// no one does — two per message, most of the in-process run's cost before).
+    data_waiters: AtomicUsize,
+    space_waiters: AtomicUsize,
     cap: usize,
     lossless: bool,
     /// Set when the subscriber goes away: a publisher no longer waits for it (as iceoryx2
@@ -23,7 +29,10 @@ struct Chan<M> {
 struct Subs<M> {
     name: String,
     subs: Mutex<Vec<Arc<Chan<M>>>>,
-    publishers: std::sync::atomic::AtomicUsize,
+    /// Bumped under `subs`' lock on every subscribe and unsubscribe: a publisher refreshes
+    /// its copy of the list only then (no allocation per message).
+    generation: AtomicU64,
+    publishers: AtomicUsize,
 }
 
 /// The shared bus of one in-process run.
@@ -45,7 +54,8 @@ impl Bus {
                 Arc::new(Subs::<M> {
                     name: name.to_string(),
                     subs: Mutex::new(Vec::new()),
-                    publishers: std::sync::atomic::AtomicUsize::new(0),
+                    generation: AtomicU64::new(0),
+                    publishers: AtomicUsize::new(0),
                 }) as Arc<dyn Any + Send + Sync>
             })
             .clone();
@@ -88,14 +98,15 @@ impl InProcess {
 /// Publisher port.
 pub struct InPub<M> {
     topic: Arc<Subs<M>>,
+    /// The subscriptions as of `generation`.
+    subs: Vec<Arc<Chan<M>>>,
+    generation: u64,
     stop: StopFlag,
 }
 
 impl<M> Drop for InPub<M> {
     fn drop(&mut self) {
-        self.topic
-            .publishers
-            .fetch_sub(1, std::sync::atomic::Ordering::SeqCst);
+        self.topic.publishers.fetch_sub(1, Ordering::SeqCst);
     }
 }
 
@@ -107,36 +118,50 @@ pub struct InSub<M> {
 
 impl<M> Drop for InSub<M> {
     fn drop(&mut self) {
-        self.chan
-            .closed
-            .store(true, std::sync::atomic::Ordering::SeqCst);
-        lock(&self.topic.subs).retain(|c| !Arc::ptr_eq(c, &self.chan));
+        self.chan.closed.store(true, Ordering::SeqCst);
+        {
+            let mut subs = lock(&self.topic.subs);
+            subs.retain(|c| !Arc::ptr_eq(c, &self.chan));
+            self.topic.generation.fetch_add(1, Ordering::SeqCst);
+        }
+        // Taken under the queue's lock, so a publisher that saw `closed` unset is waiting.
+        drop(lock(&self.chan.q));
         self.chan.space.notify_all();
     }
 }
 
 impl<M: Message> Publish<M> for InPub<M> {
     fn send(&mut self, m: &M) -> Result<(), TransportError> {
-        let subs: Vec<Arc<Chan<M>>> = lock(&self.topic.subs).clone();
-        for c in subs {
+        let generation = self.topic.generation.load(Ordering::SeqCst);
+        if generation != self.generation {
+            let subs = lock(&self.topic.subs);
+            self.subs.clone_from(&subs);
+            self.generation = self.topic.generation.load(Ordering::SeqCst);
+        }
+        for c in &self.subs {
             let mut q = lock(&c.q);
             if c.lossless {
-                while q.len() >= c.cap && !c.closed.load(std::sync::atomic::Ordering::SeqCst) {
+                while q.len() >= c.cap && !c.closed.load(Ordering::SeqCst) {
                     if self.stop.is_set() {
                         return Err(TransportError::Stopped);
                     }
+                    c.space_waiters.fetch_add(1, Ordering::SeqCst);
                     q = c
                         .space
                         .wait_timeout(q, Duration::from_millis(50))
                         .unwrap_or_else(|p| p.into_inner())
                         .0;
+                    c.space_waiters.fetch_sub(1, Ordering::SeqCst);
                 }
             } else if q.len() >= c.cap {
                 q.pop_front();
             }
             q.push_back(*m);
+            let wake = c.data_waiters.load(Ordering::SeqCst) > 0;
             drop(q);
-            c.data.notify_all();
+            if wake {
+                c.data.notify_all();
+            }
         }
         Ok(())
     }
@@ -152,8 +177,11 @@ impl<M: Message> Publish<M> for InPub<M> {
 
 impl<M: Message> Receive<M> for InSub<M> {
     fn try_recv(&mut self) -> Result<Option<M>, TransportError> {
-        let m = lock(&self.chan.q).pop_front();
-        if m.is_some() {
+        let mut q = lock(&self.chan.q);
+        let m = q.pop_front();
+        let wake = m.is_some() && self.chan.space_waiters.load(Ordering::SeqCst) > 0;
+        drop(q);
+        if wake {
             self.chan.space.notify_all();
         }
         Ok(m)
@@ -162,15 +190,16 @@ impl<M: Message> Receive<M> for InSub<M> {
     fn sleep(&mut self, timeout: Duration) -> Result<(), TransportError> {
         let q = lock(&self.chan.q);
         if q.is_empty() {
-            let _ = self.chan.data.wait_timeout(q, timeout);
+            self.chan.data_waiters.fetch_add(1, Ordering::SeqCst);
+            let r = self.chan.data.wait_timeout(q, timeout);
+            self.chan.data_waiters.fetch_sub(1, Ordering::SeqCst);
+            drop(r);
         }
         Ok(())
     }
 
     fn publishers(&self) -> usize {
-        self.topic
-            .publishers
-            .load(std::sync::atomic::Ordering::SeqCst)
+        self.topic.publishers.load(Ordering::SeqCst)
     }
 
     fn topic(&self) -> &str {
@@ -184,11 +213,11 @@ impl Transport for InProcess {
 
     fn publisher<M: Message>(&self, topic: &Topic<M>) -> Result<InPub<M>, TransportError> {
         let topic = self.bus.topic::<M>(topic.name())?;
-        topic
-            .publishers
-            .fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        topic.publishers.fetch_add(1, Ordering::SeqCst);
         Ok(InPub {
             topic,
+            subs: Vec::new(),
+            generation: u64::MAX,
             stop: self.stop.clone(),
         })
     }
@@ -199,12 +228,18 @@ impl Transport for InProcess {
             q: Mutex::new(VecDeque::new()),
             data: Condvar::new(),
             space: Condvar::new(),
+            data_waiters: AtomicUsize::new(0),
+            space_waiters: AtomicUsize::new(0),
             cap: if lossless { QUEUE_DEPTH } else { 16 },
             lossless,
             closed: std::sync::atomic::AtomicBool::new(false),
         });
         let topic = self.bus.topic::<M>(topic.name())?;
-        lock(&topic.subs).push(chan.clone());
+        {
+            let mut subs = lock(&topic.subs);
+            subs.push(chan.clone());
+            topic.generation.fetch_add(1, Ordering::SeqCst);
+        }
         Ok(InSub { chan, topic })
     }
 
@@ -214,5 +249,87 @@ impl Transport for InProcess {
 
     fn strategy(&self) -> WaitStrategy {
         self.strategy
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::msg::{Header, SensorMsg};
+
+    fn sensor(k: u64) -> SensorMsg {
+        SensorMsg {
+            header: Header::new(k, 10_000, false),
+            ..Default::default()
+        }
+    }
+
+    /// The publisher keeps its own copy of the subscriber list: a subscriber that comes after
+    /// its first send still gets the later samples, one that went away is no longer waited
+    /// for, even with its queue full.
+    #[test]
+    fn a_publisher_follows_subscribers_that_come_and_go() {
+        let t = InProcess::new(StopFlag::new());
+        let topic = Topic::<SensorMsg>::new("/test/sensor");
+        let mut p = t.publisher(&topic).unwrap();
+        p.send(&sensor(0)).unwrap(); // nobody yet
+        let mut a = t.subscriber(&topic).unwrap();
+        p.send(&sensor(1)).unwrap();
+        let mut b = t.subscriber(&topic).unwrap();
+        p.send(&sensor(2)).unwrap();
+        assert_eq!(a.try_recv().unwrap().map(|m| m.header.tick), Some(1));
+        assert_eq!(a.try_recv().unwrap().map(|m| m.header.tick), Some(2));
+        assert_eq!(b.try_recv().unwrap().map(|m| m.header.tick), Some(2));
+        assert_eq!(p.subscribers(), 2);
+        // Fill b's queue, then drop it: the publisher must not block on it.
+        for k in 3..3 + QUEUE_DEPTH as u64 {
+            p.send(&sensor(k)).unwrap();
+            a.try_recv().unwrap();
+        }
+        drop(b);
+        p.send(&sensor(99_999)).unwrap();
+        assert_eq!(p.subscribers(), 1);
+        assert_eq!(a.try_recv().unwrap().map(|m| m.header.tick), Some(99_999));
+    }
+
+    /// A notification is sent only when someone waits: a subscriber asleep on its queue is
+    /// woken by the next sample long before its time-out (a lost wake-up would cost all 30 s);
+    /// a publisher blocked on a full queue is counted as waiting and released by a take.
+    #[test]
+    fn sleepers_on_either_side_are_woken() {
+        let t = InProcess::new(StopFlag::new());
+        let topic = Topic::<SensorMsg>::new("/test/sensor");
+        let mut sub = t.subscriber(&topic).unwrap();
+        let mut p = t.publisher(&topic).unwrap();
+        let sender = std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(50));
+            p.send(&sensor(1)).unwrap();
+            // Then fill the queue and one more: this send waits for the take below.
+            for k in 2..QUEUE_DEPTH as u64 + 3 {
+                p.send(&sensor(k)).unwrap();
+            }
+        });
+        let mut clock = crate::pacing::Stopwatch::start();
+        sub.sleep(Duration::from_secs(30)).unwrap();
+        assert!(
+            clock.elapsed_s() < 20.0,
+            "the sleeping subscriber was not woken"
+        );
+        assert_eq!(sub.try_recv().unwrap().map(|m| m.header.tick), Some(1));
+        // Wait until the publisher is blocked on the full queue, then take one.
+        while lock(&sub.chan.q).len() < QUEUE_DEPTH
+            || sub.chan.space_waiters.load(Ordering::SeqCst) == 0
+        {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        // (A blocked publisher also looks again every 50 ms, so its wake-up is not timed.)
+        assert!(sub.try_recv().unwrap().is_some());
+        sender.join().unwrap();
+        assert_eq!(sub.chan.space_waiters.load(Ordering::SeqCst), 0);
+        let mut n = 0;
+        while sub.try_recv().unwrap().is_some() {
+            n += 1;
+        }
+        assert_eq!(n, QUEUE_DEPTH, "the queue held all but the one taken");
     }
 }

@@ -288,9 +288,31 @@ const LOADED_YIELD_S: f64 = 1.5e-3;
 /// Waits that sleep on the wake-up at once after a yield showed a loaded host.
 const SKIP_WAITS: u32 = 4096;
 
+/// Two long yields this close together show a loaded host; one alone does not. On a host
+/// with a CPU-bound process beside the run nearly every yield is long, so the second comes
+/// within a few waits. Beside the recorder (a fourth process on two cores that now and then
+/// holds a core for a burst) a long yield comes about once a second: taking each for a busy
+/// host put the three lockstep nodes into sleeping on every wake-up for 4096 waits, 10–30
+/// times a run, and left a sixth of both cores idle (`perf`: 9 000 sleeps a second in the
+/// plant alone).
+const LOADED_AGAIN_S: f64 = 0.05;
+
 thread_local! {
     /// Waits left before `yield:` polling is tried again (per thread: per node).
     static SKIP_POLLING: std::cell::Cell<u32> = const { std::cell::Cell::new(0) };
+    /// The thread's clock and the time of its last long yield on it  [s].
+    static LAST_LONG_YIELD: std::cell::Cell<(crate::pacing::Stopwatch, Option<f64>)> =
+        std::cell::Cell::new((crate::pacing::Stopwatch::start(), None));
+}
+
+/// Notes a long yield; true when the one before was less than [`LOADED_AGAIN_S`] ago.
+fn long_yield_again() -> bool {
+    LAST_LONG_YIELD.with(|c| {
+        let (mut clock, prev) = c.get();
+        let now = clock.elapsed_s();
+        c.set((clock, Some(now)));
+        prev.is_some_and(|p| now - p < LOADED_AGAIN_S)
+    })
 }
 
 /// Receives the next sample of `sub`, waiting by `strategy`, until `timeout` passes.
@@ -333,13 +355,16 @@ pub fn recv_wait<M: Stamped, R: Receive<M> + ?Sized>(
             n = n.wrapping_add(1);
             if yield_between {
                 std::thread::yield_now();
-                // Adaptive: a yield that took long means another runnable process (a busy
-                // host) had the core — polling does not pay, and every poll costs a whole
-                // time slice of someone else. Sleep on the wake-up at once for the next
-                // waits, then try polling again.
+                // Adaptive: a yield that took long means another runnable process had the
+                // core. This wait sleeps on the wake-up now; a second long yield soon after
+                // means a busy host — polling does not pay, and every poll costs a whole
+                // time slice of someone else: sleep at once for the next waits, then try
+                // polling again.
                 let e = clock.elapsed_s();
                 if e - last > LOADED_YIELD_S {
-                    SKIP_POLLING.with(|c| c.set(SKIP_WAITS));
+                    if long_yield_again() {
+                        SKIP_POLLING.with(|c| c.set(SKIP_WAITS));
+                    }
                     break;
                 }
                 last = e;
@@ -438,3 +463,23 @@ pub fn await_subscribers<M: Stamped, P: Publish<M> + ?Sized>(
 
 #[cfg(test)]
 mod conformance;
+
+#[cfg(test)]
+mod tests {
+    /// One long yield is a burst beside the run, two within [`super::LOADED_AGAIN_S`] a busy
+    /// host; after a quiet spell the count starts over.
+    #[test]
+    fn only_a_second_long_yield_soon_after_means_a_busy_host() {
+        // A fresh thread: the record is per thread.
+        std::thread::spawn(|| {
+            assert!(!super::long_yield_again(), "the first long yield alone");
+            assert!(super::long_yield_again(), "a second one at once");
+            std::thread::sleep(std::time::Duration::from_secs_f64(
+                super::LOADED_AGAIN_S * 2.0,
+            ));
+            assert!(!super::long_yield_again(), "one after a quiet spell");
+        })
+        .join()
+        .unwrap();
+    }
+}
