@@ -22,6 +22,9 @@ with open(path, "rb") as f:
         first.setdefault(channel.topic, decoded)
     meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
     attachments = [a.name for a in reader.iter_attachments()]
+    # A run's record is lz4 (emslev run's default): these readers decompress it themselves.
+    chunks = {c.compression for c in reader.get_summary().chunk_indexes}
+    assert chunks == {"lz4"}, chunks
 
 per_tick = ["/plant/sensor", "/plant/state", "/controller/voltage", "/plant/force", "/track/deflection"]
 for topic in per_tick:

@@ -1,6 +1,6 @@
 //! The record: MCAP files written by the recorder and read back by `emslev run`'s summary (and
 //! replay). log_time and publish_time are simulated time in ns from 0; one channel per topic,
-//! named as the topic; chunks zstd-compressed and sized to a span of simulated time.
+//! named as the topic; chunks lz4- (a run's record) or zstd-compressed and sized to a span of simulated time.
 
 use crate::codec::{self, Encoding};
 use crate::msg::{names, AnyMsg, DeflectionMsg, Message, MsgKind, PlantStateMsg};
@@ -96,6 +96,60 @@ pub struct McapSink<W: Write + Seek> {
 /// (part file, final name) of a record renamed into place when finished.
 type Commit = (PathBuf, PathBuf);
 
+/// How a record's chunks are compressed. Every MCAP reader we know (Foxglove, the `mcap` CLI,
+/// the Python and Rust libraries, this crate's reader) reads all three.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Compression {
+    /// LZ4 frames: a run's default. The recorder's CPU is taken from the lockstep nodes; lz4
+    /// costs it ~30 % less than zstd for files ~17 % larger (coupled run, BENCHMARKS.md).
+    #[default]
+    Lz4,
+    /// zstd level 1: the smallest files (rewritten and re-simulated records use it).
+    Zstd,
+    /// Uncompressed chunks: the least recorder CPU, files ~2.6× the zstd size.
+    None,
+}
+
+impl Compression {
+    /// The chunk's compression name in MCAP (`""` for none).
+    pub fn mcap_name(self) -> &'static str {
+        match self {
+            Compression::Lz4 => "lz4",
+            Compression::Zstd => "zstd",
+            Compression::None => "",
+        }
+    }
+
+    fn to_mcap(self) -> Option<mcap::Compression> {
+        match self {
+            Compression::Lz4 => Some(mcap::Compression::Lz4),
+            Compression::Zstd => Some(mcap::Compression::Zstd),
+            Compression::None => None,
+        }
+    }
+}
+
+impl std::fmt::Display for Compression {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Compression::None => "none",
+            c => c.mcap_name(),
+        })
+    }
+}
+
+impl std::str::FromStr for Compression {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "lz4" => Ok(Compression::Lz4),
+            "zstd" => Ok(Compression::Zstd),
+            "none" => Ok(Compression::None),
+            _ => Err(format!("`{s}`: expected lz4, zstd or none")),
+        }
+    }
+}
+
 /// Approximate bytes one message adds to the record (payload and record overhead), for sizing
 /// chunks to a span of simulated time.
 pub const BYTES_PER_MESSAGE: u64 = 64 + 31;
@@ -117,14 +171,14 @@ fn mcap_text(e: &mcap::McapError) -> String {
 }
 
 impl McapSink<std::io::BufWriter<std::fs::File>> {
-    /// Creates `path`; chunks hold about `chunk_messages` messages.
+    /// Creates `path` (zstd chunks); chunks hold about `chunk_messages` messages.
     pub fn create(path: &Path, enc: Encoding, chunk_messages: u64) -> Result<Self, LogError> {
         let p = path.display().to_string();
         let f = std::fs::File::create(path).map_err(|source| LogError::Io {
             path: p.clone(),
             source,
         })?;
-        Self::on_file(f, p, enc, chunk_messages)
+        Self::on_file(f, p, (enc, Compression::Zstd), chunk_messages)
     }
 
     /// A record for `out`, written to the private part file `part` (made beside `out` when
@@ -132,7 +186,7 @@ impl McapSink<std::io::BufWriter<std::fs::File>> {
     pub fn create_record(
         out: &Path,
         part: Option<&Path>,
-        enc: Encoding,
+        format: (Encoding, Compression),
         chunk_messages: u64,
     ) -> Result<Self, LogError> {
         let io = |source| LogError::Io {
@@ -147,7 +201,7 @@ impl McapSink<std::io::BufWriter<std::fs::File>> {
             path: part.display().to_string(),
             source,
         })?;
-        let mut s = Self::on_file(f, out.display().to_string(), enc, chunk_messages)?;
+        let mut s = Self::on_file(f, out.display().to_string(), format, chunk_messages)?;
         s.commit = Some((part, out.to_path_buf()));
         Ok(s)
     }
@@ -161,15 +215,15 @@ impl McapSink<std::io::BufWriter<std::fs::File>> {
     fn on_file(
         f: std::fs::File,
         p: String,
-        enc: Encoding,
+        (enc, compression): (Encoding, Compression),
         chunk_messages: u64,
     ) -> Result<Self, LogError> {
         let opts = mcap::WriteOptions::new()
-            .compression(Some(mcap::Compression::Zstd))
-            // Level 1: the recorder's CPU is taken from the lockstep nodes on a busy host;
+            .compression(compression.to_mcap())
+            // zstd level 1 (lz4: its default, 0): the recorder's CPU is taken from the lockstep nodes on a busy host;
             // level 1 cost 20 % less recorder time than the default (3) in a coupled run here,
             // for a file ~10 % larger (f64 samples hardly compress anyway).
-            .compression_level(1)
+            .compression_level(u32::from(compression == Compression::Zstd))
             // In the recorder's own thread: mcap's default (a zstd worker per physical CPU)
             // adds threads that take cores from the lockstep nodes, and a mutex hand-off per
             // write; single-threaded took 10-20 % less recorder CPU here (3 A/B runs each).
@@ -338,7 +392,7 @@ impl McapSink<std::io::BufWriter<std::fs::File>> {
 }
 
 /// One channel of a recording, read back.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct ChannelData {
     /// Message encoding.
     pub encoding: String,
@@ -471,6 +525,15 @@ fn open_chunk(
         "" => out.extend_from_slice(data),
         "zstd" => {
             *out = zstd::bulk::decompress(data, h.uncompressed_size as usize)
+                .map_err(|e| format!("does not decompress: {e}"))?;
+        }
+        "lz4" => {
+            // An LZ4 frame; read at most the size the header claims (plus one byte, so a
+            // frame that holds more is seen as such).
+            use std::io::Read;
+            let d = lz4::Decoder::new(data).map_err(|e| format!("does not decompress: {e}"))?;
+            d.take(h.uncompressed_size + 1)
+                .read_to_end(out)
                 .map_err(|e| format!("does not decompress: {e}"))?;
         }
         other => return Err(format!("unknown compression {other:?}")),

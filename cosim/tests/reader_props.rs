@@ -4,17 +4,22 @@
 //! error, never a panic, never a hang, never more messages than the file had.
 
 use emslev_cosim::codec::Encoding;
-use emslev_cosim::log::{McapSink, Recording};
+use emslev_cosim::log::{Compression, McapSink, Recording};
 use emslev_cosim::msg::{AnyMsg, Header, MsgKind, SensorMsg};
 use proptest::prelude::*;
 use std::path::PathBuf;
 
-/// A small record: 3 000 sensor samples in chunks of ~200 messages, with metadata.
-fn original() -> (PathBuf, Vec<u8>, usize) {
+/// A small record: 3 000 sensor samples in chunks of ~200 messages, with metadata; lz4 chunks
+/// (a run's record) or zstd ones (a rewritten record).
+fn original(lz4: bool) -> (PathBuf, Vec<u8>, usize) {
     let dir = std::env::temp_dir().join(format!("emslev-props-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let p = dir.join("orig.mcap");
-    let mut sink = McapSink::create(&p, Encoding::Cdr, 200).unwrap();
+    let mut sink = if lz4 {
+        McapSink::create_record(&p, None, (Encoding::Cdr, Compression::Lz4), 200).unwrap()
+    } else {
+        McapSink::create(&p, Encoding::Cdr, 200).unwrap()
+    };
     let c = sink
         .add_channel("/plant/sensor", MsgKind::SensorMsg)
         .unwrap();
@@ -53,7 +58,7 @@ proptest! {
         splice in proptest::option::of((any::<prop::sample::Index>(), proptest::collection::vec(any::<u8>(), 1..64))),
         case in any::<u64>(),
     ) {
-        let (dir, orig, n) = original();
+        let (dir, orig, n) = original(case % 2 == 0);
         let mut b = orig.clone();
         for (i, x) in flips {
             let at = i.index(b.len());

@@ -6,7 +6,9 @@
 //! makes two network namespaces): the Zenoh round trip across a veth pair and a controller
 //! placed in the other namespace behind an agent, with and without 100 µs added each way.
 //!
-//! `-- --rates-only`: the ticks-per-second table alone; `-- --live-only`: the live view's.
+//! `-- --rates-only`: the ticks-per-second table alone; `-- --live-only`: the live view's;
+//! `-- --ratio-only [PAIRS]`: the recorder's cost as a ratio, runs with and without it
+//! alternated (default 7 pairs) so that both halves of each pair see the same host.
 //!
 //! `cargo build --release --workspace && cargo bench -p emslev --bench cosim`
 #![allow(clippy::disallowed_methods, clippy::unwrap_used)] // a benchmark reads the wall clock
@@ -108,7 +110,7 @@ fn inprocess(kind: &str, seconds: f64) -> f64 {
     let wall = emslev_launch::run::run_inprocess(
         &s,
         &out,
-        emslev_cosim::codec::Encoding::Cdr,
+        (emslev_cosim::codec::Encoding::Cdr, Default::default()),
         "bench",
         true,
         None,
@@ -407,6 +409,12 @@ fn main() {
         rates_section();
         return;
     }
+    if let Some(i) = args.iter().position(|a| a == "--ratio-only") {
+        emslev_cosim::transport::iox::quiet_logs();
+        let pairs = args.get(i + 1).and_then(|a| a.parse().ok()).unwrap_or(7);
+        ratio_section(pairs);
+        return;
+    }
     if args.iter().any(|a| a == "--live-only") {
         live_section();
         return;
@@ -458,6 +466,46 @@ fn rates_section() {
         let c = best(&|| processes(kind, 5.0, true, "yield:200"));
         let d = best(&|| processes(kind, 5.0, true, "sleep"));
         println!("{kind:<8} in-process {a:>9.0}   iceoryx2 nodes {b:>9.0}   + recorder {c:>9.0}   + recorder, wait=sleep {d:>9.0}");
+    }
+}
+
+/// The recorder's cost: the 3-process run and the same run with the recorder, alternated
+/// `pairs` times for each model, so a host whose speed drifts over minutes (this one: 30-65 k
+/// ticks/s for one command in one afternoon) moves both halves of a pair together. Reports
+/// the median of the pair ratios and the median rates.
+fn ratio_section(pairs: usize) {
+    println!("\n## the recorder's cost: iceoryx2 nodes without and with the recorder, alternated, {pairs} pairs of 5 s simulated runs");
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    for kind in ["rigid", "coupled"] {
+        let (mut without, mut with, mut ratio) = (Vec::new(), Vec::new(), Vec::new());
+        for i in 0..pairs {
+            // Which half goes first alternates too: a drift within a pair then cancels.
+            let (a, b) = if i % 2 == 0 {
+                let a = processes(kind, 5.0, false, "yield:200");
+                (a, processes(kind, 5.0, true, "yield:200"))
+            } else {
+                let b = processes(kind, 5.0, true, "yield:200");
+                (processes(kind, 5.0, false, "yield:200"), b)
+            };
+            println!(
+                "{kind:<8} pair {i}: without {a:>9.0}   with {b:>9.0}   ratio {:.2}",
+                b / a
+            );
+            without.push(a);
+            with.push(b);
+            ratio.push(b / a);
+        }
+        let lo = ratio.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = ratio.iter().copied().fold(0.0, f64::max);
+        println!(
+            "{kind:<8} median: without {:>9.0}   with the recorder {:>9.0}   ratio {:.2} (pairs {lo:.2}-{hi:.2})",
+            median(&mut without),
+            median(&mut with),
+            median(&mut ratio)
+        );
     }
 }
 

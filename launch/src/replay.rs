@@ -260,7 +260,7 @@ pub(crate) fn replay(what: Replay) -> Result<i32> {
                 .and_then(|m| m.get("run_id"))
                 .cloned()
                 .unwrap_or_default();
-            run::run_inprocess(&s, &tmp, enc, &run_id, true, None)?;
+            run::run_inprocess(&s, &tmp, (enc, Default::default()), &run_id, true, None)?;
             let again = emslev_cosim::log::Recording::read(&tmp)?;
             drop(dir);
             let c = rp::compare(&rec, &again);

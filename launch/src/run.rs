@@ -40,6 +40,10 @@ pub struct RunArgs {
     /// Recorded payload encoding: cdr (Foxglove, ROS 2 tools) or bincode (compact).
     #[arg(long, default_value = "cdr")]
     pub encoding: Encoding,
+    /// Chunk compression of the record: lz4 (the least recorder CPU, which a busy host takes
+    /// from the nodes), zstd (files ~15 % smaller) or none (files ~2.6× larger).
+    #[arg(long, default_value = "lz4")]
+    pub compression: emslev_cosim::log::Compression,
     /// Pace ticks to the wall clock; overruns are counted and reported.
     #[arg(long)]
     pub realtime: bool,
@@ -147,7 +151,7 @@ pub enum TransportArg {
 pub fn run_inprocess(
     s: &Scenario,
     out: &std::path::Path,
-    encoding: Encoding,
+    (encoding, compression): (Encoding, emslev_cosim::log::Compression),
     run_id: &str,
     lookahead: bool,
     live: Option<emslev_cosim::live::LiveOptions>,
@@ -167,6 +171,7 @@ pub fn run_inprocess(
         out: out.to_path_buf(),
         part: None,
         encoding,
+        compression,
         chunk_s: 0.1,
         run_id: run_id.to_string(),
         scenario_text: None,
@@ -417,7 +422,8 @@ pub fn run(a: RunArgs) -> Result<i32> {
         if a.realtime {
             return Err(usage("--realtime needs --transport iceoryx2"));
         }
-        let wall = run_inprocess(&s, &a.out, a.encoding, &run_id, !a.no_lookahead, live)?;
+        let format = (a.encoding, a.compression);
+        let wall = run_inprocess(&s, &a.out, format, &run_id, !a.no_lookahead, live)?;
         return report(&a, &s, &run_id, Outcome::Completed, wall, 0);
     }
     let _lock = lock_run_id(&run_id, Some(&a.out))?;
@@ -690,7 +696,9 @@ async fn supervise(
                 .arg(&a.out)
                 .arg("--part")
                 .arg(part)
-                .args(["--encoding", a.encoding.message_encoding()]);
+                .args(["--encoding", a.encoding.message_encoding()])
+                .arg("--compression")
+                .arg(a.compression.to_string());
             if let Some(p) = &a.s.scenario {
                 cmd.arg("--attach").arg(p);
             }
@@ -1166,6 +1174,7 @@ fn node_command(a: &RunArgs, run_id: &str, bin: &str, name: &str) -> Vec<String>
     } else {
         v.extend(["--out".into(), a.out.display().to_string()]);
         v.extend(["--encoding".into(), a.encoding.message_encoding().into()]);
+        v.extend(["--compression".into(), a.compression.to_string()]);
         if let Some(l) = &a.live {
             v.extend([
                 "--live".into(),

@@ -44,6 +44,8 @@ pub struct RecorderOptions {
     pub part: Option<PathBuf>,
     /// Payload encoding.
     pub encoding: Encoding,
+    /// Chunk compression.
+    pub compression: emslev_cosim::log::Compression,
     /// Simulated time per chunk  [s].
     pub chunk_s: f64,
     /// Run id for the metadata.
@@ -240,7 +242,7 @@ pub fn run<T: Transport>(
     let mut sink = McapSink::create_record(
         &ro.out,
         ro.part.as_deref(),
-        ro.encoding,
+        (ro.encoding, ro.compression),
         chunk_ticks * per_tick,
     )
     .map_err(log_err)?;

@@ -18,6 +18,10 @@ struct Cli {
     /// Payload encoding: cdr (ros2msg schemas; Foxglove, ROS 2, mcap-ros2-support) or bincode.
     #[arg(long, default_value = "cdr")]
     encoding: emslev_cosim::codec::Encoding,
+    /// Chunk compression: lz4 (the least CPU of the two, taken from the lockstep nodes), zstd
+    /// (files ~15 % smaller) or none (files ~2.6× larger).
+    #[arg(long, default_value = "lz4")]
+    compression: emslev_cosim::log::Compression,
     /// File to attach as `scenario.toml` (default: the --scenario file).
     #[arg(long, value_name = "FILE")]
     attach: Option<PathBuf>,
@@ -88,6 +92,7 @@ fn main() {
         out: cli.out.clone(),
         part: Some(part.clone()),
         encoding: cli.encoding,
+        compression: cli.compression,
         chunk_s: cli.chunk_s,
         run_id: cli.node.run_id.clone(),
         scenario_text: recorder::scenario_text(

@@ -1332,3 +1332,49 @@ fn realtime_run_takes_its_simulated_time() {
     assert!(v["overruns"].is_u64(), "{v}");
     assert!(v["wall_s"].as_f64().unwrap() >= 0.5);
 }
+
+/// The compression named in each chunk of a record, read by the `mcap` crate.
+fn chunk_compressions(path: &str) -> Vec<String> {
+    let bytes = std::fs::read(path).unwrap();
+    let s = mcap::Summary::read(&bytes).unwrap().unwrap();
+    s.chunk_indexes
+        .iter()
+        .map(|c| c.compression.clone())
+        .collect()
+}
+
+/// A run's record is lz4 unless `--compression` says otherwise (zstd, none), for the node
+/// processes and the in-process mode alike; the three records hold the same messages; an
+/// unknown name is a usage error before anything starts.
+#[test]
+fn a_runs_record_is_lz4_unless_asked_otherwise() {
+    let dir = TempDir::new("comp");
+    let sc = scenario("ch8-coupled.toml");
+    let mut records = Vec::new();
+    for (c, extra, want) in [
+        (None, &[][..], "lz4"),
+        (Some("zstd"), &["--transport", "inproc"][..], "zstd"),
+        (Some("none"), &[][..], ""),
+    ] {
+        let out = dir.path(&format!("{want}x.mcap"));
+        let mut args = vec![sc.as_str(), "--set", "sim.duration_s=0.3", "--out", &out];
+        args.extend_from_slice(extra);
+        if let Some(c) = c {
+            args.extend(["--compression", c]);
+        }
+        run_ok(&args);
+        let cs = chunk_compressions(&out);
+        assert!(cs.len() >= 3, "{cs:?}");
+        assert!(cs.iter().all(|x| x == want), "{c:?}: {cs:?}");
+        records.push(payloads(&out));
+    }
+    assert_eq!(records[0], records[1], "lz4 and zstd records differ");
+    assert_eq!(
+        records[0], records[2],
+        "lz4 and uncompressed records differ"
+    );
+    let out = emslev(&["run", &sc, "--compression", "gzip"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("expected lz4, zstd or none"), "{err}");
+}

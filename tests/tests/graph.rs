@@ -140,6 +140,7 @@ fn threads<T: Transport>(
         out: out.to_path_buf(),
         part: None,
         encoding: Encoding::Cdr,
+        compression: Default::default(),
         chunk_s: 0.1,
         run_id: "graph-test".into(),
         scenario_text: None,
