@@ -531,10 +531,16 @@ fn open_chunk(
             // An LZ4 frame; read at most the size the header claims (plus one byte, so a
             // frame that holds more is seen as such).
             use std::io::Read;
-            let d = lz4::Decoder::new(data).map_err(|e| format!("does not decompress: {e}"))?;
+            // The frame's own checksum (XXH32) usually finds a flipped bit before the CRC.
+            let bad = |e: std::io::Error| {
+                format!(
+                    "does not decompress (lz4: {e}): a corrupt chunk, its messages are not used"
+                )
+            };
+            let d = lz4::Decoder::new(data).map_err(bad)?;
             d.take(h.uncompressed_size + 1)
                 .read_to_end(out)
-                .map_err(|e| format!("does not decompress: {e}"))?;
+                .map_err(bad)?;
         }
         other => return Err(format!("unknown compression {other:?}")),
     }

@@ -7,8 +7,8 @@
 //! placed in the other namespace behind an agent, with and without 100 µs added each way.
 //!
 //! `-- --rates-only`: the ticks-per-second table alone; `-- --live-only`: the live view's;
-//! `-- --ratio-only [PAIRS]`: the recorder's cost as a ratio, runs with and without it
-//! alternated (default 7 pairs) so that both halves of each pair see the same host.
+//! `-- --ratio-only [ROUNDS]`: the recorder's cost as a ratio, runs without it and with it
+//! (lz4, zstd, uncompressed) alternated (default 7 rounds) so that a round sees one host.
 //!
 //! `cargo build --release --workspace && cargo bench -p emslev --bench cosim`
 #![allow(clippy::disallowed_methods, clippy::unwrap_used)] // a benchmark reads the wall clock
@@ -469,43 +469,59 @@ fn rates_section() {
     }
 }
 
-/// The recorder's cost: the 3-process run and the same run with the recorder, alternated
-/// `pairs` times for each model, so a host whose speed drifts over minutes (this one: 30-65 k
-/// ticks/s for one command in one afternoon) moves both halves of a pair together. Reports
-/// the median of the pair ratios and the median rates.
+/// The recorder's cost: the 3-process run and the same run with the recorder (lz4, the
+/// default; zstd; uncompressed), alternated `pairs` times for each model in a rotating order,
+/// so a host whose speed drifts over minutes (this one: 30-65 k ticks/s for one command in one
+/// afternoon) moves every variant of a round together. Reports the median of each variant's
+/// ratios to the run without the recorder of its round, and the median rates.
 fn ratio_section(pairs: usize) {
-    println!("\n## the recorder's cost: iceoryx2 nodes without and with the recorder, alternated, {pairs} pairs of 5 s simulated runs");
-    let median = |v: &mut Vec<f64>| {
+    println!("\n## the recorder's cost: iceoryx2 nodes without and with the recorder, alternated, {pairs} rounds of 5 s simulated runs");
+    let median = |v: &[f64]| {
+        let mut v = v.to_vec();
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
     };
+    let variants: [(&str, Option<&str>); 4] = [
+        ("without", None),
+        ("lz4", Some("lz4")),
+        ("zstd", Some("zstd")),
+        ("none", Some("none")),
+    ];
     for kind in ["rigid", "coupled"] {
-        let (mut without, mut with, mut ratio) = (Vec::new(), Vec::new(), Vec::new());
-        for i in 0..pairs {
-            // Which half goes first alternates too: a drift within a pair then cancels.
-            let (a, b) = if i % 2 == 0 {
-                let a = processes(kind, 5.0, false, "yield:200");
-                (a, processes(kind, 5.0, true, "yield:200"))
-            } else {
-                let b = processes(kind, 5.0, true, "yield:200");
-                (processes(kind, 5.0, false, "yield:200"), b)
-            };
-            println!(
-                "{kind:<8} pair {i}: without {a:>9.0}   with {b:>9.0}   ratio {:.2}",
-                b / a
-            );
-            without.push(a);
-            with.push(b);
-            ratio.push(b / a);
+        let mut rates = vec![Vec::new(); variants.len()];
+        for round in 0..pairs {
+            let mut r = vec![0.0; variants.len()];
+            for j in 0..variants.len() {
+                let i = (j + round) % variants.len();
+                r[i] = match variants[i].1 {
+                    None => processes(kind, 5.0, false, "yield:200"),
+                    Some(c) => processes_with(
+                        kind,
+                        5.0,
+                        true,
+                        "yield:200",
+                        &[],
+                        &[],
+                        &["--compression", c],
+                    ),
+                };
+            }
+            print!("{kind:<8} round {round}: without {:>9.0}", r[0]);
+            for (i, (name, _)) in variants.iter().enumerate().skip(1) {
+                print!("   {name} {:>9.0} ({:.2})", r[i], r[i] / r[0]);
+            }
+            println!();
+            for (i, x) in r.iter().enumerate() {
+                rates[i].push(if i == 0 { *x } else { x / r[0] });
+            }
         }
-        let lo = ratio.iter().copied().fold(f64::INFINITY, f64::min);
-        let hi = ratio.iter().copied().fold(0.0, f64::max);
-        println!(
-            "{kind:<8} median: without {:>9.0}   with the recorder {:>9.0}   ratio {:.2} (pairs {lo:.2}-{hi:.2})",
-            median(&mut without),
-            median(&mut with),
-            median(&mut ratio)
-        );
+        print!("{kind:<8} median: without {:>9.0}", median(&rates[0]));
+        for (i, (name, _)) in variants.iter().enumerate().skip(1) {
+            let lo = rates[i].iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = rates[i].iter().copied().fold(0.0, f64::max);
+            print!("   {name} {:.2}× ({lo:.2}-{hi:.2})", median(&rates[i]));
+        }
+        println!();
     }
 }
 

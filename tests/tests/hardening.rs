@@ -116,9 +116,14 @@ fn scenario_errors_are_one_line_with_the_position_in_words() {
 
 /// A short coupled run recorded to `name` in `dir` (in-process: quick), 0.3 s = 3 chunks+.
 fn record(dir: &TempDir, name: &str) -> String {
+    record_with(dir, name, &[])
+}
+
+/// The same with more `emslev run` arguments.
+fn record_with(dir: &TempDir, name: &str, extra: &[&str]) -> String {
     let out = dir.path(name);
     let sc = scenario("ch8-coupled.toml");
-    let o = emslev(&[
+    let mut args = vec![
         "run",
         &sc,
         "--transport",
@@ -127,7 +132,9 @@ fn record(dir: &TempDir, name: &str) -> String {
         "sim.duration_s=0.3",
         "--out",
         &out,
-    ]);
+    ];
+    args.extend_from_slice(extra);
+    let o = emslev(&args);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     out
 }
@@ -162,8 +169,16 @@ fn chunk_records(bytes: &[u8]) -> Vec<std::ops::Range<usize>> {
 /// `replay recover` keeps the intact chunks around it and the scenario attachment.
 #[test]
 fn a_corrupt_chunk_is_reported_and_recover_keeps_the_rest() {
-    let d = TempDir::new("corrupt");
-    let good = record(&d, "good.mcap");
+    // A run's record (lz4: the frame's checksum usually finds the flip) and an uncompressed
+    // one (only emslev's own CRC check can).
+    for (compression, reason) in [("lz4", "lz4"), ("none", "CRC")] {
+        corrupt_chunk_case(compression, reason);
+    }
+}
+
+fn corrupt_chunk_case(compression: &str, reason: &str) {
+    let d = TempDir::new(&format!("corrupt-{compression}"));
+    let good = record_with(&d, "good.mcap", &["--compression", compression]);
     let v = emslev_json(&["replay", "summary", &good]);
     let total = v["messages"].as_u64().unwrap();
     assert!(v["corrupt"].as_array().unwrap().is_empty(), "{v}");
@@ -204,7 +219,11 @@ fn a_corrupt_chunk_is_reported_and_recover_keeps_the_rest() {
     assert_eq!(w["complete"], false);
     let rec = emslev_cosim::log::Recording::read(std::path::Path::new(&fixed)).unwrap();
     assert!(rec.attachments.iter().any(|a| a.0 == "scenario.toml"));
-    assert!(rec.metadata["result"]["skipped"].contains("CRC"));
+    let skipped = &rec.metadata["result"]["skipped"];
+    assert!(
+        skipped.contains(reason) || skipped.contains("CRC"),
+        "{compression}: {skipped}"
+    );
 }
 
 /// An MCAP writer at `path` (channels declared by the caller).
