@@ -40,8 +40,9 @@ pub struct RunArgs {
     /// Recorded payload encoding: cdr (Foxglove, ROS 2 tools) or bincode (compact).
     #[arg(long, default_value = "cdr")]
     pub encoding: Encoding,
-    /// Chunk compression of the record: lz4 (the least recorder CPU, which a busy host takes
-    /// from the nodes), zstd (files ~15 % smaller) or none (files ~2.6× larger).
+    /// Chunk compression of the record: lz4 (~30 % less recorder CPU than zstd, CPU a busy
+    /// host takes from the nodes), zstd (files ~15 % smaller) or none (the least CPU, files
+    /// ~2.6× the zstd size).
     #[arg(long, default_value = "lz4")]
     pub compression: emslev_cosim::log::Compression,
     /// Pace ticks to the wall clock; overruns are counted and reported.

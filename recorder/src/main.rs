@@ -18,8 +18,8 @@ struct Cli {
     /// Payload encoding: cdr (ros2msg schemas; Foxglove, ROS 2, mcap-ros2-support) or bincode.
     #[arg(long, default_value = "cdr")]
     encoding: emslev_cosim::codec::Encoding,
-    /// Chunk compression: lz4 (the least CPU of the two, taken from the lockstep nodes), zstd
-    /// (files ~15 % smaller) or none (files ~2.6× larger).
+    /// Chunk compression: lz4 (~30 % less CPU than zstd, CPU taken from the lockstep nodes),
+    /// zstd (files ~15 % smaller) or none (the least CPU, files ~2.6× the zstd size).
     #[arg(long, default_value = "lz4")]
     compression: emslev_cosim::log::Compression,
     /// File to attach as `scenario.toml` (default: the --scenario file).
