@@ -1,6 +1,7 @@
 //! The record: MCAP files written by the recorder and read back by `emslev run`'s summary (and
 //! replay). log_time and publish_time are simulated time in ns from 0; one channel per topic,
-//! named as the topic; chunks lz4- (a run's record) or zstd-compressed and sized to a span of simulated time.
+//! named as the topic; chunks lz4- (a run's record) or zstd-compressed and sized to a span of
+//! simulated time.
 
 use crate::codec::{self, Encoding};
 use crate::msg::{names, AnyMsg, DeflectionMsg, Message, MsgKind, PlantStateMsg};
@@ -220,9 +221,9 @@ impl McapSink<std::io::BufWriter<std::fs::File>> {
     ) -> Result<Self, LogError> {
         let opts = mcap::WriteOptions::new()
             .compression(compression.to_mcap())
-            // zstd level 1 (lz4: its default, 0): the recorder's CPU is taken from the lockstep nodes on a busy host;
-            // level 1 cost 20 % less recorder time than the default (3) in a coupled run here,
-            // for a file ~10 % larger (f64 samples hardly compress anyway).
+            // zstd at level 1 (lz4 and none at 0, lz4's default): the recorder's CPU is taken
+            // from the lockstep nodes on a busy host; zstd level 1 cost 20 % less recorder time
+            // than its default (3) in a coupled run here, for a file ~10 % larger.
             .compression_level(u32::from(compression == Compression::Zstd))
             // In the recorder's own thread: mcap's default (a zstd worker per physical CPU)
             // adds threads that take cores from the lockstep nodes, and a mutex hand-off per
