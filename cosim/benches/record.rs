@@ -63,7 +63,9 @@ const KINDS: [MsgKind; 5] = [
 ];
 
 /// Through the record writer the recorder uses.
-fn sink(c: Compression, dir: &std::path::Path) -> (f64, u64) {
+/// (seconds writing the messages, file size, seconds finishing: the last chunk, the summary,
+/// fsync and rename).
+fn sink(c: Compression, dir: &std::path::Path) -> (f64, u64, f64) {
     let out = dir.join(format!("bench-{c}.mcap"));
     let t0 = Instant::now();
     let mut s = McapSink::create_record(&out, None, (Encoding::Cdr, c), CHUNK).unwrap();
@@ -77,16 +79,18 @@ fn sink(c: Compression, dir: &std::path::Path) -> (f64, u64) {
             s.write(ch[i], m).unwrap();
         }
     }
-    s.finish().unwrap();
     let dt = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    s.finish().unwrap();
+    let fin = t1.elapsed().as_secs_f64();
     let size = std::fs::metadata(&out).unwrap().len();
     std::fs::remove_file(&out).unwrap();
-    (dt, size)
+    (dt, size, fin)
 }
 
 /// The same Message records (opcode, length, channel, sequence, two times, payload) framed into
 /// one buffer per chunk, compressed in one call and written out: the floor of a chunk writer.
-fn bulk(c: Compression, dir: &std::path::Path) -> (f64, u64) {
+fn bulk(c: Compression, dir: &std::path::Path) -> (f64, u64, f64) {
     let out = dir.join(format!("bench-bulk-{c}.bin"));
     let t0 = Instant::now();
     let mut f = std::io::BufWriter::new(std::fs::File::create(&out).unwrap());
@@ -128,13 +132,15 @@ fn bulk(c: Compression, dir: &std::path::Path) -> (f64, u64) {
             }
         }
     }
+    let dt = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
     flush(&mut chunk, &mut f);
     f.flush().unwrap();
     drop(f);
-    let dt = t0.elapsed().as_secs_f64();
+    let fin = t1.elapsed().as_secs_f64();
     let size = std::fs::metadata(&out).unwrap().len();
     std::fs::remove_file(&out).unwrap();
-    (dt, size)
+    (dt, size, fin)
 }
 
 fn main() {
@@ -143,17 +149,18 @@ fn main() {
     println!("## record writer, {TICKS} ticks × 5 channels = {msgs} messages, chunks of {CHUNK} (median of 3)");
     for c in [Compression::Lz4, Compression::Zstd, Compression::None] {
         for (what, f) in [
-            ("McapSink (mcap 0.26)", sink as fn(_, &_) -> (f64, u64)),
+            ("McapSink", sink as fn(_, &_) -> (f64, u64, f64)),
             ("one buffer per chunk", bulk),
         ] {
-            let mut r: Vec<(f64, u64)> = (0..3).map(|_| f(c, &dir)).collect();
+            let mut r: Vec<(f64, u64, f64)> = (0..3).map(|_| f(c, &dir)).collect();
             r.sort_by(|a, b| a.0.total_cmp(&b.0));
-            let (dt, size) = r[1];
+            let (dt, size, fin) = r[1];
             println!(
-                "{:<5} {what:<22} {:>7.0} ns/message   {:>6.2} µs/tick   {:>6.1} MB",
+                "{:<5} {what:<22} {:>7.0} ns/message   {:>6.2} µs/tick   finish {:>6.1} ms   {:>6.1} MB",
                 c.to_string(),
                 dt / msgs * 1e9,
                 dt / TICKS as f64 * 1e6,
+                fin * 1e3,
                 size as f64 / 1e6
             );
         }

@@ -15,6 +15,7 @@ pub mod latency;
 #[cfg(feature = "live")]
 pub mod live;
 pub mod log;
+pub mod mcap_write;
 pub mod msg;
 pub mod node;
 pub mod outfile;

@@ -1,13 +1,12 @@
 //! The record: MCAP files written by the recorder and read back by `emslev run`'s summary (and
 //! replay). log_time and publish_time are simulated time in ns from 0; one channel per topic,
 //! named as the topic; chunks lz4- (a run's record) or zstd-compressed and sized to a span of
-//! simulated time.
+//! simulated time. Written by [`crate::mcap_write`], read with the `mcap` crate's parser.
 
 use crate::codec::{self, Encoding};
 use crate::msg::{names, AnyMsg, DeflectionMsg, Message, MsgKind, PlantStateMsg};
-use std::borrow::Cow;
 use std::collections::{BTreeMap, HashMap};
-use std::io::{Seek, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// Record failures.
@@ -80,8 +79,8 @@ pub enum LogError {
 }
 
 /// Writes messages into an MCAP file, on channels declared up front.
-pub struct McapSink<W: Write + Seek> {
-    w: mcap::Writer<W>,
+pub struct McapSink<W: Write> {
+    w: crate::mcap_write::Writer<W>,
     path: String,
     enc: Encoding,
     /// MCAP channel id and next sequence number of each declared channel.
@@ -118,14 +117,6 @@ impl Compression {
             Compression::Lz4 => "lz4",
             Compression::Zstd => "zstd",
             Compression::None => "",
-        }
-    }
-
-    fn to_mcap(self) -> Option<mcap::Compression> {
-        match self {
-            Compression::Lz4 => Some(mcap::Compression::Lz4),
-            Compression::Zstd => Some(mcap::Compression::Zstd),
-            Compression::None => None,
         }
     }
 }
@@ -219,24 +210,22 @@ impl McapSink<std::io::BufWriter<std::fs::File>> {
         (enc, compression): (Encoding, Compression),
         chunk_messages: u64,
     ) -> Result<Self, LogError> {
-        let opts = mcap::WriteOptions::new()
-            .compression(compression.to_mcap())
-            // zstd at level 1 (lz4 and none at 0, lz4's default): the recorder's CPU is taken
-            // from the lockstep nodes on a busy host; zstd level 1 cost 20 % less recorder time
-            // than its default (3) in a coupled run here, for a file ~10 % larger.
-            .compression_level(u32::from(compression == Compression::Zstd))
-            // In the recorder's own thread: mcap's default (a zstd worker per physical CPU)
-            // adds threads that take cores from the lockstep nodes, and a mutex hand-off per
-            // write; single-threaded took 10-20 % less recorder CPU here (3 A/B runs each).
-            .compression_threads(0)
-            .chunk_size(Some((chunk_messages.max(1) * BYTES_PER_MESSAGE).max(4096)))
-            .profile("")
-            .library(format!("emslev {}", env!("CARGO_PKG_VERSION")));
-        let w = mcap::Writer::with_options(std::io::BufWriter::new(f), opts).map_err(|source| {
-            LogError::Mcap {
-                path: p.clone(),
-                source,
-            }
+        let library = format!("emslev {}", env!("CARGO_PKG_VERSION"));
+        // zstd at level 1: the recorder's CPU is taken from the lockstep nodes on a busy host;
+        // level 1 cost 20 % less recorder time than zstd's default (3) in a coupled run here,
+        // for a file ~10 % larger. Compression runs in the recorder's own thread (a worker
+        // pool would take cores from the nodes).
+        let chunk_size = (chunk_messages.max(1) * BYTES_PER_MESSAGE).max(4096);
+        let w = crate::mcap_write::Writer::new(
+            std::io::BufWriter::new(f),
+            ("", &library),
+            compression,
+            1,
+            usize::try_from(chunk_size).unwrap_or(usize::MAX),
+        )
+        .map_err(|source| LogError::Io {
+            path: p.clone(),
+            source,
         })?;
         Ok(Self {
             w,
@@ -251,9 +240,9 @@ impl McapSink<std::io::BufWriter<std::fs::File>> {
     }
 }
 
-impl<W: Write + Seek> McapSink<W> {
-    fn mcap_err(&self, source: mcap::McapError) -> LogError {
-        LogError::Mcap {
+impl<W: Write> McapSink<W> {
+    fn io_err(&self, source: std::io::Error) -> LogError {
+        LogError::Io {
             path: self.path.clone(),
             source,
         }
@@ -270,11 +259,11 @@ impl<W: Write + Seek> McapSink<W> {
         let sid = self
             .w
             .add_schema(schema, self.enc.schema_encoding(), schema_data)
-            .map_err(|e| self.mcap_err(e))?;
+            .map_err(|e| self.io_err(e))?;
         let cid = self
             .w
-            .add_channel(sid, topic, self.enc.message_encoding(), &BTreeMap::new())
-            .map_err(|e| self.mcap_err(e))?;
+            .add_channel(sid, topic, self.enc.message_encoding())
+            .map_err(|e| self.io_err(e))?;
         self.channels.push((cid, 0));
         Ok(self.channels.len() - 1)
     }
@@ -290,39 +279,23 @@ impl<W: Write + Seek> McapSink<W> {
         };
         codec::encode_any(self.enc, m, &mut self.buf);
         let t = m.header().time_ns;
-        let header = mcap::records::MessageHeader {
-            channel_id: cid,
-            sequence: seq,
-            log_time: t,
-            publish_time: t,
-        };
         self.channels[channel].1 = seq.wrapping_add(1);
-        let r = self.w.write_to_known_channel(&header, &self.buf);
-        r.map_err(|e| self.mcap_err(e))?;
+        let r = self.w.message(cid, seq, (t, t), &self.buf);
+        r.map_err(|e| self.io_err(e))?;
         self.written += 1;
         Ok(())
     }
 
     /// A metadata record.
     pub fn metadata(&mut self, name: &str, map: BTreeMap<String, String>) -> Result<(), LogError> {
-        let r = self.w.write_metadata(&mcap::records::Metadata {
-            name: name.to_string(),
-            metadata: map,
-        });
-        r.map_err(|e| self.mcap_err(e))
+        let r = self.w.metadata(name, &map);
+        r.map_err(|e| self.io_err(e))
     }
 
     /// An attachment.
     pub fn attach(&mut self, name: &str, media_type: &str, data: &[u8]) -> Result<(), LogError> {
-        let a = mcap::Attachment {
-            log_time: 0,
-            create_time: 0,
-            name: name.to_string(),
-            media_type: media_type.to_string(),
-            data: Cow::Borrowed(data),
-        };
-        let r = self.w.attach(&a);
-        r.map_err(|e| self.mcap_err(e))
+        let r = self.w.attachment(name, media_type, data);
+        r.map_err(|e| self.io_err(e))
     }
 
     /// Declares a channel from a recording's description (for rewriting files).
@@ -330,26 +303,23 @@ impl<W: Write + Seek> McapSink<W> {
         let sid = self
             .w
             .add_schema(&c.schema, &c.schema_encoding, &c.schema_data)
-            .map_err(|e| self.mcap_err(e))?;
+            .map_err(|e| self.io_err(e))?;
         let cid = self
             .w
-            .add_channel(sid, topic, &c.encoding, &BTreeMap::new())
-            .map_err(|e| self.mcap_err(e))?;
+            .add_channel(sid, topic, &c.encoding)
+            .map_err(|e| self.io_err(e))?;
         Ok(cid)
     }
 
     /// Writes an already encoded message.
     pub fn write_raw(&mut self, channel: u16, log_time: u64, data: &[u8]) -> Result<(), LogError> {
         let seq = self.raw_seq.entry(channel).or_insert(0);
-        let header = mcap::records::MessageHeader {
-            channel_id: channel,
-            sequence: *seq,
-            log_time,
-            publish_time: log_time,
-        };
+        let sequence = *seq;
         *seq += 1;
-        let r = self.w.write_to_known_channel(&header, data);
-        r.map_err(|e| self.mcap_err(e))?;
+        let r = self
+            .w
+            .message(channel, sequence, (log_time, log_time), data);
+        r.map_err(|e| self.io_err(e))?;
         self.written += 1;
         Ok(())
     }
@@ -357,13 +327,8 @@ impl<W: Write + Seek> McapSink<W> {
     /// Finishes the file (summary, footer) and flushes it; the writer and the pending
     /// rename are returned.
     fn close(mut self) -> Result<(u64, W, Option<Commit>), LogError> {
-        self.w.finish().map_err(|e| LogError::Mcap {
-            path: self.path.clone(),
-            source: e,
-        })?;
         let commit = self.commit.take();
-        let mut inner = self.w.into_inner();
-        inner.flush().map_err(|source| LogError::Io {
+        let inner = self.w.finish().map_err(|source| LogError::Io {
             path: self.path.clone(),
             source,
         })?;
@@ -532,7 +497,8 @@ fn open_chunk(
             // An LZ4 frame; read at most the size the header claims (plus one byte, so a
             // frame that holds more is seen as such).
             use std::io::Read;
-            // The frame's own checksum (XXH32) usually finds a flipped bit before the CRC.
+            // A frame with a content checksum (XXH32; the mcap crate's lz4 chunks, records
+            // before emslev wrote its own chunks) finds a flipped bit before the CRC.
             let bad = |e: std::io::Error| {
                 format!(
                     "does not decompress (lz4: {e}): a corrupt chunk, its messages are not used"
