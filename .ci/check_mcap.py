@@ -6,7 +6,7 @@ usage: python3 .ci/check_mcap.py FILE EXPECTED_TICKS
 import sys
 from collections import Counter
 
-from mcap.reader import make_reader
+from mcap.reader import NonSeekingReader, make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 path, ticks = sys.argv[1], int(sys.argv[2])
@@ -25,6 +25,11 @@ with open(path, "rb") as f:
     # A run's record is lz4 (emslev run's default): these readers decompress it themselves.
     chunks = {c.compression for c in reader.get_summary().chunk_indexes}
     assert chunks == {"lz4"}, chunks
+
+# Front to back with every CRC checked (chunks, data section): the same messages again.
+with open(path, "rb") as f:
+    streamed = Counter(c.topic for _, c, _ in NonSeekingReader(f, validate_crcs=True).iter_messages())
+assert streamed == counts, (streamed, counts)
 
 per_tick = ["/plant/sensor", "/plant/state", "/controller/voltage", "/plant/force", "/track/deflection"]
 for topic in per_tick:

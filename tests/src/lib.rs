@@ -251,7 +251,8 @@ pub mod relay {
 pub mod live_client {
     //! The Foxglove WebSocket client of the live-view tests and benchmarks: `tests/live/
     //! client.mjs` on Foxglove's own npm packages (@foxglove/ws-protocol, @foxglove/rosmsg,
-    //! @foxglove/rosmsg2-serialization) under Node. Node and npm are installed with apt-get
+    //! @foxglove/rosmsg2-serialization) under Node; and Foxglove's MCAP reader
+    //! (`tests/live/read_mcap.mjs` on @mcap/core and @mcap/support) for records. Node and npm are installed with apt-get
     //! when missing (as root), the npm packages (pinned in tests/live/package.json) into
     //! `target/live-client`, once.
     use std::path::{Path, PathBuf};
@@ -320,12 +321,36 @@ pub mod live_client {
                 let _ = std::fs::remove_dir_all(&tmp);
             }
         }
-        // The script itself is always the workspace's.
-        let script = std::fs::read(src.join("client.mjs")).unwrap();
-        let tmp = dst.join(format!("client.mjs.{}", std::process::id()));
-        std::fs::write(&tmp, script).unwrap();
-        std::fs::rename(&tmp, dst.join("client.mjs")).unwrap();
+        // The scripts themselves are always the workspace's.
+        for name in ["client.mjs", "read_mcap.mjs"] {
+            let script = std::fs::read(src.join(name)).unwrap();
+            let tmp = dst.join(format!("{name}.{}", std::process::id()));
+            std::fs::write(&tmp, script).unwrap();
+            std::fs::rename(&tmp, dst.join(name)).unwrap();
+        }
         dst
+    }
+
+    /// A record read by Foxglove's own MCAP reader (`tests/live/read_mcap.mjs`: @mcap/core
+    /// indexed and streamed with CRCs validated): per topic count, first and last log time
+    /// and a digest of the payloads, each way; chunk compressions; metadata and attachment
+    /// names. Panics with the reader's error if it refuses the file.
+    pub fn read_mcap(path: &Path) -> serde_json::Value {
+        let d = dir();
+        let out = Command::new("node")
+            .arg(d.join("read_mcap.mjs"))
+            .arg(path)
+            .current_dir(&d)
+            .output()
+            .expect("start node");
+        assert!(
+            out.status.success(),
+            "@mcap/core refused {}: {}",
+            path.display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout)
+            .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&out.stdout)))
     }
 
     /// Starts the client on `url` writing its JSON lines to `out`, with more arguments.

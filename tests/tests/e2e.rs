@@ -1344,13 +1344,15 @@ fn chunk_compressions(path: &str) -> Vec<String> {
 }
 
 /// A run's record is lz4 unless `--compression` says otherwise (zstd, none), for the node
-/// processes and the in-process mode alike; the three records hold the same messages; an
-/// unknown name is a usage error before anything starts.
+/// processes and the in-process mode alike; the three records hold the same messages, read by
+/// our reader and by Foxglove's (@mcap/core under Node, indexed and streamed with CRCs
+/// checked); an unknown name is a usage error before anything starts.
 #[test]
 fn a_runs_record_is_lz4_unless_asked_otherwise() {
     let dir = TempDir::new("comp");
     let sc = scenario("ch8-coupled.toml");
     let mut records = Vec::new();
+    let mut digests = Vec::new();
     for (c, extra, want) in [
         (None, &[][..], "lz4"),
         (Some("zstd"), &["--transport", "inproc"][..], "zstd"),
@@ -1367,7 +1369,54 @@ fn a_runs_record_is_lz4_unless_asked_otherwise() {
         assert!(cs.len() >= 3, "{cs:?}");
         assert!(cs.iter().all(|x| x == want), "{c:?}: {cs:?}");
         records.push(payloads(&out));
+        // Foxglove's own reader (@mcap/core, indexed and streamed with every CRC checked)
+        // reads the same messages as ours, and the summary's indexes find everything.
+        let fox = emslev_tests::live_client::read_mcap(Path::new(&out));
+        assert_eq!(
+            fox["indexed"], fox["streamed"],
+            "{want}: indexed vs streamed"
+        );
+        assert_eq!(fox["footer"], true, "{want}");
+        assert_eq!(fox["stream_done"], true, "{want}");
+        let ours = Recording::read(Path::new(&out)).unwrap();
+        for (topic, c) in &ours.channels {
+            let f = &fox["indexed"][topic];
+            assert_eq!(f["count"], c.messages.len() as u64, "{want} {topic}: {f}");
+            let first = c.messages.first().map(|m| m.0.to_string());
+            let last = c.messages.last().map(|m| m.0.to_string());
+            assert_eq!(
+                f["first_ns"].as_str().map(str::to_string),
+                first,
+                "{want} {topic}"
+            );
+            assert_eq!(
+                f["last_ns"].as_str().map(str::to_string),
+                last,
+                "{want} {topic}"
+            );
+        }
+        assert_eq!(
+            fox["indexed"].as_object().map(|o| o.len()),
+            Some(ours.channels.len()),
+            "{want}"
+        );
+        assert!(fox["chunks"].as_array().unwrap().iter().all(|c| c == want));
+        for name in ["scenario", "run", "latency", "result"] {
+            assert!(
+                fox["metadata"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .any(|m| m == name),
+                "{want}: {fox}"
+            );
+        }
+        assert_eq!(fox["attachments"], serde_json::json!(["scenario.toml"]));
+        digests.push(fox["indexed"].clone());
     }
+    // The payloads hashed by Foxglove's reader are the same whatever the compression.
+    assert_eq!(digests[0], digests[1], "lz4 and zstd differ for @mcap/core");
+    assert_eq!(digests[0], digests[2], "lz4 and none differ for @mcap/core");
     assert_eq!(records[0], records[1], "lz4 and zstd records differ");
     assert_eq!(
         records[0], records[2],
