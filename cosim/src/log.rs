@@ -6,7 +6,7 @@
 use crate::codec::{self, Encoding};
 use crate::msg::{names, AnyMsg, DeflectionMsg, Message, MsgKind, PlantStateMsg};
 use std::collections::{BTreeMap, HashMap};
-use std::io::Write;
+use std::io::{Seek, Write};
 use std::path::{Path, PathBuf};
 
 /// Record failures.
@@ -79,7 +79,7 @@ pub enum LogError {
 }
 
 /// Writes messages into an MCAP file, on channels declared up front.
-pub struct McapSink<W: Write> {
+pub struct McapSink<W: Write + Seek> {
     w: crate::mcap_write::Writer<W>,
     path: String,
     enc: Encoding,
@@ -240,7 +240,7 @@ impl McapSink<std::io::BufWriter<std::fs::File>> {
     }
 }
 
-impl<W: Write> McapSink<W> {
+impl<W: Write + Seek> McapSink<W> {
     fn io_err(&self, source: std::io::Error) -> LogError {
         LogError::Io {
             path: self.path.clone(),

@@ -1,23 +1,34 @@
-//! The MCAP writer behind [`crate::log::McapSink`]: each chunk's records are framed into one
-//! buffer in memory, compressed in one call and written out with their message indexes when
-//! the chunk is full; the summary (schemas, channels, statistics, chunk, attachment and
-//! metadata indexes, summary offsets) and the footer close the file. The layout is the MCAP
-//! specification's (<https://mcap.dev/spec>), record for record what the `mcap` crate writes.
+//! The MCAP writer behind [`crate::log::McapSink`]: a chunk's records are framed in memory and
+//! handed to the compressor in pieces of [`PIECE`] bytes, whose output goes straight to the file
+//! after the chunk's placeholder header; when the chunk is full its header is written over the
+//! placeholder and its message indexes follow. The summary (schemas, channels, statistics,
+//! chunk, attachment and metadata indexes, summary offsets) and the footer close the file. The
+//! layout is the MCAP specification's (<https://mcap.dev/spec>), record for record what the
+//! `mcap` crate writes (an uncompressed file is byte for byte its output: tests/mcap_writer.rs).
 //!
 //! Why not the `mcap` crate's writer (0.26), which the readers and the tests still use: it
 //! writes each message as about seven small writes (opcode, length, four header fields,
 //! payload), each one through the chunk's compressor and two CRC writers, and offers no way to
-//! hand it a chunk built elsewhere. That path cost 546–613 ns a message whatever the
-//! compression; the same records framed here cost 73–164 ns (`cargo bench -p emslev-cosim
-//! --bench record`, BENCHMARKS.md) — and the recorder's CPU is taken from the lockstep nodes.
+//! hand it records framed elsewhere. That path cost 546–613 ns a message whatever the
+//! compression; this one 100–170 ns (`cargo bench -p emslev-cosim --bench record`,
+//! BENCHMARKS.md) — and the recorder's CPU is taken from the lockstep nodes.
 //!
-//! Nothing reaches the file but whole records: a chunk is written (and flushed) once it is full
-//! and the next message comes (the `mcap` crate's rule), so a writer killed at any point
-//! leaves a file that reads to its last chunk.
+//! Why pieces, not one call per chunk: a chunk holds 0.1 s of a run (~5 MB), and compressing
+//! and writing it at once held the recorder's core for milliseconds on a kernel that does not
+//! preempt (`PREEMPT_NONE`); a lockstep node queued behind it waited that long. Pieces bound
+//! each burst to tens of microseconds.
+//!
+//! A writer killed mid-chunk leaves the placeholder header (length `u64::MAX`, as the `mcap`
+//! crate's): readers see where the file was cut, and every chunk before it reads.
 
 use crate::log::Compression;
 use std::collections::BTreeMap;
-use std::io::{self, Write};
+use std::io::{self, Seek, SeekFrom, Write};
+use std::sync::{Arc, Mutex};
+
+/// Records are passed to the compressor (and on to the file) in pieces of this many bytes:
+/// lz4's block size, and about 100 µs of the recorder's work.
+pub const PIECE: usize = 64 << 10;
 
 /// The file's first and last eight bytes.
 pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
@@ -150,31 +161,129 @@ struct Placed {
     attachment: Option<(String, u64)>,
 }
 
-/// The compressor kept across chunks (zstd's context is worth reusing; lz4 frames are cheap
-/// to start).
-enum Codec {
-    Zstd(Box<zstd::bulk::Compressor<'static>>),
-    Lz4,
+/// Where the lz4 encoder writes: a buffer the writer drains after each piece (the encoder owns
+/// its sink and gives no mutable access to it).
+#[derive(Clone, Default)]
+struct Shared(Arc<Mutex<Vec<u8>>>);
+
+impl Shared {
+    fn take_into(&self, out: &mut Vec<u8>) {
+        if let Ok(mut v) = self.0.lock() {
+            out.extend_from_slice(&v);
+            v.clear();
+        }
+    }
+}
+
+impl Write for Shared {
+    fn write(&mut self, b: &[u8]) -> io::Result<usize> {
+        self.0
+            .lock()
+            .map_err(|_| io::Error::other("lz4 output buffer poisoned"))?
+            .extend_from_slice(b);
+        Ok(b.len())
+    }
+    fn flush(&mut self) -> io::Result<()> {
+        Ok(())
+    }
+}
+
+/// The open chunk's compressor.
+enum Packer {
     None,
+    Lz4(lz4::Encoder<Shared>, Shared),
+    Zstd(zstd::stream::write::Encoder<'static, Vec<u8>>),
+}
+
+impl Packer {
+    fn new(c: Compression, zstd_level: i32) -> io::Result<Self> {
+        Ok(match c {
+            Compression::None => Packer::None,
+            Compression::Zstd => {
+                Packer::Zstd(zstd::stream::write::Encoder::new(Vec::new(), zstd_level)?)
+            }
+            Compression::Lz4 => {
+                let sink = Shared::default();
+                // No block checksums (as the mcap crate writes them: some MCAP tooling gets
+                // them wrong) and no content checksum: the chunk's CRC covers the same bytes,
+                // and the frame's XXH32 cost 39 ns a message here (bench `record`). 64 KB
+                // blocks (lz4's default): each piece is compressed as it comes.
+                let e = lz4::EncoderBuilder::new()
+                    .block_checksum(lz4::liblz4::BlockChecksum::NoBlockChecksum)
+                    .checksum(lz4::liblz4::ContentChecksum::NoChecksum)
+                    .block_size(lz4::BlockSize::Max64KB)
+                    .build(sink.clone())?;
+                Packer::Lz4(e, sink)
+            }
+        })
+    }
+
+    /// Compresses `records`, appending what the compressor emits to `out`.
+    fn pack(&mut self, records: &[u8], out: &mut Vec<u8>) -> io::Result<()> {
+        match self {
+            Packer::None => out.extend_from_slice(records),
+            Packer::Lz4(e, sink) => {
+                e.write_all(records)?;
+                sink.take_into(out);
+            }
+            Packer::Zstd(e) => {
+                e.write_all(records)?;
+                out.append(e.get_mut());
+            }
+        }
+        Ok(())
+    }
+
+    /// Ends the compressed stream, appending its last bytes to `out`.
+    fn finish(self, out: &mut Vec<u8>) -> io::Result<()> {
+        match self {
+            Packer::None => {}
+            Packer::Lz4(e, sink) => {
+                let (_, r) = e.finish();
+                r?;
+                sink.take_into(out);
+            }
+            Packer::Zstd(e) => out.append(&mut e.finish()?),
+        }
+        Ok(())
+    }
+}
+
+/// The chunk being written: its placeholder header is in the file, its compressed records
+/// follow it as they are packed.
+struct OpenChunk {
+    /// File offset of its opcode.
+    start: u64,
+    /// CRC of the data section before it (its header is written last; the CRCs of the header
+    /// and of the stored bytes are combined in file order then).
+    before: crc32fast::Hasher,
+    /// CRC of the stored (compressed) bytes written so far.
+    stored_crc: crc32fast::Hasher,
+    stored: u64,
+    /// CRC and size of the records packed so far (uncompressed).
+    records_crc: crc32fast::Hasher,
+    records: u64,
+    packer: Packer,
+    /// First and last message log time.
+    span: Option<(u64, u64)>,
 }
 
 /// Writes an MCAP file to `W`, chunked; see the module documentation.
-pub struct Writer<W: Write> {
+pub struct Writer<W: Write + Seek> {
     /// `None` once finished (or after it was taken back by [`Writer::finish`]).
     w: Option<W>,
     /// Bytes written to `w`.
     pos: u64,
     /// CRC of the data section (the magic and everything before the Data End record).
     data_crc: crc32fast::Hasher,
-    codec: Codec,
     compression: Compression,
-    /// A chunk is written once its records pass this many bytes.
+    zstd_level: i32,
+    /// A chunk is closed once its records pass this many bytes.
     chunk_size: usize,
-    /// The open chunk's records, uncompressed.
-    chunk: Vec<u8>,
-    /// The open chunk's first and last message log time.
-    chunk_span: Option<(u64, u64)>,
-    /// Scratch: a compressed chunk, records written outside chunks, message indexes.
+    open: Option<OpenChunk>,
+    /// Records of the open chunk not yet packed (less than [`PIECE`] bytes).
+    stage: Vec<u8>,
+    /// Scratch: compressed output, records written outside chunks, message indexes.
     out: Vec<u8>,
     schemas: Vec<Schema>,
     channels: Vec<Channel>,
@@ -187,7 +296,7 @@ pub struct Writer<W: Write> {
     failed: bool,
 }
 
-impl<W: Write> Writer<W> {
+impl<W: Write + Seek> Writer<W> {
     /// Starts a file on `w` (magic and Header record); chunks of about `chunk_size`
     /// uncompressed bytes, compressed with `compression` (zstd at `zstd_level`).
     pub fn new(
@@ -197,21 +306,16 @@ impl<W: Write> Writer<W> {
         zstd_level: i32,
         chunk_size: usize,
     ) -> io::Result<Self> {
-        let codec = match compression {
-            Compression::Zstd => Codec::Zstd(Box::new(zstd::bulk::Compressor::new(zstd_level)?)),
-            Compression::Lz4 => Codec::Lz4,
-            Compression::None => Codec::None,
-        };
         let mut s = Self {
             w: Some(w),
             pos: 0,
             data_crc: crc32fast::Hasher::new(),
-            codec,
             compression,
+            zstd_level,
             chunk_size: chunk_size.max(1),
-            chunk: Vec::with_capacity(chunk_size.saturating_add(4096).min(64 << 20)),
-            chunk_span: None,
-            out: Vec::new(),
+            open: None,
+            stage: Vec::with_capacity(PIECE + 4096),
+            out: Vec::with_capacity(PIECE + 4096),
             schemas: Vec::new(),
             channels: Vec::new(),
             chunks: Vec::new(),
@@ -270,7 +374,8 @@ impl<W: Write> Writer<W> {
             encoding: encoding.to_string(),
             data: data.to_vec(),
         };
-        schema_record(&mut self.chunk, &s)?;
+        self.open_chunk()?;
+        schema_record(&mut self.stage, &s)?;
         self.schemas.push(s);
         Ok(id)
     }
@@ -301,14 +406,15 @@ impl<W: Write> Writer<W> {
             count: 0,
             index: Vec::new(),
         };
-        channel_record(&mut self.chunk, &c)?;
+        self.open_chunk()?;
+        channel_record(&mut self.stage, &c)?;
         self.channels.push(c);
         Ok(id)
     }
 
-    /// Appends a message to the open chunk (no allocation once the chunk's buffer has grown);
-    /// a chunk past its size is written out before the next message goes in (the `mcap`
-    /// crate's rule, so an uncompressed file is byte for byte the one it writes).
+    /// Appends a message to the open chunk (no allocation once the buffers have grown); a
+    /// chunk past its size is closed before the next message goes in (the `mcap` crate's
+    /// rule, so an uncompressed file is byte for byte the one it writes).
     pub fn message(
         &mut self,
         channel: u16,
@@ -316,20 +422,26 @@ impl<W: Write> Writer<W> {
         (log_time, publish_time): (u64, u64),
         data: &[u8],
     ) -> io::Result<()> {
-        if self.chunk.len() > self.chunk_size {
-            self.write_chunk()?;
-        }
-        let Some(c) = usize::from(channel)
-            .checked_sub(1)
-            .and_then(|i| self.channels.get_mut(i))
-        else {
+        if usize::from(channel).wrapping_sub(1) >= self.channels.len() {
             return Err(io::Error::new(
                 io::ErrorKind::InvalidInput,
                 format!("channel {channel} not declared"),
             ));
+        }
+        if self
+            .open
+            .as_ref()
+            .is_some_and(|o| o.records as usize + self.stage.len() > self.chunk_size)
+        {
+            self.close_chunk()?;
+        }
+        self.open_chunk()?;
+        let Some(o) = self.open.as_mut() else {
+            return Err(io::Error::other("no open chunk"));
         };
-        let b = &mut self.chunk;
-        c.index.push((log_time, b.len() as u64));
+        let c = &mut self.channels[usize::from(channel) - 1];
+        let b = &mut self.stage;
+        c.index.push((log_time, o.records + b.len() as u64));
         c.count += 1;
         b.reserve(MESSAGE_OVERHEAD + data.len());
         b.push(op::MESSAGE);
@@ -339,80 +451,130 @@ impl<W: Write> Writer<W> {
         u64le(b, log_time);
         u64le(b, publish_time);
         b.extend_from_slice(data);
-        self.chunk_span = Some(match self.chunk_span {
+        o.span = Some(match o.span {
             None => (log_time, log_time),
             Some((a, z)) => (a.min(log_time), z.max(log_time)),
         });
         self.messages += 1;
+        if self.stage.len() >= PIECE {
+            self.pack_stage()?;
+        }
         Ok(())
     }
 
-    /// Writes the open chunk (if it holds any record) and its message indexes, and flushes.
-    fn write_chunk(&mut self) -> io::Result<()> {
-        if self.chunk.is_empty() {
+    /// The chunk header: the placeholder (`None`: its sizes and CRC all ones, as the `mcap`
+    /// crate writes it) or the real one; both of the same length.
+    fn chunk_header(&self, o: Option<&OpenChunk>) -> io::Result<Vec<u8>> {
+        let compression = self.compression.mcap_name();
+        let mut h = Vec::with_capacity(64);
+        h.push(op::CHUNK);
+        match o {
+            None => {
+                u64le(&mut h, u64::MAX);
+                u64le(&mut h, 0);
+                u64le(&mut h, 0);
+                u64le(&mut h, u64::MAX);
+                u32le(&mut h, u32::MAX);
+                string(&mut h, compression)?;
+                u64le(&mut h, u64::MAX);
+            }
+            Some(o) => {
+                let (start_ns, end_ns) = o.span.unwrap_or((0, 0));
+                u64le(
+                    &mut h,
+                    (8 + 8 + 8 + 4 + 4 + compression.len() + 8) as u64 + o.stored,
+                );
+                u64le(&mut h, start_ns);
+                u64le(&mut h, end_ns);
+                u64le(&mut h, o.records);
+                u32le(&mut h, o.records_crc.clone().finalize());
+                string(&mut h, compression)?;
+                u64le(&mut h, o.stored);
+            }
+        }
+        Ok(h)
+    }
+
+    /// Opens a chunk if none is: its placeholder header goes to the file.
+    fn open_chunk(&mut self) -> io::Result<()> {
+        if self.open.is_some() {
             return Ok(());
         }
-        let uncompressed_size = self.chunk.len() as u64;
-        let crc = crc32fast::hash(&self.chunk);
-        let mut packed = std::mem::take(&mut self.out);
-        packed.clear();
-        match &mut self.codec {
-            Codec::None => {}
-            Codec::Zstd(z) => {
-                packed.reserve(zstd::zstd_safe::compress_bound(self.chunk.len()));
-                z.compress_to_buffer(&self.chunk, &mut packed)?;
-            }
-            Codec::Lz4 => {
-                // No block checksums (as the mcap crate writes them: some MCAP tooling gets
-                // them wrong) and no content checksum: the chunk's CRC covers the same bytes,
-                // and the frame's XXH32 cost 39 ns a message here (209 → 170 ns, bench
-                // `record`). 4 MB blocks (the frame format's largest; a chunk is ~5 MB):
-                // 170 → 156 ns.
-                let mut e = lz4::EncoderBuilder::new()
-                    .block_checksum(lz4::liblz4::BlockChecksum::NoBlockChecksum)
-                    .checksum(lz4::liblz4::ContentChecksum::NoChecksum)
-                    .block_size(lz4::BlockSize::Max4MB)
-                    .build(packed)?;
-                e.write_all(&self.chunk)?;
-                let (v, r) = e.finish();
-                r?;
-                packed = v;
-            }
-        }
-        // The chunk's records as stored: compressed, or the records themselves.
-        let body = match self.codec {
-            Codec::None => {
-                self.out = packed;
-                std::mem::take(&mut self.chunk)
-            }
-            _ => packed,
+        let head = self.chunk_header(None)?;
+        let start = self.pos;
+        let before = self.data_crc.clone();
+        // Outside the data CRC: the header counts there when the real one is written.
+        self.emit(&head)?;
+        self.open = Some(OpenChunk {
+            start,
+            before,
+            stored_crc: crc32fast::Hasher::new(),
+            stored: 0,
+            records_crc: crc32fast::Hasher::new(),
+            records: 0,
+            packer: Packer::new(self.compression, self.zstd_level)?,
+            span: None,
+        });
+        Ok(())
+    }
+
+    /// Compresses the staged records and writes what the compressor gave back.
+    fn pack_stage(&mut self) -> io::Result<()> {
+        let Some(o) = self.open.as_mut() else {
+            return Ok(());
         };
-        let compression = self.compression.mcap_name();
-        let span = self.chunk_span.take();
-        let (start_ns, end_ns) = span.unwrap_or((0, 0));
-        let mut head = Vec::with_capacity(64);
-        head.push(op::CHUNK);
-        u64le(
-            &mut head,
-            (8 + 8 + 8 + 4 + 4 + compression.len() + 8 + body.len()) as u64,
-        );
-        u64le(&mut head, start_ns);
-        u64le(&mut head, end_ns);
-        u64le(&mut head, uncompressed_size);
-        u32le(&mut head, crc);
-        string(&mut head, compression)?;
-        u64le(&mut head, body.len() as u64);
-        let offset = self.pos;
-        let compressed_size = body.len() as u64;
-        let r = self.emit_data(&head).and_then(|()| self.emit_data(&body));
-        // The buffers go back where they came from, to be reused by the next chunk.
-        match self.codec {
-            Codec::None => self.chunk = body,
-            _ => self.out = body,
+        let mut out = std::mem::take(&mut self.out);
+        out.clear();
+        o.records_crc.update(&self.stage);
+        o.records += self.stage.len() as u64;
+        let r = o.packer.pack(&self.stage, &mut out);
+        self.stage.clear();
+        let r = r.and_then(|()| self.emit_stored(&out));
+        self.out = out;
+        r
+    }
+
+    /// Writes compressed bytes of the open chunk.
+    fn emit_stored(&mut self, bytes: &[u8]) -> io::Result<()> {
+        if bytes.is_empty() {
+            return Ok(());
         }
-        self.chunk.clear();
+        self.emit(bytes)?;
+        if let Some(o) = self.open.as_mut() {
+            o.stored_crc.update(bytes);
+            o.stored += bytes.len() as u64;
+        }
+        Ok(())
+    }
+
+    /// Closes the open chunk (if any): the rest of its records packed, the compressed stream
+    /// ended, its real header written over the placeholder, its message indexes after it;
+    /// then a flush, so a killed writer leaves every closed chunk on disk.
+    fn close_chunk(&mut self) -> io::Result<()> {
+        if self.open.is_none() {
+            return Ok(());
+        }
+        self.pack_stage()?;
+        let mut out = std::mem::take(&mut self.out);
+        out.clear();
+        let r = match self.open.as_mut() {
+            Some(o) => std::mem::replace(&mut o.packer, Packer::None).finish(&mut out),
+            None => Ok(()),
+        };
+        let r = r.and_then(|()| self.emit_stored(&out));
+        self.out = out;
         r?;
-        let length = self.pos - offset;
+        let Some(o) = self.open.take() else {
+            return Ok(());
+        };
+        let head = self.chunk_header(Some(&o))?;
+        let end = self.pos;
+        self.rewrite_at(o.start, &head)?;
+        let mut crc = o.before.clone();
+        crc.update(&head);
+        crc.combine(&o.stored_crc);
+        self.data_crc = crc;
+        let length = end - o.start;
         // Message indexes, in channel order, for the channels with messages in the chunk.
         let mut ix = std::mem::take(&mut self.out);
         ix.clear();
@@ -426,9 +588,9 @@ impl<W: Write> Writer<W> {
             record(&mut ix, op::MESSAGE_INDEX, |b| {
                 u16le(b, c.id);
                 prefixed32(b, |b| {
-                    for &(t, o) in &c.index {
+                    for &(t, at) in &c.index {
                         u64le(b, t);
-                        u64le(b, o);
+                        u64le(b, at);
                     }
                     Ok(())
                 })
@@ -438,23 +600,46 @@ impl<W: Write> Writer<W> {
         let r = self.emit_data(&ix);
         self.out = ix;
         r?;
+        let (start_ns, end_ns) = o.span.unwrap_or((0, 0));
         self.chunks.push(ChunkIndex {
             start_ns,
             end_ns,
-            offset,
+            offset: o.start,
             length,
             message_index_offsets: offsets,
             message_index_length: self.pos - ix_start,
-            compressed_size,
-            uncompressed_size,
+            compressed_size: o.stored,
+            uncompressed_size: o.records,
         });
-        if let Some((a, z)) = span {
+        if let Some((a, z)) = o.span {
             self.span = Some(match self.span {
                 None => (a, z),
                 Some((a0, z0)) => (a0.min(a), z0.max(z)),
             });
         }
         self.flush()
+    }
+
+    /// Writes `bytes` at `offset` (before the end) and returns to the end.
+    fn rewrite_at(&mut self, offset: u64, bytes: &[u8]) -> io::Result<()> {
+        if self.failed {
+            return Err(io::Error::other(
+                "an earlier write to this record failed; it ends there",
+            ));
+        }
+        let end = self.pos;
+        let Some(w) = self.w.as_mut() else {
+            return Err(io::Error::other("the record is already finished"));
+        };
+        let r = w
+            .seek(SeekFrom::Start(offset))
+            .and_then(|_| w.write_all(bytes))
+            .and_then(|()| w.seek(SeekFrom::Start(end)))
+            .map(|_| ());
+        if r.is_err() {
+            self.failed = true;
+        }
+        r
     }
 
     fn flush(&mut self) -> io::Result<()> {
@@ -469,7 +654,7 @@ impl<W: Write> Writer<W> {
 
     /// A Metadata record (the open chunk is written first, so records stay in order).
     pub fn metadata(&mut self, name: &str, map: &BTreeMap<String, String>) -> io::Result<()> {
-        self.write_chunk()?;
+        self.close_chunk()?;
         let mut b = std::mem::take(&mut self.out);
         b.clear();
         let r = record(&mut b, op::METADATA, |b| {
@@ -492,7 +677,7 @@ impl<W: Write> Writer<W> {
 
     /// An Attachment record (log and create time 0), with its CRC.
     pub fn attachment(&mut self, name: &str, media_type: &str, data: &[u8]) -> io::Result<()> {
-        self.write_chunk()?;
+        self.close_chunk()?;
         let mut b = Vec::with_capacity(data.len() + 64 + name.len() + media_type.len());
         record(&mut b, op::ATTACHMENT, |b| {
             u64le(b, 0);
@@ -526,7 +711,7 @@ impl<W: Write> Writer<W> {
     }
 
     fn close(&mut self) -> io::Result<()> {
-        self.write_chunk()?;
+        self.close_chunk()?;
         let mut b = Vec::new();
         record(&mut b, op::DATA_END, |b| {
             u32le(b, self.data_crc.clone().finalize());
@@ -639,7 +824,7 @@ impl<W: Write> Writer<W> {
     }
 }
 
-impl<W: Write> Drop for Writer<W> {
+impl<W: Write + Seek> Drop for Writer<W> {
     /// A writer dropped unfinished (an error on the way out) still closes its file, as the
     /// `mcap` crate's does; errors then are ignored (the file reads to its last chunk).
     fn drop(&mut self) {

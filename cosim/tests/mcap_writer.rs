@@ -64,7 +64,14 @@ fn ops() -> Vec<Op> {
 }
 
 fn ours(c: Compression, chunk_size: usize) -> Vec<u8> {
-    let mut w = Writer::new(Vec::new(), ("", "emslev test"), c, 1, chunk_size).unwrap();
+    let mut w = Writer::new(
+        Cursor::new(Vec::new()),
+        ("", "emslev test"),
+        c,
+        1,
+        chunk_size,
+    )
+    .unwrap();
     let (mut schemas, mut chans, mut seq) = (Vec::new(), Vec::new(), Vec::new());
     for op in ops() {
         match op {
@@ -81,7 +88,7 @@ fn ours(c: Compression, chunk_size: usize) -> Vec<u8> {
             Op::Attachment(n, m, d) => w.attachment(n, m, &d).unwrap(),
         }
     }
-    w.finish().unwrap()
+    w.finish().unwrap().into_inner()
 }
 
 fn theirs(c: Compression, chunk_size: usize) -> Vec<u8> {
@@ -263,4 +270,58 @@ fn lz4_and_zstd_files_hold_the_mcap_crates_records_and_index_every_message() {
             assert_eq!(mcap::read::metadata(&a, mi).unwrap().name, mi.name);
         }
     }
+}
+
+/// A writer killed mid-chunk (the file copied while a chunk is open, its placeholder header
+/// and some of its pieces on disk): our reader reads every message of the closed chunks, in
+/// order, marks the file recovered and passes nothing of the open chunk on.
+#[test]
+fn a_file_cut_in_an_open_chunk_reads_to_its_last_closed_chunk() {
+    use emslev_cosim::codec::Encoding;
+    use emslev_cosim::log::{McapSink, Recording};
+    use emslev_cosim::msg::{AnyMsg, Header, MsgKind, SensorMsg};
+    let dir = std::env::temp_dir().join(format!("emslev-mcapcut-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for c in [Compression::Lz4, Compression::Zstd, Compression::None] {
+        let out = dir.join(format!("{c}.mcap"));
+        let cut = dir.join(format!("{c}-cut.mcap"));
+        let mut sink = McapSink::create_record(&out, None, (Encoding::Cdr, c), 3000).unwrap();
+        let (part, _) = sink.part().unwrap().clone();
+        let ch = sink
+            .add_channel("/plant/sensor", MsgKind::SensorMsg)
+            .unwrap();
+        let mut copied = 0;
+        for k in 0..20_000u64 {
+            let m: AnyMsg = SensorMsg {
+                header: Header::new(k, 10_000, false),
+                gap_m: 0.015 + k as f64 * 1e-9,
+                ..Default::default()
+            }
+            .into();
+            sink.write(ch, &m).unwrap();
+            // Mid-chunk: a third of the way into the sixth chunk.
+            if k == 5 * 3000 + 1000 {
+                std::fs::copy(&part, &cut).unwrap();
+                copied = k + 1;
+            }
+        }
+        sink.finish().unwrap();
+        let r = Recording::read_lenient(&cut).unwrap_or_else(|e| panic!("{c}: {e}"));
+        assert!(r.recovered, "{c}");
+        assert!(r.corrupt.is_empty(), "{c}: {:?}", r.corrupt);
+        let got: Vec<SensorMsg> = r.decode("/plant/sensor").unwrap();
+        // Chunks close after ~3000 messages' worth of bytes: at least four closed, the open
+        // one not passed on.
+        assert!(
+            got.len() >= 4 * 2900 && (got.len() as u64) < copied,
+            "{c}: {} of {copied}",
+            got.len()
+        );
+        for (k, m) in got.iter().enumerate() {
+            assert_eq!(m.header.tick, k as u64, "{c}");
+        }
+        let full = Recording::read(&out).unwrap();
+        assert_eq!(full.channels["/plant/sensor"].messages.len(), 20_000);
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
 }
