@@ -100,13 +100,15 @@ type Commit = (PathBuf, PathBuf);
 /// the Python and Rust libraries, this crate's reader) reads all three.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Compression {
-    /// LZ4 frames: a run's default. The recorder's CPU is taken from the lockstep nodes; lz4
-    /// costs it ~30 % less than zstd for files ~17 % larger (coupled run, BENCHMARKS.md).
+    /// LZ4 frames: a run's default. The recorder's CPU is taken from the lockstep nodes; with
+    /// lz4 the 4-process coupled run keeps 0.73× its rate without a recorder, 0.64× with zstd,
+    /// for files ~50 % larger than zstd's (BENCHMARKS.md).
     #[default]
     Lz4,
     /// zstd level 1: the smallest files (rewritten and re-simulated records use it).
     Zstd,
-    /// Uncompressed chunks: the least recorder CPU, files ~2.6× the zstd size.
+    /// Uncompressed chunks: files ~3× the lz4 size, and no faster a run than lz4 (the bytes
+    /// written cost what the compression saves).
     None,
 }
 

@@ -40,9 +40,9 @@ pub struct RunArgs {
     /// Recorded payload encoding: cdr (Foxglove, ROS 2 tools) or bincode (compact).
     #[arg(long, default_value = "cdr")]
     pub encoding: Encoding,
-    /// Chunk compression of the record: lz4 (~30 % less recorder CPU than zstd, CPU a busy
-    /// host takes from the nodes), zstd (files ~15 % smaller) or none (the least CPU, files
-    /// ~2.6× the zstd size).
+    /// Chunk compression of the record: lz4 (the fastest run with a record: 0.73× the rate
+    /// without one vs 0.64× for zstd, coupled, 4 processes), zstd (files ~35 % smaller) or
+    /// none (files ~3× the lz4 size, no faster).
     #[arg(long, default_value = "lz4")]
     pub compression: emslev_cosim::log::Compression,
     /// Pace ticks to the wall clock; overruns are counted and reported.

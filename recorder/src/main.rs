@@ -18,8 +18,9 @@ struct Cli {
     /// Payload encoding: cdr (ros2msg schemas; Foxglove, ROS 2, mcap-ros2-support) or bincode.
     #[arg(long, default_value = "cdr")]
     encoding: emslev_cosim::codec::Encoding,
-    /// Chunk compression: lz4 (~30 % less CPU than zstd, CPU taken from the lockstep nodes),
-    /// zstd (files ~15 % smaller) or none (the least CPU, files ~2.6× the zstd size).
+    /// Chunk compression: lz4 (the least cost to the lockstep nodes: 0.73× their rate without
+    /// a recorder vs 0.64× for zstd, coupled), zstd (files ~35 % smaller) or none (files ~3×
+    /// the lz4 size, no faster).
     #[arg(long, default_value = "lz4")]
     compression: emslev_cosim::log::Compression,
     /// File to attach as `scenario.toml` (default: the --scenario file).
