@@ -340,16 +340,20 @@ impl<W: Write + Seek> Writer<W> {
         self.emit(bytes)
     }
 
-    fn emit(&mut self, bytes: &[u8]) -> io::Result<()> {
+    /// The stream, unless an earlier write failed or the file is finished.
+    fn stream(&mut self) -> io::Result<&mut W> {
         if self.failed {
             return Err(io::Error::other(
                 "an earlier write to this record failed; it ends there",
             ));
         }
-        let Some(w) = self.w.as_mut() else {
-            return Err(io::Error::other("the record is already finished"));
-        };
-        if let Err(e) = w.write_all(bytes) {
+        self.w
+            .as_mut()
+            .ok_or_else(|| io::Error::other("the record is already finished"))
+    }
+
+    fn emit(&mut self, bytes: &[u8]) -> io::Result<()> {
+        if let Err(e) = self.stream()?.write_all(bytes) {
             self.failed = true;
             return Err(e);
         }
@@ -622,15 +626,8 @@ impl<W: Write + Seek> Writer<W> {
 
     /// Writes `bytes` at `offset` (before the end) and returns to the end.
     fn rewrite_at(&mut self, offset: u64, bytes: &[u8]) -> io::Result<()> {
-        if self.failed {
-            return Err(io::Error::other(
-                "an earlier write to this record failed; it ends there",
-            ));
-        }
         let end = self.pos;
-        let Some(w) = self.w.as_mut() else {
-            return Err(io::Error::other("the record is already finished"));
-        };
+        let w = self.stream()?;
         let r = w
             .seek(SeekFrom::Start(offset))
             .and_then(|_| w.write_all(bytes))
