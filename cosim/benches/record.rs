@@ -1,8 +1,10 @@
 //! Bench binary: the record writer's cost per message, single-threaded, no IPC — what the
 //! recorder pays for each sample of a run on top of receiving it. Writes 300 000 ticks of the
-//! coupled run's five per-tick channels (1.5 M messages) through `McapSink` for each chunk
-//! compression, and, for comparison, the same Message records framed into one buffer per chunk
-//! and compressed in one call (what a writer without mcap's per-field writes would pay).
+//! coupled run's five per-tick channels (1.5 M messages) through `McapSink` (emslev's own
+//! writer, `mcap_write`: records compressed in 64 KB pieces, message indexes, summary) for each
+//! chunk compression, and, for comparison, the same Message records framed into one buffer per
+//! chunk and compressed in one call, without indexes or summary (the floor of a chunk writer).
+//! The finish (last chunk, summary, fsync, rename) is timed apart.
 //! `cargo bench -p emslev-cosim --bench record` — numbers go to BENCHMARKS.md.
 #![allow(clippy::disallowed_methods, clippy::unwrap_used)] // a benchmark reads the wall clock
 
