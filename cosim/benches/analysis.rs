@@ -1,6 +1,6 @@
 //! Bench binary: wall time of the analysis and the monolithic engines.
 //! `cargo bench -p emslev-cosim --bench analysis` — numbers go to BENCHMARKS.md.
-#![allow(clippy::disallowed_methods)] // a benchmark reads the wall clock by definition
+#![allow(clippy::disallowed_macros, clippy::disallowed_methods)] // a benchmark reads the wall clock by definition
 
 use emslev_cosim::analysis::{stability_map, GridRange, Linear};
 use emslev_cosim::model::Model;

@@ -6,7 +6,11 @@
 //! chunk and compressed in one call, without indexes or summary (the floor of a chunk writer).
 //! The finish (last chunk, summary, fsync, rename) is timed apart.
 //! `cargo bench -p emslev-cosim --bench record` — numbers go to BENCHMARKS.md.
-#![allow(clippy::disallowed_methods, clippy::unwrap_used)] // a benchmark reads the wall clock
+#![allow(
+    clippy::disallowed_macros,
+    clippy::disallowed_methods,
+    clippy::unwrap_used
+)] // a benchmark reads the wall clock
 
 use emslev_cosim::codec::{self, Encoding};
 use emslev_cosim::log::{Compression, McapSink};

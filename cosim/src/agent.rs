@@ -117,28 +117,11 @@ fn check_pair(user: &str, password: &str) -> Result<(), String> {
     Ok(())
 }
 
-/// A secret file must be readable by its owner only (as ssh insists for keys).
-fn check_private(path: &Path) -> Result<(), String> {
-    use std::os::unix::fs::MetadataExt;
-    let m = std::fs::metadata(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    if !m.is_file() {
-        return Err(format!("{}: not a regular file", path.display()));
-    }
-    if m.mode() & 0o077 != 0 {
-        return Err(format!(
-            "{}: readable by others (mode {:o}); make it private: chmod 600 {}",
-            path.display(),
-            m.mode() & 0o777,
-            path.display()
-        ));
-    }
-    Ok(())
-}
-
-/// Lines `user:password` of a secret file (blank lines skipped).
-fn read_pairs(path: &Path) -> Result<Vec<Credentials>, String> {
-    check_private(path)?;
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+/// Lines `user:password` of a secret file (blank lines skipped), read as ssh reads a key
+/// (`emslev_sys::read::read_private`): the file itself (not a link), this user's, private.
+fn read_pairs(path: &Path, kind: emslev_sys::Kind) -> Result<Vec<Credentials>, String> {
+    let text = emslev_sys::read::read_private(path, kind)
+        .map_err(|e| format!("{}: {}", e.path, e.reason))?;
     let mut v = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let line = line.trim();
@@ -159,7 +142,7 @@ fn read_pairs(path: &Path) -> Result<Vec<Credentials>, String> {
 
 /// Reads a launcher's credentials: one line `user:password`, in a file only its owner reads.
 pub fn read_credentials(path: &Path) -> Result<Credentials, String> {
-    let mut v = read_pairs(path)?;
+    let mut v = read_pairs(path, emslev_sys::Kind::CREDENTIALS)?;
     if v.len() > 1 {
         return Err(format!(
             "{}: {} lines; a credentials file holds one `user:password`",
@@ -172,7 +155,7 @@ pub fn read_credentials(path: &Path) -> Result<Credentials, String> {
 
 /// Checks an agent's users file (lines `user:password`, private); returns the user names.
 pub fn check_users_file(path: &Path) -> Result<Vec<String>, String> {
-    let v = read_pairs(path)?;
+    let v = read_pairs(path, emslev_sys::Kind::USERS)?;
     let mut names: Vec<String> = v.into_iter().map(|c| c.user).collect();
     let n = names.len();
     names.sort();
@@ -310,7 +293,7 @@ struct Kid {
 }
 
 struct RunState {
-    dir: tempfile::TempDir,
+    dir: emslev_sys::dir::PrivateDir,
     kids: Vec<Kid>,
     since: Instant,
     seen_launcher: bool,
@@ -581,9 +564,7 @@ fn handle(
     let st = match runs.entry(req.run_id.clone()) {
         std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
         std::collections::hash_map::Entry::Vacant(e) => {
-            let dir = tempfile::Builder::new()
-                .prefix(&format!("emslev-agent-{}-", req.run_id))
-                .tempdir()
+            let dir = emslev_sys::dir::PrivateDir::new(&format!("emslev-agent-{}-", req.run_id))
                 .map_err(|e| format!("private directory: {e}"))?;
             e.insert(RunState {
                 dir,
@@ -594,11 +575,18 @@ fn handle(
             })
         }
     };
-    let file = st
-        .dir
-        .path()
-        .join(format!("{}.toml", req.process.replace(['/', '+'], "_")));
-    std::fs::write(&file, &req.scenario).map_err(|e| format!("{}: {e}", file.display()))?;
+    let file = st.dir.path().join(format!(
+        "{}.toml",
+        crate::handshake::bounded_name(&req.process).replace(['/', '+'], "_")
+    ));
+    let name = file
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let _ = std::fs::remove_file(&file);
+    st.dir
+        .write_file(&name, req.scenario.as_bytes())
+        .map_err(|e| format!("{}: {e}", file.display()))?;
     let link = match &req.link_auth {
         None => None,
         Some(text) => {
@@ -606,10 +594,10 @@ fn handle(
                 .split_once(':')
                 .ok_or_else(|| "link_auth: expected user:password".to_string())?;
             let c = Credentials::new(u, p).map_err(|e| format!("link_auth: {e}"))?;
-            let f = st
-                .dir
-                .path()
-                .join(format!("{}.link", req.process.replace(['/', '+'], "_")));
+            let f = st.dir.path().join(format!(
+                "{}.link",
+                crate::handshake::bounded_name(&req.process).replace(['/', '+'], "_")
+            ));
             let _ = std::fs::remove_file(&f);
             c.write_private(&f)?;
             Some(f)

@@ -170,7 +170,31 @@ pub fn peers(g: &crate::graph::Graph, recorder: bool, external: &[String]) -> Ve
 const LINGER: Duration = Duration::from_secs(5);
 
 fn hello_topic(node: &str) -> Topic<HelloMsg> {
-    Topic::new(format!("/hello/{node}"))
+    Topic::new(hello_topic_name(node))
+}
+
+/// The start handshake's topic of process `node`: `/hello/<node>`, or, for a name too long for
+/// an iceoryx2 service name (a `[processes]` group of many blocks joins their names with
+/// `+`), `/hello/<first block>~<hash of the name>` — the same in every process.
+pub fn hello_topic_name(node: &str) -> String {
+    format!("/hello/{}", bounded_name(node))
+}
+
+/// `name` if it has at most 64 bytes, else its first block's name (cut to 40 bytes) and a
+/// 64-bit FNV-1a hash of the whole name: stable across processes, unique in practice.
+pub fn bounded_name(name: &str) -> String {
+    if name.len() <= 64 {
+        return name.to_string();
+    }
+    let first = name.split('+').next().unwrap_or(name);
+    let mut cut = first.len().min(40);
+    while !first.is_char_boundary(cut) {
+        cut -= 1;
+    }
+    let h = name.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    });
+    format!("{}~{h:016x}", &first[..cut])
 }
 
 /// The ports of a finished handshake: kept for the node's life, so that a peer still reading

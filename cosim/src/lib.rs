@@ -18,7 +18,6 @@ pub mod log;
 pub mod mcap_write;
 pub mod msg;
 pub mod node;
-pub mod outfile;
 pub mod pacing;
 pub mod placement;
 pub mod replay;
@@ -34,4 +33,5 @@ pub use emslev_model::{
 };
 pub use emslev_model::{ConfigError, Feedback, ModelKind, Scenario};
 #[cfg(test)]
+#[allow(clippy::disallowed_macros)] // test output
 mod thesis_tests;

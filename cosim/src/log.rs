@@ -68,6 +68,9 @@ pub enum LogError {
         /// What is corrupt where.
         spans: String,
     },
+    /// A file that cannot be written or read as asked (`emslev_sys`'s rules).
+    #[error(transparent)]
+    File(#[from] emslev_sys::FileError),
     /// Not an emslev recording.
     #[error("{path}: {reason}")]
     Content {
@@ -76,6 +79,19 @@ pub enum LogError {
         /// What is missing.
         reason: String,
     },
+}
+
+impl LogError {
+    /// Whether the user must fix the input (exit 2): a file that cannot be read as given, is no
+    /// MCAP or no emslev record, or is refused by the one safe way to read and write
+    /// (`emslev_sys`); otherwise the reading or writing itself failed (exit 1).
+    pub fn is_input_error(&self) -> bool {
+        match self {
+            LogError::Io { .. } | LogError::NotMcap { .. } | LogError::NotEmslev { .. } => true,
+            LogError::File(e) => e.refused,
+            _ => false,
+        }
+    }
 }
 
 /// Writes messages into an MCAP file, on channels declared up front.
@@ -89,12 +105,31 @@ pub struct McapSink<W: Write + Seek> {
     buf: Vec<u8>,
     /// Messages written so far.
     pub written: u64,
-    /// (part file, final name): renamed when finished.
+    /// The part file and its rename into place when finished.
     commit: Option<Commit>,
 }
 
-/// (part file, final name) of a record renamed into place when finished.
-type Commit = (PathBuf, PathBuf);
+/// The pending rename of a record's part file.
+struct Commit {
+    /// `None` once committed.
+    pending: Option<emslev_sys::Pending>,
+    /// A record that is not finished keeps what reached the disk under its name (a run's
+    /// record); otherwise the part is removed.
+    keep_partial: bool,
+}
+
+impl Drop for Commit {
+    fn drop(&mut self) {
+        // Not finished (an error, a panic): a run's record keeps what reached the disk (it
+        // reads to its last chunk); any other file is removed (the pending's own drop). The
+        // sink's writer is dropped, and so flushed, before this.
+        if let Some(p) = self.pending.take() {
+            if self.keep_partial {
+                let _ = p.settle();
+            }
+        }
+    }
+}
 
 /// How a record's chunks are compressed. Every MCAP reader we know (Foxglove, the `mcap` CLI,
 /// the Python and Rust libraries, this crate's reader) reads all three.
@@ -148,14 +183,7 @@ impl std::str::FromStr for Compression {
 /// chunks to a span of simulated time.
 pub const BYTES_PER_MESSAGE: u64 = 64 + 31;
 
-/// An I/O error in words, a full disk named as such.
-pub fn io_text(e: &std::io::Error) -> String {
-    match e.raw_os_error() {
-        Some(28) => format!("{e} (ENOSPC: the disk is full)"),
-        Some(122) => format!("{e} (EDQUOT: the disk quota is exceeded)"),
-        _ => e.to_string(),
-    }
-}
+pub use emslev_sys::io_text;
 
 fn mcap_text(e: &mcap::McapError) -> String {
     match e {
@@ -165,45 +193,50 @@ fn mcap_text(e: &mcap::McapError) -> String {
 }
 
 impl McapSink<std::io::BufWriter<std::fs::File>> {
-    /// Creates `path` (zstd chunks); chunks hold about `chunk_messages` messages.
+    /// Creates `path` (zstd chunks) the way every output is written (`emslev_sys::Output`):
+    /// beside its name and renamed into place by [`McapSink::finish`]; an unfinished file is
+    /// removed. Chunks hold about `chunk_messages` messages.
     pub fn create(path: &Path, enc: Encoding, chunk_messages: u64) -> Result<Self, LogError> {
-        let p = path.display().to_string();
-        let f = std::fs::File::create(path).map_err(|source| LogError::Io {
-            path: p.clone(),
-            source,
-        })?;
-        Self::on_file(f, p, (enc, Compression::Zstd), chunk_messages)
+        let (f, pending) = emslev_sys::Output::create_record(path, "output")?;
+        let mut s = Self::on_file(
+            f,
+            path.display().to_string(),
+            (enc, Compression::Zstd),
+            chunk_messages,
+        )?;
+        s.commit = Some(Commit {
+            pending: Some(pending),
+            keep_partial: false,
+        });
+        Ok(s)
     }
 
-    /// A record for `out`, written to the private part file `part` (made beside `out` when
-    /// `None`) and renamed to `out` by [`McapSink::finish`] — never a half-written `out`.
+    /// A run's record for `out`: written to a private part file beside it and renamed to `out`
+    /// by [`McapSink::finish`] — never a half-written `out`. `part` is the part `emslev run`
+    /// made for the recorder (`None`: one is made here). A record left unfinished (a full
+    /// disk, an error) keeps what reached the disk under its name: it reads to its last chunk.
     pub fn create_record(
         out: &Path,
         part: Option<&Path>,
         format: (Encoding, Compression),
         chunk_messages: u64,
     ) -> Result<Self, LogError> {
-        let io = |source| LogError::Io {
-            path: out.display().to_string(),
-            source,
+        let (f, pending) = match part {
+            Some(p) => emslev_sys::Pending::adopt(out, p, "--out")?,
+            None => emslev_sys::Output::create_record(out, "--out")?,
         };
-        let part = match part {
-            Some(p) => p.to_path_buf(),
-            None => crate::outfile::create_part(out).map_err(io)?,
-        };
-        let f = crate::outfile::open_part(&part).map_err(|source| LogError::Io {
-            path: part.display().to_string(),
-            source,
-        })?;
         let mut s = Self::on_file(f, out.display().to_string(), format, chunk_messages)?;
-        s.commit = Some((part, out.to_path_buf()));
+        s.commit = Some(Commit {
+            pending: Some(pending),
+            keep_partial: true,
+        });
         Ok(s)
     }
 
-    /// The part file being written and its final name, for a record made by
-    /// [`McapSink::create_record`].
-    pub fn part(&self) -> Option<&(PathBuf, PathBuf)> {
-        self.commit.as_ref()
+    /// The part file being written and its final name.
+    pub fn part(&self) -> Option<(PathBuf, PathBuf)> {
+        let p = self.commit.as_ref()?.pending.as_ref()?;
+        Some((p.part_path(), p.target()))
     }
 
     fn on_file(
@@ -339,21 +372,15 @@ impl<W: Write + Seek> McapSink<W> {
 }
 
 impl McapSink<std::io::BufWriter<std::fs::File>> {
-    /// Finishes the file (summary, footer), flushes it and, for a record made by
-    /// [`McapSink::create_record`], syncs it and renames it into place.
+    /// Finishes the file (summary, footer), flushes it, syncs it and renames it into place.
     pub fn finish(self) -> Result<u64, LogError> {
         let (written, inner, commit) = self.close()?;
-        if let Some((part, out)) = commit {
-            // On disk before it gets its name: a crash never leaves an empty `out`.
-            inner.get_ref().sync_data().map_err(|source| LogError::Io {
-                path: part.display().to_string(),
-                source,
-            })?;
-            drop(inner);
-            crate::outfile::commit(&part, &out).map_err(|source| LogError::Io {
-                path: format!("{} (renaming {})", out.display(), part.display()),
-                source,
-            })?;
+        let f = inner.into_inner().map_err(|e| LogError::Io {
+            path: "record".into(),
+            source: e.into_error(),
+        })?;
+        if let Some(p) = commit.and_then(|mut c| c.pending.take()) {
+            p.commit(&f)?;
         }
         Ok(written)
     }
@@ -393,6 +420,9 @@ pub struct Recording {
     pub attachment_data: Vec<(String, String, Vec<u8>)>,
     /// The file was cut short (no valid end); `channels` holds what could be read.
     pub recovered: bool,
+    /// The writer named in the file's header (`emslev 0.1.0` for emslev's records, which
+    /// always carry every CRC: a zero CRC there is not "not computed" but a changed file).
+    pub library: String,
     /// Chunks whose CRC or content did not check out: skipped, never passed on.
     pub corrupt: Vec<CorruptSpan>,
 }
@@ -484,6 +514,7 @@ fn open_chunk(
     h: &mcap::records::ChunkHeader,
     data: &[u8],
     out: &mut Vec<u8>,
+    crc_required: bool,
 ) -> Result<(), String> {
     out.clear();
     if h.uncompressed_size > MAX_RECORD_BYTES as u64 {
@@ -519,6 +550,12 @@ fn open_chunk(
             out.len(),
             h.uncompressed_size
         ));
+    }
+    if h.uncompressed_crc == 0 && crc_required {
+        return Err(
+            "CRC missing (0) in a record of emslev, which always writes one: the file was changed, its messages are not used"
+                .into(),
+        );
     }
     if h.uncompressed_crc != 0 {
         let crc = crc32fast::hash(out);
@@ -662,14 +699,9 @@ impl Recording {
             path: p.clone(),
             source,
         };
-        let meta = std::fs::metadata(path).map_err(io)?;
-        if !meta.is_file() {
-            return Err(LogError::NotMcap {
-                path: p.clone(),
-                reason: "not a regular file".into(),
-            });
-        }
-        let mut f = std::fs::File::open(path).map_err(io)?;
+        // A regular file (a device or a FIFO is refused before a byte is read), noted as an
+        // input: no output of this command may replace it.
+        let mut f = emslev_sys::read::open(path, emslev_sys::Kind::RECORD)?;
         let mut rec = Recording {
             path: p.clone(),
             ..Default::default()
@@ -678,6 +710,7 @@ impl Recording {
             LinearReaderOptions::default()
                 .with_skip_end_magic(false)
                 .with_emit_chunks(true)
+                .with_validate_data_section_crc(true)
                 .with_record_length_limit(MAX_RECORD_BYTES),
         );
         let mut schemas: HashMap<u16, (String, String, Vec<u8>)> = HashMap::new();
@@ -696,6 +729,20 @@ impl Recording {
                             path: p.clone(),
                             reason: format!("{e}"),
                         });
+                    }
+                    // Every chunk checked out, but the data section as a whole does not: bytes
+                    // outside the chunks' own CRCs (an index, a metadata record) were changed.
+                    if let mcap::McapError::BadDataCrc { saved, calculated } = e {
+                        rec.corrupt.push(CorruptSpan {
+                            offset,
+                            start_ns: None,
+                            end_ns: None,
+                            channels: Vec::new(),
+                            reason: format!(
+                                "the data section's CRC does not match (stored {saved:08x}, computed {calculated:08x}): the file was changed after it was written"
+                            ),
+                        });
+                        break;
                     }
                     // A chunk still being written when the writer died (killed, disk full)
                     // has mcap's placeholder length: the file was cut short there.
@@ -798,9 +845,21 @@ impl Recording {
                         Record::DataEnd(_) | Record::Footer(_) => ended = true,
                         _ => {}
                     };
+                    let emslev_writer = rec.library.starts_with("emslev ");
                     match r {
+                        Record::Header(h) => rec.library = h.library.clone(),
+                        Record::DataEnd(d) if d.data_section_crc == 0 && emslev_writer => {
+                            ended = true;
+                            rec.corrupt.push(CorruptSpan {
+                                offset,
+                                start_ns: None,
+                                end_ns: None,
+                                channels: Vec::new(),
+                                reason: "the data section's CRC is missing (0) in a record of emslev, which always writes one: the file was changed".into(),
+                            });
+                        }
                         Record::Chunk { header, data } => {
-                            match open_chunk(&header, &data, &mut chunk_buf) {
+                            match open_chunk(&header, &data, &mut chunk_buf, emslev_writer) {
                                 Ok(()) => {
                                     let plain = mcap::records::ChunkHeader {
                                         compression: String::new(),

@@ -146,7 +146,7 @@ pub const BARRIER_TIMEOUT: Duration = Duration::from_secs(30);
 pub struct NodeArgs {
     /// Scenario TOML file (default: the thesis defaults). All nodes of a run must get the same.
     #[arg(long, value_name = "FILE")]
-    pub scenario: Option<std::path::PathBuf>,
+    pub scenario: Option<emslev_sys::InFile>,
     /// Override a scenario value (repeatable), validated like the file.
     #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
     pub set: Vec<String>,
@@ -187,7 +187,7 @@ pub struct NodeArgs {
     /// that every node's Zenoh session presents and requires of its peers (set by `emslev
     /// run` and by agents).
     #[arg(long, value_name = "FILE")]
-    pub link_auth: Option<std::path::PathBuf>,
+    pub link_auth: Option<emslev_sys::InFile>,
 }
 
 impl NodeArgs {
@@ -298,20 +298,27 @@ fn handshake_then<T: crate::transport::Transport, B: NodeBody>(
 pub fn node_main<B: NodeBody>(kind: Option<&str>, args: &NodeArgs, body: B) -> i32 {
     init_logs();
     if let Err(e) = crate::transport::iox::validate_run_id(&args.run_id) {
-        eprintln!("error: {e}");
+        emslev_sys::errln!("error: {e}");
+        return exit::USAGE;
+    }
+    if !(args.input_timeout_s.is_finite() && (0.01..=1e6).contains(&args.input_timeout_s)) {
+        emslev_sys::errln!(
+            "error: --input-timeout-s = {}: from 0.01 to 1e6 s",
+            args.input_timeout_s
+        );
         return exit::USAGE;
     }
     let scenario = match crate::graph::load_scenario(args.scenario.as_deref(), &args.set) {
         Ok(s) => s,
         Err(e) => {
-            eprintln!("error: {e}");
+            emslev_sys::errln!("error: {e}");
             return exit::USAGE;
         }
     };
     let graph = match crate::graph::Graph::of(&scenario) {
         Ok(g) => g,
         Err(e) => {
-            eprintln!("error: {e}");
+            emslev_sys::errln!("error: {e}");
             return exit::USAGE;
         }
     };
@@ -320,7 +327,7 @@ pub fn node_main<B: NodeBody>(kind: Option<&str>, args: &NodeArgs, body: B) -> i
         Some(kind) => match pick_process(&graph, kind, args.instance.as_deref()) {
             Ok(p) => (p.members.clone(), p.name.clone()),
             Err(e) => {
-                eprintln!("error: {e}");
+                emslev_sys::errln!("error: {e}");
                 return exit::USAGE;
             }
         },
@@ -330,7 +337,7 @@ pub fn node_main<B: NodeBody>(kind: Option<&str>, args: &NodeArgs, body: B) -> i
         match crate::placement::Layout::of(&scenario, &graph, opts.recorder) {
             Ok(l) => Some(std::sync::Arc::new(l)),
             Err(e) => {
-                eprintln!("error: {e}");
+                emslev_sys::errln!("error: {e}");
                 return exit::USAGE;
             }
         }
@@ -340,14 +347,15 @@ pub fn node_main<B: NodeBody>(kind: Option<&str>, args: &NodeArgs, body: B) -> i
     let stop = match crate::transport::StopFlag::on_signals() {
         Ok(s) => s,
         Err(e) => {
-            eprintln!("error: cannot install signal handlers: {e}");
+            emslev_sys::errln!("error: cannot install signal handlers: {e}");
             return exit::FAILED;
         }
     };
     if let Some(pid) = args.launcher_pid {
         watch_launcher(pid, stop.clone(), name.clone());
     }
-    let node_name = name.replace('/', "_");
+    // iceoryx2 bounds a node's name: a group of many blocks gets its first block's and a hash.
+    let node_name = crate::handshake::bounded_name(&name).replace('/', "_");
     let t = match crate::transport::iox::Iceoryx2::new(
         &args.run_id,
         &node_name,
@@ -356,7 +364,7 @@ pub fn node_main<B: NodeBody>(kind: Option<&str>, args: &NodeArgs, body: B) -> i
     ) {
         Ok(t) => t,
         Err(e) => {
-            eprintln!("error: {e}");
+            emslev_sys::errln!("error: {e}");
             return exit::FAILED;
         }
     };
@@ -385,7 +393,7 @@ pub fn node_main<B: NodeBody>(kind: Option<&str>, args: &NodeArgs, body: B) -> i
                 body,
             ),
             Err(e) => {
-                eprintln!("error: {e}");
+                emslev_sys::errln!("error: {e}");
                 return exit::FAILED;
             }
         },
@@ -558,8 +566,6 @@ pub fn process_is_stopped(pid: i32) -> bool {
 /// launcher is dead) and the launcher's private directory of the resolved scenario
 /// (`emslev-<id>-XXXXXX` holding only `scenario.toml`); iceoryx2's files go with each node.
 fn orphan_cleanup(run_id: &str, scenario: Option<&std::path::Path>) {
-    let prefix = crate::transport::iox::prefix(run_id);
-    let lock = std::path::Path::new("/dev/shm").join(format!("{prefix}lock"));
     // The last node of the run to leave removes the run's iceoryx2 files (its own went with
     // its transport); the others may be a moment behind.
     for _ in 0..20 {
@@ -569,11 +575,8 @@ fn orphan_cleanup(run_id: &str, scenario: Option<&std::path::Path>) {
         }
         std::thread::sleep(Duration::from_millis(50));
     }
-    if let Ok(f) = std::fs::File::open(&lock) {
-        if f.try_lock().is_ok() {
-            let _ = std::fs::remove_file(&lock);
-        }
-    }
+    // Taken (it is free once the launcher is dead) and removed while held.
+    emslev_sys::lock::remove_if_stale(run_id);
     if let Some(dir) = scenario.and_then(|p| p.parent()) {
         let ours = dir.file_name().is_some_and(|n| {
             n.to_string_lossy()

@@ -149,7 +149,7 @@ impl Layout {
         let peers: Vec<usize> = (0..launcher).collect();
         for &p in &peers {
             routes.insert(
-                format!("/hello/{}", parties[p].name),
+                crate::handshake::hello_topic_name(&parties[p].name),
                 Route {
                     producers: vec![p],
                     consumers: peers.iter().copied().filter(|&q| q != p).collect(),

@@ -4,7 +4,7 @@
 
 use crate::graph::Graph;
 use crate::log::{LogError, McapSink, Recording};
-use crate::msg::{names, AnyMsg, EventMsg, Stamped};
+use crate::msg::{names, AnyMsg, EventMsg, MsgKind, Stamped};
 use crate::runner::{BlockRun, Clock};
 use crate::sim::{event_kind, Engine, Event, Summary};
 use crate::{ConfigError, Scenario};
@@ -488,55 +488,209 @@ impl<T> Decimator<T> {
     }
 }
 
-/// Writes the plant trajectory as CSV (the columns of `simulate --csv`), streaming: memory
-/// stays bounded whatever the record's length. The CSV is written beside `out` and renamed
-/// when the record read through; a corrupt chunk or a file that is not an emslev record
-/// leaves no CSV.
-pub fn export_csv(path: &Path, out: &Path) -> Result<usize, ReplayError> {
-    use std::io::Write;
+/// What `replay export` wrote.
+#[derive(Debug, Clone, Serialize)]
+pub struct Exported {
+    /// Rows written (one per tick).
+    pub rows: usize,
+    /// The columns' layout: `plant` (t, z, ż, w, ẇ, i, u, gap, force of the thesis's models)
+    /// or `channels` (every per-tick channel's fields by tick: the guideway model's magnets,
+    /// vehicle and watched span).
+    pub layout: &'static str,
+    /// The record was cut short: the CSV holds what could be read.
+    pub recovered: bool,
+}
+
+/// `replay export`: the record as CSV, one row per tick, streamed a chunk at a time. A record
+/// of the thesis's models gives the plant trajectory (t, z, ż, w, ẇ, i, u, gap, force); any
+/// other (the guideway model) every per-tick channel's fields, `TOPIC.FIELD` columns (each
+/// magnet's state and rail, the vehicle, the watched span, the controllers). The CSV is
+/// written beside its name and renamed when the record read through; a corrupt record, or
+/// ticks that go backwards (chunks out of order: `replay recover` rewrites them in order), is
+/// refused and nothing is written; a record cut short is exported as far as it reads, and
+/// said so ([`Exported::recovered`]).
+pub fn export_csv(path: &Path, out: &Path) -> Result<Exported, ReplayError> {
+    // The record is an input before the CSV is opened: the CSV may not replace it.
+    emslev_sys::read::declare_input(path);
+    let mut w = emslev_sys::Output::create(out, "--csv").map_err(LogError::from)?;
     let io = |source| LogError::Io {
         path: out.display().to_string(),
         source,
     };
-    let dir = match out.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => std::path::PathBuf::from("."),
-    };
-    let tmp = tempfile::Builder::new()
-        .prefix(".emslev-export-")
-        .suffix(".csv.part")
-        .tempfile_in(&dir)
-        .map_err(io)?;
-    let mut w = std::io::BufWriter::new(tmp.as_file());
-    crate::sim::write_csv_header(&mut w).map_err(io)?;
-    let mut n = 0usize;
-    let mut err: Option<std::io::Error> = None;
-    let rec = stream_samples(
+    let seen = std::cell::Cell::new(0u32);
+    let mut plant = false;
+    Recording::scan_until(
         path,
-        &mut |_, s| {
-            if err.is_none() {
-                match crate::sim::write_csv_row(&mut w, s) {
-                    Ok(()) => n += 1,
-                    Err(e) => err = Some(e),
-                }
-            }
+        &mut |c, _, _| {
+            seen.set(seen.get() + 1);
+            plant |= c.topic == names::STATE;
         },
-        &mut |_| {},
+        &|| seen.get() >= 200,
     )?;
+    let mut rows = 0usize;
+    let mut err: Option<std::io::Error> = None;
+    let mut backwards: Option<(u64, u64)> = None;
+    let rec = if plant {
+        crate::sim::write_csv_header(&mut w).map_err(io)?;
+        let mut last: Option<u64> = None;
+        stream_samples(
+            path,
+            &mut |k, s| {
+                if last.is_some_and(|l| k <= l) && backwards.is_none() {
+                    backwards = last.map(|l| (k, l));
+                }
+                last = Some(k);
+                if err.is_none() && backwards.is_none() {
+                    match crate::sim::write_csv_row(&mut w, s) {
+                        Ok(()) => rows += 1,
+                        Err(e) => err = Some(e),
+                    }
+                }
+            },
+            &mut |_| {},
+        )?
+    } else {
+        let mut t = WideRows::default();
+        let rec = Recording::scan(path, &mut |c, _, data| {
+            if err.is_some() || backwards.is_some() {
+                return;
+            }
+            let (Some(kind), Some(enc)) = (
+                MsgKind::from_schema(&c.data.schema),
+                crate::codec::Encoding::from_message_encoding(&c.data.encoding),
+            ) else {
+                return;
+            };
+            if kind == MsgKind::EventMsg {
+                return;
+            }
+            let Ok(m) = crate::codec::decode_any(enc, kind, data) else {
+                return;
+            };
+            match t.push(c.topic, &m, &mut w) {
+                Ok(Ok(())) => {}
+                Ok(Err(b)) => backwards = Some(b),
+                Err(e) => err = Some(e),
+            }
+        })?;
+        if err.is_none() && backwards.is_none() {
+            if let Err(e) = t.flush(&mut w) {
+                err = Some(e);
+            }
+        }
+        rows = t.rows;
+        rec
+    };
     if let Some(e) = err {
         return Err(io(e).into());
     }
-    w.flush().map_err(io)?;
-    drop(w);
-    rec.trusted()?;
-    {
-        use std::os::unix::fs::PermissionsExt;
-        tmp.as_file()
-            .set_permissions(std::fs::Permissions::from_mode(0o644))
-            .map_err(io)?;
+    let rec = rec.trusted()?;
+    if let Some((k, l)) = backwards {
+        return Err(ReplayError::Missing(format!(
+            "{}: tick {k} follows tick {l}: the record's chunks are not in time order (nothing written; `emslev replay recover` rewrites it in order)",
+            rec.path
+        )));
     }
-    tmp.persist(out).map_err(|e| io(e.error))?;
-    Ok(n)
+    if rows == 0 {
+        return Err(ReplayError::Missing(format!(
+            "{}: no per-tick samples to export",
+            rec.path
+        )));
+    }
+    w.finish().map_err(LogError::from)?;
+    Ok(Exported {
+        rows,
+        layout: if plant { "plant" } else { "channels" },
+        recovered: rec.recovered,
+    })
+}
+
+/// The rows of a `channels` export: the samples of one tick gathered, written when the next
+/// tick begins; the columns are the channels of the first tick, in the order they came.
+#[derive(Default)]
+struct WideRows {
+    /// (topic, kind) per column group.
+    columns: Vec<(String, MsgKind)>,
+    header_written: bool,
+    tick: Option<u64>,
+    /// The current tick's values per column group.
+    row: Vec<Option<AnyMsg>>,
+    rows: usize,
+}
+
+impl WideRows {
+    /// Adds a sample; `Ok(Err((tick, previous)))` when its tick goes backwards.
+    fn push(
+        &mut self,
+        topic: &str,
+        m: &AnyMsg,
+        w: &mut dyn std::io::Write,
+    ) -> std::io::Result<Result<(), (u64, u64)>> {
+        let k = m.header().tick;
+        if let Some(t) = self.tick {
+            if k < t {
+                return Ok(Err((k, t)));
+            }
+            if k > t {
+                self.flush(w)?;
+            }
+        }
+        self.tick = Some(k);
+        let slot = match self.columns.iter().position(|(c, _)| c == topic) {
+            Some(i) => i,
+            None if !self.header_written => {
+                self.columns.push((topic.to_string(), m.kind()));
+                self.row.push(None);
+                self.columns.len() - 1
+            }
+            // A channel that began after the first tick: not a per-tick channel.
+            None => return Ok(Ok(())),
+        };
+        self.row[slot] = Some(*m);
+        Ok(Ok(()))
+    }
+
+    fn flush(&mut self, w: &mut dyn std::io::Write) -> std::io::Result<()> {
+        let Some(k) = self.tick else {
+            return Ok(());
+        };
+        if !self.header_written {
+            let mut h = String::from("tick,t_s");
+            for (topic, kind) in &self.columns {
+                for f in kind.fields() {
+                    h += &format!(",{topic}.{}", f.name);
+                }
+            }
+            writeln!(w, "{h}")?;
+            self.header_written = true;
+        }
+        let mut line = String::new();
+        let mut t_ns = None;
+        for ((_, kind), v) in self.columns.iter().zip(&self.row) {
+            match v {
+                Some(m) => {
+                    t_ns.get_or_insert(m.header().time_ns);
+                    for x in m.values() {
+                        match x {
+                            crate::msg::Value::F64(x) => line += &format!(",{x}"),
+                            crate::msg::Value::U64(x) => line += &format!(",{x}"),
+                        }
+                    }
+                }
+                None => line.extend(std::iter::repeat_n(',', kind.fields().len())),
+            }
+        }
+        writeln!(
+            w,
+            "{k},{}{line}",
+            t_ns.map_or(String::new(), |t| format!("{}", t as f64 * 1e-9))
+        )?;
+        self.rows += 1;
+        for v in &mut self.row {
+            *v = None;
+        }
+        Ok(())
+    }
 }
 
 /// Result of `replay drive`.

@@ -11,7 +11,11 @@
 //! (lz4, zstd, uncompressed) alternated (default 7 rounds) so that a round sees one host.
 //!
 //! `cargo build --release --workspace && cargo bench -p emslev --bench cosim`
-#![allow(clippy::disallowed_methods, clippy::unwrap_used)] // a benchmark reads the wall clock
+#![allow(
+    clippy::disallowed_macros,
+    clippy::disallowed_methods,
+    clippy::unwrap_used
+)] // a benchmark reads the wall clock
 
 use emslev_cosim::msg::{names, Header, SensorMsg, Topic, VoltageMsg};
 use emslev_cosim::transport::iox::{remove_run_files, Iceoryx2};
@@ -107,13 +111,14 @@ fn processes_with(
 fn inprocess(kind: &str, seconds: f64) -> f64 {
     let (s, _) = scenario(kind, seconds);
     let out = std::env::temp_dir().join(format!("bench-inproc-{}.mcap", std::process::id()));
-    let wall = emslev_launch::run::run_inprocess(
+    let (wall, _) = emslev_launch::run::run_inprocess(
         &s,
-        &out,
+        (&out, None),
         (emslev_cosim::codec::Encoding::Cdr, Default::default()),
         "bench",
         true,
         None,
+        &emslev_cosim::transport::StopFlag::new(),
     )
     .unwrap();
     let _ = std::fs::remove_file(&out);

@@ -1,6 +1,10 @@
 //! Bench binary: wall time of `study delay` on ch6-pd and of a 400-point sweep.
 //! `cargo bench -p emslev --bench studies`
-#![allow(clippy::disallowed_methods, clippy::unwrap_used)] // a benchmark reads the wall clock
+#![allow(
+    clippy::disallowed_macros,
+    clippy::disallowed_methods,
+    clippy::unwrap_used
+)] // a benchmark reads the wall clock and prints
 
 use emslev_cosim::sim::Engine;
 use emslev_cosim::study::{delay_study, sweep_point, sweep_run, DelayLink, SweepAxis};

@@ -3,7 +3,6 @@
 
 use crate::usage;
 use anyhow::Result;
-use std::path::PathBuf;
 
 /// `emslev agent`
 #[derive(Debug, clap::Args)]
@@ -19,7 +18,7 @@ pub struct AgentArgs {
     /// (chmod 600). A launcher presents one with `emslev run --credentials FILE`; a session
     /// with no such user is refused before it can ask anything.
     #[arg(long, value_name = "FILE")]
-    pub users: PathBuf,
+    pub users: emslev_sys::InFile,
 }
 
 /// Runs the agent until SIGINT or SIGTERM; stops the nodes it started then.
@@ -48,7 +47,7 @@ pub fn agent(a: AgentArgs) -> Result<i32> {
     let o = emslev_cosim::agent::AgentOptions {
         host: a.host.clone(),
         listen: a.listen.clone(),
-        users: a.users.clone(),
+        users: a.users.0.clone(),
         bin_dir,
     };
     emslev_cosim::agent::serve(&o, stop, &|l| errln!("[agent {}] {l}", a.host))

@@ -3,14 +3,15 @@
 /// Largest stability map: 16 M cells (each an eigenvalue problem; ~1 GB of output).
 const MAX_MAP_CELLS: usize = 16_000_000;
 
-use crate::{load, load_thesis, plot, print, usage, ScenarioArgs};
-use anyhow::{Context, Result};
+use crate::{create_out, file_err, load, load_thesis, plot, print, usage, ScenarioArgs};
+use anyhow::Result;
 use clap::Subcommand;
 use emslev_cosim::analysis::{self, Gains, GridRange, Interval, Linear};
 use emslev_cosim::model::Model;
 use emslev_cosim::Scenario;
+use emslev_sys::OutFile;
 use serde_json::{json, Value};
-use std::path::PathBuf;
+use std::io::Write as _;
 
 /// `emslev analyze …`
 #[derive(Debug, Subcommand)]
@@ -57,10 +58,10 @@ pub enum Analyze {
         lines: Option<usize>,
         /// Write the grid as CSV (kp, kd, stable, spectral_abscissa).
         #[arg(long, value_name = "FILE")]
-        csv: Option<PathBuf>,
+        csv: Option<OutFile>,
         /// Write the map as PNG.
         #[arg(long, value_name = "FILE")]
-        png: Option<PathBuf>,
+        png: Option<OutFile>,
     },
     /// Exact delay margin of the linearised loop with the delay on the controller output,
     /// beside the chapter-9 Taylor approximation, and the same for the thesis's placement of
@@ -111,10 +112,10 @@ pub enum Analyze {
         nodes: usize,
         /// Write delay_s, index, re, im per root.
         #[arg(long, value_name = "FILE")]
-        csv: Option<PathBuf>,
+        csv: Option<OutFile>,
         /// Draw the real parts of the roots against the delay.
         #[arg(long, value_name = "FILE")]
-        png: Option<PathBuf>,
+        png: Option<OutFile>,
     },
     /// The open-loop vehicle with its current held (thesis §4.1, Fig. 4.3): the saddle, its
     /// separatrices and the four behaviour classes over a grid of starts, decided exactly by
@@ -136,10 +137,10 @@ pub enum Analyze {
         gap_rate: GridRange,
         /// Write gap, gap rate and class per start.
         #[arg(long, value_name = "FILE")]
-        csv: Option<PathBuf>,
+        csv: Option<OutFile>,
         /// Draw the phase portrait with the classes and the separatrices.
         #[arg(long, value_name = "FILE")]
-        png: Option<PathBuf>,
+        png: Option<OutFile>,
     },
     /// Every fixed point of the closed loop — the operating point and the negative-current
     /// branch of the force law (thesis eq. 5.3) — with its eigenvalues and stability.
@@ -157,10 +158,10 @@ pub enum Analyze {
         param: emslev_cosim::study::SweepAxis,
         /// Write value, index, re, im per eigenvalue.
         #[arg(long, value_name = "FILE")]
-        csv: Option<PathBuf>,
+        csv: Option<OutFile>,
         /// Draw the eigenvalues in the complex plane, coloured by the value.
         #[arg(long, value_name = "FILE")]
-        png: Option<PathBuf>,
+        png: Option<OutFile>,
     },
     /// Periodic orbits and the bifurcation diagram over one scenario value: every Hopf point
     /// of the equilibrium on KEY=A:B (located on N values, bisected), its first Lyapunov
@@ -179,10 +180,10 @@ pub enum Analyze {
         max_points: usize,
         /// Write branch, value, amplitude, gap range, period, largest multiplier, stable per orbit.
         #[arg(long, value_name = "FILE")]
-        csv: Option<PathBuf>,
+        csv: Option<OutFile>,
         /// Draw the bifurcation diagram (gap amplitude against the value).
         #[arg(long, value_name = "FILE")]
-        png: Option<PathBuf>,
+        png: Option<OutFile>,
     },
     /// Linear stability of the guideway model's vehicle standing at `vehicle.entry_m`: the
     /// eigenvalues of the whole loop (body in heave and pitch, every magnet's current and
@@ -226,7 +227,7 @@ pub enum Analyze {
         step_m: f64,
         /// Write x, p as CSV.
         #[arg(long, value_name = "FILE")]
-        csv: Option<PathBuf>,
+        csv: Option<OutFile>,
     },
     /// The Hopf point on a K_d line: its first Lyapunov coefficient (sub- or supercritical, the
     /// amplitude it predicts), the periodic orbits just past it and at the mirror point found by
@@ -555,6 +556,10 @@ pub(crate) fn analyze(what: Analyze) -> Result<()> {
         } => {
             let s = load_thesis(&a, "analyze stability-map")?;
             controlled(&s)?;
+            let (csv_out, png_out) = (
+                create_out(csv.as_ref(), "--csv")?,
+                create_out(png.as_ref(), "--png")?,
+            );
             let l = Linear::of(&Model::from_scenario(&s));
             let cells = kp.n.saturating_mul(kd.n);
             if cells > MAX_MAP_CELLS {
@@ -568,12 +573,7 @@ pub(crate) fn analyze(what: Analyze) -> Result<()> {
                 return Err(usage(format!("--lines {lines}: at most 100000")));
             }
             let map = analysis::stability_map(&l, kp, kd, s.controller.ki, lines)?;
-            if let Some(p) = &csv {
-                let mut w = std::io::BufWriter::new(
-                    std::fs::File::create(p)
-                        .with_context(|| format!("creating {}", p.display()))?,
-                );
-                use std::io::Write;
+            if let Some(mut w) = csv_out {
                 writeln!(w, "kp,kd,stable,spectral_abscissa")?;
                 for c in &map.cells {
                     writeln!(
@@ -585,10 +585,10 @@ pub(crate) fn analyze(what: Analyze) -> Result<()> {
                         c.spectral_abscissa
                     )?;
                 }
-                w.flush()?;
+                w.finish().map_err(file_err)?;
             }
-            if let Some(p) = &png {
-                plot::stability_map_png(&map, s.model.kind.name(), p)?;
+            if let Some(o) = png_out {
+                plot::stability_map_png(&map, s.model.kind.name(), o)?;
             }
             let stable = map.cells.iter().filter(|c| c.stable).count();
             let v = json!({
@@ -918,11 +918,10 @@ fn irregularity(
     json_mode: bool,
     length_m: f64,
     step_m: f64,
-    csv: Option<PathBuf>,
+    csv: Option<OutFile>,
 ) -> Result<()> {
     use emslev_cosim::irregularity::psd_variance;
     use emslev_cosim::scenario::IrregularityKind;
-    use std::io::Write;
     if !(length_m.is_finite() && length_m > 0.0 && step_m.is_finite() && step_m > 0.0) {
         return Err(usage(format!(
             "--length-m {length_m}, --step-m {step_m}: both must be positive"
@@ -937,12 +936,7 @@ fn irregularity(
     let n = n as usize;
     let ir = &s.irregularity;
     let p = ir.profile(s.guideway.span_m);
-    let mut out = match &csv {
-        Some(f) => Some(std::io::BufWriter::new(
-            std::fs::File::create(f).with_context(|| format!("creating {}", f.display()))?,
-        )),
-        None => None,
-    };
+    let mut out = create_out(csv.as_ref(), "--csv")?;
     if let Some(w) = out.as_mut() {
         writeln!(w, "x_m,p_m")?;
     }
@@ -956,8 +950,8 @@ fn irregularity(
             writeln!(w, "{x},{v}")?;
         }
     }
-    if let Some(mut w) = out {
-        w.flush()?;
+    if let Some(w) = out {
+        w.finish().map_err(file_err)?;
     }
     let sampled_rms = (sum2 / (n + 1) as f64).sqrt();
     let two_pi = 2.0 * std::f64::consts::PI;
@@ -1189,10 +1183,14 @@ fn bisect_sign(
 fn locus(
     a: &crate::ScenarioArgs,
     param: &emslev_cosim::study::SweepAxis,
-    csv: Option<PathBuf>,
-    png: Option<PathBuf>,
+    csv: Option<OutFile>,
+    png: Option<OutFile>,
 ) -> Result<()> {
     let base = load(a)?;
+    let (csv_out, png_out) = (
+        create_out(csv.as_ref(), "--csv")?,
+        create_out(png.as_ref(), "--png")?,
+    );
     if param.range.n > 5000 {
         return Err(usage(format!(
             "--param: {} values; at most 5000",
@@ -1246,16 +1244,17 @@ fn locus(
             ));
         }
     }
-    if let Some(p) = &csv {
+    if let Some(mut csv_w) = csv_out {
         let mut t = format!("{},index,re,im\n", param.key);
         for (v, e) in &rows {
             for (i, c) in e.iter().enumerate() {
                 t += &format!("{v},{i},{},{}\n", c.re, c.im);
             }
         }
-        std::fs::write(p, t).with_context(|| format!("writing {}", p.display()))?;
+        csv_w.write_all(t.as_bytes())?;
+        csv_w.finish().map_err(file_err)?;
     }
-    if let Some(p) = &png {
+    if let Some(p) = png_out {
         plot::locus_png(
             &param.key,
             &rows,
@@ -1318,13 +1317,17 @@ fn cycles(
     a: &crate::ScenarioArgs,
     param: &emslev_cosim::study::SweepAxis,
     max_points: usize,
-    csv: Option<PathBuf>,
-    png: Option<PathBuf>,
+    csv: Option<OutFile>,
+    png: Option<OutFile>,
 ) -> Result<()> {
     use emslev_cosim::cycles::{
         continue_from_hopf, lyapunov, ContinueOptions, Flow, ModelFlow, ShootOptions,
     };
     let base = load_thesis(a, "analyze cycles")?;
+    let (csv_out, png_out) = (
+        create_out(csv.as_ref(), "--csv")?,
+        create_out(png.as_ref(), "--png")?,
+    );
     controlled(&base)?;
     if !(2..=5000).contains(&param.range.n) {
         return Err(usage(format!(
@@ -1413,7 +1416,7 @@ fn cycles(
         })
         .collect();
     bar.finish_and_clear();
-    if let Some(p) = &csv {
+    if let Some(mut csv_w) = csv_out {
         let mut t = format!(
             "branch,{},amplitude_m,gap_min_m,gap_max_m,period_s,max_multiplier,stable\n",
             param.key
@@ -1432,9 +1435,10 @@ fn cycles(
                 );
             }
         }
-        std::fs::write(p, t).with_context(|| format!("writing {}", p.display()))?;
+        csv_w.write_all(t.as_bytes())?;
+        csv_w.finish().map_err(file_err)?;
     }
-    if let Some(p) = &png {
+    if let Some(p) = png_out {
         plot::bifurcation_png(&param.key, &eq, &branches, p)?;
     }
     let v = json!({
@@ -1513,10 +1517,14 @@ fn delay_spectrum(
     placement: emslev_cosim::delay::Placement,
     roots: usize,
     nodes: usize,
-    csv: Option<PathBuf>,
-    png: Option<PathBuf>,
+    csv: Option<OutFile>,
+    png: Option<OutFile>,
 ) -> Result<()> {
     let s = load_thesis(a, "analyze delay-spectrum")?;
+    let (csv_out, png_out) = (
+        create_out(csv.as_ref(), "--csv")?,
+        create_out(png.as_ref(), "--png")?,
+    );
     controlled(&s)?;
     if !(1..=20).contains(&roots) {
         return Err(usage(format!("--roots {roots}: between 1 and 20")));
@@ -1563,16 +1571,17 @@ fn delay_spectrum(
             break;
         }
     }
-    if let Some(p) = &csv {
+    if let Some(mut csv_w) = csv_out {
         let mut t = String::from("delay_s,index,re,im\n");
         for (tau, r) in &rows {
             for (i, c) in r.iter().enumerate() {
                 t += &format!("{tau},{i},{},{}\n", c.re, c.im);
             }
         }
-        std::fs::write(p, t).with_context(|| format!("writing {}", p.display()))?;
+        csv_w.write_all(t.as_bytes())?;
+        csv_w.finish().map_err(file_err)?;
     }
-    if let Some(p) = &png {
+    if let Some(p) = png_out {
         plot::delay_spectrum_png(
             &rows,
             crossing.map(|c| c.0),
@@ -1658,11 +1667,15 @@ fn open_loop(
     a: &crate::ScenarioArgs,
     gaps: GridRange,
     rates: GridRange,
-    csv: Option<PathBuf>,
-    png: Option<PathBuf>,
+    csv: Option<OutFile>,
+    png: Option<OutFile>,
 ) -> Result<()> {
     use analysis::{OpenLoopClass, OpenLoopPortrait};
     let s = load_thesis(a, "analyze open-loop")?;
+    let (csv_out, png_out) = (
+        create_out(csv.as_ref(), "--csv")?,
+        create_out(png.as_ref(), "--png")?,
+    );
     if gaps.n * rates.n > 4_000_000 {
         return Err(usage("--gap × --gap-rate: at most 4 000 000 starts"));
     }
@@ -1689,7 +1702,7 @@ fn open_loop(
         OpenLoopClass::Separatrix,
     ];
     let count = |c: OpenLoopClass| classes.iter().flatten().filter(|&&x| x == c).count();
-    if let Some(path) = &csv {
+    if let Some(mut csv_w) = csv_out {
         let mut t = String::from("gap_m,gap_rate_m_s,class,region\n");
         for (j, row) in classes.iter().enumerate() {
             for (i, c) in row.iter().enumerate() {
@@ -1702,9 +1715,10 @@ fn open_loop(
                 );
             }
         }
-        std::fs::write(path, t).with_context(|| format!("writing {}", path.display()))?;
+        csv_w.write_all(t.as_bytes())?;
+        csv_w.finish().map_err(file_err)?;
     }
-    if let Some(path) = &png {
+    if let Some(path) = png_out {
         plot::open_loop_png(&op, &gaps, &rates, &classes, path)?;
     }
     let v = json!({
@@ -1727,11 +1741,11 @@ fn open_loop(
         for (c, what) in [
             (
                 OpenLoopClass::FallsAway,
-                "falls away without passing the saddle gap (weight wins)",
+                "below the saddle's energy on the far side: falls away (weight wins)",
             ),
             (
                 OpenLoopClass::FallsThrough,
-                "passes the saddle gap downwards and falls away",
+                "above the saddle's energy moving away from the rail: falls away (speed wins)",
             ),
             (
                 OpenLoopClass::PulledToRail,

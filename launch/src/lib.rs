@@ -1,38 +1,9 @@
 //! The `emslev` front door: argument parsing, progress and output formatting over
 //! `emslev-cosim`. What a command computes lives in the core library.
 
-/// `println!` that never panics: a closed stdout (`emslev run … | head -n1`) loses the text,
-/// not the run.
-macro_rules! outln {
-    ($($t:tt)*) => {{
-        use std::io::Write as _;
-        let _ = writeln!(std::io::stdout(), $($t)*);
-    }};
-}
-
-/// `print!` that never panics on a closed stdout.
-macro_rules! out {
-    ($($t:tt)*) => {{
-        use std::io::Write as _;
-        let _ = write!(std::io::stdout(), $($t)*);
-    }};
-}
-
-/// `eprintln!` that never panics on a closed stderr.
-macro_rules! errln {
-    ($($t:tt)*) => {{
-        use std::io::Write as _;
-        let _ = writeln!(std::io::stderr(), $($t)*);
-    }};
-}
-
-/// `eprint!` that never panics on a closed stderr.
-macro_rules! err {
-    ($($t:tt)*) => {{
-        use std::io::Write as _;
-        let _ = write!(std::io::stderr(), $($t)*);
-    }};
-}
+// outln!, out!, errln!, err!: output that never panics on a closed stdout or stderr.
+#[macro_use]
+extern crate emslev_sys;
 
 pub mod agent;
 pub mod analyze;
@@ -52,8 +23,8 @@ pub use study::Study;
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
 use emslev_cosim::{ConfigError, Scenario};
+use emslev_sys::{InFile, OutFile};
 use serde_json::Value;
-use std::path::PathBuf;
 
 /// Electromagnetic-suspension (EMS) levitation of a Hyperloop vehicle: analysis and simulation
 /// of the magnet, vehicle and flexible track under PD/PID voltage control.
@@ -108,10 +79,10 @@ pub enum Command {
     /// the equilibrium marked, and the phase portrait gap vs gap rate.
     Plot {
         /// Recorded MCAP file.
-        mcap: PathBuf,
+        mcap: InFile,
         /// Output PNG.
         #[arg(long, value_name = "FILE", default_value = "run.png")]
-        out: PathBuf,
+        out: OutFile,
     },
     /// On a host of a placed run: start the node processes `[placement]` puts on this host
     /// when an authenticated `emslev run` asks (node binaries only, a validated scenario),
@@ -131,7 +102,7 @@ pub enum Command {
 pub struct ScenarioArgs {
     /// Scenario TOML file; without one, the thesis defaults (rigid rail, K_p 20000, K_d 28000).
     #[arg(value_name = "SCENARIO")]
-    pub scenario: Option<PathBuf>,
+    pub scenario: Option<InFile>,
     /// Override one scenario value, validated like the file (repeatable), e.g.
     /// `--set vehicle.mass_kg=12000 --set model.kind=coupled`.
     #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
@@ -155,6 +126,22 @@ pub struct UsageError(pub String);
 
 pub(crate) fn usage(e: impl std::fmt::Display) -> anyhow::Error {
     anyhow::Error::new(UsageError(e.to_string()))
+}
+
+/// A file that cannot be read or written as asked: a refusal is input to fix (exit 2), a
+/// failed read or write (a full disk) exit 1.
+pub(crate) fn file_err(e: emslev_sys::FileError) -> anyhow::Error {
+    if e.refused {
+        usage(e)
+    } else {
+        anyhow::Error::new(e)
+    }
+}
+
+/// Opens an output given on the command line, before the work starts (so a path that cannot
+/// be written is refused at once, exit 2); `what` names the option.
+pub(crate) fn create_out(p: Option<&OutFile>, what: &str) -> Result<Option<emslev_sys::Output>> {
+    p.map(|p| p.create(what)).transpose().map_err(file_err)
 }
 
 /// Exit status for an error: 2 for bad input, 1 otherwise.

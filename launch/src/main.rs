@@ -3,6 +3,7 @@
 use clap::Parser;
 
 fn main() {
+    emslev_sys::proc::init();
     let cli = emslev_launch::Cli::parse();
     match emslev_launch::run(cli) {
         Ok(code) => std::process::exit(code),

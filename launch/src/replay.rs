@@ -5,7 +5,7 @@ use crate::simulate::summary_text;
 use crate::{print, run, usage};
 use anyhow::Result;
 use clap::Subcommand;
-use std::path::PathBuf;
+use emslev_sys::{InFile, OutFile};
 
 /// `emslev replay …`
 #[derive(Debug, Subcommand)]
@@ -14,7 +14,7 @@ pub enum Replay {
     /// cut short by a crash (reports what it recovered).
     Summary {
         /// Recorded MCAP file.
-        mcap: PathBuf,
+        mcap: InFile,
         /// Print JSON.
         #[arg(long)]
         json: bool,
@@ -23,7 +23,7 @@ pub enum Replay {
     /// (times --speed), or as fast as possible (--max), for an external process to consume.
     Republish {
         /// Recorded MCAP file.
-        mcap: PathBuf,
+        mcap: InFile,
         /// Run id to publish under (default: a fresh one, printed).
         #[arg(long, value_name = "ID")]
         run_id: Option<String>,
@@ -48,7 +48,7 @@ pub enum Replay {
     /// Ctrl-C ends it.
     Serve {
         /// Recorded MCAP file.
-        mcap: PathBuf,
+        mcap: InFile,
         /// Address to listen on (a port alone: loopback; another address than loopback is
         /// printed as a warning).
         #[arg(default_value = emslev_cosim::live::DEFAULT_ADDR)]
@@ -70,23 +70,23 @@ pub enum Replay {
     /// Rewrite a file cut short by a crash as a valid MCAP.
     Recover {
         /// Damaged file.
-        input: PathBuf,
+        input: InFile,
         /// New file.
-        output: PathBuf,
+        output: OutFile,
     },
     /// The plant trajectory as CSV (t, z, ż, w, ẇ, i, u, gap, force per tick).
     Export {
         /// Recorded MCAP file.
-        mcap: PathBuf,
+        mcap: InFile,
         /// CSV file.
         #[arg(long, value_name = "FILE")]
-        csv: PathBuf,
+        csv: OutFile,
     },
     /// Run one node open loop on its recorded inputs and compare its outputs with the
     /// recorded ones (bit for bit with the recorded settings).
     Drive {
         /// Recorded MCAP file.
-        mcap: PathBuf,
+        mcap: InFile,
         /// The node to re-run: an instance name of the record's graph, or a type with one
         /// instance (plant, controller, track).
         #[arg(long, value_name = "NODE")]
@@ -102,7 +102,7 @@ pub enum Replay {
     /// the new run is identical, or name the first tick and channel that differ.
     Resim {
         /// Recorded MCAP file.
-        mcap: PathBuf,
+        mcap: InFile,
         /// Print JSON.
         #[arg(long)]
         json: bool,
@@ -112,13 +112,8 @@ pub enum Replay {
 pub(crate) fn replay(what: Replay) -> Result<i32> {
     use emslev_cosim::replay as rp;
     let read_err = |e: rp::ReplayError| match e {
-        rp::ReplayError::Log(
-            emslev_cosim::log::LogError::Io { .. }
-            | emslev_cosim::log::LogError::NotMcap { .. }
-            | emslev_cosim::log::LogError::NotEmslev { .. },
-        )
-        | rp::ReplayError::Config(_)
-        | rp::ReplayError::Missing(_) => usage(e),
+        rp::ReplayError::Log(ref l) if l.is_input_error() => usage(e),
+        rp::ReplayError::Config(_) | rp::ReplayError::Missing(_) => usage(e),
         other => anyhow::Error::new(other),
     };
     match what {
@@ -208,8 +203,25 @@ pub(crate) fn replay(what: Replay) -> Result<i32> {
             Ok(0)
         }
         Replay::Export { mcap, csv } => {
-            let n = rp::export_csv(&mcap, &csv).map_err(read_err)?;
-            println!("{}: {n} rows", csv.display());
+            let e = rp::export_csv(&mcap, &csv).map_err(read_err)?;
+            outln!(
+                "{}: {} rows ({} layout)",
+                csv.display(),
+                e.rows,
+                if e.layout == "plant" {
+                    "t, z, ż, w, ẇ, i, u, gap, force"
+                } else {
+                    "every per-tick channel's fields, TOPIC.FIELD"
+                }
+            );
+            if e.recovered {
+                errln!(
+                    "warning: {}: the record is cut short (a killed recorder or a full disk): the CSV holds the {} ticks that could be read",
+                    mcap.display(),
+                    e.rows
+                );
+                return Ok(1);
+            }
             Ok(0)
         }
         Replay::Drive {
@@ -240,12 +252,16 @@ pub(crate) fn replay(what: Replay) -> Result<i32> {
             Ok(0)
         }
         Replay::Resim { mcap, json } => {
-            let rec = emslev_cosim::log::Recording::read(&mcap).map_err(usage)?;
+            let rec = emslev_cosim::log::Recording::read(&mcap).map_err(|e| {
+                if e.is_input_error() {
+                    usage(e)
+                } else {
+                    anyhow::Error::new(e)
+                }
+            })?;
             let s = rp::scenario_of(&rec, &[]).map_err(read_err)?;
             // A private directory (0700, random name) for the re-run's record, removed after.
-            let dir = tempfile::Builder::new()
-                .prefix("emslev-resim-")
-                .tempdir()
+            let dir = emslev_sys::dir::PrivateDir::new("emslev-resim-")
                 .map_err(|e| anyhow::anyhow!("creating a private temporary directory: {e}"))?;
             let tmp = dir.path().join("resim.mcap");
             let enc = rec
@@ -260,7 +276,9 @@ pub(crate) fn replay(what: Replay) -> Result<i32> {
                 .and_then(|m| m.get("run_id"))
                 .cloned()
                 .unwrap_or_default();
-            run::run_inprocess(&s, &tmp, (enc, Default::default()), &run_id, true, None)?;
+            let stop = emslev_cosim::transport::StopFlag::new();
+            let format = (enc, Default::default());
+            run::run_inprocess(&s, (&tmp, None), format, &run_id, true, None, &stop)?;
             let again = emslev_cosim::log::Recording::read(&tmp)?;
             drop(dir);
             let c = rp::compare(&rec, &again);
@@ -293,7 +311,7 @@ fn serve(
         return Err(usage(format!("--speed {speed}: must be a positive number")));
     }
     if let Some(w) = live::exposure_warning(&addr) {
-        eprintln!("{w}");
+        errln!("{w}");
     }
     let stop = emslev_cosim::transport::StopFlag::on_signals()?;
     let o = live::ServeOptions {
@@ -307,7 +325,7 @@ fn serve(
         mcap,
         &o,
         &mut |s| {
-            eprintln!(
+            errln!(
                 "serving {} on ws://{}: {} messages on {} channels, t = {:.6} .. {:.6} s \
                  (Foxglove: Open connection → Foxglove WebSocket; Ctrl-C ends)",
                 mcap.display(),
@@ -327,12 +345,9 @@ fn serve(
             | LiveError::Start { .. }
             | LiveError::Rate(_)
             | LiveError::Empty(_)
-            | LiveError::Log(
-                emslev_cosim::log::LogError::Io { .. }
-                | emslev_cosim::log::LogError::NotMcap { .. }
-                | emslev_cosim::log::LogError::TooLarge { .. },
-            )),
+            | LiveError::Log(emslev_cosim::log::LogError::TooLarge { .. })),
         ) => Err(usage(e)),
+        Err(LiveError::Log(l)) if l.is_input_error() => Err(usage(LiveError::Log(l))),
         Err(e) => Err(anyhow::Error::new(e)),
     }
 }

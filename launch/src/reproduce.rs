@@ -15,7 +15,7 @@ use emslev_cosim::delay::{DelayedLoop, Placement};
 use emslev_cosim::guideway::TubeGeometry;
 use emslev_cosim::model::Model;
 use emslev_cosim::Scenario;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// `emslev reproduce` verbs.
 #[derive(Debug, Subcommand)]
@@ -29,7 +29,7 @@ pub enum Reproduce {
 pub struct ThesisArgs {
     /// Directory for the report (thesis-report.md) and its figures.
     #[arg(long, value_name = "DIR")]
-    pub out: PathBuf,
+    pub out: emslev_sys::OutDir,
     /// Skip the rows and figures that need long simulations (basins, limit cycles): seconds
     /// instead of minutes; still exits 1 if a computed row's verdict regresses.
     #[arg(long)]
@@ -186,6 +186,111 @@ fn switch_basin(on: bool) -> Result<(Scenario, emslev_cosim::study::Basin)> {
     Ok((s, b))
 }
 
+/// The tube's damping c_tube = D_am V α_k α_h (thesis eq. 3.5: D_am 0.03, L 30 m, α_h 1).
+fn c_tube() -> f64 {
+    let g = TubeGeometry::thesis();
+    let v = g.section().tube_area_m2 * 30.0;
+    0.03 * v * 1.27 * (1.0 - g.wall_m / g.inner_radius_m)
+}
+
+/// Least-squares line K_p = a K_d + b through the rigid loop's exact right boundary at K_d
+/// 30 000, 35 000, …, 100 000.
+fn right_boundary_fit() -> Result<(f64, f64)> {
+    let mut pts = Vec::new();
+    for i in 0..=14 {
+        let kd = 30000.0 + 5000.0 * f64::from(i);
+        if let Some(hi) = kp_range("ch6", kd)?.1 {
+            pts.push((kd, hi));
+        }
+    }
+    let n = pts.len() as f64;
+    let (mx, my) = (
+        pts.iter().map(|p| p.0).sum::<f64>() / n,
+        pts.iter().map(|p| p.1).sum::<f64>() / n,
+    );
+    let a = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>()
+        / pts.iter().map(|p| (p.0 - mx).powi(2)).sum::<f64>();
+    Ok((a, my - a * mx))
+}
+
+/// The lowest K_d at which some K_p is stable, bisected (NaN when none in 15 000 … 35 000).
+fn lowest_kd(name: &str) -> Result<f64> {
+    let (_, l) = lin(name, &[])?;
+    let ok = |kd: f64| {
+        kp_stability(&l, kd, 0.0)
+            .map(|st| !st.intervals.is_empty())
+            .unwrap_or(false)
+    };
+    let (mut lo, mut hi) = (15000.0, 35000.0);
+    if ok(lo) || !ok(hi) {
+        return Ok(f64::NAN);
+    }
+    for _ in 0..40 {
+        let m = 0.5 * (lo + hi);
+        if ok(m) {
+            hi = m
+        } else {
+            lo = m
+        }
+    }
+    Ok(hi)
+}
+
+/// The thesis's printed J₃₁ = χεK_p/(2Cγ) and J₃₃ = −εψR/(2Cγ) (eqs. 6.5, 9.4) at K_p 20 000
+/// with its parameters: ψ = CK_p + R√(gmC), ε = Rgm + K_p√(gmC), γ = −R²gm + CK_p²,
+/// χ = K_pδ₀ − u₀.
+fn printed_jacobian() -> (f64, f64) {
+    let Ok(s) = scenario("ch6", &[]) else {
+        return (f64::NAN, f64::NAN);
+    };
+    let p = s.params();
+    let (c, g, m, r, d0, kp) = (
+        p.magnet_constant(),
+        p.gravity_m_s2,
+        p.mass_kg,
+        p.resistance_ohm,
+        p.target_gap_m,
+        20000.0,
+    );
+    let u0 = p.eq_voltage_v();
+    let root = (g * m * c).sqrt();
+    let psi = c * kp + r * root;
+    let eps = r * g * m + kp * root;
+    let gamma = -r * r * g * m + c * kp * kp;
+    let chi = kp * d0 - u0;
+    (
+        chi * eps * kp / (2.0 * c * gamma),
+        -eps * psi * r / (2.0 * c * gamma),
+    )
+}
+
+/// emslev's Jacobian of the closed rigid loop (K_p 20 000, K_d 28 000) at its fixed point:
+/// the current's row, the column of state `col` (0: z, 2: i).
+fn jacobian_entry(col: usize) -> Result<f64> {
+    let (_, l) = lin("ch6", &[])?;
+    let a = l.closed_matrix(Gains {
+        kp: 20000.0,
+        kd: 28000.0,
+        ki: 0.0,
+    });
+    let row = l
+        .states
+        .iter()
+        .position(|&x| x == emslev_cosim::model::I)
+        .ok_or_else(|| anyhow::anyhow!("no current state"))?;
+    let want = if col == 0 {
+        emslev_cosim::model::Z
+    } else {
+        emslev_cosim::model::I
+    };
+    let c = l
+        .states
+        .iter()
+        .position(|&x| x == want)
+        .ok_or_else(|| anyhow::anyhow!("no such state"))?;
+    Ok(a[(row, c)])
+}
+
 fn rows() -> Vec<Row> {
     let num = |v: f64| Ok(Value::Num(v));
     vec![
@@ -225,6 +330,166 @@ fn rows() -> Vec<Row> {
             note: "The thesis's formula with its own numbers gives 67.454 N·s/m, 2.09× its figure (and c_eq = 2 c_beam + 0.2250 = 64.7234 follows the figure, not the formula). emslev does not use either: the coupled model takes the thesis's damping ratio ξ_eq = 0.01 directly (`track.damping_ratio`).",
             slow: false,
             compute: Box::new(move || num(2.0 * 0.005 * (7.7778e3f64 * 195.0 * 30.0).sqrt())),
+        },
+        Row {
+            id: "E3.1", place: "eq. 3.1", what: "equivalent beam mass per metre M_eq = 2bhlρ + π((r+t)² − r²)lρ (l = 1 m)",
+            thesis: "1 941.7", thesis_num: Some(1941.7), unit: "kg", tol: 1e-4,
+            command: "emslev analyze guideway", expected: Verdict::Agrees,
+            note: "The coupled model's SDOF mass M (MODEL.md): the section's mass per metre times 1 m, not a modal mass of the 30 m span.",
+            slow: false,
+            compute: Box::new(move || num(TubeGeometry::thesis().section().mass_per_m_kg * 1.0)),
+        },
+        Row {
+            id: "E3.5-V", place: "§3.1 (eq. 3.5)", what: "tube volume V = π((r+t)² − r²)L (L = 30 m)",
+            thesis: "5.9681", thesis_num: Some(5.9681), unit: "m³", tol: 1e-4,
+            command: "(arithmetic)", expected: Verdict::Agrees, note: "", slow: false,
+            compute: Box::new(move || num(TubeGeometry::thesis().section().tube_area_m2 * 30.0)),
+        },
+        Row {
+            id: "E3.5-ak", place: "§3.1 (eq. 3.5)", what: "cross-section factor of a tube α_k = 1.27(1 − t/r)",
+            thesis: "1.2569", thesis_num: Some(1.2569), unit: "", tol: 1e-4,
+            command: "(arithmetic)", expected: Verdict::Agrees, note: "", slow: false,
+            compute: Box::new(move || { let g = TubeGeometry::thesis(); num(1.27 * (1.0 - g.wall_m / g.inner_radius_m)) }),
+        },
+        Row {
+            id: "E3.5-c", place: "eq. 3.5", what: "tube damping c_tube = D_am V α_k α_h (D_am 0.03, α_h 1)",
+            thesis: "0.2250", thesis_num: Some(0.2250), unit: "N·s/m", tol: 1e-3,
+            command: "(arithmetic)", expected: Verdict::Agrees, note: "", slow: false,
+            compute: Box::new(move || num(c_tube())),
+        },
+        Row {
+            id: "E3.6", place: "eq. 3.6", what: "c_eq = 2 c_beam + c_tube, with c_beam from its own formula (eq. 3.4)",
+            thesis: "64.7234", thesis_num: Some(64.7234), unit: "N·s/m", tol: 1e-4,
+            command: "(arithmetic)", expected: Verdict::Differs,
+            note: "With c_beam from the thesis's formula (67.454, row E3.c) c_eq is 135.13 N·s/m; the thesis's 64.7234 adds its printed c_beam 32.2492. Neither is used: the coupled model takes ξ = 0.01 (rows E3.7, E3.7-c).",
+            slow: false,
+            compute: Box::new(move || num(2.0 * 2.0 * 0.005 * (7.7778e3f64 * 195.0 * 30.0).sqrt() + c_tube())),
+        },
+        Row {
+            id: "E3.7", place: "eq. 3.7", what: "ξ_eq = 2·0.005 + c_tube / (2√(k_tube M_tube L)), tube alone (k_tube = 48EI_tube/L³, M_tube its mass per metre)",
+            thesis: "0.01", thesis_num: Some(0.01), unit: "", tol: 1e-3,
+            command: "(arithmetic)", expected: Verdict::Agrees,
+            note: "The tube's term is 4.9·10⁻⁸: ξ_eq is the two rails' 0.005 each.", slow: false,
+            compute: Box::new(move || {
+                let g = TubeGeometry::thesis();
+                let sec = g.section();
+                let k_tube = 48.0 * g.youngs_modulus_pa * sec.tube_inertia_m4 / 30f64.powi(3);
+                let m_tube = g.density_kg_m3 * sec.tube_area_m2;
+                num(2.0 * 0.005 + c_tube() / (2.0 * (k_tube * m_tube * 30.0).sqrt()))
+            }),
+        },
+        Row {
+            id: "E3.7-c", place: "eqs. 3.6–3.7, §3.2", what: "the SDOF beam's own damping ratio c_eq / (2√(k_eq M_eq)) with the thesis's c_eq, k_eq, M_eq",
+            thesis: "0.01 (ξ_eq)", thesis_num: Some(0.01), unit: "", tol: 1e-2,
+            command: "(arithmetic)", expected: Verdict::Differs,
+            note: "6.47·10⁻⁵: the thesis's c_eq and ξ_eq describe different oscillators (c_eq is per 30 m span, M_eq per metre). Its equations of motion use ξ, and so does emslev (MODEL.md: `track.damping_ratio` = 0.01).",
+            slow: false,
+            compute: Box::new(move || {
+                let s = TubeGeometry::thesis().section();
+                num(64.7234 / (2.0 * (1.2892e8 * s.mass_per_m_kg).sqrt()))
+            }),
+        },
+        Row {
+            id: "E8.2-w", place: "eq. 8.2", what: "static beam deflection w* = (M + m)g / k_eq",
+            thesis: "0.0014", thesis_num: Some(0.0014), unit: "m", tol: 0.036,
+            command: "emslev analyze equilibrium scenarios/ch8-coupled.toml", expected: Verdict::Differs,
+            note: "emslev: 1.3121 mm from the thesis's own M, m, g and k_eq; its 1.4 mm is 6.7 % more than its formula gives (1.3 would be the rounding; the tolerance is the thesis's printed precision, ±0.05 mm).",
+            slow: false,
+            compute: Box::new(move || num(Model::from_scenario(&scenario("ch8", &[])?).eq_deflection_m())),
+        },
+        Row {
+            id: "E8.2-z", place: "eq. 8.2", what: "vehicle position at equilibrium z* = δ₀ + w*",
+            thesis: "0.0164", thesis_num: Some(0.0164), unit: "m", tol: 3e-3,
+            command: "emslev analyze equilibrium scenarios/ch8-coupled.toml", expected: Verdict::Differs,
+            note: "emslev: 16.312 mm = 15 mm + 1.312 mm; the thesis's 16.4 mm carries its w* (row E8.2-w). The tolerance is its printed precision (±0.05 mm).",
+            slow: false,
+            compute: Box::new(move || {
+                let s = scenario("ch8", &[])?;
+                num(s.magnet.target_gap_m + Model::from_scenario(&s).eq_deflection_m())
+            }),
+        },
+        Row {
+            id: "E6.12-slope", place: "§6.1, eq. 6.12", what: "slope of the right boundary K_p = a K_d + b (least squares over K_d 30 000 … 100 000)",
+            thesis: "1.4496236", thesis_num: Some(1.4496236), unit: "", tol: 1e-3,
+            command: "emslev analyze stability-map scenarios/ch6-pd.toml", expected: Verdict::Agrees,
+            note: "emslev's exact Hopf boundary is a straight line to 10⁻⁹ (its residual); the thesis's fit to plotted eigenvalues is 0.056 % steeper.",
+            slow: false,
+            compute: Box::new(move || num(right_boundary_fit()?.0)),
+        },
+        Row {
+            id: "E6.12-intercept", place: "§6.1, eq. 6.12", what: "intercept b of the right boundary K_p = a K_d + b",
+            thesis: "−16 785.332", thesis_num: Some(-16785.332), unit: "V/m", tol: 1e-3,
+            command: "emslev analyze stability-map scenarios/ch6-pd.toml", expected: Verdict::Agrees,
+            note: "emslev: −16 778.94 = −R√(mg/C), minus the left boundary (its intercept is the left boundary's value to the last digit).",
+            slow: false,
+            compute: Box::new(move || num(right_boundary_fit()?.1)),
+        },
+        Row {
+            id: "E6.12-kd", place: "§6.1, eq. 6.12", what: "rigid loop: lowest K_d that can be stabilised (the corner where the two boundaries meet)",
+            thesis: "23 156.9 (its two lines meet there)", thesis_num: Some((16783.35 + 16785.332) / 1.4496236), unit: "V·s/m", tol: 1e-3,
+            command: "emslev analyze stability scenarios/ch6-pd.toml --kd 23170", expected: Verdict::Agrees,
+            note: "Bisected on whether any K_p is stable. The thesis prints the two lines, not their meeting point.",
+            slow: false,
+            compute: Box::new(move || num(lowest_kd("ch6")?)),
+        },
+        Row {
+            id: "E8.9-right-40", place: "eq. 8.8", what: "coupled loop: right boundary at K_d 40 000 (thesis: −8 715.1169 + 1.0133 K_d + 6.257·10⁻⁶ K_d²)",
+            thesis: "41 828.08", thesis_num: Some(-8715.1169 + 1.0133 * 40000.0 + 6.257e-6 * 40000.0 * 40000.0), unit: "V/m", tol: 5e-3,
+            command: "emslev analyze stability scenarios/ch8-coupled.toml --kd 40000", expected: Verdict::Agrees,
+            note: "−0.42 %. The tolerance is the fit's own spread at K_d 56 000 (0.3 %, row E8.9-right) rounded up.", slow: false,
+            compute: Box::new(move || num(kp_range("ch8", 40000.0)?.1.unwrap_or(f64::NAN))),
+        },
+        Row {
+            id: "E8.9-right-80", place: "eq. 8.8", what: "coupled loop: right boundary at K_d 80 000",
+            thesis: "112 393.68", thesis_num: Some(-8715.1169 + 1.0133 * 80000.0 + 6.257e-6 * 80000.0 * 80000.0), unit: "V/m", tol: 5e-3,
+            command: "emslev analyze stability scenarios/ch8-coupled.toml --kd 80000", expected: Verdict::Agrees,
+            note: "+0.08 %.", slow: false,
+            compute: Box::new(move || num(kp_range("ch8", 80000.0)?.1.unwrap_or(f64::NAN))),
+        },
+        Row {
+            id: "E8.9-right-100", place: "eq. 8.8", what: "coupled loop: right boundary at K_d 100 000",
+            thesis: "155 184.88", thesis_num: Some(-8715.1169 + 1.0133 * 100000.0 + 6.257e-6 * 100000.0 * 100000.0), unit: "V/m", tol: 5e-3,
+            command: "emslev analyze stability scenarios/ch8-coupled.toml --kd 100000", expected: Verdict::Differs,
+            note: "+1.2 %: the exact boundary curves up faster than the thesis's quadratic at the edge of its map (K_d 100 000).", slow: false,
+            compute: Box::new(move || num(kp_range("ch8", 100000.0)?.1.unwrap_or(f64::NAN))),
+        },
+        Row {
+            id: "E6.5-J31", place: "eqs. 6.5, 9.4", what: "J₃₁ = ∂ẋ₅/∂x₁ at the fixed point (K_p 20 000, K_d 28 000), the thesis's printed expression χεK_p/(2Cγ) evaluated",
+            thesis: "χεK_p/(2Cγ) = 5.1566·10⁶", thesis_num: Some(printed_jacobian().0), unit: "A/(m·s)", tol: 1e-6,
+            command: "emslev analyze eigen scenarios/ch6-pd.toml --vectors", expected: Verdict::Differs,
+            note: "The printed expression equals δ₀K_p/(2C)·ε/ψ = the true entry δ₀K_p/(2C) (eq. 6.4 at the fixed point, emslev's) times √(gm/C) = i₀/δ₀ = 1 728 A/m: a factor lost in the simplification. The thesis's numbers (the eigenvalues, the boundaries) follow the true entry.",
+            slow: false,
+            compute: Box::new(move || num(jacobian_entry(0)?)),
+        },
+        Row {
+            id: "E6.5-J33", place: "eqs. 6.5, 9.4", what: "J₃₃ = ∂ẋ₅/∂x₅ at the fixed point (K_p 20 000, K_d 28 000), the printed expression −εψR/(2Cγ) evaluated",
+            thesis: "−εψR/(2Cγ) = −9.5793·10⁴", thesis_num: Some(printed_jacobian().1), unit: "1/s", tol: 1e-6,
+            command: "emslev analyze eigen scenarios/ch6-pd.toml --vectors", expected: Verdict::Differs,
+            note: "The printed expression is −Rδ₀/(2C) (the true entry, eq. 6.4 at the fixed point) times √(gm/C)(K_p + R√(gm/C))/(K_p − R√(gm/C)): the same lost factor as J₃₁ and a ratio that should have cancelled.",
+            slow: false,
+            compute: Box::new(move || num(jacobian_entry(2)?)),
+        },
+        Row {
+            id: "C9-cosim", place: "§9, Figs. 9.3–9.5", what: "critical injected delay of the co-simulation (actuator link, K_p 20 000, K_d 28 000, 10 µs ticks): the loop's total delay there against the exact delay margin",
+            thesis: "a delay margin exists (figures only, no number)", thesis_num: None, unit: "", tol: 0.0,
+            command: "emslev study delay scenarios/ch6-pd.toml", expected: Verdict::Agrees,
+            note: "The thesis gives no number. emslev's co-simulation loses the vehicle at the first injected delay whose total loop delay (injected + half a tick of hold) passes the exact margin of the linearised loop: agrees when the two are within a tick.",
+            slow: true,
+            compute: Box::new(move || {
+                let s = scenario("ch6", &[])?;
+                let d = emslev_cosim::study::delay_study(&s, emslev_cosim::study::DelayLink::Actuator, 30.0)?;
+                let ok = match (d.loop_delay_s, d.analytic_delay_margin_s) {
+                    (Some(l), Some(m)) => (l - m).abs() <= s.sim.tick_s,
+                    _ => false,
+                };
+                Ok(Value::Text(format!(
+                    "critical injected delay {} ticks ({}); loop delay at it {}; exact margin {}",
+                    d.critical_delay_ticks.map_or("-".into(), |c| c.to_string()),
+                    d.critical_delay_s.map_or("-".into(), |t| format!("{:.2} µs", t * 1e6)),
+                    d.loop_delay_s.map_or("-".into(), |t| format!("{:.2} µs", t * 1e6)),
+                    d.analytic_delay_margin_s.map_or("-".into(), |t| format!("{:.2} µs", t * 1e6)),
+                ), ok))
+            }),
         },
         Row {
             id: "E4.18", place: "eq. 4.18", what: "open loop, current held: saddle eigenvalue",
@@ -365,8 +630,8 @@ fn rows() -> Vec<Row> {
         Row {
             id: "T6.2-regions", place: "Tab. 6.2", what: "open-loop region (Fig. 4.3) of the four starts 2δ₀; δ₀(1+10⁻²), ±0.03 m/s; δ₀(1−2·10⁻²)",
             thesis: "1, 2, 3, 4", thesis_num: None, unit: "", tol: 0.0,
-            command: "emslev analyze open-loop scenarios/ch4-open-loop.toml", expected: Verdict::Differs,
-            note: "The second start (0.15 mm beyond the saddle gap, moving away from the rail) falls away without passing the saddle gap: region 1 in the exact partition (energy and side), region 2 only by the thesis's eye, whose regions 1 and 2 both fall away. The other three agree.",
+            command: "emslev analyze open-loop scenarios/ch4-open-loop.toml", expected: Verdict::Agrees,
+            note: "The separatrices through the saddle split the plane in four, as the thesis describes them: below the saddle's energy the side decides (far: falls away, 1; near: sticks, 4), above it the direction (away from the rail: falls away driven by its speed, 2; towards it: pulled to the rail, 3). The second start, 0.15 mm beyond the saddle gap and moving away, is region 2 by that partition and by the thesis's own description of region 2.",
             slow: false,
             compute: Box::new(move || {
                 let s = scenario("ch4", &[])?;
@@ -510,7 +775,8 @@ fn rows() -> Vec<Row> {
 /// Runs `emslev reproduce`.
 pub fn run(r: Reproduce) -> Result<i32> {
     let Reproduce::Thesis(a) = r;
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    // Made private (0700), or an existing directory of this user's; never another user's.
+    let dir = a.out.open("--out").map_err(crate::file_err)?;
     let mut md = String::new();
     let mut counts = [0usize; 3];
     let mut regressions = Vec::new();
@@ -613,12 +879,16 @@ pub fn run(r: Reproduce) -> Result<i32> {
     md += &notes;
     if !a.fast {
         md += "\n## Figures\n\n";
-        for (f, cap) in figures(&a.out)? {
+        for (f, cap) in figures(&dir)? {
             md += &format!("![{cap}]({f})\n\n*{cap}*\n\n");
         }
     }
-    let path = a.out.join("thesis-report.md");
-    std::fs::write(&path, md).with_context(|| format!("writing {}", path.display()))?;
+    let path = dir.join("thesis-report.md");
+    let mut w = emslev_sys::Output::create(&path, "--out").map_err(crate::file_err)?;
+    use std::io::Write as _;
+    w.write_all(md.as_bytes())
+        .with_context(|| format!("writing {}", path.display()))?;
+    w.finish().map_err(crate::file_err)?;
     outln!(
         "{} agree, {} differ, {} not computable; report {}",
         counts[0],
@@ -645,6 +915,11 @@ fn fmt_num(x: f64) -> String {
 }
 
 /// The thesis's figures emslev redraws: file names relative to the report and captions.
+/// A figure's output in the report's directory (opened like every output).
+fn figure_out(path: &Path) -> Result<emslev_sys::Output> {
+    emslev_sys::Output::create(path, "--out").map_err(crate::file_err)
+}
+
 fn figures(dir: &Path) -> Result<Vec<(String, String)>> {
     let mut out = Vec::new();
     let s4 = scenario("ch4", &[])?;
@@ -665,7 +940,7 @@ fn figures(dir: &Path) -> Result<Vec<(String, String)>> {
         &g,
         &r,
         &classes,
-        &dir.join("thesis-fig4.3-open-loop.png"),
+        figure_out(&dir.join("thesis-fig4.3-open-loop.png"))?,
     )?;
     out.push((
         "thesis-fig4.3-open-loop.png".into(),
@@ -700,7 +975,7 @@ fn figures(dir: &Path) -> Result<Vec<(String, String)>> {
             m.delay_margin_s,
             m.delay_margin_s,
             Placement::Thesis,
-            &dir.join(&f),
+            figure_out(&dir.join(&f))?,
         )?;
         out.push((f, format!("Fig. {fig}: rightmost roots against the delay, K_p {kp} (K_d 28 000), thesis placement")));
     }
@@ -723,13 +998,13 @@ fn figures(dir: &Path) -> Result<Vec<(String, String)>> {
             .map(|c| c.value)
             .collect();
         let f = format!("thesis-fig{fig}-locus.png");
-        plot::locus_png("controller.kp", &rows, &crossings, &dir.join(&f))?;
+        plot::locus_png("controller.kp", &rows, &crossings, figure_out(&dir.join(&f))?)?;
         out.push((f, cap.to_string()));
     }
     for (on, fig) in [(false, "6.28"), (true, "7.3")] {
         let (s, b) = switch_basin(on)?;
         let f = format!("thesis-fig{fig}-basin.png");
-        plot::basin_png(&b, &s, None, &dir.join(&f))?;
+        plot::basin_png(&b, &s, None, figure_out(&dir.join(&f))?)?;
         out.push((
             f,
             format!(
@@ -764,7 +1039,7 @@ fn figures(dir: &Path) -> Result<Vec<(String, String)>> {
             })
             .collect();
         let f = format!("thesis-fig{fig}-response.png");
-        plot::draw_run(&f, &r.samples, &sensor, &s, &dir.join(&f))?;
+        plot::draw_run(&f, &r.samples, &sensor, &s, figure_out(&dir.join(&f))?)?;
         out.push((
             f,
             format!(
@@ -784,7 +1059,7 @@ fn figures(dir: &Path) -> Result<Vec<(String, String)>> {
     plot::stability_map_png(
         &map,
         "coupled",
-        &dir.join("thesis-fig8.1-stability-map.png"),
+        figure_out(&dir.join("thesis-fig8.1-stability-map.png"))?,
     )?;
     out.push((
         "thesis-fig8.1-stability-map.png".into(),

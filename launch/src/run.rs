@@ -33,7 +33,7 @@ pub struct RunArgs {
     pub s: ScenarioArgs,
     /// MCAP file to record to.
     #[arg(long, default_value = "run.mcap", value_name = "FILE")]
-    pub out: PathBuf,
+    pub out: emslev_sys::OutFile,
     /// Run id (default: a fresh one); runs with different ids never see each other.
     #[arg(long, value_name = "ID")]
     pub run_id: Option<String>,
@@ -75,13 +75,13 @@ pub struct RunArgs {
     /// line `user:password` (a user of each agent's `--users` file), readable by its owner
     /// only.
     #[arg(long, value_name = "FILE")]
-    pub credentials: Option<PathBuf>,
+    pub credentials: Option<emslev_sys::InFile>,
     /// The credentials every node of a placed run presents to the others and requires of
     /// them (one line `user:password`, private; the same file on every host). Without it a
     /// run whose other hosts all have agents makes a fresh one per run; a run with nodes
     /// started by hand has unauthenticated links between hosts.
     #[arg(long, value_name = "FILE")]
-    pub link_auth: Option<PathBuf>,
+    pub link_auth: Option<emslev_sys::InFile>,
     /// Serve the run live to Foxglove (its WebSocket protocol; Foxglove: Open connection →
     /// Foxglove WebSocket → ws://ADDR): the record's topics, schemas and CDR encoding,
     /// decimated to --live-rate-hz, simulated time as the clock. ADDR defaults to
@@ -137,6 +137,11 @@ fn live_options(a: &RunArgs) -> Result<Option<emslev_cosim::live::LiveOptions>> 
     }))
 }
 
+/// The shortest hang timeout [s]: a node reports progress at least twice a second.
+const MIN_HANG_TIMEOUT_S: f64 = 1.0;
+/// The longest hang timeout [s]: a day.
+const MAX_HANG_TIMEOUT_S: f64 = 86_400.0;
+
 /// Transport choice.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum TransportArg {
@@ -147,22 +152,23 @@ pub enum TransportArg {
 }
 
 /// Runs every block of a scenario's graph as a thread over the in-process transport, with
-/// the recorder, and records to `out`: the same blocks and the same per-block runner as the
-/// processes. Returns the wall time.
+/// the recorder, and records to `out` (through `part`, a part file made beside it, when given):
+/// the same blocks and the same per-block runner as the processes. `stop` ends the run in
+/// order (the record is finished). Returns the wall time and whether `stop` ended it.
 pub fn run_inprocess(
     s: &Scenario,
-    out: &std::path::Path,
+    (out, part): (&std::path::Path, Option<&std::path::Path>),
     (encoding, compression): (Encoding, emslev_cosim::log::Compression),
     run_id: &str,
     lookahead: bool,
     live: Option<emslev_cosim::live::LiveOptions>,
-) -> Result<f64> {
+    stop: &StopFlag,
+) -> Result<(f64, bool)> {
     use emslev_cosim::node::{NodeError, NodeOptions, NodeReport};
     use emslev_cosim::runner::{run_node, standard_blocks, Clock};
     use emslev_cosim::transport::inproc::InProcess;
     let g = Graph::of(s).map_err(usage)?;
     let blocks = standard_blocks(&g, s).map_err(usage)?;
-    let stop = StopFlag::new();
     let bus = InProcess::new(stop.clone());
     let o = NodeOptions {
         lookahead,
@@ -170,7 +176,7 @@ pub fn run_inprocess(
     };
     let ro = recorder::RecorderOptions {
         out: out.to_path_buf(),
-        part: None,
+        part: part.map(std::path::Path::to_path_buf),
         encoding,
         compression,
         chunk_s: 0.1,
@@ -180,16 +186,21 @@ pub fn run_inprocess(
     };
     let start = now();
     let clock = Clock::of(s);
+    // A failing block stops the others through this flag, not the caller's (which means a
+    // signal).
+    let failed = std::sync::atomic::AtomicBool::new(false);
     let results: Vec<(String, Result<NodeReport, NodeError>)> = std::thread::scope(|sc| {
         let g = &g;
         let ro = &ro;
+        let failed = &failed;
         let mut hs = Vec::new();
         let (b, st) = (bus.clone(), stop.clone());
         hs.push((
             "recorder".to_string(),
             sc.spawn(move || {
                 let r = recorder::run(&b, s, g, &o, ro);
-                if r.is_err() {
+                if r.as_ref().is_err_and(|e| !e.is_stop()) {
+                    failed.store(true, std::sync::atomic::Ordering::SeqCst);
                     st.set()
                 }
                 r
@@ -201,7 +212,8 @@ pub fn run_inprocess(
                 g.blocks[i].name.clone(),
                 sc.spawn(move || {
                     let r = run_node(&b, g, i, block, clock, &o);
-                    if r.is_err() {
+                    if r.as_ref().is_err_and(|e| !e.is_stop()) {
+                        failed.store(true, std::sync::atomic::Ordering::SeqCst);
                         st.set()
                     }
                     r
@@ -221,15 +233,19 @@ pub fn run_inprocess(
     if let Some((n, e)) = results
         .iter()
         .find_map(|(n, r)| r.as_ref().err().filter(|e| !e.is_stop()).map(|e| (n, e)))
-        .or_else(|| {
-            results
-                .iter()
-                .find_map(|(n, r)| r.as_ref().err().map(|e| (n, e)))
-        })
     {
         bail!("in-process {n} failed: {e}");
     }
-    Ok(start.elapsed().as_secs_f64())
+    let interrupted = stop.is_set() && !failed.load(std::sync::atomic::Ordering::SeqCst);
+    if !interrupted {
+        if let Some((n, e)) = results
+            .iter()
+            .find_map(|(n, r)| r.as_ref().err().map(|e| (n, e)))
+        {
+            bail!("in-process {n} failed: {e}");
+        }
+    }
+    Ok((start.elapsed().as_secs_f64(), interrupted))
 }
 
 #[allow(clippy::disallowed_methods)] // wall clock for supervision time-outs and ticks/s
@@ -237,95 +253,27 @@ fn now() -> std::time::Instant {
     std::time::Instant::now()
 }
 
-/// Holds the run id for this process's life: an exclusive lock on `/dev/shm/emslev_<id>.lock`
-/// (mode 0600). A second `emslev run` (or `replay republish`) with a run id in use is refused
-/// before it touches anything; the file is removed when the lock is let go (the run's end, or
-/// an error before it started).
-fn lock_run_id(run_id: &str, out: Option<&std::path::Path>) -> Result<RunLock> {
-    use std::os::unix::fs::OpenOptionsExt;
-    let path = std::path::Path::new("/dev/shm").join(format!(
-        "{}lock",
-        emslev_cosim::transport::iox::prefix(run_id)
-    ));
-    let f = std::fs::OpenOptions::new()
-        .create(true)
-        .truncate(false)
-        .write(true)
-        .mode(0o600)
-        .custom_flags(nix::libc::O_NOFOLLOW)
-        .open(&path)
-        .with_context(|| format!("opening the run-id lock {}", path.display()))?;
-    match f.try_lock() {
-        Ok(()) => {
-            // The lock names the record this run writes: a second run writing the same file
-            // is refused (below), whatever its run id.
-            let _ = f.set_len(0);
-            let lock = RunLock { _f: f, path };
-            if let Some(out) = out {
-                let target =
-                    emslev_cosim::outfile::resolved(out).unwrap_or_else(|| out.to_path_buf());
-                use std::io::Write;
-                let _ = (&lock._f).write_all(target.as_os_str().as_encoded_bytes());
-                if let Some(other) = record_in_use(&target, &lock.path) {
-                    return Err(usage(format!(
-                        "--out {}: run {other} is writing it",
-                        out.display()
-                    )));
-                }
-            }
-            Ok(lock)
-        }
-        Err(std::fs::TryLockError::WouldBlock) => Err(usage(format!(
-            "run id {run_id} is in use by another run (lock {} held)",
-            path.display()
-        ))),
-        Err(std::fs::TryLockError::Error(e)) => {
-            Err(anyhow::Error::new(e).context(format!("locking {}", path.display())))
-        }
-    }
+/// Holds the run id for this process's life (`emslev_sys::lock`): an exclusive `flock` on
+/// `/dev/shm/emslev_<id>.lock` naming the record this run writes. A second `emslev run` (or
+/// `replay republish`) with a run id in use, or writing the same record, is refused before it
+/// touches anything (exit 2).
+fn lock_run_id(run_id: &str, out: Option<&std::path::Path>) -> Result<emslev_sys::lock::RunLock> {
+    use emslev_sys::lock::{LockError, RunLock};
+    RunLock::acquire(run_id, out).map_err(|e| match e {
+        LockError::Io { .. } => anyhow::Error::new(e),
+        e => usage(e),
+    })
 }
 
-/// A held run-id lock; its file goes when it is let go.
-struct RunLock {
-    _f: std::fs::File,
-    path: std::path::PathBuf,
-}
-
-impl Drop for RunLock {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.path);
+/// After the recorder is gone: a part it left (killed, a write error) is kept under the
+/// record's name (it reads to its last chunk) or removed when empty.
+fn settle(record: emslev_sys::Pending, out: &std::path::Path) {
+    if let Err(e) = record.settle() {
+        errln!(
+            "[launch] the partial record stays beside {}: {e}",
+            out.display()
+        );
     }
-}
-
-/// The run (other than the one holding `own`) whose live lock names `target` as its record.
-fn record_in_use(target: &std::path::Path, own: &std::path::Path) -> Option<String> {
-    let dir = std::fs::read_dir("/dev/shm").ok()?;
-    for e in dir.flatten() {
-        let p = e.path();
-        let name = e.file_name().to_string_lossy().into_owned();
-        if p == own || !name.starts_with("emslev_") || !name.ends_with(".lock") {
-            continue;
-        }
-        let Ok(text) = std::fs::read(&p) else {
-            continue;
-        };
-        if text != target.as_os_str().as_encoded_bytes() {
-            continue;
-        }
-        // Held = live: a lock we can take is a finished run's leftover.
-        let live = std::fs::File::open(&p)
-            .map(|f| matches!(f.try_lock_shared(), Err(std::fs::TryLockError::WouldBlock)))
-            .unwrap_or(false);
-        if live {
-            return Some(
-                name.trim_start_matches("emslev_")
-                    .trim_end_matches(".lock")
-                    .trim_end_matches('.')
-                    .to_string(),
-            );
-        }
-    }
-    None
 }
 
 fn fresh_run_id() -> String {
@@ -380,9 +328,14 @@ fn describe(status: &std::process::ExitStatus) -> String {
 /// Runs the co-simulation; returns the process exit code.
 pub fn run(a: RunArgs) -> Result<i32> {
     let s = a.s.load().map_err(usage)?;
-    if !(a.hang_timeout_s.is_finite() && a.hang_timeout_s > 0.0) {
+    // Nodes report progress every 512 ticks and at least twice a second; on a busy host a
+    // node may wait its turn for a few hundred milliseconds: a shorter timeout stops healthy
+    // runs. A day at most (the nodes' input timeout is three of them).
+    if !(a.hang_timeout_s.is_finite()
+        && (MIN_HANG_TIMEOUT_S..=MAX_HANG_TIMEOUT_S).contains(&a.hang_timeout_s))
+    {
         return Err(usage(format!(
-            "--hang-timeout-s = {}: must be positive",
+            "--hang-timeout-s = {:?}: from {MIN_HANG_TIMEOUT_S} s (nodes report progress twice a second; a shorter timeout stops healthy runs) to {MAX_HANG_TIMEOUT_S} s",
             a.hang_timeout_s
         )));
     }
@@ -413,8 +366,6 @@ pub fn run(a: RunArgs) -> Result<i32> {
     if let Some(f) = &a.link_auth {
         emslev_cosim::agent::read_credentials(f).map_err(|e| usage(format!("--link-auth {e}")))?;
     }
-    let scenario_file: Vec<&std::path::Path> = a.s.scenario.as_deref().into_iter().collect();
-    emslev_cosim::outfile::check(&a.out, &scenario_file).map_err(usage)?;
     let live = live_options(&a)?;
     if a.transport == TransportArg::Inproc {
         if a.external.is_some() {
@@ -423,19 +374,35 @@ pub fn run(a: RunArgs) -> Result<i32> {
         if a.realtime {
             return Err(usage("--realtime needs --transport iceoryx2"));
         }
-        let format = (a.encoding, a.compression);
-        let wall = run_inprocess(&s, &a.out, format, &run_id, !a.no_lookahead, live)?;
-        return report(&a, &s, &run_id, Outcome::Completed, wall, 0);
     }
+    // The run id and the record: locked, checked (not the scenario, not another live run's
+    // record, a regular file) and a private part made beside it, before anything starts —
+    // whatever the transport.
     let _lock = lock_run_id(&run_id, Some(&a.out))?;
-    // The record is written to a private file beside --out and renamed when complete.
-    let part = emslev_cosim::outfile::create_part(&a.out).map_err(|e| {
-        usage(format!(
-            "--out {}: cannot create a file beside it: {}",
-            a.out.display(),
-            emslev_cosim::log::io_text(&e)
-        ))
-    })?;
+    let (_, record) = emslev_sys::Output::create_record(&a.out, "--out").map_err(usage)?;
+    let part = record.part_path();
+    if a.transport == TransportArg::Inproc {
+        // Ctrl-C, SIGTERM, SIGHUP: the blocks stop in order, the record is finished and renamed.
+        let stop = StopFlag::on_signals()?;
+        let format = (a.encoding, a.compression);
+        let r = run_inprocess(
+            &s,
+            (&a.out, Some(&part)),
+            format,
+            &run_id,
+            !a.no_lookahead,
+            live,
+            &stop,
+        );
+        settle(record, &a.out);
+        let (wall, interrupted) = r?;
+        let outcome = if interrupted {
+            Outcome::Interrupted
+        } else {
+            Outcome::Completed
+        };
+        return report(&a, &s, &run_id, outcome, wall, 0);
+    }
     // Zenoh (a placed run) refuses tokio's current-thread scheduler: one worker then.
     let rt = match layout {
         None => tokio::runtime::Builder::new_current_thread(),
@@ -447,21 +414,23 @@ pub fn run(a: RunArgs) -> Result<i32> {
     }
     .enable_all()
     .build()?;
-    // A private directory (0700, created exclusively under a random name) for the resolved
-    // scenario: nothing another user prepared at a predictable path is ever followed.
-    let work = tempfile::Builder::new()
-        .prefix(&format!("emslev-{run_id}-"))
-        .tempdir()
+    // From here a signal stops the run in order (supervise watches the flag), also one that
+    // comes while the nodes are starting.
+    let interrupt = StopFlag::on_signals()?;
+    // A private directory (exactly 0700 whatever the umask, created exclusively under a random
+    // name) for the resolved scenario: nobody else can enter it, so nothing in it is swapped.
+    let work = emslev_sys::dir::PrivateDir::new(&format!("emslev-{run_id}-"))
         .context("creating the run's private temporary directory")?;
-    let resolved = work.path().join("scenario.toml");
-    std::fs::write(&resolved, s.to_toml())
-        .with_context(|| format!("writing {}", resolved.display()))?;
+    let resolved = work
+        .write_file("scenario.toml", s.to_toml().as_bytes())
+        .context("writing the run's resolved scenario")?;
+    emslev_sys::read::declare_input(&resolved);
     // The links between hosts: the user's credentials, or a fresh pair for this run when
     // every other host has an agent (which hands it to its nodes), or none.
     let link = match (&layout, &a.link_auth) {
         (None, _) => None,
         (Some(_), Some(f)) => Some((
-            f.clone(),
+            f.0.clone(),
             emslev_cosim::agent::read_credentials(f).map_err(usage)?,
         )),
         (Some(l), None) => {
@@ -490,15 +459,18 @@ pub fn run(a: RunArgs) -> Result<i32> {
         agents: creds,
         link,
     };
-    let result = rt.block_on(supervise(&a, &s, &run_id, &resolved, &part, layout, &auth));
+    let result = rt.block_on(supervise(
+        &a,
+        &s,
+        &run_id,
+        (&resolved, &part),
+        layout,
+        &auth,
+        &interrupt,
+    ));
     // The recorder renames its part when it finishes; one it left (killed, or a write error)
     // is kept under the record's name or removed when empty.
-    if let Err(e) = emslev_cosim::outfile::settle_part(&part, &a.out) {
-        errln!(
-            "[launch] the partial record stays at {}: {e}",
-            part.display()
-        );
-    }
+    settle(record, &a.out);
     // Clean up, success or not: nothing of this run stays in /dev/shm or iceoryx2's dirs.
     let removed = remove_run_files(&run_id).unwrap_or_default();
     let left = run_files(&run_id);
@@ -519,10 +491,10 @@ async fn supervise(
     a: &RunArgs,
     s: &Scenario,
     run_id: &str,
-    resolved: &std::path::Path,
-    part: &std::path::Path,
+    (resolved, part): (&std::path::Path, &std::path::Path),
     layout: Option<std::sync::Arc<Layout>>,
     auth: &RunAuth,
+    interrupt: &StopFlag,
 ) -> Result<(Outcome, f64, u64)> {
     let (creds, link) = (auth.agents.as_ref(), auth.link.as_ref());
     let exe = std::env::current_exe()?;
@@ -759,10 +731,6 @@ async fn supervise(
     let mut rate = 0.0;
     let total = s.ticks();
     let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let mut ctrl_c = Box::pin(tokio::signal::ctrl_c());
-    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
-    // A closed terminal (SIGHUP) stops the run in order like Ctrl-C.
-    let mut hup = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::hangup())?;
     let mut interval = tokio::time::interval(Duration::from_millis(50));
     let mut outcome: Option<Outcome> = None;
     let mut failed_child: Option<u64> = None;
@@ -770,11 +738,10 @@ async fn supervise(
     // CPU seconds of each node when the run last advanced (slow vs stuck).
     let mut cpu_at_advance: HashMap<u64, f64> = HashMap::new();
     loop {
-        tokio::select! {
-            _ = &mut ctrl_c => { outcome.get_or_insert(Outcome::Interrupted); }
-            _ = term.recv() => { outcome.get_or_insert(Outcome::Interrupted); }
-            _ = hup.recv() => { outcome.get_or_insert(Outcome::Interrupted); }
-            _ = interval.tick() => {}
+        interval.tick().await;
+        // SIGINT, SIGTERM, SIGHUP (a closed terminal): the run stops in order.
+        if interrupt.is_set() {
+            outcome.get_or_insert(Outcome::Interrupted);
         }
         let mut advanced = false;
         while let Ok(Some(p)) = progress_sub.try_recv() {
@@ -1237,7 +1204,7 @@ fn print_commands(a: &RunArgs, s: &Scenario, run_id: &str, layout: Option<&Layou
         None => vec![launcher_host.to_string()],
     };
     for h in hosts {
-        println!(
+        outln!(
             "# host {h}{}",
             if h == launcher_host {
                 " (the launcher's)"
@@ -1246,7 +1213,7 @@ fn print_commands(a: &RunArgs, s: &Scenario, run_id: &str, layout: Option<&Layou
             }
         );
         for (_, l) in lines.iter().filter(|(x, _)| *x == h) {
-            println!("{l}");
+            outln!("{l}");
         }
     }
     Ok(())
@@ -1421,12 +1388,19 @@ pub fn republish(
     use emslev_cosim::msg::{names, MsgKind, Stamped};
     use emslev_cosim::transport::{any_publisher, await_subscribers, AnyPub};
     let rec = Recording::read(mcap).map_err(usage)?;
-    if !(speed.is_finite() && speed > 0.0) {
-        return Err(usage(format!("--speed = {speed}: must be positive")));
+    if !(speed.is_finite() && (1e-6..=1e9).contains(&speed)) {
+        return Err(usage(format!("--speed = {speed:?}: from 1e-6 to 1e9")));
     }
-    if !(linger_s.is_finite() && linger_s >= 0.0) {
+    if !(linger_s.is_finite() && (0.0..=MAX_HANG_TIMEOUT_S).contains(&linger_s)) {
         return Err(usage(format!(
-            "--linger-s = {linger_s}: must be zero or positive"
+            "--linger-s = {linger_s:?}: from 0 to {MAX_HANG_TIMEOUT_S} s"
+        )));
+    }
+    // iceoryx2 services are made with room for this many subscribers: more never attach.
+    let cap = emslev_cosim::transport::iox::MAX_SUBSCRIBERS;
+    if wait_subscribers > cap {
+        return Err(usage(format!(
+            "--wait-subscribers {wait_subscribers}: at most {cap} subscribers can attach to a topic of a run"
         )));
     }
     let run_id = run_id.unwrap_or_else(fresh_run_id);

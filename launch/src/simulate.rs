@@ -5,7 +5,6 @@ use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
 use emslev_cosim::sim::{self, Engine, SimOptions, Summary};
 use serde_json::json;
-use std::path::PathBuf;
 
 /// Engine names on the command line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -28,7 +27,7 @@ pub struct SimulateArgs {
     pub engine: Option<EngineArg>,
     /// Write t, z, ż, w, ẇ, i, u, gap, force as CSV.
     #[arg(long, value_name = "FILE")]
-    pub csv: Option<PathBuf>,
+    pub csv: Option<emslev_sys::OutFile>,
     /// CSV sample interval [s] (rounded to whole ticks).
     #[arg(long, default_value_t = 1e-3)]
     pub sample_s: f64,
@@ -127,13 +126,14 @@ pub(crate) fn simulate(a: SimulateArgs) -> Result<()> {
         sample_s: a.csv.as_ref().map(|_| a.sample_s),
         actuator_delay_ticks: 0,
     };
+    let csv = crate::create_out(a.csv.as_ref(), "--csv")?;
     let mut progress = progress_bar(s.sim.duration_s);
     let res = sim::simulate(&s, &opts, &mut progress)?;
     progress(s.sim.duration_s);
-    if let Some(p) = &a.csv {
-        let f = std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?;
-        sim::write_csv(std::io::BufWriter::new(f), &res.samples)
-            .with_context(|| format!("writing {}", p.display()))?;
+    if let Some(mut w) = csv {
+        sim::write_csv(&mut w, &res.samples)
+            .with_context(|| format!("writing {}", w.path().display()))?;
+        w.finish().map_err(crate::file_err)?;
     }
     let mut v = serde_json::to_value(&res.summary)?;
     if let Some(p) = &a.csv {

@@ -2,16 +2,17 @@
 
 use crate::analyze::controlled;
 use crate::simulate::{engine_of, EngineArg};
-use crate::{load, load_thesis, plot, print, usage, ScenarioArgs};
-use anyhow::{Context, Result};
+use crate::{create_out, file_err, load, load_thesis, plot, print, usage, ScenarioArgs};
+use anyhow::Result;
 use clap::Subcommand;
 use emslev_cosim::analysis::GridRange;
 
 /// Largest sweep grid (points over all axes): 10 M points of a second's run is days of CPU.
 pub const MAX_SWEEP_POINTS: usize = 10_000_000;
 use emslev_cosim::sim::Engine;
+use emslev_sys::{InFile, OutFile};
 use serde_json::json;
-use std::path::PathBuf;
+use std::io::Write as _;
 
 /// `emslev study …`
 #[derive(Debug, Subcommand)]
@@ -31,7 +32,7 @@ pub enum Study {
         duration_s: f64,
         /// Draw growth rate against delay with the margins marked.
         #[arg(long, value_name = "FILE")]
-        png: Option<PathBuf>,
+        png: Option<OutFile>,
     },
     /// The coupled model's vehicle–track interplay from a run: gap vs vehicle displacement vs
     /// beam deflection, force on the beam, dominant frequencies (FFT), and the difference
@@ -45,7 +46,7 @@ pub enum Study {
         sample_s: f64,
         /// Draw the time series.
         #[arg(long, value_name = "FILE")]
-        png: Option<PathBuf>,
+        png: Option<OutFile>,
     },
     /// Region of initial conditions (gap, gap rate) from which the vehicle is caught and held
     /// (thesis Fig. 6.27/6.28/7.3), computed in parallel in-process.
@@ -69,7 +70,7 @@ pub enum Study {
         engine: EngineArg,
         /// Draw the map with its outer boundary.
         #[arg(long, value_name = "FILE")]
-        png: Option<PathBuf>,
+        png: Option<OutFile>,
         /// Also trace the edge of the region (bisected between differing neighbours) and name
         /// what lies on it: the negative-current saddle's or an unstable cycle's stable
         /// manifold (thesis §6–7); the unstable cycles at the scenario's gains are drawn.
@@ -96,7 +97,7 @@ pub enum Study {
         step_s: f64,
         /// Write one CSV row per speed.
         #[arg(long, value_name = "FILE")]
-        csv: Option<PathBuf>,
+        csv: Option<OutFile>,
     },
     /// A vehicle of the guideway model (`model.kind = "guideway"`) at each speed, in the tick
     /// engine (the co-simulation's exact semantics), in parallel: the guideway's dynamic
@@ -112,10 +113,10 @@ pub enum Study {
         speed: GridRange,
         /// Write one CSV row per speed.
         #[arg(long, value_name = "FILE")]
-        csv: Option<PathBuf>,
+        csv: Option<OutFile>,
         /// Draw amplification and gap deviation against speed, critical speeds marked.
         #[arg(long, value_name = "FILE")]
-        png: Option<PathBuf>,
+        png: Option<OutFile>,
         /// Run only the speeds with index % N == I.
         #[arg(long, value_name = "I/N")]
         shard: Option<String>,
@@ -131,7 +132,7 @@ pub enum Study {
         grid: Vec<emslev_cosim::study::SweepAxis>,
         /// CSV file (appended to; existing points are skipped).
         #[arg(long, value_name = "FILE")]
-        csv: PathBuf,
+        csv: OutFile,
         /// Run only the points with index % N == I.
         #[arg(long, value_name = "I/N")]
         shard: Option<String>,
@@ -145,10 +146,10 @@ pub enum Study {
     Merge {
         /// The merged CSV (written beside itself under a temporary name, then renamed).
         #[arg(long, value_name = "FILE")]
-        out: PathBuf,
+        out: OutFile,
         /// The shards' CSVs.
         #[arg(required = true, value_name = "SHARD.csv")]
-        shards: Vec<PathBuf>,
+        shards: Vec<InFile>,
         /// The sweep's axes as given to `study sweep` (repeatable): the number of points, and
         /// every row's axis values are checked against its index.
         #[arg(long, value_name = "KEY=A:B:N")]
@@ -188,10 +189,11 @@ pub(crate) fn study(what: Study) -> Result<()> {
         } => {
             let s = load_thesis(&a, "study basin")?;
             controlled(&s)?;
+            let png_out = create_out(png.as_ref(), "--png")?;
             let b = emslev_cosim::study::basin(&s, gap, gap_rate, engine_of(engine))?;
             let e = edge.then(|| emslev_cosim::study::basin_edge(&s, &b, engine_of(engine)));
-            if let Some(p) = &png {
-                plot::basin_png(&b, &s, e.as_ref(), p)?;
+            if let Some(o) = png_out {
+                plot::basin_png(&b, &s, e.as_ref(), o)?;
             }
             let mut v = serde_json::to_value(&b)?;
             if let Some(e) = &e {
@@ -234,16 +236,17 @@ pub(crate) fn study(what: Study) -> Result<()> {
             sample_s,
             png,
         } => {
-            let s = load_thesis(&a, "study delay")?;
+            let s = load_thesis(&a, "study interaction")?;
             controlled(&s)?;
             if !(sample_s.is_finite() && sample_s >= s.sim.tick_s) {
                 return Err(usage(format!(
                     "--sample-s = {sample_s}: must be at least sim.tick_s"
                 )));
             }
+            let png_out = create_out(png.as_ref(), "--png")?;
             let r = emslev_cosim::study::interaction(&s, sample_s)?;
-            if let Some(p) = &png {
-                plot::interaction_png(&r, &s, p)?;
+            if let Some(o) = png_out {
+                plot::interaction_png(&r, &s, o)?;
             }
             print(a.json, &serde_json::to_value(&r)?, || {
                 let hz = |v: &[f64]| {
@@ -300,20 +303,21 @@ pub(crate) fn study(what: Study) -> Result<()> {
             duration_s,
             png,
         } => {
-            let s = load_thesis(&a, "study interaction")?;
+            let s = load_thesis(&a, "study delay")?;
             controlled(&s)?;
             if !(duration_s.is_finite() && duration_s > 0.0) {
                 return Err(usage(format!(
                     "--duration-s = {duration_s}: must be positive"
                 )));
             }
+            let png_out = create_out(png.as_ref(), "--png")?;
             let d =
                 emslev_cosim::study::delay_study(&s, link, duration_s).map_err(|e| match e {
                     emslev_cosim::study::StudyError::Analysis(x) => usage(x),
                     other => anyhow::Error::new(other),
                 })?;
-            if let Some(p) = &png {
-                plot::delay_study_png(&d, p)?;
+            if let Some(o) = png_out {
+                plot::delay_study_png(&d, o)?;
             }
             let mut v = serde_json::to_value(&d)?;
             v["growth_rate_per_delay"] = json!(d
@@ -375,8 +379,8 @@ const MAX_SPEEDS: usize = 10_000;
 fn speed_study(
     a: &ScenarioArgs,
     speeds: GridRange,
-    csv: Option<PathBuf>,
-    png: Option<PathBuf>,
+    csv: Option<OutFile>,
+    png: Option<OutFile>,
     shard: Option<&str>,
 ) -> Result<()> {
     use rayon::prelude::*;
@@ -409,6 +413,10 @@ fn speed_study(
         t.vehicle.speed_m_s = x;
         t.validate().map_err(usage)?;
     }
+    let (csv_out, png_out) = (
+        create_out(csv.as_ref(), "--csv")?,
+        create_out(png.as_ref(), "--png")?,
+    );
     let total = v.len();
     let done = std::sync::atomic::AtomicUsize::new(0);
     let rows: Vec<(usize, emslev_cosim::study::SpeedRow)> = v
@@ -416,7 +424,7 @@ fn speed_study(
         .map(|&(i, x)| -> Result<_> {
             let r = emslev_cosim::study::speed_point(&s, x)?;
             let c = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
-            eprintln!(
+            errln!(
                 "speed: {c}/{total} done ({:.1} km/h: amplification {:.4}{})",
                 r.speed_kmh,
                 r.amplification,
@@ -431,7 +439,7 @@ fn speed_study(
     let f1 =
         emslev_cosim::vehicle::TrackModes::of(&s).omega_rad_s[0] / (2.0 * std::f64::consts::PI);
     let critical = emslev_cosim::guideway::critical_speeds(f1, s.guideway.span_m, 4);
-    if let Some(p) = &csv {
+    if let Some(mut w) = csv_out {
         let mut t = String::from(
             "index,speed_kmh,speed_m_s,max_deflection_m,static_deflection_m,amplification",
         );
@@ -461,13 +469,14 @@ fn speed_study(
                 r.duration_s
             );
         }
-        std::fs::write(p, t).with_context(|| format!("writing {}", p.display()))?;
+        w.write_all(t.as_bytes())?;
+        w.finish().map_err(file_err)?;
     }
-    if let Some(p) = &png {
+    if let Some(o) = png_out {
         plot::speed_study_png(
             &rows.iter().map(|r| r.1.clone()).collect::<Vec<_>>(),
             &critical,
-            p,
+            o,
         )?;
     }
     let value = json!({
@@ -524,12 +533,11 @@ fn speed_study(
 fn sweep(
     a: &ScenarioArgs,
     axes: &[emslev_cosim::study::SweepAxis],
-    csv: &std::path::Path,
+    csv: &OutFile,
     shard: Option<&str>,
     engine: Engine,
 ) -> Result<()> {
     use rayon::prelude::*;
-    use std::io::Write;
     let base = load_thesis(a, "study sweep")?;
     let text = base.to_toml();
     let (si, sn) = parse_shard(shard)?;
@@ -554,33 +562,34 @@ fn sweep(
         "index,{},stable,settling_time_s,peak_current_a,limit_cycle_amplitude_m,event,linear_stable",
         axes.iter().map(|x| x.key.as_str()).collect::<Vec<_>>().join(",")
     );
+    // The CSV is the sweep's progress: appended to in place, row by row. What is there is
+    // read and checked before a byte is written (its columns must be this sweep's); a device
+    // or a pipe is written directly, with nothing to resume.
+    let (mut out, existing) =
+        emslev_sys::Output::append(csv, "--csv", emslev_sys::Kind::SWEEP_CSV).map_err(file_err)?;
     let mut done = std::collections::HashSet::new();
-    if let Ok(mut existing) = std::fs::read_to_string(csv) {
-        if !existing.is_empty() && !existing.ends_with('\n') {
+    let mut fresh = true;
+    if let Some(mut existing) = existing.filter(|t| !t.is_empty()) {
+        let first = existing.lines().next().unwrap_or("");
+        if first != header {
+            return Err(usage(format!(
+                "{}: exists with other columns ({first}); use another file",
+                csv.display()
+            )));
+        }
+        fresh = !existing.contains('\n');
+        if !existing.ends_with('\n') {
             // A row cut short by a crash mid-write: drop it (its point runs again).
             let keep = existing.rfind('\n').map_or(0, |i| i + 1);
-            eprintln!(
+            errln!(
                 "sweep: {}: dropping a last row cut short ({} bytes); its point runs again",
                 csv.display(),
                 existing.len() - keep
             );
-            std::fs::OpenOptions::new()
-                .write(true)
-                .open(csv)
-                .and_then(|f| f.set_len(keep as u64))
-                .with_context(|| format!("truncating {}", csv.display()))?;
+            out.truncate(keep as u64).map_err(file_err)?;
             existing.truncate(keep);
         }
-        let mut lines = existing.lines();
-        if let Some(h) = lines.next() {
-            if h != header {
-                return Err(usage(format!(
-                    "{}: exists with other columns ({h}); use another file",
-                    csv.display()
-                )));
-            }
-        }
-        for l in lines {
+        for l in existing.lines().skip(1) {
             if let Some(i) = l.split(',').next().and_then(|x| x.parse::<usize>().ok()) {
                 done.insert(i);
             }
@@ -589,19 +598,12 @@ fn sweep(
     let todo: Vec<usize> = (0..total)
         .filter(|i| i % sn == si && !done.contains(i))
         .collect();
-    let new_file = !csv.exists();
-    let f = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(csv)
-        .with_context(|| format!("opening {}", csv.display()))?;
-    let w = std::sync::Mutex::new(std::io::BufWriter::new(f));
-    if new_file {
-        let mut g = w.lock().map_err(|_| anyhow::anyhow!("lock"))?;
-        writeln!(g, "{header}")?;
-        g.flush()?;
+    if fresh {
+        writeln!(out, "{header}")?;
+        out.flush()?;
     }
-    eprintln!(
+    let w = std::sync::Mutex::new(out);
+    errln!(
         "sweep: {total} points, shard {si}/{sn}: {} to run, {} already in {}",
         todo.len(),
         done.len(),
@@ -633,10 +635,14 @@ fn sweep(
         g.flush()?;
         let c = counter.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
         if c.is_multiple_of(50) || c == n_todo {
-            eprintln!("sweep: {c}/{n_todo}");
+            errln!("sweep: {c}/{n_todo}");
         }
         Ok(())
     })?;
+    w.into_inner()
+        .map_err(|_| anyhow::anyhow!("lock"))?
+        .finish()
+        .map_err(file_err)?;
     let v = json!({"points": total, "ran": n_todo, "skipped": done.len(), "csv": csv.display().to_string(), "shard": format!("{si}/{sn}")});
     print(a.json, &v, || {
         format!(
@@ -649,8 +655,8 @@ fn sweep(
 
 /// `emslev study merge`: shard CSVs → one, every point exactly once.
 fn merge(
-    out: &std::path::Path,
-    shards: &[PathBuf],
+    out: &OutFile,
+    shards: &[InFile],
     axes: &[emslev_cosim::study::SweepAxis],
     points: Option<usize>,
     json_mode: bool,
@@ -679,21 +685,16 @@ fn merge(
         if shards[..i].contains(p) {
             return Err(usage(format!("{}: given twice", p.display())));
         }
-        if p.as_path() == out {
-            return Err(usage(format!(
-                "--out {}: is also a shard; write the merge to another file",
-                out.display()
-            )));
-        }
+        // Inputs before the output is opened: --out may be none of them, by any name.
+        emslev_sys::read::declare_input(p);
     }
-    emslev_cosim::outfile::check(out, &[]).map_err(usage)?;
-    let mut header: Option<(String, PathBuf)> = None;
+    let mut w = out.create("--out").map_err(file_err)?;
+    let mut header: Option<(String, std::path::PathBuf)> = None;
     // index → (line, file, line number)
     let mut rows: std::collections::BTreeMap<usize, (String, usize, usize)> = Default::default();
     let mut axis_cols: Vec<usize> = Vec::new();
     for (fi, p) in shards.iter().enumerate() {
-        let text =
-            std::fs::read_to_string(p).with_context(|| format!("reading shard {}", p.display()))?;
+        let text = emslev_sys::read::read_text(p, emslev_sys::Kind::SHARD).map_err(file_err)?;
         let mut lines = text.lines();
         let Some(h) = lines.next() else {
             return Err(usage(format!(
@@ -721,7 +722,7 @@ fn merge(
                     })?;
                     axis_cols.push(c);
                 }
-                header = Some((h.to_string(), p.clone()));
+                header = Some((h.to_string(), p.0.clone()));
             }
             Some((h0, p0)) if h0 != h => {
                 return Err(usage(format!(
@@ -806,21 +807,11 @@ fn merge(
         )));
     }
     let (h, _) = header.ok_or_else(|| usage("no shard given"))?;
-    let part = emslev_cosim::outfile::create_part(out)
-        .with_context(|| format!("creating a temporary file beside {}", out.display()))?;
-    let write = || -> std::io::Result<()> {
-        let mut w = std::io::BufWriter::new(emslev_cosim::outfile::open_part(&part)?);
-        writeln!(w, "{h}")?;
-        for (l, _, _) in rows.values() {
-            writeln!(w, "{l}")?;
-        }
-        w.into_inner().map_err(|e| e.into_error())?.sync_all()?;
-        emslev_cosim::outfile::commit(&part, out)
-    };
-    if let Err(e) = write() {
-        let _ = std::fs::remove_file(&part);
-        return Err(anyhow::Error::new(e).context(format!("writing {}", out.display())));
+    writeln!(w, "{h}")?;
+    for (l, _, _) in rows.values() {
+        writeln!(w, "{l}")?;
     }
+    w.finish().map_err(file_err)?;
     let v = json!({"points": total, "shards": shards.len(), "out": out.display().to_string()});
     print(json_mode, &v, || {
         format!(
@@ -841,7 +832,7 @@ fn moving_load(
     speeds: GridRange,
     force_n: f64,
     step_s: f64,
-    csv: Option<PathBuf>,
+    csv: Option<OutFile>,
 ) -> Result<()> {
     use emslev_cosim::guideway::{continuous_modes, moving_force};
     use rayon::prelude::*;
@@ -853,6 +844,7 @@ fn moving_load(
             "--step-s = {step_s}: must be positive and at most 0.01 s"
         )));
     }
+    let csv_out = create_out(csv.as_ref(), "--csv")?;
     let g = &s.guideway;
     let (ei, mp) = g.beam();
     let k = g.spans_per_beam();
@@ -888,7 +880,7 @@ fn moving_load(
             )
         })
         .collect();
-    if let Some(p) = &csv {
+    if let Some(mut w) = csv_out {
         let mut t = String::from(
             "speed_kmh,speed_m_s,alpha,max_deflection_m,static_deflection_m,amplification,residual_m\n",
         );
@@ -904,7 +896,8 @@ fn moving_load(
                 r.residual_m
             );
         }
-        std::fs::write(p, t).with_context(|| format!("writing {}", p.display()))?;
+        w.write_all(t.as_bytes())?;
+        w.finish().map_err(file_err)?;
     }
     let peak = rows
         .iter()

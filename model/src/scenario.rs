@@ -12,14 +12,9 @@ use std::path::Path;
 /// Why a scenario or an override was refused.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    /// The file could not be read.
-    #[error("cannot read scenario {path}: {source}")]
-    Read {
-        /// The path given.
-        path: String,
-        /// The I/O error.
-        source: std::io::Error,
-    },
+    /// The file could not be read, or is not a file to read (a device, a FIFO, too large).
+    #[error("cannot read {0}")]
+    Read(#[from] emslev_sys::FileError),
     /// The text is not TOML.
     #[error("scenario {origin} is not valid TOML: {message}")]
     Syntax {
@@ -1054,10 +1049,7 @@ impl Scenario {
     pub fn load(path: Option<&Path>, overrides: &[String]) -> Result<Self, ConfigError> {
         let (text, origin) = match path {
             Some(p) => (
-                std::fs::read_to_string(p).map_err(|source| ConfigError::Read {
-                    path: p.display().to_string(),
-                    source,
-                })?,
+                emslev_sys::read::read_text(p, emslev_sys::Kind::SCENARIO)?,
                 p.display().to_string(),
             ),
             None => (String::new(), "(defaults)".to_string()),

@@ -13,6 +13,7 @@ struct Cli {
 }
 
 fn main() {
+    emslev_sys::proc::init();
     let cli = Cli::parse();
     std::process::exit(emslev_cosim::node::node_main(
         Some("plant"),

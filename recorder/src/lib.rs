@@ -263,7 +263,7 @@ pub fn run<T: Transport>(
                 node: "recorder".into(),
                 source,
             })?;
-            eprintln!(
+            emslev_sys::errln!(
                 "recorder: live view on ws://{} ({} channels, {} samples per channel per \
                  simulated second; Foxglove: Open connection → Foxglove WebSocket)",
                 l.addr(),
@@ -525,7 +525,49 @@ fn pause(strategy: emslev_cosim::transport::WaitStrategy, d: Duration) {
     }
 }
 
-/// Reads the scenario file text for the attachment.
-pub fn scenario_text(path: Option<&Path>) -> Option<String> {
-    path.and_then(|p| std::fs::read_to_string(p).ok())
+/// Reads the scenario file text for the attachment (a regular file within a scenario's size).
+pub fn scenario_text(path: Option<&Path>) -> Result<Option<String>, emslev_sys::FileError> {
+    path.map(|p| emslev_sys::read::read_text(p, emslev_sys::Kind::ATTACHMENT))
+        .transpose()
+}
+
+/// Recorder node of an emslev co-simulation: subscribes to every channel of the scenario's
+/// graph (for the thesis's models /track/deflection, /plant/sensor, /plant/force, /events,
+/// /plant/state, /controller/voltage) and writes them, losslessly, to an MCAP file (open it in
+/// Foxglove; `cdr` channels decode there and in ROS 2 tools). (The binary's command line, here
+/// so that tests enumerate its arguments.)
+#[derive(Debug, clap::Parser)]
+#[command(name = "recorder", version)]
+pub struct Cli {
+    #[command(flatten)]
+    pub node: emslev_cosim::node::NodeArgs,
+    /// Output MCAP file.
+    #[arg(long, value_name = "FILE", default_value = "run.mcap")]
+    pub out: emslev_sys::OutFile,
+    /// Payload encoding: cdr (ros2msg schemas; Foxglove, ROS 2, mcap-ros2-support) or bincode.
+    #[arg(long, default_value = "cdr")]
+    pub encoding: emslev_cosim::codec::Encoding,
+    /// Chunk compression: lz4 (the least cost to the lockstep nodes: 0.73× their rate without
+    /// a recorder vs 0.64× for zstd, coupled), zstd (files ~35 % smaller) or none (files ~3×
+    /// the lz4 size, no faster).
+    #[arg(long, default_value = "lz4")]
+    pub compression: emslev_cosim::log::Compression,
+    /// File to attach as `scenario.toml` (default: the --scenario file).
+    #[arg(long, value_name = "FILE")]
+    pub attach: Option<emslev_sys::InFile>,
+    /// The private file to write until the record is complete, then renamed to --out
+    /// (`emslev run` makes it; by default one is made beside --out). Internal: the launcher's.
+    #[arg(long, value_name = "FILE", hide = true)]
+    pub part: Option<PathBuf>,
+    /// Simulated time per MCAP chunk [s]: a killed recorder loses at most this much.
+    #[arg(long, default_value_t = 0.1)]
+    pub chunk_s: f64,
+    /// Also serve the run live to Foxglove (WebSocket protocol) on this address: same topics,
+    /// schemas and encoding as the record, decimated to --live-rate-hz, simulated time as the
+    /// clock. A port alone means loopback; 0 picks a free port.
+    #[arg(long, value_name = "ADDR")]
+    pub live: Option<String>,
+    /// Live view: samples per channel per second of simulated time (the record stays complete).
+    #[arg(long, default_value_t = emslev_cosim::live::DEFAULT_RATE_HZ, value_name = "HZ")]
+    pub live_rate_hz: f64,
 }

@@ -12,7 +12,8 @@ case $cmd in
 start)
     if ! command -v slurmctld > /dev/null || ! command -v munged > /dev/null; then
         DEBIAN_FRONTEND=noninteractive apt-get install -y -q slurm-wlm munge > "$dir.apt.log" 2>&1 \
-            || { cat "$dir.apt.log" >&2; exit 1; }
+            || { cat "$dir.apt.log" >&2; rm -f "$dir.apt.log"; exit 1; }
+        rm -f "$dir.apt.log"
     fi
     mkdir -p "$dir"/{munge,spool/ctld,spool/d,log}
     chmod 0711 "$dir/munge"

@@ -1221,7 +1221,7 @@ fn issue_4_republish_reaches_an_external_subscriber() {
                 "--wait-subscribers",
                 "1",
             ])
-            .stderr(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
             .stdout(std::process::Stdio::piped())
             .spawn()
             .unwrap()
@@ -1284,7 +1284,12 @@ fn issue_4_republish_reaches_an_external_subscriber() {
     let t0 = std::time::Instant::now();
     let out = child.wait_with_output().unwrap();
     assert!(t0.elapsed().as_secs_f64() < 5.0, "{:?}", t0.elapsed());
-    assert_eq!(out.status.code(), Some(130));
+    assert_eq!(
+        out.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(String::from_utf8_lossy(&out.stdout).contains("(interrupted)"));
     drop(sub);
     drop(bus);

@@ -1,4 +1,8 @@
-#![allow(clippy::unwrap_used, clippy::disallowed_methods)] // tests: panics are failures; wall clock only for time-outs
+#![allow(
+    clippy::disallowed_macros,
+    clippy::unwrap_used,
+    clippy::disallowed_methods
+)] // tests: panics are failures; wall clock only for time-outs
 //! Issue 8 (hardening), with the real binaries: bad input gets one clear line naming the
 //! problem and exit 2 before anything starts; a record is never lost or trusted blindly.
 
@@ -285,7 +289,7 @@ fn files_that_are_not_emslev_records_are_named() {
     }
     refused(
         &["replay", "summary", "/dev/null"],
-        &["not an MCAP file", "regular file"],
+        &["/dev/null", "character device, not a regular file"],
     );
 }
 
@@ -297,10 +301,13 @@ fn out_is_checked_before_anything_starts() {
     std::fs::copy(scenario("ch6-pd.toml"), &sc_copy).unwrap();
     let id = format!("oc{}", std::process::id());
     for (out, what) in [
-        ("/dev/full".to_string(), "not a regular file"),
-        (d.path(""), "is a directory"),
+        (
+            "/dev/full".to_string(),
+            "a record is written to a regular file",
+        ),
+        (d.path(""), "directory"),
         (d.path("no/such/dir/r.mcap"), "no/such/dir"),
-        (sc_copy.clone(), "is the scenario file"),
+        (sc_copy.clone(), "is an input of this command"),
     ] {
         refused(
             &["run", &sc_copy, "--run-id", &id, "--out", &out],
@@ -780,9 +787,26 @@ fn a_second_user_runs_after_root_and_files_of_others_are_refused() {
         return;
     };
     use std::os::unix::fs::{MetadataExt, PermissionsExt};
-    let sc = scenario("ch6-pd.toml");
     let d = TempDir::new("user2");
     std::fs::set_permissions(d.path(""), std::fs::Permissions::from_mode(0o777)).unwrap();
+    // The second user gets its own copies of the binaries and the scenario, in a directory the
+    // test makes for it: the checkout may be private (cloned into a 0700 directory), and a test
+    // must not depend on where it lives or on its permissions.
+    let kit = TempDir::new("user2-kit");
+    std::fs::set_permissions(kit.path(""), std::fs::Permissions::from_mode(0o755)).unwrap();
+    for b in [
+        "emslev",
+        "plant-node",
+        "controller-node",
+        "track-node",
+        "recorder",
+    ] {
+        std::fs::copy(bin(b), kit.path(b)).unwrap();
+        std::fs::set_permissions(kit.path(b), std::fs::Permissions::from_mode(0o755)).unwrap();
+    }
+    let sc = kit.path("ch6-pd.toml");
+    std::fs::copy(scenario("ch6-pd.toml"), &sc).unwrap();
+    std::fs::set_permissions(&sc, std::fs::Permissions::from_mode(0o644)).unwrap();
     // Root first: a live run, and nothing of it writable by others.
     let id = format!("u2r{}", std::process::id());
     let l = LongRun::start(
@@ -821,9 +845,10 @@ fn a_second_user_runs_after_root_and_files_of_others_are_refused() {
                 "--clear-groups",
                 "--",
             ])
-            .arg(bin("emslev"))
+            .arg(kit.path("emslev"))
             .args(args)
             .env("HOME", "/tmp")
+            .current_dir(d.path(""))
             .output()
             .unwrap()
     };
@@ -913,4 +938,455 @@ fn a_missing_external_controller_is_named() {
     );
     std::thread::sleep(std::time::Duration::from_millis(200));
     assert!(leftovers(&id).is_empty(), "{:?}", leftovers(&id));
+}
+
+/// emslev's records always carry their CRCs: a chunk whose CRC was zeroed (and whose bytes were
+/// then changed) and a file changed outside its chunks (the data section's CRC) are corrupt,
+/// not "CRC not computed".
+#[test]
+fn a_zeroed_chunk_crc_and_a_changed_data_section_are_corrupt() {
+    let d = TempDir::new("crc0");
+    let good = record_with(&d, "good.mcap", &["--compression", "none"]);
+    let bytes = std::fs::read(&good).unwrap();
+    let chunks = chunk_records(&bytes);
+    // The chunk's CRC sits 33 bytes into its record (opcode, length, start, end, size).
+    let mut i = 8;
+    let mut chunk_at = Vec::new();
+    while i + 9 <= bytes.len() {
+        let len = u64::from_le_bytes(bytes[i + 1..i + 9].try_into().unwrap()) as usize;
+        if bytes[i] == 0x06 {
+            chunk_at.push(i);
+        }
+        if bytes[i] == 0x02 {
+            break;
+        }
+        i += 9 + len;
+    }
+    let mut zeroed = bytes.clone();
+    zeroed[chunk_at[1] + 33..chunk_at[1] + 37].fill(0);
+    let c = chunks[1].clone();
+    zeroed[c.start + c.len() / 2] ^= 0x10;
+    let bad = d.path("crc0.mcap");
+    std::fs::write(&bad, &zeroed).unwrap();
+    let o = emslev(&["replay", "summary", &bad]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(1), "{text}");
+    assert!(text.contains("CRC missing (0)"), "{text}");
+    let o = emslev(&["replay", "export", &bad, "--csv", &d.path("x.csv")]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(!std::path::Path::new(&d.path("x.csv")).exists());
+    // A byte of the run's metadata (outside every chunk) changed: only the data section's CRC
+    // sees it.
+    let key = b"run_id";
+    let at = bytes
+        .windows(key.len())
+        .position(|w| w == key)
+        .expect("the run metadata");
+    assert!(
+        chunks.iter().all(|c| !c.contains(&at)),
+        "metadata outside chunks"
+    );
+    let mut edited = bytes.clone();
+    // The value follows its key (u32 length + bytes): change its first character.
+    let v = at + key.len() + 4;
+    edited[v] = if edited[v] == b'x' { b'y' } else { b'x' };
+    let bad2 = d.path("edited.mcap");
+    std::fs::write(&bad2, &edited).unwrap();
+    let o = emslev(&["replay", "summary", &bad2]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(1), "{text}");
+    assert!(text.contains("data section's CRC does not match"), "{text}");
+}
+
+/// `replay export` of a record cut short writes what it read and says so (exit 1); of a record
+/// whose chunks are out of time order (valid CRCs, another writer) it writes nothing (exit 2).
+#[test]
+fn export_of_a_cut_or_reordered_record_is_said_so() {
+    let d = TempDir::new("exportbad");
+    let good = record(&d, "good.mcap");
+    let bytes = std::fs::read(&good).unwrap();
+    let cut = d.path("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+    let csv = d.path("cut.csv");
+    let o = emslev(&["replay", "export", &cut, "--csv", &csv]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("cut short"), "{err}");
+    let rows = std::fs::read_to_string(&csv).unwrap().lines().count() - 1;
+    assert!(rows > 1000 && rows < 30_001, "{rows}");
+    // The second half of the ticks written before the first, every CRC right.
+    let rec = emslev_cosim::log::Recording::read(std::path::Path::new(&good)).unwrap();
+    let swapped = d.path("swapped.mcap");
+    {
+        let mut sink = sink_at(&swapped);
+        let mut ids = std::collections::BTreeMap::new();
+        for (t, c) in &rec.channels {
+            ids.insert(t.clone(), sink.add_raw_channel(t, c).unwrap());
+        }
+        for (n, m) in &rec.metadata {
+            sink.metadata(n, m.clone()).unwrap();
+        }
+        for (n, media, data) in &rec.attachment_data {
+            sink.attach(n, media, data).unwrap();
+        }
+        let mut all: Vec<(u64, u16, &[u8])> = rec
+            .channels
+            .iter()
+            .flat_map(|(t, c)| c.messages.iter().map(|(lt, d)| (*lt, ids[t], d.as_slice())))
+            .collect();
+        all.sort_by_key(|m| m.0);
+        let half = all.len() / 2;
+        all.rotate_left(half);
+        for (t, id, data) in all {
+            sink.write_raw(id, t, data).unwrap();
+        }
+        sink.finish().unwrap();
+    }
+    let csv2 = d.path("swapped.csv");
+    let o = emslev(&["replay", "export", &swapped, "--csv", &csv2]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("not in time order"), "{err}");
+    assert!(!std::path::Path::new(&csv2).exists());
+}
+
+/// A guideway record (one channel per magnet) exports every per-tick channel's fields by tick,
+/// each value the recorded one.
+#[test]
+fn a_guideway_record_exports_every_magnet_and_the_watched_span() {
+    let d = TempDir::new("gwexport");
+    let out = d.path("g.mcap");
+    let sc = scenario("guideway-continuous.toml");
+    let o = emslev(&[
+        "run",
+        &sc,
+        "--transport",
+        "inproc",
+        "--set",
+        "sim.duration_s=0.05",
+        "--out",
+        &out,
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = d.path("g.csv");
+    let o = emslev(&["replay", "export", &out, "--csv", &csv]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    for col in [
+        "/magnet/1/state.gap_m",
+        "/magnet/4/state.current_a",
+        "/magnet/2/rail.deflection_m",
+        "/vehicle/state.heave_m",
+        "/track/watch.deflection_m",
+        "/magnet/3/voltage.voltage_v",
+    ] {
+        assert!(head.contains(&col), "{col} not in {head:?}");
+    }
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 5001);
+    let rec = emslev_cosim::log::Recording::read(std::path::Path::new(&out)).unwrap();
+    let gaps: Vec<emslev_cosim::msg::PlantStateMsg> = rec.decode("/magnet/1/state").unwrap();
+    let c = head
+        .iter()
+        .position(|h| *h == "/magnet/1/state.gap_m")
+        .unwrap();
+    for k in [0usize, 1234, 5000] {
+        assert_eq!(rows[k][0], k.to_string());
+        assert_eq!(
+            rows[k][c].parse::<f64>().unwrap(),
+            gaps[k].gap_m,
+            "tick {k}"
+        );
+    }
+}
+
+/// Values that could hang or overflow are refused by key (exit 2) or made to work: a digital
+/// controller whose period lets the plant grow past f64 (it hung), waits beyond a service's
+/// capacity (waited for ever), hang timeouts that stop a healthy run, a node's NaN timeout.
+#[test]
+fn values_that_hung_or_overflowed_are_refused_by_key() {
+    let sc = scenario("ch6-pd.toml");
+    let t0 = std::time::Instant::now();
+    refused(
+        &["analyze", "sampled", &sc, "--period-ticks", "1000000"],
+        &["controller.period_ticks = 1000000", "at most"],
+    );
+    assert!(t0.elapsed().as_secs() < 10);
+    // The study runs (the vehicle is lost at once) instead of hanging in its analysis.
+    let o = emslev(&[
+        "study",
+        "delay",
+        &sc,
+        "--set",
+        "controller.period_ticks=700000",
+        "--duration-s",
+        "1",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(t0.elapsed().as_secs() < 120);
+    refused(
+        &["run", &sc, "--hang-timeout-s", "1e-9"],
+        &["--hang-timeout-s", "from 1 s"],
+    );
+    refused(
+        &["run", &sc, "--hang-timeout-s", "1e300"],
+        &["--hang-timeout-s"],
+    );
+    let d = TempDir::new("bounds");
+    let rec = record(&d, "r.mcap");
+    refused(
+        &["replay", "republish", &rec, "--wait-subscribers", "9"],
+        &["--wait-subscribers 9", "at most 8"],
+    );
+    refused(
+        &["replay", "republish", &rec, "--linger-s", "1e300"],
+        &["--linger-s"],
+    );
+    refused(
+        &["replay", "republish", &rec, "--speed", "1e-300"],
+        &["--speed"],
+    );
+    let o = std::process::Command::new(bin("plant-node"))
+        .args([
+            "--scenario",
+            &sc,
+            "--run-id",
+            "nanx",
+            "--input-timeout-s",
+            "NaN",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--input-timeout-s"));
+}
+
+/// `[processes]` may group any number of blocks: ten controllers in one process (their joined
+/// name passed iceoryx2's name limit and failed at tick 0).
+#[test]
+fn a_group_of_ten_controllers_runs() {
+    let d = TempDir::new("group10");
+    let out = d.path("g.mcap");
+    let sc = scenario("guideway-continuous.toml");
+    let o = emslev(&[
+        "run",
+        &sc,
+        "--set",
+        "vehicle.magnets_m=[-9,-7,-5,-3,-1,1,3,5,7,9]",
+        "--set",
+        "vehicle.mass_kg=153000",
+        "--set",
+        "processes.groups=[[\"controller/*\"]]",
+        "--set",
+        "sim.duration_s=0.02",
+        "--out",
+        &out,
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    let rec = emslev_cosim::log::Recording::read(std::path::Path::new(&out)).unwrap();
+    for j in 1..=10 {
+        assert_eq!(rec.counts()[&format!("/magnet/{j}/voltage")], 2001, "{j}");
+    }
+}
+
+/// The launcher's scratch directory is 0700 whatever the umask (it was 0777 under umask 000,
+/// and another user swapped the scenario in it).
+#[test]
+fn the_scratch_directory_is_private_under_any_umask() {
+    use std::os::unix::fs::MetadataExt;
+    let d = TempDir::new("umask");
+    let out = d.path("u.mcap");
+    let id = format!("um{}", std::process::id());
+    let sc = scenario("ch6-pd.toml");
+    let mut child = std::process::Command::new("sh")
+        .arg("-c")
+        .arg("umask 000; exec \"$@\"")
+        .arg("sh")
+        .arg(bin("emslev"))
+        .args([
+            "run",
+            &sc,
+            "--run-id",
+            &id,
+            "--set",
+            "sim.duration_s=30",
+            "--out",
+            &out,
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    let dir = loop {
+        if let Some(n) = private_dirs(&id).first() {
+            break std::env::temp_dir().join(n);
+        }
+        assert!(t0.elapsed().as_secs() < 30, "no scratch directory");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    let mode = std::fs::metadata(&dir).unwrap().mode() & 0o7777;
+    let inner: Vec<u32> = std::fs::read_dir(&dir)
+        .map(|rd| {
+            rd.flatten()
+                .filter_map(|e| e.metadata().ok())
+                .map(|m| m.mode() & 0o777)
+                .collect()
+        })
+        .unwrap_or_default();
+    signal(child.id() as i32, "INT");
+    let st = child.wait().unwrap();
+    assert_eq!(mode, 0o700, "{}", dir.display());
+    assert!(inner.iter().all(|m| m & 0o077 == 0), "{inner:?}");
+    assert_eq!(st.code(), Some(130));
+    // The record is the user's file: 0666 less the umask (000).
+    assert_eq!(std::fs::metadata(&out).unwrap().mode() & 0o777, 0o666);
+    assert!(leftovers(&id).is_empty(), "{:?}", leftovers(&id));
+}
+
+/// Links and FIFOs in /dev/shm (in a private mount namespace with its own tmpfs there, so no
+/// other run is disturbed): a link to `/` and a loop of links make no run hang, a FIFO under a
+/// run's lock name is refused at once.
+#[test]
+fn links_and_fifos_in_dev_shm_never_hang_a_run() {
+    if !nix::unistd::geteuid().is_root() {
+        eprintln!("not root: cannot make a mount namespace; test not run");
+        return;
+    }
+    let d = TempDir::new("shmns");
+    let sc = scenario("ch6-pd.toml");
+    let id = format!("ns{}", std::process::id());
+    let script = format!(
+        "set -e; mount -t tmpfs -o mode=1777 tmpfs /dev/shm; \
+         ln -s / /dev/shm/emslev_{id}.root; ln -s / /dev/shm/emslev_{id}b.root; \
+         ln -s a /dev/shm/b; ln -s b /dev/shm/a; mkdir /dev/shm/dir; ln -s /dev/shm /dev/shm/dir/up; \
+         mkfifo /dev/shm/emslev_{id}f.lock; \
+         \"$0\" run {sc} --run-id {id} --set sim.duration_s=0.05 --out {out} > /dev/null 2>&1; echo ok=$?; \
+         \"$0\" run {sc} --run-id {id}f --set sim.duration_s=0.05 --out {out2} 2>&1 | tail -n1; \
+         \"$0\" clean --run-id {id}b 2>&1 | tail -n1; ls /dev/shm",
+        out = d.path("a.mcap"),
+        out2 = d.path("b.mcap"),
+    );
+    let mut child = std::process::Command::new("unshare")
+        .args(["-m", "sh", "-c", &script])
+        .arg(bin("emslev"))
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        assert!(
+            t0.elapsed().as_secs() < 60,
+            "a run hung on /dev/shm's links"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let o = child.wait_with_output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("ok=0"),
+        "{text} {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(text.contains("FIFO"), "{text}");
+    assert!(!std::path::Path::new(&d.path("b.mcap")).exists());
+    let rec = emslev_cosim::log::Recording::read(std::path::Path::new(&d.path("a.mcap"))).unwrap();
+    assert_eq!(rec.counts()["/plant/state"], 5001);
+}
+
+/// `--transport inproc` holds the run id like the processes do: a second run of the id is
+/// refused, and it refuses an id in use.
+#[test]
+fn an_in_process_run_takes_the_run_lock() {
+    let id = format!("ipl{}", std::process::id());
+    let l = LongRun::start("ipl", "ch6-pd.toml", "plant-node", &["--run-id", &id]);
+    let d = TempDir::new("ipl2");
+    let sc = scenario("ch6-pd.toml");
+    refused(
+        &[
+            "run",
+            &sc,
+            "--transport",
+            "inproc",
+            "--run-id",
+            &id,
+            "--out",
+            &d.path("x.mcap"),
+        ],
+        &["in use"],
+    );
+    // Another id writing the live run's record: refused too.
+    refused(
+        &["run", &sc, "--transport", "inproc", "--out", &l.mcap],
+        &["is writing it"],
+    );
+    signal(l.run.child.id() as i32, "INT");
+    let _ = l.run.finish(30.0);
+    assert!(leftovers(&id).is_empty());
+}
+
+/// Where a file is meant, a device, a FIFO or a directory is refused by name before a byte is
+/// read (a scenario or a shard given as `/dev/zero`, `/dev/urandom` or a pipe was read until
+/// memory ran out), and a secret must be the user's own file, not a link.
+#[test]
+fn inputs_that_are_not_files_are_refused_by_name() {
+    let d = TempDir::new("notfiles");
+    let fifo = d.path("fifo");
+    nix::unistd::mkfifo(
+        std::path::Path::new(&fifo),
+        nix::sys::stat::Mode::from_bits_truncate(0o600),
+    )
+    .unwrap();
+    for p in ["/dev/zero", "/dev/urandom", fifo.as_str(), "/tmp"] {
+        refused(&["simulate", p], &["scenario", p, "not a regular file"]);
+        refused(
+            &[
+                "study",
+                "merge",
+                "--points",
+                "1",
+                p,
+                "--out",
+                &d.path("m.csv"),
+            ],
+            &["shard", p, "not a regular file"],
+        );
+        refused(&["replay", "summary", p], &[p, "not a regular file"]);
+    }
+    // An agent's users file: a link, or a file of another user, is refused.
+    let users = d.path("users");
+    std::fs::write(&users, "alice:s3cret\n").unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&users, std::fs::Permissions::from_mode(0o600)).unwrap();
+    let link = d.path("users-link");
+    std::os::unix::fs::symlink(&users, &link).unwrap();
+    let agent = |f: &str| {
+        vec![
+            "agent".to_string(),
+            "--host".into(),
+            "h".into(),
+            "--listen".into(),
+            "tcp/127.0.0.1:1".into(),
+            "--users".into(),
+            f.to_string(),
+        ]
+    };
+    let a = agent(&link);
+    refused(
+        &a.iter().map(String::as_str).collect::<Vec<_>>(),
+        &["symbolic link"],
+    );
+    if nix::unistd::geteuid().is_root() {
+        let nobody = nix::unistd::User::from_name("nobody").unwrap().unwrap();
+        std::os::unix::fs::chown(&users, Some(nobody.uid.as_raw()), None).unwrap();
+        let a = agent(&users);
+        refused(
+            &a.iter().map(String::as_str).collect::<Vec<_>>(),
+            &["belongs to uid"],
+        );
+    }
 }

@@ -1,4 +1,8 @@
-#![allow(clippy::unwrap_used, clippy::disallowed_methods)] // tests: panics are failures; the harness times out on the wall clock
+#![allow(
+    clippy::disallowed_macros,
+    clippy::unwrap_used,
+    clippy::disallowed_methods
+)] // tests: panics are failures; the harness times out on the wall clock
 //! Nodes on several hosts (issue 11): `[placement]` puts the controller on another host; the
 //! links that cross go over Zenoh, the others stay on iceoryx2. The real binaries: the
 //! launcher starts the nodes of its host and prints the command line of the others; the

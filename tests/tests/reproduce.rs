@@ -50,12 +50,12 @@ fn fast_reproduction_matches_the_committed_report() {
         assert!(c.contains(r), "row {r:?} differs from docs/thesis-report.md: regenerate with `emslev reproduce thesis --out docs`");
     }
     assert!(
-        c.len() == f.len() + 1,
-        "the full report has the one slow row more"
+        c.len() == f.len() + 2,
+        "the full report has the two slow rows more"
     );
     // The verdicts are counted at the top.
     assert!(
-        committed.contains("**16 agree · 13 differ · 1 not computable**"),
+        committed.contains("**28 agree · 19 differ · 1 not computable**"),
         "{committed}"
     );
 }

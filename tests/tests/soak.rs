@@ -1,4 +1,8 @@
-#![allow(clippy::unwrap_used, clippy::disallowed_methods)] // tests: panics are failures; wall clock for sampling
+#![allow(
+    clippy::disallowed_macros,
+    clippy::unwrap_used,
+    clippy::disallowed_methods
+)] // tests: panics are failures; wall clock for sampling
 //! The soak run of issue 8 (ignored by default; CI runs it with `--ignored`): 10 M ticks of
 //! the 4-process coupled run with the recorder, every sample counted, the recorder's and the
 //! nodes' resident memory sampled once a second and flat.

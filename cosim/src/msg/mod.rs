@@ -610,6 +610,36 @@ impl KindVisitor for Row {
     }
 }
 
+impl MsgKind {
+    /// The fields after the header, as declared.
+    pub fn fields(self) -> &'static [Field] {
+        struct F;
+        impl KindVisitor for F {
+            type Out = &'static [Field];
+            fn visit<M: Message>(self) -> &'static [Field] {
+                M::FIELDS
+            }
+        }
+        self.visit(F)
+    }
+}
+
+impl AnyMsg {
+    /// The values of the fields after the header, in declaration order.
+    pub fn values(&self) -> Vec<Value> {
+        struct V<'a>(&'a AnyMsg);
+        impl KindVisitor for V<'_> {
+            type Out = Vec<Value>;
+            fn visit<M: Message>(self) -> Vec<Value> {
+                M::from_any(self.0)
+                    .map(|m| (0..M::FIELDS.len()).map(|i| m.value(i)).collect())
+                    .unwrap_or_default()
+            }
+        }
+        self.kind().visit(V(self))
+    }
+}
+
 /// The README's message layout table, generated from the declarations.
 pub fn layout_table() -> String {
     let mut t = String::from(

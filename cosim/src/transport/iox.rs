@@ -137,8 +137,11 @@ fn check_owner(run_id: &str) -> Result<(), TransportError> {
 }
 
 /// iceoryx2 0.10 makes its per-prefix `…global_mgmt` segment (a node counter) world-writable
-/// (mode 0666, hard-coded); every process of a run is one user's, so it is made 0600 as soon
-/// as it exists.
+/// (mode 0666, hard-coded `enable_global_access`). Every process of a run is one user's, so
+/// iceoryx2's files are created under a umask of 077 ([`private_files`]): the segment is 0600
+/// from its first instant, and no local user can open it in between (which made runs fail
+/// with `UnableToGenerateUniqueNodeId`). Checked again here, for a segment another version
+/// of iceoryx2 made.
 fn restrict_global_mgmt(run_id: &str) {
     use std::os::unix::fs::PermissionsExt;
     for f in run_files(run_id) {
@@ -151,6 +154,18 @@ fn restrict_global_mgmt(run_id: &str) {
             }
         }
     }
+}
+
+/// Runs `f` (which makes iceoryx2 files: a node, its services) with the process's umask at
+/// 077, so whatever it creates is this user's only from the start. The umask is the process's:
+/// the calls that change it are serialised, and the old one is put back.
+pub fn private_files<R>(f: impl FnOnce() -> R) -> R {
+    static UMASK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _g = UMASK.lock();
+    let old = nix::sys::stat::umask(nix::sys::stat::Mode::from_bits_truncate(0o077));
+    let r = f();
+    nix::sys::stat::umask(old);
+    r
 }
 
 /// Silences iceoryx2's "No config file was loaded" and other info output unless IOX2_LOG_LEVEL
@@ -175,13 +190,22 @@ pub const HELLO_DEPTH: usize = 2048;
 /// has one producer and few consumers; progress has a publisher in every process and the
 /// launcher, the recorder and every process reading it; a handshake topic is read by every
 /// other process.
+/// Most subscribers (and publishers) of a run's per-tick topic: the recorder, the nodes that
+/// read it, a live view or an external reader.
+pub const MAX_SUBSCRIBERS: usize = 8;
+
 fn limits(topic: &str, lossless: bool) -> (usize, usize, usize, usize) {
     if topic.starts_with("/hello/") {
         (HELLO_DEPTH, 2, MAX_PROCESSES, MAX_PROCESSES + 8)
     } else if topic == crate::msg::names::PROGRESS {
         (16, MAX_PROCESSES, MAX_PROCESSES, MAX_PROCESSES + 8)
     } else {
-        (if lossless { QUEUE_DEPTH } else { 16 }, 8, 8, 16)
+        (
+            if lossless { QUEUE_DEPTH } else { 16 },
+            MAX_SUBSCRIBERS,
+            MAX_SUBSCRIBERS,
+            16,
+        )
     }
 }
 
@@ -192,16 +216,19 @@ pub fn pubsub_service<M: Message>(
 ) -> Result<PortFactory<ipc::Service, M, ()>, TransportError> {
     let lossless = M::LOSSLESS;
     let (buffer, pubs, subs, nodes) = limits(topic, lossless);
-    node.service_builder(&service_name(topic)?)
-        .publish_subscribe::<M>()
-        .enable_safe_overflow(!lossless)
-        .subscriber_max_buffer_size(buffer)
-        .history_size(0)
-        .max_publishers(pubs)
-        .max_subscribers(subs)
-        .max_nodes(nodes)
-        .open_or_create()
-        .map_err(|e| err("open pub/sub service", topic, e))
+    let name = service_name(topic)?;
+    private_files(|| {
+        node.service_builder(&name)
+            .publish_subscribe::<M>()
+            .enable_safe_overflow(!lossless)
+            .subscriber_max_buffer_size(buffer)
+            .history_size(0)
+            .max_publishers(pubs)
+            .max_subscribers(subs)
+            .max_nodes(nodes)
+            .open_or_create()
+    })
+    .map_err(|e| err("open pub/sub service", topic, e))
 }
 
 /// How many publishers a topic of message kind `kind` has now (without a port of one's own:
@@ -229,13 +256,16 @@ pub fn event_service(
     topic: &str,
 ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, TransportError> {
     let (_, pubs, subs, nodes) = limits(topic, true);
-    node.service_builder(&service_name(topic)?)
-        .event()
-        .max_notifiers(pubs)
-        .max_listeners(subs)
-        .max_nodes(nodes)
-        .open_or_create()
-        .map_err(|e| err("open event service", topic, e))
+    let name = service_name(topic)?;
+    private_files(|| {
+        node.service_builder(&name)
+            .event()
+            .max_notifiers(pubs)
+            .max_listeners(subs)
+            .max_nodes(nodes)
+            .open_or_create()
+    })
+    .map_err(|e| err("open event service", topic, e))
 }
 
 /// A node's handle on the shared-memory bus of one run.
@@ -258,12 +288,15 @@ impl Iceoryx2 {
         let cfg = config(run_id)?;
         ensure_root_dir()?;
         check_owner(run_id)?;
-        let node = NodeBuilder::new()
-            .name(&NodeName::new(name).map_err(|e| err("node name", name, e))?)
-            .config(&cfg)
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<ipc::Service>()
-            .map_err(|e| err("create node", name, e))?;
+        let node_name = NodeName::new(name).map_err(|e| err("node name", name, e))?;
+        let node = private_files(|| {
+            NodeBuilder::new()
+                .name(&node_name)
+                .config(&cfg)
+                .signal_handling_mode(SignalHandlingMode::Disabled)
+                .create::<ipc::Service>()
+        })
+        .map_err(|e| err("create node", name, e))?;
         restrict_global_mgmt(run_id);
         Ok(Self {
             node,
@@ -499,16 +532,10 @@ fn walk_remove(
     prefix: &str,
     removed: &mut Vec<std::path::PathBuf>,
 ) -> std::io::Result<()> {
-    let Ok(rd) = std::fs::read_dir(dir) else {
-        return Ok(());
-    };
-    for e in rd.flatten() {
-        let p = e.path();
-        let name = e.file_name().to_string_lossy().to_string();
-        let ft = e.file_type()?;
-        if ft.is_dir() {
-            walk_remove(&p, prefix, removed)?;
-        } else if name.starts_with(prefix) && std::fs::remove_file(&p).is_ok() {
+    let mut found = Vec::new();
+    collect(dir, prefix, &mut found);
+    for p in found {
+        if std::fs::remove_file(&p).is_ok() {
             removed.push(p);
         }
     }
@@ -550,15 +577,35 @@ pub fn run_files(run_id: &str) -> Vec<std::path::PathBuf> {
 }
 
 fn collect(dir: &std::path::Path, prefix: &str, found: &mut Vec<std::path::PathBuf>) {
+    collect_at(dir, prefix, found, 0);
+}
+
+/// The run's files under `dir`: entries named with its prefix, in `dir` and in the directories
+/// below it (iceoryx2's own tree: a few levels). Never follows a symbolic link (a link in
+/// /dev/shm to `/`, or a loop, made every run hang), never descends more than 4 levels, and
+/// leaves the run's lock file to its holder (`emslev_sys::lock`).
+fn collect_at(
+    dir: &std::path::Path,
+    prefix: &str,
+    found: &mut Vec<std::path::PathBuf>,
+    depth: usize,
+) {
     let Ok(rd) = std::fs::read_dir(dir) else {
         return;
     };
+    let lock =
+        emslev_sys::lock::lock_name(prefix.trim_start_matches("emslev_").trim_end_matches('.'));
     for e in rd.flatten() {
-        let p = e.path();
-        if p.is_dir() {
-            collect(&p, prefix, found);
-        } else if e.file_name().to_string_lossy().starts_with(prefix) {
-            found.push(p);
+        let name = e.file_name();
+        let name = name.to_string_lossy();
+        // The entry's own type, not its target's.
+        let Ok(ft) = e.file_type() else { continue };
+        if ft.is_dir() {
+            if depth < 4 {
+                collect_at(&e.path(), prefix, found, depth + 1);
+            }
+        } else if name.starts_with(prefix) && *name != *lock {
+            found.push(e.path());
         }
     }
 }

@@ -140,12 +140,12 @@ impl StopFlag {
         Self::default()
     }
 
-    /// A flag set by SIGTERM, SIGINT and SIGHUP (a closed terminal stops a node in order too).
+    /// A flag set by SIGTERM, SIGINT and SIGHUP (a closed terminal stops a node in order too):
+    /// from now on those signals stop this process in order instead of ending it
+    /// (`emslev_sys::proc::orderly_stop`).
     pub fn on_signals() -> std::io::Result<Self> {
         let f = Self::new();
-        signal_hook::flag::register(signal_hook::consts::SIGTERM, f.0.clone())?;
-        signal_hook::flag::register(signal_hook::consts::SIGINT, f.0.clone())?;
-        signal_hook::flag::register(signal_hook::consts::SIGHUP, f.0.clone())?;
+        emslev_sys::proc::orderly_stop(f.0.clone());
         Ok(f)
     }
 
