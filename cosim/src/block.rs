@@ -227,18 +227,19 @@ impl Block for PlantBlock {
         let y = self.step.output(w, wd);
         self.y = y;
         self.held = (self.u0, w, wd);
-        let event =
-            if !(y.gap_m.is_finite() && y.current_a.is_finite() && y.velocity_m_s.is_finite()) {
-                Some(EventKindCode::Diverged)
-            } else if y.gap_m <= 0.0 {
-                Some(EventKindCode::RailContact)
-            } else if y.gap_m >= self.gap_limit_m {
-                Some(EventKindCode::FellAway)
-            } else if k == self.last_tick {
-                Some(EventKindCode::RunCompleted)
-            } else {
-                None
-            };
+        // A magnet that struck the rail inside the last tick: that is the event, whatever the
+        // blown-up step left (a gap past the limit, a non-finite one).
+        let event = if self.step.touched_rail || y.gap_m <= 0.0 {
+            Some(EventKindCode::RailContact)
+        } else if !(y.gap_m.is_finite() && y.current_a.is_finite() && y.velocity_m_s.is_finite()) {
+            Some(EventKindCode::Diverged)
+        } else if y.gap_m >= self.gap_limit_m {
+            Some(EventKindCode::FellAway)
+        } else if k == self.last_tick {
+            Some(EventKindCode::RunCompleted)
+        } else {
+            None
+        };
         out.put(
             self.ports.sensor,
             SensorMsg {

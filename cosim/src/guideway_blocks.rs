@@ -219,7 +219,10 @@ impl Block for VehicleBlock {
     }
 
     fn output(&mut self, k: u64, inputs: &[AnyMsg], out: &mut Outbox) -> Flow {
-        let mut event = None;
+        // A magnet that struck the rail inside the last tick: that is the event, whatever
+        // the blown-up step left (a gap past the limit, a non-finite one).
+        let mut event =
+            (self.levitated && self.step.touched_rail).then_some((EventKindCode::RailContact, 0.0));
         for j in 0..self.rail.len() {
             let r: RailMsg = input(inputs, self.rail[j]);
             let rail = RailSample {

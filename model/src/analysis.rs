@@ -25,6 +25,19 @@ pub enum AnalysisError {
         /// Model kind name.
         kind: &'static str,
     },
+    /// A digital controller's period over which the open-loop plant grows past what f64
+    /// arithmetic resolves: the sample map's entries overflow, no stability test means anything.
+    #[error("controller.period_ticks = {period_ticks}: over its period ({period_s:.6} s) the open-loop plant grows by a factor of {growth:.3e}, beyond what f64 arithmetic resolves; at most {max_ticks} ticks here (a sampled loop that slow holds nothing)")]
+    PeriodTooLong {
+        /// The period [ticks].
+        period_ticks: u64,
+        /// The period [s].
+        period_s: f64,
+        /// The largest entry of the plant's map over one period.
+        growth: f64,
+        /// The longest period whose map stays below 10¹⁰⁰ [ticks].
+        max_ticks: u64,
+    },
     /// The closed loop is unstable without delay, so a delay margin is meaningless.
     #[error("the closed loop is unstable without delay (K_p = {kp}, K_d = {kd}); no delay margin")]
     UnstableWithoutDelay {
@@ -158,19 +171,22 @@ pub(crate) fn faddeev_leverrier(a: &DMatrix<f64>) -> (Poly, Vec<DMatrix<f64>>) {
     (Poly(c), ms)
 }
 
-/// Eigenvalues sorted by real part, then imaginary part.
+pub use crate::linalg::try_eigenvalues;
+
+/// Eigenvalues sorted by real part, then imaginary part (NaN for a matrix whose eigenvalues
+/// cannot be computed: [`try_eigenvalues`]).
 pub fn eigenvalues(m: &DMatrix<f64>) -> Vec<Complex<f64>> {
-    let mut v: Vec<Complex<f64>> = m.complex_eigenvalues().iter().copied().collect();
+    let mut v =
+        try_eigenvalues(m).unwrap_or_else(|| vec![Complex::new(f64::NAN, f64::NAN); m.nrows()]);
     v.sort_by(|a, b| a.re.total_cmp(&b.re).then(a.im.total_cmp(&b.im)));
     v
 }
 
-/// Largest real part.
+/// Largest real part (NaN, never stable, when the eigenvalues cannot be computed).
 pub fn spectral_abscissa(m: &DMatrix<f64>) -> f64 {
-    m.complex_eigenvalues()
-        .iter()
-        .map(|c| c.re)
-        .fold(f64::NEG_INFINITY, f64::max)
+    try_eigenvalues(m).map_or(f64::NAN, |v| {
+        v.iter().map(|c| c.re).fold(f64::NEG_INFINITY, f64::max)
+    })
 }
 
 /// Where a stability boundary is crossed along a parameter λ.
@@ -348,27 +364,50 @@ pub fn kp_stability(lin: &Linear, kd: f64, ki: f64) -> Result<KpStability, Analy
         ki: 0.0,
     });
     let b = Poly(unit.0.iter().map(|c| -c).collect());
-    let intervals = stable_intervals(&a, &b);
+    let cand = crossings(&a, &b);
+    let intervals = intervals_between(&cand, |x| Poly::axpy(&a, x, &b).is_hurwitz());
     let abscissa = |kp: f64| spectral_abscissa(&lin.closed_matrix(Gains { kp, kd, ki }));
+    // What the eigenvalues can resolve: near the corner where the boundaries meet, the real
+    // root and the complex pair nearly coincide at 0, and a nearly double root is computed only
+    // to about √(ε‖A‖) (5·10⁻⁷ 1/s of noise was seen on an interval 5·10⁻⁵ V/m wide): an
+    // abscissa that small at a probe is no evidence either way.
+    let resolution =
+        |kp: f64| (f64::EPSILON * lin.closed_matrix(Gains { kp, kd, ki }).norm()).sqrt();
     let mut ok = true;
     for iv in &intervals {
-        ok &= abscissa(iv.interior()) < 0.0;
+        let mid = iv.interior();
+        ok &= abscissa(mid) < resolution(mid);
+        let width = match (iv.lo, iv.hi) {
+            (Some(l), Some(h)) => h.value - l.value,
+            _ => f64::INFINITY,
+        };
         for end in [iv.lo, iv.hi].into_iter().flatten() {
             if !end.omega_rad_s.is_finite() {
                 continue;
             }
-            let d = 1e-4 * end.value.abs().max(1.0);
-            let outside = if Some(end) == iv.lo {
-                end.value - d
-            } else {
-                end.value + d
-            };
-            let inside = if Some(end) == iv.lo {
-                end.value + d
-            } else {
-                end.value - d
-            };
-            ok &= abscissa(outside) > 0.0 && abscissa(inside) < 0.0;
+            // Probe a little inside and a little outside the end: 10⁻⁴ of its value, but never
+            // past a quarter of the interval or of the gap to the next candidate crossing
+            // (near the corner where the two boundaries meet the interval is a few units
+            // wide, and a fixed step probed past its other end).
+            let beyond = cand
+                .iter()
+                .map(|c| c.value)
+                .filter(|&v| {
+                    if Some(end) == iv.lo {
+                        v < end.value
+                    } else {
+                        v > end.value
+                    }
+                })
+                .map(|v| (v - end.value).abs())
+                .filter(|&g| g > 1e-9 * end.value.abs().max(1.0))
+                .fold(f64::INFINITY, f64::min);
+            let scale = 1e-4 * end.value.abs().max(1.0);
+            let d_in = scale.min(0.25 * width);
+            let d_out = scale.min(0.25 * beyond);
+            let sign = if Some(end) == iv.lo { 1.0 } else { -1.0 };
+            let (out_kp, in_kp) = (end.value - sign * d_out, end.value + sign * d_in);
+            ok &= abscissa(out_kp) > -resolution(out_kp) && abscissa(in_kp) < resolution(in_kp);
         }
     }
     Ok(KpStability {
@@ -623,6 +662,52 @@ mod tests {
         (m, l)
     }
 
+    /// Near the corner where the two boundaries meet, the stable K_p interval is a few V/m or
+    /// less wide: the eigenvalue check must probe inside it, not past its other end (it said
+    /// "DISAGREES" for the right interval at K_d 23 162.43, coupled). The corner is found by
+    /// bisection here, for the thesis's parameters and two other sets.
+    #[test]
+    fn the_eigenvalue_check_holds_at_the_corner() {
+        for set in [
+            vec!["model.kind=coupled"],
+            vec!["model.kind=rigid"],
+            vec![
+                "model.kind=rigid",
+                "vehicle.mass_kg=9000",
+                "magnet.resistance_ohm=4.2",
+            ],
+            vec![
+                "model.kind=coupled",
+                "vehicle.mass_kg=22000",
+                "magnet.turns=650",
+            ],
+        ] {
+            let (_, l) = lin(&set);
+            let stable_at = |kd: f64| !kp_stability(&l, kd, 0.0).unwrap().intervals.is_empty();
+            let (mut lo, mut hi) = (1.0, 1e6);
+            assert!(!stable_at(lo) && stable_at(hi), "{set:?}");
+            for _ in 0..60 {
+                let m = 0.5 * (lo + hi);
+                if stable_at(m) {
+                    hi = m
+                } else {
+                    lo = m
+                }
+            }
+            // Just past the corner (intervals from ~10⁻⁶ V/m wide) up to well inside.
+            for f in [1.0 + 1e-9, 1.0 + 1e-7, 1.0 + 1e-5, 1.0005, 1.01, 1.5] {
+                let st = kp_stability(&l, hi * f, 0.0).unwrap();
+                let iv = st.main().unwrap();
+                assert!(
+                    st.confirmed_by_eigenvalues,
+                    "{set:?}: K_d {} (corner {hi}): {:?}",
+                    hi * f,
+                    iv
+                );
+            }
+        }
+    }
+
     #[test]
     fn characteristic_polynomial_roots_are_the_eigenvalues() {
         for kind in ["rigid", "coupled"] {
@@ -769,11 +854,12 @@ pub fn fixed_points(m: &Model) -> Vec<FixedPoint> {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum OpenLoopClass {
-    /// 1: below the saddle's level on the far side, or moving down on the far side: the
-    /// weight wins and the vehicle falls away without passing the equilibrium gap.
+    /// 1: below the saddle's level on the far side: the weight wins (whatever the direction)
+    /// and the vehicle falls away without reaching the equilibrium gap.
     FallsAway,
-    /// 2: above the level, near side, moving down: passes the equilibrium gap downwards and
-    /// falls away.
+    /// 2: above the level, moving down (away from the rail), on either side of the saddle gap:
+    /// its downward speed with the weight beats the magnet and it falls away (passing the
+    /// equilibrium gap when it starts nearer the rail).
     FallsThrough,
     /// 3: above the level, moving up: carried up until it strikes the rail.
     PulledToRail,
@@ -851,13 +937,17 @@ impl OpenLoopPortrait {
         if de.abs() <= tol * self.saddle_energy.abs() {
             return OpenLoopClass::Separatrix;
         }
+        // The separatrices through the saddle split the plane in four (thesis Fig. 4.3): below
+        // the saddle's energy the barrier decides (the rail side sticks, region 4; the far
+        // side falls away, region 1); above it the direction does (towards the rail: pulled
+        // to it, region 3; away from it: falls away driven by its downward speed, region 2,
+        // wherever it starts — the thesis's case 2 starts just beyond the saddle gap).
         let near = z < self.saddle_m;
         match (de > 0.0, near) {
             (false, true) => OpenLoopClass::StuckAtRail,
             (false, false) => OpenLoopClass::FallsAway,
             (true, _) if zd < 0.0 => OpenLoopClass::PulledToRail,
-            (true, true) => OpenLoopClass::FallsThrough,
-            (true, false) => OpenLoopClass::FallsAway,
+            (true, _) => OpenLoopClass::FallsThrough,
         }
     }
 

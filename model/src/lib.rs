@@ -10,6 +10,7 @@ pub mod delay;
 pub mod guideway;
 pub mod integrate;
 pub mod irregularity;
+pub mod linalg;
 pub mod model;
 pub mod params;
 pub mod poly;

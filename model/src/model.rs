@@ -324,6 +324,10 @@ pub struct PlantStep {
     pub substeps: u32,
     /// [z, ż, i].
     pub state: SVector<f64, 3>,
+    /// The gap reached 0 inside a tick (at an RK4 stage or substep): the magnet struck the
+    /// rail there, even if the step then blew up to a gap past the limit or a non-finite one
+    /// (the force ~1/δ² explodes): the run reports rail contact, not what came after.
+    pub touched_rail: bool,
 }
 
 impl PlantStep {
@@ -337,6 +341,7 @@ impl PlantStep {
             fixed_current: s.model.kind == ModelKind::RigidFixedCurrent,
             substeps: s.sim.substeps,
             state: SVector::<f64, 3>::new(x[Z], x[ZD], x[I]),
+            touched_rail: false,
         }
     }
 
@@ -359,9 +364,13 @@ impl PlantStep {
         let p = &self.params;
         let sw = self.force_switch;
         let fixed = self.fixed_current;
-        let f = move |_t: f64, x: &SVector<f64, 3>, dx: &mut SVector<f64, 3>| {
+        let least = std::cell::Cell::new(f64::INFINITY);
+        let f = |_t: f64, x: &SVector<f64, 3>, dx: &mut SVector<f64, 3>| {
             let gap = x[0] - w;
             let gap_rate = x[1] - wd;
+            if gap < least.get() {
+                least.set(gap);
+            }
             let force = p.force_n(gap, x[2], sw);
             dx[0] = x[1];
             dx[1] = vehicle_acc(p, force);
@@ -376,6 +385,8 @@ impl PlantStep {
         for _ in 0..n {
             self.state = rk4_step(&f, 0.0, &self.state, dt);
         }
+        let end = self.state[0] - w;
+        self.touched_rail |= least.get() <= 0.0 || end <= 0.0;
     }
 }
 

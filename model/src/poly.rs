@@ -111,7 +111,10 @@ impl Poly {
             comp[(k, k - 1)] = 1.0;
         }
         let p = Poly(c);
-        for r in comp.complex_eigenvalues().iter() {
+        for r in crate::linalg::try_eigenvalues(&comp)
+            .unwrap_or_default()
+            .iter()
+        {
             let mut s = r * sigma;
             let dp = p.derivative();
             for _ in 0..4 {

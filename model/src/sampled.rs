@@ -53,12 +53,17 @@ pub struct SampledLoop {
 
 /// Largest eigenvalue modulus, after Parlett–Reinsch balancing (the states mix metres,
 /// amperes and volts; unbalanced, the QR iteration's error near |z| = 1 reached 3e-9).
+/// Largest eigenvalue modulus; infinite (unstable) when the map's entries overflow or its
+/// eigenvalues cannot be computed (`analysis::try_eigenvalues`): a period over which the
+/// unstable pole grows past f64's range.
 fn radius(mut m: DMatrix<f64>) -> f64 {
+    if m.iter().any(|x| !x.is_finite()) {
+        return f64::INFINITY;
+    }
     nalgebra::linalg::balancing::balance_parlett_reinsch(&mut m);
-    m.complex_eigenvalues()
-        .iter()
-        .map(|c| c.norm())
-        .fold(0.0, f64::max)
+    crate::linalg::try_eigenvalues(&m).map_or(f64::INFINITY, |v| {
+        v.iter().map(|c| c.norm()).fold(0.0, f64::max)
+    })
 }
 
 /// Φ(t) = e^{At} and Γ(t) = ∫₀ᵗ e^{As} ds B from one exponential of [[A, B], [0, 0]]·t.
@@ -155,6 +160,9 @@ fn tick_map(lin: &Linear, plant: &[usize], h: f64) -> (DMatrix<f64>, DVector<f64
     (f, g)
 }
 
+/// The largest entry the plant's map over one period may reach (see [`SampledLoop::new`]).
+const GROWTH_LIMIT: f64 = 1e100;
+
 impl SampledLoop {
     /// The sampled loop of `lin` (its plant states; the controller's integrator becomes the
     /// discrete one) with tick `tick_s`, period `n` and total loop delay `d` ticks.
@@ -172,6 +180,39 @@ impl SampledLoop {
         let (fh, bh) = tick_map(lin, &plant, tick_s);
         let r = d % n;
         let (phi, _) = tick_power(&fh, &bh, n);
+        // The unstable pole grows e^{λ n h} over a period: past 10¹⁰⁰ (n ≈ 4.6·10⁵ ticks of
+        // 10 µs for the thesis's rigid loop) the sample map is numbers without digits, and
+        // balancing and the QR iteration do not end on them.
+        let growth = phi.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        if !(growth.is_finite() && growth < GROWTH_LIMIT) {
+            let fits = |q: u64| {
+                let g = tick_power(&fh, &bh, q)
+                    .0
+                    .iter()
+                    .fold(0.0f64, |m, x| m.max(x.abs()));
+                g.is_finite() && g < GROWTH_LIMIT
+            };
+            // The longest period that fits: halve until one does, then bisect.
+            let (mut lo, mut hi) = (n / 2, n);
+            while lo > 1 && !fits(lo) {
+                (lo, hi) = (lo / 2, lo);
+            }
+            while hi - lo > 1 {
+                let m = lo + (hi - lo) / 2;
+                if fits(m) {
+                    lo = m
+                } else {
+                    hi = m
+                }
+            }
+            let max_ticks = lo;
+            return Err(AnalysisError::PeriodTooLong {
+                period_ticks: n,
+                period_s: n as f64 * tick_s,
+                growth,
+                max_ticks,
+            });
+        }
         let (phi_late, gamma_late) = tick_power(&fh, &bh, n - r);
         let (_, gamma_r) = tick_power(&fh, &bh, r);
         Ok(Self {

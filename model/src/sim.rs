@@ -333,13 +333,51 @@ fn simulate_reference(
         let dense = match solver.step(t_end) {
             Ok(d) => d,
             Err(IntegrateError::StepUnderflow { t } | IntegrateError::NonFinite { t }) => {
-                events.push(Event {
-                    kind: EventKind::Diverged,
-                    t_s: t,
-                });
+                // The model's one finite-time singularity is the gap closing (the force goes
+                // as 1/δ²): a step that cannot be taken with the gap closing below its target
+                // is the magnet reaching the rail, not a divergence.
+                let (gap, rate) = model.gap(&solver.x);
+                let kind = if gap.is_finite() && gap < model.params.target_gap_m && rate < 0.0 {
+                    EventKind::RailContact
+                } else {
+                    EventKind::Diverged
+                };
+                events.push(Event { kind, t_s: t });
                 break 'outer;
             }
         };
+        // A gap that reached 0 inside the step, between two ticks: rail contact there (the
+        // step after it would blow up, and the next tick would see whatever that left).
+        let (g1, _) = model.gap(&dense.eval(dense.t1()));
+        if g1 <= 0.0 {
+            let g = |tt: f64| model.gap(&dense.eval(tt)).0;
+            let (mut lo, mut hi) = (dense.t0, dense.t1());
+            for _ in 0..60 {
+                let mid = 0.5 * (lo + hi);
+                if g(mid) > 0.0 {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            // The ticks before the contact are samples like any other.
+            while k <= ticks && t_of(k) < hi {
+                let t = t_of(k);
+                let x = if k == 0 { x0 } else { dense.eval(t) };
+                let smp = sample_of(&model, t, &x);
+                metrics.push(t, smp.gap_m, smp.current_a);
+                if every.is_some_and(|e| k.is_multiple_of(e)) {
+                    samples.push(smp);
+                }
+                last = smp;
+                k += 1;
+            }
+            events.push(Event {
+                kind: EventKind::RailContact,
+                t_s: hi,
+            });
+            break 'outer;
+        }
         while k <= ticks && t_of(k) <= dense.t1() {
             let t = t_of(k);
             let x = if k == 0 { x0 } else { dense.eval(t) };

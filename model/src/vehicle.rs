@@ -461,6 +461,10 @@ pub struct VehicleStep {
     /// [z, ż, θ, θ̇, i_1 … i_n] (levitated) or [z, ż, θ, θ̇] (sprung; z from its static
     /// position).
     pub state: Vec<f64>,
+    /// A levitated magnet's gap reached 0 inside a tick (at an RK4 stage or substep): it
+    /// struck the rail there, even if the step then blew up (the force ~1/δ² explodes) to a
+    /// gap past the limit or a non-finite one.
+    pub touched_rail: bool,
     k: [Vec<f64>; 4],
     tmp: Vec<f64>,
 }
@@ -499,6 +503,7 @@ impl VehicleStep {
             force_switch: s.model.force_switch,
             substeps: s.sim.substeps,
             state,
+            touched_rail: false,
             k: std::array::from_fn(|_| vec![0.0; len]),
             tmp: vec![0.0; len],
         }
@@ -526,9 +531,21 @@ impl VehicleStep {
         let n = self.substeps.max(1);
         let dt = h / f64::from(n);
         let (v, mags, sw) = (&self.vehicle, &self.magnets, self.force_switch);
-        let f = |x: &[f64], dx: &mut [f64]| rhs(v, mags, sw, x, u, rail, dx);
+        let least = std::cell::Cell::new(f64::INFINITY);
+        let f = |x: &[f64], dx: &mut [f64]| {
+            let g = rhs(v, mags, sw, x, u, rail, dx);
+            if g < least.get() {
+                least.set(g);
+            }
+        };
         for _ in 0..n {
             rk4(&f, &mut self.state, dt, &mut self.k, &mut self.tmp);
+        }
+        if self.vehicle.kind == VehicleKind::Levitated {
+            let end = (0..self.vehicle.magnets())
+                .map(|j| magnet_of(v, mags, sw, &self.state, j, &rail[j]).gap_m)
+                .fold(f64::INFINITY, f64::min);
+            self.touched_rail |= least.get() <= 0.0 || end <= 0.0;
         }
     }
 }
@@ -614,6 +631,8 @@ fn body_acc(v: &Vehicle, forces: &[f64]) -> (f64, f64) {
 }
 
 /// ẋ of the plant with voltages and rail samples held.
+/// The body's and the coils' derivatives; returns the least magnet gap at `x` (∞ unless
+/// levitated).
 fn rhs(
     v: &Vehicle,
     mags: &[Params],
@@ -622,14 +641,18 @@ fn rhs(
     u: &[f64],
     rail: &[RailSample],
     dx: &mut [f64],
-) {
+) -> f64 {
     dx.fill(0.0);
     if v.kind == VehicleKind::MovingForce {
-        return;
+        return f64::INFINITY;
     }
     let (mut total, mut moment) = (0.0, 0.0);
+    let mut least = f64::INFINITY;
     for j in 0..v.magnets() {
         let m = magnet_of(v, mags, sw, x, j, &rail[j]);
+        if v.kind == VehicleKind::Levitated {
+            least = least.min(m.gap_m);
+        }
         total += m.force_n;
         moment += v.offsets_m[j] * m.force_n;
         if v.kind == VehicleKind::Levitated {
@@ -648,6 +671,7 @@ fn rhs(
         dx[2] = x[3];
         dx[3] = -moment / v.pitch_inertia_kg_m2;
     }
+    least
 }
 
 /// One classical RK4 step of a state vector in place (scratch buffers kept by the caller).

@@ -205,3 +205,51 @@ fn analyze_irregularity_matches_its_psd() {
         assert!(err.contains(needle), "{set}: {err}");
     }
 }
+
+/// A magnet that reaches the rail inside a tick strikes it there: the event is rail contact,
+/// whatever the blown-up step left (the force ~1/δ² explodes once the gap is 0 inside a step;
+/// the next tick's gap was past the limit, and the engine said "fell away"), and the same at a
+/// tick five times finer — on the case that misled and on a thesis-model case (the plant near
+/// the rail, moving at it).
+#[test]
+fn a_step_through_the_rail_is_rail_contact() {
+    let sc = scenario("guideway-continuous.toml");
+    let mut times = Vec::new();
+    for tick in ["1e-5", "2e-6"] {
+        let v = emslev_json(&[
+            "simulate",
+            &sc,
+            "--set",
+            "vehicle.speed_m_s=194.444",
+            "--set",
+            "irregularity.kind=none",
+            "--set",
+            &format!("sim.tick_s={tick}"),
+        ]);
+        let e = &v["events"][0];
+        assert_eq!(e["kind"], "rail-contact", "tick {tick}: {v}");
+        times.push(e["t_s"].as_f64().unwrap());
+    }
+    assert!((times[0] - times[1]).abs() < 1e-3, "{times:?}");
+    // The thesis's rigid model thrown at the rail: rail contact in the tick engine as in the
+    // reference engine (which locates the crossing), within a tick of each other.
+    let ch6 = scenario("ch6-pd.toml");
+    let mut t = Vec::new();
+    for engine in ["tick", "reference"] {
+        let v = emslev_json(&[
+            "simulate",
+            &ch6,
+            "--engine",
+            engine,
+            "--set",
+            "initial.gap_m=0.004",
+            "--set",
+            "initial.gap_rate_m_s=-3",
+            "--set",
+            "sim.duration_s=0.1",
+        ]);
+        assert_eq!(v["events"][0]["kind"], "rail-contact", "{engine}: {v}");
+        t.push(v["events"][0]["t_s"].as_f64().unwrap());
+    }
+    assert!((t[0] - t[1]).abs() < 2e-5, "{t:?}");
+}

@@ -1,0 +1,16 @@
+//! Linear algebra the analyses share, with the bounds nalgebra leaves out.
+
+use nalgebra::{Complex, DMatrix};
+
+/// Eigenvalues by the real Schur decomposition with a bound on its QR iterations, `None` for a
+/// matrix with a non-finite entry or one that does not converge. nalgebra's
+/// `complex_eigenvalues` iterates without a bound: a sampled loop whose period lets the
+/// unstable pole grow by e^{500} (`controller.period_ticks` = 10⁶) never returned.
+pub fn try_eigenvalues(m: &DMatrix<f64>) -> Option<Vec<Complex<f64>>> {
+    if m.iter().any(|x| !x.is_finite()) {
+        return None;
+    }
+    let n = m.nrows().max(1);
+    nalgebra::linalg::Schur::try_new(m.clone(), f64::EPSILON, 2000 * n)
+        .map(|s| s.complex_eigenvalues().iter().copied().collect())
+}
