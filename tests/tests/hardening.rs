@@ -1229,6 +1229,9 @@ fn the_scratch_directory_is_private_under_any_umask() {
         std::thread::sleep(std::time::Duration::from_millis(20));
     };
     let mode = std::fs::metadata(&dir).unwrap().mode() & 0o7777;
+    // Under way (the record past its first chunk) before it is stopped: a run stopped while
+    // its nodes start has nothing to record.
+    wait_for_record(&out, 100_000, 60.0);
     let inner: Vec<u32> = std::fs::read_dir(&dir)
         .map(|rd| {
             rd.flatten()
