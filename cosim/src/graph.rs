@@ -10,34 +10,9 @@
 //! [`Graph::order`] gives.
 
 use crate::latency::LinkPlan;
-use crate::msg::{names, MsgKind};
-use crate::scenario::{ModelKind, Scenario};
+use crate::msg::MsgKind;
+use crate::scenario::Scenario;
 use std::collections::BTreeMap;
-
-/// Loads a scenario file with overrides and checks that its graph runs (latency entries name
-/// real links): how every front door and node loads a scenario.
-pub fn load_scenario(
-    path: Option<&std::path::Path>,
-    overrides: &[String],
-) -> Result<Scenario, crate::ConfigError> {
-    let s = Scenario::load(path, overrides)?;
-    validate(&s)?;
-    Ok(s)
-}
-
-/// Checks that a (valid) scenario's graph runs, as a scenario error naming the key.
-pub fn validate(s: &Scenario) -> Result<(), crate::ConfigError> {
-    Graph::of(s)
-        .map(|_| ())
-        .map_err(|e| crate::ConfigError::Schema {
-            key: match e {
-                GraphError::BadProcess(_) => "processes.groups",
-                _ => "latency.link",
-            }
-            .into(),
-            reason: e.to_string(),
-        })
-}
 
 /// When a port is read or written within tick k.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -176,6 +151,9 @@ pub struct Channel {
 /// A graph that cannot run.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum GraphError {
+    /// No model kind runs the scenario's `model.kind`.
+    #[error("no model kind runs model.kind = `{0}`")]
+    NoKind(String),
     /// Two blocks with one name.
     #[error("two blocks are named `{0}`")]
     DuplicateBlock(String),
@@ -407,7 +385,7 @@ impl Graph {
     }
 
     /// Groups blocks into processes as the scenario's `[processes]` says.
-    fn group_processes(&mut self, s: &Scenario) -> Result<(), GraphError> {
+    pub fn group_processes(&mut self, s: &Scenario) -> Result<(), GraphError> {
         let mut owner: Vec<Option<usize>> = vec![None; self.blocks.len()];
         let mut groups: Vec<Vec<usize>> = Vec::new();
         for (gi, names) in s.processes.groups.iter().enumerate() {
@@ -484,209 +462,8 @@ impl Graph {
         self.processes.iter().find(|p| p.members.contains(&b))
     }
 
-    /// The graph of a scenario: the thesis's one magnet — plant and controller, and the track
-    /// for the coupled model — with the scenario's latency on its links.
-    pub fn of(s: &Scenario) -> Result<Self, GraphError> {
-        if s.model.kind == ModelKind::Guideway {
-            return Self::guideway(s);
-        }
-        use MsgKind as K;
-        let coupled = s.model.kind == ModelKind::Coupled;
-        let mut blocks = Vec::new();
-        if coupled {
-            blocks.push(
-                BlockSpec::new("track", "track")
-                    .output(
-                        "deflection",
-                        names::DEFLECTION,
-                        K::DeflectionMsg,
-                        Stage::Output,
-                        true,
-                    )
-                    .input("force", names::FORCE, K::ForceMsg, Stage::Advance),
-            );
-        }
-        let mut plant = BlockSpec::new("plant", "plant");
-        if coupled {
-            plant = plant.input(
-                "deflection",
-                names::DEFLECTION,
-                K::DeflectionMsg,
-                Stage::Output,
-            );
-        }
-        plant = plant.output("sensor", names::SENSOR, K::SensorMsg, Stage::Output, true);
-        if coupled {
-            plant = plant.output("force", names::FORCE, K::ForceMsg, Stage::Output, true);
-        }
-        plant = plant
-            .output("events", names::EVENTS, K::EventMsg, Stage::Output, false)
-            .input("voltage", names::VOLTAGE, K::VoltageMsg, Stage::Advance)
-            .output(
-                "state",
-                names::STATE,
-                K::PlantStateMsg,
-                Stage::Advance,
-                true,
-            );
-        blocks.push(plant);
-        blocks.push(
-            BlockSpec::new("controller", "controller")
-                .input("sensor", names::SENSOR, K::SensorMsg, Stage::Output)
-                .every(s.controller.period_ticks)
-                .output(
-                    "voltage",
-                    names::VOLTAGE,
-                    K::VoltageMsg,
-                    Stage::Output,
-                    true,
-                ),
-        );
-        let mut g = Self::new(blocks)?;
-        let plan = crate::latency::LatencyPlan::of(s);
-        for l in crate::latency::Link::ALL {
-            let (block, topic) = l.endpoint();
-            if let Some(p) = g.port_mut(block, topic) {
-                p.link = plan.link(l);
-            }
-        }
-        g.link_entries(s)?;
-        g.group_processes(s)?;
-        Ok(g)
-    }
-
-    /// The graph of the guideway model: the track, the vehicle (plant) with n magnets, and,
-    /// for a levitated vehicle, one controller instance per magnet (`controller/j`), every
-    /// magnet on its own topics (`/magnet/j/…`). The named `[latency]` keys apply to every
-    /// magnet's link of that kind (magnet 1 with the run's draws, the others with their own
-    /// seeds); `[[latency.link]]` entries name one link.
-    pub fn guideway(s: &Scenario) -> Result<Self, GraphError> {
-        use crate::latency::Link;
-        use MsgKind as K;
-        let n = s.vehicle.magnets_m.len();
-        let levitated = s.vehicle.kind == crate::scenario::VehicleKind::Levitated;
-        let mut track = BlockSpec::new("track", "track");
-        for j in 1..=n {
-            track = track.output(
-                "rail",
-                &names::magnet(j, "rail"),
-                K::RailMsg,
-                Stage::Output,
-                true,
-            );
-        }
-        track = track.output(
-            "watch",
-            names::TRACK_WATCH,
-            K::TrackWatchMsg,
-            Stage::Output,
-            true,
-        );
-        for j in 1..=n {
-            track = track.input(
-                "force",
-                &names::magnet(j, "force"),
-                K::ForceMsg,
-                Stage::Advance,
-            );
-        }
-        let mut plant = BlockSpec::new("plant", "plant");
-        for j in 1..=n {
-            plant = plant.input("rail", &names::magnet(j, "rail"), K::RailMsg, Stage::Output);
-        }
-        for j in 1..=n {
-            if levitated {
-                plant = plant.output(
-                    "sensor",
-                    &names::magnet(j, "sensor"),
-                    K::SensorMsg,
-                    Stage::Output,
-                    true,
-                );
-            }
-            plant = plant.output(
-                "force",
-                &names::magnet(j, "force"),
-                K::ForceMsg,
-                Stage::Output,
-                true,
-            );
-        }
-        plant = plant.output("events", names::EVENTS, K::EventMsg, Stage::Output, false);
-        if levitated {
-            for j in 1..=n {
-                plant = plant.input(
-                    "voltage",
-                    &names::magnet(j, "voltage"),
-                    K::VoltageMsg,
-                    Stage::Advance,
-                );
-            }
-        }
-        for j in 1..=n {
-            plant = plant.output(
-                "state",
-                &names::magnet(j, "state"),
-                K::PlantStateMsg,
-                Stage::Advance,
-                true,
-            );
-        }
-        plant = plant.output(
-            "vehicle",
-            names::VEHICLE_STATE,
-            K::VehicleStateMsg,
-            Stage::Advance,
-            true,
-        );
-        let mut blocks = vec![track, plant];
-        if levitated {
-            for j in 1..=n {
-                blocks.push(
-                    BlockSpec::new("controller", &format!("controller/{j}"))
-                        .input(
-                            "sensor",
-                            &names::magnet(j, "sensor"),
-                            K::SensorMsg,
-                            Stage::Output,
-                        )
-                        .every(s.controller.period_ticks)
-                        .output(
-                            "voltage",
-                            &names::magnet(j, "voltage"),
-                            K::VoltageMsg,
-                            Stage::Output,
-                            true,
-                        ),
-                );
-            }
-        }
-        let mut g = Self::new(blocks)?;
-        let plan = crate::latency::LatencyPlan::of(s);
-        for j in 1..=n {
-            for l in Link::ALL {
-                let (block, topic) = match l {
-                    Link::Sensor => (format!("controller/{j}"), names::magnet(j, "sensor")),
-                    Link::Actuator => ("plant".to_string(), names::magnet(j, "voltage")),
-                    Link::Force => ("track".to_string(), names::magnet(j, "force")),
-                    Link::Deflection => ("plant".to_string(), names::magnet(j, "rail")),
-                };
-                if let Some(p) = g.port_mut(&block, &topic) {
-                    let mut link = plan.link(l);
-                    if j > 1 {
-                        link.seed = crate::latency::splitmix(link.seed ^ j as u64);
-                    }
-                    p.link = link;
-                }
-            }
-        }
-        g.link_entries(s)?;
-        g.group_processes(s)?;
-        Ok(g)
-    }
-
     /// Puts the scenario's `[[latency.link]]` entries on their links.
-    fn link_entries(&mut self, s: &Scenario) -> Result<(), GraphError> {
+    pub fn link_entries(&mut self, s: &Scenario) -> Result<(), GraphError> {
         let g = self;
         for (i, e) in s.latency.links.iter().enumerate() {
             let link = crate::latency::LinkPlan::of_entry(e, s.sim.tick_s, s.sim.seed, i);
@@ -909,7 +686,7 @@ mod tests {
             &[],
         )
         .unwrap();
-        let e = validate(&s).unwrap_err().to_string();
+        let e = crate::models::validate(&s).unwrap_err().to_string();
         assert!(e.contains("no link into track on /plant/force"), "{e}");
         let e = Scenario::from_toml_str("[latency]\nsensor_s = 1e30\n", "t", &[])
             .unwrap_err()

@@ -8,14 +8,16 @@
 pub mod agent;
 pub mod block;
 pub mod codec;
+pub mod credentials;
 pub mod graph;
-pub mod guideway_blocks;
 pub mod handshake;
 pub mod latency;
 #[cfg(feature = "live")]
 pub mod live;
+pub mod lockstep;
 pub mod log;
 pub mod mcap_write;
+pub mod models;
 pub mod msg;
 pub mod node;
 pub mod pacing;

@@ -131,53 +131,7 @@ impl Drop for Commit {
     }
 }
 
-/// How a record's chunks are compressed. Every MCAP reader we know (Foxglove, the `mcap` CLI,
-/// the Python and Rust libraries, this crate's reader) reads all three.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Compression {
-    /// LZ4 frames: a run's default. The recorder's CPU is taken from the lockstep nodes; with
-    /// lz4 the 4-process coupled run keeps 0.73× its rate without a recorder, 0.64× with zstd,
-    /// for files ~50 % larger than zstd's (BENCHMARKS.md).
-    #[default]
-    Lz4,
-    /// zstd level 1: the smallest files (rewritten and re-simulated records use it).
-    Zstd,
-    /// Uncompressed chunks: files ~3× the lz4 size, and no faster a run than lz4 (the bytes
-    /// written cost what the compression saves).
-    None,
-}
-
-impl Compression {
-    /// The chunk's compression name in MCAP (`""` for none).
-    pub fn mcap_name(self) -> &'static str {
-        match self {
-            Compression::Lz4 => "lz4",
-            Compression::Zstd => "zstd",
-            Compression::None => "",
-        }
-    }
-}
-
-impl std::fmt::Display for Compression {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            Compression::None => "none",
-            c => c.mcap_name(),
-        })
-    }
-}
-
-impl std::str::FromStr for Compression {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "lz4" => Ok(Compression::Lz4),
-            "zstd" => Ok(Compression::Zstd),
-            "none" => Ok(Compression::None),
-            _ => Err(format!("`{s}`: expected lz4, zstd or none")),
-        }
-    }
-}
+pub use crate::mcap_write::Compression;
 
 /// Approximate bytes one message adds to the record (payload and record overhead), for sizing
 /// chunks to a span of simulated time.
@@ -471,8 +425,8 @@ pub struct MessageChannel<'a> {
 }
 
 /// The trajectory sample of a plant state and the deflection of its tick.
-pub fn sample_of(m: &PlantStateMsg, d: &DeflectionMsg) -> crate::sim::Sample {
-    crate::sim::Sample {
+pub fn sample_of(m: &PlantStateMsg, d: &DeflectionMsg) -> emslev_model::sim::Sample {
+    emslev_model::sim::Sample {
         t_s: m.header.time_ns as f64 * 1e-9,
         z_m: m.position_m,
         zdot_m_s: m.velocity_m_s,
@@ -948,7 +902,7 @@ impl Recording {
     }
 
     /// The time series of the plant state as simulator samples.
-    pub fn samples(&self) -> Result<Vec<crate::sim::Sample>, LogError> {
+    pub fn samples(&self) -> Result<Vec<emslev_model::sim::Sample>, LogError> {
         let states = self.decode::<PlantStateMsg>(names::STATE)?;
         let defl: HashMap<u64, DeflectionMsg> = self
             .decode::<DeflectionMsg>(names::DEFLECTION)?

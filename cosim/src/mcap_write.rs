@@ -21,10 +21,57 @@
 //! A writer killed mid-chunk leaves the placeholder header (length `u64::MAX`, as the `mcap`
 //! crate's): readers see where the file was cut, and every chunk before it reads.
 
-use crate::log::Compression;
 use std::collections::BTreeMap;
 use std::io::{self, Seek, SeekFrom, Write};
 use std::sync::{Arc, Mutex};
+
+/// How a record's chunks are compressed. Every MCAP reader we know (Foxglove, the `mcap` CLI,
+/// the Python and Rust libraries, this crate's reader) reads all three.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Compression {
+    /// LZ4 frames: a run's default. The recorder's CPU is taken from the lockstep nodes; with
+    /// lz4 the 4-process coupled run keeps 0.73× its rate without a recorder, 0.64× with zstd,
+    /// for files ~50 % larger than zstd's (BENCHMARKS.md).
+    #[default]
+    Lz4,
+    /// zstd level 1: the smallest files (rewritten and re-simulated records use it).
+    Zstd,
+    /// Uncompressed chunks: files ~3× the lz4 size, and no faster a run than lz4 (the bytes
+    /// written cost what the compression saves).
+    None,
+}
+
+impl Compression {
+    /// The chunk's compression name in MCAP (`""` for none).
+    pub fn mcap_name(self) -> &'static str {
+        match self {
+            Compression::Lz4 => "lz4",
+            Compression::Zstd => "zstd",
+            Compression::None => "",
+        }
+    }
+}
+
+impl std::fmt::Display for Compression {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Compression::None => "none",
+            c => c.mcap_name(),
+        })
+    }
+}
+
+impl std::str::FromStr for Compression {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "lz4" => Ok(Compression::Lz4),
+            "zstd" => Ok(Compression::Zstd),
+            "none" => Ok(Compression::None),
+            _ => Err(format!("`{s}`: expected lz4, zstd or none")),
+        }
+    }
+}
 
 /// Records are passed to the compressor (and on to the file) in pieces of this many bytes:
 /// lz4's block size, and about 100 µs of the recorder's work.

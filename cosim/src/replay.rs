@@ -39,18 +39,9 @@ pub fn scenario_of(rec: &Recording, overrides: &[String]) -> Result<Scenario, Re
             ))
         })?;
     let s = Scenario::from_toml_str(toml, "the record's scenario", overrides)?;
-    crate::graph::validate(&s)?;
+    crate::models::validate(&s)?;
     Ok(s)
 }
-
-/// The channels a summary decodes.
-pub const SUMMARY_TOPICS: [&str; 5] = [
-    names::STATE,
-    names::DEFLECTION,
-    names::EVENTS,
-    names::MAGNET1_STATE,
-    names::MAGNET1_RAIL,
-];
 
 /// `replay summary`.
 #[derive(Debug, Clone, Serialize)]
@@ -134,8 +125,17 @@ pub fn stream_summary(path: &Path, scenario: Option<&Scenario>) -> Result<Stream
     let rec = Recording::scan(path, &mut |c, t, data| {
         let enc = crate::codec::Encoding::from_message_encoding(&c.data.encoding);
         let Some(enc) = enc else { return };
+        // The watched magnet's rail, whichever model kind recorded it.
+        if let Some(kind) = crate::models::watching_rail(c.topic) {
+            let m = crate::msg::MsgKind::from_schema(&c.data.schema)
+                .and_then(|k| crate::codec::decode_any(enc, k, data).ok());
+            if let Some(d) = m.as_ref().and_then(|m| kind.rail(m)) {
+                defl = (d.header.tick, d);
+            }
+            return;
+        }
         match c.topic {
-            names::STATE | names::MAGNET1_STATE => {
+            topic if crate::models::watching_state(topic) => {
                 let Ok(m) = crate::codec::decode::<PlantStateMsg>(enc, data) else {
                     bad_decode.get_or_insert_with(|| format!("{} at t = {t} ns", c.topic));
                     return;
@@ -190,23 +190,6 @@ pub fn stream_summary(path: &Path, scenario: Option<&Scenario>) -> Result<Stream
                     mt.push(ts, m.gap_m, m.current_a);
                 }
                 last = sample_of(&m, &defl);
-            }
-            names::DEFLECTION => {
-                if let Ok(d) = crate::codec::decode::<DeflectionMsg>(enc, data) {
-                    defl = (d.header.tick, d);
-                }
-            }
-            names::MAGNET1_RAIL => {
-                if let Ok(r) = crate::codec::decode::<crate::msg::RailMsg>(enc, data) {
-                    defl = (
-                        r.header.tick,
-                        DeflectionMsg {
-                            header: r.header,
-                            deflection_m: r.deflection_m + r.irregularity_m,
-                            deflection_rate_m_s: r.rate_m_s,
-                        },
-                    );
-                }
             }
             names::EVENTS => {
                 if let Ok(e) = crate::codec::decode::<EventMsg>(enc, data) {
@@ -789,7 +772,7 @@ pub fn drive(path: &Path, node: &str, overrides: &[String]) -> Result<DriveRepor
         .iter()
         .map(|p| decode(&p.topic, p.kind))
         .collect::<Result<_, _>>()?;
-    let block = crate::block::standard(&spec, &s)
+    let block = crate::models::block(&spec, &s)
         .ok_or_else(|| ReplayError::Missing(format!("no block type `{}`", spec.kind)))?;
     let mut run = BlockRun::new(block, Clock::of(&s));
     let main_port = spec.outputs.iter().position(|p| p.per_tick).unwrap_or(0);

@@ -7,11 +7,11 @@
 use crate::block::{Block, Flow, Outbox};
 use crate::graph::{Graph, GraphError, Stage};
 use crate::latency::{noisy_any, DelayLine, LinkPlan};
-use crate::msg::{AnyMsg, Header, Stamped};
-use crate::node::{
+use crate::lockstep::{
     at, report, wait_input, Credits, NodeError, NodeOptions, NodeReport, BARRIER_TIMEOUT,
     LINGER_TIMEOUT, PROGRESS_EVERY,
 };
+use crate::msg::{AnyMsg, Header, Stamped};
 use crate::pacing::{Pacer, Stopwatch};
 use crate::scenario::Scenario;
 use crate::transport::{
@@ -420,8 +420,7 @@ pub fn standard_blocks(g: &Graph, s: &Scenario) -> Result<Vec<Box<dyn Block>>, G
     g.blocks
         .iter()
         .map(|spec| {
-            crate::block::standard(spec, s)
-                .ok_or_else(|| GraphError::UnknownBlock(spec.kind.clone()))
+            crate::models::block(spec, s).ok_or_else(|| GraphError::UnknownBlock(spec.kind.clone()))
         })
         .collect()
 }
@@ -438,7 +437,7 @@ pub fn run_standard<T: Transport>(
     let mut blocks = Vec::new();
     for &b in members {
         let spec = &g.blocks[b];
-        let block = crate::block::standard(spec, s)
+        let block = crate::models::block(spec, s)
             .ok_or_else(|| GraphError::UnknownBlock(spec.kind.clone()))?;
         blocks.push((b, block));
     }
@@ -600,7 +599,7 @@ pub fn run_group<T: Transport>(
                 credits.linger(stop, LINGER_TIMEOUT);
             } else {
                 let pubs: Vec<AnyPub> = members.iter_mut().flat_map(|m| m.pubs.drain(..)).collect();
-                crate::node::await_consumers_gone(&pubs, stop, LINGER_TIMEOUT);
+                crate::lockstep::await_consumers_gone(&pubs, stop, LINGER_TIMEOUT);
             }
             return Ok(NodeReport {
                 last_tick: k,

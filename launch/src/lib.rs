@@ -115,7 +115,7 @@ pub struct ScenarioArgs {
 impl ScenarioArgs {
     /// Loads and validates the scenario.
     pub fn load(&self) -> Result<Scenario, ConfigError> {
-        emslev_cosim::graph::load_scenario(self.scenario.as_deref(), &self.set)
+        emslev_cosim::models::load_scenario(self.scenario.as_deref(), &self.set)
     }
 }
 
@@ -186,9 +186,15 @@ pub(crate) fn load(s: &ScenarioArgs) -> Result<Scenario> {
 /// (several magnets, a modal track) is refused by name with the commands that take it.
 pub(crate) fn load_thesis(s: &ScenarioArgs, command: &str) -> Result<Scenario> {
     let sc = load(s)?;
-    if sc.model.kind == emslev_cosim::ModelKind::Guideway {
+    if !sc.model.kind.is_thesis() {
+        let other = if sc.model.kind == emslev_cosim::ModelKind::Guideway {
+            "`emslev simulate --engine tick`, `emslev run`, `emslev study speed` or `emslev analyze guideway`"
+        } else {
+            "`emslev simulate --engine tick` or `emslev run`"
+        };
         return Err(usage(format!(
-            "{command} works on the thesis's models (rigid-fixed-current, rigid, coupled); for model.kind = \"guideway\" use `emslev simulate --engine tick`, `emslev run`, `emslev study speed` or `emslev analyze guideway`"
+            "{command} works on the thesis's models (rigid-fixed-current, rigid, coupled); for model.kind = \"{}\" use {other}",
+            sc.model.kind.name()
         )));
     }
     Ok(sc)

@@ -103,11 +103,11 @@ pub(crate) fn simulate(a: SimulateArgs) -> Result<()> {
             a.sample_s
         )));
     }
-    let guideway = s.model.kind == emslev_cosim::ModelKind::Guideway;
+    let thesis = s.model.kind.is_thesis();
     let engine = match a.engine {
         Some(EngineArg::Reference) => Engine::Reference,
         Some(EngineArg::Tick) => Engine::Tick,
-        None if guideway || s.controller.period_ticks > 1 => Engine::Tick,
+        None if !thesis || s.controller.period_ticks > 1 => Engine::Tick,
         None => Engine::Reference,
     };
     if engine == Engine::Reference && s.controller.period_ticks > 1 {
@@ -116,10 +116,11 @@ pub(crate) fn simulate(a: SimulateArgs) -> Result<()> {
             s.controller.period_ticks
         )));
     }
-    if engine == Engine::Reference && s.model.kind == emslev_cosim::ModelKind::Guideway {
-        return Err(usage(
-            "the reference engine integrates the thesis's models; the guideway model runs in the tick engine (--engine tick) and the co-simulation (emslev run)",
-        ));
+    if engine == Engine::Reference && !thesis {
+        return Err(usage(format!(
+            "the reference engine integrates the thesis's models; model.kind = \"{}\" runs in the tick engine (--engine tick) and the co-simulation (emslev run)",
+            s.model.kind.name()
+        )));
     }
     let opts = SimOptions {
         engine,

@@ -171,16 +171,7 @@ pub(crate) fn faddeev_leverrier(a: &DMatrix<f64>) -> (Poly, Vec<DMatrix<f64>>) {
     (Poly(c), ms)
 }
 
-pub use crate::linalg::try_eigenvalues;
-
-/// Eigenvalues sorted by real part, then imaginary part (NaN for a matrix whose eigenvalues
-/// cannot be computed: [`try_eigenvalues`]).
-pub fn eigenvalues(m: &DMatrix<f64>) -> Vec<Complex<f64>> {
-    let mut v =
-        try_eigenvalues(m).unwrap_or_else(|| vec![Complex::new(f64::NAN, f64::NAN); m.nrows()]);
-    v.sort_by(|a, b| a.re.total_cmp(&b.re).then(a.im.total_cmp(&b.im)));
-    v
-}
+pub use crate::linalg::{eigenvalues, try_eigenvalues};
 
 /// Largest real part (NaN, never stable, when the eigenvalues cannot be computed).
 pub fn spectral_abscissa(m: &DMatrix<f64>) -> f64 {

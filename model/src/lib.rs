@@ -4,6 +4,7 @@
 #![warn(missing_docs)]
 
 pub mod analysis;
+pub mod body;
 pub mod control;
 pub mod cycles;
 pub mod delay;

@@ -14,3 +14,12 @@ pub fn try_eigenvalues(m: &DMatrix<f64>) -> Option<Vec<Complex<f64>>> {
     nalgebra::linalg::Schur::try_new(m.clone(), f64::EPSILON, 2000 * n)
         .map(|s| s.complex_eigenvalues().iter().copied().collect())
 }
+
+/// Eigenvalues sorted by real part, then imaginary part (NaN for a matrix whose eigenvalues
+/// cannot be computed: [`try_eigenvalues`]).
+pub fn eigenvalues(m: &DMatrix<f64>) -> Vec<Complex<f64>> {
+    let mut v =
+        try_eigenvalues(m).unwrap_or_else(|| vec![Complex::new(f64::NAN, f64::NAN); m.nrows()]);
+    v.sort_by(|a, b| a.re.total_cmp(&b.re).then(a.im.total_cmp(&b.im)));
+    v
+}

@@ -87,7 +87,7 @@ impl Model {
             // A guideway scenario's thesis-style model is its one magnet on a rigid rail; the
             // front doors refuse the guideway kind where they would use it
             // (`crate::vehicle` has its equations).
-            ModelKind::Rigid | ModelKind::Guideway => vec![Z, ZD, I],
+            ModelKind::Rigid | ModelKind::Guideway | ModelKind::Other(_) => vec![Z, ZD, I],
             ModelKind::Coupled => vec![Z, ZD, W, WD, I],
         };
         if self.pid.ki != 0.0 {

@@ -52,8 +52,7 @@ pub enum ConfigError {
 }
 
 /// Which equations are simulated (MODEL.md, "Coordinates and states").
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum ModelKind {
     /// z, ż with the current fixed at its initial value (thesis §4.1).
     RigidFixedCurrent,
@@ -65,7 +64,19 @@ pub enum ModelKind {
     /// A vehicle at speed with n magnets (heave and pitch) over the modal guideway of
     /// `[guideway]` with the rail irregularity of `[irregularity]` (docs/GUIDEWAY-MODEL.md).
     Guideway,
+    /// A model kind another crate registers with the co-simulation (`emslev_cosim::models`),
+    /// by its name: this crate has no equations for it, and the co-simulation refuses a name
+    /// no kind registered.
+    Other(&'static str),
 }
+
+/// The model kinds this crate has equations for, by name.
+pub const BUILT_IN_KINDS: [ModelKind; 4] = [
+    ModelKind::RigidFixedCurrent,
+    ModelKind::Rigid,
+    ModelKind::Coupled,
+    ModelKind::Guideway,
+];
 
 impl ModelKind {
     /// The name used in scenario files and JSON output.
@@ -75,7 +86,71 @@ impl ModelKind {
             ModelKind::Rigid => "rigid",
             ModelKind::Coupled => "coupled",
             ModelKind::Guideway => "guideway",
+            ModelKind::Other(n) => n,
         }
+    }
+
+    /// One of the thesis's models (one magnet; the equations of MODEL.md, which the analyses
+    /// and the reference engine integrate).
+    pub fn is_thesis(self) -> bool {
+        matches!(
+            self,
+            ModelKind::RigidFixedCurrent | ModelKind::Rigid | ModelKind::Coupled
+        )
+    }
+
+    /// The kind named `name`: a built-in one, else a registered kind's name (1 to 40 of
+    /// a-z 0-9 -, interned once per distinct name so that the kind stays `Copy`).
+    pub fn from_name(name: &str) -> Result<Self, String> {
+        if let Some(k) = BUILT_IN_KINDS.iter().find(|k| k.name() == name) {
+            return Ok(*k);
+        }
+        let ok = !name.is_empty()
+            && name.len() <= 40
+            && name
+                .chars()
+                .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '-');
+        if !ok {
+            return Err(format!(
+                "unknown value `{}`, expected one of {}",
+                name.chars().take(48).collect::<String>(),
+                BUILT_IN_KINDS
+                    .iter()
+                    .map(|k| format!("`{}`", k.name()))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ));
+        }
+        Ok(ModelKind::Other(intern(name)))
+    }
+}
+
+/// One `&'static str` per distinct registered kind name (a sweep parses its scenario once a
+/// point: the names do not pile up).
+fn intern(name: &str) -> &'static str {
+    static NAMES: std::sync::Mutex<Vec<&'static str>> = std::sync::Mutex::new(Vec::new());
+    let mut v = match NAMES.lock() {
+        Ok(v) => v,
+        Err(p) => p.into_inner(),
+    };
+    if let Some(n) = v.iter().find(|n| **n == name) {
+        return n;
+    }
+    let n: &'static str = Box::leak(name.to_string().into_boxed_str());
+    v.push(n);
+    n
+}
+
+impl Serialize for ModelKind {
+    fn serialize<S: serde::Serializer>(&self, ser: S) -> Result<S::Ok, S::Error> {
+        ser.serialize_str(self.name())
+    }
+}
+
+impl<'de> Deserialize<'de> for ModelKind {
+    fn deserialize<D: serde::Deserializer<'de>>(de: D) -> Result<Self, D::Error> {
+        let name = String::deserialize(de)?;
+        ModelKind::from_name(&name).map_err(serde::de::Error::custom)
     }
 }
 
@@ -1387,24 +1462,29 @@ impl Scenario {
                 });
             }
         }
-        let v = crate::vehicle::Vehicle::of(self);
-        if let Some(j) = v.loads_n.iter().position(|&f| f <= 0.0) {
+        let offsets = &self.vehicle.magnets_m;
+        let loads =
+            crate::body::static_shares(offsets, self.vehicle.mass_kg * self.sim.gravity_m_s2);
+        if let Some(j) = loads.iter().position(|&f| f <= 0.0) {
             return Err(ConfigError::Invalid {
                 key: "vehicle.magnets_m".into(),
                 value: format!("{:?}", self.vehicle.magnets_m),
                 reason: format!(
                     "magnet {} at {} m would have to push (its share of the weight is {:.1} N): place the magnets around the centre of mass",
                     j + 1,
-                    v.offsets_m[j],
-                    v.loads_n[j]
+                    offsets[j],
+                    loads[j]
                 ),
             });
         }
         let length = g.span_m * g.spans as f64;
-        if v.leaves_at_s(length).is_some_and(|t| t <= 0.0) {
+        let vs = &self.vehicle;
+        let entry = crate::body::entry_m(vs.entry_m, vs.speed_m_s, offsets, g.span_m);
+        if crate::body::leaves_at_s(offsets, entry, vs.speed_m_s, length).is_some_and(|t| t <= 0.0)
+        {
             return Err(ConfigError::Invalid {
                 key: "vehicle.entry_m".into(),
-                value: format!("{}", v.entry_m),
+                value: format!("{entry}"),
                 reason: format!("the vehicle starts past the end of the {length} m track"),
             });
         }
@@ -1451,7 +1531,10 @@ impl Scenario {
         let mut d = self.sim.duration_s;
         if self.model.kind == ModelKind::Guideway {
             let length = self.guideway.span_m * self.guideway.spans as f64;
-            if let Some(t) = crate::vehicle::Vehicle::of(self).leaves_at_s(length) {
+            let v = &self.vehicle;
+            let entry =
+                crate::body::entry_m(v.entry_m, v.speed_m_s, &v.magnets_m, self.guideway.span_m);
+            if let Some(t) = crate::body::leaves_at_s(&v.magnets_m, entry, v.speed_m_s, length) {
                 d = d.min(t.max(self.sim.tick_s));
             }
         }
@@ -1693,8 +1776,13 @@ mod tests {
     fn wrong_type_is_named() {
         let e = load("", &["controller.kp=fast"]).unwrap_err().to_string();
         assert!(e.starts_with("controller.kp"), "{e}");
-        let e = load("", &["model.kind=flying"]).unwrap_err().to_string();
-        assert!(e.contains("model.kind") && e.contains("flying"), "{e}");
+        // A kind this crate does not know is any other registered model kind's: emslev-cosim's
+        // registry refuses it by key when none runs it (`models::validate`, tested there).
+        let s = load("", &["model.kind=flying"]).unwrap();
+        assert_eq!(s.model.kind.name(), "flying");
+        assert!(!s.model.kind.is_thesis());
+        let e = load("", &["model.kind=3"]).unwrap_err().to_string();
+        assert!(e.contains("model.kind"), "{e}");
     }
 
     #[test]

@@ -23,22 +23,7 @@ use crate::irregularity::Profile;
 use crate::params::Params;
 use crate::scenario::{GuidewayLayout, Scenario, VehicleKind};
 
-/// The static shares of the weight `weight_n` on magnets at `offsets` that carry it without
-/// a moment (Σ s_j = W, Σ a_j s_j = 0), the smallest in the least-squares sense (unique for
-/// one or two magnets)  [N].
-pub fn static_shares(offsets: &[f64], weight_n: f64) -> Vec<f64> {
-    let n = offsets.len() as f64;
-    let sa: f64 = offsets.iter().sum();
-    let saa: f64 = offsets.iter().map(|a| a * a).sum();
-    let det = n * saa - sa * sa;
-    if det.abs() <= 1e-12 * (n * saa).max(1.0) {
-        return vec![weight_n / n; offsets.len()];
-    }
-    offsets
-        .iter()
-        .map(|a| weight_n * (saa - sa * a) / det)
-        .collect()
-}
+pub use crate::body::static_shares;
 
 /// The vehicle of a guideway scenario: body, magnet stations and motion.
 #[derive(Debug, Clone, PartialEq)]
@@ -78,12 +63,7 @@ impl Vehicle {
         } else {
             v.pitch_inertia_kg_m2.unwrap_or(j_default)
         };
-        let front = a.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let entry = v.entry_m.unwrap_or(if v.speed_m_s == 0.0 {
-            s.guideway.span_m / 2.0
-        } else {
-            -front
-        });
+        let entry = crate::body::entry_m(v.entry_m, v.speed_m_s, &a, s.guideway.span_m);
         Self {
             kind: v.kind,
             mass_kg: v.mass_kg,
@@ -112,11 +92,7 @@ impl Vehicle {
     /// When the last magnet passes the end of a track of `length_m`  [s] (`None` standing
     /// still).
     pub fn leaves_at_s(&self, length_m: f64) -> Option<f64> {
-        if self.speed_m_s <= 0.0 {
-            return None;
-        }
-        let rear = self.offsets_m.iter().copied().fold(f64::INFINITY, f64::min);
-        Some((length_m - (self.entry_m + rear)) / self.speed_m_s)
+        crate::body::leaves_at_s(&self.offsets_m, self.entry_m, self.speed_m_s, length_m)
     }
 
     /// The thesis magnet of station j: the scenario's magnet carrying its share of the weight
@@ -795,7 +771,7 @@ mod tests {
             let jac = m.jacobian(&m.equilibrium());
             let act = m.active();
             let a = nalgebra::DMatrix::from_fn(act.len(), act.len(), |r, k| jac[(act[r], act[k])]);
-            let want = crate::analysis::eigenvalues(&a);
+            let want = crate::linalg::eigenvalues(&a);
             let mut g: Vec<String> = extra.iter().map(|x| x.to_string()).collect();
             g.extend([
                 "model.kind=guideway".to_string(),
@@ -1159,6 +1135,6 @@ impl StandingLoop {
             .filter(|&i| pitch || (i != 2 && i != 3))
             .collect();
         let a = jac.select_rows(&free).select_columns(&free);
-        Ok(crate::analysis::eigenvalues(&a))
+        Ok(crate::linalg::eigenvalues(&a))
     }
 }

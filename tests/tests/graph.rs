@@ -94,7 +94,7 @@ fn filtered_graph(s: &Scenario, a: f64) -> (Graph, Vec<Box<dyn Block>>) {
     let g = Graph::new(specs).unwrap();
     let mut blocks: Vec<Box<dyn Block>> = Vec::new();
     for spec in &g.blocks[..g.blocks.len() - 1] {
-        blocks.push(emslev_cosim::block::standard(spec, s).unwrap());
+        blocks.push(emslev_cosim::models::block(spec, s).unwrap());
     }
     blocks.push(Box::new(filter));
     (g, blocks)

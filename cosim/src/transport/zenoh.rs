@@ -94,7 +94,8 @@ pub fn config(e: &Endpoints) -> Result<zenoh::Config, TransportError> {
     set(&mut c, "transport/link/tcp/so_sndbuf", "131072")?;
     set(&mut c, "transport/link/tcp/so_rcvbuf", "131072")?;
     if let Some(f) = &e.link_auth {
-        let cr = crate::agent::read_credentials(f).map_err(|d| err("link credentials", "", d))?;
+        let cr =
+            crate::credentials::read_credentials(f).map_err(|d| err("link credentials", "", d))?;
         let path = f
             .to_str()
             .ok_or_else(|| err("link credentials", "", "not a UTF-8 path"))?;

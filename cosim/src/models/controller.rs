@@ -1,0 +1,78 @@
+//! The voltage controller on one magnet's gap: the block every model kind with magnets runs
+//! (the thesis's one, the guideway vehicle's `controller/j`).
+
+use crate::block::{input, Block, Flow, Outbox};
+use crate::control::ControllerStep;
+use crate::graph::BlockSpec;
+use crate::msg::{AnyMsg, Header, SensorMsg, VoltageMsg};
+use crate::scenario::Scenario;
+
+/// The voltage controller, a Mealy block u_k = f(y_k) (PD/PID, [`ControllerStep`]).
+pub struct ControllerBlock {
+    spec: BlockSpec,
+    sensor: usize,
+    voltage: usize,
+    step: ControllerStep,
+}
+
+impl ControllerBlock {
+    /// The controller of a scenario for the graph's spec of it.
+    pub fn new(spec: &BlockSpec, s: &Scenario) -> Self {
+        Self {
+            sensor: spec.input_index("sensor").unwrap_or(usize::MAX),
+            voltage: spec.output_index("voltage").unwrap_or(usize::MAX),
+            spec: spec.clone(),
+            step: ControllerStep::new(s),
+        }
+    }
+}
+
+impl ControllerBlock {
+    /// Controller `controller/j` of the guideway model: the scenario's law around magnet j's
+    /// equilibrium (its share of the weight sets its bias voltage u₀ = R i₀,j). `None` if the
+    /// name carries no magnet number.
+    pub fn for_magnet(spec: &BlockSpec, s: &Scenario) -> Option<Self> {
+        let j: usize = spec.name.strip_prefix("controller/")?.parse().ok()?;
+        let v = crate::vehicle::Vehicle::of(s);
+        if j == 0 || j > v.magnets() {
+            return None;
+        }
+        let mut c = Self::new(spec, s);
+        c.step.pid.u0 = v.magnet_params(s, j - 1).eq_voltage_v();
+        c.step.signal.target_position_m = s.magnet.target_gap_m;
+        Some(c)
+    }
+}
+
+impl Block for ControllerBlock {
+    fn spec(&self) -> &BlockSpec {
+        &self.spec
+    }
+
+    fn output(&mut self, k: u64, inputs: &[AnyMsg], out: &mut Outbox) -> Flow {
+        let y: SensorMsg = input(inputs, self.sensor);
+        let u = self.step.step(
+            k,
+            &crate::control::Measurement {
+                gap_m: y.gap_m,
+                gap_rate_m_s: y.gap_rate_m_s,
+                position_m: y.position_m,
+                velocity_m_s: y.velocity_m_s,
+            },
+        );
+        out.put(
+            self.voltage,
+            VoltageMsg {
+                header: Header::default(),
+                voltage_v: u.voltage_v,
+                error_m: u.error_m,
+                p_v: u.p_v,
+                d_v: u.d_v,
+                i_v: u.i_v,
+            },
+        );
+        Flow::Continue
+    }
+
+    fn advance(&mut self, _k: u64, _inputs: &[AnyMsg]) {}
+}

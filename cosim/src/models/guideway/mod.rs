@@ -1,0 +1,182 @@
+//! The guideway model (`guideway`): a vehicle at speed with n magnets over the modal guideway
+//! — the track, the vehicle (plant) and one controller per magnet, each magnet on its own
+//! topics (`/magnet/j/…`).
+
+pub mod blocks;
+
+use crate::block::Block;
+use crate::graph::{BlockSpec, Graph, GraphError, Stage};
+use crate::msg::{names, AnyMsg, DeflectionMsg, MsgKind};
+use crate::scenario::Scenario;
+
+/// The guideway model kind.
+pub struct Guideway;
+
+impl super::Kind for Guideway {
+    fn names(&self) -> Vec<&'static str> {
+        vec!["guideway"]
+    }
+
+    fn graph(&self, s: &Scenario) -> Result<Graph, GraphError> {
+        graph(s)
+    }
+
+    fn block(&self, spec: &BlockSpec, s: &Scenario) -> Option<Box<dyn Block>> {
+        Some(match spec.kind.as_str() {
+            "plant" => Box::new(blocks::VehicleBlock::new(spec, s)),
+            "track" => Box::new(blocks::GuidewayBlock::new(spec, s)),
+            "controller" => Box::new(super::controller::ControllerBlock::for_magnet(spec, s)?),
+            _ => return None,
+        })
+    }
+
+    fn watch(&self) -> super::Watch {
+        super::Watch {
+            state: names::MAGNET1_STATE,
+            rail: Some(names::MAGNET1_RAIL),
+        }
+    }
+
+    /// The rail under magnet 1 as the deflection a summary reads: its deflection plus the
+    /// irregularity (what the gap is measured from).
+    fn rail(&self, m: &AnyMsg) -> Option<DeflectionMsg> {
+        match m {
+            AnyMsg::RailMsg(r) => Some(DeflectionMsg {
+                header: r.header,
+                deflection_m: r.deflection_m + r.irregularity_m,
+                deflection_rate_m_s: r.rate_m_s,
+            }),
+            _ => None,
+        }
+    }
+}
+
+/// The graph of the guideway model: the track, the vehicle (plant) with n magnets, and,
+/// for a levitated vehicle, one controller instance per magnet (`controller/j`), every
+/// magnet on its own topics (`/magnet/j/…`). The named `[latency]` keys apply to every
+/// magnet's link of that kind (magnet 1 with the run's draws, the others with their own
+/// seeds); `[[latency.link]]` entries name one link.
+pub fn graph(s: &Scenario) -> Result<Graph, GraphError> {
+    use crate::latency::Link;
+    use MsgKind as K;
+    let n = s.vehicle.magnets_m.len();
+    let levitated = s.vehicle.kind == crate::scenario::VehicleKind::Levitated;
+    let mut track = BlockSpec::new("track", "track");
+    for j in 1..=n {
+        track = track.output(
+            "rail",
+            &names::magnet(j, "rail"),
+            K::RailMsg,
+            Stage::Output,
+            true,
+        );
+    }
+    track = track.output(
+        "watch",
+        names::TRACK_WATCH,
+        K::TrackWatchMsg,
+        Stage::Output,
+        true,
+    );
+    for j in 1..=n {
+        track = track.input(
+            "force",
+            &names::magnet(j, "force"),
+            K::ForceMsg,
+            Stage::Advance,
+        );
+    }
+    let mut plant = BlockSpec::new("plant", "plant");
+    for j in 1..=n {
+        plant = plant.input("rail", &names::magnet(j, "rail"), K::RailMsg, Stage::Output);
+    }
+    for j in 1..=n {
+        if levitated {
+            plant = plant.output(
+                "sensor",
+                &names::magnet(j, "sensor"),
+                K::SensorMsg,
+                Stage::Output,
+                true,
+            );
+        }
+        plant = plant.output(
+            "force",
+            &names::magnet(j, "force"),
+            K::ForceMsg,
+            Stage::Output,
+            true,
+        );
+    }
+    plant = plant.output("events", names::EVENTS, K::EventMsg, Stage::Output, false);
+    if levitated {
+        for j in 1..=n {
+            plant = plant.input(
+                "voltage",
+                &names::magnet(j, "voltage"),
+                K::VoltageMsg,
+                Stage::Advance,
+            );
+        }
+    }
+    for j in 1..=n {
+        plant = plant.output(
+            "state",
+            &names::magnet(j, "state"),
+            K::PlantStateMsg,
+            Stage::Advance,
+            true,
+        );
+    }
+    plant = plant.output(
+        "vehicle",
+        names::VEHICLE_STATE,
+        K::VehicleStateMsg,
+        Stage::Advance,
+        true,
+    );
+    let mut blocks = vec![track, plant];
+    if levitated {
+        for j in 1..=n {
+            blocks.push(
+                BlockSpec::new("controller", &format!("controller/{j}"))
+                    .input(
+                        "sensor",
+                        &names::magnet(j, "sensor"),
+                        K::SensorMsg,
+                        Stage::Output,
+                    )
+                    .every(s.controller.period_ticks)
+                    .output(
+                        "voltage",
+                        &names::magnet(j, "voltage"),
+                        K::VoltageMsg,
+                        Stage::Output,
+                        true,
+                    ),
+            );
+        }
+    }
+    let mut g = Graph::new(blocks)?;
+    let plan = crate::latency::LatencyPlan::of(s);
+    for j in 1..=n {
+        for l in Link::ALL {
+            let (block, topic) = match l {
+                Link::Sensor => (format!("controller/{j}"), names::magnet(j, "sensor")),
+                Link::Actuator => ("plant".to_string(), names::magnet(j, "voltage")),
+                Link::Force => ("track".to_string(), names::magnet(j, "force")),
+                Link::Deflection => ("plant".to_string(), names::magnet(j, "rail")),
+            };
+            if let Some(p) = g.port_mut(&block, &topic) {
+                let mut link = plan.link(l);
+                if j > 1 {
+                    link.seed = crate::latency::splitmix(link.seed ^ j as u64);
+                }
+                p.link = link;
+            }
+        }
+    }
+    g.link_entries(s)?;
+    g.group_processes(s)?;
+    Ok(g)
+}

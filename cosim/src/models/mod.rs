@@ -1,0 +1,157 @@
+//! The model kinds. Each owns its folder: its topology (the graph's blocks and ports), its
+//! blocks, and the channels the run's summary, plot and replay read of it. The generic graph,
+//! the block trait, the runners and replay know none by name: they ask the kind that runs the
+//! scenario ([`of`]). A new model kind is a folder here and a line in [`KINDS`]
+//! (ARCHITECTURE.md, "Adding a model kind").
+
+pub mod controller;
+pub mod guideway;
+pub mod thesis;
+
+use crate::block::Block;
+use crate::graph::{BlockSpec, Graph, GraphError};
+use crate::msg::{AnyMsg, DeflectionMsg};
+use crate::scenario::Scenario;
+
+/// A model kind's part in the co-simulation.
+pub trait Kind: Sync {
+    /// The `model.kind` names it runs.
+    fn names(&self) -> Vec<&'static str>;
+    /// Whether this kind runs the scenario (by its `model.kind`).
+    fn runs(&self, s: &Scenario) -> bool {
+        self.names().contains(&s.model.kind.name())
+    }
+    /// The scenario's graph: its blocks and ports, the scenario's latency on the links, its
+    /// `[[latency.link]]` entries and `[processes]` groups applied.
+    fn graph(&self, s: &Scenario) -> Result<Graph, GraphError>;
+    /// The block for a spec of its graph (`None`: a block type or instance it does not know).
+    fn block(&self, spec: &BlockSpec, s: &Scenario) -> Option<Box<dyn Block>>;
+    /// The channels of the magnet a run's summary and plot follow.
+    fn watch(&self) -> Watch;
+    /// The deflection under the watched magnet, from a sample of its rail channel.
+    fn rail(&self, m: &AnyMsg) -> Option<DeflectionMsg>;
+}
+
+/// The channels of the magnet a run's summary and plot follow.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Watch {
+    /// Its plant state (a [`crate::msg::PlantStateMsg`] channel).
+    pub state: &'static str,
+    /// The rail under it, if the kind has a moving one ([`Kind::rail`] reads it).
+    pub rail: Option<&'static str>,
+}
+
+/// The model kinds built in, in the order they are asked. A new one: a folder beside these and
+/// a line here.
+pub static KINDS: &[&dyn Kind] = &[&thesis::Thesis, &guideway::Guideway];
+
+/// Kinds registered at run time ([`register`]): a kind another crate (a test) brings.
+static REGISTERED: std::sync::RwLock<Vec<&'static dyn Kind>> = std::sync::RwLock::new(Vec::new());
+
+/// Registers a model kind for this process (after the built-in ones): its scenarios name it in
+/// `model.kind` (a name of a-z 0-9 -, `ModelKind::Other`).
+pub fn register(k: &'static dyn Kind) {
+    let mut v = match REGISTERED.write() {
+        Ok(v) => v,
+        Err(p) => p.into_inner(),
+    };
+    v.push(k);
+}
+
+/// Every kind: the built-in ones, then the registered ones.
+pub fn kinds() -> Vec<&'static dyn Kind> {
+    let extra = match REGISTERED.read() {
+        Ok(v) => v.clone(),
+        Err(p) => p.into_inner().clone(),
+    };
+    KINDS.iter().copied().chain(extra).collect()
+}
+
+/// The kind that runs a scenario.
+pub fn of(s: &Scenario) -> Result<&'static dyn Kind, GraphError> {
+    kinds()
+        .into_iter()
+        .find(|k| k.runs(s))
+        .ok_or_else(|| GraphError::NoKind(s.model.kind.name().to_string()))
+}
+
+impl Graph {
+    /// The graph of a scenario, from the model kind that runs it.
+    pub fn of(s: &Scenario) -> Result<Self, GraphError> {
+        of(s)?.graph(s)
+    }
+}
+
+/// The block of a spec of the scenario's graph, from the model kind that runs it (`None`: a
+/// block type this crate does not know).
+pub fn block(spec: &BlockSpec, s: &Scenario) -> Option<Box<dyn Block>> {
+    of(s).ok()?.block(spec, s)
+}
+
+/// Whether `topic` carries the watched magnet's state of some kind.
+pub fn watching_state(topic: &str) -> bool {
+    kinds().iter().any(|k| k.watch().state == topic)
+}
+
+/// The kind whose watched magnet's rail is on `topic`, if any.
+pub fn watching_rail(topic: &str) -> Option<&'static dyn Kind> {
+    kinds().into_iter().find(|k| k.watch().rail == Some(topic))
+}
+
+/// real links): how every front door and node loads a scenario.
+pub fn load_scenario(
+    path: Option<&std::path::Path>,
+    overrides: &[String],
+) -> Result<Scenario, crate::ConfigError> {
+    let s = Scenario::load(path, overrides)?;
+    validate(&s)?;
+    Ok(s)
+}
+
+/// Checks that a (valid) scenario's graph runs, as a scenario error naming the key.
+pub fn validate(s: &Scenario) -> Result<(), crate::ConfigError> {
+    Graph::of(s)
+        .map(|_| ())
+        .map_err(|e| crate::ConfigError::Schema {
+            key: match e {
+                GraphError::BadProcess(_) => "processes.groups",
+                GraphError::NoKind(_) => "model.kind",
+                _ => "latency.link",
+            }
+            .into(),
+            reason: match &e {
+                GraphError::NoKind(name) => format!(
+                    "unknown value `{name}`, expected one of {}",
+                    kinds()
+                        .iter()
+                        .flat_map(|k| k.names())
+                        .map(|n| format!("`{n}`"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+                _ => e.to_string(),
+            },
+        })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_kind_nobody_registered_is_refused_by_key_listing_the_kinds() {
+        let s = Scenario::from_toml_str("[model]\nkind = \"flying\"\n", "t", &[]).unwrap();
+        let e = validate(&s).unwrap_err().to_string();
+        assert!(e.starts_with("model.kind"), "{e}");
+        assert!(e.contains("`flying`"), "{e}");
+        for k in kinds() {
+            for n in k.names() {
+                assert!(e.contains(&format!("`{n}`")), "{n}: {e}");
+            }
+        }
+        for name in ["rigid", "coupled", "guideway"] {
+            let s = Scenario::from_toml_str("", "t", &[format!("model.kind={name}")]).unwrap();
+            assert!(validate(&s).is_ok(), "{name}");
+        }
+    }
+}
