@@ -573,7 +573,9 @@ pub fn sweep_point(
             .zip(&vals)
             .map(|(a, v)| format!("{}={v:?}", a.key)),
     );
-    Ok((Scenario::from_toml_str(base_text, origin, &o)?, vals))
+    let s = Scenario::from_toml_str(base_text, origin, &o)?;
+    crate::models::validate(&s)?;
+    Ok((s, vals))
 }
 
 /// Simulates one sweep point.

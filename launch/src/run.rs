@@ -821,20 +821,22 @@ async fn supervise(
         };
         let stalled_s = last_advance.elapsed().as_secs_f64();
         // Slow is not stuck: a running node that is not waiting for input and burns CPU is
-        // computing (a huge `sim.substeps`, a loaded host); it gets up to three hang timeouts.
+        // computing (a huge `sim.substeps`, a loaded host), and one in uninterruptible sleep
+        // (state D: the recorder's write held up by a slow disk) is waiting for the host; either
+        // gets up to three hang timeouts.
         let computing = stalled_s > limit && stalled_s < 3.0 * limit && {
-            let cpu_now: Vec<(u64, f64)> = children
+            let now: Vec<(u64, char, f64)> = children
                 .iter()
                 .filter(|c| c.status.is_none())
                 .filter(|c| prog.get(&c.code).is_none_or(|p| p.waiting_since.is_none()))
-                .filter_map(|c| proc_stat(c.pid).map(|(_, cpu)| (c.code, cpu)))
+                .filter_map(|c| proc_stat(c.pid).map(|(st, cpu)| (c.code, st, cpu)))
                 .collect();
-            let busy = cpu_now.iter().any(|(code, cpu)| {
-                cpu_at_advance
-                    .get(code)
-                    .is_some_and(|before| cpu - before > 0.25 * stalled_s)
-            });
-            busy
+            now.iter().any(|(code, st, cpu)| {
+                *st == 'D'
+                    || cpu_at_advance
+                        .get(code)
+                        .is_some_and(|before| cpu - before > 0.25 * stalled_s)
+            })
         };
         if outcome.is_none() && stalled_s > limit && !computing {
             // Blame a node that exited early, else a running one that is not waiting for input.

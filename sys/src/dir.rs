@@ -96,6 +96,7 @@ pub fn output_dir(path: &Path, what: &str) -> Result<PathBuf, FileError> {
         }
         return Ok(r.dir.path);
     }
+    let made = r.stat.is_none();
     match r.stat {
         None => {
             rfs::mkdirat(&*r.dir.fd, &r.name, Mode::from_raw_mode(0o700))
@@ -115,6 +116,28 @@ pub fn output_dir(path: &Path, what: &str) -> Result<PathBuf, FileError> {
                 crate::type_name(st.st_mode)
             )))
         }
+    }
+    if made {
+        // Exactly 0700 whatever the umask (a umask of 0277 would leave 0500, which its owner
+        // cannot write into); opened without following a link.
+        let private = || -> rustix::io::Result<()> {
+            let fd = rfs::openat(
+                &*r.dir.fd,
+                &r.name,
+                rfs::OFlags::DIRECTORY
+                    | rfs::OFlags::NOFOLLOW
+                    | rfs::OFlags::RDONLY
+                    | rfs::OFlags::CLOEXEC,
+                Mode::empty(),
+            )?;
+            rfs::fchmod(&fd, Mode::from_raw_mode(0o700))
+        };
+        private().map_err(|e| {
+            refuse(format!(
+                "cannot be made private: {}",
+                crate::io_text(&e.into())
+            ))
+        })?;
     }
     let d = walk::open_dir(&r.path()).map_err(|e: WalkError| refuse(e.to_string()))?;
     Ok(d.path)

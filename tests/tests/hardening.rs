@@ -503,7 +503,8 @@ fn plot_draws_what_is_there_and_names_what_is_missing() {
 }
 
 /// The kill matrix (issue 8): SIGKILL and SIGSTOP of each node, and SIGKILL of the launcher,
-/// at seeded random moments of a coupled run, 5 times each. Every run stops in time naming
+/// at seeded random moments of a coupled run, twice each (the moments differ: 20 runs, about
+/// 90 s; it was 5 times each, 230 s, which CI could not afford twice). Every run stops in time naming
 /// the node, its record reads to its last chunk, nothing of it is left in /dev/shm,
 /// iceoryx2's directory or the temporary directory, and the next run with the same id starts clean.
 #[test]
@@ -519,11 +520,11 @@ fn kill_matrix() {
     let mut cases: Vec<(&str, &str)> = Vec::new();
     for n in nodes {
         for sig in ["KILL", "STOP"] {
-            cases.extend(std::iter::repeat_n((n, sig), 5));
+            cases.extend(std::iter::repeat_n((n, sig), 2));
         }
     }
-    cases.extend(std::iter::repeat_n(("emslev", "KILL"), 5));
-    cases.extend(std::iter::repeat_n(("emslev", "STOP"), 5));
+    cases.extend(std::iter::repeat_n(("emslev", "KILL"), 2));
+    cases.extend(std::iter::repeat_n(("emslev", "STOP"), 2));
     let sc = scenario("ch8-coupled.toml");
     for (i, (node, sig)) in cases.into_iter().enumerate() {
         let d = TempDir::new(&format!("km{i}"));
