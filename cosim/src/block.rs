@@ -37,12 +37,15 @@ pub struct Outbox {
     time_ns: u64,
     last: bool,
     per_tick: Vec<bool>,
+    /// Per output port, the index in `items` of its first message of this tick.
+    first: Vec<Option<u32>>,
 }
 
 impl Outbox {
     /// An outbox for a block whose output port `p` is per-tick when `per_tick[p]`.
     pub fn new(per_tick: Vec<bool>) -> Self {
         Self {
+            first: vec![None; per_tick.len()],
             per_tick,
             ..Self::default()
         }
@@ -50,7 +53,7 @@ impl Outbox {
 
     /// Empties it for tick k (keeps the allocation); `last`: tick k is the run's last so far.
     pub fn begin(&mut self, tick: u64, time_ns: u64, last: bool) {
-        self.items.clear();
+        self.clear();
         self.tick = tick;
         self.time_ns = time_ns;
         self.last = last;
@@ -67,7 +70,20 @@ impl Outbox {
         if self.last && self.per_tick.get(port).copied().unwrap_or(false) {
             h.flags = Header::FINAL;
         }
+        if port >= self.first.len() {
+            self.first.resize(port + 1, None);
+        }
+        if self.first[port].is_none() {
+            self.first[port] = Some(self.items.len() as u32);
+        }
         self.items.push((port, m));
+    }
+
+    /// The first message written on output `port` in this tick.
+    #[inline]
+    pub fn first(&self, port: usize) -> Option<&AnyMsg> {
+        let i = (*self.first.get(port)?)?;
+        self.items.get(i as usize).map(|(_, m)| m)
     }
 
     /// Marks the tick as the run's last after the block said so: the per-tick outputs already
@@ -91,7 +107,10 @@ impl Outbox {
 
     /// Empties it (keeps the allocation).
     pub fn clear(&mut self) {
-        self.items.clear();
+        if !self.items.is_empty() {
+            self.items.clear();
+            self.first.iter_mut().for_each(|f| *f = None);
+        }
     }
 }
 

@@ -60,6 +60,9 @@ pub struct BlockRun {
     outs: [Outbox; 2],
     output_in: Vec<usize>,
     advance_in: Vec<usize>,
+    /// Per stage, the inputs whose sample is chosen at the tick (a delayed link or a sampled
+    /// input); an undelayed input read every tick is what was fed, with nothing to choose.
+    chosen: [Vec<usize>; 2],
     clock: Clock,
     last: bool,
 }
@@ -95,6 +98,12 @@ impl BlockRun {
                 let per_tick: Vec<bool> = spec.outputs.iter().map(|p| p.per_tick).collect();
                 [Outbox::new(per_tick.clone()), Outbox::new(per_tick)]
             },
+            chosen: [Stage::Output, Stage::Advance].map(|st| {
+                stage(st)
+                    .into_iter()
+                    .filter(|&i| !plans[i].is_identity() || spec.inputs[i].every > 1)
+                    .collect()
+            }),
             output_in: stage(Stage::Output),
             advance_in: stage(Stage::Advance),
             plans,
@@ -169,10 +178,11 @@ impl BlockRun {
     }
 
     /// Chooses the sample of tick k on every delayed input of a phase.
+    #[inline]
     fn select(&mut self, stage: Stage, k: u64) {
         let list = match stage {
-            Stage::Output => &self.output_in,
-            Stage::Advance => &self.advance_in,
+            Stage::Output => &self.chosen[0],
+            Stage::Advance => &self.chosen[1],
         };
         for &i in list {
             let every = self.every[i];
@@ -293,7 +303,7 @@ impl<'a> TickView<'a> {
 /// The first sample on output `port` of block run `r` in this tick.
 #[inline]
 fn produced(r: &BlockRun, port: usize) -> Option<&AnyMsg> {
-    r.outputs().find(|(p, _)| *p == port).map(|(_, m)| m)
+    r.outs[0].first(port).or_else(|| r.outs[1].first(port))
 }
 
 impl TickEngine {

@@ -12,8 +12,9 @@
 //!   in the run's order (track → plant → controller → plant → track), the nodes' wait strategy,
 //!   no physics and no recorder.
 //!
-//! `cargo build --release --workspace && cargo bench -p emslev --bench floor [-- ROUNDS]`
-//! (ROUNDS alternations, default 3; each figure is the best of them).
+//! `cargo build --release --workspace && cargo bench -p emslev --bench floor [-- ROUNDS] [engines]`
+//! (ROUNDS alternations, default 3; each figure is the best of them; `engines`: only the
+//! physics floor and the tick engine).
 #![allow(
     clippy::disallowed_macros,
     clippy::disallowed_methods,
@@ -268,6 +269,18 @@ fn transport_floor(ticks: u64) -> f64 {
     ticks as f64 / wall
 }
 
+/// The physics floor and the tick engine, one after the other on the same scenario: their
+/// rates (ticks/s), after checking that both end on the same sample bit for bit.
+fn one_thread(s: &Scenario) -> (f64, f64) {
+    let (floor, a) = physics_floor(s);
+    let (engine, b) = tick_engine(s);
+    assert_eq!(
+        a, b,
+        "the physics floor and the tick engine end on different samples"
+    );
+    (floor, engine)
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     if args.len() >= 5 && args[1] == "ring" {
@@ -282,15 +295,24 @@ fn main() {
         .unwrap_or(3);
     // 6 M ticks for the one-thread engines (the measure), 2 M for the processes.
     let (long, _) = scenario(60.0);
+    if args.iter().any(|a| a == "engines") {
+        // Only the two one-thread loops, side by side (for work on the engine).
+        for r in 0..rounds {
+            let (floor, engine) = one_thread(&long);
+            eprintln!(
+                "round {}: floor {:.1} ns/tick, tick engine {:.1} ns/tick: {:.2}× the floor's time",
+                r + 1,
+                1e9 / floor,
+                1e9 / engine,
+                floor / engine
+            );
+        }
+        return;
+    }
     let (short, sets) = scenario(20.0);
     let mut best = [0.0f64; 7];
     for r in 0..rounds {
-        let (floor, a) = physics_floor(&long);
-        let (engine, b) = tick_engine(&long);
-        assert_eq!(
-            a, b,
-            "the physics floor and the tick engine end on different samples"
-        );
+        let (floor, engine) = one_thread(&long);
         let inproc = run(&sets, true);
         let procs = run(&sets, false);
         let bare = nodes_without_recorder(&short, &sets);
