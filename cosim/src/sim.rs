@@ -32,12 +32,12 @@ fn simulate_tick(
     let mut eng = crate::runner::TickEngine::of(s, opts.actuator_delay_ticks)
         .map_err(|e| SimError::Setup(e.to_string()))?;
     let g = eng.graph.clone();
-    // The guideway model reports its first magnet (every magnet is in the record).
-    let state = g
-        .channel(names::STATE)
-        .or_else(|| g.channel(&names::magnet(1, "state")));
+    // The magnet the model kind watches (the guideway's first; every magnet is in the record).
+    let kind = crate::models::of(s).map_err(|e| SimError::Setup(e.to_string()))?;
+    let watch = kind.watch();
+    let state = g.channel(watch.state);
     let defl = g.channel(names::DEFLECTION);
-    let rail = g.channel(&names::magnet(1, "rail"));
+    let rail = watch.rail.and_then(|r| g.channel(r));
     let ev = g.channel(names::EVENTS);
     let mut metrics = Metrics::new(s.magnet.target_gap_m, ticks);
     let mut samples = Vec::new();
@@ -55,12 +55,9 @@ fn simulate_tick(
             .and_then(|c| view.first(c))
             .and_then(|m| m.get())
             .unwrap_or_default();
-        if let Some(r) = rail
-            .and_then(|c| view.first(c))
-            .and_then(|m| m.get::<crate::msg::RailMsg>())
-        {
-            d.deflection_m = r.deflection_m + r.irregularity_m;
-            d.deflection_rate_m_s = r.rate_m_s;
+        if let Some(r) = rail.and_then(|c| view.first(c)).and_then(|m| kind.rail(m)) {
+            d.deflection_m = r.deflection_m;
+            d.deflection_rate_m_s = r.deflection_rate_m_s;
         }
         let t = st.header.time_ns as f64 * 1e-9;
         let smp = Sample {
