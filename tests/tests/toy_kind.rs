@@ -8,7 +8,6 @@
 
 mod harness;
 
-use emslev_cosim::log::Recording;
 use emslev_cosim::runner::{run_node, Clock, TickEngine};
 use emslev_cosim::transport::iox::{remove_run_files, run_files, Iceoryx2};
 use emslev_cosim::transport::{StopFlag, WaitStrategy};
@@ -167,15 +166,6 @@ mod toy {
 
 type Payloads = BTreeMap<String, Vec<Vec<u8>>>;
 
-fn payloads(path: &Path) -> Payloads {
-    Recording::read(path)
-        .unwrap()
-        .channels
-        .into_iter()
-        .map(|(t, c)| (t, c.messages.into_iter().map(|m| m.1).collect()))
-        .collect()
-}
-
 #[test]
 fn a_model_kind_added_in_a_test_runs_in_every_runner_with_identical_bytes() {
     // The registry line.
@@ -241,7 +231,7 @@ fn a_model_kind_added_in_a_test_runs_in_every_runner_with_identical_bytes() {
     .unwrap();
     assert!(!stopped);
     assert_eq!(
-        payloads(Path::new(&inproc)),
+        harness::payloads(&inproc),
         engine,
         "in-process vs tick engine"
     );
@@ -280,7 +270,7 @@ fn a_model_kind_added_in_a_test_runs_in_every_runner_with_identical_bytes() {
     });
     remove_run_files(&id).unwrap();
     assert!(run_files(&id).is_empty());
-    assert_eq!(payloads(Path::new(&iox)), engine, "iceoryx2 vs tick engine");
+    assert_eq!(harness::payloads(&iox), engine, "iceoryx2 vs tick engine");
 
     // 4. Each block driven alone on its recorded inputs: bit for bit.
     for node in ["mass", "pd"] {
