@@ -62,21 +62,28 @@ impl Outbox {
     /// Writes `m` on output port `port`, stamped with the tick (the block leaves the header
     /// default; an event's own FINAL flag is kept).
     #[inline]
-    pub fn put(&mut self, port: usize, m: impl Into<AnyMsg>) {
-        let mut m = m.into();
-        let h = m.header_mut();
-        h.tick = self.tick;
-        h.time_ns = self.time_ns;
-        if self.last && self.per_tick.get(port).copied().unwrap_or(false) {
-            h.flags = Header::FINAL;
-        }
+    pub fn put<M: Message>(&mut self, port: usize, mut m: M) {
+        // The stamp goes on the typed message as one header, before the one copy into the
+        // list (stamping the copy field by field would make the next read of it wait on the
+        // stores).
+        let final_ = self.last && self.per_tick.get(port).copied().unwrap_or(false);
+        let flags = if final_ {
+            Header::FINAL
+        } else {
+            m.header().flags
+        };
+        *m.header_mut() = Header {
+            tick: self.tick,
+            time_ns: self.time_ns,
+            flags,
+        };
         if port >= self.first.len() {
             self.first.resize(port + 1, None);
         }
         if self.first[port].is_none() {
             self.first[port] = Some(self.items.len() as u32);
         }
-        self.items.push((port, m));
+        self.items.push((port, m.into()));
     }
 
     /// The first message written on output `port` in this tick.
@@ -130,6 +137,78 @@ pub trait Block: Send {
     fn hold(&mut self, _k: u64, _inputs: &[AnyMsg], _out: &mut Outbox) {}
     /// Advances over [t_k, t_{k+1}] holding the inputs of tick k.
     fn advance(&mut self, k: u64, inputs: &[AnyMsg]);
+}
+
+/// A boxed block is a block: the runners' default, for a graph whose blocks are known only at
+/// run time (one dynamic call per block and phase).
+impl<T: Block + ?Sized> Block for Box<T> {
+    #[inline]
+    fn spec(&self) -> &BlockSpec {
+        (**self).spec()
+    }
+    #[inline]
+    fn output(&mut self, k: u64, inputs: &[AnyMsg], out: &mut Outbox) -> Flow {
+        (**self).output(k, inputs, out)
+    }
+    #[inline]
+    fn hold(&mut self, k: u64, inputs: &[AnyMsg], out: &mut Outbox) {
+        (**self).hold(k, inputs, out)
+    }
+    #[inline]
+    fn advance(&mut self, k: u64, inputs: &[AnyMsg]) {
+        (**self).advance(k, inputs)
+    }
+}
+
+/// A model kind's blocks as one enum that is a [`Block`]: the tick engine over it calls them
+/// statically (a `match`, inlined), not through a vtable. `block_enum! { pub enum Name {
+/// Variant(Type), … } }` also gives `From<Type>` for each variant.
+#[macro_export]
+macro_rules! block_enum {
+    ($(#[$m:meta])* $vis:vis enum $name:ident { $($var:ident($ty:ty)),+ $(,)? }) => {
+        $(#[$m])*
+        $vis enum $name {
+            $(
+                #[allow(missing_docs)]
+                $var($ty),
+            )+
+        }
+        impl $crate::block::Block for $name {
+            #[inline]
+            fn spec(&self) -> &$crate::graph::BlockSpec {
+                match self { $( $name::$var(b) => b.spec(), )+ }
+            }
+            #[inline]
+            fn output(
+                &mut self,
+                k: u64,
+                inputs: &[$crate::msg::AnyMsg],
+                out: &mut $crate::block::Outbox,
+            ) -> $crate::block::Flow {
+                match self { $( $name::$var(b) => b.output(k, inputs, out), )+ }
+            }
+            #[inline]
+            fn hold(
+                &mut self,
+                k: u64,
+                inputs: &[$crate::msg::AnyMsg],
+                out: &mut $crate::block::Outbox,
+            ) {
+                match self { $( $name::$var(b) => b.hold(k, inputs, out), )+ }
+            }
+            #[inline]
+            fn advance(&mut self, k: u64, inputs: &[$crate::msg::AnyMsg]) {
+                match self { $( $name::$var(b) => b.advance(k, inputs), )+ }
+            }
+        }
+        $(
+            impl From<$ty> for $name {
+                fn from(b: $ty) -> Self {
+                    $name::$var(b)
+                }
+            }
+        )+
+    };
 }
 
 /// A plant's run events of tick k on its `events` port: `RunStarted` (value: the planned last

@@ -40,9 +40,9 @@ impl Clock {
 /// One block with what its runner keeps for it: the delay line of each input link, the
 /// inputs of the current tick, and whether this tick is its last. Every runner feeds it the
 /// lockstep sample of tick k on each input and sends what it returns.
-pub struct BlockRun {
+pub struct BlockRun<B: Block = Box<dyn Block>> {
     /// The block.
-    pub block: Box<dyn Block>,
+    pub block: B,
     lines: Vec<DelayLine<AnyMsg>>,
     plans: Vec<LinkPlan>,
     identity: Vec<bool>,
@@ -67,9 +67,9 @@ pub struct BlockRun {
     last: bool,
 }
 
-impl BlockRun {
+impl<B: Block> BlockRun<B> {
     /// Wraps a block for a clock.
-    pub fn new(block: Box<dyn Block>, clock: Clock) -> Self {
+    pub fn new(block: B, clock: Clock) -> Self {
         let spec = block.spec();
         let plans: Vec<LinkPlan> = spec.inputs.iter().map(|p| p.link).collect();
         let stage = |s: Stage| -> Vec<usize> {
@@ -208,8 +208,11 @@ impl BlockRun {
     }
 
     /// The outputs of tick k, stamped.
+    #[inline]
     pub fn output(&mut self, k: u64) -> &[(usize, AnyMsg)] {
-        self.select(Stage::Output, k);
+        if !self.chosen[0].is_empty() {
+            self.select(Stage::Output, k);
+        }
         self.last |= k >= self.clock.last_tick;
         let t = k * self.clock.tick_ns;
         self.outs[1].clear();
@@ -223,8 +226,11 @@ impl BlockRun {
     }
 
     /// The outputs of tick k that need the advance inputs, stamped.
+    #[inline]
     pub fn hold(&mut self, k: u64) -> &[(usize, AnyMsg)] {
-        self.select(Stage::Advance, k);
+        if !self.chosen[1].is_empty() {
+            self.select(Stage::Advance, k);
+        }
         let out = &mut self.outs[1];
         out.begin(k, k * self.clock.tick_ns, self.last);
         self.block.hold(k, &self.inputs, out);
@@ -243,6 +249,7 @@ impl BlockRun {
     }
 
     /// Advances over [t_k, t_{k+1}].
+    #[inline]
     pub fn advance(&mut self, k: u64) {
         self.block.advance(k, &self.inputs);
     }
@@ -250,11 +257,13 @@ impl BlockRun {
 
 /// All blocks of a graph in one thread: the tick engine. Outputs of a tick in schedule order,
 /// then the holds, then every block advances. A sample is read where its producer put it (no
-/// table of copies): a consumer's input is fed from the producer's outbox.
-pub struct TickEngine {
+/// table of copies): a consumer's input is fed from the producer's outbox. Generic over the
+/// block type: over a model kind's [`crate::block_enum!`] the block calls are static; over
+/// `Box<dyn Block>` (the default) any blocks run.
+pub struct TickEngine<B: Block = Box<dyn Block>> {
     /// The graph.
     pub graph: Graph,
-    runs: Vec<BlockRun>,
+    runs: Vec<BlockRun<B>>,
     /// Per phase (outputs, holds), in schedule order.
     steps: [Vec<Step>; 2],
     /// Per channel: (producing block, its output port).
@@ -268,13 +277,39 @@ pub struct TickEngine {
 /// output port)]).
 type Step = (usize, Vec<(usize, usize, usize)>);
 
+/// A tick engine whatever its block type: what the simulations and studies drive
+/// ([`engine`] builds the scenario's, through its model kind).
+pub trait Engine: Send {
+    /// The graph.
+    fn graph(&self) -> &Graph;
+    /// Runs the next tick (advancing over the previous one first); `None` once the last tick
+    /// is past.
+    fn tick(&mut self) -> Option<TickView<'_>>;
+}
+
+/// What a block wrote in one phase of a tick: (output port, message), in order.
+type Written<'a> = &'a [(usize, AnyMsg)];
+
+/// The outputs of every block of an engine's current tick, whatever the block type.
+trait Produced {
+    /// Block `b`'s outputs of the tick: (output phase, hold phase).
+    fn of(&self, b: usize) -> (Written<'_>, Written<'_>);
+}
+
+impl<B: Block> Produced for Vec<BlockRun<B>> {
+    fn of(&self, b: usize) -> (Written<'_>, Written<'_>) {
+        let r = &self[b];
+        (r.outs[0].items(), r.outs[1].items())
+    }
+}
+
 /// What one tick of the engine produced.
 pub struct TickView<'a> {
     /// Tick k.
     pub k: u64,
     /// This tick is the run's last.
     pub last: bool,
-    runs: &'a [BlockRun],
+    runs: &'a dyn Produced,
     producer: &'a [(usize, usize)],
 }
 
@@ -283,8 +318,9 @@ impl<'a> TickView<'a> {
     /// several), in the order they were written.
     pub fn channel(&self, c: usize) -> impl Iterator<Item = &'a AnyMsg> + 'a {
         let (b, port) = self.producer[c];
-        self.runs[b]
-            .outputs()
+        let (o, h) = self.runs.of(b);
+        o.iter()
+            .chain(h)
             .filter(move |(p, _)| *p == port)
             .map(|(_, m)| m)
     }
@@ -302,15 +338,29 @@ impl<'a> TickView<'a> {
 
 /// The first sample on output `port` of block run `r` in this tick.
 #[inline]
-fn produced(r: &BlockRun, port: usize) -> Option<&AnyMsg> {
+fn produced<B: Block>(r: &BlockRun<B>, port: usize) -> Option<&AnyMsg> {
     r.outs[0].first(port).or_else(|| r.outs[1].first(port))
 }
 
-impl TickEngine {
+/// The tick engine of a scenario, its blocks from its model kind ([`crate::models::Kind::engine`]:
+/// statically dispatched for a built-in kind); `extra_actuator_delay_ticks` is added to the
+/// plant's voltage link.
+pub fn engine(
+    s: &Scenario,
+    extra_actuator_delay_ticks: u64,
+) -> Result<Box<dyn Engine>, GraphError> {
+    let mut g = Graph::of(s)?;
+    if let Some(p) = g.port_mut("plant", crate::msg::names::VOLTAGE) {
+        p.link.delay_ticks += extra_actuator_delay_ticks;
+    }
+    crate::models::of(s)?.engine(g, s)
+}
+
+impl<B: Block> TickEngine<B> {
     /// An engine over blocks given in the graph's block order.
-    pub fn new(graph: Graph, blocks: Vec<Box<dyn Block>>, clock: Clock) -> Self {
+    pub fn new(graph: Graph, blocks: Vec<B>, clock: Clock) -> Self {
         let producer: Vec<(usize, usize)> = graph.channels.iter().map(|c| c.producer).collect();
-        let runs: Vec<BlockRun> = blocks
+        let runs: Vec<BlockRun<B>> = blocks
             .into_iter()
             .map(|b| BlockRun::new(b, clock))
             .collect();
@@ -344,24 +394,14 @@ impl TickEngine {
         }
     }
 
-    /// The standard blocks of a scenario's graph; `extra_actuator_delay_ticks` is added to the
-    /// plant's voltage link.
-    pub fn of(s: &Scenario, extra_actuator_delay_ticks: u64) -> Result<Self, GraphError> {
-        let mut g = Graph::of(s)?;
-        if let Some(p) = g.port_mut("plant", crate::msg::names::VOLTAGE) {
-            p.link.delay_ticks += extra_actuator_delay_ticks;
-        }
-        let blocks = standard_blocks(&g, s)?;
-        Ok(Self::new(g, blocks, Clock::of(s)))
-    }
-
     /// The block of instance `b`.
-    pub fn block(&self, b: usize) -> &dyn Block {
-        self.runs[b].block.as_ref()
+    pub fn block(&self, b: usize) -> &B {
+        &self.runs[b].block
     }
 
     /// Runs the next tick (advancing over the previous one first); `None` once the last tick
     /// is past.
+    #[inline]
     pub fn tick(&mut self) -> Option<TickView<'_>> {
         if self.started {
             if self.finished {
@@ -413,9 +453,23 @@ impl TickEngine {
     }
 }
 
+impl<B: Block> Engine for TickEngine<B> {
+    fn graph(&self) -> &Graph {
+        &self.graph
+    }
+
+    fn tick(&mut self) -> Option<TickView<'_>> {
+        TickEngine::tick(self)
+    }
+}
+
 /// A shared borrow of `runs[a]` and a mutable one of `runs[b]` (a ≠ b).
 #[inline]
-fn pair(runs: &mut [BlockRun], a: usize, b: usize) -> (&BlockRun, &mut BlockRun) {
+fn pair<B: Block>(
+    runs: &mut [BlockRun<B>],
+    a: usize,
+    b: usize,
+) -> (&BlockRun<B>, &mut BlockRun<B>) {
     if a < b {
         let (l, r) = runs.split_at_mut(b);
         (&l[a], &mut r[0])
@@ -427,12 +481,7 @@ fn pair(runs: &mut [BlockRun], a: usize, b: usize) -> (&BlockRun, &mut BlockRun)
 
 /// The standard blocks of a graph, in its block order.
 pub fn standard_blocks(g: &Graph, s: &Scenario) -> Result<Vec<Box<dyn Block>>, GraphError> {
-    g.blocks
-        .iter()
-        .map(|spec| {
-            crate::models::block(spec, s).ok_or_else(|| GraphError::UnknownBlock(spec.kind.clone()))
-        })
-        .collect()
+    crate::models::blocks_of(g, |spec| crate::models::block(spec, s))
 }
 
 /// Runs instances `members` of a graph (one process), blocks of a standard type (plant,

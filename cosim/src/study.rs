@@ -1221,9 +1221,8 @@ pub fn speed_point(s: &Scenario, speed_m_s: f64) -> Result<SpeedRow, StudyError>
     s.vehicle.speed_m_s = speed_m_s;
     s.validate()
         .map_err(|e| StudyError::Setup(format!("at {:.1} km/h: {e}", speed_m_s * 3.6)))?;
-    let mut eng =
-        crate::runner::TickEngine::of(&s, 0).map_err(|e| StudyError::Setup(e.to_string()))?;
-    let g = eng.graph.clone();
+    let mut eng = crate::runner::engine(&s, 0).map_err(|e| StudyError::Setup(e.to_string()))?;
+    let g = eng.graph().clone();
     let n = s.vehicle.magnets_m.len();
     let states: Vec<usize> = (1..=n)
         .filter_map(|j| g.channel(&names::magnet(j, "state")))

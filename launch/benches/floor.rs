@@ -14,7 +14,7 @@
 //!
 //! `cargo build --release --workspace && cargo bench -p emslev --bench floor [-- ROUNDS] [engines]`
 //! (ROUNDS alternations, default 3; each figure is the best of them; `engines`: only the
-//! physics floor and the tick engine).
+//! physics floor and the tick engine; `floor` or `engine`: that loop alone, for a profiler).
 #![allow(
     clippy::disallowed_macros,
     clippy::disallowed_methods,
@@ -24,7 +24,6 @@
 use emslev_cosim::control::{ControllerStep, Measurement};
 use emslev_cosim::model::{PlantStep, TrackStep};
 use emslev_cosim::msg::{names, DeflectionMsg, ForceMsg, Header, SensorMsg, Topic, VoltageMsg};
-use emslev_cosim::runner::TickEngine;
 use emslev_cosim::transport::iox::{remove_run_files, Iceoryx2};
 use emslev_cosim::transport::{
     await_subscribers, recv_tick, Publish, StopFlag, Transport, WaitStrategy,
@@ -95,9 +94,9 @@ fn physics_floor(s: &Scenario) -> (f64, [f64; 6]) {
 
 /// The tick engine on the same scenario; its last /plant/state sample.
 fn tick_engine(s: &Scenario) -> (f64, [f64; 6]) {
-    let mut eng = TickEngine::of(s, 0).unwrap();
+    let mut eng = emslev_cosim::runner::engine(s, 0).unwrap();
     let state = eng
-        .graph
+        .graph()
         .channels
         .iter()
         .position(|c| c.topic == names::STATE)
@@ -295,6 +294,18 @@ fn main() {
         .unwrap_or(3);
     // 6 M ticks for the one-thread engines (the measure), 2 M for the processes.
     let (long, _) = scenario(60.0);
+    // One loop alone, for a profiler: `-- N floor` or `-- N engine`.
+    for (name, f) in [
+        ("floor", physics_floor as fn(&Scenario) -> (f64, [f64; 6])),
+        ("engine", tick_engine),
+    ] {
+        if args.iter().any(|a| a == name) {
+            for r in 0..rounds {
+                eprintln!("round {}: {name} {:.1} ns/tick", r + 1, 1e9 / f(&long).0);
+            }
+            return;
+        }
+    }
     if args.iter().any(|a| a == "engines") {
         // Only the two one-thread loops, side by side (for work on the engine).
         for r in 0..rounds {

@@ -8,7 +8,7 @@
 
 mod harness;
 
-use emslev_cosim::runner::{run_node, Clock, TickEngine};
+use emslev_cosim::runner::{run_node, Clock};
 use emslev_cosim::transport::iox::{remove_run_files, run_files, Iceoryx2};
 use emslev_cosim::transport::{StopFlag, WaitStrategy};
 use emslev_cosim::Scenario;
@@ -180,8 +180,13 @@ fn a_model_kind_added_in_a_test_runs_in_every_runner_with_identical_bytes() {
     let dir = harness::TempDir::new("toykind");
 
     // 1. The tick engine.
-    let mut eng = TickEngine::of(&s, 0).unwrap();
-    let topics: Vec<String> = eng.graph.channels.iter().map(|c| c.topic.clone()).collect();
+    let mut eng = emslev_cosim::runner::engine(&s, 0).unwrap();
+    let topics: Vec<String> = eng
+        .graph()
+        .channels
+        .iter()
+        .map(|c| c.topic.clone())
+        .collect();
     let mut engine = Payloads::new();
     let mut xs = Vec::new();
     while let Some(v) = eng.tick() {

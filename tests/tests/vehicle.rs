@@ -9,7 +9,6 @@ mod harness;
 use emslev_cosim::codec::{encode_any, Encoding};
 use emslev_cosim::log::Recording;
 use emslev_cosim::msg::{names, PlantStateMsg, TrackWatchMsg, VehicleStateMsg};
-use emslev_cosim::runner::TickEngine;
 use emslev_cosim::Scenario;
 use harness::*;
 use std::collections::BTreeMap;
@@ -22,8 +21,13 @@ fn scenario(o: &[&str]) -> Scenario {
 
 /// Every channel of every tick of the tick engine: (topic → messages).
 fn run_engine(s: &Scenario) -> BTreeMap<String, Vec<emslev_cosim::msg::AnyMsg>> {
-    let mut eng = TickEngine::of(s, 0).unwrap();
-    let topics: Vec<String> = eng.graph.channels.iter().map(|c| c.topic.clone()).collect();
+    let mut eng = emslev_cosim::runner::engine(s, 0).unwrap();
+    let topics: Vec<String> = eng
+        .graph()
+        .channels
+        .iter()
+        .map(|c| c.topic.clone())
+        .collect();
     let mut out: BTreeMap<String, Vec<_>> = BTreeMap::new();
     while let Some(v) = eng.tick() {
         for (c, t) in topics.iter().enumerate() {

@@ -11,6 +11,7 @@ pub mod thesis;
 use crate::block::Block;
 use crate::graph::{BlockSpec, Graph, GraphError};
 use crate::msg::{AnyMsg, DeflectionMsg};
+use crate::runner::{Clock, Engine, TickEngine};
 use crate::scenario::Scenario;
 
 /// A model kind's part in the co-simulation.
@@ -26,10 +27,29 @@ pub trait Kind: Sync {
     fn graph(&self, s: &Scenario) -> Result<Graph, GraphError>;
     /// The block for a spec of its graph (`None`: a block type or instance it does not know).
     fn block(&self, spec: &BlockSpec, s: &Scenario) -> Option<Box<dyn Block>>;
+    /// The tick engine over the blocks of its graph `g` (the scenario's, links as the caller
+    /// set them). By default over boxed blocks; a built-in kind gives its blocks as one
+    /// [`crate::block_enum!`] so the engine calls them statically.
+    fn engine(&self, g: Graph, s: &Scenario) -> Result<Box<dyn Engine>, GraphError> {
+        let blocks = blocks_of(&g, |spec| self.block(spec, s))?;
+        Ok(Box::new(TickEngine::new(g, blocks, Clock::of(s))))
+    }
     /// The channels of the magnet a run's summary and plot follow.
     fn watch(&self) -> Watch;
     /// The deflection under the watched magnet, from a sample of its rail channel.
     fn rail(&self, m: &AnyMsg) -> Option<DeflectionMsg>;
+}
+
+/// A graph's blocks in its block order, each made by `make` (`None`: a block type it does not
+/// know).
+pub fn blocks_of<B>(
+    g: &Graph,
+    mut make: impl FnMut(&BlockSpec) -> Option<B>,
+) -> Result<Vec<B>, GraphError> {
+    g.blocks
+        .iter()
+        .map(|spec| make(spec).ok_or_else(|| GraphError::UnknownBlock(spec.kind.clone())))
+        .collect()
 }
 
 /// The channels of the magnet a run's summary and plot follow.

@@ -4,9 +4,11 @@
 
 pub mod blocks;
 
+use super::controller::ControllerBlock;
 use crate::block::Block;
 use crate::graph::{BlockSpec, Graph, GraphError, Stage};
 use crate::msg::{names, AnyMsg, DeflectionMsg, MsgKind};
+use crate::runner::{Clock, Engine, TickEngine};
 use crate::scenario::Scenario;
 
 /// The guideway model kind.
@@ -22,12 +24,12 @@ impl super::Kind for Guideway {
     }
 
     fn block(&self, spec: &BlockSpec, s: &Scenario) -> Option<Box<dyn Block>> {
-        Some(match spec.kind.as_str() {
-            "plant" => Box::new(blocks::VehicleBlock::new(spec, s)),
-            "track" => Box::new(blocks::GuidewayBlock::new(spec, s)),
-            "controller" => Box::new(super::controller::ControllerBlock::for_magnet(spec, s)?),
-            _ => return None,
-        })
+        Some(Box::new(block(spec, s)?))
+    }
+
+    fn engine(&self, g: Graph, s: &Scenario) -> Result<Box<dyn Engine>, GraphError> {
+        let blocks = super::blocks_of(&g, |spec| block(spec, s))?;
+        Ok(Box::new(TickEngine::new(g, blocks, Clock::of(s))))
     }
 
     fn watch(&self) -> super::Watch {
@@ -49,6 +51,25 @@ impl super::Kind for Guideway {
             _ => None,
         }
     }
+}
+
+crate::block_enum! {
+    /// A block of the guideway model.
+    pub enum GuidewayKindBlock {
+        Vehicle(blocks::VehicleBlock),
+        Track(blocks::GuidewayBlock),
+        Controller(ControllerBlock),
+    }
+}
+
+/// The block for a spec of the guideway model's graph.
+pub fn block(spec: &BlockSpec, s: &Scenario) -> Option<GuidewayKindBlock> {
+    Some(match spec.kind.as_str() {
+        "plant" => blocks::VehicleBlock::new(spec, s).into(),
+        "track" => blocks::GuidewayBlock::new(spec, s).into(),
+        "controller" => ControllerBlock::for_magnet(spec, s)?.into(),
+        _ => return None,
+    })
 }
 
 /// The graph of the guideway model: the track, the vehicle (plant) with n magnets, and,

@@ -3,9 +3,11 @@
 
 pub mod blocks;
 
+use super::controller::ControllerBlock;
 use crate::block::Block;
 use crate::graph::{BlockSpec, Graph, GraphError, Stage};
 use crate::msg::{names, AnyMsg, DeflectionMsg, MsgKind};
+use crate::runner::{Clock, Engine, TickEngine};
 use crate::scenario::{ModelKind, Scenario};
 
 /// The thesis's model kinds.
@@ -21,12 +23,12 @@ impl super::Kind for Thesis {
     }
 
     fn block(&self, spec: &BlockSpec, s: &Scenario) -> Option<Box<dyn Block>> {
-        Some(match spec.kind.as_str() {
-            "plant" => Box::new(blocks::PlantBlock::new(spec, s)),
-            "track" => Box::new(blocks::TrackBlock::new(spec, s)),
-            "controller" => Box::new(super::controller::ControllerBlock::new(spec, s)),
-            _ => return None,
-        })
+        Some(Box::new(block(spec, s)?))
+    }
+
+    fn engine(&self, g: Graph, s: &Scenario) -> Result<Box<dyn Engine>, GraphError> {
+        let blocks = super::blocks_of(&g, |spec| block(spec, s))?;
+        Ok(Box::new(TickEngine::new(g, blocks, Clock::of(s))))
     }
 
     fn watch(&self) -> super::Watch {
@@ -42,6 +44,25 @@ impl super::Kind for Thesis {
             _ => None,
         }
     }
+}
+
+crate::block_enum! {
+    /// A block of the thesis's models.
+    pub enum ThesisBlock {
+        Plant(blocks::PlantBlock),
+        Track(blocks::TrackBlock),
+        Controller(ControllerBlock),
+    }
+}
+
+/// The block for a spec of the thesis's graph.
+pub fn block(spec: &BlockSpec, s: &Scenario) -> Option<ThesisBlock> {
+    Some(match spec.kind.as_str() {
+        "plant" => blocks::PlantBlock::new(spec, s).into(),
+        "track" => blocks::TrackBlock::new(spec, s).into(),
+        "controller" => ControllerBlock::new(spec, s).into(),
+        _ => return None,
+    })
 }
 
 /// The graph of a scenario of the thesis's models: its one magnet — plant and controller, and
