@@ -2,4 +2,4 @@
 
 pub use emslev_cosim::models::controller::ControllerBlock;
 /// Runs instance `index` of the graph (a controller) for the whole scenario.
-pub use emslev_cosim::runner::run_standard as run;
+pub use emslev_cosim::models::run_standard as run;

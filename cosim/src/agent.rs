@@ -187,7 +187,7 @@ fn describe(st: &std::process::ExitStatus) -> String {
 /// The checked form of a start request: the binary and its arguments.
 struct Launch {
     bin: PathBuf,
-    wait: String,
+    wait: WaitStrategy,
 }
 
 /// Validates a start request for the agent of `host` with node binaries in `bin_dir`.
@@ -231,11 +231,7 @@ fn check_request(req: &StartRequest, host: &str, bin_dir: &Path) -> Result<Launc
         .wait
         .parse()
         .map_err(|e| format!("wait {:?}: {e}", crate::scenario::cut(&req.wait, 40)))?;
-    let wait = match w {
-        WaitStrategy::Sleep => "sleep".to_string(),
-        WaitStrategy::BusyPoll => "busy".to_string(),
-        WaitStrategy::YieldThenSleep { spin_us } => format!("yield:{spin_us}"),
-    };
+    let wait = w;
     if !(req.input_timeout_s.is_finite() && (1.0..=86_400.0).contains(&req.input_timeout_s)) {
         return Err(format!(
             "input_timeout_s = {}: must be 1 to 86400",
@@ -479,20 +475,22 @@ fn handle(
             Some(f)
         }
     };
-    let mut cmd = std::process::Command::new(&launch.bin);
-    cmd.arg("--scenario")
-        .arg(&file)
-        .args(["--run-id", &req.run_id, "--instance", &req.process])
-        .args(["--wait", &launch.wait])
-        .args(["--input-timeout-s", &format!("{}", req.input_timeout_s)])
+    let spec = crate::launch_spec::NodeSpec {
+        scenario: Some(file.clone()),
+        instance: Some(req.process.clone()),
+        wait: Some(launch.wait),
+        no_lookahead: req.no_lookahead,
         // The node stops in order when the agent is gone.
-        .args(["--launcher-pid", &std::process::id().to_string()]);
-    if req.no_lookahead {
-        cmd.arg("--no-lookahead");
-    }
-    if let Some(f) = &link {
-        cmd.arg("--link-auth").arg(f);
-    }
+        launcher_pid: Some(std::process::id()),
+        link_auth: link,
+        ..crate::launch_spec::NodeSpec::new(
+            &launch.bin.file_name().unwrap_or_default().to_string_lossy(),
+            &req.run_id,
+            req.input_timeout_s,
+        )
+    };
+    let mut cmd = std::process::Command::new(&launch.bin);
+    cmd.args(spec.args());
     cmd.current_dir(st.dir.path())
         .stdin(std::process::Stdio::null())
         .stdout(std::process::Stdio::null())

@@ -12,6 +12,7 @@ pub mod credentials;
 pub mod graph;
 pub mod handshake;
 pub mod latency;
+pub mod launch_spec;
 #[cfg(feature = "live")]
 pub mod live;
 pub mod lockstep;
@@ -26,6 +27,7 @@ pub mod replay;
 pub mod runner;
 pub mod sim;
 pub mod study;
+pub mod table;
 pub mod transport;
 pub mod tune;
 

@@ -123,7 +123,7 @@ impl NodeBody for StandardBody {
         members: &[usize],
         o: &NodeOptions,
     ) -> Result<NodeReport, NodeError> {
-        crate::runner::run_standard(t, s, g, members, o)
+        crate::models::run_standard(t, s, g, members, o)
     }
 }
 
@@ -175,15 +175,9 @@ pub fn node_main<B: NodeBody>(kind: Option<&str>, args: &NodeArgs, body: B) -> i
         );
         return exit::USAGE;
     }
-    let scenario = match crate::models::load_scenario(args.scenario.as_deref(), &args.set) {
-        Ok(s) => s,
-        Err(e) => {
-            emslev_sys::errln!("error: {e}");
-            return exit::USAGE;
-        }
-    };
-    let graph = match crate::graph::Graph::of(&scenario) {
-        Ok(g) => g,
+    // Parsed once, the graph built once (by the check).
+    let (scenario, graph) = match crate::models::load(args.scenario.as_deref(), &args.set) {
+        Ok(x) => x,
         Err(e) => {
             emslev_sys::errln!("error: {e}");
             return exit::USAGE;

@@ -514,9 +514,9 @@ pub fn export_csv(path: &Path, out: &Path) -> Result<Exported, ReplayError> {
     let mut err: Option<std::io::Error> = None;
     let mut backwards: Option<(u64, u64)> = None;
     let rec = if plant {
-        crate::sim::write_csv_header(&mut w).map_err(io)?;
+        let mut t = crate::table::Table::new(&mut w, &crate::table::SAMPLE_COLUMNS).map_err(io)?;
         let mut last: Option<u64> = None;
-        stream_samples(
+        let rec = stream_samples(
             path,
             &mut |k, s| {
                 if last.is_some_and(|l| k <= l) && backwards.is_none() {
@@ -524,16 +524,20 @@ pub fn export_csv(path: &Path, out: &Path) -> Result<Exported, ReplayError> {
                 }
                 last = Some(k);
                 if err.is_none() && backwards.is_none() {
-                    match crate::sim::write_csv_row(&mut w, s) {
+                    match t.row(crate::table::sample_row(s)) {
                         Ok(()) => rows += 1,
                         Err(e) => err = Some(e),
                     }
                 }
             },
             &mut |_| {},
-        )?
+        )?;
+        if let Err(e) = t.into_inner() {
+            err.get_or_insert(e);
+        }
+        rec
     } else {
-        let mut t = WideRows::default();
+        let mut t = WideRows::new(&mut w);
         let rec = Recording::scan(path, &mut |c, _, data| {
             if err.is_some() || backwards.is_some() {
                 return;
@@ -550,14 +554,14 @@ pub fn export_csv(path: &Path, out: &Path) -> Result<Exported, ReplayError> {
             let Ok(m) = crate::codec::decode_any(enc, kind, data) else {
                 return;
             };
-            match t.push(c.topic, &m, &mut w) {
+            match t.push(c.topic, &m) {
                 Ok(Ok(())) => {}
                 Ok(Err(b)) => backwards = Some(b),
                 Err(e) => err = Some(e),
             }
         })?;
         if err.is_none() && backwards.is_none() {
-            if let Err(e) = t.flush(&mut w) {
+            if let Err(e) = t.finish() {
                 err = Some(e);
             }
         }
@@ -590,38 +594,47 @@ pub fn export_csv(path: &Path, out: &Path) -> Result<Exported, ReplayError> {
 
 /// The rows of a `channels` export: the samples of one tick gathered, written when the next
 /// tick begins; the columns are the channels of the first tick, in the order they came.
-#[derive(Default)]
-struct WideRows {
+struct WideRows<W: std::io::Write> {
     /// (topic, kind) per column group.
     columns: Vec<(String, MsgKind)>,
-    header_written: bool,
+    /// The writer until the header is known, then the table.
+    out: Option<W>,
+    table: Option<crate::table::Table<W>>,
     tick: Option<u64>,
     /// The current tick's values per column group.
     row: Vec<Option<AnyMsg>>,
     rows: usize,
+    fields: Vec<String>,
 }
 
-impl WideRows {
+impl<W: std::io::Write> WideRows<W> {
+    fn new(w: W) -> Self {
+        Self {
+            columns: Vec::new(),
+            out: Some(w),
+            table: None,
+            tick: None,
+            row: Vec::new(),
+            rows: 0,
+            fields: Vec::new(),
+        }
+    }
+
     /// Adds a sample; `Ok(Err((tick, previous)))` when its tick goes backwards.
-    fn push(
-        &mut self,
-        topic: &str,
-        m: &AnyMsg,
-        w: &mut dyn std::io::Write,
-    ) -> std::io::Result<Result<(), (u64, u64)>> {
+    fn push(&mut self, topic: &str, m: &AnyMsg) -> std::io::Result<Result<(), (u64, u64)>> {
         let k = m.header().tick;
         if let Some(t) = self.tick {
             if k < t {
                 return Ok(Err((k, t)));
             }
             if k > t {
-                self.flush(w)?;
+                self.flush()?;
             }
         }
         self.tick = Some(k);
         let slot = match self.columns.iter().position(|(c, _)| c == topic) {
             Some(i) => i,
-            None if !self.header_written => {
+            None if self.table.is_none() => {
                 self.columns.push((topic.to_string(), m.kind()));
                 self.row.push(None);
                 self.columns.len() - 1
@@ -633,46 +646,63 @@ impl WideRows {
         Ok(Ok(()))
     }
 
-    fn flush(&mut self, w: &mut dyn std::io::Write) -> std::io::Result<()> {
+    /// Writes the gathered tick (the header first, once).
+    fn flush(&mut self) -> std::io::Result<()> {
         let Some(k) = self.tick else {
             return Ok(());
         };
-        if !self.header_written {
-            let mut h = String::from("tick,t_s");
+        if self.table.is_none() {
+            let mut h = vec!["tick".to_string(), "t_s".to_string()];
             for (topic, kind) in &self.columns {
                 for f in kind.fields() {
-                    h += &format!(",{topic}.{}", f.name);
+                    h.push(format!("{topic}.{}", f.name));
                 }
             }
-            writeln!(w, "{h}")?;
-            self.header_written = true;
+            let Some(w) = self.out.take() else {
+                return Ok(());
+            };
+            self.table = Some(crate::table::Table::new(w, &h)?);
         }
-        let mut line = String::new();
+        self.fields.clear();
+        self.fields.push(k.to_string());
         let mut t_ns = None;
         for ((_, kind), v) in self.columns.iter().zip(&self.row) {
             match v {
                 Some(m) => {
                     t_ns.get_or_insert(m.header().time_ns);
                     for x in m.values() {
-                        match x {
-                            crate::msg::Value::F64(x) => line += &format!(",{x}"),
-                            crate::msg::Value::U64(x) => line += &format!(",{x}"),
-                        }
+                        self.fields.push(match x {
+                            crate::msg::Value::F64(x) => format!("{x}"),
+                            crate::msg::Value::U64(x) => format!("{x}"),
+                        });
                     }
                 }
-                None => line.extend(std::iter::repeat_n(',', kind.fields().len())),
+                None => self
+                    .fields
+                    .extend(std::iter::repeat_n(String::new(), kind.fields().len())),
             }
         }
-        writeln!(
-            w,
-            "{k},{}{line}",
-            t_ns.map_or(String::new(), |t| format!("{}", t as f64 * 1e-9))
-        )?;
+        self.fields.insert(
+            1,
+            t_ns.map_or(String::new(), |t| format!("{}", t as f64 * 1e-9)),
+        );
+        if let Some(t) = self.table.as_mut() {
+            t.row(&self.fields)?;
+        }
         self.rows += 1;
         for v in &mut self.row {
             *v = None;
         }
         Ok(())
+    }
+
+    /// The last tick written, everything flushed.
+    fn finish(&mut self) -> std::io::Result<()> {
+        self.flush()?;
+        match self.table.take() {
+            Some(t) => t.into_inner().map(|_| ()),
+            None => Ok(()),
+        }
     }
 }
 

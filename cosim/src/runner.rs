@@ -5,7 +5,7 @@
 //! in [`BlockRun`] alone, so the runners agree bit for bit by construction.
 
 use crate::block::{Block, Flow, Outbox};
-use crate::graph::{Graph, GraphError, Stage};
+use crate::graph::{Graph, Stage};
 use crate::latency::{noisy_any, DelayLine, LinkPlan};
 use crate::lockstep::{
     at, report, wait_input, Credits, NodeError, NodeOptions, NodeReport, BARRIER_TIMEOUT,
@@ -342,20 +342,6 @@ fn produced<B: Block>(r: &BlockRun<B>, port: usize) -> Option<&AnyMsg> {
     r.outs[0].first(port).or_else(|| r.outs[1].first(port))
 }
 
-/// The tick engine of a scenario, its blocks from its model kind ([`crate::models::Kind::engine`]:
-/// statically dispatched for a built-in kind); `extra_actuator_delay_ticks` is added to the
-/// plant's voltage link.
-pub fn engine(
-    s: &Scenario,
-    extra_actuator_delay_ticks: u64,
-) -> Result<Box<dyn Engine>, GraphError> {
-    let mut g = Graph::of(s)?;
-    if let Some(p) = g.port_mut("plant", crate::msg::names::VOLTAGE) {
-        p.link.delay_ticks += extra_actuator_delay_ticks;
-    }
-    crate::models::of(s)?.engine(g, s)
-}
-
 impl<B: Block> TickEngine<B> {
     /// An engine over blocks given in the graph's block order.
     pub fn new(graph: Graph, blocks: Vec<B>, clock: Clock) -> Self {
@@ -477,30 +463,6 @@ fn pair<B: Block>(
         let (l, r) = runs.split_at_mut(a);
         (&r[0], &mut l[b])
     }
-}
-
-/// The standard blocks of a graph, in its block order.
-pub fn standard_blocks(g: &Graph, s: &Scenario) -> Result<Vec<Box<dyn Block>>, GraphError> {
-    crate::models::blocks_of(g, |spec| crate::models::block(spec, s))
-}
-
-/// Runs instances `members` of a graph (one process), blocks of a standard type (plant,
-/// track, controller), over a transport for the whole scenario: what each node binary does.
-pub fn run_standard<T: Transport>(
-    t: &T,
-    s: &Scenario,
-    g: &Graph,
-    members: &[usize],
-    o: &NodeOptions,
-) -> Result<NodeReport, NodeError> {
-    let mut blocks = Vec::new();
-    for &b in members {
-        let spec = &g.blocks[b];
-        let block = crate::models::block(spec, s)
-            .ok_or_else(|| GraphError::UnknownBlock(spec.kind.clone()))?;
-        blocks.push((b, block));
-    }
-    run_group(t, g, blocks, Clock::of(s), o)
 }
 
 /// Runs block `b` of a graph over a transport, in lockstep with the others: the process (and

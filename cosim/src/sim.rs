@@ -29,7 +29,7 @@ fn simulate_tick(
 ) -> Result<SimResult, SimError> {
     let ticks = s.ticks();
     let every = sample_every(s, opts);
-    let mut eng = crate::runner::engine(s, opts.actuator_delay_ticks)
+    let mut eng = crate::models::engine(s, opts.actuator_delay_ticks)
         .map_err(|e| SimError::Setup(e.to_string()))?;
     let g = eng.graph().clone();
     // The magnet the model kind watches (the guideway's first; every magnet is in the record).

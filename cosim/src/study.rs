@@ -1221,7 +1221,7 @@ pub fn speed_point(s: &Scenario, speed_m_s: f64) -> Result<SpeedRow, StudyError>
     s.vehicle.speed_m_s = speed_m_s;
     s.validate()
         .map_err(|e| StudyError::Setup(format!("at {:.1} km/h: {e}", speed_m_s * 3.6)))?;
-    let mut eng = crate::runner::engine(&s, 0).map_err(|e| StudyError::Setup(e.to_string()))?;
+    let mut eng = crate::models::engine(&s, 0).map_err(|e| StudyError::Setup(e.to_string()))?;
     let g = eng.graph().clone();
     let n = s.vehicle.magnets_m.len();
     let states: Vec<usize> = (1..=n)

@@ -5,6 +5,9 @@
 //!   functions the blocks call (the track's SDOF beam, the plant's RK4, the PD law), no graph
 //!   and no messages — checked bit for bit against the tick engine's last sample;
 //! - the **tick engine** (`simulate --engine tick`, what every study runs on);
+//! - the **guideway floor**: `scenarios/guideway-simply-supported.toml` (4 magnets, 500 km/h,
+//!   20 modal spans, a random rail) as one loop over the vehicle, track and controller model
+//!   functions, beside its tick engine, checked equal at the end;
 //! - the **in-process run** (every block a thread, with the recorder: `run --transport inproc`);
 //! - the **4-process run** (track, plant, controller and recorder over iceoryx2: `emslev run`), and
 //!   the same three node processes without a recorder;
@@ -14,7 +17,8 @@
 //!
 //! `cargo build --release --workspace && cargo bench -p emslev --bench floor [-- ROUNDS] [engines]`
 //! (ROUNDS alternations, default 3; each figure is the best of them; `engines`: only the
-//! physics floor and the tick engine; `floor` or `engine`: that loop alone, for a profiler).
+//! physics floor and the tick engine; `guideway`: the guideway model's floor and its tick
+//! engine; `floor` or `engine`: that loop alone, for a profiler).
 #![allow(
     clippy::disallowed_macros,
     clippy::disallowed_methods,
@@ -94,7 +98,7 @@ fn physics_floor(s: &Scenario) -> (f64, [f64; 6]) {
 
 /// The tick engine on the same scenario; its last /plant/state sample.
 fn tick_engine(s: &Scenario) -> (f64, [f64; 6]) {
-    let mut eng = emslev_cosim::runner::engine(s, 0).unwrap();
+    let mut eng = emslev_cosim::models::engine(s, 0).unwrap();
     let state = eng
         .graph()
         .channels
@@ -120,6 +124,156 @@ fn tick_engine(s: &Scenario) -> (f64, [f64; 6]) {
         }
     }
     (ticks as f64 / start.elapsed().as_secs_f64(), last)
+}
+
+const GUIDEWAY: &str = include_str!("../../scenarios/guideway-simply-supported.toml");
+
+/// The 4-magnet guideway scenario (500 km/h over 20 simply supported spans), `seconds` long.
+fn guideway_scenario(seconds: f64) -> Scenario {
+    Scenario::from_toml_str(
+        GUIDEWAY,
+        "guideway-simply-supported",
+        &[format!("sim.duration_s={seconds}")],
+    )
+    .unwrap()
+}
+
+/// The guideway model's tick, written out over the model functions its blocks call: the track
+/// gives the rail under each magnet (deflection, irregularity along the magnet's path, their
+/// rate) and the watched mid-span; the vehicle each magnet's gap and force from its state and
+/// that rail; each magnet's PD law its voltage; then the vehicle's step holding voltages and
+/// rail, and the track's holding forces at the magnets' places. Returns (ticks/s, magnet 1's
+/// and the body's last values).
+fn guideway_floor(s: &Scenario) -> (f64, [f64; 6]) {
+    use emslev_cosim::control::ControllerStep;
+    use emslev_cosim::irregularity::PathSampler;
+    use emslev_cosim::vehicle::{GuidewayTrack, RailSample, Vehicle, VehicleStep};
+    let v = Vehicle::of(s);
+    let n = v.magnets();
+    let profile = s.irregularity.profile(s.guideway.span_m);
+    let mut track = GuidewayTrack::new(s);
+    let start: Vec<f64> = (0..n)
+        .map(|j| {
+            let x = v.x(j, 0.0);
+            track.deflection(0, x).0 + profile.at(x)
+        })
+        .collect();
+    let mut track = GuidewayTrack::new(s);
+    let mut plant = VehicleStep::new(s, &start);
+    let mut paths: Vec<PathSampler> = (0..n)
+        .map(|j| PathSampler::new(&profile, v.x(j, 0.0), v.speed_m_s, s.sim.tick_s))
+        .collect();
+    let mut ctl: Vec<ControllerStep> = (0..n)
+        .map(|j| {
+            let mut c = ControllerStep::new(s);
+            c.pid.u0 = v.magnet_params(s, j).eq_voltage_v();
+            c.signal.target_position_m = s.magnet.target_gap_m;
+            c
+        })
+        .collect();
+    let spans = s.guideway.spans;
+    let watched = (s.guideway.watch_span.unwrap_or(spans.div_ceil(2).max(1)) as f64 - 0.5)
+        * s.guideway.span_m;
+    let (h, last_tick, tick_ns) = (s.sim.tick_s, s.ticks(), s.tick_ns());
+    let mut rail = vec![RailSample::default(); n];
+    let mut places = vec![0.0; n];
+    let mut forces = vec![0.0; n];
+    let mut u = vec![0.0; n];
+    let mut loads = Vec::with_capacity(n);
+    let mut last = [0.0; 6];
+    let mut watch = 0.0;
+    let start = Instant::now();
+    for k in 0..=last_tick {
+        let t = (k * tick_ns) as f64 * 1e-9;
+        for j in 0..n {
+            let x = v.x(j, t);
+            places[j] = x;
+            let (w, wt, wx) = track.deflection(k, x);
+            let (p, dp) = paths[j].at(k);
+            rail[j] = RailSample {
+                position_m: w + p,
+                rate_m_s: wt + v.speed_m_s * (wx + dp),
+            };
+        }
+        watch += track.deflection(k, watched).0;
+        let mut m1 = None;
+        for j in 0..n {
+            let y = plant.magnet(j, &rail[j]);
+            forces[j] = y.force_n;
+            u[j] = ctl[j]
+                .step(
+                    k,
+                    &Measurement {
+                        gap_m: y.gap_m,
+                        gap_rate_m_s: y.gap_rate_m_s,
+                        position_m: y.position_m,
+                        velocity_m_s: y.velocity_m_s,
+                    },
+                )
+                .voltage_v;
+            if j == 0 {
+                m1 = Some(y);
+            }
+        }
+        let acc = plant.accelerations(&forces);
+        if k == last_tick {
+            let y = m1.unwrap_or_default();
+            last = [y.gap_m, y.current_a, y.force_n, u[0], plant.state[0], acc.0];
+            break;
+        }
+        plant.advance(&u, &rail, h);
+        loads.clear();
+        loads.extend(places.iter().zip(&forces).map(|(x, f)| (*x, *f)));
+        track.advance(k, &loads);
+    }
+    std::hint::black_box(watch);
+    ((last_tick + 1) as f64 / start.elapsed().as_secs_f64(), last)
+}
+
+/// The tick engine on the guideway scenario: magnet 1's and the body's last values.
+fn guideway_engine(s: &Scenario) -> (f64, [f64; 6]) {
+    use emslev_cosim::msg::AnyMsg;
+    let mut eng = emslev_cosim::models::engine(s, 0).unwrap();
+    let ch = |t: &str| {
+        eng.graph()
+            .channels
+            .iter()
+            .position(|c| c.topic == t)
+            .unwrap()
+    };
+    let (state, body) = (ch(&names::magnet(1, "state")), ch(names::VEHICLE_STATE));
+    let start = Instant::now();
+    let mut last = [0.0; 6];
+    let mut ticks = 0u64;
+    while let Some(v) = eng.tick() {
+        ticks += 1;
+        if v.last {
+            if let (Some(AnyMsg::PlantStateMsg(p)), Some(AnyMsg::VehicleStateMsg(b))) =
+                (v.first(state), v.first(body))
+            {
+                last = [
+                    p.gap_m,
+                    p.current_a,
+                    p.force_n,
+                    p.voltage_v,
+                    b.heave_m,
+                    b.heave_acc_m_s2,
+                ];
+            }
+        }
+    }
+    (ticks as f64 / start.elapsed().as_secs_f64(), last)
+}
+
+/// The guideway floor and its tick engine, one after the other (checked equal at the end).
+fn guideway_pair(s: &Scenario) -> (f64, f64) {
+    let (floor, a) = guideway_floor(s);
+    let (engine, b) = guideway_engine(s);
+    assert_eq!(
+        a, b,
+        "the guideway floor and the tick engine end on different samples"
+    );
+    (floor, engine)
 }
 
 /// `emslev run` over the scenario (`--transport inproc` or the four processes): its rate.
@@ -306,6 +460,21 @@ fn main() {
             return;
         }
     }
+    if args.iter().any(|a| a == "guideway") {
+        // The guideway model's floor and its tick engine (4 magnets, 1 s = 100 k ticks).
+        let g = guideway_scenario(1.0);
+        for r in 0..rounds {
+            let (floor, engine) = guideway_pair(&g);
+            eprintln!(
+                "round {}: guideway floor {:.1} ns/tick, tick engine {:.1} ns/tick: {:.2}× the floor's time",
+                r + 1,
+                1e9 / floor,
+                1e9 / engine,
+                floor / engine
+            );
+        }
+        return;
+    }
     if args.iter().any(|a| a == "engines") {
         // Only the two one-thread loops, side by side (for work on the engine).
         for r in 0..rounds {
@@ -321,14 +490,16 @@ fn main() {
         return;
     }
     let (short, sets) = scenario(20.0);
-    let mut best = [0.0f64; 7];
+    let guideway = guideway_scenario(1.0);
+    let mut best = [0.0f64; 8];
     for r in 0..rounds {
         let (floor, engine) = one_thread(&long);
+        let (gfloor, gengine) = guideway_pair(&guideway);
         let inproc = run(&sets, true);
         let procs = run(&sets, false);
         let bare = nodes_without_recorder(&short, &sets);
         let ring = transport_floor(short.ticks() + 1);
-        let this = [floor, engine, inproc, procs, bare, ring, 0.0];
+        let this = [floor, engine, inproc, procs, bare, ring, gfloor, gengine];
         for (b, x) in best.iter_mut().zip(this) {
             *b = b.max(x);
         }
@@ -337,7 +508,7 @@ fn main() {
             r + 1
         );
     }
-    let [floor, engine, inproc, procs, bare, ring, _] = best;
+    let [floor, engine, inproc, procs, bare, ring, gfloor, gengine] = best;
     println!("## Floors, scenarios/ch8-coupled.toml (best of {rounds} alternations)");
     println!("| what | ticks/s | ns/tick | ratio |");
     println!("|---|---|---|---|");
@@ -349,6 +520,16 @@ fn main() {
         "tick engine (6 M ticks)",
         engine,
         format!("floor/engine = {:.2}× the floor's time", floor / engine),
+    );
+    row(
+        "guideway floor (4 magnets, one loop, 100 k ticks)",
+        gfloor,
+        "1 (guideway)".into(),
+    );
+    row(
+        "guideway tick engine (100 k ticks)",
+        gengine,
+        format!("{:.2}× the guideway floor's time", gfloor / gengine),
     );
     row(
         "in-process run, with recorder (2 M ticks)",

@@ -7,9 +7,11 @@ extern crate emslev_sys;
 
 pub mod agent;
 pub mod analyze;
+pub mod clean;
 pub mod plot;
 pub mod replay;
 pub mod reproduce;
+pub mod republish;
 pub mod run;
 pub mod simulate;
 pub mod study;
@@ -117,6 +119,11 @@ impl ScenarioArgs {
     pub fn load(&self) -> Result<Scenario, ConfigError> {
         emslev_cosim::models::load_scenario(self.scenario.as_deref(), &self.set)
     }
+
+    /// Loads and validates the scenario, with the graph its check built.
+    pub fn load_with_graph(&self) -> Result<(Scenario, emslev_cosim::graph::Graph), ConfigError> {
+        emslev_cosim::models::load(self.scenario.as_deref(), &self.set)
+    }
 }
 
 /// Input the user must fix: reported in one line, exit status 2.
@@ -160,7 +167,7 @@ pub fn run(cli: Cli) -> Result<i32> {
         Command::Simulate(a) => simulate::simulate(a).map(|_| 0),
         Command::Run(a) => run::run(a),
         Command::Agent(a) => agent::agent(a),
-        Command::Clean { run_id } => run::clean(&run_id).map(|_| 0),
+        Command::Clean { run_id } => clean::clean(&run_id).map(|_| 0),
         Command::Study { what } => study::study(what).map(|_| 0),
         Command::Replay { what } => replay::replay(what),
         Command::Tune(a) => tune::run(a).map(|_| 0),

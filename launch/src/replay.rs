@@ -184,7 +184,7 @@ pub(crate) fn replay(what: Replay) -> Result<i32> {
             max,
             wait_subscribers,
             linger_s,
-        } => run::republish(&mcap, run_id, speed, max, wait_subscribers, linger_s),
+        } => crate::republish::republish(&mcap, run_id, speed, max, wait_subscribers, linger_s),
         Replay::Recover { input, output } => {
             let r = rp::recover(&input, &output).map_err(read_err)?;
             outln!(

@@ -132,8 +132,10 @@ pub(crate) fn simulate(a: SimulateArgs) -> Result<()> {
     let res = sim::simulate(&s, &opts, &mut progress)?;
     progress(s.sim.duration_s);
     if let Some(mut w) = csv {
-        sim::write_csv(&mut w, &res.samples)
-            .with_context(|| format!("writing {}", w.path().display()))?;
+        let path = w.path().display().to_string();
+        emslev_cosim::table::write_samples(&mut w, &res.samples)
+            .map(|_| ())
+            .with_context(|| format!("writing {path}"))?;
         w.finish().map_err(crate::file_err)?;
     }
     let mut v = serde_json::to_value(&res.summary)?;

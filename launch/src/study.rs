@@ -6,13 +6,14 @@ use crate::{create_out, file_err, load, load_thesis, plot, print, usage, Scenari
 use anyhow::Result;
 use clap::Subcommand;
 use emslev_cosim::analysis::GridRange;
+use emslev_cosim::table::{Opt, Table};
+use std::fmt::Display;
 
 /// Largest sweep grid (points over all axes): 10 M points of a second's run is days of CPU.
 pub const MAX_SWEEP_POINTS: usize = 10_000_000;
 use emslev_cosim::sim::Engine;
 use emslev_sys::{InFile, OutFile};
 use serde_json::json;
-use std::io::Write as _;
 
 /// `emslev study …`
 #[derive(Debug, Subcommand)]
@@ -439,38 +440,58 @@ fn speed_study(
     let f1 =
         emslev_cosim::vehicle::TrackModes::of(&s).omega_rad_s[0] / (2.0 * std::f64::consts::PI);
     let critical = emslev_cosim::guideway::critical_speeds(f1, s.guideway.span_m, 4);
-    if let Some(mut w) = csv_out {
-        let mut t = String::from(
-            "index,speed_kmh,speed_m_s,max_deflection_m,static_deflection_m,amplification",
-        );
+    if let Some(w) = csv_out {
+        let mut cols: Vec<String> = [
+            "index",
+            "speed_kmh",
+            "speed_m_s",
+            "max_deflection_m",
+            "static_deflection_m",
+            "amplification",
+        ]
+        .map(String::from)
+        .to_vec();
         for j in 1..=n {
-            t += &format!(",max_gap_deviation_{j}_m,peak_current_{j}_a");
+            cols.push(format!("max_gap_deviation_{j}_m"));
+            cols.push(format!("peak_current_{j}_a"));
         }
-        t += ",acc_rms_m_s2,acc_peak_m_s2,sperling_wz,event,event_t_s,duration_s\n";
+        for c in [
+            "acc_rms_m_s2",
+            "acc_peak_m_s2",
+            "sperling_wz",
+            "event",
+            "event_t_s",
+            "duration_s",
+        ] {
+            cols.push(c.into());
+        }
+        let mut t = Table::new(w, &cols)?;
         for (i, r) in &rows {
-            t += &format!(
-                "{i},{},{},{},{},{}",
-                r.speed_kmh,
-                r.speed_m_s,
-                r.max_deflection_m,
-                r.static_deflection_m,
-                r.amplification
-            );
+            let mut f: Vec<&dyn Display> = vec![
+                i,
+                &r.speed_kmh,
+                &r.speed_m_s,
+                &r.max_deflection_m,
+                &r.static_deflection_m,
+                &r.amplification,
+            ];
             for j in 0..n {
-                t += &format!(",{},{}", r.max_gap_deviation_m[j], r.peak_current_a[j]);
+                f.push(&r.max_gap_deviation_m[j]);
+                f.push(&r.peak_current_a[j]);
             }
-            t += &format!(
-                ",{},{},{},{},{},{}\n",
-                r.acc_rms_m_s2,
-                r.acc_peak_m_s2,
-                r.sperling_wz,
-                r.event.as_ref().map_or("", |e| e.0.as_str()),
-                r.event.as_ref().map_or(String::new(), |e| e.1.to_string()),
-                r.duration_s
-            );
+            let event = Opt(r.event.as_ref().map(|e| e.0.as_str()));
+            let event_t = Opt(r.event.as_ref().map(|e| e.1));
+            f.extend([
+                &r.acc_rms_m_s2 as &dyn Display,
+                &r.acc_peak_m_s2,
+                &r.sperling_wz,
+                &event,
+                &event_t,
+                &r.duration_s,
+            ]);
+            t.row(f)?;
         }
-        w.write_all(t.as_bytes())?;
-        w.finish().map_err(file_err)?;
+        t.into_inner()?.finish().map_err(file_err)?;
     }
     if let Some(o) = png_out {
         plot::speed_study_png(
@@ -558,10 +579,18 @@ fn sweep(
     for idx in [0, total.saturating_sub(1)] {
         emslev_cosim::study::sweep_point(&text, "sweep", &[], axes, idx).map_err(usage)?;
     }
-    let header = format!(
-        "index,{},stable,settling_time_s,peak_current_a,limit_cycle_amplitude_m,event,linear_stable",
-        axes.iter().map(|x| x.key.as_str()).collect::<Vec<_>>().join(",")
-    );
+    let columns: Vec<&str> = std::iter::once("index")
+        .chain(axes.iter().map(|x| x.key.as_str()))
+        .chain([
+            "stable",
+            "settling_time_s",
+            "peak_current_a",
+            "limit_cycle_amplitude_m",
+            "event",
+            "linear_stable",
+        ])
+        .collect();
+    let header = columns.join(",");
     // The CSV is the sweep's progress: appended to in place, row by row. What is there is
     // read and checked before a byte is written (its columns must be this sweep's); a device
     // or a pipe is written directly, with nothing to resume.
@@ -569,7 +598,7 @@ fn sweep(
         emslev_sys::Output::append(csv, "--csv", emslev_sys::Kind::SWEEP_CSV).map_err(file_err)?;
     let mut done = std::collections::HashSet::new();
     let mut fresh = true;
-    if let Some(mut existing) = existing.filter(|t| !t.is_empty()) {
+    if let Some(existing) = existing.filter(|t| !t.is_empty()) {
         let first = existing.lines().next().unwrap_or("");
         if first != header {
             return Err(usage(format!(
@@ -578,19 +607,20 @@ fn sweep(
             )));
         }
         fresh = !existing.contains('\n');
-        if !existing.ends_with('\n') {
+        let rows = emslev_cosim::table::read_rows(&existing)
+            .map_err(|e| usage(format!("{}: {e}; use another file", csv.display())))?;
+        if rows.cut > 0 {
             // A row cut short by a crash mid-write: drop it (its point runs again).
-            let keep = existing.rfind('\n').map_or(0, |i| i + 1);
             errln!(
                 "sweep: {}: dropping a last row cut short ({} bytes); its point runs again",
                 csv.display(),
-                existing.len() - keep
+                rows.cut
             );
-            out.truncate(keep as u64).map_err(file_err)?;
-            existing.truncate(keep);
+            out.truncate((existing.len() - rows.cut) as u64)
+                .map_err(file_err)?;
         }
-        for l in existing.lines().skip(1) {
-            if let Some(i) = l.split(',').next().and_then(|x| x.parse::<usize>().ok()) {
+        for r in &rows.rows {
+            if let Some(i) = r.first().and_then(|x| x.parse::<usize>().ok()) {
                 done.insert(i);
             }
         }
@@ -598,11 +628,13 @@ fn sweep(
     let todo: Vec<usize> = (0..total)
         .filter(|i| i % sn == si && !done.contains(i))
         .collect();
-    if fresh {
-        writeln!(out, "{header}")?;
-        out.flush()?;
-    }
-    let w = std::sync::Mutex::new(out);
+    let mut table = if fresh {
+        Table::new(out, &columns)?
+    } else {
+        Table::without_header(out, columns.len())
+    };
+    table.flush()?;
+    let w = std::sync::Mutex::new(table);
     errln!(
         "sweep: {total} points, shard {si}/{sn}: {} to run, {} already in {}",
         todo.len(),
@@ -615,23 +647,21 @@ fn sweep(
         let (s, vals) =
             emslev_cosim::study::sweep_point(&text, "sweep", &[], axes, idx).map_err(usage)?;
         let r = emslev_cosim::study::sweep_run(&s, engine, idx, vals)?;
-        let row = format!(
-            "{},{},{},{},{},{},{},{}",
-            r.index,
-            r.values
-                .iter()
-                .map(|v| format!("{v}"))
-                .collect::<Vec<_>>()
-                .join(","),
-            u8::from(r.stable),
-            r.settling_time_s.map_or(String::new(), |v| format!("{v}")),
-            r.peak_current_a,
-            r.limit_cycle_amplitude_m,
-            r.event.unwrap_or(""),
-            u8::from(r.linear_stable)
-        );
+        let (stable, linear) = (u8::from(r.stable), u8::from(r.linear_stable));
+        let settling = Opt(r.settling_time_s);
+        let event = r.event.unwrap_or("");
+        let mut f: Vec<&dyn Display> = vec![&r.index];
+        f.extend(r.values.iter().map(|v| v as &dyn Display));
+        f.extend([
+            &stable as &dyn Display,
+            &settling,
+            &r.peak_current_a,
+            &r.limit_cycle_amplitude_m,
+            &event,
+            &linear,
+        ]);
         let mut g = w.lock().map_err(|_| anyhow::anyhow!("lock"))?;
-        writeln!(g, "{row}")?;
+        g.row(f)?;
         g.flush()?;
         let c = counter.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
         if c.is_multiple_of(50) || c == n_todo {
@@ -641,6 +671,7 @@ fn sweep(
     })?;
     w.into_inner()
         .map_err(|_| anyhow::anyhow!("lock"))?
+        .into_inner()?
         .finish()
         .map_err(file_err)?;
     let v = json!({"points": total, "ran": n_todo, "skipped": done.len(), "csv": csv.display().to_string(), "shard": format!("{si}/{sn}")});
@@ -880,24 +911,31 @@ fn moving_load(
             )
         })
         .collect();
-    if let Some(mut w) = csv_out {
-        let mut t = String::from(
-            "speed_kmh,speed_m_s,alpha,max_deflection_m,static_deflection_m,amplification,residual_m\n",
-        );
+    if let Some(w) = csv_out {
+        let mut t = Table::new(
+            w,
+            &[
+                "speed_kmh",
+                "speed_m_s",
+                "alpha",
+                "max_deflection_m",
+                "static_deflection_m",
+                "amplification",
+                "residual_m",
+            ],
+        )?;
         for r in &rows {
-            t += &format!(
-                "{},{},{},{},{},{},{}\n",
+            t.row([
                 r.speed_m_s * 3.6,
                 r.speed_m_s,
                 r.alpha,
                 r.max_deflection_m,
                 r.static_deflection_m,
                 r.amplification,
-                r.residual_m
-            );
+                r.residual_m,
+            ])?;
         }
-        w.write_all(t.as_bytes())?;
-        w.finish().map_err(file_err)?;
+        t.into_inner()?.finish().map_err(file_err)?;
     }
     let peak = rows
         .iter()

@@ -434,32 +434,6 @@ fn simulate_reference(
     })
 }
 
-/// Writes samples as CSV: t, z, ż, w, ẇ, i, u, gap, force.
-pub fn write_csv<W: std::io::Write>(mut w: W, samples: &[Sample]) -> std::io::Result<()> {
-    write_csv_header(&mut w)?;
-    for s in samples {
-        write_csv_row(&mut w, s)?;
-    }
-    w.flush()
-}
-
-/// The header line of [`write_csv`].
-pub fn write_csv_header<W: std::io::Write>(w: &mut W) -> std::io::Result<()> {
-    writeln!(
-        w,
-        "t_s,z_m,zdot_m_s,w_m,wdot_m_s,current_a,voltage_v,gap_m,force_n"
-    )
-}
-
-/// One row of [`write_csv`].
-pub fn write_csv_row<W: std::io::Write>(w: &mut W, s: &Sample) -> std::io::Result<()> {
-    writeln!(
-        w,
-        "{},{},{},{},{},{},{},{},{}",
-        s.t_s, s.z_m, s.zdot_m_s, s.w_m, s.wdot_m_s, s.current_a, s.voltage_v, s.gap_m, s.force_n
-    )
-}
-
 /// The summary of a recorded trajectory (one sample per tick), as `simulate` prints it.
 pub fn summarize(samples: &[Sample], engine: Engine, s: &Scenario, events: Vec<Event>) -> Summary {
     let mut metrics = Metrics::new(s.magnet.target_gap_m, samples.len() as u64);

@@ -180,7 +180,7 @@ fn a_model_kind_added_in_a_test_runs_in_every_runner_with_identical_bytes() {
     let dir = harness::TempDir::new("toykind");
 
     // 1. The tick engine.
-    let mut eng = emslev_cosim::runner::engine(&s, 0).unwrap();
+    let mut eng = emslev_cosim::models::engine(&s, 0).unwrap();
     let topics: Vec<String> = eng
         .graph()
         .channels

@@ -21,7 +21,7 @@ fn scenario(o: &[&str]) -> Scenario {
 
 /// Every channel of every tick of the tick engine: (topic → messages).
 fn run_engine(s: &Scenario) -> BTreeMap<String, Vec<emslev_cosim::msg::AnyMsg>> {
-    let mut eng = emslev_cosim::runner::engine(s, 0).unwrap();
+    let mut eng = emslev_cosim::models::engine(s, 0).unwrap();
     let topics: Vec<String> = eng
         .graph()
         .channels

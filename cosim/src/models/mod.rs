@@ -10,9 +10,11 @@ pub mod thesis;
 
 use crate::block::Block;
 use crate::graph::{BlockSpec, Graph, GraphError};
+use crate::lockstep::{NodeError, NodeOptions, NodeReport};
 use crate::msg::{AnyMsg, DeflectionMsg};
 use crate::runner::{Clock, Engine, TickEngine};
 use crate::scenario::Scenario;
+use crate::transport::Transport;
 
 /// A model kind's part in the co-simulation.
 pub trait Kind: Sync {
@@ -108,6 +110,43 @@ pub fn block(spec: &BlockSpec, s: &Scenario) -> Option<Box<dyn Block>> {
     of(s).ok()?.block(spec, s)
 }
 
+/// The tick engine of a scenario, its blocks from its model kind ([`Kind::engine`]:
+/// statically dispatched for a built-in kind); `extra_actuator_delay_ticks` is added to the
+/// plant's voltage link.
+pub fn engine(
+    s: &Scenario,
+    extra_actuator_delay_ticks: u64,
+) -> Result<Box<dyn Engine>, GraphError> {
+    let mut g = Graph::of(s)?;
+    if let Some(p) = g.port_mut("plant", crate::msg::names::VOLTAGE) {
+        p.link.delay_ticks += extra_actuator_delay_ticks;
+    }
+    of(s)?.engine(g, s)
+}
+
+/// The standard blocks of a graph, in its block order.
+pub fn standard_blocks(g: &Graph, s: &Scenario) -> Result<Vec<Box<dyn Block>>, GraphError> {
+    blocks_of(g, |spec| block(spec, s))
+}
+
+/// Runs instances `members` of a graph (one process), blocks of a standard type (plant,
+/// track, controller), over a transport for the whole scenario: what each node binary does.
+pub fn run_standard<T: Transport>(
+    t: &T,
+    s: &Scenario,
+    g: &Graph,
+    members: &[usize],
+    o: &NodeOptions,
+) -> Result<NodeReport, NodeError> {
+    let mut blocks = Vec::new();
+    for &b in members {
+        let spec = &g.blocks[b];
+        let block = block(spec, s).ok_or_else(|| GraphError::UnknownBlock(spec.kind.clone()))?;
+        blocks.push((b, block));
+    }
+    crate::runner::run_group(t, g, blocks, Clock::of(s), o)
+}
+
 /// Whether `topic` carries the watched magnet's state of some kind.
 pub fn watching_state(topic: &str) -> bool {
     kinds().iter().any(|k| k.watch().state == topic)
@@ -118,40 +157,54 @@ pub fn watching_rail(topic: &str) -> Option<&'static dyn Kind> {
     kinds().into_iter().find(|k| k.watch().rail == Some(topic))
 }
 
+/// A scenario file (or the defaults) with `--set` overrides, parsed and checked — its values,
+/// and that its graph runs (the model kind, `[processes]` groups, `[[latency.link]]` naming
 /// real links): how every front door and node loads a scenario.
 pub fn load_scenario(
     path: Option<&std::path::Path>,
     overrides: &[String],
 ) -> Result<Scenario, crate::ConfigError> {
+    Ok(load(path, overrides)?.0)
+}
+
+/// A scenario loaded as [`load_scenario`] does, with the graph its check built (a node parses
+/// its scenario once and builds its graph once).
+pub fn load(
+    path: Option<&std::path::Path>,
+    overrides: &[String],
+) -> Result<(Scenario, Graph), crate::ConfigError> {
     let s = Scenario::load(path, overrides)?;
-    validate(&s)?;
-    Ok(s)
+    let g = checked_graph(&s)?;
+    Ok((s, g))
 }
 
 /// Checks that a (valid) scenario's graph runs, as a scenario error naming the key.
 pub fn validate(s: &Scenario) -> Result<(), crate::ConfigError> {
-    Graph::of(s)
-        .map(|_| ())
-        .map_err(|e| crate::ConfigError::Schema {
-            key: match e {
-                GraphError::BadProcess(_) => "processes.groups",
-                GraphError::NoKind(_) => "model.kind",
-                _ => "latency.link",
-            }
-            .into(),
-            reason: match &e {
-                GraphError::NoKind(name) => format!(
-                    "unknown value `{name}`, expected one of {}",
-                    kinds()
-                        .iter()
-                        .flat_map(|k| k.names())
-                        .map(|n| format!("`{n}`"))
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                ),
-                _ => e.to_string(),
-            },
-        })
+    checked_graph(s).map(|_| ())
+}
+
+/// The graph of a (valid) scenario, or why it does not run as a scenario error naming the key.
+pub fn checked_graph(s: &Scenario) -> Result<Graph, crate::ConfigError> {
+    Graph::of(s).map_err(|e| crate::ConfigError::Schema {
+        key: match e {
+            GraphError::BadProcess(_) => "processes.groups",
+            GraphError::NoKind(_) => "model.kind",
+            _ => "latency.link",
+        }
+        .into(),
+        reason: match &e {
+            GraphError::NoKind(name) => format!(
+                "unknown value `{name}`, expected one of {}",
+                kinds()
+                    .iter()
+                    .flat_map(|k| k.names())
+                    .map(|n| format!("`{n}`"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+            _ => e.to_string(),
+        },
+    })
 }
 
 #[cfg(test)]

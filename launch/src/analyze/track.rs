@@ -1,0 +1,206 @@
+//! The guideway: its sections, modes and critical speeds, and the rail irregularity profile.
+
+use super::*;
+
+/// `emslev analyze guideway`.
+pub(super) fn guideway(s: &Scenario, json_mode: bool, speeds: usize) -> Result<()> {
+    use emslev_cosim::guideway::{
+        continuous_modes, critical_speeds, rail_offset_for_inertia, simply_supported_omega,
+    };
+    let gw = &s.guideway;
+    let geom = gw.geometry();
+    let sec = geom.section();
+    let given = gw.bending_stiffness_n_m2.is_some();
+    let (ei, mp) = gw.beam();
+    let l = gw.span_m;
+    let two_pi = 2.0 * std::f64::consts::PI;
+    let n = gw.modes;
+    let ss: Vec<f64> = (1..=n)
+        .map(|i| simply_supported_omega(i, l, ei, mp) / two_pi)
+        .collect();
+    // The layout's beams, or (simply supported) a continuous beam of spans_per_beam ≥ 2 spans
+    // beside it for comparison.
+    let k = match gw.layout {
+        emslev_cosim::scenario::GuidewayLayout::Continuous => gw.spans_per_beam,
+        emslev_cosim::scenario::GuidewayLayout::SimplySupported => gw.spans_per_beam.max(2),
+    };
+    let cont = continuous_modes(k, l, ei, mp, n * k);
+    let f1 = ss[0];
+    let v = critical_speeds(f1, l, speeds);
+    // The thesis's arithmetic, recomputed from its own formulas (§3.1, eqs. 3.1–3.7).
+    let sdof_k = 48.0 * ei / l.powi(3);
+    let sdof_m = mp * 1.0;
+    let sdof_f = (sdof_k / sdof_m).sqrt() / two_pi;
+    let (b, h) = (gw.rail_width_m, gw.rail_height_m);
+    let k_rail = 48.0 * gw.youngs_modulus_pa * (b * h.powi(3) / 12.0) / l.powi(3);
+    let m_rail = b * h * gw.density_kg_m3;
+    let c_beam = 2.0 * 0.005 * (k_rail * m_rail * l).sqrt();
+    let c_tube =
+        0.03 * sec.tube_area_m2 * l * 1.27 * (1.0 - gw.tube_wall_m / gw.tube_inner_radius_m);
+    let c_eq = 2.0 * c_beam + c_tube;
+    let c_eq_thesis = 2.0 * 32.2492 + 0.2250;
+    let xi_eq = c_eq_thesis / (2.0 * (1.2892e8 * 1941.7f64).sqrt());
+    let d_for_035 = rail_offset_for_inertia(&geom, 0.35);
+    let value = json!({
+        "section": if given { Value::Null } else { serde_json::to_value(sec)? },
+        "bending_stiffness_n_m2": ei,
+        "mass_per_m_kg": mp,
+        "span_m": l,
+        "layout": match gw.layout {
+            emslev_cosim::scenario::GuidewayLayout::SimplySupported => "simply-supported",
+            emslev_cosim::scenario::GuidewayLayout::Continuous => "continuous",
+        },
+        "simply_supported_hz": ss,
+        "continuous": {
+            "spans_per_beam": k,
+            "frequencies_hz": cont.iter().map(|m| m.frequency_hz()).collect::<Vec<_>>(),
+            "beta_l": cont.iter().map(|m| m.beta_l()).collect::<Vec<_>>(),
+        },
+        "critical_speeds_m_s": v,
+        "thesis": {
+            "sdof_stiffness_n_m": sdof_k,
+            "sdof_mass_kg": sdof_m,
+            "sdof_frequency_hz": sdof_f,
+            "sdof_over_first_bending": sdof_f / f1,
+            "c_beam_from_eq_3_4": c_beam,
+            "c_beam_printed": 32.2492,
+            "c_tube_from_eq_3_5": c_tube,
+            "c_eq_from_its_parts": c_eq,
+            "damping_ratio_from_eq_3_7_c_eq": xi_eq,
+            "damping_ratio_printed": 0.01,
+            "rail_offset_for_i_eq_0_35_m": d_for_035,
+        },
+    });
+    print(json_mode, &value, || {
+        let mut t = String::new();
+        let list = |f: &[f64]| {
+            f.iter()
+                .map(|x| format!("{x:.3}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        if given {
+            t += &format!(
+                "guideway: EI {ei:.5e} N·m², mass per metre {mp:.2} kg/m (given), span {l} m\n"
+            );
+        } else {
+            t += &format!(
+                "guideway: tube r {} m, wall {} m; two rails {} × {} m at {} m from the axis; E {:.4e} Pa, ρ {} kg/m³\n",
+                geom.inner_radius_m, geom.wall_m, b, h, geom.rail_offset_m, geom.youngs_modulus_pa, geom.density_kg_m3
+            );
+            t += &format!(
+                "  area        tube {:.6} m², rails {:.6} m² → mass per metre {:.2} kg/m\n  inertia     tube {:.5} m⁴, rails {:.5} m⁴ → I {:.5} m⁴, EI {:.5e} N·m²\n  span        {l} m\n",
+                sec.tube_area_m2, sec.rail_area_m2, mp, sec.tube_inertia_m4, sec.rail_inertia_m4, sec.inertia_m4, ei
+            );
+        }
+        t += &format!("simply supported span: f_n = {} Hz\n", list(&ss));
+        t += &format!(
+            "continuous over {k} spans: f = {} Hz (βL = {})\n",
+            list(&cont.iter().map(|m| m.frequency_hz()).collect::<Vec<_>>()),
+            list(&cont.iter().map(|m| m.beta_l()).collect::<Vec<_>>())
+        );
+        t += "critical speeds of a moving load, 2·f₁·L/i:";
+        for (i, v) in v.iter().enumerate() {
+            t += &format!("  i={} {:.1} m/s ({:.0} km/h)", i + 1, v, v * 3.6);
+        }
+        t += "\nthe thesis's arithmetic (§3.1), recomputed from its formulas:\n";
+        t += &format!(
+            "  SDOF beam: k_eq = 48EI/L³ = {sdof_k:.5e} N/m with M_eq = m' × 1 m = {sdof_m:.1} kg (eq. 3.1, l = 1 m, not a modal mass) → {sdof_f:.2} Hz, {:.2} × the span's first bending frequency {f1:.2} Hz\n",
+            sdof_f / f1
+        );
+        t += &format!(
+            "  c_beam (eq. 3.4) = 2·0.005·√(k_rail·M_rail·L) = {c_beam:.4} N·s/m; the thesis prints 32.2492\n  c_tube (eq. 3.5) = {c_tube:.4} N·s/m (printed 0.2250); c_eq = 2 c_beam + c_tube = {c_eq:.4} N·s/m\n"
+        );
+        t += &format!(
+            "  ξ_eq: its own c_eq = 64.7234 N·s/m gives c_eq/(2√(k_eq M_eq)) = {xi_eq:.3e}; the thesis takes 0.01 (eq. 3.7 adds two damping ratios instead)\n"
+        );
+        t += &format!(
+            "  I_eq: the rails' offset d is not stated; I_eq = 0.35 m⁴ (eq. 3.2) needs d = {} m, k_eq = 1.2892e8 N/m (eq. 3.3) needs 0.866 m (the default)\n",
+            d_for_035.map_or("-".into(), |d| format!("{d:.4}"))
+        );
+        t
+    })
+}
+
+/// Most samples `analyze irregularity` takes.
+pub(super) const MAX_PROFILE_SAMPLES: f64 = 1e8;
+
+/// `emslev analyze irregularity`.
+pub(super) fn irregularity(
+    s: &Scenario,
+    json_mode: bool,
+    length_m: f64,
+    step_m: f64,
+    csv: Option<OutFile>,
+) -> Result<()> {
+    use emslev_cosim::irregularity::psd_variance;
+    use emslev_cosim::scenario::IrregularityKind;
+    if !(length_m.is_finite() && length_m > 0.0 && step_m.is_finite() && step_m > 0.0) {
+        return Err(usage(format!(
+            "--length-m {length_m}, --step-m {step_m}: both must be positive"
+        )));
+    }
+    let n = (length_m / step_m).floor();
+    if n > MAX_PROFILE_SAMPLES {
+        return Err(usage(format!(
+            "--length-m / --step-m = {n:.3e} samples; at most 1e8"
+        )));
+    }
+    let n = n as usize;
+    let ir = &s.irregularity;
+    let p = ir.profile(s.guideway.span_m);
+    let mut out = match create_out(csv.as_ref(), "--csv")? {
+        Some(w) => Some(Table::new(w, &["x_m", "p_m"])?),
+        None => None,
+    };
+    let (mut sum2, mut peak) = (0.0f64, 0.0f64);
+    for i in 0..=n {
+        let x = i as f64 * step_m;
+        let v = p.at(x);
+        sum2 += v * v;
+        peak = peak.max(v.abs());
+        if let Some(t) = out.as_mut() {
+            t.row([x, v])?;
+        }
+    }
+    if let Some(t) = out {
+        t.into_inner()?.finish().map_err(file_err)?;
+    }
+    let sampled_rms = (sum2 / (n + 1) as f64).sqrt();
+    let two_pi = 2.0 * std::f64::consts::PI;
+    let band = (two_pi / ir.max_wavelength_m, two_pi / ir.min_wavelength_m);
+    let psd_rms = (ir.kind == IrregularityKind::Random)
+        .then(|| psd_variance(ir.a_v(), band.0, band.1).sqrt());
+    let kind = match ir.kind {
+        IrregularityKind::None => "none",
+        IrregularityKind::Sine => "sine",
+        IrregularityKind::JointStep => "joint-step",
+        IrregularityKind::Random => "random",
+    };
+    let v = json!({
+        "kind": kind,
+        "rms_m": p.variance().sqrt(),
+        "psd_rms_m": psd_rms,
+        "sampled_rms_m": sampled_rms,
+        "peak_m": peak,
+        "a_v_m_rad": (ir.kind == IrregularityKind::Random).then(|| ir.a_v()),
+        "band_rad_m": (ir.kind == IrregularityKind::Random).then_some([band.0, band.1]),
+        "samples": n + 1,
+    });
+    print(json_mode, &v, || {
+        let mut t = format!("rail irregularity: {kind}\n");
+        if let Some(r) = psd_rms {
+            t += &format!(
+                "  PSD S(Ω) = A_v Ω_c²/((Ω²+Ω_c²)Ω²), A_v {:.4e} m·rad, Ω_c 0.8242 rad/m; band {:.4}–{:.4} rad/m (wavelengths {}–{} m), {} cosines, seed {}\n  rms from the PSD's integral over the band {:.4} mm\n",
+                ir.a_v(), band.0, band.1, ir.min_wavelength_m, ir.max_wavelength_m, ir.components, ir.seed, r * 1e3
+            );
+        }
+        t += &format!(
+            "  rms of the profile {:.4} mm; sampled over {length_m} m every {step_m} m: rms {:.4} mm, peak {:.4} mm\n",
+            p.variance().sqrt() * 1e3,
+            sampled_rms * 1e3,
+            peak * 1e3
+        );
+        t
+    })
+}

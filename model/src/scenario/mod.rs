@@ -1,0 +1,813 @@
+//! The scenario file: one TOML document into typed sections, with `--set section.key=value`
+//! overrides merged into the same document before the one validation every input goes through.
+//!
+//! Keys carry their unit in the name (`mass_kg`, `tick_s`). Unknown keys, wrong types,
+//! non-finite and non-physical values are all [`ConfigError`]s naming the key, the value and
+//! the reason, so a binary can print one line and exit with status 2.
+
+use crate::params::Params;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+mod deployment;
+mod guideway;
+mod sections;
+
+pub use deployment::*;
+pub use guideway::*;
+pub use sections::*;
+
+/// Why a scenario or an override was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read, or is not a file to read (a device, a FIFO, too large).
+    #[error("cannot read {0}")]
+    Read(#[from] emslev_sys::FileError),
+    /// The text is not TOML.
+    #[error("scenario {origin} is not valid TOML: {message}")]
+    Syntax {
+        /// File name or `--set`.
+        origin: String,
+        /// The parser's message.
+        message: String,
+    },
+    /// An override is not of the form `section.key=value`.
+    #[error("override `{text}`: {reason}")]
+    Override {
+        /// The override as given.
+        text: String,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// A key is unknown or its value has the wrong type.
+    #[error("{key}: {reason}")]
+    Schema {
+        /// Dotted key path (`controller.kp`).
+        key: String,
+        /// Serde's reason (unknown field, invalid type, …).
+        reason: String,
+    },
+    /// A value has the right type but is not physical.
+    #[error("{key} = {value}: {reason}")]
+    Invalid {
+        /// Dotted key path.
+        key: String,
+        /// The offending value as text.
+        value: String,
+        /// Why it is refused.
+        reason: String,
+    },
+}
+
+/// A whole scenario. `Scenario::default()` is the thesis case of chapter 6 (K_p 20 000,
+/// K_d 28 000, rigid rail, equilibrium start).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scenario {
+    /// `[model]`
+    pub model: ModelSection,
+    /// `[vehicle]`
+    pub vehicle: VehicleSection,
+    /// `[magnet]`
+    pub magnet: MagnetSection,
+    /// `[track]`
+    pub track: TrackSection,
+    /// `[controller]`
+    pub controller: ControllerSection,
+    /// `[initial]`
+    pub initial: InitialSection,
+    /// `[sim]`
+    pub sim: SimSection,
+    /// `[latency]`
+    pub latency: LatencySection,
+    /// `[guideway]`
+    pub guideway: GuidewaySection,
+    /// `[irregularity]`
+    pub irregularity: IrregularitySection,
+    /// `[processes]`
+    pub processes: ProcessesSection,
+    /// `[placement]`
+    #[serde(skip_serializing_if = "PlacementSection::is_default")]
+    pub placement: PlacementSection,
+}
+
+/// Sections an override may name; anything else is refused before deserialising.
+const SECTIONS: &[&str] = &[
+    "model",
+    "vehicle",
+    "magnet",
+    "track",
+    "controller",
+    "initial",
+    "sim",
+    "latency",
+    "guideway",
+    "irregularity",
+    "processes",
+    "placement",
+];
+
+impl Scenario {
+    /// Reads a scenario file (or the defaults when `path` is `None`) and applies overrides.
+    pub fn load(path: Option<&Path>, overrides: &[String]) -> Result<Self, ConfigError> {
+        let (text, origin) = match path {
+            Some(p) => (
+                emslev_sys::read::read_text(p, emslev_sys::Kind::SCENARIO)?,
+                p.display().to_string(),
+            ),
+            None => (String::new(), "(defaults)".to_string()),
+        };
+        Self::from_toml_str(&text, &origin, overrides)
+    }
+
+    /// Parses TOML text, merges overrides, deserialises and validates.
+    pub fn from_toml_str(
+        text: &str,
+        origin: &str,
+        overrides: &[String],
+    ) -> Result<Self, ConfigError> {
+        let mut table: toml::Table =
+            text.parse()
+                .map_err(|e: toml::de::Error| ConfigError::Syntax {
+                    origin: match e.span() {
+                        Some(r) => {
+                            let (line, col) = line_col(text, r.start);
+                            format!("{origin}:{line}:{col}")
+                        }
+                        None => origin.to_string(),
+                    },
+                    message: one_line(e.message()),
+                })?;
+        for o in overrides {
+            apply_override(&mut table, o)?;
+        }
+        let scenario: Scenario = serde_path_to_error::deserialize(toml::Value::Table(table))
+            .map_err(|e| {
+                let key = e.path().to_string();
+                ConfigError::Schema {
+                    key: if key == "." {
+                        "(top level)".into()
+                    } else {
+                        key
+                    },
+                    reason: plain_words(e.inner().message()),
+                }
+            })?;
+        scenario.validate()?;
+        Ok(scenario)
+    }
+
+    /// The scenario as TOML text (for logs' metadata and `--print-scenario`).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_else(|e| format!("# cannot serialise scenario: {e}\n"))
+    }
+
+    /// Checks every value for finiteness and physical sense.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let positive = [
+            ("vehicle.mass_kg", self.vehicle.mass_kg),
+            ("magnet.turns", self.magnet.turns),
+            ("magnet.pole_area_m2", self.magnet.pole_area_m2),
+            ("magnet.resistance_ohm", self.magnet.resistance_ohm),
+            ("magnet.target_gap_m", self.magnet.target_gap_m),
+            ("track.mass_kg", self.track.mass_kg),
+            ("track.stiffness_n_per_m", self.track.stiffness_n_per_m),
+            ("sim.tick_s", self.sim.tick_s),
+            ("sim.duration_s", self.sim.duration_s),
+            ("sim.gravity_m_s2", self.sim.gravity_m_s2),
+            ("sim.rtol", self.sim.rtol),
+        ];
+        for (key, v) in positive {
+            finite(key, v)?;
+            if v <= 0.0 {
+                return Err(invalid(key, v, "must be greater than zero"));
+            }
+        }
+        let any_finite = [
+            ("track.damping_ratio", self.track.damping_ratio),
+            ("controller.kp", self.controller.kp),
+            ("controller.kd", self.controller.kd),
+            ("controller.ki", self.controller.ki),
+        ];
+        for (key, v) in any_finite {
+            finite(key, v)?;
+        }
+        if self.track.damping_ratio < 0.0 {
+            return Err(invalid(
+                "track.damping_ratio",
+                self.track.damping_ratio,
+                "must not be negative",
+            ));
+        }
+        if self.controller.period_ticks == 0
+            || self.controller.period_ticks > MAX_CONTROLLER_PERIOD_TICKS
+        {
+            return Err(invalid(
+                "controller.period_ticks",
+                self.controller.period_ticks as f64,
+                &format!("must be 1 to {MAX_CONTROLLER_PERIOD_TICKS} ticks"),
+            ));
+        }
+        if let Some(v) = self.controller.voltage_limit_v {
+            finite("controller.voltage_limit_v", v)?;
+            if v <= 0.0 {
+                return Err(invalid(
+                    "controller.voltage_limit_v",
+                    v,
+                    "must be greater than zero",
+                ));
+            }
+            let u0 = self.params().eq_voltage_v();
+            if v <= u0 {
+                return Err(invalid(
+                    "controller.voltage_limit_v",
+                    v,
+                    &format!("must exceed the equilibrium voltage u0 = {u0:.4} V, or the vehicle cannot be held"),
+                ));
+            }
+        }
+        if let Some(v) = self.initial.gap_m {
+            finite("initial.gap_m", v)?;
+            if v <= 0.0 {
+                return Err(invalid(
+                    "initial.gap_m",
+                    v,
+                    "must be greater than zero (gap 0 is rail contact)",
+                ));
+            }
+        }
+        for (key, v) in [
+            ("initial.gap_rate_m_s", self.initial.gap_rate_m_s),
+            ("initial.current_a", self.initial.current_a),
+            ("initial.deflection_m", self.initial.deflection_m),
+            (
+                "initial.deflection_rate_m_s",
+                self.initial.deflection_rate_m_s,
+            ),
+        ] {
+            if let Some(v) = v {
+                finite(key, v)?;
+            }
+        }
+        if self.sim.substeps == 0 {
+            return Err(invalid("sim.substeps", 0.0, "must be at least 1"));
+        }
+        if self.sim.tick_s > self.sim.duration_s {
+            return Err(invalid(
+                "sim.tick_s",
+                self.sim.tick_s,
+                "must not exceed sim.duration_s",
+            ));
+        }
+        if self.sim.tick_s < 1e-9 {
+            return Err(invalid(
+                "sim.tick_s",
+                self.sim.tick_s,
+                "must be at least 1 ns (time is kept in integer nanoseconds)",
+            ));
+        }
+        let tick_ns = self.sim.tick_s * 1e9;
+        if (tick_ns - tick_ns.round()).abs() > 1e-6 * tick_ns.max(1.0) {
+            return Err(invalid(
+                "sim.tick_s",
+                self.sim.tick_s,
+                "must be a whole number of nanoseconds",
+            ));
+        }
+        if self.sim.duration_s / self.sim.tick_s > 1e10 {
+            return Err(invalid(
+                "sim.duration_s",
+                self.sim.duration_s,
+                &format!(
+                    "is {:.3e} ticks of sim.tick_s = {}; at most 1e10 ticks",
+                    self.sim.duration_s / self.sim.tick_s,
+                    self.sim.tick_s
+                ),
+            ));
+        }
+        if self.sim.rtol >= 1e-2 {
+            return Err(invalid("sim.rtol", self.sim.rtol, "must be below 1e-2"));
+        }
+        if self.sim.rtol < MIN_RTOL {
+            return Err(invalid(
+                "sim.rtol",
+                self.sim.rtol,
+                &format!("is below what f64 arithmetic resolves (ε = 2.2e-16; the adaptive step would shrink without end); use at least {MIN_RTOL:e}"),
+            ));
+        }
+        if self.sim.substeps > MAX_SUBSTEPS {
+            return Err(invalid(
+                "sim.substeps",
+                f64::from(self.sim.substeps),
+                &format!("must be at most {MAX_SUBSTEPS} (RK4 steps per tick)"),
+            ));
+        }
+        if self.sim.duration_s * 1e9 >= MAX_TIME_NS {
+            return Err(invalid(
+                "sim.duration_s",
+                self.sim.duration_s,
+                "is past 2^63 ns (292 years) of simulated time: times are kept in u64 nanoseconds",
+            ));
+        }
+        if let Some(v) = self.sim.gap_limit_m {
+            finite("sim.gap_limit_m", v)?;
+            if v <= self.magnet.target_gap_m {
+                return Err(invalid(
+                    "sim.gap_limit_m",
+                    v,
+                    "must exceed magnet.target_gap_m",
+                ));
+            }
+        }
+        if let Some(g) = self.initial.gap_m {
+            if g >= self.gap_limit_m() {
+                return Err(invalid("initial.gap_m", g, "must be below sim.gap_limit_m"));
+            }
+        }
+        self.guideway.validate()?;
+        self.irregularity.validate()?;
+        self.vehicle.validate()?;
+        self.placement.validate()?;
+        if self.model.kind == ModelKind::Guideway {
+            self.validate_guideway_run()?;
+        }
+        self.validate_latency()
+    }
+
+    fn validate_latency(&self) -> Result<(), ConfigError> {
+        let l = &self.latency;
+        let h = self.sim.tick_s;
+        for (name, ticks, secs, jitter, drop) in [
+            (
+                "sensor",
+                l.sensor_ticks,
+                l.sensor_s,
+                l.sensor_jitter_ticks,
+                l.sensor_drop,
+            ),
+            (
+                "actuator",
+                l.actuator_ticks,
+                l.actuator_s,
+                l.actuator_jitter_ticks,
+                l.actuator_drop,
+            ),
+            (
+                "force",
+                l.force_ticks,
+                l.force_s,
+                l.force_jitter_ticks,
+                l.force_drop,
+            ),
+            (
+                "deflection",
+                l.deflection_ticks,
+                l.deflection_s,
+                l.deflection_jitter_ticks,
+                l.deflection_drop,
+            ),
+        ] {
+            check_link(
+                &format!("latency.{name}_ticks"),
+                &format!("latency.{name}_s"),
+                &format!("latency.{name}_drop"),
+                ticks,
+                secs,
+                jitter,
+                drop,
+                h,
+            )?;
+        }
+        for (i, e) in l.links.iter().enumerate() {
+            let key = |k: &str| format!("latency.link[{i}].{k}");
+            if e.to.is_empty() || e.topic.is_empty() {
+                return Err(ConfigError::Invalid {
+                    key: key("to"),
+                    value: format!("{:?} {:?}", e.to, e.topic),
+                    reason: "every [[latency.link]] needs `to` (a block) and `topic`".into(),
+                });
+            }
+            check_link(
+                &key("delay_ticks"),
+                &key("delay_s"),
+                &key("drop"),
+                e.delay_ticks,
+                e.delay_s,
+                e.jitter_ticks,
+                e.drop,
+                h,
+            )?;
+            finite(&key("noise_m"), e.noise_m)?;
+            if e.noise_m < 0.0 {
+                return Err(invalid(&key("noise_m"), e.noise_m, "must not be negative"));
+            }
+        }
+        finite("latency.sensor_noise_m", l.sensor_noise_m)?;
+        if l.sensor_noise_m < 0.0 {
+            return Err(invalid(
+                "latency.sensor_noise_m",
+                l.sensor_noise_m,
+                "must not be negative",
+            ));
+        }
+        Ok(())
+    }
+
+    /// What a guideway run needs beyond each section's own checks.
+    fn validate_guideway_run(&self) -> Result<(), ConfigError> {
+        let g = &self.guideway;
+        if g.spans == 0 || g.spans > MAX_SPANS {
+            return Err(ConfigError::Invalid {
+                key: "guideway.spans".into(),
+                value: g.spans.to_string(),
+                reason: format!("must be 1 to {MAX_SPANS}"),
+            });
+        }
+        if !g.spans.is_multiple_of(g.spans_per_beam()) {
+            return Err(ConfigError::Invalid {
+                key: "guideway.spans".into(),
+                value: g.spans.to_string(),
+                reason: format!(
+                    "must be a multiple of guideway.spans_per_beam = {} (continuous beams of equal length)",
+                    g.spans_per_beam()
+                ),
+            });
+        }
+        if g.mode_mass_kg.is_some() != g.mode_stiffness_n_m.is_some() {
+            return Err(ConfigError::Invalid {
+                key: "guideway.mode_mass_kg".into(),
+                value: format!("{:?}", g.mode_mass_kg),
+                reason: "give guideway.mode_mass_kg and guideway.mode_stiffness_n_m together"
+                    .into(),
+            });
+        }
+        if let Some(w) = g.watch_span {
+            if w == 0 || w > g.spans {
+                return Err(ConfigError::Invalid {
+                    key: "guideway.watch_span".into(),
+                    value: w.to_string(),
+                    reason: format!("must be 1 to guideway.spans = {}", g.spans),
+                });
+            }
+        }
+        let offsets = &self.vehicle.magnets_m;
+        let loads =
+            crate::body::static_shares(offsets, self.vehicle.mass_kg * self.sim.gravity_m_s2);
+        if let Some(j) = loads.iter().position(|&f| f <= 0.0) {
+            return Err(ConfigError::Invalid {
+                key: "vehicle.magnets_m".into(),
+                value: format!("{:?}", self.vehicle.magnets_m),
+                reason: format!(
+                    "magnet {} at {} m would have to push (its share of the weight is {:.1} N): place the magnets around the centre of mass",
+                    j + 1,
+                    offsets[j],
+                    loads[j]
+                ),
+            });
+        }
+        let length = g.span_m * g.spans as f64;
+        let vs = &self.vehicle;
+        let entry = crate::body::entry_m(vs.entry_m, vs.speed_m_s, offsets, g.span_m);
+        if crate::body::leaves_at_s(offsets, entry, vs.speed_m_s, length).is_some_and(|t| t <= 0.0)
+        {
+            return Err(ConfigError::Invalid {
+                key: "vehicle.entry_m".into(),
+                value: format!("{entry}"),
+                reason: format!("the vehicle starts past the end of the {length} m track"),
+            });
+        }
+        if self.controller.feedback != Feedback::Gap {
+            return Err(ConfigError::Invalid {
+                key: "controller.feedback".into(),
+                value: "vehicle".into(),
+                reason: "the guideway model's controllers measure their magnet's gap (feedback = \"gap\")".into(),
+            });
+        }
+        Ok(())
+    }
+
+    /// The physical parameters.
+    pub fn params(&self) -> Params {
+        Params {
+            mass_kg: self.vehicle.mass_kg,
+            gravity_m_s2: self.sim.gravity_m_s2,
+            resistance_ohm: self.magnet.resistance_ohm,
+            turns: self.magnet.turns,
+            pole_area_m2: self.magnet.pole_area_m2,
+            target_gap_m: self.magnet.target_gap_m,
+            beam_mass_kg: self.track.mass_kg,
+            beam_stiffness_n_per_m: self.track.stiffness_n_per_m,
+            beam_damping_ratio: self.track.damping_ratio,
+        }
+    }
+
+    /// The gap beyond which the vehicle has fallen away  [m].
+    pub fn gap_limit_m(&self) -> f64 {
+        self.sim
+            .gap_limit_m
+            .unwrap_or(4.0 * self.magnet.target_gap_m)
+    }
+
+    /// Tick in integer nanoseconds.
+    pub fn tick_ns(&self) -> u64 {
+        (self.sim.tick_s * 1e9).round() as u64
+    }
+
+    /// Number of ticks in the run, ⌈duration / tick⌉; a vehicle at speed on the guideway ends
+    /// its run earlier once its last magnet has left the track.
+    pub fn ticks(&self) -> u64 {
+        let mut d = self.sim.duration_s;
+        if self.model.kind == ModelKind::Guideway {
+            let length = self.guideway.span_m * self.guideway.spans as f64;
+            let v = &self.vehicle;
+            let entry =
+                crate::body::entry_m(v.entry_m, v.speed_m_s, &v.magnets_m, self.guideway.span_m);
+            if let Some(t) = crate::body::leaves_at_s(&v.magnets_m, entry, v.speed_m_s, length) {
+                d = d.min(t.max(self.sim.tick_s));
+            }
+        }
+        let n = d / self.sim.tick_s;
+        let r = n.round();
+        if (n - r).abs() < 1e-9 * n.max(1.0) {
+            r as u64
+        } else {
+            n.ceil() as u64
+        }
+    }
+}
+
+/// Checks one link's delay (ticks or whole-tick seconds, not both), jitter and drop
+/// probability; returns the delay in ticks.
+#[allow(clippy::too_many_arguments)]
+fn check_link(
+    ticks_key: &str,
+    secs_key: &str,
+    drop_key: &str,
+    ticks: Option<u64>,
+    secs: Option<f64>,
+    jitter: u64,
+    drop: f64,
+    h: f64,
+) -> Result<u64, ConfigError> {
+    if let (Some(_), Some(s)) = (ticks, secs) {
+        return Err(invalid(
+            secs_key,
+            s,
+            &format!("give {ticks_key} or {secs_key}, not both"),
+        ));
+    }
+    let mut d = ticks.unwrap_or(0);
+    if let Some(s) = secs {
+        finite(secs_key, s)?;
+        if s < 0.0 {
+            return Err(invalid(secs_key, s, "must not be negative"));
+        }
+        let n = s / h;
+        if n > MAX_LATENCY_TICKS as f64 {
+            return Err(invalid(
+                secs_key,
+                s,
+                &format!(
+                    "is {n:.3e} ticks; delay + jitter must not exceed {MAX_LATENCY_TICKS} ticks"
+                ),
+            ));
+        }
+        if (n - n.round()).abs() > 1e-6 * n.max(1.0) {
+            return Err(invalid(
+                secs_key,
+                s,
+                &format!("is not a whole number of ticks (sim.tick_s = {h} s gives {n:.4} ticks)"),
+            ));
+        }
+        d = n.round() as u64;
+    }
+    finite(drop_key, drop)?;
+    if !(0.0..1.0).contains(&drop) {
+        return Err(invalid(drop_key, drop, "must be a probability in [0, 1)"));
+    }
+    if d.saturating_add(jitter) > MAX_LATENCY_TICKS {
+        return Err(invalid(
+            ticks_key,
+            d as f64,
+            &format!("delay + jitter must not exceed {MAX_LATENCY_TICKS} ticks"),
+        ));
+    }
+    Ok(d)
+}
+
+fn finite(key: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(invalid(key, v, "must be a finite number"))
+    }
+}
+
+fn invalid(key: &str, v: f64, reason: &str) -> ConfigError {
+    ConfigError::Invalid {
+        key: key.to_string(),
+        value: short_number(v),
+        reason: reason.to_string(),
+    }
+}
+
+/// Applies one `section.key=value` override to the TOML tree. The value is parsed as a TOML
+/// value (`12000`, `1.5e-5`, `true`, `"gap"`); a bare word that is not TOML is taken as a
+/// string, so `--set model.kind=coupled` works without quotes.
+fn apply_override(table: &mut toml::Table, text: &str) -> Result<(), ConfigError> {
+    let bad = |reason: &str| ConfigError::Override {
+        text: cut(text, 120),
+        reason: reason.to_string(),
+    };
+    let (path, raw) = text
+        .split_once('=')
+        .ok_or_else(|| bad("expected section.key=value"))?;
+    let path = path.trim();
+    let (section, key) = path
+        .split_once('.')
+        .ok_or_else(|| bad("expected section.key=value"))?;
+    if key.is_empty() || key.contains('.') {
+        return Err(bad("expected exactly one section and one key"));
+    }
+    if !SECTIONS.contains(&section) {
+        return Err(ConfigError::Schema {
+            key: path.to_string(),
+            reason: format!(
+                "unknown section `{section}`, expected one of {}",
+                SECTIONS.join(", ")
+            ),
+        });
+    }
+    let raw = raw.trim();
+    let value = match format!("v = {raw}").parse::<toml::Table>() {
+        Ok(mut t) => t.remove("v").ok_or_else(|| bad("empty value"))?,
+        Err(_) if !raw.is_empty() => toml::Value::String(raw.to_string()),
+        Err(_) => return Err(bad("empty value")),
+    };
+    let entry = table
+        .entry(section.to_string())
+        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+    let sec = entry.as_table_mut().ok_or_else(|| ConfigError::Schema {
+        key: section.to_string(),
+        reason: "is not a table".into(),
+    })?;
+    sec.insert(key.to_string(), value);
+    Ok(())
+}
+
+/// Smallest `sim.rtol`: a few hundred ε of f64; below it the adaptive integrator's error
+/// estimate is rounding noise and its step shrinks without end.
+pub const MIN_RTOL: f64 = 1e-13;
+
+/// Largest `sim.substeps` (RK4 steps per tick).
+pub const MAX_SUBSTEPS: u32 = 1_000_000;
+
+/// Simulated times are u64 nanoseconds; runs stay below 2^63 ns.
+const MAX_TIME_NS: f64 = 9.2e18;
+
+/// 1-based line and column of byte `at` in `text`.
+fn line_col(text: &str, at: usize) -> (usize, usize) {
+    let before = &text[..at.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, col)
+}
+
+/// A parser message on one line, cut to a sensible length.
+fn one_line(m: &str) -> String {
+    let s = m.split_whitespace().collect::<Vec<_>>().join(" ");
+    cut(&s, 200)
+}
+
+/// `s` cut to `n` characters (with … when cut).
+pub fn cut(s: &str, n: usize) -> String {
+    if s.chars().count() <= n {
+        s.to_string()
+    } else {
+        format!("{}…", s.chars().take(n).collect::<String>())
+    }
+}
+
+/// A serde message in the words of a scenario file: "unknown variant" is an unknown value, and
+/// so on; one line, cut to a sensible length.
+fn plain_words(m: &str) -> String {
+    let s = one_line(m)
+        .replace("unknown variant", "unknown value")
+        .replace("unit variant", "a name")
+        .replace("expected variant", "expected a name")
+        .replace("newtype variant", "a value")
+        .replace("invalid type: ", "wrong type: ")
+        .replace("expected f64", "expected a number")
+        .replace("expected u64", "expected a whole number ≥ 0")
+        .replace("expected u32", "expected a whole number ≥ 0")
+        .replace("expected usize", "expected a whole number ≥ 0")
+        .replace("expected a boolean", "expected true or false");
+    cut(&s, 240)
+}
+
+/// A number as a user would write it: plain in 1e-4 ≤ |v| < 1e9 (and 0), else with an exponent.
+pub fn short_number(v: f64) -> String {
+    if v == 0.0 || (1e-4..1e9).contains(&v.abs()) || !v.is_finite() {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn load(text: &str, overrides: &[&str]) -> Result<Scenario, ConfigError> {
+        let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+        Scenario::from_toml_str(text, "test.toml", &o)
+    }
+
+    #[test]
+    fn empty_file_is_the_thesis_defaults() {
+        assert_eq!(load("", &[]).unwrap(), Scenario::default());
+    }
+
+    #[test]
+    fn overrides_go_through_the_same_types() {
+        let s = load(
+            "[controller]\nkp = 1.0\n",
+            &[
+                "vehicle.mass_kg=12000",
+                "controller.kd=30000",
+                "model.kind=coupled",
+            ],
+        )
+        .unwrap();
+        assert_eq!(s.vehicle.mass_kg, 12000.0);
+        assert_eq!(s.controller.kd, 30000.0);
+        assert_eq!(s.controller.kp, 1.0);
+        assert_eq!(s.model.kind, ModelKind::Coupled);
+    }
+
+    #[test]
+    fn unknown_key_is_named() {
+        let e = load("[vehicle]\nmas_kg = 3\n", &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("vehicle.mas_kg") && e.contains("unknown field"),
+            "{e}"
+        );
+        let e = load("", &["vehicle.mas_kg=3"]).unwrap_err().to_string();
+        assert!(e.contains("vehicle.mas_kg"), "{e}");
+        let e = load("", &["vehicl.mass_kg=3"]).unwrap_err().to_string();
+        assert!(e.contains("unknown section"), "{e}");
+    }
+
+    #[test]
+    fn wrong_type_is_named() {
+        let e = load("", &["controller.kp=fast"]).unwrap_err().to_string();
+        assert!(e.starts_with("controller.kp"), "{e}");
+        // A kind this crate does not know is any other registered model kind's: emslev-cosim's
+        // registry refuses it by key when none runs it (`models::validate`, tested there).
+        let s = load("", &["model.kind=flying"]).unwrap();
+        assert_eq!(s.model.kind.name(), "flying");
+        assert!(!s.model.kind.is_thesis());
+        let e = load("", &["model.kind=3"]).unwrap_err().to_string();
+        assert!(e.contains("model.kind"), "{e}");
+    }
+
+    #[test]
+    fn non_physical_values_are_refused_with_key_value_reason() {
+        for (o, key) in [
+            ("vehicle.mass_kg=0", "vehicle.mass_kg = 0"),
+            ("vehicle.mass_kg=-5", "vehicle.mass_kg = -5"),
+            ("sim.tick_s=0", "sim.tick_s = 0"),
+            ("initial.gap_m=-0.001", "initial.gap_m = -0.001"),
+            ("controller.kp=nan", "controller.kp = NaN"),
+            ("magnet.resistance_ohm=inf", "magnet.resistance_ohm = inf"),
+            (
+                "controller.voltage_limit_v=100",
+                "controller.voltage_limit_v = 100",
+            ),
+        ] {
+            let e = load("", &[o]).unwrap_err();
+            assert!(matches!(e, ConfigError::Invalid { .. }), "{o}: {e}");
+            assert!(e.to_string().starts_with(key), "{o}: {e}");
+        }
+    }
+
+    #[test]
+    fn scenario_round_trips_through_toml() {
+        let s = load(
+            "",
+            &["controller.voltage_limit_v=400", "initial.gap_m=0.0175"],
+        )
+        .unwrap();
+        let back = load(&s.to_toml(), &[]).unwrap();
+        assert_eq!(s, back);
+    }
+
+    #[test]
+    fn tick_count_is_exact_for_decimal_ticks() {
+        let s = load("", &["sim.tick_s=1e-5", "sim.duration_s=1"]).unwrap();
+        assert_eq!(s.ticks(), 100_000);
+        assert_eq!(s.tick_ns(), 10_000);
+    }
+}

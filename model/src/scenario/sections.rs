@@ -1,0 +1,417 @@
+//! The scenario's physical sections: the model kind, the vehicle, the magnet, the SDOF track,
+//! the controller, the initial state and the simulation settings.
+
+use super::*;
+
+/// Which equations are simulated (MODEL.md, "Coordinates and states").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ModelKind {
+    /// z, ż with the current fixed at its initial value (thesis §4.1).
+    RigidFixedCurrent,
+    /// z, ż, i on a rigid rail (thesis §4.2–7).
+    #[default]
+    Rigid,
+    /// z, ż, w, ẇ, i with the rail as an SDOF beam (thesis §8).
+    Coupled,
+    /// A vehicle at speed with n magnets (heave and pitch) over the modal guideway of
+    /// `[guideway]` with the rail irregularity of `[irregularity]` (docs/GUIDEWAY-MODEL.md).
+    Guideway,
+    /// A model kind another crate registers with the co-simulation (`emslev_cosim::models`),
+    /// by its name: this crate has no equations for it, and the co-simulation refuses a name
+    /// no kind registered.
+    Other(&'static str),
+}
+
+/// The model kinds this crate has equations for, by name.
+pub const BUILT_IN_KINDS: [ModelKind; 4] = [
+    ModelKind::RigidFixedCurrent,
+    ModelKind::Rigid,
+    ModelKind::Coupled,
+    ModelKind::Guideway,
+];
+
+impl ModelKind {
+    /// The name used in scenario files and JSON output.
+    pub fn name(self) -> &'static str {
+        match self {
+            ModelKind::RigidFixedCurrent => "rigid-fixed-current",
+            ModelKind::Rigid => "rigid",
+            ModelKind::Coupled => "coupled",
+            ModelKind::Guideway => "guideway",
+            ModelKind::Other(n) => n,
+        }
+    }
+
+    /// One of the thesis's models (one magnet; the equations of MODEL.md, which the analyses
+    /// and the reference engine integrate).
+    pub fn is_thesis(self) -> bool {
+        matches!(
+            self,
+            ModelKind::RigidFixedCurrent | ModelKind::Rigid | ModelKind::Coupled
+        )
+    }
+
+    /// The kind named `name`: a built-in one, else a registered kind's name (1 to 40 of
+    /// a-z 0-9 -, interned once per distinct name so that the kind stays `Copy`).
+    pub fn from_name(name: &str) -> Result<Self, String> {
+        if let Some(k) = BUILT_IN_KINDS.iter().find(|k| k.name() == name) {
+            return Ok(*k);
+        }
+        let ok = !name.is_empty()
+            && name.len() <= 40
+            && name
+                .chars()
+                .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '-');
+        if !ok {
+            return Err(format!(
+                "unknown value `{}`, expected one of {}",
+                name.chars().take(48).collect::<String>(),
+                BUILT_IN_KINDS
+                    .iter()
+                    .map(|k| format!("`{}`", k.name()))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ));
+        }
+        Ok(ModelKind::Other(intern(name)))
+    }
+}
+
+/// One `&'static str` per distinct registered kind name (a sweep parses its scenario once a
+/// point: the names do not pile up).
+pub(super) fn intern(name: &str) -> &'static str {
+    static NAMES: std::sync::Mutex<Vec<&'static str>> = std::sync::Mutex::new(Vec::new());
+    let mut v = match NAMES.lock() {
+        Ok(v) => v,
+        Err(p) => p.into_inner(),
+    };
+    if let Some(n) = v.iter().find(|n| **n == name) {
+        return n;
+    }
+    let n: &'static str = Box::leak(name.to_string().into_boxed_str());
+    v.push(n);
+    n
+}
+
+impl Serialize for ModelKind {
+    fn serialize<S: serde::Serializer>(&self, ser: S) -> Result<S::Ok, S::Error> {
+        ser.serialize_str(self.name())
+    }
+}
+
+impl<'de> Deserialize<'de> for ModelKind {
+    fn deserialize<D: serde::Deserializer<'de>>(de: D) -> Result<Self, D::Error> {
+        let name = String::deserialize(de)?;
+        ModelKind::from_name(&name).map_err(serde::de::Error::custom)
+    }
+}
+
+/// What the controller measures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Feedback {
+    /// The air gap δ = z − w and its rate (the default; MODEL.md explains why).
+    #[default]
+    Gap,
+    /// The vehicle position z − z* and ż (thesis chapter 8 as written).
+    Vehicle,
+}
+
+/// `[model]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ModelSection {
+    /// Model kind (default `rigid`).
+    pub kind: ModelKind,
+    /// Chapter-7 force switch i_e = max(i, 0) (default false).
+    pub force_switch: bool,
+}
+
+impl Default for ModelSection {
+    fn default() -> Self {
+        Self {
+            kind: ModelKind::Rigid,
+            force_switch: false,
+        }
+    }
+}
+
+/// What travels over the guideway (`model.kind = "guideway"`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum VehicleKind {
+    /// A rigid body in heave and pitch held by its magnets and their controllers (default).
+    #[default]
+    Levitated,
+    /// Constant forces (each magnet's static share of the weight): the bridge-dynamics
+    /// literature's moving load.
+    MovingForce,
+    /// The body on a spring and damper at every magnet station, whose contact point follows
+    /// the rail: the literature's moving sprung mass.
+    SprungMass,
+}
+
+/// Most spans of one guideway (3 000 km of 30 m spans).
+pub const MAX_SPANS: usize = 100_000;
+
+/// Most magnets on one vehicle.
+pub const MAX_MAGNETS: usize = 16;
+
+/// `[vehicle]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VehicleSection {
+    /// Lumped oscillator mass m  [kg] (default 15 300); for `model.kind = "guideway"` the car
+    /// body's mass, carried by all its magnets.
+    pub mass_kg: f64,
+    /// Guideway model: what travels (default `levitated`).
+    pub kind: VehicleKind,
+    /// Guideway model: the magnets' longitudinal positions from the body's centre of mass,
+    /// forward positive  [m] (default `[-7.5, -2.5, 2.5, 7.5]`: four magnets 5 m apart;
+    /// `[0]` is the thesis's one magnet).
+    pub magnets_m: Vec<f64>,
+    /// Guideway model: pitch inertia J about the centre of mass  [kg·m²] (default: the body's
+    /// mass shared out over its magnet stations, J = m Σ a_j² / n).
+    pub pitch_inertia_kg_m2: Option<f64>,
+    /// Guideway model: constant speed v  [m/s] (default 0).
+    pub speed_m_s: f64,
+    /// Guideway model: the centre of mass's position along the track at t = 0  [m] (default:
+    /// the middle of the first span standing still, the front magnet at the track's start
+    /// moving).
+    pub entry_m: Option<f64>,
+    /// Sprung mass: suspension stiffness per station  [N/m] (default 2·10⁶).
+    pub suspension_stiffness_n_m: f64,
+    /// Sprung mass: suspension damping per station  [N·s/m] (default 2·10⁴).
+    pub suspension_damping_n_s_m: f64,
+}
+
+impl Default for VehicleSection {
+    fn default() -> Self {
+        Self {
+            mass_kg: 15_300.0,
+            kind: VehicleKind::default(),
+            magnets_m: vec![-7.5, -2.5, 2.5, 7.5],
+            pitch_inertia_kg_m2: None,
+            speed_m_s: 0.0,
+            entry_m: None,
+            suspension_stiffness_n_m: 2.0e6,
+            suspension_damping_n_s_m: 2.0e4,
+        }
+    }
+}
+
+impl VehicleSection {
+    pub(super) fn validate(&self) -> Result<(), ConfigError> {
+        let n = self.magnets_m.len();
+        if n == 0 || n > MAX_MAGNETS {
+            return Err(ConfigError::Invalid {
+                key: "vehicle.magnets_m".into(),
+                value: format!("{} positions", n),
+                reason: format!("must list 1 to {MAX_MAGNETS} magnet positions"),
+            });
+        }
+        for &a in &self.magnets_m {
+            finite("vehicle.magnets_m", a)?;
+            if a.abs() > 1000.0 {
+                return Err(invalid(
+                    "vehicle.magnets_m",
+                    a,
+                    "must lie within 1 km of the centre of mass",
+                ));
+            }
+        }
+        finite("vehicle.speed_m_s", self.speed_m_s)?;
+        if !(0.0..=2000.0).contains(&self.speed_m_s) {
+            return Err(invalid(
+                "vehicle.speed_m_s",
+                self.speed_m_s,
+                "must be 0 to 2000 m/s",
+            ));
+        }
+        if let Some(x) = self.entry_m {
+            finite("vehicle.entry_m", x)?;
+        }
+        if let Some(j) = self.pitch_inertia_kg_m2 {
+            finite("vehicle.pitch_inertia_kg_m2", j)?;
+            if j <= 0.0 {
+                return Err(invalid(
+                    "vehicle.pitch_inertia_kg_m2",
+                    j,
+                    "must be greater than zero",
+                ));
+            }
+        }
+        for (key, v) in [
+            (
+                "vehicle.suspension_stiffness_n_m",
+                self.suspension_stiffness_n_m,
+            ),
+            (
+                "vehicle.suspension_damping_n_s_m",
+                self.suspension_damping_n_s_m,
+            ),
+        ] {
+            finite(key, v)?;
+            if v < 0.0 {
+                return Err(invalid(key, v, "must not be negative"));
+            }
+        }
+        // The weight must be carried without a moment: the magnets cannot all stand on one
+        // side of the centre of mass, nor all at one point away from it.
+        let lo = self.magnets_m.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = self
+            .magnets_m
+            .iter()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max);
+        if lo > 0.0 || hi < 0.0 || (lo == hi && lo != 0.0) {
+            return Err(ConfigError::Invalid {
+                key: "vehicle.magnets_m".into(),
+                value: format!("{:?}", self.magnets_m),
+                reason: "the magnets must stand on both sides of the centre of mass (or one at it) to carry the weight without pitching".into(),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// `[magnet]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MagnetSection {
+    /// Coil turns N (default 800).
+    pub turns: f64,
+    /// Pole area A_m  [m²] (default 0.25).
+    pub pole_area_m2: f64,
+    /// Coil resistance R  [Ω] (default 9.71).
+    pub resistance_ohm: f64,
+    /// Target air gap δ₀  [m] (default 0.015).
+    pub target_gap_m: f64,
+}
+
+impl Default for MagnetSection {
+    fn default() -> Self {
+        Self {
+            turns: 800.0,
+            pole_area_m2: 0.25,
+            resistance_ohm: 9.71,
+            target_gap_m: 0.015,
+        }
+    }
+}
+
+/// `[track]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrackSection {
+    /// Equivalent beam mass M  [kg] (default 1941.7).
+    pub mass_kg: f64,
+    /// Equivalent stiffness k  [N/m] (default 1.2892·10⁸).
+    pub stiffness_n_per_m: f64,
+    /// Damping ratio ξ (default 0.01).
+    pub damping_ratio: f64,
+}
+
+impl Default for TrackSection {
+    fn default() -> Self {
+        Self {
+            mass_kg: 1941.7,
+            stiffness_n_per_m: 1.2892e8,
+            damping_ratio: 0.01,
+        }
+    }
+}
+
+/// `[controller]`: u = u₀ + K_p e + K_d ė + K_i ∫e dt.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerSection {
+    /// Proportional gain K_p  [V/m] (default 20 000).
+    pub kp: f64,
+    /// Derivative gain K_d  [V·s/m] (default 28 000).
+    pub kd: f64,
+    /// Integral gain K_i  [V/(m·s)] (default 0).
+    pub ki: f64,
+    /// Measured signal (default `gap`).
+    pub feedback: Feedback,
+    /// Optional symmetric limit |u| ≤ voltage_limit_v  [V]; the integrator stops winding up
+    /// while the limit holds the output.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub voltage_limit_v: Option<f64>,
+    /// Sampling period of a digital controller  [ticks] (default 1): the controller samples
+    /// its input at every `period_ticks`-th tick (k ≡ 0 mod n) and holds its output in between
+    /// (zero-order hold); its integrator steps by n·h per sample.
+    pub period_ticks: u64,
+}
+
+/// Largest controller period accepted  [ticks].
+pub const MAX_CONTROLLER_PERIOD_TICKS: u64 = 1_000_000;
+
+impl Default for ControllerSection {
+    fn default() -> Self {
+        Self {
+            kp: 20_000.0,
+            kd: 28_000.0,
+            ki: 0.0,
+            feedback: Feedback::Gap,
+            voltage_limit_v: None,
+            period_ticks: 1,
+        }
+    }
+}
+
+/// `[initial]`: the state at t = 0; every key defaults to the equilibrium.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct InitialSection {
+    /// Air gap δ(0)  [m] (default δ₀).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gap_m: Option<f64>,
+    /// Gap rate δ̇(0)  [m/s] (default 0).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gap_rate_m_s: Option<f64>,
+    /// Coil current i(0)  [A] (default i₀).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub current_a: Option<f64>,
+    /// Beam deflection w(0)  [m] (coupled only; default w*).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub deflection_m: Option<f64>,
+    /// Beam deflection rate ẇ(0)  [m/s] (coupled only; default 0).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub deflection_rate_m_s: Option<f64>,
+}
+
+/// `[sim]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimSection {
+    /// Co-simulation tick h  [s] (default 10 µs).
+    pub tick_s: f64,
+    /// Simulated duration  [s] (default 10).
+    pub duration_s: f64,
+    /// Gravity g  [m/s²] (default 9.81).
+    pub gravity_m_s2: f64,
+    /// RK4 substeps per tick in the plant and track (default 1).
+    pub substeps: u32,
+    /// Gap beyond which the vehicle counts as fallen away  [m] (default 4 δ₀).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gap_limit_m: Option<f64>,
+    /// Relative tolerance of the reference integrator (default 1e-10).
+    pub rtol: f64,
+    /// Seed for everything random in a run (default 0).
+    pub seed: u64,
+}
+
+impl Default for SimSection {
+    fn default() -> Self {
+        Self {
+            tick_s: 1e-5,
+            duration_s: 10.0,
+            gravity_m_s2: 9.81,
+            substeps: 1,
+            gap_limit_m: None,
+            rtol: 1e-10,
+            seed: 0,
+        }
+    }
+}
