@@ -1,0 +1,202 @@
+//! The guideway vehicle at each speed: amplification, gap deviation, ride comfort (Sperling).
+
+use super::*;
+
+/// One speed of `emslev study speed`: what the vehicle and the guideway do at that speed.
+#[derive(Debug, Clone, Serialize)]
+pub struct SpeedRow {
+    /// Speed  [km/h].
+    pub speed_kmh: f64,
+    /// Speed  [m/s].
+    pub speed_m_s: f64,
+    /// Largest mid-span deflection of the watched span during the run  [m].
+    pub max_deflection_m: f64,
+    /// Largest static mid-span deflection of that span under the vehicle's static loads at any
+    /// place  [m].
+    pub static_deflection_m: f64,
+    /// Dynamic amplification factor: max dynamic / max static mid-span deflection.
+    pub amplification: f64,
+    /// Per magnet: largest |gap − target|  [m].
+    pub max_gap_deviation_m: Vec<f64>,
+    /// Per magnet: peak current  [A].
+    pub peak_current_a: Vec<f64>,
+    /// Car body vertical acceleration at its centre of mass, rms  [m/s²].
+    pub acc_rms_m_s2: f64,
+    /// …and its largest magnitude  [m/s²].
+    pub acc_peak_m_s2: f64,
+    /// Sperling's ride index W_z of the vertical acceleration.
+    pub sperling_wz: f64,
+    /// The run's physical event (rail contact, falling away, divergence) and its time  [s].
+    pub event: Option<(String, f64)>,
+    /// Simulated time  [s].
+    pub duration_s: f64,
+}
+
+/// Sperling's ride index W_z = (Σ W_i^10)^(1/10), W_i = 0.896 (a_i³ F(f_i) / f_i)^(1/10) with
+/// a_i the amplitude of the vertical acceleration at f_i in cm/s² and the vertical weighting
+/// F(f) = 0.325 f² (0.5–5.9 Hz), 400/f² (5.9–20 Hz), 1 above 20 Hz (Sperling 1941, as in
+/// Garg & Dukkipati, Dynamics of Railway Vehicle Systems, §11). Components below 0.5 Hz are
+/// left out. `acc` is sampled every `dt` seconds.
+pub fn sperling_wz(acc: &[f64], dt: f64) -> f64 {
+    let n = acc.len().next_power_of_two();
+    if acc.len() < 16 {
+        return 0.0;
+    }
+    let mean = acc.iter().sum::<f64>() / acc.len() as f64;
+    let mut x: Vec<nalgebra::Complex<f64>> = (0..n)
+        .map(|i| nalgebra::Complex::new(acc.get(i).map_or(0.0, |a| a - mean), 0.0))
+        .collect();
+    fft(&mut x);
+    let len = acc.len() as f64;
+    let mut sum = 0.0;
+    for (k, c) in x.iter().enumerate().take(n / 2).skip(1) {
+        let f = k as f64 / (n as f64 * dt);
+        if f < 0.5 {
+            continue;
+        }
+        // One-sided amplitude of the component, in cm/s².
+        let a = 2.0 * c.norm() / len * 100.0;
+        let weight = if f < 5.9 {
+            0.325 * f * f
+        } else if f < 20.0 {
+            400.0 / (f * f)
+        } else {
+            1.0
+        };
+        sum += 0.896f64.powi(10) * a * a * a * weight / f;
+    }
+    sum.powf(0.1)
+}
+
+/// Runs a guideway scenario at one speed in the tick engine and measures it.
+pub fn speed_point(s: &Scenario, speed_m_s: f64) -> Result<SpeedRow, StudyError> {
+    use crate::msg::{names, EventMsg, PlantStateMsg, Stamped, TrackWatchMsg, VehicleStateMsg};
+    let mut s = s.clone();
+    s.vehicle.speed_m_s = speed_m_s;
+    s.validate()
+        .map_err(|e| StudyError::Setup(format!("at {:.1} km/h: {e}", speed_m_s * 3.6)))?;
+    let mut eng = crate::models::engine(&s, 0).map_err(|e| StudyError::Setup(e.to_string()))?;
+    let g = eng.graph().clone();
+    let n = s.vehicle.magnets_m.len();
+    let states: Vec<usize> = (1..=n)
+        .filter_map(|j| g.channel(&names::magnet(j, "state")))
+        .collect();
+    let watch = g.channel(names::TRACK_WATCH);
+    let body = g.channel(names::VEHICLE_STATE);
+    let ev = g.channel(names::EVENTS);
+    let target = s.magnet.target_gap_m;
+    let levitated = s.vehicle.kind == crate::scenario::VehicleKind::Levitated;
+    let mut dev = vec![0.0f64; n];
+    let mut peak_i = vec![0.0f64; n];
+    let mut max_w = 0.0f64;
+    let (mut acc2, mut acc_peak, mut acc_n) = (0.0f64, 0.0f64, 0u64);
+    // Vertical acceleration averaged over 1 ms for the ride index.
+    let per = ((1e-3 / s.sim.tick_s).round() as u64).max(1);
+    let (mut bucket, mut filled) = (0.0f64, 0u64);
+    let mut acc_ms: Vec<f64> = Vec::new();
+    let mut event = None;
+    let mut t_end = 0.0;
+    while let Some(v) = eng.tick() {
+        for (j, &c) in states.iter().enumerate() {
+            if let Some(m) = v.first(c).and_then(|m| m.get::<PlantStateMsg>()) {
+                if levitated {
+                    dev[j] = dev[j].max((m.gap_m - target).abs());
+                }
+                peak_i[j] = peak_i[j].max(m.current_a);
+            }
+        }
+        if let Some(m) = watch
+            .and_then(|c| v.first(c))
+            .and_then(|m| m.get::<TrackWatchMsg>())
+        {
+            max_w = max_w.max(m.deflection_m);
+        }
+        if let Some(m) = body
+            .and_then(|c| v.first(c))
+            .and_then(|m| m.get::<VehicleStateMsg>())
+        {
+            let a = m.heave_acc_m_s2;
+            if a.is_finite() {
+                acc2 += a * a;
+                acc_peak = acc_peak.max(a.abs());
+                acc_n += 1;
+                bucket += a;
+                filled += 1;
+                if filled == per {
+                    acc_ms.push(bucket / per as f64);
+                    bucket = 0.0;
+                    filled = 0;
+                }
+            }
+            t_end = m.header.time_ns as f64 * 1e-9;
+        }
+        for e in ev.into_iter().flat_map(|c| v.channel(c)) {
+            if let Some(k) = e
+                .get::<EventMsg>()
+                .and_then(|e| crate::sim::event_kind(e.kind))
+            {
+                event.get_or_insert((format!("{k:?}"), e.header().time_ns as f64 * 1e-9));
+            }
+        }
+        if v.last {
+            break;
+        }
+    }
+    let stat = static_midspan_max(&s);
+    Ok(SpeedRow {
+        speed_kmh: speed_m_s * 3.6,
+        speed_m_s,
+        max_deflection_m: max_w,
+        static_deflection_m: stat,
+        // Not measured when the vehicle never loaded the watched span.
+        amplification: if stat > 0.0 && max_w > 0.0 {
+            max_w / stat
+        } else {
+            f64::NAN
+        },
+        max_gap_deviation_m: dev,
+        peak_current_a: peak_i,
+        acc_rms_m_s2: if acc_n > 0 {
+            (acc2 / acc_n as f64).sqrt()
+        } else {
+            0.0
+        },
+        acc_peak_m_s2: acc_peak,
+        sperling_wz: sperling_wz(&acc_ms, per as f64 * s.sim.tick_s),
+        event,
+        duration_s: t_end,
+    })
+}
+
+/// The largest static mid-span deflection of the watched span under the vehicle's static
+/// loads, over every place of the vehicle (its centre moved in steps of 1/400 span)  [m].
+pub fn static_midspan_max(s: &Scenario) -> f64 {
+    let modes = crate::vehicle::TrackModes::of(s);
+    let v = crate::vehicle::Vehicle::of(s);
+    let span = s.guideway.span_m;
+    let w = s
+        .guideway
+        .watch_span
+        .unwrap_or(s.guideway.spans.div_ceil(2).max(1));
+    let mid = (w as f64 - 0.5) * span;
+    let (lo, hi) = (
+        v.offsets_m.iter().copied().fold(f64::INFINITY, f64::min),
+        v.offsets_m
+            .iter()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max),
+    );
+    let beam = modes.beam_m;
+    let b0 = ((mid / beam).floor()) * beam;
+    let (from, to) = (b0 - hi, b0 + beam - lo);
+    let steps = 400 * ((to - from) / span).ceil() as usize;
+    let mut best = 0.0f64;
+    let mut loads = Vec::with_capacity(v.magnets());
+    for i in 0..=steps {
+        let c = from + (to - from) * i as f64 / steps as f64;
+        loads.clear();
+        loads.extend(v.offsets_m.iter().zip(&v.loads_n).map(|(a, f)| (c + a, *f)));
+        best = best.max(modes.static_deflection(&loads, mid));
+    }
+    best
+}
