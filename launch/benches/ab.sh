@@ -2,8 +2,9 @@
 # A/B of every runner and study: the same commands with two builds of emslev, alternated,
 # each the best wall time of ROUNDS. Usage:
 #
-#   launch/benches/ab.sh BEFORE_BIN_DIR AFTER_BIN_DIR [ROUNDS]
+#   launch/benches/ab.sh BEFORE_BIN_DIR AFTER_BIN_DIR [ROUNDS] [PATTERN]
 #
+# (PATTERN: only the commands whose name matches this grep -E pattern.)
 # (a BIN_DIR holds `emslev` and the node binaries: `target/release` of a build;
 # to build an older commit beside this checkout:
 #   git worktree add /tmp/before COMMIT && (cd /tmp/before && cargo build --release --workspace)
@@ -13,6 +14,7 @@ set -euo pipefail
 before=${1:?before bin dir}
 after=${2:?after bin dir}
 rounds=${3:-3}
+pattern=${4:-.}
 here=$(cd "$(dirname "$0")/../.." && pwd)
 sc=$here/scenarios
 work=$(mktemp -d)
@@ -52,6 +54,7 @@ echo "|---|---|---|---|"
 for c in "${cmds[@]}"; do
   name=${c%%|*}
   args=${c#*|}
+  echo "$name" | grep -Eq -- "$pattern" || continue
   b=999999
   a=999999
   for _ in $(seq "$rounds"); do
