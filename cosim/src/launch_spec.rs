@@ -57,15 +57,6 @@ pub struct RecordSpec {
     pub live: Option<(String, f64)>,
 }
 
-/// The `--wait` argument of a strategy.
-pub fn wait_arg(w: WaitStrategy) -> String {
-    match w {
-        WaitStrategy::Sleep => "sleep".to_string(),
-        WaitStrategy::BusyPoll => "busy".to_string(),
-        WaitStrategy::YieldThenSleep { spin_us } => format!("yield:{spin_us}"),
-    }
-}
-
 /// The input timeout a run gives its nodes for a launcher hang timeout of `hang_timeout_s`:
 /// three of them, at least 30 s (a node must not give up before the launcher names it).
 pub fn input_timeout_s(hang_timeout_s: f64) -> f64 {
@@ -109,7 +100,7 @@ impl NodeSpec {
         v.push((&self.run_id).into());
         if let Some(w) = self.wait {
             v.push("--wait".into());
-            v.push(wait_arg(w).into());
+            v.push(w.to_string().into());
         }
         v.push("--input-timeout-s".into());
         v.push(format!("{}", self.input_timeout_s).into());
@@ -229,6 +220,13 @@ mod tests {
         assert!(o.realtime);
         assert!(!o.recorder);
         assert_eq!(o.strategy, WaitStrategy::YieldThenSleep { spin_us: 20 });
+        for w in [
+            WaitStrategy::Sleep,
+            WaitStrategy::BusyPoll,
+            WaitStrategy::YieldThenSleep { spin_us: 0 },
+        ] {
+            assert_eq!(w.to_string().parse::<WaitStrategy>(), Ok(w));
+        }
         assert_eq!(
             shell_line(&s.words()[..3]),
             "plant-node --scenario '/tmp/a b.toml'"

@@ -665,6 +665,8 @@ impl<W: std::io::Write> WideRows<W> {
         }
         self.fields.clear();
         self.fields.push(k.to_string());
+        // t_s, from the first sample of the tick (set below).
+        self.fields.push(String::new());
         let mut t_ns = None;
         for ((_, kind), v) in self.columns.iter().zip(&self.row) {
             match v {
@@ -682,10 +684,9 @@ impl<W: std::io::Write> WideRows<W> {
                     .extend(std::iter::repeat_n(String::new(), kind.fields().len())),
             }
         }
-        self.fields.insert(
-            1,
-            t_ns.map_or(String::new(), |t| format!("{}", t as f64 * 1e-9)),
-        );
+        if let Some(t) = t_ns {
+            self.fields[1] = format!("{}", t as f64 * 1e-9);
+        }
         if let Some(t) = self.table.as_mut() {
             t.row(&self.fields)?;
         }

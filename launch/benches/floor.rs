@@ -265,17 +265,6 @@ fn guideway_engine(s: &Scenario) -> (f64, [f64; 6]) {
     (ticks as f64 / start.elapsed().as_secs_f64(), last)
 }
 
-/// The guideway floor and its tick engine, one after the other (checked equal at the end).
-fn guideway_pair(s: &Scenario) -> (f64, f64) {
-    let (floor, a) = guideway_floor(s);
-    let (engine, b) = guideway_engine(s);
-    assert_eq!(
-        a, b,
-        "the guideway floor and the tick engine end on different samples"
-    );
-    (floor, engine)
-}
-
 /// `emslev run` over the scenario (`--transport inproc` or the four processes): its rate.
 fn run(sets: &[String], inproc: bool) -> f64 {
     let dir = std::env::temp_dir();
@@ -422,17 +411,23 @@ fn transport_floor(ticks: u64) -> f64 {
     ticks as f64 / wall
 }
 
-/// The physics floor and the tick engine, one after the other on the same scenario: their
-/// rates (ticks/s), after checking that both end on the same sample bit for bit.
-fn one_thread(s: &Scenario) -> (f64, f64) {
-    let (floor, a) = physics_floor(s);
-    let (engine, b) = tick_engine(s);
+/// A floor and its tick engine, one after the other on the same scenario: their rates
+/// (ticks/s), after checking that both end on the same sample bit for bit.
+type Loop = fn(&Scenario) -> (f64, [f64; 6]);
+fn pair(s: &Scenario, (floor, engine): (Loop, Loop)) -> (f64, f64) {
+    let (f, a) = floor(s);
+    let (e, b) = engine(s);
     assert_eq!(
         a, b,
-        "the physics floor and the tick engine end on different samples"
+        "the floor and the tick engine end on different samples"
     );
-    (floor, engine)
+    (f, e)
 }
+
+/// The coupled model's pair.
+const COUPLED: (Loop, Loop) = (physics_floor, tick_engine);
+/// The guideway model's pair.
+const GUIDEWAY_PAIR: (Loop, Loop) = (guideway_floor, guideway_engine);
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -464,7 +459,7 @@ fn main() {
         // The guideway model's floor and its tick engine (4 magnets, 1 s = 100 k ticks).
         let g = guideway_scenario(1.0);
         for r in 0..rounds {
-            let (floor, engine) = guideway_pair(&g);
+            let (floor, engine) = pair(&g, GUIDEWAY_PAIR);
             eprintln!(
                 "round {}: guideway floor {:.1} ns/tick, tick engine {:.1} ns/tick: {:.2}× the floor's time",
                 r + 1,
@@ -478,7 +473,7 @@ fn main() {
     if args.iter().any(|a| a == "engines") {
         // Only the two one-thread loops, side by side (for work on the engine).
         for r in 0..rounds {
-            let (floor, engine) = one_thread(&long);
+            let (floor, engine) = pair(&long, COUPLED);
             eprintln!(
                 "round {}: floor {:.1} ns/tick, tick engine {:.1} ns/tick: {:.2}× the floor's time",
                 r + 1,
@@ -493,8 +488,8 @@ fn main() {
     let guideway = guideway_scenario(1.0);
     let mut best = [0.0f64; 8];
     for r in 0..rounds {
-        let (floor, engine) = one_thread(&long);
-        let (gfloor, gengine) = guideway_pair(&guideway);
+        let (floor, engine) = pair(&long, COUPLED);
+        let (gfloor, gengine) = pair(&guideway, GUIDEWAY_PAIR);
         let inproc = run(&sets, true);
         let procs = run(&sets, false);
         let bare = nodes_without_recorder(&short, &sets);

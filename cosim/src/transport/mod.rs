@@ -130,6 +130,18 @@ impl std::str::FromStr for WaitStrategy {
     }
 }
 
+/// The text [`WaitStrategy::from_str`] reads back (`sleep`, `busy`, `yield:MICROSECONDS`): a
+/// node's `--wait` argument.
+impl std::fmt::Display for WaitStrategy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            WaitStrategy::Sleep => f.write_str("sleep"),
+            WaitStrategy::BusyPoll => f.write_str("busy"),
+            WaitStrategy::YieldThenSleep { spin_us } => write!(f, "yield:{spin_us}"),
+        }
+    }
+}
+
 /// A stop flag shared by a node's loops; set by a signal handler or the in-process runner.
 #[derive(Debug, Clone, Default)]
 pub struct StopFlag(Arc<AtomicBool>);

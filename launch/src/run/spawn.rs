@@ -271,7 +271,7 @@ pub fn start_remote(
             run_id: run_id.to_string(),
             scenario: text.clone(),
             process: r.process.clone(),
-            wait: emslev_cosim::launch_spec::wait_arg(a.wait),
+            wait: a.wait.to_string(),
             input_timeout_s: input_timeout_s(a.hang_timeout_s),
             no_lookahead: a.no_lookahead,
             link_auth: link.map(|c| format!("{}:{}", c.user, c.password())),
