@@ -19,7 +19,7 @@ use crate::graph::Graph;
 use crate::placement::Layout;
 use crate::transport::zenoh::{config, Endpoints};
 use crate::transport::{StopFlag, WaitStrategy};
-use emslev_model::scenario::Scenario;
+use crate::Scenario;
 use serde::{Deserialize, Serialize};
 use std::collections::{HashMap, HashSet};
 use std::path::{Path, PathBuf};
@@ -246,7 +246,7 @@ fn check_request(req: &StartRequest, host: &str, bin_dir: &Path) -> Result<Launc
 /// one line per action.
 pub fn serve(o: &AgentOptions, stop: StopFlag, log: &dyn Fn(&str)) -> Result<(), String> {
     let users = check_users_file(&o.users)?;
-    emslev_model::scenario::check_endpoint(&o.listen)
+    crate::scenario::check_endpoint(&o.listen)
         .map_err(|e| format!("--listen {}: {e}", o.listen))?;
     let cfg = session_config(vec![o.listen.clone()], vec![], None, Some(&o.users))?;
     let session = zenoh::open(cfg)

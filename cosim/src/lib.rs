@@ -25,6 +25,7 @@ pub mod pacing;
 pub mod placement;
 pub mod replay;
 pub mod runner;
+pub mod scenario;
 pub mod sim;
 pub mod study;
 pub mod table;
@@ -33,9 +34,9 @@ pub mod tune;
 
 pub use emslev_model::{
     analysis, control, cycles, delay, guideway, integrate, irregularity, model, params, poly,
-    sampled, scenario, vehicle,
+    sampled, vehicle,
 };
-pub use emslev_model::{ConfigError, Feedback, ModelKind, Scenario};
+pub use scenario::{ConfigError, Feedback, ModelKind, Scenario};
 #[cfg(test)]
 #[allow(clippy::disallowed_macros)] // test output
 mod thesis_tests;

@@ -85,7 +85,7 @@ impl Layout {
                 .chain(p.members.iter().map(|&b| g.blocks[b].name.as_str()))
                 .collect();
             names.dedup();
-            let entries: Vec<(&str, &emslev_model::scenario::NodePlacement)> = names
+            let entries: Vec<(&str, &crate::scenario::NodePlacement)> = names
                 .iter()
                 .filter_map(|n| pl.nodes.get(*n).map(|e| (*n, e)))
                 .collect();

@@ -246,9 +246,14 @@ pub fn stream_summary(path: &Path, scenario: Option<&Scenario>) -> Result<Stream
     }
     let sc = scenario.cloned().or_else(|| own.flatten());
     let summary = match (metrics, sc) {
-        (Some(m), Some(s)) if states > 0 => {
-            Some(m.summary(Engine::Cosim, &s, states - 1, last, events.clone(), None))
-        }
+        (Some(m), Some(s)) if states > 0 => Some(m.summary(
+            Engine::Cosim,
+            s.model.kind,
+            states - 1,
+            last,
+            events.clone(),
+            None,
+        )),
         _ => None,
     };
     Ok(Streamed {

@@ -28,7 +28,7 @@ fn simulate_tick(
     progress: &mut dyn FnMut(f64),
 ) -> Result<SimResult, SimError> {
     let ticks = s.ticks();
-    let every = sample_every(s, opts);
+    let every = sample_every(s.sim.tick_s, opts);
     let mut eng = crate::models::engine(s, opts.actuator_delay_ticks)
         .map_err(|e| SimError::Setup(e.to_string()))?;
     let g = eng.graph().clone();
@@ -95,7 +95,7 @@ fn simulate_tick(
     }
     Ok(SimResult {
         samples,
-        summary: metrics.summary(Engine::Tick, s, k, last, events, None),
+        summary: metrics.summary(Engine::Tick, s.model.kind, k, last, events, None),
     })
 }
 

@@ -466,7 +466,7 @@ fn rk4_order_four_against_the_adaptive_reference() {
         "sim.tick_s=1e-3",
     ]);
     let m = Model::from_scenario(&s);
-    let x0 = m.initial_state(&s);
+    let x0 = m.initial_state(&s.initial);
     let reference = |rtol: f64| {
         let mut d = crate::integrate::Dopri5::new(
             |t, x: &crate::model::State, dx: &mut crate::model::State| m.rhs(t, x, dx),

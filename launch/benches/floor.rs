@@ -61,9 +61,9 @@ fn bins() -> PathBuf {
 /// its state at t_k and w_k; the PD law's u_k from y_k; then the plant's RK4 over the tick
 /// holding u_k and w_k, and the beam's holding F_k. Returns (ticks per second, last y, last u).
 fn physics_floor(s: &Scenario) -> (f64, [f64; 6]) {
-    let mut plant = PlantStep::new(s);
-    let mut track = TrackStep::new(s);
-    let mut ctl = ControllerStep::new(s);
+    let mut plant = PlantStep::from_scenario(s);
+    let mut track = TrackStep::from_scenario(s);
+    let mut ctl = ControllerStep::from_scenario(s);
     let (h, n) = (s.sim.tick_s, s.ticks());
     let start = Instant::now();
     let mut last = [0.0; 6];
@@ -151,22 +151,22 @@ fn guideway_floor(s: &Scenario) -> (f64, [f64; 6]) {
     let v = Vehicle::of(s);
     let n = v.magnets();
     let profile = s.irregularity.profile(s.guideway.span_m);
-    let mut track = GuidewayTrack::new(s);
+    let mut track = GuidewayTrack::from_scenario(s);
     let start: Vec<f64> = (0..n)
         .map(|j| {
             let x = v.x(j, 0.0);
             track.deflection(0, x).0 + profile.at(x)
         })
         .collect();
-    let mut track = GuidewayTrack::new(s);
-    let mut plant = VehicleStep::new(s, &start);
+    let mut track = GuidewayTrack::from_scenario(s);
+    let mut plant = VehicleStep::from_scenario(s, &start);
     let mut paths: Vec<PathSampler> = (0..n)
         .map(|j| PathSampler::new(&profile, v.x(j, 0.0), v.speed_m_s, s.sim.tick_s))
         .collect();
     let mut ctl: Vec<ControllerStep> = (0..n)
         .map(|j| {
-            let mut c = ControllerStep::new(s);
-            c.pid.u0 = v.magnet_params(s, j).eq_voltage_v();
+            let mut c = ControllerStep::from_scenario(s);
+            c.pid.u0 = v.magnet_params(&s.params(), j).eq_voltage_v();
             c.signal.target_position_m = s.magnet.target_gap_m;
             c
         })

@@ -395,7 +395,7 @@ fn rows() -> Vec<Row> {
             command: "emslev analyze equilibrium scenarios/ch8-coupled.toml", expected: Verdict::Differs,
             note: "emslev: 1.3121 mm from the thesis's own M, m, g and k_eq; its 1.4 mm is 6.7 % more than its formula gives (1.3 would be the rounding; the tolerance is the thesis's printed precision, ±0.05 mm).",
             slow: false,
-            compute: Box::new(move || num(Model::from_scenario(&scenario("ch8", &[])?).eq_deflection_m())),
+            compute: Box::new(move || num(Model::from_scenario(&scenario("ch8", &[])?.physics).eq_deflection_m())),
         },
         Row {
             id: "E8.2-z", place: "eq. 8.2", what: "vehicle position at equilibrium z* = δ₀ + w*",
@@ -764,7 +764,7 @@ fn rows() -> Vec<Row> {
             command: "emslev analyze fixed-points scenarios/ch6-pd.toml", expected: Verdict::Agrees,
             note: "emslev: the negative branch at δ = δ₀(K_p − R s)/(K_p + R s) is a saddle (1.3137 mm, −2.270 A at K_p 20 000); the force switch removes it.", slow: false,
             compute: Box::new(move || {
-                let fps = fixed_points(&Model::from_scenario(&scenario("ch6", &[])?));
+                let fps = fixed_points(&Model::from_scenario(&scenario("ch6", &[])?.physics));
                 let neg = fps.iter().find(|f| f.branch == "negative current");
                 Ok(Value::Text(format!("{} fixed points{}", fps.len(), neg.map_or(String::new(), |f| format!("; negative branch gap {:.4} mm, {:+.3} A, {} unstable eigenvalue(s)", f.gap_m * 1e3, f.current_a, f.unstable_count))), fps.len() == 2 && neg.is_some()))
             }),

@@ -4,7 +4,7 @@
 //! controller node. [`ControllerStep`] is the node's pure step logic: it knows nothing of the
 //! runtime (copper-rs `cu_pid` style) and is driven one tick at a time.
 
-use crate::scenario::{Feedback, ModelKind, Scenario};
+use crate::scenario::Feedback;
 
 /// Gains, set point and output limit of the voltage law.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -39,17 +39,6 @@ pub struct PidOutput {
 }
 
 impl Pid {
-    /// Builds the law of a scenario.
-    pub fn from_scenario(s: &Scenario) -> Self {
-        Self {
-            kp: s.controller.kp,
-            kd: s.controller.kd,
-            ki: s.controller.ki,
-            u0: s.params().eq_voltage_v(),
-            limit: s.controller.voltage_limit_v,
-        }
-    }
-
     /// u = clamp(u₀ + K_p e + K_d ė + K_i I, ±limit)  [V].
     pub fn output(&self, e: f64, edot: f64, integral: f64) -> PidOutput {
         let p_v = self.kp * e;
@@ -98,21 +87,6 @@ pub struct ErrorSignal {
 }
 
 impl ErrorSignal {
-    /// The error definition of a scenario.
-    pub fn from_scenario(s: &Scenario) -> Self {
-        let p = s.params();
-        let w = if s.model.kind == ModelKind::Coupled {
-            p.eq_deflection_m()
-        } else {
-            0.0
-        };
-        Self {
-            feedback: s.controller.feedback,
-            target_gap_m: p.target_gap_m,
-            target_position_m: p.target_gap_m + w,
-        }
-    }
-
     /// (e, ė) from gap, gap rate, position and velocity.
     pub fn error(&self, gap: f64, gap_rate: f64, z: f64, zdot: f64) -> (f64, f64) {
         match self.feedback {
@@ -159,13 +133,14 @@ pub struct ControllerStep {
 }
 
 impl ControllerStep {
-    /// A controller at rest for a scenario.
-    pub fn new(s: &Scenario) -> Self {
+    /// A controller at rest: law `pid` on the error `signal`, tick `tick_s`, sampling every
+    /// `period_ticks` ticks (at least 1).
+    pub fn new(pid: Pid, signal: ErrorSignal, tick_s: f64, period_ticks: u64) -> Self {
         Self {
-            pid: Pid::from_scenario(s),
-            signal: ErrorSignal::from_scenario(s),
-            tick_s: s.sim.tick_s,
-            period_ticks: s.controller.period_ticks.max(1),
+            pid,
+            signal,
+            tick_s,
+            period_ticks: period_ticks.max(1),
             integral: 0.0,
             held: None,
         }
@@ -195,6 +170,7 @@ impl ControllerStep {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::Scenario;
 
     fn pid(limit: Option<f64>) -> Pid {
         Pid {
@@ -244,7 +220,7 @@ mod tests {
             ],
         )
         .unwrap();
-        let mut c = ControllerStep::new(&s);
+        let mut c = ControllerStep::from_scenario(&s);
         let y = Measurement {
             gap_m: s.magnet.target_gap_m + 0.001,
             ..Default::default()
@@ -270,7 +246,7 @@ mod tests {
             ],
         )
         .unwrap();
-        let mut c = ControllerStep::new(&s);
+        let mut c = ControllerStep::from_scenario(&s);
         let at = |gap: f64| Measurement {
             gap_m: s.magnet.target_gap_m + gap,
             ..Default::default()

@@ -17,6 +17,7 @@ pub mod params;
 pub mod poly;
 pub mod sampled;
 pub mod scenario;
+pub mod setup;
 pub mod sim;
 pub mod vehicle;
 

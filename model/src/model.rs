@@ -7,7 +7,7 @@
 use crate::control::{ErrorSignal, Pid};
 use crate::integrate::rk4_step;
 use crate::params::{effective_current, Params};
-use crate::scenario::{ModelKind, Scenario};
+use crate::scenario::{InitialSection, ModelKind};
 use nalgebra::{SMatrix, SVector};
 
 /// Number of slots in the full state.
@@ -67,19 +67,6 @@ pub struct Model {
 }
 
 impl Model {
-    /// The model of a scenario.
-    pub fn from_scenario(s: &Scenario) -> Self {
-        let params = s.params();
-        Self {
-            params,
-            kind: s.model.kind,
-            force_switch: s.model.force_switch,
-            pid: Pid::from_scenario(s),
-            signal: ErrorSignal::from_scenario(s),
-            fixed_current_a: s.initial.current_a.unwrap_or(params.eq_current_a()),
-        }
-    }
-
     /// State slots this kind evolves; the integral only when K_i ≠ 0.
     pub fn active(&self) -> Vec<usize> {
         let mut v = match self.kind {
@@ -120,18 +107,18 @@ impl Model {
         x
     }
 
-    /// The initial state of a scenario (its `[initial]` keys over the equilibrium).
-    pub fn initial_state(&self, s: &Scenario) -> State {
+    /// The initial state given by `[initial]`'s keys over the equilibrium.
+    pub fn initial_state(&self, init: &InitialSection) -> State {
         let mut x = self.equilibrium();
         let coupled = self.kind == ModelKind::Coupled;
         if coupled {
-            x[W] = s.initial.deflection_m.unwrap_or(x[W]);
-            x[WD] = s.initial.deflection_rate_m_s.unwrap_or(0.0);
+            x[W] = init.deflection_m.unwrap_or(x[W]);
+            x[WD] = init.deflection_rate_m_s.unwrap_or(0.0);
         }
-        let gap = s.initial.gap_m.unwrap_or(self.params.target_gap_m);
+        let gap = init.gap_m.unwrap_or(self.params.target_gap_m);
         x[Z] = gap + x[W];
-        x[ZD] = s.initial.gap_rate_m_s.unwrap_or(0.0) + x[WD];
-        x[I] = s.initial.current_a.unwrap_or(x[I]);
+        x[ZD] = init.gap_rate_m_s.unwrap_or(0.0) + x[WD];
+        x[I] = init.current_a.unwrap_or(x[I]);
         if self.kind == ModelKind::RigidFixedCurrent {
             x[I] = self.fixed_current_a;
         }
@@ -331,15 +318,14 @@ pub struct PlantStep {
 }
 
 impl PlantStep {
-    /// The plant at a scenario's initial state.
-    pub fn new(s: &Scenario) -> Self {
-        let m = Model::from_scenario(s);
-        let x = m.initial_state(s);
+    /// The plant of model `m` at state `x` (its z, ż, i), integrated with `substeps` RK4
+    /// steps a tick.
+    pub fn new(m: &Model, x: &State, substeps: u32) -> Self {
         Self {
             params: m.params,
             force_switch: m.force_switch,
-            fixed_current: s.model.kind == ModelKind::RigidFixedCurrent,
-            substeps: s.sim.substeps,
+            fixed_current: m.kind == ModelKind::RigidFixedCurrent,
+            substeps,
             state: SVector::<f64, 3>::new(x[Z], x[ZD], x[I]),
             touched_rail: false,
         }
@@ -403,13 +389,12 @@ pub struct TrackStep {
 }
 
 impl TrackStep {
-    /// The beam at a scenario's initial state.
-    pub fn new(s: &Scenario) -> Self {
-        let m = Model::from_scenario(s);
-        let x = m.initial_state(s);
+    /// The beam of model `m` at state `x` (its w, ẇ), integrated with `substeps` RK4 steps a
+    /// tick.
+    pub fn new(m: &Model, x: &State, substeps: u32) -> Self {
         Self {
             params: m.params,
-            substeps: s.sim.substeps,
+            substeps,
             state: SVector::<f64, 2>::new(x[W], x[WD]),
         }
     }
@@ -446,6 +431,7 @@ impl TrackStep {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::Scenario;
 
     fn scenario(extra: &[&str]) -> Scenario {
         let o: Vec<String> = extra.iter().map(|s| s.to_string()).collect();
@@ -531,8 +517,8 @@ mod tests {
     #[test]
     fn plant_and_track_hold_the_coupled_equilibrium() {
         let s = scenario(&["model.kind=coupled"]);
-        let mut plant = PlantStep::new(&s);
-        let mut track = TrackStep::new(&s);
+        let mut plant = PlantStep::from_scenario(&s);
+        let mut track = TrackStep::from_scenario(&s);
         let u0 = s.params().eq_voltage_v();
         for _ in 0..1000 {
             let (w, wd) = track.output();

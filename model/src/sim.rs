@@ -5,7 +5,7 @@
 
 use crate::integrate::{Dopri5, IntegrateError, Tolerances};
 use crate::model::{Model, State, I, W, WD, Z, ZD};
-use crate::scenario::Scenario;
+use crate::scenario::{ModelKind, Scenario};
 use serde::Serialize;
 
 /// Which solver runs the scenario.
@@ -194,7 +194,7 @@ impl Metrics {
     pub fn summary(
         mut self,
         engine: Engine,
-        s: &Scenario,
+        kind: ModelKind,
         ticks: u64,
         last: Sample,
         events: Vec<Event>,
@@ -203,7 +203,7 @@ impl Metrics {
         let (settling_time_s, settle_band_m) = self.settling(last.t_s);
         Summary {
             engine,
-            model: s.model.kind.name(),
+            model: kind.name(),
             ticks,
             last,
             max_gap_deviation_m: self.max_dev,
@@ -277,10 +277,9 @@ pub fn simulate(
     }
 }
 
-/// Every how many ticks a sample is kept.
-pub fn sample_every(s: &Scenario, opts: &SimOptions) -> Option<u64> {
-    opts.sample_s
-        .map(|d| ((d / s.sim.tick_s).round() as u64).max(1))
+/// Every how many ticks of `tick_s` a sample is kept.
+pub fn sample_every(tick_s: f64, opts: &SimOptions) -> Option<u64> {
+    opts.sample_s.map(|d| ((d / tick_s).round() as u64).max(1))
 }
 
 /// Absolute tolerances from the physical scales of each state.
@@ -309,13 +308,13 @@ fn simulate_reference(
         )));
     }
     let model = Model::from_scenario(s);
-    let x0 = model.initial_state(s);
+    let x0 = model.initial_state(&s.initial);
     let ticks = s.ticks();
     let h_ns = s.tick_ns();
     let t_of = |k: u64| (k * h_ns) as f64 * 1e-9;
     let t_end = t_of(ticks);
     let limit = s.gap_limit_m();
-    let every = sample_every(s, opts);
+    let every = sample_every(s.sim.tick_s, opts);
     let mut metrics = Metrics::new(model.params.target_gap_m, ticks);
     let mut samples = Vec::new();
     let mut events = Vec::new();
@@ -425,7 +424,7 @@ fn simulate_reference(
         samples,
         summary: metrics.summary(
             Engine::Reference,
-            s,
+            s.model.kind,
             k.saturating_sub(1),
             last,
             events,
@@ -434,16 +433,23 @@ fn simulate_reference(
     })
 }
 
-/// The summary of a recorded trajectory (one sample per tick), as `simulate` prints it.
-pub fn summarize(samples: &[Sample], engine: Engine, s: &Scenario, events: Vec<Event>) -> Summary {
-    let mut metrics = Metrics::new(s.magnet.target_gap_m, samples.len() as u64);
+/// The summary of a recorded trajectory (one sample per tick) of a `kind` model whose
+/// target gap is `target_gap_m`, as `simulate` prints it.
+pub fn summarize(
+    samples: &[Sample],
+    engine: Engine,
+    kind: ModelKind,
+    target_gap_m: f64,
+    events: Vec<Event>,
+) -> Summary {
+    let mut metrics = Metrics::new(target_gap_m, samples.len() as u64);
     for smp in samples {
         metrics.push(smp.t_s, smp.gap_m, smp.current_a);
     }
     let last = samples.last().copied().unwrap_or_default();
     metrics.summary(
         engine,
-        s,
+        kind,
         samples.len().saturating_sub(1) as u64,
         last,
         events,

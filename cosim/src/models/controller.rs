@@ -22,7 +22,7 @@ impl ControllerBlock {
             sensor: spec.input_index("sensor").unwrap_or(usize::MAX),
             voltage: spec.output_index("voltage").unwrap_or(usize::MAX),
             spec: spec.clone(),
-            step: ControllerStep::new(s),
+            step: ControllerStep::from_scenario(s),
         }
     }
 }
@@ -38,7 +38,7 @@ impl ControllerBlock {
             return None;
         }
         let mut c = Self::new(spec, s);
-        c.step.pid.u0 = v.magnet_params(s, j - 1).eq_voltage_v();
+        c.step.pid.u0 = v.magnet_params(&s.params(), j - 1).eq_voltage_v();
         c.step.signal.target_position_m = s.magnet.target_gap_m;
         Some(c)
     }

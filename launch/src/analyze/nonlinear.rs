@@ -136,7 +136,7 @@ pub(super) fn cycles(
     // values between them are too).
     let layout = Model::from_scenario(&base).active();
     for &v in &values {
-        if Model::from_scenario(&scenario_at(v)?).active() != layout {
+        if Model::from_scenario(&scenario_at(v)?.physics).active() != layout {
             return Err(usage(format!(
                 "{} = {v} changes the model's state (K_i from 0 adds the integral); vary another value",
                 param.key

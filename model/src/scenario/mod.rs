@@ -9,12 +9,12 @@ use crate::params::Params;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-mod deployment;
 mod guideway;
+mod latency;
 mod sections;
 
-pub use deployment::*;
 pub use guideway::*;
+pub use latency::*;
 pub use sections::*;
 
 /// Why a scenario or an override was refused.
@@ -84,11 +84,6 @@ pub struct Scenario {
     pub guideway: GuidewaySection,
     /// `[irregularity]`
     pub irregularity: IrregularitySection,
-    /// `[processes]`
-    pub processes: ProcessesSection,
-    /// `[placement]`
-    #[serde(skip_serializing_if = "PlacementSection::is_default")]
-    pub placement: PlacementSection,
 }
 
 /// Sections an override may name; anything else is refused before deserialising.
@@ -103,8 +98,6 @@ const SECTIONS: &[&str] = &[
     "latency",
     "guideway",
     "irregularity",
-    "processes",
-    "placement",
 ];
 
 impl Scenario {
@@ -126,6 +119,20 @@ impl Scenario {
         origin: &str,
         overrides: &[String],
     ) -> Result<Self, ConfigError> {
+        Self::from_toml_str_with(text, origin, overrides, &[]).map(|(s, _)| s)
+    }
+
+    /// Like [`Self::from_toml_str`] in a document that also has the sections named in
+    /// `beside` (what a front door adds to the physics, e.g. the co-simulation's
+    /// `[placement]`): overrides may name them too; they are taken out of the document before
+    /// the physics is read, and returned as they are for their owner to read
+    /// ([`from_value`]).
+    pub fn from_toml_str_with(
+        text: &str,
+        origin: &str,
+        overrides: &[String],
+        beside: &[&str],
+    ) -> Result<(Self, toml::Table), ConfigError> {
         let mut table: toml::Table =
             text.parse()
                 .map_err(|e: toml::de::Error| ConfigError::Syntax {
@@ -139,22 +146,17 @@ impl Scenario {
                     message: one_line(e.message()),
                 })?;
         for o in overrides {
-            apply_override(&mut table, o)?;
+            apply_override(&mut table, o, beside)?;
         }
-        let scenario: Scenario = serde_path_to_error::deserialize(toml::Value::Table(table))
-            .map_err(|e| {
-                let key = e.path().to_string();
-                ConfigError::Schema {
-                    key: if key == "." {
-                        "(top level)".into()
-                    } else {
-                        key
-                    },
-                    reason: plain_words(e.inner().message()),
-                }
-            })?;
+        let mut rest = toml::Table::new();
+        for name in beside {
+            if let Some(v) = table.remove(*name) {
+                rest.insert((*name).to_string(), v);
+            }
+        }
+        let scenario: Scenario = from_value(toml::Value::Table(table), "")?;
         scenario.validate()?;
-        Ok(scenario)
+        Ok((scenario, rest))
     }
 
     /// The scenario as TOML text (for logs' metadata and `--print-scenario`).
@@ -327,7 +329,6 @@ impl Scenario {
         self.guideway.validate()?;
         self.irregularity.validate()?;
         self.vehicle.validate()?;
-        self.placement.validate()?;
         if self.model.kind == ModelKind::Guideway {
             self.validate_guideway_run()?;
         }
@@ -611,10 +612,32 @@ fn invalid(key: &str, v: f64, reason: &str) -> ConfigError {
     }
 }
 
+/// Reads a part of a scenario document into `T`, an error naming the key in the file
+/// (`prefix` is where the part sits, e.g. `placement`; empty for the whole document).
+pub fn from_value<T: serde::de::DeserializeOwned>(
+    v: toml::Value,
+    prefix: &str,
+) -> Result<T, ConfigError> {
+    serde_path_to_error::deserialize(v).map_err(|e| {
+        let key = e.path().to_string();
+        let key = match (prefix.is_empty(), key == ".") {
+            (true, true) => "(top level)".into(),
+            (true, false) => key,
+            (false, true) => prefix.to_string(),
+            (false, false) => format!("{prefix}.{key}"),
+        };
+        ConfigError::Schema {
+            key,
+            reason: plain_words(e.inner().message()),
+        }
+    })
+}
+
 /// Applies one `section.key=value` override to the TOML tree. The value is parsed as a TOML
 /// value (`12000`, `1.5e-5`, `true`, `"gap"`); a bare word that is not TOML is taken as a
 /// string, so `--set model.kind=coupled` works without quotes.
-fn apply_override(table: &mut toml::Table, text: &str) -> Result<(), ConfigError> {
+/// `beside`: sections other than the physics' that the document may have.
+fn apply_override(table: &mut toml::Table, text: &str, beside: &[&str]) -> Result<(), ConfigError> {
     let bad = |reason: &str| ConfigError::Override {
         text: cut(text, 120),
         reason: reason.to_string(),
@@ -629,12 +652,17 @@ fn apply_override(table: &mut toml::Table, text: &str) -> Result<(), ConfigError
     if key.is_empty() || key.contains('.') {
         return Err(bad("expected exactly one section and one key"));
     }
-    if !SECTIONS.contains(&section) {
+    if !SECTIONS.contains(&section) && !beside.contains(&section) {
         return Err(ConfigError::Schema {
             key: path.to_string(),
             reason: format!(
                 "unknown section `{section}`, expected one of {}",
-                SECTIONS.join(", ")
+                SECTIONS
+                    .iter()
+                    .chain(beside)
+                    .copied()
+                    .collect::<Vec<_>>()
+                    .join(", ")
             ),
         });
     }

@@ -25,7 +25,9 @@ pub use standing::*;
 use crate::guideway::{continuous_modes, BeamMode, ModalStep};
 use crate::irregularity::Profile;
 use crate::params::Params;
-use crate::scenario::{GuidewayLayout, Scenario, VehicleKind};
+use crate::scenario::{
+    GuidewayLayout, GuidewaySection, InitialSection, VehicleKind, VehicleSection,
+};
 
 pub use crate::body::static_shares;
 
@@ -55,19 +57,19 @@ pub struct Vehicle {
 }
 
 impl Vehicle {
-    /// The vehicle of a scenario.
-    pub fn of(s: &Scenario) -> Self {
-        let v = &s.vehicle;
+    /// The vehicle that `[vehicle]` describes, under gravity `gravity_m_s2`, over spans of
+    /// `span_m` (its default entry place depends on the span).
+    pub fn new(v: &VehicleSection, gravity_m_s2: f64, span_m: f64) -> Self {
         let a = v.magnets_m.clone();
         let n = a.len() as f64;
-        let weight = v.mass_kg * s.sim.gravity_m_s2;
+        let weight = v.mass_kg * gravity_m_s2;
         let j_default = v.mass_kg * a.iter().map(|x| x * x).sum::<f64>() / n;
         let pitch = if a.iter().all(|&x| x == 0.0) {
             0.0
         } else {
             v.pitch_inertia_kg_m2.unwrap_or(j_default)
         };
-        let entry = crate::body::entry_m(v.entry_m, v.speed_m_s, &a, s.guideway.span_m);
+        let entry = crate::body::entry_m(v.entry_m, v.speed_m_s, &a, span_m);
         Self {
             kind: v.kind,
             mass_kg: v.mass_kg,
@@ -76,7 +78,7 @@ impl Vehicle {
             offsets_m: a,
             speed_m_s: v.speed_m_s,
             entry_m: entry,
-            gravity_m_s2: s.sim.gravity_m_s2,
+            gravity_m_s2,
             suspension_stiffness_n_m: v.suspension_stiffness_n_m,
             suspension_damping_n_s_m: v.suspension_damping_n_s_m,
         }
@@ -99,12 +101,13 @@ impl Vehicle {
         crate::body::leaves_at_s(&self.offsets_m, self.entry_m, self.speed_m_s, length_m)
     }
 
-    /// The thesis magnet of station j: the scenario's magnet carrying its share of the weight
-    /// (its `mass_kg` is the share's mass, so its equilibrium current and voltage follow).
-    pub fn magnet_params(&self, s: &Scenario, j: usize) -> Params {
+    /// The thesis magnet of station j: `magnet` (the scenario's) carrying its share of the
+    /// weight (its `mass_kg` is the share's mass, so its equilibrium current and voltage
+    /// follow).
+    pub fn magnet_params(&self, magnet: &Params, j: usize) -> Params {
         Params {
             mass_kg: self.loads_n[j] / self.gravity_m_s2,
-            ..s.params()
+            ..*magnet
         }
     }
 }
@@ -137,9 +140,8 @@ pub struct TrackModes {
 }
 
 impl TrackModes {
-    /// The guideway of a scenario.
-    pub fn of(s: &Scenario) -> Self {
-        let g = &s.guideway;
+    /// The guideway that `[guideway]` describes.
+    pub fn new(g: &GuidewaySection) -> Self {
         let (ei, mpm) = g.beam();
         let k = g.spans_per_beam();
         let beam_m = g.span_m * k as f64;
@@ -270,14 +272,12 @@ pub struct GuidewayTrack {
 }
 
 impl GuidewayTrack {
-    /// The track of a scenario at rest in the static deflection under the vehicle's static
-    /// loads at t = 0 (magnets off the track load nothing).
-    pub fn new(s: &Scenario) -> Self {
-        let modes = TrackModes::of(s);
-        let v = Vehicle::of(s);
+    /// The track of `modes` at rest in the static deflection under `v`'s static loads at
+    /// t = 0 (magnets off the track load nothing), stepped exactly over ticks of `tick_s`.
+    pub fn new(modes: TrackModes, v: &Vehicle, tick_s: f64) -> Self {
         let n = modes.modes();
         let beams = modes.beams;
-        let h = s.sim.tick_s;
+        let h = tick_s;
         let step = (0..n)
             .map(|m| ModalStep::new(modes.omega_rad_s[m], modes.damping_ratio, h))
             .collect();
@@ -453,13 +453,20 @@ pub struct VehicleStep {
 pub const CURRENTS: usize = 4;
 
 impl VehicleStep {
-    /// The plant of a guideway scenario at its initial state over the rail positions `rail`
-    /// under the magnets at t = 0 (what the track publishes at tick 0).
-    pub fn new(s: &Scenario, rail: &[f64]) -> Self {
-        let v = Vehicle::of(s);
+    /// The plant of vehicle `v` carried by magnets like `magnet` (each with its share of the
+    /// weight), at the `[initial]` state `init` over the rail positions `rail` under the
+    /// magnets at t = 0 (what the track publishes at tick 0).
+    pub fn new(
+        v: Vehicle,
+        magnet: &Params,
+        init: &InitialSection,
+        force_switch: bool,
+        substeps: u32,
+        rail: &[f64],
+    ) -> Self {
         let n = v.magnets();
-        let magnets: Vec<Params> = (0..n).map(|j| v.magnet_params(s, j)).collect();
-        let gap0 = s.initial.gap_m.unwrap_or(s.magnet.target_gap_m);
+        let magnets: Vec<Params> = (0..n).map(|j| v.magnet_params(magnet, j)).collect();
+        let gap0 = init.gap_m.unwrap_or(magnet.target_gap_m);
         let levitated = v.kind == VehicleKind::Levitated;
         // The body's place that puts every magnet nearest its target (least squares in z, θ).
         let target: Vec<f64> = rail
@@ -469,19 +476,19 @@ impl VehicleStep {
         let (z, theta) = fit_heave_pitch(&v.offsets_m, &target, v.pitch_inertia_kg_m2 > 0.0);
         let mut state = vec![0.0; CURRENTS + if levitated { n } else { 0 }];
         state[0] = z;
-        state[1] = s.initial.gap_rate_m_s.unwrap_or(0.0);
+        state[1] = init.gap_rate_m_s.unwrap_or(0.0);
         state[2] = theta;
         if levitated {
             for (j, p) in magnets.iter().enumerate() {
-                state[CURRENTS + j] = s.initial.current_a.unwrap_or(p.eq_current_a());
+                state[CURRENTS + j] = init.current_a.unwrap_or(p.eq_current_a());
             }
         }
         let len = state.len();
         Self {
             vehicle: v,
             magnets,
-            force_switch: s.model.force_switch,
-            substeps: s.sim.substeps,
+            force_switch,
+            substeps,
             state,
             touched_rail: false,
             k: std::array::from_fn(|_| vec![0.0; len]),
@@ -693,6 +700,7 @@ pub fn rail_sample(w: (f64, f64, f64), profile: &Profile, x: f64, speed: f64) ->
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::Scenario;
 
     fn scenario(o: &[&str]) -> Scenario {
         let mut v = vec!["model.kind=guideway".to_string()];
@@ -734,7 +742,7 @@ mod tests {
                 "vehicle.entry_m=35",
             ]);
             let v = Vehicle::of(&s);
-            let mut t = GuidewayTrack::new(&s);
+            let mut t = GuidewayTrack::from_scenario(&s);
             let loads: Vec<(f64, f64)> = (0..4).map(|j| (v.x(j, 0.0), v.loads_n[j])).collect();
             let w0: Vec<f64> = loads.iter().map(|l| t.deflection(0, l.0).0).collect();
             for k in 0..2000 {
@@ -811,8 +819,8 @@ mod tests {
             "vehicle.entry_m=15",
         ]);
         let v = Vehicle::of(&s);
-        let mut lazy = GuidewayTrack::new(&s);
-        let mut eager = GuidewayTrack::new(&s);
+        let mut lazy = GuidewayTrack::from_scenario(&s);
+        let mut eager = GuidewayTrack::from_scenario(&s);
         // Excite the first beam for a while, then let both vibrate freely.
         let load = [(v.x(0, 0.0), 3.0 * v.loads_n[0])];
         for k in 0..300 {

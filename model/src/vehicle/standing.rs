@@ -2,6 +2,7 @@
 //! states, Jacobian and spectrum (`emslev analyze standing`).
 
 use super::*;
+use crate::control::Pid;
 
 /// The standing vehicle's closed loop over the flexible guideway as one continuous-time
 /// system, for linear analysis: body (z, ż, θ, θ̇), every magnet's current, every
@@ -44,20 +45,26 @@ pub fn standing_state_names(n: usize, integral: bool, beams: usize, modes: usize
 }
 
 impl StandingLoop {
-    /// The loop of a guideway scenario with the vehicle standing at its `entry_m` place
-    /// (speed ignored).
-    pub fn of(s: &Scenario) -> Self {
-        let mut s = s.clone();
-        s.vehicle.speed_m_s = 0.0;
-        let vehicle = Vehicle::of(&s);
-        let modes = TrackModes::of(&s);
+    /// The loop of vehicle `vehicle` standing at its `entry_m` place (its speed set to 0; build
+    /// it standing, since its default entry place depends on the speed) over
+    /// `modes`, each magnet like `magnet` with its share of the weight under the law `pid`
+    /// (its u₀ made each magnet's equilibrium voltage), over the irregularity `profile`.
+    pub fn new(
+        mut vehicle: Vehicle,
+        modes: TrackModes,
+        magnet: &Params,
+        pid: Pid,
+        force_switch: bool,
+        profile: &Profile,
+    ) -> Self {
+        vehicle.speed_m_s = 0.0;
         let n = vehicle.magnets();
-        let magnets: Vec<Params> = (0..n).map(|j| vehicle.magnet_params(&s, j)).collect();
+        let magnets: Vec<Params> = (0..n).map(|j| vehicle.magnet_params(magnet, j)).collect();
         let pids = magnets
             .iter()
-            .map(|p| crate::control::Pid {
+            .map(|p| Pid {
                 u0: p.eq_voltage_v(),
-                ..crate::control::Pid::from_scenario(&s)
+                ..pid
             })
             .collect();
         let mut beams: Vec<usize> = Vec::new();
@@ -73,15 +80,14 @@ impl StandingLoop {
                 (slot, phi.clone())
             }));
         }
-        let profile = s.irregularity.profile(s.guideway.span_m);
         Self {
             offset: (0..n).map(|j| profile.at(vehicle.x(j, 0.0))).collect(),
-            integral: s.controller.ki != 0.0,
+            integral: pid.ki != 0.0,
             vehicle,
             magnets,
             pids,
-            force_switch: s.model.force_switch,
-            target_gap_m: s.magnet.target_gap_m,
+            force_switch,
+            target_gap_m: magnet.target_gap_m,
             modes,
             at,
             beams,

@@ -36,7 +36,7 @@ fn in_port(spec: &BlockSpec, topic: &str) -> usize {
 /// as the plant needs it to place the body before tick 0.
 fn rail_at_start(s: &Scenario) -> Vec<f64> {
     let v = Vehicle::of(s);
-    let mut t = GuidewayTrack::new(s);
+    let mut t = GuidewayTrack::from_scenario(s);
     let profile = s.irregularity.profile(s.guideway.span_m);
     (0..v.magnets())
         .map(|j| {
@@ -83,7 +83,7 @@ impl GuidewayBlock {
                 .map(|j| in_port(spec, &names::magnet(j, "force")))
                 .collect(),
             spec: spec.clone(),
-            track: GuidewayTrack::new(s),
+            track: GuidewayTrack::from_scenario(s),
             paths,
             watched: (w as u64, (w as f64 - 0.5) * s.guideway.span_m),
             tick_ns: s.tick_ns(),
@@ -172,7 +172,7 @@ pub struct VehicleBlock {
 impl VehicleBlock {
     /// The vehicle of a guideway scenario for the graph's spec of it.
     pub fn new(spec: &BlockSpec, s: &Scenario) -> Self {
-        let step = VehicleStep::new(s, &rail_at_start(s));
+        let step = VehicleStep::from_scenario(s, &rail_at_start(s));
         let n = step.vehicle.magnets();
         let levitated = step.vehicle.kind == VehicleKind::Levitated;
         let outs = |what: &str| -> Vec<usize> {

@@ -50,7 +50,7 @@ impl PlantBlock {
                 state: idx("state"),
             },
             spec: spec.clone(),
-            step: PlantStep::new(s),
+            step: PlantStep::from_scenario(s),
             last_tick: s.ticks(),
             tick_s: s.sim.tick_s,
             gap_limit_m: s.gap_limit_m(),
@@ -168,7 +168,7 @@ impl TrackBlock {
             deflection: spec.output_index("deflection").unwrap_or(usize::MAX),
             force: spec.input_index("force").unwrap_or(usize::MAX),
             spec: spec.clone(),
-            step: TrackStep::new(s),
+            step: TrackStep::from_scenario(s),
             tick_s: s.sim.tick_s,
         }
     }

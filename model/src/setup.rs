@@ -1,0 +1,238 @@
+//! The scenario read into the physics' own parameter structs: the one place of the physics
+//! that reads a [`Scenario`]. Every model type is built from its parameters (a [`Params`], a
+//! [`Pid`], a section of the scenario, a tick); the adapters here say which keys of a scenario
+//! those are, so a front door parses the scenario once and hands the physics what it needs.
+
+use crate::control::{ControllerStep, ErrorSignal, Pid};
+use crate::model::{Model, PlantStep, TrackStep};
+use crate::scenario::{ModelKind, Scenario};
+use crate::vehicle::{GuidewayTrack, StandingLoop, TrackModes, Vehicle, VehicleStep};
+
+impl Pid {
+    /// The law of a scenario's `[controller]`, biased at its magnet's equilibrium voltage.
+    pub fn from_scenario(s: &Scenario) -> Self {
+        Self {
+            kp: s.controller.kp,
+            kd: s.controller.kd,
+            ki: s.controller.ki,
+            u0: s.params().eq_voltage_v(),
+            limit: s.controller.voltage_limit_v,
+        }
+    }
+}
+
+impl ErrorSignal {
+    /// The error definition of a scenario (its feedback, the set points of its kind).
+    pub fn from_scenario(s: &Scenario) -> Self {
+        let p = s.params();
+        let w = if s.model.kind == ModelKind::Coupled {
+            p.eq_deflection_m()
+        } else {
+            0.0
+        };
+        Self {
+            feedback: s.controller.feedback,
+            target_gap_m: p.target_gap_m,
+            target_position_m: p.target_gap_m + w,
+        }
+    }
+}
+
+impl ControllerStep {
+    /// The controller of a scenario, at rest.
+    pub fn from_scenario(s: &Scenario) -> Self {
+        Self::new(
+            Pid::from_scenario(s),
+            ErrorSignal::from_scenario(s),
+            s.sim.tick_s,
+            s.controller.period_ticks,
+        )
+    }
+}
+
+impl Model {
+    /// The model of a scenario.
+    pub fn from_scenario(s: &Scenario) -> Self {
+        let params = s.params();
+        Self {
+            params,
+            kind: s.model.kind,
+            force_switch: s.model.force_switch,
+            pid: Pid::from_scenario(s),
+            signal: ErrorSignal::from_scenario(s),
+            fixed_current_a: s.initial.current_a.unwrap_or(params.eq_current_a()),
+        }
+    }
+}
+
+impl PlantStep {
+    /// The plant node's logic at a scenario's initial state.
+    pub fn from_scenario(s: &Scenario) -> Self {
+        let m = Model::from_scenario(s);
+        Self::new(&m, &m.initial_state(&s.initial), s.sim.substeps)
+    }
+}
+
+impl TrackStep {
+    /// The track node's logic at a scenario's initial state.
+    pub fn from_scenario(s: &Scenario) -> Self {
+        let m = Model::from_scenario(s);
+        Self::new(&m, &m.initial_state(&s.initial), s.sim.substeps)
+    }
+}
+
+impl Vehicle {
+    /// The vehicle of a scenario.
+    pub fn of(s: &Scenario) -> Self {
+        Self::new(&s.vehicle, s.sim.gravity_m_s2, s.guideway.span_m)
+    }
+}
+
+impl TrackModes {
+    /// The guideway of a scenario.
+    pub fn of(s: &Scenario) -> Self {
+        Self::new(&s.guideway)
+    }
+}
+
+impl GuidewayTrack {
+    /// The track of a scenario at rest under its vehicle's static loads at t = 0.
+    pub fn from_scenario(s: &Scenario) -> Self {
+        Self::new(TrackModes::of(s), &Vehicle::of(s), s.sim.tick_s)
+    }
+}
+
+impl VehicleStep {
+    /// The plant of a guideway scenario at its initial state over the rail positions `rail`
+    /// under the magnets at t = 0.
+    pub fn from_scenario(s: &Scenario, rail: &[f64]) -> Self {
+        Self::new(
+            Vehicle::of(s),
+            &s.params(),
+            &s.initial,
+            s.model.force_switch,
+            s.sim.substeps,
+            rail,
+        )
+    }
+}
+
+impl StandingLoop {
+    /// The loop of a guideway scenario with the vehicle standing at its `entry_m` place.
+    pub fn of(s: &Scenario) -> Self {
+        let mut standing = s.vehicle.clone();
+        standing.speed_m_s = 0.0;
+        Self::new(
+            Vehicle::new(&standing, s.sim.gravity_m_s2, s.guideway.span_m),
+            TrackModes::of(s),
+            &s.params(),
+            Pid::from_scenario(s),
+            s.model.force_switch,
+            &s.irregularity.profile(s.guideway.span_m),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{I, Z, ZD};
+    use crate::params::{Params, MU0};
+
+    /// A magnet none of the scenarios has: 4.2 t, 600 turns, 0.18 m², 12 mm, 6.3 Ω.
+    fn other_magnet() -> Params {
+        Params {
+            mass_kg: 4200.0,
+            gravity_m_s2: 9.80665,
+            resistance_ohm: 6.3,
+            turns: 600.0,
+            pole_area_m2: 0.18,
+            target_gap_m: 0.012,
+            beam_mass_kg: 900.0,
+            beam_stiffness_n_per_m: 5.0e7,
+            beam_damping_ratio: 0.02,
+        }
+    }
+
+    /// The plant built from parameters alone (no scenario) holds the equilibrium that the
+    /// force balance m g = μ₀N²A i²/(4δ²) gives, computed here from the numbers.
+    #[test]
+    fn plant_from_parameters_holds_its_force_balance() {
+        let p = other_magnet();
+        let i0 = p.target_gap_m
+            * (p.mass_kg * p.gravity_m_s2 * 4.0 / (MU0 * 600.0 * 600.0 * 0.18)).sqrt();
+        let model = Model {
+            params: p,
+            kind: ModelKind::Rigid,
+            force_switch: false,
+            pid: Pid {
+                kp: 0.0,
+                kd: 0.0,
+                ki: 0.0,
+                u0: p.resistance_ohm * i0,
+                limit: None,
+            },
+            signal: ErrorSignal {
+                feedback: crate::scenario::Feedback::Gap,
+                target_gap_m: p.target_gap_m,
+                target_position_m: p.target_gap_m,
+            },
+            fixed_current_a: i0,
+        };
+        let x = model.equilibrium();
+        assert!((x[I] - i0).abs() < 1e-9 * i0);
+        let mut plant = PlantStep::new(&model, &x, 4);
+        for _ in 0..100 {
+            plant.advance(p.resistance_ohm * i0, 0.0, 0.0, 1e-4);
+        }
+        // An unstable fixed point: rounding grows as e^{λt}, λ = √(2g/δ₀) ≈ 40 /s, so after
+        // 10 ms it stays within a few ε of the start.
+        assert!(
+            (plant.state[0] - x[Z]).abs() < 1e-12,
+            "{}",
+            plant.state[0] - x[Z]
+        );
+        assert!(plant.state[1].abs() < 1e-10, "{}", plant.state[1]);
+        assert!((plant.state[2] - i0).abs() < 1e-9 * i0);
+        assert_eq!(x[ZD], 0.0);
+    }
+
+    /// The adapters only say which keys are which parameters: a scenario's plant, track and
+    /// controller are the ones built from the parameters it names, bit for bit.
+    #[test]
+    fn scenario_adapters_map_keys_to_parameters() {
+        let set: Vec<String> = [
+            "model.kind=coupled",
+            "vehicle.mass_kg=4200",
+            "magnet.turns=600",
+            "magnet.pole_area_m2=0.18",
+            "magnet.target_gap_m=0.012",
+            "magnet.resistance_ohm=6.3",
+            "controller.kp=30000",
+            "controller.kd=900",
+            "controller.period_ticks=3",
+            "initial.gap_m=0.0125",
+            "sim.substeps=7",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        let s = Scenario::from_toml_str("", "t", &set).unwrap();
+        let m = Model::from_scenario(&s);
+        assert_eq!(m.params.mass_kg, 4200.0);
+        assert_eq!(m.params.turns, 600.0);
+        assert_eq!(m.pid.kp, 30000.0);
+        assert_eq!(m.pid.u0, 6.3 * m.params.eq_current_a());
+        let x0 = m.initial_state(&s.initial);
+        assert_eq!(x0[Z] - x0[crate::model::W], 0.0125);
+        let a = PlantStep::from_scenario(&s);
+        let b = PlantStep::new(&m, &x0, 7);
+        assert_eq!(a.state, b.state);
+        assert_eq!(a.substeps, 7);
+        let c = ControllerStep::from_scenario(&s);
+        assert_eq!(c.period_ticks, 3);
+        assert_eq!(c.pid, m.pid);
+        let t = TrackStep::from_scenario(&s);
+        assert_eq!(t.state, TrackStep::new(&m, &x0, 7).state);
+    }
+}
