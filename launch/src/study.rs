@@ -440,6 +440,18 @@ fn speed_study(
     let f1 =
         emslev_cosim::vehicle::TrackModes::of(&s).omega_rad_s[0] / (2.0 * std::f64::consts::PI);
     let critical = emslev_cosim::guideway::critical_speeds(f1, s.guideway.span_m, 4);
+    let (lo, hi) = (0..speeds.n)
+        .map(|i| speeds.at(i))
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+            (a.min(x), b.max(x))
+        });
+    let resonances = emslev_cosim::study::passing_resonances(
+        &s,
+        emslev_cosim::study::LIGHT_DAMPING,
+        3,
+        (0.9 * lo, 1.1 * hi),
+    )?;
+    let limit = s.controller.voltage_limit_v;
     if let Some(w) = csv_out {
         let mut cols: Vec<String> = [
             "index",
@@ -454,6 +466,8 @@ fn speed_study(
         for j in 1..=n {
             cols.push(format!("max_gap_deviation_{j}_m"));
             cols.push(format!("peak_current_{j}_a"));
+            cols.push(format!("peak_voltage_{j}_v"));
+            cols.push(format!("at_limit_share_{j}"));
         }
         for c in [
             "acc_rms_m_s2",
@@ -478,6 +492,8 @@ fn speed_study(
             for j in 0..n {
                 f.push(&r.max_gap_deviation_m[j]);
                 f.push(&r.peak_current_a[j]);
+                f.push(&r.peak_voltage_v[j]);
+                f.push(&r.at_limit_share[j]);
             }
             let event = Opt(r.event.as_ref().map(|e| e.0.as_str()));
             let event_t = Opt(r.event.as_ref().map(|e| e.1));
@@ -508,12 +524,14 @@ fn speed_study(
         "modes": s.guideway.modes,
         "first_frequency_hz": f1,
         "critical_speeds_kmh": critical.iter().map(|c| c * 3.6).collect::<Vec<_>>(),
+        "voltage_limit_v": limit,
+        "resonances": resonances,
         "shard": format!("{si}/{sn}"),
         "points": rows.iter().map(|r| &r.1).collect::<Vec<_>>(),
     });
     print(a.json, &value, || {
         let mut t = format!(
-            "vehicle of {n} magnets over {} spans of {} m ({:?}, {} modes; f₁ {:.3} Hz; critical speeds 2f₁L/i: {})\n  speed km/h  amplification  max gap dev mm (worst magnet)  peak A   acc rms  acc peak m/s²   Wz   event\n",
+            "vehicle of {n} magnets over {} spans of {} m ({:?}, {} modes; f₁ {:.3} Hz; critical speeds 2f₁L/i: {})\n",
             s.guideway.spans,
             s.guideway.span_m,
             s.guideway.layout,
@@ -521,6 +539,34 @@ fn speed_study(
             f1,
             critical.iter().map(|c| format!("{:.0}", c * 3.6)).collect::<Vec<_>>().join(", ") + " km/h"
         );
+        t += &format!(
+            "supply: {}\n",
+            limit.map_or(
+                "no voltage limit (an ideal supply: set controller.voltage_limit_v)".into(),
+                |l| format!("|u| ≤ {l} V")
+            )
+        );
+        if resonances.is_empty() {
+            t += &format!(
+                "resonances: no standing-loop mode with ζ < {:.0} % meets n·v/L (n = 1…3) near these speeds\n",
+                emslev_cosim::study::LIGHT_DAMPING * 100.0
+            );
+        } else {
+            t += &format!(
+                "resonances: standing-loop modes (analyze standing) with ζ < {:.0} % met by the span-passing frequency n·v/L:\n",
+                emslev_cosim::study::LIGHT_DAMPING * 100.0
+            );
+            for r in &resonances {
+                t += &format!(
+                    "  {:.3} Hz, ζ {:.2} %: n = {} at {:.0} km/h\n",
+                    r.frequency_hz,
+                    r.damping_ratio * 100.0,
+                    r.harmonic,
+                    r.speed_kmh
+                );
+            }
+        }
+        t += "  speed km/h  amplification  max gap dev mm (worst magnet)  peak A  peak |u| V  at limit %  acc rms  acc peak m/s²   Wz   event (peaks: the ticks before it)\n";
         for (_, r) in &rows {
             let (jw, dw) = r
                 .max_gap_deviation_m
@@ -529,16 +575,29 @@ fn speed_study(
                 .fold((0, 0.0f64), |b, (j, &d)| if d > b.1 { (j, d) } else { b });
             t +=
                 &format!(
-                "  {:>9.1} {:>13.4} {:>14.4} (magnet {}) {:>12.3} {:>9.4} {:>10.4} {:>6.3}   {}\n",
+                "  {:>9.1} {:>13.4} {:>14.4} (magnet {}) {:>12.3} {:>11.1} {:>11} {:>8.4} {:>10.4} {:>6.3}   {}{}\n",
                 r.speed_kmh,
                 r.amplification,
                 dw * 1e3,
                 jw + 1,
                 r.peak_current_a.iter().copied().fold(0.0, f64::max),
+                r.peak_voltage_v.iter().copied().fold(0.0, f64::max),
+                if limit.is_some() {
+                    format!("{:.2}", 100.0 * r.at_limit_share.iter().copied().fold(0.0, f64::max))
+                } else {
+                    "-".into()
+                },
                 r.acc_rms_m_s2,
                 r.acc_peak_m_s2,
                 r.sperling_wz,
-                r.event.as_ref().map_or("none".to_string(), |(e, t)| format!("{e} at {t:.4} s"))
+                r.event.as_ref().map_or("none".to_string(), |(e, t)| format!("{e} at {t:.4} s")),
+                resonances
+                    .iter()
+                    .find(|x| (x.speed_kmh - r.speed_kmh).abs() <= 0.05 * r.speed_kmh)
+                    .map_or(String::new(), |x| format!(
+                        " (near the {:.2} Hz mode's n = {} resonance, {:.0} km/h)",
+                        x.frequency_hz, x.harmonic, x.speed_kmh
+                    ))
             );
         }
         if let Some(p) = &csv {

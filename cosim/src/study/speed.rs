@@ -20,6 +20,11 @@ pub struct SpeedRow {
     pub max_gap_deviation_m: Vec<f64>,
     /// Per magnet: peak current  [A].
     pub peak_current_a: Vec<f64>,
+    /// Per magnet: peak |u| of the voltage applied  [V].
+    pub peak_voltage_v: Vec<f64>,
+    /// Per magnet: the share of the ticks at which the voltage stood at the supply limit
+    /// (`controller.voltage_limit_v`; 0 without one).
+    pub at_limit_share: Vec<f64>,
     /// Car body vertical acceleration at its centre of mass, rms  [m/s²].
     pub acc_rms_m_s2: f64,
     /// …and its largest magnitude  [m/s²].
@@ -27,6 +32,8 @@ pub struct SpeedRow {
     /// Sperling's ride index W_z of the vertical acceleration.
     pub sperling_wz: f64,
     /// The run's physical event (rail contact, falling away, divergence) and its time  [s].
+    /// Every peak, rms and the ride index are of the ticks before it: the tick of the event
+    /// is the event (a step that crossed the rail), not a sample of the motion.
     pub event: Option<(String, f64)>,
     /// Simulated time  [s].
     pub duration_s: f64,
@@ -88,6 +95,10 @@ pub fn speed_point(s: &Scenario, speed_m_s: f64) -> Result<SpeedRow, StudyError>
     let levitated = s.vehicle.kind == crate::scenario::VehicleKind::Levitated;
     let mut dev = vec![0.0f64; n];
     let mut peak_i = vec![0.0f64; n];
+    let mut peak_u = vec![0.0f64; n];
+    let mut at_limit = vec![0u64; n];
+    let mut ticks = 0u64;
+    let limit = s.controller.voltage_limit_v;
     let mut max_w = 0.0f64;
     let (mut acc2, mut acc_peak, mut acc_n) = (0.0f64, 0.0f64, 0u64);
     // Vertical acceleration averaged over 1 ms for the ride index.
@@ -97,12 +108,32 @@ pub fn speed_point(s: &Scenario, speed_m_s: f64) -> Result<SpeedRow, StudyError>
     let mut event = None;
     let mut t_end = 0.0;
     while let Some(v) = eng.tick() {
+        // A physical event ends the run at this tick, and its samples are the step that
+        // crossed the rail or blew up: they are the event, not peaks of the motion.
+        for e in ev.into_iter().flat_map(|c| v.channel(c)) {
+            if let Some(k) = e
+                .get::<EventMsg>()
+                .and_then(|e| crate::sim::event_kind(e.kind))
+            {
+                event.get_or_insert((format!("{k:?}"), e.header().time_ns as f64 * 1e-9));
+            }
+        }
+        if event.is_some() {
+            break;
+        }
+        ticks += 1;
         for (j, &c) in states.iter().enumerate() {
             if let Some(m) = v.first(c).and_then(|m| m.get::<PlantStateMsg>()) {
                 if levitated {
                     dev[j] = dev[j].max((m.gap_m - target).abs());
                 }
                 peak_i[j] = peak_i[j].max(m.current_a);
+                let u = m.voltage_v.abs();
+                peak_u[j] = peak_u[j].max(u);
+                // The controller clamps to exactly ±limit.
+                if limit.is_some_and(|l| u >= l) {
+                    at_limit[j] += 1;
+                }
             }
         }
         if let Some(m) = watch
@@ -130,14 +161,6 @@ pub fn speed_point(s: &Scenario, speed_m_s: f64) -> Result<SpeedRow, StudyError>
             }
             t_end = m.header.time_ns as f64 * 1e-9;
         }
-        for e in ev.into_iter().flat_map(|c| v.channel(c)) {
-            if let Some(k) = e
-                .get::<EventMsg>()
-                .and_then(|e| crate::sim::event_kind(e.kind))
-            {
-                event.get_or_insert((format!("{k:?}"), e.header().time_ns as f64 * 1e-9));
-            }
-        }
         if v.last {
             break;
         }
@@ -156,6 +179,17 @@ pub fn speed_point(s: &Scenario, speed_m_s: f64) -> Result<SpeedRow, StudyError>
         },
         max_gap_deviation_m: dev,
         peak_current_a: peak_i,
+        peak_voltage_v: peak_u,
+        at_limit_share: at_limit
+            .iter()
+            .map(|&c| {
+                if ticks > 0 {
+                    c as f64 / ticks as f64
+                } else {
+                    0.0
+                }
+            })
+            .collect(),
         acc_rms_m_s2: if acc_n > 0 {
             (acc2 / acc_n as f64).sqrt()
         } else {
@@ -199,4 +233,59 @@ pub fn static_midspan_max(s: &Scenario) -> f64 {
         best = best.max(modes.static_deflection(&loads, mid));
     }
     best
+}
+
+/// A lightly damped mode of the standing vehicle–guideway loop that the span-passing
+/// excitation meets: a vehicle at speed v crossing spans of length L is forced at v/L and its
+/// harmonics n·v/L, so the mode of damped frequency f resonates near v = f·L/n.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Resonance {
+    /// Damped frequency of the mode  [Hz].
+    pub frequency_hz: f64,
+    /// Its damping ratio ζ = −Re λ / |λ|.
+    pub damping_ratio: f64,
+    /// Harmonic n of the span-passing frequency.
+    pub harmonic: u32,
+    /// The speed at which n·v/L is the mode's frequency  [km/h].
+    pub speed_kmh: f64,
+}
+
+/// Damping ratio below which `study speed` names a standing-loop mode as a resonance.
+pub const LIGHT_DAMPING: f64 = 0.02;
+
+/// The resonances of a guideway scenario's standing loop (as `analyze standing` builds it)
+/// with the span-passing frequency: every oscillating mode with ζ < `max_damping`, for the
+/// harmonics 1…`harmonics`, at speeds within `speeds_kmh` (inclusive), sorted by speed.
+pub fn passing_resonances(
+    s: &Scenario,
+    max_damping: f64,
+    harmonics: u32,
+    speeds_kmh: (f64, f64),
+) -> Result<Vec<Resonance>, StudyError> {
+    let lp = crate::vehicle::StandingLoop::of(s);
+    let eig = lp
+        .eigenvalues()
+        .map_err(|e| StudyError::Setup(format!("the standing loop: {e}")))?;
+    let span = s.guideway.span_m;
+    let mut out = Vec::new();
+    for l in eig.iter().filter(|l| l.im > 0.0) {
+        let zeta = -l.re / l.norm();
+        if zeta.is_nan() || zeta >= max_damping {
+            continue;
+        }
+        let f = l.im / (2.0 * std::f64::consts::PI);
+        for n in 1..=harmonics {
+            let v = f * span / f64::from(n) * 3.6;
+            if (speeds_kmh.0..=speeds_kmh.1).contains(&v) {
+                out.push(Resonance {
+                    frequency_hz: f,
+                    damping_ratio: zeta,
+                    harmonic: n,
+                    speed_kmh: v,
+                });
+            }
+        }
+    }
+    out.sort_by(|a, b| a.speed_kmh.total_cmp(&b.speed_kmh));
+    Ok(out)
 }

@@ -1,0 +1,259 @@
+#![allow(clippy::unwrap_used, clippy::disallowed_methods)] // tests: panics are failures
+//! Issue 27: what the speed study reports at cruise speed. Its peaks are of the motion before
+//! a physical event, recomputed here from the tick engine's own samples; the voltage columns
+//! against the supply limit; and the resonances it names against the free decay of the
+//! standing vehicle simulated in the tick engine (time domain, not the eigenvalue solver).
+
+mod harness;
+use emslev_cosim::msg::{names, EventMsg, PlantStateMsg, Stamped};
+use emslev_cosim::Scenario;
+use harness::*;
+
+fn scenario_file(file: &str, o: &[&str]) -> Scenario {
+    let v: Vec<String> = o.iter().map(|s| s.to_string()).collect();
+    Scenario::load(Some(std::path::Path::new(&harness::scenario(file))), &v).unwrap()
+}
+
+/// Per magnet, every state sample of the run, and the tick of the first physical event.
+fn states_and_event(s: &Scenario) -> (Vec<Vec<PlantStateMsg>>, Option<u64>) {
+    let mut eng = emslev_cosim::models::engine(s, 0).unwrap();
+    let g = eng.graph().clone();
+    let n = s.vehicle.magnets_m.len();
+    let ch: Vec<usize> = (1..=n)
+        .map(|j| g.channel(&names::magnet(j, "state")).unwrap())
+        .collect();
+    let ev = g.channel(names::EVENTS).unwrap();
+    let mut out = vec![Vec::new(); n];
+    let mut event = None;
+    while let Some(v) = eng.tick() {
+        for (j, &c) in ch.iter().enumerate() {
+            out[j].push(v.first(c).unwrap().get::<PlantStateMsg>().unwrap());
+        }
+        for e in v.channel(ev) {
+            let m = e.get::<EventMsg>().unwrap();
+            if emslev_cosim::sim::event_kind(m.kind).is_some() && event.is_none() {
+                event = Some(e.header().tick);
+            }
+        }
+        if v.last {
+            break;
+        }
+    }
+    (out, event)
+}
+
+/// At 700 km/h with the force switch the bundled vehicle strikes the rail: the study names the
+/// contact and its peaks are the motion's up to the tick before it (today's report took the
+/// blown-up step of the contact itself: 10¹³ mm and 10¹³ A).
+#[test]
+fn the_peaks_stop_at_the_event() {
+    let s = scenario_file(
+        "guideway-continuous.toml",
+        &["model.force_switch=true", "vehicle.speed_m_s=194.44"],
+    );
+    let row = emslev_cosim::study::speed_point(&s, 194.44).unwrap();
+    let (ev_name, ev_t) = row.event.clone().expect("the vehicle strikes the rail");
+    assert_eq!(ev_name, "RailContact");
+    let (states, tick) = states_and_event(&s);
+    let tick = tick.unwrap();
+    assert!(
+        (ev_t - tick as f64 * s.sim.tick_s).abs() < 1e-9,
+        "{ev_t} vs tick {tick}"
+    );
+    let target = s.magnet.target_gap_m;
+    for (j, st) in states.iter().enumerate() {
+        let before = &st[..tick as usize];
+        let peak_i = before.iter().map(|m| m.current_a).fold(0.0, f64::max);
+        let dev = before
+            .iter()
+            .map(|m| (m.gap_m - target).abs())
+            .fold(0.0, f64::max);
+        let peak_u = before.iter().map(|m| m.voltage_v.abs()).fold(0.0, f64::max);
+        assert_eq!(row.peak_current_a[j], peak_i, "magnet {}", j + 1);
+        assert_eq!(row.max_gap_deviation_m[j], dev, "magnet {}", j + 1);
+        assert_eq!(row.peak_voltage_v[j], peak_u, "magnet {}", j + 1);
+        // Physical numbers: a gap between rail and target, a current of tens of amperes.
+        assert!(
+            dev < target && peak_i < 500.0,
+            "magnet {}: {dev} m, {peak_i} A",
+            j + 1
+        );
+    }
+    assert!(
+        row.acc_peak_m_s2.is_finite() && row.acc_peak_m_s2 < 1e3,
+        "{}",
+        row.acc_peak_m_s2
+    );
+}
+
+/// With a supply limit the study reports the peak |u| (the limit itself when it is reached)
+/// and the share of ticks the voltage stood at it, counted here from the samples.
+#[test]
+fn the_voltage_columns_count_the_ticks_at_the_supply_limit() {
+    // A short track, a 2-magnet vehicle the thesis never had, a supply of 1.6 u₀.
+    let mut s = scenario_file(
+        "guideway-simply-supported.toml",
+        &[
+            "guideway.spans=4",
+            "vehicle.mass_kg=30000",
+            "vehicle.magnets_m=[-3.0, 3.0]",
+            "controller.kp=30000",
+            "controller.kd=30000",
+            "sim.duration_s=0.5",
+        ],
+    );
+    // u₀ of a magnet carrying its share (half) of the vehicle.
+    let v = emslev_cosim::vehicle::Vehicle::of(&s);
+    let limit = 1.6 * v.magnet_params(&s.params(), 0).eq_voltage_v();
+    s.controller.voltage_limit_v = Some(limit);
+    s.validate().unwrap();
+    let speed = s.vehicle.speed_m_s;
+    let row = emslev_cosim::study::speed_point(&s, speed).unwrap();
+    let (states, tick) = states_and_event(&s);
+    let end = tick.map_or(states[0].len(), |t| t as usize);
+    for (j, st) in states.iter().enumerate() {
+        let at = st[..end]
+            .iter()
+            .filter(|m| m.voltage_v.abs() >= limit)
+            .count();
+        assert!(st[..end].iter().all(|m| m.voltage_v.abs() <= limit));
+        assert_eq!(
+            row.at_limit_share[j],
+            at as f64 / end as f64,
+            "magnet {}",
+            j + 1
+        );
+        assert!(
+            at > 0,
+            "magnet {}: the irregularity drives the supply to its limit",
+            j + 1
+        );
+        assert_eq!(row.peak_voltage_v[j], limit);
+    }
+    // Without a limit nothing is at it.
+    s.controller.voltage_limit_v = None;
+    let free = emslev_cosim::study::speed_point(&s, speed).unwrap();
+    assert!(free.at_limit_share.iter().all(|&x| x == 0.0));
+    assert!(free.peak_voltage_v.iter().all(|&u| u > limit));
+}
+
+/// The resonance `study speed` names: a lightly damped mode of the standing loop, whose
+/// frequency and damping the free decay of the standing vehicle in the tick engine shows
+/// (zero crossings and the envelope's slope of the rail deflection under a magnet, once the
+/// controller's fast modes have died out), met by v/L at f·L.
+#[test]
+fn the_named_resonance_is_the_standing_vehicles_free_decay() {
+    // One mode per beam, one magnet of 12 t (the thesis never had either) on 20 m simple
+    // spans: the heave on the PD is lightly damped (ζ ≈ 0.6 %), the beam mode (25 Hz) decays
+    // 4× faster, the current's mode at tens of 1/s.
+    let s = scenario_file(
+        "guideway-simply-supported.toml",
+        &[
+            "guideway.spans=3",
+            "guideway.span_m=20",
+            "guideway.modes=1",
+            "guideway.damping_ratio=0.01",
+            "irregularity.kind=none",
+            "vehicle.mass_kg=12000",
+            "vehicle.magnets_m=[0.0]",
+            "vehicle.speed_m_s=0",
+            "vehicle.entry_m=30",
+            "initial.gap_m=0.0152",
+            "sim.duration_s=4",
+        ],
+    );
+    let res = emslev_cosim::study::passing_resonances(&s, 0.05, 2, (0.0, 1e4)).unwrap();
+    assert!(!res.is_empty(), "no lightly damped mode");
+    let first = res.iter().find(|r| r.harmonic == 1).unwrap();
+    assert!(
+        (first.speed_kmh - first.frequency_hz * 20.0 * 3.6).abs() < 1e-9,
+        "{first:?}"
+    );
+    let second = res
+        .iter()
+        .find(|r| r.harmonic == 2 && r.frequency_hz == first.frequency_hz)
+        .unwrap();
+    assert!((second.speed_kmh - first.speed_kmh / 2.0).abs() < 1e-9);
+    // The free decay: the rail under the magnet, from 1.5 s on (the beam mode is down to
+    // 10 % of the heave by then), about its mean.
+    let mut eng = emslev_cosim::models::engine(&s, 0).unwrap();
+    let rail = eng.graph().channel(&names::magnet(1, "rail")).unwrap();
+    let mut w = Vec::new();
+    while let Some(v) = eng.tick() {
+        let m = v
+            .first(rail)
+            .unwrap()
+            .get::<emslev_cosim::msg::RailMsg>()
+            .unwrap();
+        w.push(m.deflection_m);
+        if v.last {
+            break;
+        }
+    }
+    let h = s.sim.tick_s;
+    let from = (1.5 / h) as usize;
+    let seg = &w[from..];
+    let mean = seg.iter().sum::<f64>() / seg.len() as f64;
+    let x: Vec<f64> = seg.iter().map(|v| v - mean).collect();
+    // Upward zero crossings, interpolated.
+    let ups: Vec<f64> = x
+        .windows(2)
+        .enumerate()
+        .filter(|(_, p)| p[0] < 0.0 && p[1] >= 0.0)
+        .map(|(i, p)| (i as f64 + p[0] / (p[0] - p[1])) * h)
+        .collect();
+    assert!(ups.len() > 10, "{} crossings", ups.len());
+    let f = (ups.len() - 1) as f64 / (ups[ups.len() - 1] - ups[0]);
+    // The envelope: the largest |x| in each period, its log against time.
+    let peaks: Vec<(f64, f64)> = ups
+        .windows(2)
+        .map(|p| {
+            let (a, b) = ((p[0] / h) as usize, (p[1] / h) as usize);
+            let m = x[a..b].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            (0.5 * (p[0] + p[1]), m.ln())
+        })
+        .collect();
+    let n = peaks.len() as f64;
+    let (st, sl) = peaks.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
+    let (mt, ml) = (st / n, sl / n);
+    let sigma = peaks.iter().map(|p| (p.0 - mt) * (p.1 - ml)).sum::<f64>()
+        / peaks.iter().map(|p| (p.0 - mt).powi(2)).sum::<f64>();
+    let zeta = -sigma / (2.0 * std::f64::consts::PI * f);
+    assert!(
+        (f - first.frequency_hz).abs() < 0.01 * first.frequency_hz,
+        "free decay at {f} Hz, the named mode at {} Hz",
+        first.frequency_hz
+    );
+    assert!(
+        (zeta - first.damping_ratio).abs() < 0.15 * first.damping_ratio,
+        "free decay ζ {zeta}, the named mode ζ {}",
+        first.damping_ratio
+    );
+}
+
+/// The text names the resonance near the speeds it runs, and the supply.
+#[test]
+fn study_speed_prints_the_resonance_and_the_supply() {
+    let out = emslev(&[
+        "study",
+        "speed",
+        &harness::scenario("guideway-continuous.toml"),
+        "--speed",
+        "690:700:2",
+        "--set",
+        "guideway.spans=2",
+        "--set",
+        "controller.voltage_limit_v=20000",
+        "--set",
+        "sim.duration_s=0.05",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("supply: |u| ≤ 20000 V"), "{text}");
+    assert!(text.contains("n = 1 at 7"), "{text}");
+    assert!(text.contains("(near the "), "{text}");
+}
