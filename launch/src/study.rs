@@ -451,7 +451,7 @@ fn speed_study(
         3,
         (0.9 * lo, 1.1 * hi),
     )?;
-    let limit = s.controller.voltage_limit_v;
+    let limit = emslev_cosim::study::voltage_bound(&s);
     if let Some(w) = csv_out {
         let mut cols: Vec<String> = [
             "index",

@@ -3,6 +3,7 @@
 //! IPC, record or command-line crate: a user who wants the physics alone takes this crate.
 #![warn(missing_docs)]
 
+pub mod actuator;
 pub mod analysis;
 pub mod body;
 pub mod control;

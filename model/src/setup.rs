@@ -3,6 +3,7 @@
 //! [`Pid`], a section of the scenario, a tick); the adapters here say which keys of a scenario
 //! those are, so a front door parses the scenario once and hands the physics what it needs.
 
+use crate::actuator::Chopper;
 use crate::control::{ControllerStep, ErrorSignal, Pid};
 use crate::model::{Model, PlantStep, TrackStep};
 use crate::scenario::{ModelKind, Scenario};
@@ -130,6 +131,18 @@ impl StandingLoop {
             s.model.force_switch,
             &s.irregularity.profile(s.guideway.span_m),
         )
+    }
+}
+
+impl Chopper {
+    /// The chopper of a scenario's coils (`[actuator]`; every coil alike).
+    pub fn from_scenario(s: &Scenario) -> Self {
+        Self {
+            supply_v: s.actuator.supply_v,
+            current_limit_a: s.actuator.current_limit_a,
+            bridge: s.actuator.bridge,
+            resistance_ohm: s.magnet.resistance_ohm,
+        }
     }
 }
 

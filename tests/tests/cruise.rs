@@ -257,3 +257,146 @@ fn study_speed_prints_the_resonance_and_the_supply() {
     assert!(text.contains("n = 1 at 7"), "{text}");
     assert!(text.contains("(near the "), "{text}");
 }
+
+/// A command beyond the supply: the chopper applies U_s, and the coil's current rises at the
+/// slope of its circuit at rest, di/dt = δ/(2C)·(U_s − R i), C = μ₀N²A/4 — computed here from
+/// the parameters, against the first tick of the tick engine.
+#[test]
+fn a_step_beyond_the_supply_gives_the_coils_slope() {
+    // Standing, two magnets of 12 t each (a vehicle the thesis never had), a gap 5 mm above
+    // its target: the PD commands u₀ + K_p·5 mm = u₀ + 200 V; the supply gives u₀ + 60 V.
+    let mut s = scenario_file(
+        "guideway-simply-supported.toml",
+        &[
+            "guideway.spans=4",
+            "irregularity.kind=none",
+            "vehicle.mass_kg=24000",
+            "vehicle.magnets_m=[-3.0, 3.0]",
+            "vehicle.speed_m_s=0",
+            "vehicle.entry_m=45",
+            "magnet.turns=700",
+            "magnet.resistance_ohm=7.5",
+            "initial.gap_m=0.020",
+            "sim.duration_s=0.001",
+        ],
+    );
+    let (n, a, r, d0) = (700.0f64, s.magnet.pole_area_m2, 7.5, 0.020);
+    let c = 4e-7 * std::f64::consts::PI * n * n * a / 4.0;
+    let i0 = s.magnet.target_gap_m * (12000.0 * s.sim.gravity_m_s2 / c).sqrt();
+    let supply = r * i0 + 60.0;
+    s.actuator.supply_v = Some(supply);
+    s.validate().unwrap();
+    let mut eng = emslev_cosim::models::engine(&s, 0).unwrap();
+    let g = eng.graph().clone();
+    let cmd = g.channel(&names::magnet(1, "command")).unwrap();
+    let volt = g.channel(&names::magnet(1, "voltage")).unwrap();
+    let state = g.channel(&names::magnet(1, "state")).unwrap();
+    let mut rows = Vec::new();
+    while let Some(v) = eng.tick() {
+        let get = |c| *v.first(c).unwrap();
+        rows.push((
+            get(cmd).get::<emslev_cosim::msg::VoltageMsg>().unwrap(),
+            get(volt).get::<emslev_cosim::msg::VoltageMsg>().unwrap(),
+            get(state).get::<PlantStateMsg>().unwrap(),
+        ));
+        if rows.len() == 3 {
+            break;
+        }
+    }
+    let (c0, u0, x0) = rows[0];
+    assert!(
+        (x0.current_a - i0).abs() < 1e-9 * i0,
+        "{} vs {i0}",
+        x0.current_a
+    );
+    assert!(c0.voltage_v > supply + 100.0, "command {}", c0.voltage_v);
+    assert_eq!(u0.voltage_v, supply);
+    assert_eq!(
+        x0.voltage_v, supply,
+        "the coil gets what the chopper applies"
+    );
+    // The command's parts are the controller's.
+    assert_eq!((u0.p_v, u0.d_v, u0.error_m), (c0.p_v, c0.d_v, c0.error_m));
+    let h = s.sim.tick_s;
+    let slope = d0 / (2.0 * c) * (supply - r * i0);
+    let measured = (rows[1].2.current_a - x0.current_a) / h;
+    assert!(
+        (measured - slope).abs() < 2e-3 * slope,
+        "di/dt {measured} A/s, the circuit's {slope} A/s"
+    );
+}
+
+/// A supply above every command changes nothing: the same coil voltages and states, bit for
+/// bit, as the ideal supply (the chopper passes the command through).
+#[test]
+fn a_chopper_that_never_binds_changes_nothing() {
+    let s = scenario_file("guideway-continuous.toml", &["sim.duration_s=0.2"]);
+    let mut t = s.clone();
+    t.actuator.supply_v = Some(1e9);
+    t.actuator.current_limit_a = Some(1e6);
+    t.validate().unwrap();
+    let (a, ea) = states_and_event(&s);
+    let (b, eb) = states_and_event(&t);
+    assert_eq!(ea, eb);
+    assert_eq!(a, b);
+}
+
+/// The run with choppers in processes (every block its own process) records what the
+/// in-process run records, and `replay drive` re-drives a chopper bit for bit.
+#[test]
+fn choppers_run_as_processes_and_replay_identically() {
+    let dir = TempDir::new("chopper-run");
+    let (p, i) = (dir.path("p.mcap"), dir.path("i.mcap"));
+    let sc = harness::scenario("guideway-continuous.toml");
+    let common = [
+        "--set",
+        "actuator.supply_v=9000",
+        "--set",
+        "actuator.bridge=half",
+        "--set",
+        "sim.duration_s=0.05",
+    ];
+    let mut a = vec![sc.as_str()];
+    a.extend(common);
+    a.extend(["--out", p.as_str()]);
+    let v = run_ok(&a);
+    assert_eq!(v["outcome"], "completed", "{v}");
+    let mut b = vec![sc.as_str(), "--transport", "inproc"];
+    b.extend(common);
+    b.extend(["--out", i.as_str()]);
+    run_ok(&b);
+    let (pp, ii) = (payloads(&p), payloads(&i));
+    assert!(pp.contains_key("/magnet/4/command"), "{:?}", pp.keys());
+    assert_eq!(pp, ii);
+    let d = emslev_json(&["replay", "drive", &p, "--node", "chopper/3"]);
+    assert_eq!(d["identical"], true, "{d}");
+}
+
+/// Limits that cannot hold the vehicle, or are no limits, are refused by key.
+#[test]
+fn bad_supply_limits_are_refused_by_key() {
+    let sc = harness::scenario("guideway-continuous.toml");
+    for (set, key) in [
+        ("actuator.supply_v=-400", "actuator.supply_v"),
+        ("actuator.supply_v=100", "actuator.supply_v"),
+        ("actuator.supply_v=nan", "actuator.supply_v"),
+        ("actuator.current_limit_a=0", "actuator.current_limit_a"),
+        ("actuator.current_limit_a=10", "actuator.current_limit_a"),
+        ("actuator.bridge=quarter", "actuator.bridge"),
+        ("actuator.supply=400", "actuator.supply"),
+    ] {
+        let out = emslev(&["simulate", &sc, "--engine", "tick", "--set", set]);
+        assert_eq!(out.status.code(), Some(2), "{set}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(key), "{set}: {err}");
+    }
+    // A chopper on the thesis's models is refused (they have an ideal supply).
+    let out = emslev(&[
+        "simulate",
+        &harness::scenario("ch6-pd.toml"),
+        "--set",
+        "actuator.supply_v=400",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("actuator"));
+}

@@ -4,6 +4,7 @@
 //! scenario ([`of`]). A new model kind is a folder here and a line in [`KINDS`]
 //! (ARCHITECTURE.md, "Adding a model kind").
 
+pub mod chopper;
 pub mod controller;
 pub mod guideway;
 pub mod thesis;

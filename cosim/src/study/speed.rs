@@ -22,8 +22,8 @@ pub struct SpeedRow {
     pub peak_current_a: Vec<f64>,
     /// Per magnet: peak |u| of the voltage applied  [V].
     pub peak_voltage_v: Vec<f64>,
-    /// Per magnet: the share of the ticks at which the voltage stood at the supply limit
-    /// (`controller.voltage_limit_v`; 0 without one).
+    /// Per magnet: the share of the ticks at which the voltage stood at its limit
+    /// ([`voltage_bound`]; 0 without one).
     pub at_limit_share: Vec<f64>,
     /// Car body vertical acceleration at its centre of mass, rms  [m/s²].
     pub acc_rms_m_s2: f64,
@@ -75,6 +75,15 @@ pub fn sperling_wz(acc: &[f64], dt: f64) -> f64 {
     sum.powf(0.1)
 }
 
+/// The bound on the coil voltage: the chopper's supply `actuator.supply_v` or the
+/// controller's own limit `controller.voltage_limit_v`, the lower of the two.
+pub fn voltage_bound(s: &Scenario) -> Option<f64> {
+    match (s.actuator.supply_v, s.controller.voltage_limit_v) {
+        (Some(a), Some(b)) => Some(a.min(b)),
+        (a, b) => a.or(b),
+    }
+}
+
 /// Runs a guideway scenario at one speed in the tick engine and measures it.
 pub fn speed_point(s: &Scenario, speed_m_s: f64) -> Result<SpeedRow, StudyError> {
     use crate::msg::{names, EventMsg, PlantStateMsg, Stamped, TrackWatchMsg, VehicleStateMsg};
@@ -98,7 +107,7 @@ pub fn speed_point(s: &Scenario, speed_m_s: f64) -> Result<SpeedRow, StudyError>
     let mut peak_u = vec![0.0f64; n];
     let mut at_limit = vec![0u64; n];
     let mut ticks = 0u64;
-    let limit = s.controller.voltage_limit_v;
+    let limit = voltage_bound(&s);
     let mut max_w = 0.0f64;
     let (mut acc2, mut acc_peak, mut acc_n) = (0.0f64, 0.0f64, 0u64);
     // Vertical acceleration averaged over 1 ms for the ride index.

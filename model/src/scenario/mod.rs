@@ -84,6 +84,9 @@ pub struct Scenario {
     pub guideway: GuidewaySection,
     /// `[irregularity]`
     pub irregularity: IrregularitySection,
+    /// `[actuator]`
+    #[serde(skip_serializing_if = "ActuatorSection::is_ideal")]
+    pub actuator: ActuatorSection,
 }
 
 /// Sections an override may name; anything else is refused before deserialising.
@@ -98,6 +101,7 @@ const SECTIONS: &[&str] = &[
     "latency",
     "guideway",
     "irregularity",
+    "actuator",
 ];
 
 impl Scenario {
@@ -332,6 +336,7 @@ impl Scenario {
         if self.model.kind == ModelKind::Guideway {
             self.validate_guideway_run()?;
         }
+        self.validate_actuator()?;
         self.validate_latency()
     }
 
@@ -415,6 +420,71 @@ impl Scenario {
     }
 
     /// What a guideway run needs beyond each section's own checks.
+    /// `[actuator]`: positive limits that can hold the vehicle (every magnet's equilibrium
+    /// voltage and current within them), on a model with choppers.
+    fn validate_actuator(&self) -> Result<(), ConfigError> {
+        let a = &self.actuator;
+        if a.is_ideal() {
+            return Ok(());
+        }
+        if self.model.kind != ModelKind::Guideway {
+            return Err(ConfigError::Invalid {
+                key: "actuator".into(),
+                value: format!("{:?}", self.model.kind.name()),
+                reason: "a chopper feeds the guideway model's coils (model.kind = \"guideway\"); the thesis's models have an ideal supply (controller.voltage_limit_v bounds the command)".into(),
+            });
+        }
+        // The heaviest share sets the largest equilibrium current and voltage.
+        let offsets = &self.vehicle.magnets_m;
+        let share =
+            crate::body::static_shares(offsets, self.vehicle.mass_kg * self.sim.gravity_m_s2)
+                .into_iter()
+                .fold(0.0f64, f64::max);
+        let p = crate::params::Params {
+            mass_kg: share / self.sim.gravity_m_s2,
+            ..self.params()
+        };
+        let (i0, u0) = (p.eq_current_a(), p.eq_voltage_v());
+        if let Some(u) = a.supply_v {
+            finite("actuator.supply_v", u)?;
+            if u <= 0.0 {
+                return Err(invalid("actuator.supply_v", u, "must be greater than zero"));
+            }
+            if u <= u0 {
+                return Err(invalid(
+                    "actuator.supply_v",
+                    u,
+                    &format!("must exceed the most loaded magnet's equilibrium voltage u0 = {u0:.4} V, or the vehicle cannot be held"),
+                ));
+            }
+        }
+        if let Some(l) = a.current_limit_a {
+            finite("actuator.current_limit_a", l)?;
+            if l <= 0.0 {
+                return Err(invalid(
+                    "actuator.current_limit_a",
+                    l,
+                    "must be greater than zero",
+                ));
+            }
+            if l <= i0 {
+                return Err(invalid(
+                    "actuator.current_limit_a",
+                    l,
+                    &format!("must exceed the most loaded magnet's equilibrium current i0 = {i0:.4} A, or the vehicle cannot be held"),
+                ));
+            }
+        }
+        if self.vehicle.kind != VehicleKind::Levitated {
+            return Err(ConfigError::Invalid {
+                key: "actuator".into(),
+                value: format!("vehicle.kind = {:?}", self.vehicle.kind),
+                reason: "only a levitated vehicle has coils to feed".into(),
+            });
+        }
+        Ok(())
+    }
+
     fn validate_guideway_run(&self) -> Result<(), ConfigError> {
         let g = &self.guideway;
         if g.spans == 0 || g.spans > MAX_SPANS {

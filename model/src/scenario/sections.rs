@@ -117,6 +117,41 @@ pub enum Feedback {
     Vehicle,
 }
 
+/// The bridge of a coil's chopper.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Bridge {
+    /// Four quadrants (an H bridge): either voltage at either current (the default).
+    #[default]
+    Full,
+    /// The asymmetric half bridge of EMS choppers: either voltage while current flows, the
+    /// current one way only (no negative voltage at i ≤ 0).
+    Half,
+}
+
+/// `[actuator]`: the chopper that feeds every levitation coil (docs/ACTUATOR-MODEL.md). With
+/// neither limit set (the default) the supply is ideal: the coil gets what the controller
+/// commands, and the graph has no chopper block.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct ActuatorSection {
+    /// DC-link voltage U_s: |u| ≤ supply_v  [V].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub supply_v: Option<f64>,
+    /// Current limit I_max  [A]: at i ≥ I_max the chopper applies at most R·I_max.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub current_limit_a: Option<f64>,
+    /// `full` (H bridge, the default) or `half` (current one way).
+    pub bridge: Bridge,
+}
+
+impl ActuatorSection {
+    /// Whether the supply is ideal (no chopper block: today's graph, today's records).
+    pub fn is_ideal(&self) -> bool {
+        self.supply_v.is_none() && self.current_limit_a.is_none() && self.bridge == Bridge::Full
+    }
+}
+
 /// `[model]`
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

@@ -4,6 +4,7 @@
 
 pub mod blocks;
 
+use super::chopper::ChopperBlock;
 use super::controller::ControllerBlock;
 use crate::block::Block;
 use crate::graph::{BlockSpec, Graph, GraphError, Stage};
@@ -59,6 +60,7 @@ crate::block_enum! {
         Vehicle(blocks::VehicleBlock),
         Track(blocks::GuidewayBlock),
         Controller(ControllerBlock),
+        Chopper(ChopperBlock),
     }
 }
 
@@ -68,13 +70,16 @@ pub fn block(spec: &BlockSpec, s: &Scenario) -> Option<GuidewayKindBlock> {
         "plant" => blocks::VehicleBlock::new(spec, s).into(),
         "track" => blocks::GuidewayBlock::new(spec, s).into(),
         "controller" => ControllerBlock::for_magnet(spec, s)?.into(),
+        "chopper" => ChopperBlock::new(spec, s).into(),
         _ => return None,
     })
 }
 
 /// The graph of the guideway model: the track, the vehicle (plant) with n magnets, and,
 /// for a levitated vehicle, one controller instance per magnet (`controller/j`), every
-/// magnet on its own topics (`/magnet/j/…`). The named `[latency]` keys apply to every
+/// magnet on its own topics (`/magnet/j/…`). With a chopper (`[actuator]` not ideal)
+/// controller j commands `/magnet/j/command` and `chopper/j` puts what the coil gets on
+/// `/magnet/j/voltage`. The named `[latency]` keys apply to every
 /// magnet's link of that kind (magnet 1 with the run's draws, the others with their own
 /// seeds); `[[latency.link]]` entries name one link.
 pub fn graph(s: &Scenario) -> Result<Graph, GraphError> {
@@ -158,7 +163,9 @@ pub fn graph(s: &Scenario) -> Result<Graph, GraphError> {
     );
     let mut blocks = vec![track, plant];
     if levitated {
+        let chopper = !s.actuator.is_ideal();
         for j in 1..=n {
+            let command = names::magnet(j, if chopper { "command" } else { "voltage" });
             blocks.push(
                 BlockSpec::new("controller", &format!("controller/{j}"))
                     .input(
@@ -168,14 +175,34 @@ pub fn graph(s: &Scenario) -> Result<Graph, GraphError> {
                         Stage::Output,
                     )
                     .every(s.controller.period_ticks)
-                    .output(
-                        "voltage",
-                        &names::magnet(j, "voltage"),
-                        K::VoltageMsg,
-                        Stage::Output,
-                        true,
-                    ),
+                    .output("voltage", &command, K::VoltageMsg, Stage::Output, true),
             );
+        }
+        if chopper {
+            for j in 1..=n {
+                blocks.push(
+                    BlockSpec::new("chopper", &format!("chopper/{j}"))
+                        .input(
+                            "command",
+                            &names::magnet(j, "command"),
+                            K::VoltageMsg,
+                            Stage::Output,
+                        )
+                        .input(
+                            "sensor",
+                            &names::magnet(j, "sensor"),
+                            K::SensorMsg,
+                            Stage::Output,
+                        )
+                        .output(
+                            "voltage",
+                            &names::magnet(j, "voltage"),
+                            K::VoltageMsg,
+                            Stage::Output,
+                            true,
+                        ),
+                );
+            }
         }
     }
     let mut g = Graph::new(blocks)?;
