@@ -12,18 +12,21 @@ pub struct TuneArgs {
     /// Scenario.
     #[command(flatten)]
     pub s: ScenarioArgs,
-    /// What to minimise: settling (the longest 2 % settling time), overshoot (past the target,
-    /// fraction of the offset), peak-current, or weighted:WS,WO,WI (each term normalised by
-    /// the scenario's gains' value).
-    #[arg(long, default_value = "settling", value_parser = Objective::parse)]
-    pub objective: Objective,
+    /// What to minimise. Standing (the thesis's models): settling (the longest 2 % settling
+    /// time; the default), overshoot (past the target, fraction of the offset), peak-current,
+    /// or weighted:WS,WO,WI (each term normalised by the scenario's gains' value). At speed
+    /// (--speeds): ride-index (the worst Sperling W_z; the default), gap (the worst gap
+    /// deviation), peak-voltage or peak-current.
+    #[arg(long)]
+    pub objective: Option<String>,
     /// Delay margin (dead time on the controller output) at least this [µs].
     #[arg(long, value_name = "US")]
     pub min_delay_margin_us: Option<f64>,
     /// K_p at least this fraction of the stable K_p interval from its ends.
     #[arg(long, default_value_t = 0.05)]
     pub min_boundary_distance: f64,
-    /// Largest |voltage| allowed in every run [V].
+    /// Largest |voltage| allowed in every run [V] (at speed: by default the scenario's supply
+    /// `actuator.supply_v` or `controller.voltage_limit_v`).
     #[arg(long, value_name = "V")]
     pub voltage_limit_v: Option<f64>,
     /// A start: gap offset from the target [m] and gap rate [m/s], OFFSET,RATE (repeatable;
@@ -38,9 +41,41 @@ pub struct TuneArgs {
     /// Objective evaluations per optimiser start.
     #[arg(long, default_value_t = 80)]
     pub max_evals: usize,
-    /// Optimiser starts (the scenario's gains, then points across the stable region).
-    #[arg(long, default_value_t = 4)]
-    pub starts: usize,
+    /// Optimiser starts (the scenario's gains, then points across the stable region; at
+    /// speed: the scenario's values, then points across the box). Default 4 standing, 1 at
+    /// speed.
+    #[arg(long)]
+    pub starts: Option<usize>,
+    /// Tune at speed (a guideway scenario): every point runs the speed study at each of these
+    /// speeds [km/h] and --seeds, and must hold every constraint in all of them.
+    #[arg(long, value_name = "KMH", value_delimiter = ',')]
+    pub speeds: Vec<f64>,
+    /// At speed: the irregularity seeds of every speed (default: the scenario's).
+    #[arg(long, value_name = "SEED", value_delimiter = ',')]
+    pub seeds: Vec<u64>,
+    /// At speed: a scenario value varied within [LO, HI], `section.key=LO:HI` (repeatable;
+    /// logarithmic for a positive range). Default: controller.kp and controller.kd from ¼ to
+    /// 4 times the scenario's.
+    #[arg(long = "param", value_name = "KEY=LO:HI")]
+    pub params: Vec<String>,
+    /// At speed: the gap band, every magnet's |gap − target| at most this [mm] (default 40 %
+    /// of the target gap).
+    #[arg(long, value_name = "MM")]
+    pub max_gap_deviation_mm: Option<f64>,
+    /// At speed: the largest coil current [A] (default the scenario's
+    /// actuator.current_limit_a, else none).
+    #[arg(long, value_name = "A")]
+    pub max_current_a: Option<f64>,
+    /// At speed: the largest Sperling W_z of the body's vertical acceleration.
+    #[arg(long, value_name = "WZ")]
+    pub max_wz: Option<f64>,
+    /// At speed: the evaluation journal (one JSON line per point, appended as it is made); a
+    /// run given the journal of an earlier one replays its evaluations and goes on from there.
+    #[arg(long, value_name = "FILE")]
+    pub journal: Option<emslev_sys::OutFile>,
+    /// At speed: writes the scenario with the best point's values (the resolved scenario).
+    #[arg(long, value_name = "FILE")]
+    pub write_scenario: Option<emslev_sys::OutFile>,
 }
 
 fn parse_disturbance(s: &str) -> Result<(f64, f64)> {
@@ -79,6 +114,25 @@ fn line(name: &str, e: &Evaluation) -> String {
 
 /// Runs `emslev tune`.
 pub fn run(a: TuneArgs) -> Result<()> {
+    if !a.speeds.is_empty() {
+        return crate::tune_speed::run(a);
+    }
+    for (flag, given) in [
+        ("--seeds", !a.seeds.is_empty()),
+        ("--param", !a.params.is_empty()),
+        ("--max-gap-deviation-mm", a.max_gap_deviation_mm.is_some()),
+        ("--max-current-a", a.max_current_a.is_some()),
+        ("--max-wz", a.max_wz.is_some()),
+        ("--journal", a.journal.is_some()),
+        ("--write-scenario", a.write_scenario.is_some()),
+    ] {
+        if given {
+            return Err(usage(format!("{flag} tunes at speed: give --speeds too")));
+        }
+    }
+    let objective = Objective::parse(a.objective.as_deref().unwrap_or("settling"))
+        .map_err(|e| usage(format!("--objective {e}")))?;
+    let starts = a.starts.unwrap_or(4);
     let s = load_thesis(&a.s, "tune")?;
     crate::analyze::controlled(&s)?;
     if s.controller.period_ticks > 1 {
@@ -92,7 +146,7 @@ pub fn run(a: TuneArgs) -> Result<()> {
             "tune starts from the scenario's gains: K_p and K_d must be positive",
         ));
     }
-    if !(10..=2000).contains(&a.max_evals) || !(1..=12).contains(&a.starts) {
+    if !(10..=2000).contains(&a.max_evals) || !(1..=12).contains(&starts) {
         return Err(usage("--max-evals 10…2000, --starts 1…12"));
     }
     if !(a.min_boundary_distance.is_finite() && (0.0..0.5).contains(&a.min_boundary_distance)) {
@@ -115,13 +169,13 @@ pub fn run(a: TuneArgs) -> Result<()> {
             .collect::<Result<_>>()?
     };
     let spec = TuneSpec {
-        objective: a.objective,
+        objective,
         min_delay_margin_s: a.min_delay_margin_us.map(|u| u * 1e-6),
         min_boundary_distance: a.min_boundary_distance,
         voltage_limit_v: a.voltage_limit_v,
         disturbances,
         max_evals: a.max_evals,
-        starts: a.starts,
+        starts,
     };
     let bar = indicatif::ProgressBar::new((spec.max_evals * spec.starts) as u64);
     if a.s.json || !std::io::IsTerminal::is_terminal(&std::io::stderr()) {

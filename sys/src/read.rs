@@ -34,6 +34,11 @@ impl Kind {
         name: "--csv",
         cap: 2 << 30,
     };
+    /// `tune --journal`: one JSON line per evaluation (a few kB each, thousands at most).
+    pub const JOURNAL: Self = Self {
+        name: "--journal",
+        cap: 1 << 30,
+    };
     /// An agent's users file (`user:password` lines).
     pub const USERS: Self = Self {
         name: "users file",

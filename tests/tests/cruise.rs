@@ -400,3 +400,146 @@ fn bad_supply_limits_are_refused_by_key() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("actuator"));
 }
+
+/// Tuning at speed: the bundled vehicle falls at 700 km/h (2 seeds, a 180 m guideway); the
+/// tuner finds gains with which it holds there within the gap band, the scenario it writes
+/// holds on the full 600 m guideway over seeds it was not tuned on, and a second run given the
+/// journal replays every evaluation without running one.
+#[test]
+fn tune_at_speed_finds_gains_that_hold_and_resumes_from_its_journal() {
+    let dir = TempDir::new("tune-speed");
+    let (journal, tuned) = (dir.path("j.jsonl"), dir.path("tuned.toml"));
+    let sc = harness::scenario("guideway-continuous.toml");
+    let args = [
+        "tune",
+        sc.as_str(),
+        "--speeds",
+        "700",
+        "--seeds",
+        "1,2",
+        "--set",
+        "guideway.spans=6",
+        "--max-evals",
+        "12",
+        "--journal",
+        journal.as_str(),
+        "--write-scenario",
+        tuned.as_str(),
+    ];
+    let v = emslev_json(&args);
+    assert!(v["scenario"]["violations"][0]
+        .as_str()
+        .unwrap()
+        .starts_with("held: RailContact"));
+    let best = &v["best"];
+    assert!(best["violations"].as_array().unwrap().is_empty(), "{best}");
+    for r in best["runs"].as_array().unwrap() {
+        assert!(r["event"].is_null(), "{r}");
+        assert!(r["gap_deviation_m"].as_f64().unwrap() < 0.006, "{r}");
+    }
+    let made = v["evaluations"].as_u64().unwrap();
+    assert!((2..=14).contains(&made), "{made}");
+    // The written scenario, on the whole guideway, with seeds it never saw.
+    for seed in ["3", "4"] {
+        let row = emslev_json(&[
+            "study",
+            "speed",
+            &tuned,
+            "--speed",
+            "700:700:1",
+            "--set",
+            &format!("irregularity.seed={seed}"),
+        ]);
+        let p = &row["points"][0];
+        assert!(p["event"].is_null(), "seed {seed}: {p}");
+    }
+    // Resumed: the same answer, nothing run again.
+    let again = emslev_json(&args);
+    assert_eq!(again["evaluations"], 0, "{again}");
+    assert_eq!(again["replayed"].as_u64().unwrap(), made);
+    assert_eq!(again["best"]["values"], best["values"]);
+    // Another problem in the same journal is refused.
+    let mut other = args.to_vec();
+    other[3] = "600";
+    let out = emslev(&other);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("another problem"));
+}
+
+/// Without a feasible point the tuner says which constraint binds at the nearest one found.
+#[test]
+fn an_infeasible_tuning_names_what_binds() {
+    let sc = harness::scenario("guideway-continuous.toml");
+    let v = emslev_json(&[
+        "tune",
+        &sc,
+        "--speeds",
+        "700",
+        "--set",
+        "guideway.spans=6",
+        "--max-evals",
+        "10",
+        "--voltage-limit-v",
+        "5000",
+    ]);
+    assert!(v["best"].is_null(), "{v}");
+    let n = &v["nearest"];
+    let why: Vec<&str> = n["violations"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_str().unwrap())
+        .collect();
+    assert!(why.iter().any(|w| w.starts_with("peak |u|")), "{why:?}");
+}
+
+/// Bad tuning arguments are refused by name before anything runs.
+#[test]
+fn bad_tuning_arguments_are_refused_by_name() {
+    let gw = harness::scenario("guideway-continuous.toml");
+    let ch6 = harness::scenario("ch6-pd.toml");
+    for (args, needle) in [
+        (
+            vec!["tune", &gw, "--speeds", "700", "--max-wz", "0"],
+            "--max-wz",
+        ),
+        (
+            vec!["tune", &gw, "--speeds", "700", "--max-wz=-2"],
+            "--max-wz",
+        ),
+        (
+            vec![
+                "tune",
+                &gw,
+                "--speeds",
+                "700",
+                "--param",
+                "controller.kq=1:2",
+            ],
+            "controller.kq",
+        ),
+        (
+            vec![
+                "tune",
+                &gw,
+                "--speeds",
+                "700",
+                "--param",
+                "controller.kp=5:1",
+            ],
+            "LO < HI",
+        ),
+        (vec!["tune", &gw, "--speeds", "9000"], "--speeds"),
+        (
+            vec!["tune", &gw, "--speeds", "700", "--objective", "settling"],
+            "--objective",
+        ),
+        (vec!["tune", &ch6, "--speeds", "700"], "guideway"),
+        (vec!["tune", &ch6, "--max-wz", "2.5"], "--speeds"),
+    ] {
+        let out = emslev(&args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+}

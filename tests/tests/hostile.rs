@@ -184,7 +184,7 @@ const BASES: &[Base] = &[
     b("emslev study merge", "--points 2 {shard} --out {out:out}"),
     b(
         "emslev tune",
-        "{sc} --set sim.duration_s=0.05 --max-evals 10 --starts 1",
+        "{gw} --speeds 300 --set guideway.spans=2 --set sim.tick_s=1e-4 --max-evals 10 --journal {out:journal} --write-scenario {out:write_scenario}",
     ),
     b("emslev reproduce thesis", "--fast --out {out:out}"),
     b("emslev replay summary", "{rec}"),
@@ -659,9 +659,12 @@ fn every_output_of_every_command_refuses_or_survives_hostile_paths() {
                 let full = case_dir.join("full");
                 let _m = Mount::tmpfs(&full, "size=64k");
                 let name = full.join(if dir_out { "report" } else { "x" });
-                // A file already there must survive (a sweep's CSV is appended to instead: it
-                // must be the sweep's own, so the sweep starts without one).
-                let keep = !dir_out && base.cmd != "emslev study sweep";
+                // A file already there must survive (a sweep's CSV and a tuning's journal are
+                // appended to instead: each must be its command's own, so it starts without
+                // one).
+                let appended = base.cmd == "emslev study sweep"
+                    || (base.cmd == "emslev tune" && id == "journal");
+                let keep = !dir_out && !appended;
                 if keep {
                     std::fs::write(&name, "old\n").unwrap();
                 }

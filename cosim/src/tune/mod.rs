@@ -10,6 +10,8 @@
 //! region (the scenario's gains first) in the logarithms of the gains, and the best feasible
 //! result wins.
 
+pub mod speed;
+
 use crate::analysis::{delay_margin, kp_stability, spectral_abscissa, Gains, Linear};
 use crate::model::Model;
 use crate::sim::{simulate, Engine, SimOptions};
