@@ -16,7 +16,6 @@ pub mod run;
 pub mod simulate;
 pub mod study;
 pub mod tune;
-pub mod tune_speed;
 
 pub use analyze::Analyze;
 pub use replay::Replay;

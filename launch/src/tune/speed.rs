@@ -2,7 +2,7 @@
 //! the arguments checked, the journal opened, progress shown, the result and what binds
 //! printed, the tuned scenario written.
 
-use crate::tune::TuneArgs;
+use super::args::TuneArgs;
 use crate::{create_out, file_err, load, print, usage};
 use anyhow::Result;
 use emslev_cosim::tune::speed::{
