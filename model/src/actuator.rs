@@ -65,6 +65,38 @@ impl Chopper {
     }
 }
 
+/// The inner current loop of the EMS cascade: the coil voltage that makes the current follow
+/// the gap controller's command, u = R i* + K_p (i* − i) + K_i I, with I_{k+1} = I_k + h (i* − i)
+/// (the rectangle rule, like the gap controller's integral). The R i* term holds the commanded
+/// current at a steady gap; K_p sets the loop's bandwidth, ≈ K_p/L(δ) rad/s with
+/// L(δ) = 2C/δ the coil's inductance.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CurrentLoop {
+    /// K_p  [V/A].
+    pub kp_v_per_a: f64,
+    /// K_i  [V/(A·s)].
+    pub ki_v_per_a_s: f64,
+    /// Coil resistance R  [Ω].
+    pub resistance_ohm: f64,
+    /// Tick h  [s].
+    pub tick_s: f64,
+    /// ∫(i* − i) dt so far  [A·s].
+    pub integral: f64,
+}
+
+impl CurrentLoop {
+    /// The voltage for command `command_a` with the coil at `current_a`; advances the
+    /// integral over the tick.
+    pub fn step(&mut self, command_a: f64, current_a: f64) -> f64 {
+        let e = command_a - current_a;
+        let u = self.resistance_ohm * command_a
+            + self.kp_v_per_a * e
+            + self.ki_v_per_a_s * self.integral;
+        self.integral += self.tick_s * e;
+        u
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -76,6 +108,22 @@ mod tests {
             bridge,
             resistance_ohm: 2.5,
         }
+    }
+
+    #[test]
+    fn the_current_loop_holds_a_current_with_r_i_and_corrects_errors() {
+        let mut l = CurrentLoop {
+            kp_v_per_a: 100.0,
+            ki_v_per_a_s: 1000.0,
+            resistance_ohm: 2.0,
+            tick_s: 1e-3,
+            integral: 0.0,
+        };
+        assert_eq!(l.step(10.0, 10.0), 20.0);
+        assert_eq!(l.integral, 0.0);
+        // 1 A short: R i* + K_p·1, then the integral adds K_i·h·1 a tick.
+        assert_eq!(l.step(10.0, 9.0), 120.0);
+        assert_eq!(l.step(10.0, 9.0), 121.0);
     }
 
     #[test]

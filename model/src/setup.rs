@@ -3,7 +3,7 @@
 //! [`Pid`], a section of the scenario, a tick); the adapters here say which keys of a scenario
 //! those are, so a front door parses the scenario once and hands the physics what it needs.
 
-use crate::actuator::Chopper;
+use crate::actuator::{Chopper, CurrentLoop};
 use crate::control::{ControllerStep, ErrorSignal, Pid};
 use crate::model::{Model, PlantStep, TrackStep};
 use crate::scenario::{ModelKind, Scenario};
@@ -143,6 +143,20 @@ impl Chopper {
             bridge: s.actuator.bridge,
             resistance_ohm: s.magnet.resistance_ohm,
         }
+    }
+}
+
+impl CurrentLoop {
+    /// The current loop of a scenario's coils (`[actuator]` current gains), at rest; `None`
+    /// without one.
+    pub fn from_scenario(s: &Scenario) -> Option<Self> {
+        Some(Self {
+            kp_v_per_a: s.actuator.current_kp_v_per_a?,
+            ki_v_per_a_s: s.actuator.current_ki_v_per_a_s,
+            resistance_ohm: s.magnet.resistance_ohm,
+            tick_s: s.sim.tick_s,
+            integral: 0.0,
+        })
     }
 }
 

@@ -348,11 +348,23 @@ fn choppers_run_as_processes_and_replay_identically() {
     let dir = TempDir::new("chopper-run");
     let (p, i) = (dir.path("p.mcap"), dir.path("i.mcap"));
     let sc = harness::scenario("guideway-continuous.toml");
+    // The whole cascade: controller j commands a current, current/j a voltage, chopper/j
+    // what the coil gets.
     let common = [
         "--set",
         "actuator.supply_v=9000",
         "--set",
         "actuator.bridge=half",
+        "--set",
+        "controller.output=current",
+        "--set",
+        "controller.kp=3000",
+        "--set",
+        "controller.kd=60",
+        "--set",
+        "actuator.current_kp_v_per_a=20000",
+        "--set",
+        "actuator.current_ki_v_per_a_s=1000",
         "--set",
         "sim.duration_s=0.05",
     ];
@@ -366,10 +378,14 @@ fn choppers_run_as_processes_and_replay_identically() {
     b.extend(["--out", i.as_str()]);
     run_ok(&b);
     let (pp, ii) = (payloads(&p), payloads(&i));
-    assert!(pp.contains_key("/magnet/4/command"), "{:?}", pp.keys());
+    for topic in ["/magnet/4/command", "/magnet/4/current_command"] {
+        assert!(pp.contains_key(topic), "{topic}: {:?}", pp.keys());
+    }
     assert_eq!(pp, ii);
-    let d = emslev_json(&["replay", "drive", &p, "--node", "chopper/3"]);
-    assert_eq!(d["identical"], true, "{d}");
+    for node in ["chopper/3", "current/2"] {
+        let d = emslev_json(&["replay", "drive", &p, "--node", node]);
+        assert_eq!(d["identical"], true, "{node}: {d}");
+    }
 }
 
 /// Limits that cannot hold the vehicle, or are no limits, are refused by key.
@@ -541,5 +557,101 @@ fn bad_tuning_arguments_are_refused_by_name() {
         assert_eq!(out.status.code(), Some(2), "{args:?}");
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains(needle), "{args:?}: {err}");
+    }
+}
+
+/// The EMS cascade: with a fast inner current loop the magnet is current-controlled, and PD on
+/// the commanded current holds it iff K_p > i₀/δ₀ (m s² + k_i K_d s + k_i K_p − k_s, k_i =
+/// 2Ci₀/δ₀², k_s = 2Ci₀²/δ₀³: the closed form, computed here from the parameters) — 10 % either
+/// side of the boundary, for two magnets the thesis never had.
+#[test]
+fn the_current_cascade_holds_on_the_stable_side_of_kp_equal_i0_over_delta0() {
+    for (turns, mass) in [(800.0f64, 12000.0f64), (650.0, 9000.0)] {
+        let area = 0.25;
+        let c = 4e-7 * std::f64::consts::PI * turns * turns * area / 4.0;
+        let (d0, g) = (0.015, 9.81);
+        let i0 = d0 * (mass * g / c).sqrt();
+        let boundary = i0 / d0;
+        let ki = 2.0 * c * i0 / (d0 * d0);
+        for (f, holds) in [(1.1, true), (0.9, false)] {
+            let kp = f * boundary;
+            // K_d for ζ ≈ 0.7 at 1.1× (well damped, not near the K_d boundary 0).
+            let omega = (0.1 * 2.0 * mass * g / d0 / mass).sqrt();
+            let kd = 2.0 * 0.7 * omega * mass / ki;
+            let s = scenario_file(
+                "guideway-simply-supported.toml",
+                &[
+                    "guideway.spans=1",
+                    "guideway.modes=1",
+                    "guideway.mode_mass_kg=1e6",
+                    "guideway.mode_stiffness_n_m=1e13",
+                    "irregularity.kind=none",
+                    &format!("vehicle.mass_kg={mass}"),
+                    "vehicle.magnets_m=[0.0]",
+                    "vehicle.speed_m_s=0",
+                    "vehicle.entry_m=15",
+                    &format!("magnet.turns={turns}"),
+                    "initial.gap_m=0.0152",
+                    "controller.output=current",
+                    &format!("controller.kp={kp}"),
+                    &format!("controller.kd={kd}"),
+                    "actuator.current_kp_v_per_a=20000",
+                    "sim.duration_s=2",
+                ],
+            );
+            let (st, ev) = states_and_event(&s);
+            let last = st[0].last().unwrap();
+            if holds {
+                assert!(
+                    ev.is_none(),
+                    "{turns} turns, K_p {f}× i₀/δ₀: lost at tick {ev:?}"
+                );
+                assert!(
+                    (last.gap_m - d0).abs() < 2e-6,
+                    "{turns}: gap {}",
+                    last.gap_m
+                );
+                assert!(
+                    (last.current_a - i0).abs() < 1e-3 * i0,
+                    "{} vs {i0}",
+                    last.current_a
+                );
+            } else {
+                assert!(ev.is_some(), "{turns} turns, K_p {f}× i₀/δ₀ held: {last:?}");
+            }
+        }
+    }
+    // Bad cascades are refused by key.
+    let gw = harness::scenario("guideway-continuous.toml");
+    for (sets, key) in [
+        (
+            vec!["controller.output=current"],
+            "actuator.current_kp_v_per_a",
+        ),
+        (vec!["actuator.current_kp_v_per_a=100"], "controller.output"),
+        (
+            vec![
+                "controller.output=current",
+                "actuator.current_kp_v_per_a=-5",
+            ],
+            "actuator.current_kp_v_per_a",
+        ),
+        (
+            vec![
+                "controller.output=current",
+                "actuator.current_kp_v_per_a=100",
+                "controller.voltage_limit_v=900",
+            ],
+            "controller.voltage_limit_v",
+        ),
+    ] {
+        let mut a = vec!["simulate", gw.as_str(), "--engine", "tick"];
+        for s in &sets {
+            a.extend(["--set", s]);
+        }
+        let out = emslev(&a);
+        assert_eq!(out.status.code(), Some(2), "{sets:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(key), "{sets:?}: {err}");
     }
 }

@@ -4,14 +4,17 @@
 use crate::block::{input, Block, Flow, Outbox};
 use crate::control::ControllerStep;
 use crate::graph::BlockSpec;
-use crate::msg::{AnyMsg, Header, SensorMsg, VoltageMsg};
+use crate::msg::{AnyMsg, CurrentCommandMsg, Header, SensorMsg, VoltageMsg};
 use crate::scenario::Scenario;
 
-/// The voltage controller, a Mealy block u_k = f(y_k) (PD/PID, [`ControllerStep`]).
+/// The gap controller, a Mealy block u_k = f(y_k) (PD/PID, [`ControllerStep`]): a voltage on
+/// its `voltage` port, or with `controller.output = "current"` a current command on its
+/// `current` port (the law's bias then the equilibrium current, its gains in A/m …).
 pub struct ControllerBlock {
     spec: BlockSpec,
     sensor: usize,
     voltage: usize,
+    current: Option<usize>,
     step: ControllerStep,
 }
 
@@ -21,6 +24,7 @@ impl ControllerBlock {
         Self {
             sensor: spec.input_index("sensor").unwrap_or(usize::MAX),
             voltage: spec.output_index("voltage").unwrap_or(usize::MAX),
+            current: spec.output_index("current"),
             spec: spec.clone(),
             step: ControllerStep::from_scenario(s),
         }
@@ -38,7 +42,12 @@ impl ControllerBlock {
             return None;
         }
         let mut c = Self::new(spec, s);
-        c.step.pid.u0 = v.magnet_params(&s.params(), j - 1).eq_voltage_v();
+        let p = v.magnet_params(&s.params(), j - 1);
+        c.step.pid.u0 = if c.current.is_some() {
+            p.eq_current_a()
+        } else {
+            p.eq_voltage_v()
+        };
         c.step.signal.target_position_m = s.magnet.target_gap_m;
         Some(c)
     }
@@ -60,17 +69,31 @@ impl Block for ControllerBlock {
                 velocity_m_s: y.velocity_m_s,
             },
         );
-        out.put(
-            self.voltage,
-            VoltageMsg {
-                header: Header::default(),
-                voltage_v: u.voltage_v,
-                error_m: u.error_m,
-                p_v: u.p_v,
-                d_v: u.d_v,
-                i_v: u.i_v,
-            },
-        );
+        match self.current {
+            // The law's output is then a current (its `voltage_v` field in amperes).
+            Some(port) => out.put(
+                port,
+                CurrentCommandMsg {
+                    header: Header::default(),
+                    current_a: u.voltage_v,
+                    error_m: u.error_m,
+                    p_a: u.p_v,
+                    d_a: u.d_v,
+                    i_a: u.i_v,
+                },
+            ),
+            None => out.put(
+                self.voltage,
+                VoltageMsg {
+                    header: Header::default(),
+                    voltage_v: u.voltage_v,
+                    error_m: u.error_m,
+                    p_v: u.p_v,
+                    d_v: u.d_v,
+                    i_v: u.i_v,
+                },
+            ),
+        }
         Flow::Continue
     }
 

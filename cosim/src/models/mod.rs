@@ -6,6 +6,7 @@
 
 pub mod chopper;
 pub mod controller;
+pub mod current;
 pub mod guideway;
 pub mod thesis;
 

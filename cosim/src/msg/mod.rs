@@ -477,6 +477,20 @@ messages! {
         /// 0 float, 1 integer, 2 boolean, 3 text.
         value_kind: u64 ["1"],
     }
+    /// controller j → current loop j (`controller.output = "current"`): the coil current the
+    /// gap controller commands, i*_k = i₀ + K_p e + K_d ė + K_i ∫e, and its parts.
+    CurrentCommandMsg = "EmsCurrentCommandV1", "emslev_msgs/msg/CurrentCommand", true {
+        /// Commanded current  [A].
+        current_a: f64 ["A"],
+        /// Error e (gap minus target)  [m].
+        error_m: f64 ["m"],
+        /// K_p e  [A].
+        p_a: f64 ["A"],
+        /// K_d ė  [A].
+        d_a: f64 ["A"],
+        /// K_i ∫e  [A].
+        i_a: f64 ["A"],
+    }
 }
 
 /// The `node` code of the recorder in [`ProgressMsg`] (nodes use their graph index).

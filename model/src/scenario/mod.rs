@@ -424,14 +424,62 @@ impl Scenario {
     /// voltage and current within them), on a model with choppers.
     fn validate_actuator(&self) -> Result<(), ConfigError> {
         let a = &self.actuator;
+        let current = self.controller.output == ControllerOutput::Current;
+        if current != a.current_kp_v_per_a.is_some() {
+            return Err(ConfigError::Invalid {
+                key: if current {
+                    "actuator.current_kp_v_per_a".into()
+                } else {
+                    "controller.output".into()
+                },
+                value: if current {
+                    "(none)".into()
+                } else {
+                    format!("{:?}", "voltage")
+                },
+                reason: "a gap controller that commands a current (controller.output = \"current\") needs the inner current loop's gain actuator.current_kp_v_per_a, and that gain needs it".into(),
+            });
+        }
+        if current && self.controller.voltage_limit_v.is_some() {
+            return Err(ConfigError::Invalid {
+                key: "controller.voltage_limit_v".into(),
+                value: format!("{:?}", self.controller.voltage_limit_v),
+                reason: "bounds a voltage command; with controller.output = \"current\" the supply is actuator.supply_v".into(),
+            });
+        }
+        if a.current_ki_v_per_a_s != 0.0 && a.current_kp_v_per_a.is_none() {
+            return Err(invalid(
+                "actuator.current_ki_v_per_a_s",
+                a.current_ki_v_per_a_s,
+                "needs actuator.current_kp_v_per_a (the current loop)",
+            ));
+        }
         if a.is_ideal() {
             return Ok(());
+        }
+        if let Some(k) = a.current_kp_v_per_a {
+            finite("actuator.current_kp_v_per_a", k)?;
+            if k <= 0.0 {
+                return Err(invalid(
+                    "actuator.current_kp_v_per_a",
+                    k,
+                    "must be greater than zero",
+                ));
+            }
+        }
+        finite("actuator.current_ki_v_per_a_s", a.current_ki_v_per_a_s)?;
+        if a.current_ki_v_per_a_s < 0.0 {
+            return Err(invalid(
+                "actuator.current_ki_v_per_a_s",
+                a.current_ki_v_per_a_s,
+                "must not be negative",
+            ));
         }
         if self.model.kind != ModelKind::Guideway {
             return Err(ConfigError::Invalid {
                 key: "actuator".into(),
                 value: format!("{:?}", self.model.kind.name()),
-                reason: "a chopper feeds the guideway model's coils (model.kind = \"guideway\"); the thesis's models have an ideal supply (controller.voltage_limit_v bounds the command)".into(),
+                reason: "a chopper and a current loop feed the guideway model's coils (model.kind = \"guideway\"); the thesis's models have an ideal supply (controller.voltage_limit_v bounds the command)".into(),
             });
         }
         // The heaviest share sets the largest equilibrium current and voltage.

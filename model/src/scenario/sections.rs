@@ -143,12 +143,47 @@ pub struct ActuatorSection {
     pub current_limit_a: Option<f64>,
     /// `full` (H bridge, the default) or `half` (current one way).
     pub bridge: Bridge,
+    /// The inner current loop's proportional gain  [V/A] (with `controller.output =
+    /// "current"`): u = R i* + K_p,i (i* − i) + K_i,i ∫(i* − i) dt.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub current_kp_v_per_a: Option<f64>,
+    /// …and its integral gain  [V/(A·s)] (default 0).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub current_ki_v_per_a_s: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 impl ActuatorSection {
-    /// Whether the supply is ideal (no chopper block: today's graph, today's records).
+    /// Whether the coil has a chopper (a supply or current limit, or a half bridge).
+    pub fn has_chopper(&self) -> bool {
+        self.supply_v.is_some() || self.current_limit_a.is_some() || self.bridge != Bridge::Full
+    }
+
+    /// Whether the supply is ideal and there is no current loop (no actuator block: today's
+    /// graph, today's records).
     pub fn is_ideal(&self) -> bool {
-        self.supply_v.is_none() && self.current_limit_a.is_none() && self.bridge == Bridge::Full
+        !self.has_chopper() && self.current_kp_v_per_a.is_none() && self.current_ki_v_per_a_s == 0.0
+    }
+}
+
+/// What the gap controller commands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum ControllerOutput {
+    /// The coil voltage (the thesis's law; the default).
+    #[default]
+    Voltage,
+    /// The coil current, followed by an inner current loop (`[actuator]` current gains):
+    /// the EMS cascade. The gains are then in A/m, A·s/m, A/(m·s).
+    Current,
+}
+
+impl ControllerOutput {
+    fn is_voltage(&self) -> bool {
+        *self == Self::Voltage
     }
 }
 
@@ -377,6 +412,10 @@ pub struct ControllerSection {
     /// its input at every `period_ticks`-th tick (k ≡ 0 mod n) and holds its output in between
     /// (zero-order hold); its integrator steps by n·h per sample.
     pub period_ticks: u64,
+    /// What it commands: `voltage` (default) or `current` (guideway model, with an inner
+    /// current loop, `[actuator] current_kp_v_per_a`).
+    #[serde(skip_serializing_if = "ControllerOutput::is_voltage")]
+    pub output: ControllerOutput,
 }
 
 /// Largest controller period accepted  [ticks].
@@ -391,6 +430,7 @@ impl Default for ControllerSection {
             feedback: Feedback::Gap,
             voltage_limit_v: None,
             period_ticks: 1,
+            output: ControllerOutput::Voltage,
         }
     }
 }

@@ -6,6 +6,7 @@ pub mod blocks;
 
 use super::chopper::ChopperBlock;
 use super::controller::ControllerBlock;
+use super::current::CurrentBlock;
 use crate::block::Block;
 use crate::graph::{BlockSpec, Graph, GraphError, Stage};
 use crate::msg::{names, AnyMsg, DeflectionMsg, MsgKind};
@@ -61,6 +62,7 @@ crate::block_enum! {
         Track(blocks::GuidewayBlock),
         Controller(ControllerBlock),
         Chopper(ChopperBlock),
+        Current(CurrentBlock),
     }
 }
 
@@ -71,6 +73,7 @@ pub fn block(spec: &BlockSpec, s: &Scenario) -> Option<GuidewayKindBlock> {
         "track" => blocks::GuidewayBlock::new(spec, s).into(),
         "controller" => ControllerBlock::for_magnet(spec, s)?.into(),
         "chopper" => ChopperBlock::new(spec, s).into(),
+        "current" => CurrentBlock::new(spec, s)?.into(),
         _ => return None,
     })
 }
@@ -163,20 +166,72 @@ pub fn graph(s: &Scenario) -> Result<Graph, GraphError> {
     );
     let mut blocks = vec![track, plant];
     if levitated {
-        let chopper = !s.actuator.is_ideal();
+        // Controller j → [current/j] → [chopper/j] → coil j: each stage on its own topic, the
+        // last one's on /magnet/j/voltage.
+        let chopper = s.actuator.has_chopper();
+        let current = s.controller.output == crate::scenario::ControllerOutput::Current;
+        let to_coil = |j: usize, from_chopper: bool| {
+            names::magnet(
+                j,
+                if chopper && !from_chopper {
+                    "command"
+                } else {
+                    "voltage"
+                },
+            )
+        };
         for j in 1..=n {
-            let command = names::magnet(j, if chopper { "command" } else { "voltage" });
-            blocks.push(
-                BlockSpec::new("controller", &format!("controller/{j}"))
-                    .input(
-                        "sensor",
-                        &names::magnet(j, "sensor"),
-                        K::SensorMsg,
-                        Stage::Output,
-                    )
-                    .every(s.controller.period_ticks)
-                    .output("voltage", &command, K::VoltageMsg, Stage::Output, true),
-            );
+            let c = BlockSpec::new("controller", &format!("controller/{j}"))
+                .input(
+                    "sensor",
+                    &names::magnet(j, "sensor"),
+                    K::SensorMsg,
+                    Stage::Output,
+                )
+                .every(s.controller.period_ticks);
+            blocks.push(if current {
+                c.output(
+                    "current",
+                    &names::magnet(j, "current_command"),
+                    K::CurrentCommandMsg,
+                    Stage::Output,
+                    true,
+                )
+            } else {
+                c.output(
+                    "voltage",
+                    &to_coil(j, false),
+                    K::VoltageMsg,
+                    Stage::Output,
+                    true,
+                )
+            });
+        }
+        if current {
+            for j in 1..=n {
+                blocks.push(
+                    BlockSpec::new("current", &format!("current/{j}"))
+                        .input(
+                            "command",
+                            &names::magnet(j, "current_command"),
+                            K::CurrentCommandMsg,
+                            Stage::Output,
+                        )
+                        .input(
+                            "sensor",
+                            &names::magnet(j, "sensor"),
+                            K::SensorMsg,
+                            Stage::Output,
+                        )
+                        .output(
+                            "voltage",
+                            &to_coil(j, false),
+                            K::VoltageMsg,
+                            Stage::Output,
+                            true,
+                        ),
+                );
+            }
         }
         if chopper {
             for j in 1..=n {
@@ -196,7 +251,7 @@ pub fn graph(s: &Scenario) -> Result<Graph, GraphError> {
                         )
                         .output(
                             "voltage",
-                            &names::magnet(j, "voltage"),
+                            &to_coil(j, true),
                             K::VoltageMsg,
                             Stage::Output,
                             true,
