@@ -73,13 +73,7 @@ impl serde::Serialize for Scenario {
 impl Scenario {
     /// Reads a scenario file (or the defaults when `path` is `None`) and applies overrides.
     pub fn load(path: Option<&Path>, overrides: &[String]) -> Result<Self, ConfigError> {
-        let (text, origin) = match path {
-            Some(p) => (
-                emslev_sys::read::read_text(p, emslev_sys::Kind::SCENARIO)?,
-                p.display().to_string(),
-            ),
-            None => (String::new(), "(defaults)".to_string()),
-        };
+        let (text, origin) = read_document(path)?;
         Self::from_toml_str(&text, &origin, overrides)
     }
 

@@ -89,6 +89,17 @@ pub struct Scenario {
     pub actuator: ActuatorSection,
 }
 
+/// A scenario file's text and its name for messages (empty, "(defaults)" without a file).
+pub fn read_document(path: Option<&Path>) -> Result<(String, String), ConfigError> {
+    Ok(match path {
+        Some(p) => (
+            emslev_sys::read::read_text(p, emslev_sys::Kind::SCENARIO)?,
+            p.display().to_string(),
+        ),
+        None => (String::new(), "(defaults)".to_string()),
+    })
+}
+
 /// Sections an override may name; anything else is refused before deserialising.
 const SECTIONS: &[&str] = &[
     "model",
@@ -107,13 +118,7 @@ const SECTIONS: &[&str] = &[
 impl Scenario {
     /// Reads a scenario file (or the defaults when `path` is `None`) and applies overrides.
     pub fn load(path: Option<&Path>, overrides: &[String]) -> Result<Self, ConfigError> {
-        let (text, origin) = match path {
-            Some(p) => (
-                emslev_sys::read::read_text(p, emslev_sys::Kind::SCENARIO)?,
-                p.display().to_string(),
-            ),
-            None => (String::new(), "(defaults)".to_string()),
-        };
+        let (text, origin) = read_document(path)?;
         Self::from_toml_str(&text, &origin, overrides)
     }
 

@@ -207,57 +207,34 @@ pub fn graph(s: &Scenario) -> Result<Graph, GraphError> {
                 )
             });
         }
+        // A stage between controller and coil: its command and the coil's current in, a
+        // voltage out.
+        let stage = |kind: &str, j: usize, command: &str, ck: MsgKind, out: String| {
+            BlockSpec::new(kind, &format!("{kind}/{j}"))
+                .input("command", &names::magnet(j, command), ck, Stage::Output)
+                .input(
+                    "sensor",
+                    &names::magnet(j, "sensor"),
+                    K::SensorMsg,
+                    Stage::Output,
+                )
+                .output("voltage", &out, K::VoltageMsg, Stage::Output, true)
+        };
         if current {
-            for j in 1..=n {
-                blocks.push(
-                    BlockSpec::new("current", &format!("current/{j}"))
-                        .input(
-                            "command",
-                            &names::magnet(j, "current_command"),
-                            K::CurrentCommandMsg,
-                            Stage::Output,
-                        )
-                        .input(
-                            "sensor",
-                            &names::magnet(j, "sensor"),
-                            K::SensorMsg,
-                            Stage::Output,
-                        )
-                        .output(
-                            "voltage",
-                            &to_coil(j, false),
-                            K::VoltageMsg,
-                            Stage::Output,
-                            true,
-                        ),
-                );
-            }
+            blocks.extend((1..=n).map(|j| {
+                stage(
+                    "current",
+                    j,
+                    "current_command",
+                    K::CurrentCommandMsg,
+                    to_coil(j, false),
+                )
+            }));
         }
         if chopper {
-            for j in 1..=n {
-                blocks.push(
-                    BlockSpec::new("chopper", &format!("chopper/{j}"))
-                        .input(
-                            "command",
-                            &names::magnet(j, "command"),
-                            K::VoltageMsg,
-                            Stage::Output,
-                        )
-                        .input(
-                            "sensor",
-                            &names::magnet(j, "sensor"),
-                            K::SensorMsg,
-                            Stage::Output,
-                        )
-                        .output(
-                            "voltage",
-                            &to_coil(j, true),
-                            K::VoltageMsg,
-                            Stage::Output,
-                            true,
-                        ),
-                );
-            }
+            blocks.extend(
+                (1..=n).map(|j| stage("chopper", j, "command", K::VoltageMsg, to_coil(j, true))),
+            );
         }
     }
     let mut g = Graph::new(blocks)?;
