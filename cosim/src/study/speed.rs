@@ -40,29 +40,53 @@ pub struct SpeedRow {
 }
 
 /// Sperling's ride index W_z = (Σ W_i^10)^(1/10), W_i = 0.896 (a_i³ F(f_i) / f_i)^(1/10) with
-/// a_i the amplitude of the vertical acceleration at f_i in cm/s² and the vertical weighting
-/// F(f) = 0.325 f² (0.5–5.9 Hz), 400/f² (5.9–20 Hz), 1 above 20 Hz (Sperling 1941, as in
-/// Garg & Dukkipati, Dynamics of Railway Vehicle Systems, §11). Components below 0.5 Hz are
+/// a_i the amplitude of the vertical acceleration's component at f_i in cm/s² and the vertical
+/// weighting F(f) = 0.325 f² (0.5–5.9 Hz), 400/f² (5.9–20 Hz), 1 above 20 Hz (Sperling 1941, as
+/// in Garg & Dukkipati, Dynamics of Railway Vehicle Systems, §11). Components below 0.5 Hz are
 /// left out. `acc` is sampled every `dt` seconds.
+///
+/// The components are the spectrum's lines: the signal (mean removed) under a Hann window,
+/// its power spectrum split at the local minima into lobes, each lobe one component with the
+/// amplitude of its power (√(2 P)) at its power-weighted frequency. A sine's leakage over
+/// neighbouring bins so stays one component of its own amplitude and frequency; taking each
+/// bin as a component instead (a³ of a spread-out line sums to less or more than the line's)
+/// was off by 2–3 % for a sine, depending on where its frequency fell between bins.
 pub fn sperling_wz(acc: &[f64], dt: f64) -> f64 {
-    let n = acc.len().next_power_of_two();
     if acc.len() < 16 {
         return 0.0;
     }
-    let mean = acc.iter().sum::<f64>() / acc.len() as f64;
+    let len = acc.len();
+    let n = len.next_power_of_two();
+    let mean = acc.iter().sum::<f64>() / len as f64;
+    let hann =
+        |i: usize| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / (len - 1) as f64).cos();
+    let sum_w2: f64 = (0..len).map(|i| hann(i) * hann(i)).sum();
     let mut x: Vec<nalgebra::Complex<f64>> = (0..n)
-        .map(|i| nalgebra::Complex::new(acc.get(i).map_or(0.0, |a| a - mean), 0.0))
+        .map(|i| {
+            let v = acc.get(i).map_or(0.0, |a| (a - mean) * hann(i));
+            nalgebra::Complex::new(v, 0.0)
+        })
         .collect();
     fft(&mut x);
-    let len = acc.len() as f64;
+    // One-sided power per bin: a sine of amplitude a has Σ p_k = a²/2.
+    let p: Vec<f64> = x
+        .iter()
+        .take(n / 2)
+        .map(|c| 2.0 * c.norm_sqr() / (n as f64 * sum_w2))
+        .collect();
+    let df = 1.0 / (n as f64 * dt);
     let mut sum = 0.0;
-    for (k, c) in x.iter().enumerate().take(n / 2).skip(1) {
-        let f = k as f64 / (n as f64 * dt);
-        if f < 0.5 {
-            continue;
+    let mut line = |bins: std::ops::Range<usize>| {
+        let power: f64 = p[bins.clone()].iter().sum();
+        if power <= 0.0 {
+            return;
         }
-        // One-sided amplitude of the component, in cm/s².
-        let a = 2.0 * c.norm() / len * 100.0;
+        let f = bins.map(|k| p[k] * k as f64 * df).sum::<f64>() / power;
+        if f < 0.5 {
+            return;
+        }
+        // The component's amplitude, in cm/s².
+        let a = (2.0 * power).sqrt() * 100.0;
         let weight = if f < 5.9 {
             0.325 * f * f
         } else if f < 20.0 {
@@ -71,7 +95,15 @@ pub fn sperling_wz(acc: &[f64], dt: f64) -> f64 {
             1.0
         };
         sum += 0.896f64.powi(10) * a * a * a * weight / f;
+    };
+    let mut start = 1;
+    for m in 2..p.len() {
+        if m + 1 < p.len() && p[m] < p[m - 1] && p[m] <= p[m + 1] {
+            line(start..m);
+            start = m;
+        }
     }
+    line(start..p.len());
     sum.powf(0.1)
 }
 

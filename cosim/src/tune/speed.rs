@@ -43,8 +43,10 @@ impl Param {
             return Err(format!("`{s}`: LO < HI, both finite"));
         }
         let key = key.trim().to_string();
-        if key.split('.').count() != 2 {
-            return Err(format!("`{s}`: the key is section.key"));
+        if key.split('.').count() < 2 || key.split('.').any(str::is_empty) {
+            return Err(format!(
+                "`{s}`: the key is section.key (or section.table.key)"
+            ));
         }
         Ok(Self { key, lo, hi })
     }
@@ -571,9 +573,13 @@ pub fn tune(
 
 /// A numeric value of a scenario by its `section.key` (through its TOML form).
 pub fn value_of(s: &Scenario, key: &str) -> Option<f64> {
-    let (sec, k) = key.split_once('.')?;
     let t: toml::Table = s.to_toml().parse().ok()?;
-    match t.get(sec)?.get(k)? {
+    let mut parts = key.split('.');
+    let mut v = t.get(parts.next()?)?;
+    for p in parts {
+        v = v.get(p)?;
+    }
+    match v {
         toml::Value::Float(f) => Some(*f),
         toml::Value::Integer(i) => Some(*i as f64),
         _ => None,

@@ -338,6 +338,13 @@ impl Scenario {
         self.guideway.validate()?;
         self.irregularity.validate()?;
         self.vehicle.validate()?;
+        if self.vehicle.modules.is_some() && self.model.kind != ModelKind::Guideway {
+            return Err(ConfigError::Invalid {
+                key: "vehicle.modules".into(),
+                value: format!("{:?}", self.model.kind.name()),
+                reason: "magnet modules under a cabin are a vehicle of the guideway model (model.kind = \"guideway\"); the thesis's models move one mass".into(),
+            });
+        }
         if self.model.kind == ModelKind::Guideway {
             self.validate_guideway_run()?;
         }
@@ -488,11 +495,11 @@ impl Scenario {
             });
         }
         // The heaviest share sets the largest equilibrium current and voltage.
-        let offsets = &self.vehicle.magnets_m;
-        let share =
-            crate::body::static_shares(offsets, self.vehicle.mass_kg * self.sim.gravity_m_s2)
-                .into_iter()
-                .fold(0.0f64, f64::max);
+        let share = self
+            .vehicle
+            .magnet_loads_n(self.sim.gravity_m_s2)
+            .into_iter()
+            .fold(0.0f64, f64::max);
         let p = crate::params::Params {
             mass_kg: share / self.sim.gravity_m_s2,
             ..self.params()
@@ -575,8 +582,7 @@ impl Scenario {
             }
         }
         let offsets = &self.vehicle.magnets_m;
-        let loads =
-            crate::body::static_shares(offsets, self.vehicle.mass_kg * self.sim.gravity_m_s2);
+        let loads = self.vehicle.magnet_loads_n(self.sim.gravity_m_s2);
         if let Some(j) = loads.iter().position(|&f| f <= 0.0) {
             return Err(ConfigError::Invalid {
                 key: "vehicle.magnets_m".into(),
@@ -772,8 +778,10 @@ fn apply_override(table: &mut toml::Table, text: &str, beside: &[&str]) -> Resul
     let (section, key) = path
         .split_once('.')
         .ok_or_else(|| bad("expected section.key=value"))?;
-    if key.is_empty() || key.contains('.') {
-        return Err(bad("expected exactly one section and one key"));
+    if key.split('.').any(str::is_empty) {
+        return Err(bad(
+            "expected section.key=value (or section.table.key=value)",
+        ));
     }
     if !SECTIONS.contains(&section) && !beside.contains(&section) {
         return Err(ConfigError::Schema {
@@ -798,11 +806,26 @@ fn apply_override(table: &mut toml::Table, text: &str, beside: &[&str]) -> Resul
     let entry = table
         .entry(section.to_string())
         .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-    let sec = entry.as_table_mut().ok_or_else(|| ConfigError::Schema {
+    let mut sec = entry.as_table_mut().ok_or_else(|| ConfigError::Schema {
         key: section.to_string(),
         reason: "is not a table".into(),
     })?;
-    sec.insert(key.to_string(), value);
+    // A nested key (`vehicle.modules.mass_kg`) walks into its tables, made when absent.
+    let mut parts: Vec<&str> = key.split('.').collect();
+    let last = parts.pop().unwrap_or(key);
+    let mut at = section.to_string();
+    for p in parts {
+        at = format!("{at}.{p}");
+        sec = sec
+            .entry(p.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+            .as_table_mut()
+            .ok_or_else(|| ConfigError::Schema {
+                key: at.clone(),
+                reason: "is not a table".into(),
+            })?;
+    }
+    sec.insert(last.to_string(), value);
     Ok(())
 }
 

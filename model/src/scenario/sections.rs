@@ -253,6 +253,128 @@ pub struct VehicleSection {
     pub suspension_stiffness_n_m: f64,
     /// Sprung mass: suspension damping per station  [N·s/m] (default 2·10⁴).
     pub suspension_damping_n_s_m: f64,
+    /// A vehicle as built: the magnets on modules (bogies) under a passenger cabin on a
+    /// secondary suspension. Absent: one rigid body carries the magnets (`mass_kg` is the
+    /// body's). Present: `mass_kg` and `pitch_inertia_kg_m2` are the cabin's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub modules: Option<ModulesSection>,
+}
+
+/// `[vehicle.modules]`: magnet modules (bogies), each a rigid body in heave and pitch carrying
+/// the magnets nearest its centre, and the cabin resting on them on a spring and a damper per
+/// support (docs/GUIDEWAY-MODEL.md, "A vehicle as built").
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ModulesSection {
+    /// Module centres along the vehicle from the cabin's centre of mass, forward positive
+    /// [m] (default `[-5, 5]`); each magnet of `vehicle.magnets_m` belongs to the nearest.
+    pub centres_m: Vec<f64>,
+    /// Mass of each module with its magnets  [kg] (default 2 000).
+    pub mass_kg: f64,
+    /// Pitch inertia of each module about its centre  [kg·m²] (default: its mass shared out
+    /// over its magnets, m Σ a'² / n; none for a module of one magnet).
+    pub pitch_inertia_kg_m2: Option<f64>,
+    /// The cabin's supports on each module, from the module's centre, forward positive  [m]
+    /// (default `[0]`: one support at its centre).
+    pub supports_m: Vec<f64>,
+    /// Secondary spring per support  [N/m] (default 2·10⁵: a 20 t cabin on 4 supports at 1 Hz).
+    pub stiffness_n_m: f64,
+    /// Secondary damper per support  [N·s/m] (default 2·10⁴).
+    pub damping_n_s_m: f64,
+}
+
+impl Default for ModulesSection {
+    fn default() -> Self {
+        Self {
+            centres_m: vec![-5.0, 5.0],
+            mass_kg: 2000.0,
+            pitch_inertia_kg_m2: None,
+            supports_m: vec![0.0],
+            stiffness_n_m: 2.0e5,
+            damping_n_s_m: 2.0e4,
+        }
+    }
+}
+
+impl ModulesSection {
+    fn validate(&self, v: &VehicleSection) -> Result<(), ConfigError> {
+        let key = |k: &str| format!("vehicle.modules.{k}");
+        if self.centres_m.is_empty() || self.centres_m.len() > MAX_MAGNETS {
+            return Err(ConfigError::Invalid {
+                key: key("centres_m"),
+                value: format!("{} centres", self.centres_m.len()),
+                reason: format!("must list 1 to {MAX_MAGNETS} module centres"),
+            });
+        }
+        for &c in &self.centres_m {
+            finite(&key("centres_m"), c)?;
+        }
+        if self.supports_m.is_empty() || self.supports_m.len() > 4 {
+            return Err(ConfigError::Invalid {
+                key: key("supports_m"),
+                value: format!("{} supports", self.supports_m.len()),
+                reason: "must list 1 to 4 supports per module".into(),
+            });
+        }
+        for &s in &self.supports_m {
+            finite(&key("supports_m"), s)?;
+        }
+        finite(&key("mass_kg"), self.mass_kg)?;
+        if self.mass_kg <= 0.0 {
+            return Err(invalid(
+                &key("mass_kg"),
+                self.mass_kg,
+                "must be greater than zero",
+            ));
+        }
+        if let Some(j) = self.pitch_inertia_kg_m2 {
+            finite(&key("pitch_inertia_kg_m2"), j)?;
+            if j <= 0.0 {
+                return Err(invalid(
+                    &key("pitch_inertia_kg_m2"),
+                    j,
+                    "must be greater than zero",
+                ));
+            }
+        }
+        finite(&key("stiffness_n_m"), self.stiffness_n_m)?;
+        if self.stiffness_n_m <= 0.0 {
+            return Err(invalid(
+                &key("stiffness_n_m"),
+                self.stiffness_n_m,
+                "must be greater than zero (the springs carry the cabin)",
+            ));
+        }
+        finite(&key("damping_n_s_m"), self.damping_n_s_m)?;
+        if self.damping_n_s_m < 0.0 {
+            return Err(invalid(
+                &key("damping_n_s_m"),
+                self.damping_n_s_m,
+                "must not be negative",
+            ));
+        }
+        if v.kind == VehicleKind::MovingForce {
+            return Err(ConfigError::Invalid {
+                key: "vehicle.modules".into(),
+                value: "moving-force".into(),
+                reason: "a moving force has no body to build of modules (vehicle.kind = \"levitated\" or \"sprung-mass\")".into(),
+            });
+        }
+        // Centres, magnets and supports must carry the cabin and the modules without a moment.
+        crate::body::module_layout(
+            &v.magnets_m,
+            &self.centres_m,
+            &self.supports_m,
+            v.mass_kg,
+            self.mass_kg,
+        )
+        .map(|_| ())
+        .map_err(|reason| ConfigError::Invalid {
+            key: key("centres_m"),
+            value: format!("{:?}", self.centres_m),
+            reason,
+        })
+    }
 }
 
 impl Default for VehicleSection {
@@ -266,11 +388,38 @@ impl Default for VehicleSection {
             entry_m: None,
             suspension_stiffness_n_m: 2.0e6,
             suspension_damping_n_s_m: 2.0e4,
+            modules: None,
         }
     }
 }
 
 impl VehicleSection {
+    /// Each magnet's static share of the vehicle's weight under gravity `g`  [N] (the body's
+    /// weight without moment; on modules, each module's weight with its share of the cabin's).
+    pub fn magnet_loads_n(&self, g: f64) -> Vec<f64> {
+        match &self.modules {
+            None => crate::body::static_shares(&self.magnets_m, self.mass_kg * g),
+            Some(m) => crate::body::module_layout(
+                &self.magnets_m,
+                &m.centres_m,
+                &m.supports_m,
+                self.mass_kg * g,
+                m.mass_kg * g,
+            )
+            .map(|l| l.magnet_loads_n)
+            .unwrap_or_else(|_| vec![0.0; self.magnets_m.len()]),
+        }
+    }
+
+    /// The whole vehicle's mass: the body, or the cabin and its modules  [kg].
+    pub fn total_mass_kg(&self) -> f64 {
+        self.mass_kg
+            + self
+                .modules
+                .as_ref()
+                .map_or(0.0, |m| m.mass_kg * m.centres_m.len() as f64)
+    }
+
     pub(super) fn validate(&self) -> Result<(), ConfigError> {
         let n = self.magnets_m.len();
         if n == 0 || n > MAX_MAGNETS {
@@ -325,6 +474,9 @@ impl VehicleSection {
             if v < 0.0 {
                 return Err(invalid(key, v, "must not be negative"));
             }
+        }
+        if let Some(m) = &self.modules {
+            return m.validate(self);
         }
         // The weight must be carried without a moment: the magnets cannot all stand on one
         // side of the centre of mass, nor all at one point away from it.

@@ -18,8 +18,10 @@
 //! The three step machines here ([`GuidewayTrack`], [`VehicleStep`]) are the guideway model's
 //! track and plant nodes, driven one tick at a time with every coupling held over the tick.
 
+mod modules;
 mod standing;
 
+pub use modules::*;
 pub use standing::*;
 
 use crate::guideway::{continuous_modes, BeamMode, ModalStep};
@@ -54,6 +56,9 @@ pub struct Vehicle {
     pub suspension_stiffness_n_m: f64,
     /// Sprung mass: damping per station  [N·s/m].
     pub suspension_damping_n_s_m: f64,
+    /// A vehicle as built: its magnet modules and secondary suspension (`mass_kg` and
+    /// `pitch_inertia_kg_m2` are then the cabin's).
+    pub modules: Option<Modules>,
 }
 
 impl Vehicle {
@@ -70,17 +75,65 @@ impl Vehicle {
             v.pitch_inertia_kg_m2.unwrap_or(j_default)
         };
         let entry = crate::body::entry_m(v.entry_m, v.speed_m_s, &a, span_m);
+        let modules = v.modules.as_ref().and_then(|m| {
+            let layout = crate::body::module_layout(
+                &a,
+                &m.centres_m,
+                &m.supports_m,
+                weight,
+                m.mass_kg * gravity_m_s2,
+            )
+            .ok()?;
+            let pitch = (0..m.centres_m.len())
+                .map(|module| {
+                    let local: Vec<f64> = (0..a.len())
+                        .filter(|&j| layout.of_magnet[j] == module)
+                        .map(|j| layout.local_m[j])
+                        .collect();
+                    if local.len() < 2 || local.iter().all(|&x| x == local[0]) {
+                        0.0
+                    } else {
+                        m.pitch_inertia_kg_m2.unwrap_or(
+                            m.mass_kg * local.iter().map(|x| x * x).sum::<f64>()
+                                / local.len() as f64,
+                        )
+                    }
+                })
+                .collect();
+            Some(Modules {
+                layout,
+                mass_kg: m.mass_kg,
+                pitch_inertia_kg_m2: pitch,
+                stiffness_n_m: m.stiffness_n_m,
+                damping_n_s_m: m.damping_n_s_m,
+            })
+        });
+        let (pitch, loads) = match &modules {
+            None => (pitch, static_shares(&a, weight)),
+            Some(m) => {
+                let places: Vec<f64> = m.layout.supports.iter().map(|s| s.2).collect();
+                let default =
+                    v.mass_kg * places.iter().map(|x| x * x).sum::<f64>() / places.len() as f64;
+                let cabin = if places.iter().all(|&x| x == places[0]) {
+                    0.0
+                } else {
+                    v.pitch_inertia_kg_m2.unwrap_or(default)
+                };
+                (cabin, m.layout.magnet_loads_n.clone())
+            }
+        };
         Self {
             kind: v.kind,
             mass_kg: v.mass_kg,
             pitch_inertia_kg_m2: pitch,
-            loads_n: static_shares(&a, weight),
+            loads_n: loads,
             offsets_m: a,
             speed_m_s: v.speed_m_s,
             entry_m: entry,
             gravity_m_s2,
             suspension_stiffness_n_m: v.suspension_stiffness_n_m,
             suspension_damping_n_s_m: v.suspension_damping_n_s_m,
+            modules,
         }
     }
 
@@ -438,7 +491,8 @@ pub struct VehicleStep {
     pub force_switch: bool,
     /// RK4 steps per tick.
     pub substeps: u32,
-    /// [z, ż, θ, θ̇, i_1 … i_n] (levitated) or [z, ż, θ, θ̇] (sprung; z from its static
+    /// The body states ([`Vehicle::body_states`]: [z, ż, θ, θ̇] of the one body, or of the
+    /// cabin then of each module), then i_1 … i_n when levitated (sprung: z from its static
     /// position).
     pub state: Vec<f64>,
     /// A levitated magnet's gap reached 0 inside a tick (at an RK4 stage or substep): it
@@ -449,7 +503,8 @@ pub struct VehicleStep {
     tmp: Vec<f64>,
 }
 
-/// Index of the first current in [`VehicleStep::state`].
+/// Index of the first current in [`VehicleStep::state`] of a one-body vehicle (in general
+/// [`Vehicle::body_states`]).
 pub const CURRENTS: usize = 4;
 
 impl VehicleStep {
@@ -473,15 +528,18 @@ impl VehicleStep {
             .iter()
             .map(|r| r + if levitated { gap0 } else { 0.0 })
             .collect();
-        let (z, theta) = fit_heave_pitch(&v.offsets_m, &target, v.pitch_inertia_kg_m2 > 0.0);
-        let mut state = vec![0.0; CURRENTS + if levitated { n } else { 0 }];
-        state[0] = z;
-        state[1] = init.gap_rate_m_s.unwrap_or(0.0);
-        state[2] = theta;
+        let mut state = v.fit_body(&target);
+        let currents = state.len();
+        let rate = init.gap_rate_m_s.unwrap_or(0.0);
+        for b in (0..currents).step_by(4) {
+            state[b + 1] = rate;
+        }
         if levitated {
-            for (j, p) in magnets.iter().enumerate() {
-                state[CURRENTS + j] = init.current_a.unwrap_or(p.eq_current_a());
-            }
+            state.extend(
+                magnets
+                    .iter()
+                    .map(|p| init.current_a.unwrap_or(p.eq_current_a())),
+            );
         }
         let len = state.len();
         Self {
@@ -508,8 +566,12 @@ impl VehicleStep {
         )
     }
 
-    /// Heave and pitch accelerations at tick k (z̈, θ̈) from the forces of every magnet.
+    /// Heave and pitch accelerations at tick k (z̈, θ̈) of the body (of the cabin, on
+    /// modules) from the forces of every magnet.
     pub fn accelerations(&self, forces: &[f64]) -> (f64, f64) {
+        if self.vehicle.modules.is_some() {
+            return self.vehicle.cabin_acc(&self.state, forces);
+        }
         body_acc(&self.vehicle, forces)
     }
 
@@ -563,14 +625,12 @@ fn magnet_of(
     j: usize,
     rail: &RailSample,
 ) -> MagnetSample {
-    let a = v.offsets_m[j];
-    let zj = x[0] + a * x[2];
-    let zdj = x[1] + a * x[3];
+    let (zj, zdj) = v.magnet_motion(x, j);
     let gap = zj - rail.position_m;
     let gap_rate = zdj - rail.rate_m_s;
     match v.kind {
         VehicleKind::Levitated => {
-            let i = x[CURRENTS + j];
+            let i = x[v.body_states() + j];
             MagnetSample {
                 gap_m: gap,
                 gap_rate_m_s: gap_rate,
@@ -633,6 +693,9 @@ fn rhs(
     if v.kind == VehicleKind::MovingForce {
         return f64::INFINITY;
     }
+    if v.modules.is_some() {
+        return built_rhs(v, mags, sw, x, u, rail, dx);
+    }
     let (mut total, mut moment) = (0.0, 0.0);
     let mut least = f64::INFINITY;
     for j in 0..v.magnets() {
@@ -658,6 +721,38 @@ fn rhs(
         dx[2] = x[3];
         dx[3] = -moment / v.pitch_inertia_kg_m2;
     }
+    least
+}
+
+/// [`rhs`] of a vehicle as built: magnets on modules, the cabin on its supports.
+fn built_rhs(
+    v: &Vehicle,
+    mags: &[Params],
+    sw: bool,
+    x: &[f64],
+    u: &[f64],
+    rail: &[RailSample],
+    dx: &mut [f64],
+) -> f64 {
+    let mut forces = [0.0; crate::scenario::MAX_MAGNETS];
+    let mut least = f64::INFINITY;
+    let currents = v.body_states();
+    let n = v.magnets();
+    for j in 0..n {
+        let m = magnet_of(v, mags, sw, x, j, &rail[j]);
+        forces[j] = m.force_n;
+        if v.kind == VehicleKind::Levitated {
+            least = least.min(m.gap_m);
+            dx[currents + j] = crate::model::coil_di_dt(
+                &mags[j],
+                m.gap_m,
+                m.gap_rate_m_s,
+                m.current_a,
+                u.get(j).copied().unwrap_or(0.0),
+            );
+        }
+    }
+    v.body_rhs(x, &forces[..n], dx);
     least
 }
 

@@ -94,25 +94,38 @@ impl StandingLoop {
         }
     }
 
+    /// Index of the first current (after the body states).
+    fn currents(&self) -> usize {
+        self.vehicle.body_states()
+    }
+
     /// Number of states.
     pub fn dim(&self) -> usize {
         let n = self.vehicle.magnets();
-        CURRENTS + n * (1 + usize::from(self.integral)) + 2 * self.beams.len() * self.modes.modes()
+        self.currents()
+            + n * (1 + usize::from(self.integral))
+            + 2 * self.beams.len() * self.modes.modes()
     }
 
     /// Names of the states.
     pub fn state_names(&self) -> Vec<String> {
-        standing_state_names(
-            self.vehicle.magnets(),
-            self.integral,
-            self.beams.len(),
-            self.modes.modes(),
-        )
+        let mut v = self.vehicle.body_state_names();
+        v.extend(
+            standing_state_names(
+                self.vehicle.magnets(),
+                self.integral,
+                self.beams.len(),
+                self.modes.modes(),
+            )
+            .into_iter()
+            .skip(4),
+        );
+        v
     }
 
     fn mode_index(&self, slot: usize, m: usize) -> usize {
         let n = self.vehicle.magnets();
-        CURRENTS + n * (1 + usize::from(self.integral)) + 2 * (slot * self.modes.modes() + m)
+        self.currents() + n * (1 + usize::from(self.integral)) + 2 * (slot * self.modes.modes() + m)
     }
 
     /// ẋ = f(x).
@@ -121,7 +134,7 @@ impl StandingLoop {
         let n = v.magnets();
         let nm = self.modes.modes();
         dx.fill(0.0);
-        let (mut total, mut moment) = (0.0, 0.0);
+        let c = self.currents();
         let mut forces = vec![0.0; n];
         for j in 0..n {
             let (mut r, mut rd) = (self.offset[j], 0.0);
@@ -132,33 +145,21 @@ impl StandingLoop {
                     rd += p * x[k + 1];
                 }
             }
-            let a = v.offsets_m[j];
-            let gap = x[0] + a * x[2] - r;
-            let gap_rate = x[1] + a * x[3] - rd;
-            let i = x[CURRENTS + j];
+            let (zj, zdj) = v.magnet_motion(x, j);
+            let gap = zj - r;
+            let gap_rate = zdj - rd;
+            let i = x[c + j];
             let f = self.magnets[j].force_n(gap, i, self.force_switch);
             forces[j] = f;
-            total += f;
-            moment += a * f;
             let e = gap - self.target_gap_m;
-            let integ = if self.integral {
-                x[CURRENTS + n + j]
-            } else {
-                0.0
-            };
+            let integ = if self.integral { x[c + n + j] } else { 0.0 };
             let out = self.pids[j].output(e, gap_rate, integ);
-            dx[CURRENTS + j] =
-                crate::model::coil_di_dt(&self.magnets[j], gap, gap_rate, i, out.voltage_v);
+            dx[c + j] = crate::model::coil_di_dt(&self.magnets[j], gap, gap_rate, i, out.voltage_v);
             if self.integral {
-                dx[CURRENTS + n + j] = self.pids[j].integrand(e, &out);
+                dx[c + n + j] = self.pids[j].integrand(e, &out);
             }
         }
-        dx[0] = x[1];
-        dx[1] = v.gravity_m_s2 - total / v.mass_kg;
-        if v.pitch_inertia_kg_m2 > 0.0 {
-            dx[2] = x[3];
-            dx[3] = -moment / v.pitch_inertia_kg_m2;
-        }
+        v.body_rhs(x, &forces, dx);
         for slot in 0..self.beams.len() {
             for m in 0..nm {
                 let k = self.mode_index(slot, m);
@@ -184,7 +185,9 @@ impl StandingLoop {
         let n = self.vehicle.magnets();
         let d0 = self.target_gap_m;
         let w_ref = (2.0 * self.vehicle.gravity_m_s2 / d0).sqrt();
-        let mut s = vec![d0, d0 * w_ref, d0 / 10.0, d0 * w_ref / 10.0];
+        let mut s: Vec<f64> = (0..self.currents() / 4)
+            .flat_map(|_| [d0, d0 * w_ref, d0 / 10.0, d0 * w_ref / 10.0])
+            .collect();
         s.extend(self.magnets.iter().map(|p| p.eq_current_a().max(1.0)));
         if self.integral {
             s.extend(std::iter::repeat_n(d0 * 0.1, n));
@@ -254,15 +257,15 @@ impl StandingLoop {
             })
             .collect();
         let target: Vec<f64> = rails.iter().map(|r| r + self.target_gap_m).collect();
-        let pitch = self.vehicle.pitch_inertia_kg_m2 > 0.0;
-        let (z, th) = fit_heave_pitch(&self.vehicle.offsets_m, &target, pitch);
-        x[0] = z;
-        x[2] = th;
+        let body = self.vehicle.fit_body(&target);
+        x[..body.len()].copy_from_slice(&body);
+        let c = self.currents();
         for (j, p) in self.magnets.iter().enumerate() {
-            x[CURRENTS + j] = p.eq_current_a();
+            x[c + j] = p.eq_current_a();
         }
         // Pinned states (no pitch: θ, θ̇) have a zero row and column; keep them out.
-        let free: Vec<usize> = (0..d).filter(|&i| pitch || (i != 2 && i != 3)).collect();
+        let pinned = self.vehicle.pinned();
+        let free: Vec<usize> = (0..d).filter(|i| !pinned.contains(i)).collect();
         let scales = self.scales();
         let mut f = vec![0.0; d];
         for _ in 0..50 {
@@ -306,10 +309,8 @@ impl StandingLoop {
     pub fn eigenvalues(&self) -> Result<Vec<nalgebra::Complex<f64>>, String> {
         let x = self.equilibrium()?;
         let jac = self.jacobian(&x);
-        let pitch = self.vehicle.pitch_inertia_kg_m2 > 0.0;
-        let free: Vec<usize> = (0..self.dim())
-            .filter(|&i| pitch || (i != 2 && i != 3))
-            .collect();
+        let pinned = self.vehicle.pinned();
+        let free: Vec<usize> = (0..self.dim()).filter(|i| !pinned.contains(i)).collect();
         let a = jac.select_rows(&free).select_columns(&free);
         Ok(crate::linalg::eigenvalues(&a))
     }
