@@ -308,3 +308,94 @@ fn bad_modules_are_refused_by_key() {
         "{err}"
     );
 }
+
+/// The bundled cruise design (`scenarios/cruise-700.toml`, tuned on irregularity seeds 1–3) at
+/// 700 km/h on five seeds it was not tuned on: held, every gap within its ±7.5 mm band, |u|
+/// within the 800 V link and never at it, every current within 300 A, the cabin's W_z ≤ 2.5.
+#[test]
+fn cruise_700_holds_every_limit_on_seeds_it_was_not_tuned_on() {
+    let sc = scenario("cruise-700.toml");
+    let rows: Vec<serde_json::Value> = std::thread::scope(|t| {
+        let hs: Vec<_> = (4..=8)
+            .map(|seed| {
+                let sc = sc.clone();
+                t.spawn(move || {
+                    let set = format!("irregularity.seed={seed}");
+                    emslev_json(&["study", "speed", &sc, "--speed", "700:700:1", "--set", &set])
+                })
+            })
+            .collect();
+        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    for (k, v) in rows.iter().enumerate() {
+        let p = &v["points"][0];
+        let seed = k + 4;
+        assert!(p["event"].is_null(), "seed {seed}: {}", p["event"]);
+        assert_eq!(v["voltage_limit_v"], 800.0);
+        for j in 0..8 {
+            let dev = p["max_gap_deviation_m"][j].as_f64().unwrap();
+            let u = p["peak_voltage_v"][j].as_f64().unwrap();
+            let i = p["peak_current_a"][j].as_f64().unwrap();
+            let at = p["at_limit_share"][j].as_f64().unwrap();
+            assert!(dev < 7.5e-3, "seed {seed} magnet {}: {dev} m", j + 1);
+            assert!(
+                u < 800.0 && at == 0.0,
+                "seed {seed} magnet {}: {u} V",
+                j + 1
+            );
+            assert!(i < 300.0, "seed {seed} magnet {}: {i} A", j + 1);
+        }
+        let wz = p["sperling_wz"].as_f64().unwrap();
+        assert!(wz <= 2.5, "seed {seed}: W_z {wz}");
+    }
+}
+
+/// The cruise design as 19 processes (track, plant, eight controllers, eight choppers,
+/// recorder), and its record re-simulated in-process and one controller and one chopper
+/// re-driven from it: identical.
+#[test]
+fn cruise_700_runs_every_controller_as_its_own_process_and_replays_identically() {
+    let dir = TempDir::new("cruise-run");
+    let rec = dir.path("p.mcap");
+    let rec = rec.as_str();
+    let sc = scenario("cruise-700.toml");
+    let id = format!("cr7_{}", std::process::id());
+    let cmds = emslev(&["run", &sc, "--print-commands"]);
+    let text = String::from_utf8_lossy(&cmds.stdout);
+    for (node, n) in [
+        ("controller-node", 8),
+        ("chopper-node", 8),
+        ("plant-node", 1),
+    ] {
+        assert_eq!(
+            text.lines().filter(|l| l.starts_with(node)).count(),
+            n,
+            "{text}"
+        );
+    }
+    let out = emslev(&[
+        "run",
+        &sc,
+        "--run-id",
+        &id,
+        "--set",
+        "sim.duration_s=0.02",
+        "--out",
+        rec,
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["outcome"], "completed", "{v}");
+    assert_eq!(v["counts"]["/magnet/8/voltage"], 2001, "{v}");
+    let r = emslev_json(&["replay", "resim", rec]);
+    assert_eq!(r["identical"], true, "{r}");
+    for node in ["controller/5", "chopper/8"] {
+        let d = emslev_json(&["replay", "drive", rec, "--node", node]);
+        assert_eq!(d["identical"], true, "{node}: {d}");
+    }
+}
