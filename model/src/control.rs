@@ -41,10 +41,19 @@ pub struct PidOutput {
 impl Pid {
     /// u = clamp(u₀ + K_p e + K_d ė + K_i I, ±limit)  [V].
     pub fn output(&self, e: f64, edot: f64, integral: f64) -> PidOutput {
+        self.output_plus(e, edot, integral, 0.0)
+    }
+
+    /// The law with a further term `extra_v` before the limit (the inertial feedback of
+    /// [`Inertial`]; none when 0)  [V].
+    pub fn output_plus(&self, e: f64, edot: f64, integral: f64, extra_v: f64) -> PidOutput {
         let p_v = self.kp * e;
         let d_v = self.kd * edot;
         let i_v = self.ki * integral;
-        let unlimited_v = self.u0 + p_v + d_v + i_v;
+        let mut unlimited_v = self.u0 + p_v + d_v + i_v;
+        if extra_v != 0.0 {
+            unlimited_v += extra_v;
+        }
         let voltage_v = match self.limit {
             Some(l) => unlimited_v.clamp(-l, l),
             None => unlimited_v,
@@ -111,6 +120,33 @@ pub struct Measurement {
     pub velocity_m_s: f64,
 }
 
+/// Feedback of the magnet's own inertial motion beside the gap law: u += K_v ż + K_a z̈, with
+/// ż and z̈ the magnet's absolute vertical velocity and acceleration (downward positive), as an
+/// accelerometer on the magnet gives them. On a flexible or rough rail the gap rate carries
+/// the rail's motion into the voltage; absolute velocity ("skyhook") damping does not
+/// (Goodall, "The theory of electromagnetic levitation", Physics in Technology 16(5), 1985;
+/// Sinha, *Electromagnetic Suspension: Dynamics and Control*, IEE 1987, ch. 6). On a rigid rail
+/// ż = δ̇, so K_v adds to K_d.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Inertial {
+    /// K_v  [V·s/m].
+    pub kv: f64,
+    /// K_a  [V·s²/m].
+    pub ka: f64,
+}
+
+impl Inertial {
+    /// Whether there is any inertial feedback.
+    pub fn is_none(&self) -> bool {
+        self.kv == 0.0 && self.ka == 0.0
+    }
+
+    /// K_v ż + K_a z̈  [V].
+    pub fn voltage(&self, velocity_m_s: f64, acceleration_m_s2: f64) -> f64 {
+        self.kv * velocity_m_s + self.ka * acceleration_m_s2
+    }
+}
+
 /// The controller node's logic: a Mealy machine u_k = f(y_k) with a rectangle-rule integrator
 /// I_{k+1} = I_k + h e_k (the integral used at tick k holds the errors of ticks before k).
 ///
@@ -129,7 +165,11 @@ pub struct ControllerStep {
     pub period_ticks: u64,
     /// ∫e dt so far  [m·s].
     pub integral: f64,
+    /// Inertial feedback (none by default).
+    pub inertial: Inertial,
     held: Option<PidOutput>,
+    /// ż at the previous sample, for the acceleration.
+    last_velocity: Option<f64>,
 }
 
 impl ControllerStep {
@@ -142,8 +182,16 @@ impl ControllerStep {
             tick_s,
             period_ticks: period_ticks.max(1),
             integral: 0.0,
+            inertial: Inertial::default(),
             held: None,
+            last_velocity: None,
         }
+    }
+
+    /// The same controller with inertial feedback.
+    pub fn with_inertial(mut self, inertial: Inertial) -> Self {
+        self.inertial = inertial;
+        self
     }
 
     /// Whether tick k is a sampling instant.
@@ -160,7 +208,18 @@ impl ControllerStep {
         let (e, edot) = self
             .signal
             .error(y.gap_m, y.gap_rate_m_s, y.position_m, y.velocity_m_s);
-        let out = self.pid.output(e, edot, self.integral);
+        let out = if self.inertial.is_none() {
+            self.pid.output(e, edot, self.integral)
+        } else {
+            // z̈ by the backward difference over the sampling period (0 at the first sample).
+            let period = self.period_ticks as f64 * self.tick_s;
+            let acc = self
+                .last_velocity
+                .map_or(0.0, |v| (y.velocity_m_s - v) / period);
+            self.last_velocity = Some(y.velocity_m_s);
+            let extra = self.inertial.voltage(y.velocity_m_s, acc);
+            self.pid.output_plus(e, edot, self.integral, extra)
+        };
         self.integral += self.period_ticks as f64 * self.tick_s * self.pid.integrand(e, &out);
         self.held = Some(out);
         out

@@ -4,7 +4,7 @@
 //! those are, so a front door parses the scenario once and hands the physics what it needs.
 
 use crate::actuator::{Chopper, CurrentLoop};
-use crate::control::{ControllerStep, ErrorSignal, Pid};
+use crate::control::{ControllerStep, ErrorSignal, Inertial, Pid};
 use crate::model::{Model, PlantStep, TrackStep};
 use crate::scenario::{ModelKind, Scenario};
 use crate::vehicle::{GuidewayTrack, StandingLoop, TrackModes, Vehicle, VehicleStep};
@@ -48,6 +48,17 @@ impl ControllerStep {
             s.sim.tick_s,
             s.controller.period_ticks,
         )
+        .with_inertial(Inertial::from_scenario(s))
+    }
+}
+
+impl Inertial {
+    /// The inertial feedback of a scenario's controllers.
+    pub fn from_scenario(s: &Scenario) -> Self {
+        Self {
+            kv: s.controller.kv,
+            ka: s.controller.ka,
+        }
     }
 }
 
@@ -131,6 +142,7 @@ impl StandingLoop {
             s.model.force_switch,
             &s.irregularity.profile(s.guideway.span_m),
         )
+        .with_inertial(Inertial::from_scenario(s))
     }
 }
 

@@ -399,3 +399,116 @@ fn cruise_700_runs_every_controller_as_its_own_process_and_replays_identically()
         assert_eq!(d["identical"], true, "{node}: {d}");
     }
 }
+
+/// The free decay of the standing vehicle's lightly damped heave (one 12 t magnet on a
+/// flexible 20 m span, the case of cruise.rs's resonance test) in the tick engine, its rail
+/// deflection under the magnet: returns (frequency, damping ratio) and the linear loop's mode
+/// nearest it.
+fn heave_decay(extra: &[&str]) -> ((f64, f64), emslev_cosim::study::Resonance) {
+    let mut sets: Vec<String> = [
+        "guideway.spans=3",
+        "guideway.span_m=20",
+        "guideway.modes=1",
+        "guideway.damping_ratio=0.01",
+        "irregularity.kind=none",
+        "vehicle.mass_kg=12000",
+        "vehicle.magnets_m=[0.0]",
+        "vehicle.speed_m_s=0",
+        "vehicle.entry_m=30",
+        "initial.gap_m=0.0152",
+        "sim.duration_s=4",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    sets.extend(extra.iter().map(|s| s.to_string()));
+    let s = Scenario::load(
+        Some(std::path::Path::new(&scenario(
+            "guideway-simply-supported.toml",
+        ))),
+        &sets,
+    )
+    .unwrap();
+    let mut eng = emslev_cosim::models::engine(&s, 0).unwrap();
+    let rail = eng.graph().channel(&names::magnet(1, "rail")).unwrap();
+    let mut w = Vec::new();
+    while let Some(v) = eng.tick() {
+        let m = v
+            .first(rail)
+            .unwrap()
+            .get::<emslev_cosim::msg::RailMsg>()
+            .unwrap();
+        w.push(m.deflection_m);
+        if v.last {
+            break;
+        }
+    }
+    let (f, zeta) = free_decay(&w, s.sim.tick_s, 1.5);
+    let modes = emslev_cosim::study::passing_resonances(&s, 0.5, 1, (0.0, 1e6)).unwrap();
+    let near = modes
+        .into_iter()
+        .min_by(|a, b| {
+            (a.frequency_hz - f)
+                .abs()
+                .total_cmp(&(b.frequency_hz - f).abs())
+        })
+        .unwrap();
+    ((f, zeta), near)
+}
+
+/// Absolute velocity and acceleration feedback (controller.kv, controller.ka) in the tick
+/// engine's controllers move the standing vehicle's heave as the linear loop's eigenvalues
+/// say (the loop takes ż_j and z̈_j exactly; the controller measures ż_j and differences it):
+/// the free decay's frequency within 1 %, its damping within 15 %. On a voltage-driven coil
+/// the force follows ∫u, so K_v ż stiffens the heave (9.99 → 12.4 Hz at K_v = 20 000) and
+/// K_a z̈ damps it (ζ from 0.56 % to 1.6 % at K_a = 12): acceleration feedback is the
+/// damping term of maglev controllers.
+#[test]
+fn inertial_feedback_moves_the_heave_as_the_linear_loop_says() {
+    let ((f0, zeta0), _) = heave_decay(&[]);
+    for (extra, damps) in [
+        (vec!["controller.kv=20000"], false),
+        (vec!["controller.ka=12"], true),
+        (vec!["controller.kv=6000", "controller.ka=8"], true),
+    ] {
+        let ((f, zeta), mode) = heave_decay(&extra);
+        assert!(
+            (f - mode.frequency_hz).abs() < 0.01 * mode.frequency_hz,
+            "{extra:?}: free decay at {f} Hz, the loop's mode at {} Hz",
+            mode.frequency_hz
+        );
+        assert!(
+            (zeta - mode.damping_ratio).abs() < 0.15 * mode.damping_ratio,
+            "{extra:?}: free decay ζ {zeta}, the loop's ζ {}",
+            mode.damping_ratio
+        );
+        if damps {
+            assert!(
+                zeta > 2.0 * zeta0,
+                "{extra:?}: ζ {zeta} vs PD alone {zeta0}"
+            );
+        } else {
+            assert!(f > 1.15 * f0, "{extra:?}: {f} Hz vs PD alone {f0} Hz");
+        }
+    }
+}
+
+/// Inertial gains are the guideway model's and not negative: refused by key.
+#[test]
+fn bad_inertial_gains_are_refused_by_key() {
+    for (sc, set, words) in [
+        ("guideway-continuous.toml", "controller.kv=-1", "negative"),
+        (
+            "guideway-continuous.toml",
+            "controller.ka=nan",
+            "controller.ka",
+        ),
+        ("ch8-coupled.toml", "controller.kv=100", "guideway model"),
+    ] {
+        let out = emslev(&["simulate", &scenario(sc), "--engine", "tick", "--set", set]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        let key = set.split('=').next().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{set}: {err}");
+        assert!(err.contains(key) && err.contains(words), "{set}: {err}");
+    }
+}

@@ -190,35 +190,7 @@ fn the_named_resonance_is_the_standing_vehicles_free_decay() {
             break;
         }
     }
-    let h = s.sim.tick_s;
-    let from = (1.5 / h) as usize;
-    let seg = &w[from..];
-    let mean = seg.iter().sum::<f64>() / seg.len() as f64;
-    let x: Vec<f64> = seg.iter().map(|v| v - mean).collect();
-    // Upward zero crossings, interpolated.
-    let ups: Vec<f64> = x
-        .windows(2)
-        .enumerate()
-        .filter(|(_, p)| p[0] < 0.0 && p[1] >= 0.0)
-        .map(|(i, p)| (i as f64 + p[0] / (p[0] - p[1])) * h)
-        .collect();
-    assert!(ups.len() > 10, "{} crossings", ups.len());
-    let f = (ups.len() - 1) as f64 / (ups[ups.len() - 1] - ups[0]);
-    // The envelope: the largest |x| in each period, its log against time.
-    let peaks: Vec<(f64, f64)> = ups
-        .windows(2)
-        .map(|p| {
-            let (a, b) = ((p[0] / h) as usize, (p[1] / h) as usize);
-            let m = x[a..b].iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            (0.5 * (p[0] + p[1]), m.ln())
-        })
-        .collect();
-    let n = peaks.len() as f64;
-    let (st, sl) = peaks.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
-    let (mt, ml) = (st / n, sl / n);
-    let sigma = peaks.iter().map(|p| (p.0 - mt) * (p.1 - ml)).sum::<f64>()
-        / peaks.iter().map(|p| (p.0 - mt).powi(2)).sum::<f64>();
-    let zeta = -sigma / (2.0 * std::f64::consts::PI * f);
+    let (f, zeta) = free_decay(&w, s.sim.tick_s, 1.5);
     assert!(
         (f - first.frequency_hz).abs() < 0.01 * first.frequency_hz,
         "free decay at {f} Hz, the named mode at {} Hz",

@@ -338,6 +338,26 @@ impl Scenario {
         self.guideway.validate()?;
         self.irregularity.validate()?;
         self.vehicle.validate()?;
+        for (key, v) in [
+            ("controller.kv", self.controller.kv),
+            ("controller.ka", self.controller.ka),
+        ] {
+            finite(key, v)?;
+            if v < 0.0 {
+                return Err(invalid(
+                    key,
+                    v,
+                    "must not be negative (a negative gain feeds the motion back as anti-damping)",
+                ));
+            }
+            if v != 0.0 && self.model.kind != ModelKind::Guideway {
+                return Err(ConfigError::Invalid {
+                    key: key.into(),
+                    value: format!("{v}"),
+                    reason: "absolute velocity and acceleration feedback are the guideway model's (model.kind = \"guideway\"); the thesis's models have the PD/PID law of MODEL.md".into(),
+                });
+            }
+        }
         if self.vehicle.modules.is_some() && self.model.kind != ModelKind::Guideway {
             return Err(ConfigError::Invalid {
                 key: "vehicle.modules".into(),

@@ -568,6 +568,15 @@ pub struct ControllerSection {
     /// current loop, `[actuator] current_kp_v_per_a`).
     #[serde(skip_serializing_if = "ControllerOutput::is_voltage")]
     pub output: ControllerOutput,
+    /// Guideway model: gain K_v on the magnet's absolute vertical velocity ż_j (an
+    /// accelerometer's integral: "skyhook" damping)  [V·s/m] (default 0).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub kv: f64,
+    /// Guideway model: gain K_a on the magnet's absolute vertical acceleration z̈_j (an
+    /// accelerometer; the controller differences ż_j over its sampling period)  [V·s²/m]
+    /// (default 0).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub ka: f64,
 }
 
 /// Largest controller period accepted  [ticks].
@@ -583,6 +592,8 @@ impl Default for ControllerSection {
             voltage_limit_v: None,
             period_ticks: 1,
             output: ControllerOutput::Voltage,
+            kv: 0.0,
+            ka: 0.0,
         }
     }
 }

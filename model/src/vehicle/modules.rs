@@ -409,52 +409,61 @@ mod tests {
         let veh = Vehicle::new(&v, s.sim.gravity_m_s2, 30.0);
         let magnet = s.params();
         let (kp, kd) = (2.2e4, 3.1e4);
-        let pid = Pid {
-            kp,
-            kd,
-            ..crate::control::Pid::from_scenario(&s)
-        };
-        let lp = super::super::StandingLoop::new(
-            veh,
-            super::super::TrackModes::new(&s.guideway),
-            &magnet,
-            pid,
-            false,
-            &crate::irregularity::Profile::sine(0.0, 20.0),
-        );
-        let got = lp.eigenvalues().unwrap();
-        // By hand, states [z_c, ż_c, z_m, ż_m, i], δ = z_m.
-        let g = s.sim.gravity_m_s2;
-        let kk = magnet.magnet_constant();
-        let d0 = magnet.target_gap_m;
-        let w = (m1 + m2) * g;
-        let i0 = d0 * (w / kk).sqrt();
-        let (fd, fi) = (-2.0 * w / d0, 2.0 * w / i0);
-        let r = magnet.resistance_ohm;
-        let mut a = DMatrix::<f64>::zeros(5, 5);
-        a[(0, 1)] = 1.0;
-        a[(1, 0)] = -k2 / m2;
-        a[(1, 1)] = -c2 / m2;
-        a[(1, 2)] = k2 / m2;
-        a[(1, 3)] = c2 / m2;
-        a[(2, 3)] = 1.0;
-        a[(3, 0)] = k2 / m1;
-        a[(3, 1)] = c2 / m1;
-        a[(3, 2)] = -k2 / m1 - fd / m1;
-        a[(3, 3)] = -c2 / m1;
-        a[(3, 4)] = -fi / m1;
-        // di/dt = δ/(2K)(u0 + kp(δ−δ0) + kd δ̇ − R i) − i δ̇/δ, at u0 = R i0.
-        a[(4, 2)] = d0 / (2.0 * kk) * kp;
-        a[(4, 3)] = d0 / (2.0 * kk) * kd - i0 / d0;
-        a[(4, 4)] = -d0 / (2.0 * kk) * r;
-        let want = crate::linalg::eigenvalues(&a);
-        assert_eq!(got.len(), 5, "{got:?}");
-        for e in &want {
-            let near = got
-                .iter()
-                .map(|x| (x - e).norm() / e.norm().max(1.0))
-                .fold(f64::INFINITY, f64::min);
-            assert!(near < 1e-5, "{e} not among {got:?}");
+        // PD alone, with skyhook damping, with skyhook and acceleration feedback.
+        for (kv, ka) in [(0.0, 0.0), (9.0e3, 0.0), (4.0e3, 25.0)] {
+            let pid = Pid {
+                kp,
+                kd,
+                ..crate::control::Pid::from_scenario(&s)
+            };
+            let lp = super::super::StandingLoop::new(
+                veh.clone(),
+                super::super::TrackModes::new(&s.guideway),
+                &magnet,
+                pid,
+                false,
+                &crate::irregularity::Profile::sine(0.0, 20.0),
+            )
+            .with_inertial(crate::control::Inertial { kv, ka });
+            let got = lp.eigenvalues().unwrap();
+            // By hand, states [z_c, ż_c, z_m, ż_m, i], δ = z_m.
+            let g = s.sim.gravity_m_s2;
+            let kk = magnet.magnet_constant();
+            let d0 = magnet.target_gap_m;
+            let w = (m1 + m2) * g;
+            let i0 = d0 * (w / kk).sqrt();
+            let (fd, fi) = (-2.0 * w / d0, 2.0 * w / i0);
+            let r = magnet.resistance_ohm;
+            let mut a = DMatrix::<f64>::zeros(5, 5);
+            a[(0, 1)] = 1.0;
+            a[(1, 0)] = -k2 / m2;
+            a[(1, 1)] = -c2 / m2;
+            a[(1, 2)] = k2 / m2;
+            a[(1, 3)] = c2 / m2;
+            a[(2, 3)] = 1.0;
+            a[(3, 0)] = k2 / m1;
+            a[(3, 1)] = c2 / m1;
+            a[(3, 2)] = -k2 / m1 - fd / m1;
+            a[(3, 3)] = -c2 / m1;
+            a[(3, 4)] = -fi / m1;
+            // di/dt = δ/(2K)(u0 + kp(δ−δ0) + kd δ̇ − R i) − i δ̇/δ, at u0 = R i0.
+            a[(4, 2)] = d0 / (2.0 * kk) * kp;
+            a[(4, 3)] = d0 / (2.0 * kk) * kd - i0 / d0;
+            a[(4, 4)] = -d0 / (2.0 * kk) * r;
+            // u += K_v ż_m + K_a z̈_m, z̈_m being row 3.
+            a[(4, 3)] += d0 / (2.0 * kk) * kv;
+            for col in 0..5 {
+                a[(4, col)] += d0 / (2.0 * kk) * ka * a[(3, col)];
+            }
+            let want = crate::linalg::eigenvalues(&a);
+            assert_eq!(got.len(), 5, "{got:?}");
+            for e in &want {
+                let near = got
+                    .iter()
+                    .map(|x| (x - e).norm() / e.norm().max(1.0))
+                    .fold(f64::INFINITY, f64::min);
+                assert!(near < 1e-5, "K_v {kv}, K_a {ka}: {e} not among {got:?}");
+            }
         }
     }
 }

@@ -23,6 +23,7 @@ pub struct StandingLoop {
     /// Irregularity under each magnet (it stands still: a constant offset).
     offset: Vec<f64>,
     integral: bool,
+    inertial: crate::control::Inertial,
 }
 
 /// Names of the standing loop's states, in order.
@@ -83,6 +84,7 @@ impl StandingLoop {
         Self {
             offset: (0..n).map(|j| profile.at(vehicle.x(j, 0.0))).collect(),
             integral: pid.ki != 0.0,
+            inertial: crate::control::Inertial::default(),
             vehicle,
             magnets,
             pids,
@@ -92,6 +94,13 @@ impl StandingLoop {
             at,
             beams,
         }
+    }
+
+    /// The same loop with every controller's inertial feedback (K_v ż_j + K_a z̈_j, the
+    /// magnet's absolute motion, exact here: z̈_j from the body's equations).
+    pub fn with_inertial(mut self, inertial: crate::control::Inertial) -> Self {
+        self.inertial = inertial;
+        self
     }
 
     /// Index of the first current (after the body states).
@@ -136,6 +145,7 @@ impl StandingLoop {
         dx.fill(0.0);
         let c = self.currents();
         let mut forces = vec![0.0; n];
+        let mut gaps = vec![(0.0, 0.0); n];
         for j in 0..n {
             let (mut r, mut rd) = (self.offset[j], 0.0);
             if let Some((slot, phi)) = &self.at[j] {
@@ -148,18 +158,29 @@ impl StandingLoop {
             let (zj, zdj) = v.magnet_motion(x, j);
             let gap = zj - r;
             let gap_rate = zdj - rd;
+            forces[j] = self.magnets[j].force_n(gap, x[c + j], self.force_switch);
+            gaps[j] = (gap, gap_rate);
+        }
+        // The body first: the magnets' accelerations z̈_j feed the inertial law.
+        v.body_rhs(x, &forces, dx);
+        for j in 0..n {
+            let (gap, gap_rate) = gaps[j];
             let i = x[c + j];
-            let f = self.magnets[j].force_n(gap, i, self.force_switch);
-            forces[j] = f;
             let e = gap - self.target_gap_m;
             let integ = if self.integral { x[c + n + j] } else { 0.0 };
-            let out = self.pids[j].output(e, gap_rate, integ);
+            let extra = if self.inertial.is_none() {
+                0.0
+            } else {
+                let (_, zdj) = v.magnet_motion(x, j);
+                let (_, zddj) = v.magnet_motion(dx, j);
+                self.inertial.voltage(zdj, zddj)
+            };
+            let out = self.pids[j].output_plus(e, gap_rate, integ, extra);
             dx[c + j] = crate::model::coil_di_dt(&self.magnets[j], gap, gap_rate, i, out.voltage_v);
             if self.integral {
                 dx[c + n + j] = self.pids[j].integrand(e, &out);
             }
         }
-        v.body_rhs(x, &forces, dx);
         for slot in 0..self.beams.len() {
             for m in 0..nm {
                 let k = self.mode_index(slot, m);

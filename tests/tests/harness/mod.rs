@@ -344,3 +344,35 @@ pub fn run_ok(args: &[&str]) -> serde_json::Value {
     );
     v
 }
+
+/// Frequency [Hz] and damping ratio of the free decay in `w` (sampled every `h` seconds)
+/// from `from_s` on, about its mean: the upward zero crossings (interpolated) give the
+/// frequency, the log of each period's largest |x| against time the envelope's slope.
+pub fn free_decay(w: &[f64], h: f64, from_s: f64) -> (f64, f64) {
+    let from = (from_s / h) as usize;
+    let seg = &w[from..];
+    let mean = seg.iter().sum::<f64>() / seg.len() as f64;
+    let x: Vec<f64> = seg.iter().map(|v| v - mean).collect();
+    let ups: Vec<f64> = x
+        .windows(2)
+        .enumerate()
+        .filter(|(_, p)| p[0] < 0.0 && p[1] >= 0.0)
+        .map(|(i, p)| (i as f64 + p[0] / (p[0] - p[1])) * h)
+        .collect();
+    assert!(ups.len() > 10, "{} crossings", ups.len());
+    let f = (ups.len() - 1) as f64 / (ups[ups.len() - 1] - ups[0]);
+    let peaks: Vec<(f64, f64)> = ups
+        .windows(2)
+        .map(|p| {
+            let (a, b) = ((p[0] / h) as usize, (p[1] / h) as usize);
+            let m = x[a..b].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            (0.5 * (p[0] + p[1]), m.ln())
+        })
+        .collect();
+    let n = peaks.len() as f64;
+    let (st, sl) = peaks.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
+    let (mt, ml) = (st / n, sl / n);
+    let sigma = peaks.iter().map(|p| (p.0 - mt) * (p.1 - ml)).sum::<f64>()
+        / peaks.iter().map(|p| (p.0 - mt).powi(2)).sum::<f64>();
+    (f, -sigma / (2.0 * std::f64::consts::PI * f))
+}
