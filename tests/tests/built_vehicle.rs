@@ -310,7 +310,7 @@ fn bad_modules_are_refused_by_key() {
 }
 
 /// The bundled cruise design (`scenarios/cruise-700.toml`, tuned on irregularity seeds 1–3) at
-/// 700 km/h on five seeds it was not tuned on: held, every gap within its ±7.5 mm band, |u|
+/// 700 km/h on five seeds it was not tuned on: held, every gap within its ±6 mm band, |u|
 /// within the 800 V link and never at it, every current within 300 A, the cabin's W_z ≤ 2.5.
 #[test]
 fn cruise_700_holds_every_limit_on_seeds_it_was_not_tuned_on() {
@@ -337,7 +337,7 @@ fn cruise_700_holds_every_limit_on_seeds_it_was_not_tuned_on() {
             let u = p["peak_voltage_v"][j].as_f64().unwrap();
             let i = p["peak_current_a"][j].as_f64().unwrap();
             let at = p["at_limit_share"][j].as_f64().unwrap();
-            assert!(dev < 7.5e-3, "seed {seed} magnet {}: {dev} m", j + 1);
+            assert!(dev < 6e-3, "seed {seed} magnet {}: {dev} m", j + 1);
             assert!(
                 u < 800.0 && at == 0.0,
                 "seed {seed} magnet {}: {u} V",

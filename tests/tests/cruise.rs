@@ -523,6 +523,10 @@ fn bad_tuning_arguments_are_refused_by_name() {
             "--objective",
         ),
         (vec!["tune", &ch6, "--speeds", "700"], "guideway"),
+        (
+            vec!["tune", &gw, "--speeds", "700", "--min-delay-margin-us", "0"],
+            "--min-delay-margin-us",
+        ),
         (vec!["tune", &ch6, "--max-wz", "2.5"], "--speeds"),
     ] {
         let out = emslev(&args);
@@ -625,5 +629,53 @@ fn the_current_cascade_holds_on_the_stable_side_of_kp_equal_i0_over_delta0() {
         assert_eq!(out.status.code(), Some(2), "{sets:?}");
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains(key), "{sets:?}: {err}");
+    }
+}
+
+/// At speed the standing loop's delay margin is a constraint too: a bound above what any PD
+/// point reaches is named with the margin found, and the journal of the evaluation carries it
+/// (`analyze standing`'s figure for the scenario's own gains).
+#[test]
+fn tune_at_speed_bounds_the_delay_margin() {
+    let sc = harness::scenario("guideway-continuous.toml");
+    let standing = emslev_json(&["analyze", "standing", &sc]);
+    let margin_s = standing["delay_margin_s"].as_f64().unwrap();
+    assert!(margin_s > 1e-4 && margin_s < 0.1, "{standing}");
+    let v = emslev_json(&[
+        "tune",
+        &sc,
+        "--speeds",
+        "600",
+        "--set",
+        "guideway.spans=4",
+        "--max-evals",
+        "10",
+        "--min-delay-margin-us",
+        "1000000",
+    ]);
+    assert!(v["best"].is_null(), "{v}");
+    let why: Vec<&str> = v["nearest"]["violations"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_str().unwrap())
+        .collect();
+    assert!(
+        why.iter()
+            .any(|w| w.starts_with("delay margin:") && w.ends_with("< 1000000.000 µs")),
+        "{why:?}"
+    );
+    // The nearest point is the scenario's own gains (no PD point gets near a second): its
+    // margin is analyze standing's.
+    let n = &v["nearest"];
+    let d = n["delay_margin_s"].as_f64().unwrap_or(f64::NAN);
+    let kp = n["values"][0].as_f64().unwrap();
+    if (kp - 40000.0).abs() < 1e-6 {
+        assert!(
+            (d - margin_s).abs() < 1e-9 * margin_s,
+            "{d} vs {margin_s}: {n}"
+        );
+    } else {
+        assert!(d > 0.0 && d < 1.0, "{n}");
     }
 }

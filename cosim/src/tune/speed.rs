@@ -126,6 +126,9 @@ pub struct SpeedSpec {
     pub max_current_a: Option<f64>,
     /// W_z at most this.
     pub max_ride_index: Option<f64>,
+    /// The standing loop's delay margin on the controllers' outputs at least this  [s].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub min_delay_margin_s: Option<f64>,
     /// Evaluations per start.
     pub max_evals: usize,
     /// Starts (the scenario's values first).
@@ -164,13 +167,17 @@ pub struct SpeedEvaluation {
     pub runs: Vec<SpeedRun>,
     /// The standing loop's spectral abscissa  [1/s] (`None`: no fixed point).
     pub abscissa_per_s: Option<f64>,
+    /// The standing loop's delay margin on the controllers' outputs  [s] (computed when the
+    /// spec bounds it; `None` also when no delay destabilises it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub delay_margin_s: Option<f64>,
     /// Objective value (infinite when a run lost the vehicle; `null` in JSON).
     #[serde(with = "infinite_as_null")]
     pub objective: f64,
     /// The constraints missed, named with by how much.
     pub violations: Vec<String>,
     /// Each constraint's margin (≥ 0 met), in the order: held, stable, gap, voltage,
-    /// current, ride index.
+    /// current, ride index (and the delay margin, when bounded).
     pub margins: Vec<f64>,
 }
 
@@ -217,9 +224,10 @@ pub fn evaluate(
                 values,
                 runs: Vec::new(),
                 abscissa_per_s: None,
+                delay_margin_s: None,
                 objective: f64::INFINITY,
                 violations: vec![format!("a valid scenario: {why}")],
-                margins: vec![-1.0; 6],
+                margins: vec![-1.0; 6 + usize::from(spec.min_delay_margin_s.is_some())],
             })
         }
     };
@@ -319,6 +327,37 @@ pub fn evaluate(
         1.0,
     );
     bound("W_z", wz, spec.max_ride_index, false, "", 1.0);
+    // The delay margin, bounded from below: no margin (unstable standing, or no crossing
+    // found) counts as missed only when the loop is unstable.
+    let delay_margin_s = match spec.min_delay_margin_s {
+        None => None,
+        Some(min) => {
+            let lp = crate::vehicle::StandingLoop::of(&s);
+            let m = if stable > 0.0 {
+                lp.delay_margin().ok().flatten().map(|c| c.delay_s)
+            } else {
+                None
+            };
+            match (stable > 0.0, m) {
+                (true, None) => margins.push(1.0),
+                (true, Some(d)) => {
+                    margins.push(d / min - 1.0);
+                    if d < min {
+                        violations.push(format!(
+                            "delay margin: {:.3} µs < {:.3} µs",
+                            d * 1e6,
+                            min * 1e6
+                        ));
+                    }
+                }
+                (false, _) => {
+                    margins.push(-1.0);
+                    violations.push("delay margin: the standing loop is unstable".into());
+                }
+            }
+            m
+        }
+    };
     let objective = if lost.is_some() {
         f64::INFINITY
     } else {
@@ -334,6 +373,7 @@ pub fn evaluate(
         values,
         runs,
         abscissa_per_s: abscissa,
+        delay_margin_s,
         objective,
         violations,
         margins,

@@ -462,11 +462,18 @@ pub(super) fn standing(
         }
     }
     let names = l.state_names();
+    let margin = if abscissa < 0.0 {
+        l.delay_margin().map_err(anyhow::Error::msg)?
+    } else {
+        None
+    };
     let v = json!({
         "states": l.dim(),
         "state_names": names,
         "spectral_abscissa_per_s": abscissa,
         "stable": abscissa < 0.0,
+        "delay_margin_s": margin.map(|m| m.delay_s),
+        "delay_crossover_rad_s": margin.map(|m| m.crossover_rad_s),
         "eigenvalues": right.iter().map(|c| [c.re, c.im]).collect::<Vec<_>>(),
         "gain": gain.as_ref().map(|g| g.key.clone()),
         "sweep": sweep.iter().map(|(v, a)| json!({"value": v, "spectral_abscissa_per_s": a})).collect::<Vec<_>>(),
@@ -474,7 +481,7 @@ pub(super) fn standing(
     });
     print(a.json, &v, || {
         let mut t = format!(
-            "standing vehicle: {} magnets at x = {:.3} m over {} ({} modes per beam): {} states\n  spectral abscissa {:.6} 1/s: {}\n  rightmost eigenvalues (1/s; frequency Hz, damping ratio):\n",
+            "standing vehicle: {} magnets at x = {:.3} m over {} ({} modes per beam): {} states\n  spectral abscissa {:.6} 1/s: {}\n",
             s.vehicle.magnets_m.len(),
             emslev_cosim::vehicle::Vehicle::of(&s).entry_m,
             match s.guideway.layout {
@@ -486,6 +493,18 @@ pub(super) fn standing(
             abscissa,
             if abscissa < 0.0 { "stable" } else { "UNSTABLE" }
         );
+        if abscissa < 0.0 {
+            t += &match margin {
+                Some(m) => format!(
+                    "  delay margin {:.3} µs ({:.1} ticks) on every controller's output, crossing at {:.3} Hz\n",
+                    m.delay_s * 1e6,
+                    m.delay_s / s.sim.tick_s,
+                    m.crossover_rad_s / (2.0 * std::f64::consts::PI)
+                ),
+                None => "  delay margin: no crossing between 0.0016 Hz and 16 kHz\n".into(),
+            };
+        }
+        t += "  rightmost eigenvalues (1/s; frequency Hz, damping ratio):\n";
         for c in right.iter().filter(|c| c.im >= 0.0).take(show) {
             let w = c.norm();
             t += &format!(

@@ -16,7 +16,8 @@ pub struct TuneArgs {
     /// deviation), peak-voltage or peak-current.
     #[arg(long)]
     pub objective: Option<String>,
-    /// Delay margin (dead time on the controller output) at least this [µs].
+    /// Delay margin (dead time on the controller output) at least this [µs] (at speed: the
+    /// standing loop's, on every controller's output, as `analyze standing` prints it).
     #[arg(long, value_name = "US")]
     pub min_delay_margin_us: Option<f64>,
     /// K_p at least this fraction of the stable K_p interval from its ends.

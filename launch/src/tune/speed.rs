@@ -35,9 +35,13 @@ fn point(name: &str, params: &[Param], e: &SpeedEvaluation) -> String {
         );
     }
     t += &format!(
-        "    standing loop: spectral abscissa {}; {}\n",
+        "    standing loop: spectral abscissa {}{}; {}\n",
         e.abscissa_per_s
             .map_or("(no fixed point)".into(), |a| format!("{a:.4} 1/s")),
+        e.delay_margin_s.map_or(String::new(), |d| format!(
+            ", delay margin {:.1} µs",
+            d * 1e6
+        )),
         if e.feasible() {
             "every constraint met".to_string()
         } else {
@@ -56,10 +60,15 @@ pub fn run(a: TuneArgs) -> Result<()> {
             s.model.kind.name()
         )));
     }
-    if a.min_delay_margin_us.is_some() || !a.disturbances.is_empty() {
+    if !a.disturbances.is_empty() {
         return Err(usage(
-            "--min-delay-margin-us and --disturbance are the standing tuner's; at speed the runs are the speed study's",
+            "--disturbance is the standing tuner's; at speed the runs are the speed study's",
         ));
+    }
+    if a.min_delay_margin_us
+        .is_some_and(|v| !(v.is_finite() && v > 0.0))
+    {
+        return Err(usage("--min-delay-margin-us: a positive number of µs"));
     }
     let objective = SpeedObjective::parse(a.objective.as_deref().unwrap_or("ride-index"))
         .map_err(|e| usage(format!("--objective {e}")))?;
@@ -142,6 +151,7 @@ pub fn run(a: TuneArgs) -> Result<()> {
         max_voltage_v: a.voltage_limit_v,
         max_current_a: a.max_current_a,
         max_ride_index: a.max_wz,
+        min_delay_margin_s: a.min_delay_margin_us.map(|u| u * 1e-6),
         max_evals: a.max_evals,
         starts,
     };

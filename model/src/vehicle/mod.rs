@@ -904,6 +904,63 @@ mod tests {
         }
     }
 
+    /// The delay margin of the standing loop (a frequency sweep of the multi-input loop
+    /// G(jω) = K (jωI − A₀)⁻¹ B) for one magnet on one mode with the SDOF's modal mass and
+    /// stiffness is the coupled model's exact margin on the controller output (the roots of
+    /// |p(jω)|² = |n(jω)|² of its quasi-polynomial, an independent method), with PD and PID.
+    #[test]
+    fn one_magnet_on_one_mode_has_the_coupled_delay_margin() {
+        for extra in [
+            vec!["controller.kp=40000", "controller.kd=56000"],
+            vec![
+                "controller.kp=30000",
+                "controller.kd=42000",
+                "controller.ki=3000",
+                "vehicle.mass_kg=9000",
+                "track.mass_kg=3000",
+                "track.stiffness_n_per_m=6e7",
+                "track.damping_ratio=0.03",
+            ],
+        ] {
+            let mut c: Vec<String> = extra.iter().map(|x| x.to_string()).collect();
+            c.push("model.kind=coupled".into());
+            let coupled = Scenario::from_toml_str("", "t", &c).unwrap();
+            let m = crate::model::Model::from_scenario(&coupled);
+            let lin = crate::analysis::Linear::of(&m);
+            let g = crate::analysis::Gains {
+                kp: coupled.controller.kp,
+                kd: coupled.controller.kd,
+                ki: coupled.controller.ki,
+            };
+            let want = crate::delay::DelayedLoop::new(&lin, g, crate::delay::Placement::Output)
+                .unwrap()
+                .margin()
+                .unwrap();
+            let mut gw: Vec<String> = extra.iter().map(|x| x.to_string()).collect();
+            gw.extend([
+                "model.kind=guideway".to_string(),
+                "vehicle.magnets_m=[0]".into(),
+                "guideway.modes=1".into(),
+                format!("guideway.mode_mass_kg={}", coupled.track.mass_kg),
+                format!(
+                    "guideway.mode_stiffness_n_m={}",
+                    coupled.track.stiffness_n_per_m
+                ),
+                format!("guideway.damping_ratio={}", coupled.track.damping_ratio),
+            ]);
+            let s = Scenario::from_toml_str("", "t", &gw).unwrap();
+            let got = StandingLoop::of(&s).delay_margin().unwrap().unwrap();
+            let tau = want.delay_margin_s.unwrap();
+            assert!(
+                (got.delay_s - tau).abs() < 1e-4 * tau,
+                "{extra:?}: {} s vs the coupled model's {tau} s",
+                got.delay_s
+            );
+            let w = want.crossover_rad_s.unwrap();
+            assert!((got.crossover_rad_s - w).abs() < 1e-4 * w);
+        }
+    }
+
     /// A beam left alone for many ticks and caught up in one exact step is where a beam
     /// stepped tick by tick is.
     #[test]

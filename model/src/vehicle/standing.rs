@@ -139,6 +139,18 @@ impl StandingLoop {
 
     /// ẋ = f(x).
     pub fn rhs(&self, x: &[f64], dx: &mut [f64]) {
+        self.rhs_with(x, None, dx, None);
+    }
+
+    /// ẋ with the coil voltages `held` instead of the controllers' (the open loop), the
+    /// controllers' written to `laws` when asked.
+    fn rhs_with(
+        &self,
+        x: &[f64],
+        held: Option<&[f64]>,
+        dx: &mut [f64],
+        mut laws: Option<&mut [f64]>,
+    ) {
         let v = &self.vehicle;
         let n = v.magnets();
         let nm = self.modes.modes();
@@ -176,7 +188,11 @@ impl StandingLoop {
                 self.inertial.voltage(zdj, zddj)
             };
             let out = self.pids[j].output_plus(e, gap_rate, integ, extra);
-            dx[c + j] = crate::model::coil_di_dt(&self.magnets[j], gap, gap_rate, i, out.voltage_v);
+            if let Some(l) = laws.as_deref_mut() {
+                l[j] = out.voltage_v;
+            }
+            let u = held.map_or(out.voltage_v, |h| h[j]);
+            dx[c + j] = crate::model::coil_di_dt(&self.magnets[j], gap, gap_rate, i, u);
             if self.integral {
                 dx[c + n + j] = self.pids[j].integrand(e, &out);
             }
@@ -325,6 +341,118 @@ impl StandingLoop {
         }
     }
 
+    /// The delay margin: the smallest dead time τ on every controller's output (the
+    /// co-simulation's actuator links, all alike) at which the loop, stable without it, has a
+    /// root on the imaginary axis; `None` if no crossing is found between 10⁻² and 10⁵ rad/s.
+    ///
+    /// Linearised at the fixed point as ẋ = A₀ x + B u(t − τ), u = K x (A₀ with the voltages
+    /// held, B = ∂ẋ/∂u, K the laws' Jacobian — K_a's z̈ included), a root s = jω needs an
+    /// eigenvalue λ of G(jω) = K (jωI − A₀)⁻¹ B with λ = e^{jωτ}: |λ| = 1 and τ = arg λ / ω.
+    /// The crossings of each modulus |λ|₍ₖ₎ (k-th largest) through 1 on a log grid of ω,
+    /// refined by bisection, give every candidate; the margin is the least.
+    pub fn delay_margin(&self) -> Result<Option<DelayCrossing>, String> {
+        use nalgebra::{Complex, DMatrix};
+        let x0 = self.equilibrium()?;
+        let d = self.dim();
+        let n = self.vehicle.magnets();
+        let pinned = self.vehicle.pinned();
+        let free: Vec<usize> = (0..d).filter(|i| !pinned.contains(i)).collect();
+        let mut u0 = vec![0.0; n];
+        let mut f = vec![0.0; d];
+        self.rhs_with(&x0, None, &mut f, Some(&mut u0));
+        let scales = self.scales();
+        let (mut fp, mut fm) = (vec![0.0; d], vec![0.0; d]);
+        let (mut lp, mut lm) = (vec![0.0; n], vec![0.0; n]);
+        let m = free.len();
+        let mut a0 = DMatrix::<f64>::zeros(m, m);
+        let mut kx = DMatrix::<f64>::zeros(n, m);
+        let mut xp = x0.clone();
+        for (cc, &col) in free.iter().enumerate() {
+            let h = 1e-6 * scales[col];
+            xp[col] = x0[col] + h;
+            self.rhs_with(&xp, Some(&u0), &mut fp, Some(&mut lp));
+            xp[col] = x0[col] - h;
+            self.rhs_with(&xp, Some(&u0), &mut fm, Some(&mut lm));
+            xp[col] = x0[col];
+            for (r, &row) in free.iter().enumerate() {
+                a0[(r, cc)] = (fp[row] - fm[row]) / (2.0 * h);
+            }
+            for j in 0..n {
+                kx[(j, cc)] = (lp[j] - lm[j]) / (2.0 * h);
+            }
+        }
+        let mut b = DMatrix::<f64>::zeros(m, n);
+        let mut up = u0.clone();
+        for j in 0..n {
+            let h = 1e-6 * u0[j].abs().max(1.0);
+            up[j] = u0[j] + h;
+            self.rhs_with(&x0, Some(&up), &mut fp, None);
+            up[j] = u0[j] - h;
+            self.rhs_with(&x0, Some(&up), &mut fm, None);
+            up[j] = u0[j];
+            for (r, &row) in free.iter().enumerate() {
+                b[(r, j)] = (fp[row] - fm[row]) / (2.0 * h);
+            }
+        }
+        let a0c = a0.map(|v| Complex::new(v, 0.0));
+        let bc = b.map(|v| Complex::new(v, 0.0));
+        let kc = kx.map(|v| Complex::new(v, 0.0));
+        // Eigenvalues of G(jω), largest modulus first.
+        let g_eigs = |w: f64| -> Option<Vec<Complex<f64>>> {
+            let mut mat = -a0c.clone();
+            for i in 0..m {
+                mat[(i, i)] += Complex::new(0.0, w);
+            }
+            let sol = mat.lu().solve(&bc)?;
+            let g = &kc * sol;
+            let mut e: Vec<Complex<f64>> = g.schur().eigenvalues()?.iter().copied().collect();
+            e.sort_by(|p, q| q.norm().total_cmp(&p.norm()));
+            Some(e)
+        };
+        let grid: Vec<f64> = (0..=3000)
+            .map(|i| 10f64.powf(-2.0 + 7.0 * f64::from(i) / 3000.0))
+            .collect();
+        let eigs: Vec<Option<Vec<Complex<f64>>>> = grid.iter().map(|&w| g_eigs(w)).collect();
+        let mut best: Option<DelayCrossing> = None;
+        for k in 0..n {
+            for i in 0..grid.len() - 1 {
+                let (Some(a), Some(bb)) = (&eigs[i], &eigs[i + 1]) else {
+                    continue;
+                };
+                let (fa, fb) = (a[k].norm() - 1.0, bb[k].norm() - 1.0);
+                if fa.signum() == fb.signum() {
+                    continue;
+                }
+                let (mut lo, mut hi, mut flo) = (grid[i], grid[i + 1], fa);
+                for _ in 0..60 {
+                    let mid = (lo * hi).sqrt();
+                    let Some(e) = g_eigs(mid) else { break };
+                    let fmid = e[k].norm() - 1.0;
+                    if fmid.signum() == flo.signum() {
+                        lo = mid;
+                        flo = fmid;
+                    } else {
+                        hi = mid;
+                    }
+                }
+                let w = (lo * hi).sqrt();
+                let Some(e) = g_eigs(w) else { continue };
+                let mut arg = e[k].arg();
+                if arg < 0.0 {
+                    arg += 2.0 * std::f64::consts::PI;
+                }
+                let tau = arg / w;
+                if best.is_none_or(|b| tau < b.delay_s) {
+                    best = Some(DelayCrossing {
+                        delay_s: tau,
+                        crossover_rad_s: w,
+                    });
+                }
+            }
+        }
+        Ok(best)
+    }
+
     /// Eigenvalues of the loop linearised at its fixed point, sorted by real part (the
     /// pinned pitch states left out when there is no pitch).
     pub fn eigenvalues(&self) -> Result<Vec<nalgebra::Complex<f64>>, String> {
@@ -335,4 +463,13 @@ impl StandingLoop {
         let a = jac.select_rows(&free).select_columns(&free);
         Ok(crate::linalg::eigenvalues(&a))
     }
+}
+
+/// Where a dead time on the controllers' outputs first puts a root on the imaginary axis.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct DelayCrossing {
+    /// The delay margin τ  [s].
+    pub delay_s: f64,
+    /// The crossing's frequency ω  [rad/s].
+    pub crossover_rad_s: f64,
 }
