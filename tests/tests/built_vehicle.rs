@@ -512,3 +512,70 @@ fn bad_inertial_gains_are_refused_by_key() {
         assert!(err.contains(key) && err.contains(words), "{set}: {err}");
     }
 }
+
+/// The delay margin `analyze standing` gives the bundled 4-magnet vehicle (standing, thesis
+/// gains: ~126 µs, at its 9.5 Hz mode) is where the tick engine's vehicle, with that dead time
+/// injected on every controller's output link, goes from decaying to growing: the injected
+/// delay plus the hold's h/2 below the margin decays, above it a ~9.5 Hz oscillation grows.
+#[test]
+fn the_delay_margin_is_where_the_injected_latency_destabilises() {
+    let sc = scenario("guideway-continuous.toml");
+    let base = [
+        "irregularity.kind=none",
+        "vehicle.speed_m_s=0",
+        "vehicle.entry_m=30",
+        "initial.gap_m=0.0152",
+        "sim.duration_s=5",
+    ];
+    let sets: Vec<String> = base.iter().map(|s| s.to_string()).collect();
+    let s0 = Scenario::load(Some(std::path::Path::new(&sc)), &sets).unwrap();
+    let m = emslev_cosim::vehicle::StandingLoop::of(&s0)
+        .delay_margin()
+        .unwrap()
+        .unwrap();
+    let h = s0.sim.tick_s;
+    // Ticks of injected delay whose loop delay (d + ½) h is 20 % below and above the margin.
+    let below = ((0.8 * m.delay_s / h) - 0.5).floor() as u64;
+    let above = ((1.2 * m.delay_s / h) - 0.5).ceil() as u64;
+    for (ticks, grows) in [(below, false), (above, true)] {
+        let mut sets = sets.clone();
+        sets.push(format!("latency.actuator_ticks={ticks}"));
+        let s = Scenario::load(Some(std::path::Path::new(&sc)), &sets).unwrap();
+        let mut eng = emslev_cosim::models::engine(&s, 0).unwrap();
+        let sensor = eng.graph().channel(&names::magnet(1, "sensor")).unwrap();
+        let mut gap = Vec::new();
+        while let Some(v) = eng.tick() {
+            let y = v
+                .first(sensor)
+                .unwrap()
+                .get::<emslev_cosim::msg::SensorMsg>()
+                .unwrap();
+            gap.push(y.gap_m);
+            if v.last {
+                break;
+            }
+        }
+        assert_eq!(
+            gap.len() as u64,
+            s.ticks() + 1,
+            "{ticks} ticks: the run ended early"
+        );
+        let (f, zeta) = free_decay(&gap, h, 2.0);
+        if grows {
+            let w = m.crossover_rad_s / (2.0 * std::f64::consts::PI);
+            assert!(
+                zeta < 0.0,
+                "{ticks} ticks: ζ {zeta} at {f} Hz, expected growth"
+            );
+            assert!(
+                (f - w).abs() < 0.1 * w,
+                "{ticks} ticks: {f} Hz vs the crossing's {w} Hz"
+            );
+        } else {
+            assert!(
+                zeta > 0.0,
+                "{ticks} ticks: ζ {zeta} at {f} Hz, expected decay"
+            );
+        }
+    }
+}
