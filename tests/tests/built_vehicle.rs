@@ -579,3 +579,54 @@ fn the_delay_margin_is_where_the_injected_latency_destabilises() {
         }
     }
 }
+
+/// `tune --speeds` varies the secondary suspension like any scenario value (nested keys):
+/// over a short stretch of the cruise guideway a softer suspension rides better, and the
+/// written scenario carries the tuned spring and damper in `[vehicle.modules]`.
+#[test]
+fn tune_at_speed_tunes_the_secondary_suspension() {
+    let dir = TempDir::new("tune-suspension");
+    let out = dir.path("tuned.toml");
+    let v = emslev_json(&[
+        "tune",
+        &scenario("cruise-700.toml"),
+        "--speeds",
+        "700",
+        "--set",
+        "guideway.spans=4",
+        "--param",
+        "vehicle.modules.stiffness_n_m=5e4:8e5",
+        "--param",
+        "vehicle.modules.damping_n_s_m=5e3:8e4",
+        "--max-evals",
+        "10",
+        "--write-scenario",
+        &out,
+    ]);
+    let best = &v["best"];
+    assert!(!best.is_null(), "{v}");
+    let wz = |e: &serde_json::Value| e["runs"][0]["ride_index"].as_f64().unwrap();
+    let start = emslev_json(&[
+        "study",
+        "speed",
+        &scenario("cruise-700.toml"),
+        "--speed",
+        "700:700:1",
+        "--set",
+        "guideway.spans=4",
+    ]);
+    let w0 = start["points"][0]["sperling_wz"].as_f64().unwrap();
+    assert!(
+        wz(best) < 0.9 * w0,
+        "tuned W_z {} vs the file's {w0}",
+        wz(best)
+    );
+    let s = Scenario::load(Some(std::path::Path::new(&out)), &[]).unwrap();
+    let m = s.vehicle.modules.as_ref().unwrap();
+    let (k, c) = (
+        best["values"][0].as_f64().unwrap(),
+        best["values"][1].as_f64().unwrap(),
+    );
+    assert_eq!((m.stiffness_n_m, m.damping_n_s_m), (k, c));
+    assert!(k < 1.78e5, "a softer spring: {k}");
+}
