@@ -473,6 +473,7 @@ fn speed_study(
             "acc_rms_m_s2",
             "acc_peak_m_s2",
             "sperling_wz",
+            "max_stroke_m",
             "event",
             "event_t_s",
             "duration_s",
@@ -497,10 +498,12 @@ fn speed_study(
             }
             let event = Opt(r.event.as_ref().map(|e| e.0.as_str()));
             let event_t = Opt(r.event.as_ref().map(|e| e.1));
+            let stroke = Opt(r.max_stroke_m);
             f.extend([
                 &r.acc_rms_m_s2 as &dyn Display,
                 &r.acc_peak_m_s2,
                 &r.sperling_wz,
+                &stroke,
                 &event,
                 &event_t,
                 &r.duration_s,
@@ -566,7 +569,11 @@ fn speed_study(
                 );
             }
         }
-        t += "  speed km/h  amplification  max gap dev mm (worst magnet)  peak A  peak |u| V  at limit %  acc rms  acc peak m/s²   Wz   event (peaks: the ticks before it)\n";
+        let built = rows.iter().any(|r| r.1.max_stroke_m.is_some());
+        t += &format!(
+            "  speed km/h  amplification  max gap dev mm (worst magnet)  peak A  peak |u| V  at limit %  acc rms  acc peak m/s²   Wz  {}event (peaks: the ticks before it)\n",
+            if built { "stroke mm  " } else { " " }
+        );
         for (_, r) in &rows {
             let (jw, dw) = r
                 .max_gap_deviation_m
@@ -575,7 +582,7 @@ fn speed_study(
                 .fold((0, 0.0f64), |b, (j, &d)| if d > b.1 { (j, d) } else { b });
             t +=
                 &format!(
-                "  {:>9.1} {:>13.4} {:>14.4} (magnet {}) {:>12.3} {:>11.1} {:>11} {:>8.4} {:>10.4} {:>6.3}   {}{}\n",
+                "  {:>9.1} {:>13.4} {:>14.4} (magnet {}) {:>12.3} {:>11.1} {:>11} {:>8.4} {:>10.4} {:>6.3}   {}{}{}\n",
                 r.speed_kmh,
                 r.amplification,
                 dw * 1e3,
@@ -590,6 +597,7 @@ fn speed_study(
                 r.acc_rms_m_s2,
                 r.acc_peak_m_s2,
                 r.sperling_wz,
+                r.max_stroke_m.map_or(String::new(), |x| format!("{:>9.3}  ", x * 1e3)),
                 r.event.as_ref().map_or("none".to_string(), |(e, t)| format!("{e} at {t:.4} s")),
                 resonances
                     .iter()

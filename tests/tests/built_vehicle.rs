@@ -600,6 +600,8 @@ fn tune_at_speed_tunes_the_secondary_suspension() {
         "vehicle.modules.damping_n_s_m=5e3:8e4",
         "--max-evals",
         "10",
+        "--max-stroke-mm",
+        "3",
         "--write-scenario",
         &out,
     ]);
@@ -629,4 +631,37 @@ fn tune_at_speed_tunes_the_secondary_suspension() {
     );
     assert_eq!((m.stiffness_n_m, m.damping_n_s_m), (k, c));
     assert!(k < 1.78e5, "a softer spring: {k}");
+    let stroke = best["runs"][0]["stroke_m"].as_f64().unwrap();
+    assert!(stroke > 0.0 && stroke <= 3e-3, "stroke {stroke} m");
+    // The stroke the study reports is the one the tuner bounded.
+    let k_set = format!("vehicle.modules.stiffness_n_m={k}");
+    let c_set = format!("vehicle.modules.damping_n_s_m={c}");
+    let row = emslev_json(&[
+        "study",
+        "speed",
+        &scenario("cruise-700.toml"),
+        "--speed",
+        "700:700:1",
+        "--set",
+        "guideway.spans=4",
+        "--set",
+        &k_set,
+        "--set",
+        &c_set,
+    ]);
+    assert_eq!(row["points"][0]["max_stroke_m"].as_f64().unwrap(), stroke);
+    // A stroke bound on a rigid body is refused by name.
+    let out = emslev(&[
+        "tune",
+        &scenario("guideway-continuous.toml"),
+        "--speeds",
+        "700",
+        "--max-stroke-mm",
+        "3",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.code() == Some(2) && err.contains("--max-stroke-mm"),
+        "{err}"
+    );
 }

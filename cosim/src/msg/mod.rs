@@ -491,6 +491,23 @@ messages! {
         /// K_i ∫e  [A].
         i_a: f64 ["A"],
     }
+    /// guideway plant → recorder: magnet module m of a vehicle as built at t_k
+    /// (`/vehicle/module/m/state`, `[vehicle.modules]`).
+    ModuleStateMsg = "EmsModuleStateV1", "emslev_msgs/msg/ModuleState", true {
+        /// Heave z_m of the module's centre below the design line  [m].
+        heave_m: f64 ["m"],
+        /// ż_m  [m/s].
+        heave_rate_m_s: f64 ["m/s"],
+        /// Pitch θ_m, nose down positive  [rad].
+        pitch_rad: f64 ["rad"],
+        /// θ̇_m  [rad/s].
+        pitch_rate_rad_s: f64 ["rad/s"],
+        /// The secondary suspension's stroke: of the module's supports, the compression from
+        /// the static length of largest magnitude (positive: compressed)  [m].
+        stroke_m: f64 ["m"],
+        /// The force its supports carry, compression positive  [N].
+        support_force_n: f64 ["N"],
+    }
 }
 
 /// The `node` code of the recorder in [`ProgressMsg`] (nodes use their graph index).
@@ -587,6 +604,10 @@ pub mod names {
     pub const VEHICLE_STATE: &str = "/vehicle/state";
     /// [`super::TrackWatchMsg`] of the guideway model's track.
     pub const TRACK_WATCH: &str = "/track/watch";
+    /// [`super::ModuleStateMsg`] of module m (1-based) of a vehicle as built.
+    pub fn module(m: usize) -> String {
+        format!("/vehicle/module/{m}/state")
+    }
     /// The first magnet's state: what summaries of a guideway record report (like
     /// [`STATE`] of the thesis's models).
     pub const MAGNET1_STATE: &str = "/magnet/1/state";

@@ -31,6 +31,9 @@ pub struct SpeedRow {
     pub acc_peak_m_s2: f64,
     /// Sperling's ride index W_z of the vertical acceleration.
     pub sperling_wz: f64,
+    /// A vehicle as built: the secondary suspension's largest |stroke| of any support  [m].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_stroke_m: Option<f64>,
     /// The run's physical event (rail contact, falling away, divergence) and its time  [s].
     /// Every peak, rms and the ride index are of the ticks before it: the tick of the event
     /// is the event (a step that crossed the rail), not a sample of the motion.
@@ -118,7 +121,9 @@ pub fn voltage_bound(s: &Scenario) -> Option<f64> {
 
 /// Runs a guideway scenario at one speed in the tick engine and measures it.
 pub fn speed_point(s: &Scenario, speed_m_s: f64) -> Result<SpeedRow, StudyError> {
-    use crate::msg::{names, EventMsg, PlantStateMsg, Stamped, TrackWatchMsg, VehicleStateMsg};
+    use crate::msg::{
+        names, EventMsg, ModuleStateMsg, PlantStateMsg, Stamped, TrackWatchMsg, VehicleStateMsg,
+    };
     let mut s = s.clone();
     s.vehicle.speed_m_s = speed_m_s;
     s.validate()
@@ -131,6 +136,10 @@ pub fn speed_point(s: &Scenario, speed_m_s: f64) -> Result<SpeedRow, StudyError>
         .collect();
     let watch = g.channel(names::TRACK_WATCH);
     let body = g.channel(names::VEHICLE_STATE);
+    let modules: Vec<usize> = (1..=s.vehicle.modules.as_ref().map_or(0, |m| m.centres_m.len()))
+        .filter_map(|m| g.channel(&names::module(m)))
+        .collect();
+    let mut stroke = (!modules.is_empty()).then_some(0.0f64);
     let ev = g.channel(names::EVENTS);
     let target = s.magnet.target_gap_m;
     let levitated = s.vehicle.kind == crate::scenario::VehicleKind::Levitated;
@@ -175,6 +184,14 @@ pub fn speed_point(s: &Scenario, speed_m_s: f64) -> Result<SpeedRow, StudyError>
                 if limit.is_some_and(|l| u >= l) {
                     at_limit[j] += 1;
                 }
+            }
+        }
+        for &c in &modules {
+            if let (Some(m), Some(st)) = (
+                v.first(c).and_then(|m| m.get::<ModuleStateMsg>()),
+                stroke.as_mut(),
+            ) {
+                *st = st.max(m.stroke_m.abs());
             }
         }
         if let Some(m) = watch
@@ -238,6 +255,7 @@ pub fn speed_point(s: &Scenario, speed_m_s: f64) -> Result<SpeedRow, StudyError>
         },
         acc_peak_m_s2: acc_peak,
         sperling_wz: sperling_wz(&acc_ms, per as f64 * s.sim.tick_s),
+        max_stroke_m: stroke,
         event,
         duration_s: t_end,
     })

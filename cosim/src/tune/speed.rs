@@ -129,6 +129,9 @@ pub struct SpeedSpec {
     /// The standing loop's delay margin on the controllers' outputs at least this  [s].
     #[serde(skip_serializing_if = "Option::is_none")]
     pub min_delay_margin_s: Option<f64>,
+    /// A vehicle as built: the secondary suspension's |stroke| at most this  [m].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_stroke_m: Option<f64>,
     /// Evaluations per start.
     pub max_evals: usize,
     /// Starts (the scenario's values first).
@@ -154,6 +157,9 @@ pub struct SpeedRun {
     pub at_limit_share: f64,
     /// The physical event, if any (kind, time  [s]).
     pub event: Option<(String, f64)>,
+    /// A vehicle as built: the secondary suspension's largest |stroke|  [m].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stroke_m: Option<f64>,
 }
 
 /// One point, evaluated.
@@ -227,7 +233,11 @@ pub fn evaluate(
                 delay_margin_s: None,
                 objective: f64::INFINITY,
                 violations: vec![format!("a valid scenario: {why}")],
-                margins: vec![-1.0; 6 + usize::from(spec.min_delay_margin_s.is_some())],
+                margins: vec![
+                    -1.0;
+                    6 + usize::from(spec.min_delay_margin_s.is_some())
+                        + usize::from(spec.max_stroke_m.is_some())
+                ],
             })
         }
     };
@@ -252,6 +262,7 @@ pub fn evaluate(
                 ride_index: r.sperling_wz,
                 at_limit_share: max(&r.at_limit_share),
                 event: r.event,
+                stroke_m: r.max_stroke_m,
             })
         })
         .collect::<Result<_, _>>()?;
@@ -327,6 +338,13 @@ pub fn evaluate(
         1.0,
     );
     bound("W_z", wz, spec.max_ride_index, false, "", 1.0);
+    if spec.max_stroke_m.is_some() {
+        let stroke = runs
+            .iter()
+            .filter_map(|r| r.stroke_m)
+            .fold(0.0f64, f64::max);
+        bound("stroke", stroke, spec.max_stroke_m, false, "mm", 1e3);
+    }
     // The delay margin, bounded from below: no margin (unstable standing, or no crossing
     // found) counts as missed only when the loop is unstable.
     let delay_margin_s = match spec.min_delay_margin_s {

@@ -67,6 +67,10 @@ pub struct TuneArgs {
     /// At speed: the largest Sperling W_z of the body's vertical acceleration.
     #[arg(long, value_name = "WZ")]
     pub max_wz: Option<f64>,
+    /// At speed, a vehicle as built (`[vehicle.modules]`): the secondary suspension's largest
+    /// stroke, |compression from the static length| of any support [mm].
+    #[arg(long, value_name = "MM")]
+    pub max_stroke_mm: Option<f64>,
     /// At speed: the evaluation journal (one JSON line per point, appended as it is made); a
     /// run given the journal of an earlier one replays its evaluations and goes on from there.
     #[arg(long, value_name = "FILE")]

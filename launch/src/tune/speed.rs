@@ -23,7 +23,7 @@ fn point(name: &str, params: &[Param], e: &SpeedEvaluation) -> String {
     let mut t = format!("  {name}: {}\n", vals.join(", "));
     for r in &e.runs {
         t += &format!(
-            "    {:>7.1} km/h seed {:<4} gap dev {:>8.4} mm  peak |u| {:>9.1} V ({:>5.1} % at the bound)  peak {:>7.2} A  W_z {:>6.3}  {}\n",
+            "    {:>7.1} km/h seed {:<4} gap dev {:>8.4} mm  peak |u| {:>9.1} V ({:>5.1} % at the bound)  peak {:>7.2} A  W_z {:>6.3}  {}{}\n",
             r.speed_kmh,
             r.seed,
             r.gap_deviation_m * 1e3,
@@ -31,6 +31,7 @@ fn point(name: &str, params: &[Param], e: &SpeedEvaluation) -> String {
             r.at_limit_share * 100.0,
             r.peak_current_a,
             r.ride_index,
+            r.stroke_m.map_or(String::new(), |x| format!("stroke {:>6.3} mm  ", x * 1e3)),
             r.event.as_ref().map_or("held".to_string(), |(k, t)| format!("{k} at {t:.3} s"))
         );
     }
@@ -59,6 +60,11 @@ pub fn run(a: TuneArgs) -> Result<()> {
             "tune --speeds runs the guideway model; this scenario's model.kind is `{}` (without --speeds, tune tunes the thesis's standing loop)",
             s.model.kind.name()
         )));
+    }
+    if a.max_stroke_mm.is_some() && s.vehicle.modules.is_none() {
+        return Err(usage(
+            "--max-stroke-mm bounds the secondary suspension of a vehicle as built ([vehicle.modules]); this vehicle is one rigid body",
+        ));
     }
     if !a.disturbances.is_empty() {
         return Err(usage(
@@ -135,6 +141,7 @@ pub fn run(a: TuneArgs) -> Result<()> {
         ("--max-gap-deviation-mm", a.max_gap_deviation_mm),
         ("--max-current-a", a.max_current_a),
         ("--max-wz", a.max_wz),
+        ("--max-stroke-mm", a.max_stroke_mm),
     ] {
         if v.is_some_and(|v| !(v.is_finite() && v > 0.0)) {
             return Err(usage(format!("{n}: must be positive")));
@@ -152,6 +159,7 @@ pub fn run(a: TuneArgs) -> Result<()> {
         max_current_a: a.max_current_a,
         max_ride_index: a.max_wz,
         min_delay_margin_s: a.min_delay_margin_us.map(|u| u * 1e-6),
+        max_stroke_m: a.max_stroke_mm.map(|v| v * 1e-3),
         max_evals: a.max_evals,
         starts,
     };

@@ -48,6 +48,7 @@ pub fn run(a: TuneArgs) -> Result<()> {
         ("--max-gap-deviation-mm", a.max_gap_deviation_mm.is_some()),
         ("--max-current-a", a.max_current_a.is_some()),
         ("--max-wz", a.max_wz.is_some()),
+        ("--max-stroke-mm", a.max_stroke_mm.is_some()),
         ("--journal", a.journal.is_some()),
         ("--write-scenario", a.write_scenario.is_some()),
     ] {

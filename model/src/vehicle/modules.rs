@@ -63,6 +63,27 @@ impl Modules {
     }
 }
 
+impl Modules {
+    /// Module m at the body state x: heave, its rate, pitch, its rate, the stroke of largest
+    /// magnitude among its supports (compression from the static length) and their total
+    /// force.
+    pub fn state(&self, x: &[f64], m: usize) -> [f64; 6] {
+        let b = Self::at(m);
+        let (mut stroke, mut force) = (0.0f64, 0.0);
+        for (s, &(module, local, place)) in self.layout.supports.iter().enumerate() {
+            if module != m {
+                continue;
+            }
+            let stretch = x[0] + place * x[2] - x[b] - local * x[b + 2];
+            if stretch.abs() > stroke.abs() {
+                stroke = stretch;
+            }
+            force += self.support_force(x, s);
+        }
+        [x[b], x[b + 1], x[b + 2], x[b + 3], stroke, force]
+    }
+}
+
 impl Vehicle {
     /// Number of body states: 4 for one body, 4 more per module.
     pub fn body_states(&self) -> usize {

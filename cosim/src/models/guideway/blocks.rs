@@ -11,8 +11,8 @@
 use crate::block::{input, Block, Flow, Outbox};
 use crate::graph::BlockSpec;
 use crate::msg::{
-    names, AnyMsg, EventKindCode, ForceMsg, Header, PlantStateMsg, RailMsg, SensorMsg,
-    TrackWatchMsg, VehicleStateMsg, VoltageMsg,
+    names, AnyMsg, EventKindCode, ForceMsg, Header, ModuleStateMsg, PlantStateMsg, RailMsg,
+    SensorMsg, TrackWatchMsg, VehicleStateMsg, VoltageMsg,
 };
 use crate::scenario::{Scenario, VehicleKind};
 use emslev_model::irregularity::PathSampler;
@@ -156,6 +156,8 @@ pub struct VehicleBlock {
     state: Vec<usize>,
     events: usize,
     vehicle_out: usize,
+    /// Per module of a vehicle as built: its `/vehicle/module/m/state` port.
+    module_out: Vec<usize>,
     step: VehicleStep,
     last_tick: u64,
     tick_s: f64,
@@ -192,6 +194,9 @@ impl VehicleBlock {
             state: outs("state"),
             events: out_port(spec, names::EVENTS),
             vehicle_out: out_port(spec, names::VEHICLE_STATE),
+            module_out: (1..=s.vehicle.modules.as_ref().map_or(0, |m| m.centres_m.len()))
+                .map(|m| out_port(spec, &names::module(m)))
+                .collect(),
             spec: spec.clone(),
             last_tick: s.ticks(),
             tick_s: s.sim.tick_s,
@@ -308,6 +313,23 @@ impl Block for VehicleBlock {
                 pitch_acc_rad_s2: self.acc.1,
             },
         );
+        if let Some(m) = &self.step.vehicle.modules {
+            for (i, &port) in self.module_out.iter().enumerate() {
+                let [z, zd, th, thd, stroke, force] = m.state(x, i);
+                out.put(
+                    port,
+                    ModuleStateMsg {
+                        header: Header::default(),
+                        heave_m: z,
+                        heave_rate_m_s: zd,
+                        pitch_rad: th,
+                        pitch_rate_rad_s: thd,
+                        stroke_m: stroke,
+                        support_force_n: force,
+                    },
+                );
+            }
+        }
     }
 
     fn advance(&mut self, _k: u64, _inputs: &[AnyMsg]) {

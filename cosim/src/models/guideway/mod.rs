@@ -164,6 +164,17 @@ pub fn graph(s: &Scenario) -> Result<Graph, GraphError> {
         Stage::Advance,
         true,
     );
+    if let Some(m) = &s.vehicle.modules {
+        for i in 1..=m.centres_m.len() {
+            plant = plant.output(
+                "module",
+                &names::module(i),
+                K::ModuleStateMsg,
+                Stage::Advance,
+                true,
+            );
+        }
+    }
     let mut blocks = vec![track, plant];
     if levitated {
         // Controller j → [current/j] → [chopper/j] → coil j: each stage on its own topic, the
