@@ -13,16 +13,7 @@ use nalgebra::Complex;
 
 /// Every /vehicle/state sample of a tick-engine run.
 fn vehicle_states(s: &Scenario) -> Vec<VehicleStateMsg> {
-    let mut eng = emslev_cosim::models::engine(s, 0).unwrap();
-    let c = eng.graph().channel(names::VEHICLE_STATE).unwrap();
-    let mut out = Vec::new();
-    while let Some(v) = eng.tick() {
-        out.push(v.first(c).unwrap().get::<VehicleStateMsg>().unwrap());
-        if v.last {
-            break;
-        }
-    }
-    out
+    engine_series(s, names::VEHICLE_STATE)
 }
 
 /// A sprung-mass vehicle as built (one module of one station under the cabin) over a sine
@@ -429,20 +420,10 @@ fn heave_decay(extra: &[&str]) -> ((f64, f64), emslev_cosim::study::Resonance) {
         &sets,
     )
     .unwrap();
-    let mut eng = emslev_cosim::models::engine(&s, 0).unwrap();
-    let rail = eng.graph().channel(&names::magnet(1, "rail")).unwrap();
-    let mut w = Vec::new();
-    while let Some(v) = eng.tick() {
-        let m = v
-            .first(rail)
-            .unwrap()
-            .get::<emslev_cosim::msg::RailMsg>()
-            .unwrap();
-        w.push(m.deflection_m);
-        if v.last {
-            break;
-        }
-    }
+    let w: Vec<f64> = engine_series::<emslev_cosim::msg::RailMsg>(&s, &names::magnet(1, "rail"))
+        .iter()
+        .map(|m| m.deflection_m)
+        .collect();
     let (f, zeta) = free_decay(&w, s.sim.tick_s, 1.5);
     let modes = emslev_cosim::study::passing_resonances(&s, 0.5, 1, (0.0, 1e6)).unwrap();
     let near = modes
@@ -541,20 +522,11 @@ fn the_delay_margin_is_where_the_injected_latency_destabilises() {
         let mut sets = sets.clone();
         sets.push(format!("latency.actuator_ticks={ticks}"));
         let s = Scenario::load(Some(std::path::Path::new(&sc)), &sets).unwrap();
-        let mut eng = emslev_cosim::models::engine(&s, 0).unwrap();
-        let sensor = eng.graph().channel(&names::magnet(1, "sensor")).unwrap();
-        let mut gap = Vec::new();
-        while let Some(v) = eng.tick() {
-            let y = v
-                .first(sensor)
-                .unwrap()
-                .get::<emslev_cosim::msg::SensorMsg>()
-                .unwrap();
-            gap.push(y.gap_m);
-            if v.last {
-                break;
-            }
-        }
+        let gap: Vec<f64> =
+            engine_series::<emslev_cosim::msg::SensorMsg>(&s, &names::magnet(1, "sensor"))
+                .iter()
+                .map(|y| y.gap_m)
+                .collect();
         assert_eq!(
             gap.len() as u64,
             s.ticks() + 1,

@@ -176,20 +176,10 @@ fn the_named_resonance_is_the_standing_vehicles_free_decay() {
     assert!((second.speed_kmh - first.speed_kmh / 2.0).abs() < 1e-9);
     // The free decay: the rail under the magnet, from 1.5 s on (the beam mode is down to
     // 10 % of the heave by then), about its mean.
-    let mut eng = emslev_cosim::models::engine(&s, 0).unwrap();
-    let rail = eng.graph().channel(&names::magnet(1, "rail")).unwrap();
-    let mut w = Vec::new();
-    while let Some(v) = eng.tick() {
-        let m = v
-            .first(rail)
-            .unwrap()
-            .get::<emslev_cosim::msg::RailMsg>()
-            .unwrap();
-        w.push(m.deflection_m);
-        if v.last {
-            break;
-        }
-    }
+    let w: Vec<f64> = engine_series::<emslev_cosim::msg::RailMsg>(&s, &names::magnet(1, "rail"))
+        .iter()
+        .map(|m| m.deflection_m)
+        .collect();
     let (f, zeta) = free_decay(&w, s.sim.tick_s, 1.5);
     assert!(
         (f - first.frequency_hz).abs() < 0.01 * first.frequency_hz,

@@ -854,6 +854,28 @@ mod tests {
         }
     }
 
+    /// The coupled thesis scenario with `extra`, and the guideway scenario of one magnet on
+    /// one mode with its SDOF beam's modal mass, stiffness and damping.
+    fn coupled_and_one_mode(extra: &[&str]) -> (Scenario, Scenario) {
+        let mut c: Vec<String> = extra.iter().map(|x| x.to_string()).collect();
+        c.push("model.kind=coupled".into());
+        let coupled = Scenario::from_toml_str("", "t", &c).unwrap();
+        let mut g: Vec<String> = extra.iter().map(|x| x.to_string()).collect();
+        g.extend([
+            "model.kind=guideway".to_string(),
+            "vehicle.magnets_m=[0]".into(),
+            "guideway.modes=1".into(),
+            format!("guideway.mode_mass_kg={}", coupled.track.mass_kg),
+            format!(
+                "guideway.mode_stiffness_n_m={}",
+                coupled.track.stiffness_n_per_m
+            ),
+            format!("guideway.damping_ratio={}", coupled.track.damping_ratio),
+        ]);
+        let s = Scenario::from_toml_str("", "t", &g).unwrap();
+        (coupled, s)
+    }
+
     /// The standing loop of one magnet on one mode with the SDOF's modal mass and stiffness
     /// has the coupled model's eigenvalues (its analytic Jacobian, an independent
     /// computation), with PD and with PID, for the thesis values and others.
@@ -871,27 +893,12 @@ mod tests {
                 "track.damping_ratio=0.03",
             ],
         ] {
-            let mut c: Vec<String> = extra.iter().map(|x| x.to_string()).collect();
-            c.push("model.kind=coupled".into());
-            let coupled = Scenario::from_toml_str("", "t", &c).unwrap();
+            let (coupled, s) = coupled_and_one_mode(&extra);
             let m = crate::model::Model::from_scenario(&coupled);
             let jac = m.jacobian(&m.equilibrium());
             let act = m.active();
             let a = nalgebra::DMatrix::from_fn(act.len(), act.len(), |r, k| jac[(act[r], act[k])]);
             let want = crate::linalg::eigenvalues(&a);
-            let mut g: Vec<String> = extra.iter().map(|x| x.to_string()).collect();
-            g.extend([
-                "model.kind=guideway".to_string(),
-                "vehicle.magnets_m=[0]".into(),
-                "guideway.modes=1".into(),
-                format!("guideway.mode_mass_kg={}", coupled.track.mass_kg),
-                format!(
-                    "guideway.mode_stiffness_n_m={}",
-                    coupled.track.stiffness_n_per_m
-                ),
-                format!("guideway.damping_ratio={}", coupled.track.damping_ratio),
-            ]);
-            let s = Scenario::from_toml_str("", "t", &g).unwrap();
             let got = StandingLoop::of(&s).eigenvalues().unwrap();
             assert_eq!(got.len(), want.len(), "{got:?} vs {want:?}");
             for w in &want {
@@ -922,9 +929,7 @@ mod tests {
                 "track.damping_ratio=0.03",
             ],
         ] {
-            let mut c: Vec<String> = extra.iter().map(|x| x.to_string()).collect();
-            c.push("model.kind=coupled".into());
-            let coupled = Scenario::from_toml_str("", "t", &c).unwrap();
+            let (coupled, s) = coupled_and_one_mode(&extra);
             let m = crate::model::Model::from_scenario(&coupled);
             let lin = crate::analysis::Linear::of(&m);
             let g = crate::analysis::Gains {
@@ -936,19 +941,6 @@ mod tests {
                 .unwrap()
                 .margin()
                 .unwrap();
-            let mut gw: Vec<String> = extra.iter().map(|x| x.to_string()).collect();
-            gw.extend([
-                "model.kind=guideway".to_string(),
-                "vehicle.magnets_m=[0]".into(),
-                "guideway.modes=1".into(),
-                format!("guideway.mode_mass_kg={}", coupled.track.mass_kg),
-                format!(
-                    "guideway.mode_stiffness_n_m={}",
-                    coupled.track.stiffness_n_per_m
-                ),
-                format!("guideway.damping_ratio={}", coupled.track.damping_ratio),
-            ]);
-            let s = Scenario::from_toml_str("", "t", &gw).unwrap();
             let got = StandingLoop::of(&s).delay_margin().unwrap().unwrap();
             let tau = want.delay_margin_s.unwrap();
             assert!(

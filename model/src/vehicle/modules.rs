@@ -313,6 +313,19 @@ mod tests {
         assert!((dx[3] + moment / v.pitch_inertia_kg_m2).abs() < 1e-12);
     }
 
+    /// One module of mass `m1` at the cabin's centre, on one support of spring `k2` and
+    /// damper `c2`.
+    fn one_module(m1: f64, k2: f64, c2: f64) -> ModulesSection {
+        ModulesSection {
+            centres_m: vec![0.0],
+            mass_kg: m1,
+            supports_m: vec![0.0],
+            stiffness_n_m: k2,
+            damping_n_s_m: c2,
+            pitch_inertia_kg_m2: None,
+        }
+    }
+
     /// The two-mass transmissibility: a cabin (m₂) on a secondary spring and damper (k₂, c₂)
     /// on a module (m₁) that rides the rail on a primary one (k₁, c₁, the sprung-mass
     /// station). Driven by a rail r = A sin ωt, the cabin's steady amplitude is |Z₂/R| A with
@@ -330,14 +343,7 @@ mod tests {
             magnets_m: vec![0.0],
             suspension_stiffness_n_m: k1,
             suspension_damping_n_s_m: c1,
-            modules: Some(ModulesSection {
-                centres_m: vec![0.0],
-                mass_kg: m1,
-                supports_m: vec![0.0],
-                stiffness_n_m: k2,
-                damping_n_s_m: c2,
-                pitch_inertia_kg_m2: None,
-            }),
+            modules: Some(one_module(m1, k2, c2)),
             ..VehicleSection::default()
         };
         let veh = Vehicle::new(&v, 9.81, 30.0);
@@ -417,14 +423,7 @@ mod tests {
             mass_kg: m2,
             magnets_m: vec![0.0],
             entry_m: Some(-500.0),
-            modules: Some(ModulesSection {
-                centres_m: vec![0.0],
-                mass_kg: m1,
-                supports_m: vec![0.0],
-                stiffness_n_m: k2,
-                damping_n_s_m: c2,
-                pitch_inertia_kg_m2: None,
-            }),
+            modules: Some(one_module(m1, k2, c2)),
             ..VehicleSection::default()
         };
         let veh = Vehicle::new(&v, s.sim.gravity_m_s2, 30.0);

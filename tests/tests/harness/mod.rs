@@ -376,3 +376,25 @@ pub fn free_decay(w: &[f64], h: f64, from_s: f64) -> (f64, f64) {
         / peaks.iter().map(|p| (p.0 - mt).powi(2)).sum::<f64>();
     (f, -sigma / (2.0 * std::f64::consts::PI * f))
 }
+
+/// The first sample of each tick on `topic` in a tick-engine run of `s`, as the typed message
+/// (one per tick up to the run's last).
+pub fn engine_series<M: emslev_cosim::msg::Message>(
+    s: &emslev_cosim::Scenario,
+    topic: &str,
+) -> Vec<M> {
+    let mut eng = emslev_cosim::models::engine(s, 0).expect("the scenario's engine");
+    let c = eng.graph().channel(topic).expect("a channel of the graph");
+    let mut out = Vec::new();
+    while let Some(v) = eng.tick() {
+        out.push(
+            v.first(c)
+                .and_then(|m| M::from_any(m))
+                .expect("a sample each tick"),
+        );
+        if v.last {
+            break;
+        }
+    }
+    out
+}
