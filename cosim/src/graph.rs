@@ -210,6 +210,14 @@ pub enum GraphError {
     /// `[processes]` cannot be followed.
     #[error("{0}")]
     BadProcess(String),
+    /// A block's model cannot be built from the scenario.
+    #[error("{key}: {reason}")]
+    Model {
+        /// The scenario key.
+        key: &'static str,
+        /// Why.
+        reason: String,
+    },
     /// A latency entry names no link of the graph.
     #[error("latency: no link into {block} on {topic}")]
     NoSuchLink {

@@ -8,6 +8,7 @@ extern crate emslev_sys;
 pub mod agent;
 pub mod analyze;
 pub mod clean;
+pub mod design;
 pub mod plot;
 pub mod replay;
 pub mod reproduce;
@@ -63,6 +64,12 @@ pub enum Command {
     /// held-from-every-start constraints (COBYLA), beside the scenario's gains, checked in the
     /// fixed-tick engine.
     Tune(tune::TuneArgs),
+    /// Controllers computed from the model: `design lqr` (state feedback with an observer).
+    Design {
+        /// What to design.
+        #[command(subcommand)]
+        what: design::Design,
+    },
     /// Regenerate every quantitative result of a source: `reproduce thesis --out DIR` writes
     /// a Markdown report (thesis value, emslev value, difference, command, verdict per item)
     /// and its figures; exits 1 if a row's verdict regresses.
@@ -171,6 +178,7 @@ pub fn run(cli: Cli) -> Result<i32> {
         Command::Study { what } => study::study(what).map(|_| 0),
         Command::Replay { what } => replay::replay(what),
         Command::Tune(a) => tune::run(a).map(|_| 0),
+        Command::Design { what } => design::design(what).map(|_| 0),
         Command::Reproduce { what } => reproduce::run(what),
         Command::Plot { mcap, out } => plot::command(&mcap, &out).map(|_| 0),
     }

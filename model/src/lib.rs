@@ -16,6 +16,7 @@ pub mod linalg;
 pub mod model;
 pub mod params;
 pub mod poly;
+pub mod riccati;
 pub mod sampled;
 pub mod scenario;
 pub mod setup;

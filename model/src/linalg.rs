@@ -11,8 +11,12 @@ pub fn try_eigenvalues(m: &DMatrix<f64>) -> Option<Vec<Complex<f64>>> {
         return None;
     }
     let n = m.nrows().max(1);
-    nalgebra::linalg::Schur::try_new(m.clone(), f64::EPSILON, 2000 * n)
-        .map(|s| s.complex_eigenvalues().iter().copied().collect())
+    // Clustered eigenvalues (a vehicle's alike modules give fourfold ones) can keep the QR
+    // iteration from deflating at ε: then a looser deflation, still 10⁻¹² relative.
+    [f64::EPSILON, 1e-13, 1e-12].iter().find_map(|&eps| {
+        nalgebra::linalg::Schur::try_new(m.clone(), eps, 2000 * n)
+            .map(|s| s.complex_eigenvalues().iter().copied().collect())
+    })
 }
 
 /// Eigenvalues sorted by real part, then imaginary part (NaN for a matrix whose eigenvalues

@@ -6,8 +6,11 @@
 use crate::actuator::{Chopper, CurrentLoop};
 use crate::control::{ControllerStep, ErrorSignal, Inertial, Pid};
 use crate::model::{Model, PlantStep, TrackStep};
-use crate::scenario::{ModelKind, Scenario};
-use crate::vehicle::{GuidewayTrack, StandingLoop, TrackModes, Vehicle, VehicleStep};
+use crate::scenario::{ControllerLaw, LqrTrack, ModelKind, Scenario};
+use crate::vehicle::{
+    GuidewayTrack, Linearisation, ObserverNoise, StandingLoop, StateFeedback, TrackModes, Vehicle,
+    VehicleStep,
+};
 
 impl Pid {
     /// The law of a scenario's `[controller]`, biased at its magnet's equilibrium voltage.
@@ -130,8 +133,19 @@ impl VehicleStep {
 }
 
 impl StandingLoop {
-    /// The loop of a guideway scenario with the vehicle standing at its `entry_m` place.
-    pub fn of(s: &Scenario) -> Self {
+    /// The loop of a guideway scenario with the vehicle standing at its `entry_m` place, under
+    /// its controllers' law (the state feedback's with `controller.law = "lqr"`).
+    pub fn of(s: &Scenario) -> Result<Self, String> {
+        let lp = Self::of_laws(s);
+        Ok(match StateFeedback::of(s)? {
+            Some(f) => lp.with_state_feedback(f),
+            None => lp,
+        })
+    }
+
+    /// The loop under the scenario's PD/PID laws (also the state feedback's design model: its
+    /// voltages held, the laws play no part).
+    fn of_laws(s: &Scenario) -> Self {
         let mut standing = s.vehicle.clone();
         standing.speed_m_s = 0.0;
         Self::new(
@@ -143,6 +157,45 @@ impl StandingLoop {
             &s.irregularity.profile(s.guideway.span_m),
         )
         .with_inertial(Inertial::from_scenario(s))
+    }
+}
+
+impl StateFeedback {
+    /// The state feedback's design model for a guideway scenario: its standing loop, on a rigid
+    /// rail or over the beams under it (`controller.lqr.track`), linearised.
+    pub fn design_model_of(s: &Scenario, track: LqrTrack) -> Result<Linearisation, String> {
+        Self::design_model(&StandingLoop::of_laws(s), track == LqrTrack::Rigid)
+    }
+
+    /// The state feedback of a scenario with `controller.law = "lqr"` (`None` for PD/PID):
+    /// its gains over its design model, checked against the model's states, and the observer.
+    pub fn of(s: &Scenario) -> Result<Option<Self>, String> {
+        if s.controller.law != ControllerLaw::Lqr {
+            return Ok(None);
+        }
+        let l = s
+            .controller
+            .lqr
+            .as_ref()
+            .ok_or("controller.law = \"lqr\" needs [controller.lqr]")?;
+        let lin = Self::design_model_of(s, l.track)?;
+        if l.states != lin.names {
+            return Err(format!(
+                "controller.lqr.states: the gains are over [{}], the design model's states are [{}] (the vehicle or track changed since the design?): run `emslev design lqr` again",
+                l.states.join(", "),
+                lin.names.join(", ")
+            ));
+        }
+        let k = nalgebra::DMatrix::from_fn(l.gains.len(), l.states.len(), |r, c| l.gains[r][c]);
+        let noise = ObserverNoise {
+            gap_m: l.gap_sigma_m,
+            gap_rate_m_s: l.gap_rate_sigma_m_s,
+            current_a: l.current_sigma_a,
+            force_share: l.force_sigma_share,
+            voltage_share: l.voltage_sigma_share,
+        };
+        let v = Vehicle::of(s);
+        Self::new(&lin, k, &noise, &v.loads_n, s.controller.voltage_limit_v).map(Some)
     }
 }
 

@@ -511,6 +511,7 @@ fn the_delay_margin_is_where_the_injected_latency_destabilises() {
     let sets: Vec<String> = base.iter().map(|s| s.to_string()).collect();
     let s0 = Scenario::load(Some(std::path::Path::new(&sc)), &sets).unwrap();
     let m = emslev_cosim::vehicle::StandingLoop::of(&s0)
+        .unwrap()
         .delay_margin()
         .unwrap()
         .unwrap();

@@ -6,16 +6,31 @@ use crate::control::ControllerStep;
 use crate::graph::BlockSpec;
 use crate::msg::{AnyMsg, CurrentCommandMsg, Header, SensorMsg, VoltageMsg};
 use crate::scenario::Scenario;
+use crate::vehicle::StateFeedbackStep;
 
 /// The gap controller, a Mealy block u_k = f(y_k) (PD/PID, [`ControllerStep`]): a voltage on
 /// its `voltage` port, or with `controller.output = "current"` a current command on its
-/// `current` port (the law's bias then the equilibrium current, its gains in A/m …).
+/// `current` port (the law's bias then the equilibrium current, its gains in A/m …). With
+/// `controller.law = "lqr"` (guideway model), magnet j's controller runs the state feedback's
+/// observer on every magnet's sensor and puts row j of u = u₀ − K x̂ on its port.
 pub struct ControllerBlock {
     spec: BlockSpec,
     sensor: usize,
     voltage: usize,
     current: Option<usize>,
     step: ControllerStep,
+    state: Option<Box<StateLaw>>,
+}
+
+/// The state feedback inside magnet j's controller.
+struct StateLaw {
+    step: StateFeedbackStep,
+    /// The input slot of each magnet's sensor, in magnet order.
+    sensors: Vec<usize>,
+    /// This controller's magnet (0-based).
+    j: usize,
+    /// The readings (gap, gap rate, current per magnet).
+    y: Vec<f64>,
 }
 
 impl ControllerBlock {
@@ -27,6 +42,7 @@ impl ControllerBlock {
             current: spec.output_index("current"),
             spec: spec.clone(),
             step: ControllerStep::from_scenario(s),
+            state: None,
         }
     }
 }
@@ -49,6 +65,22 @@ impl ControllerBlock {
             p.eq_voltage_v()
         };
         c.step.signal.target_position_m = s.magnet.target_gap_m;
+        if s.controller.law == crate::scenario::ControllerLaw::Lqr {
+            // The graph's check built the same feedback: it cannot fail here.
+            let f = crate::vehicle::StateFeedback::of(s).ok()??;
+            let sensors = (1..=v.magnets())
+                .map(|o| {
+                    let topic = crate::msg::names::magnet(o, "sensor");
+                    spec.inputs.iter().position(|p| p.topic == topic)
+                })
+                .collect::<Option<Vec<_>>>()?;
+            c.state = Some(Box::new(StateLaw {
+                step: f.digital(s.sim.tick_s, s.controller.period_ticks),
+                y: vec![0.0; 3 * sensors.len()],
+                sensors,
+                j: j - 1,
+            }));
+        }
         Some(c)
     }
 }
@@ -59,6 +91,28 @@ impl Block for ControllerBlock {
     }
 
     fn output(&mut self, k: u64, inputs: &[AnyMsg], out: &mut Outbox) -> Flow {
+        if let Some(st) = &mut self.state {
+            for (o, &slot) in st.sensors.iter().enumerate() {
+                let y: SensorMsg = input(inputs, slot);
+                st.y[3 * o..3 * o + 3].copy_from_slice(&[y.gap_m, y.gap_rate_m_s, y.current_a]);
+            }
+            let j = st.j;
+            let own_gap = st.y[3 * j];
+            let u = st.step.step(k, &st.y)[j];
+            let u0 = self.step.pid.u0;
+            out.put(
+                self.voltage,
+                VoltageMsg {
+                    header: Header::default(),
+                    voltage_v: u,
+                    error_m: own_gap - self.step.signal.target_gap_m,
+                    p_v: u - u0,
+                    d_v: 0.0,
+                    i_v: 0.0,
+                },
+            );
+            return Flow::Continue;
+        }
         let y: SensorMsg = input(inputs, self.sensor);
         let u = self.step.step(
             k,

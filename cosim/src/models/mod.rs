@@ -191,6 +191,7 @@ pub fn checked_graph(s: &Scenario) -> Result<Graph, crate::ConfigError> {
         key: match e {
             GraphError::BadProcess(_) => "processes.groups",
             GraphError::NoKind(_) => "model.kind",
+            GraphError::Model { key, .. } => key,
             _ => "latency.link",
         }
         .into(),
@@ -204,6 +205,7 @@ pub fn checked_graph(s: &Scenario) -> Result<Graph, crate::ConfigError> {
                     .collect::<Vec<_>>()
                     .join(", ")
             ),
+            GraphError::Model { reason, .. } => reason.clone(),
             _ => e.to_string(),
         },
     })

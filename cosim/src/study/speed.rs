@@ -321,9 +321,8 @@ pub fn passing_resonances(
     harmonics: u32,
     speeds_kmh: (f64, f64),
 ) -> Result<Vec<Resonance>, StudyError> {
-    let lp = crate::vehicle::StandingLoop::of(s);
-    let eig = lp
-        .eigenvalues()
+    let eig = crate::vehicle::StandingLoop::of(s)
+        .and_then(|lp| lp.eigenvalues())
         .map_err(|e| StudyError::Setup(format!("the standing loop: {e}")))?;
     let span = s.guideway.span_m;
     let mut out = Vec::new();

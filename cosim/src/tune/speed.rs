@@ -267,7 +267,7 @@ pub fn evaluate(
         })
         .collect::<Result<_, _>>()?;
     let abscissa = crate::vehicle::StandingLoop::of(&s)
-        .eigenvalues()
+        .and_then(|lp| lp.eigenvalues())
         .ok()
         .map(|e| e.iter().map(|l| l.re).fold(f64::NEG_INFINITY, f64::max));
     let worst = |f: fn(&SpeedRun) -> f64| runs.iter().map(f).fold(0.0f64, f64::max);
@@ -350,9 +350,12 @@ pub fn evaluate(
     let delay_margin_s = match spec.min_delay_margin_s {
         None => None,
         Some(min) => {
-            let lp = crate::vehicle::StandingLoop::of(&s);
             let m = if stable > 0.0 {
-                lp.delay_margin().ok().flatten().map(|c| c.delay_s)
+                crate::vehicle::StandingLoop::of(&s)
+                    .and_then(|lp| lp.delay_margin())
+                    .ok()
+                    .flatten()
+                    .map(|c| c.delay_s)
             } else {
                 None
             };

@@ -370,7 +370,7 @@ pub(super) fn delay_margin(a: &ScenarioArgs) -> Result<()> {
 
 /// The spectral abscissa of the standing loop of a scenario (`None`: no fixed point).
 pub(super) fn standing_abscissa(s: &emslev_cosim::Scenario) -> Option<f64> {
-    let l = emslev_cosim::vehicle::StandingLoop::of(s);
+    let l = emslev_cosim::vehicle::StandingLoop::of(s).ok()?;
     let e = l.eigenvalues().ok()?;
     e.iter().map(|c| c.re).reduce(f64::max)
 }
@@ -389,7 +389,7 @@ pub(super) fn standing(
             s.model.kind.name()
         )));
     }
-    let l = StandingLoop::of(&s);
+    let l = StandingLoop::of(&s).map_err(usage)?;
     let eig = l.eigenvalues().map_err(anyhow::Error::msg)?;
     let abscissa = eig.iter().map(|c| c.re).fold(f64::NEG_INFINITY, f64::max);
     let mut right: Vec<_> = eig.clone();
@@ -539,7 +539,7 @@ pub(super) fn closed_eigenvalues(
     s: &emslev_cosim::Scenario,
 ) -> std::result::Result<Vec<emslev_cosim::analysis::Complex<f64>>, String> {
     if s.model.kind == emslev_cosim::ModelKind::Guideway {
-        return emslev_cosim::vehicle::StandingLoop::of(s).eigenvalues();
+        return emslev_cosim::vehicle::StandingLoop::of(s).and_then(|l| l.eigenvalues());
     }
     let m = Model::from_scenario(s);
     let l = Linear::of(&m);

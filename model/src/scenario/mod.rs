@@ -369,7 +369,106 @@ impl Scenario {
             self.validate_guideway_run()?;
         }
         self.validate_actuator()?;
+        self.validate_law()?;
         self.validate_latency()
+    }
+
+    fn validate_law(&self) -> Result<(), ConfigError> {
+        let c = &self.controller;
+        let bad = |key: &str, value: String, reason: &str| ConfigError::Invalid {
+            key: key.into(),
+            value,
+            reason: reason.into(),
+        };
+        if c.law == ControllerLaw::Pid {
+            if c.lqr.is_some() {
+                return Err(bad(
+                    "controller.lqr",
+                    "given".into(),
+                    "is the state feedback's; set controller.law = \"lqr\" to use it, or remove the table",
+                ));
+            }
+            return Ok(());
+        }
+        if self.model.kind != ModelKind::Guideway {
+            return Err(bad("controller.law", "lqr".into(), "state feedback is the guideway model's (model.kind = \"guideway\"), whose observer models the vehicle's body and coils"));
+        }
+        if self.vehicle.kind != VehicleKind::Levitated {
+            return Err(bad(
+                "controller.law",
+                "lqr".into(),
+                "only a levitated vehicle has coils to control",
+            ));
+        }
+        for (key, v) in [
+            ("controller.ki", c.ki),
+            ("controller.kv", c.kv),
+            ("controller.ka", c.ka),
+        ] {
+            if v != 0.0 {
+                return Err(bad(key, format!("{v}"), "is a gain of the PD/PID law; with controller.law = \"lqr\" the gains are [controller.lqr] gains"));
+            }
+        }
+        if c.output != ControllerOutput::Voltage {
+            return Err(bad(
+                "controller.output",
+                "current".into(),
+                "the state feedback commands the coil voltages (its model has the coils in it)",
+            ));
+        }
+        let Some(l) = &c.lqr else {
+            return Err(bad("controller.lqr", "missing".into(), "controller.law = \"lqr\" needs [controller.lqr] with its gains: write them with `emslev design lqr SCENARIO --write-scenario FILE`"));
+        };
+        let n = self.vehicle.magnets_m.len();
+        if l.states.is_empty() {
+            return Err(bad(
+                "controller.lqr.states",
+                "[]".into(),
+                "names the design model's states (as `emslev design lqr` writes them)",
+            ));
+        }
+        if l.gains.len() != n {
+            return Err(bad(
+                "controller.lqr.gains",
+                format!("{} rows", l.gains.len()),
+                &format!("needs one row per magnet: {n}"),
+            ));
+        }
+        for (j, row) in l.gains.iter().enumerate() {
+            if row.len() != l.states.len() {
+                return Err(bad(
+                    "controller.lqr.gains",
+                    format!("row {} has {} entries", j + 1, row.len()),
+                    &format!(
+                        "needs one per state of controller.lqr.states: {}",
+                        l.states.len()
+                    ),
+                ));
+            }
+            if let Some(v) = row.iter().find(|v| !v.is_finite()) {
+                return Err(bad(
+                    "controller.lqr.gains",
+                    format!("{v}"),
+                    "must be finite",
+                ));
+            }
+        }
+        for (key, v) in [
+            ("controller.lqr.gap_sigma_m", l.gap_sigma_m),
+            ("controller.lqr.gap_rate_sigma_m_s", l.gap_rate_sigma_m_s),
+            ("controller.lqr.current_sigma_a", l.current_sigma_a),
+            ("controller.lqr.force_sigma_share", l.force_sigma_share),
+            ("controller.lqr.voltage_sigma_share", l.voltage_sigma_share),
+        ] {
+            finite(key, v)?;
+            if v <= 0.0 {
+                return Err(invalid(key, v, "must be greater than zero (a noise-free channel makes the observer's gain infinite)"));
+            }
+        }
+        if l.track == LqrTrack::Flexible && self.vehicle.speed_m_s != 0.0 {
+            return Err(bad("controller.lqr.track", "flexible".into(), "models the beams under a standing vehicle; at speed the beams under the magnets change: use track = \"rigid\""));
+        }
+        Ok(())
     }
 
     fn validate_latency(&self) -> Result<(), ConfigError> {

@@ -187,6 +187,77 @@ impl ControllerOutput {
     }
 }
 
+/// The gap controllers' law.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum ControllerLaw {
+    /// Each magnet's PD/PID on its own gap (thesis eq. 6.1, 9.2; the default).
+    #[default]
+    Pid,
+    /// State feedback u = u₀ − K x̂ from an observer of the vehicle (guideway model;
+    /// `[controller.lqr]`, gains from `emslev design lqr`).
+    Lqr,
+}
+
+impl ControllerLaw {
+    fn is_pid(&self) -> bool {
+        *self == Self::Pid
+    }
+}
+
+/// Which track the state feedback's design and observer model has under the magnets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum LqrTrack {
+    /// A rigid, straight rail (the default): the model holds the vehicle's body and coils;
+    /// the guideway's motion is a disturbance the gaps show.
+    #[default]
+    Rigid,
+    /// The guideway's modes of the beams under the standing vehicle (a standing vehicle only:
+    /// at speed the beams under the magnets change).
+    Flexible,
+}
+
+/// `[controller.lqr]`: the state feedback's gains and its observer's noise model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LqrSection {
+    /// The design model's track (default `rigid`).
+    pub track: LqrTrack,
+    /// The design model's states, in the order of the gains' columns (as `emslev design lqr`
+    /// writes them; checked against the model).
+    pub states: Vec<String>,
+    /// K: one row per magnet, one column per state  [V per state unit].
+    pub gains: Vec<Vec<f64>>,
+    /// The observer's gap noise (rms at its samples)  [m] (default 10 µm).
+    pub gap_sigma_m: f64,
+    /// The observer's gap-rate noise  [m/s] (default 1 mm/s).
+    pub gap_rate_sigma_m_s: f64,
+    /// The observer's current noise  [A] (default 0.1 A).
+    pub current_sigma_a: f64,
+    /// The force disturbance per magnet the observer expects, as a share of its static load
+    /// (default 0.05).
+    pub force_sigma_share: f64,
+    /// The voltage disturbance per coil the observer expects (the chopper's ripple, the
+    /// coil's heating), as a share of its equilibrium voltage (default 0.05).
+    pub voltage_sigma_share: f64,
+}
+
+impl Default for LqrSection {
+    fn default() -> Self {
+        Self {
+            track: LqrTrack::Rigid,
+            states: Vec::new(),
+            gains: Vec::new(),
+            gap_sigma_m: 1e-5,
+            gap_rate_sigma_m_s: 1e-3,
+            current_sigma_a: 0.1,
+            force_sigma_share: 0.05,
+            voltage_sigma_share: 0.05,
+        }
+    }
+}
+
 /// `[model]`
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -577,6 +648,12 @@ pub struct ControllerSection {
     /// (default 0).
     #[serde(skip_serializing_if = "is_zero")]
     pub ka: f64,
+    /// The law: `pid` (default) or `lqr` (state feedback with an observer, `[controller.lqr]`).
+    #[serde(skip_serializing_if = "ControllerLaw::is_pid")]
+    pub law: ControllerLaw,
+    /// The state feedback (with `law = "lqr"`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lqr: Option<LqrSection>,
 }
 
 /// Largest controller period accepted  [ticks].
@@ -594,6 +671,8 @@ impl Default for ControllerSection {
             output: ControllerOutput::Voltage,
             kv: 0.0,
             ka: 0.0,
+            law: ControllerLaw::Pid,
+            lqr: None,
         }
     }
 }

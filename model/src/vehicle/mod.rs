@@ -18,9 +18,11 @@
 //! The three step machines here ([`GuidewayTrack`], [`VehicleStep`]) are the guideway model's
 //! track and plant nodes, driven one tick at a time with every coupling held over the tick.
 
+mod lqr;
 mod modules;
 mod standing;
 
+pub use lqr::*;
 pub use modules::*;
 pub use standing::*;
 
@@ -899,7 +901,7 @@ mod tests {
             let act = m.active();
             let a = nalgebra::DMatrix::from_fn(act.len(), act.len(), |r, k| jac[(act[r], act[k])]);
             let want = crate::linalg::eigenvalues(&a);
-            let got = StandingLoop::of(&s).eigenvalues().unwrap();
+            let got = StandingLoop::of(&s).unwrap().eigenvalues().unwrap();
             assert_eq!(got.len(), want.len(), "{got:?} vs {want:?}");
             for w in &want {
                 let near = got
@@ -941,7 +943,11 @@ mod tests {
                 .unwrap()
                 .margin()
                 .unwrap();
-            let got = StandingLoop::of(&s).delay_margin().unwrap().unwrap();
+            let got = StandingLoop::of(&s)
+                .unwrap()
+                .delay_margin()
+                .unwrap()
+                .unwrap();
             let tau = want.delay_margin_s.unwrap();
             assert!(
                 (got.delay_s - tau).abs() < 1e-4 * tau,

@@ -24,6 +24,8 @@ pub struct StandingLoop {
     offset: Vec<f64>,
     integral: bool,
     inertial: crate::control::Inertial,
+    /// State feedback from an observer in place of the PD/PID laws (its states last).
+    feedback: Option<StateFeedback>,
 }
 
 /// Names of the standing loop's states, in order.
@@ -85,6 +87,7 @@ impl StandingLoop {
             offset: (0..n).map(|j| profile.at(vehicle.x(j, 0.0))).collect(),
             integral: pid.ki != 0.0,
             inertial: crate::control::Inertial::default(),
+            feedback: None,
             vehicle,
             magnets,
             pids,
@@ -103,17 +106,48 @@ impl StandingLoop {
         self
     }
 
+    /// The same loop with the controllers replaced by the state feedback `f` and its
+    /// observer (continuous, its states after the others').
+    pub fn with_state_feedback(mut self, f: StateFeedback) -> Self {
+        self.feedback = Some(f);
+        self
+    }
+
+    /// The same loop on a rigid, straight rail: no beam under any magnet, no irregularity
+    /// (the state feedback's design model with `track = "rigid"`).
+    pub fn on_rigid_rail(mut self) -> Self {
+        self.at.iter_mut().for_each(|a| *a = None);
+        self.beams.clear();
+        self.offset.iter_mut().for_each(|o| *o = 0.0);
+        self
+    }
+
+    /// The vehicle.
+    pub fn vehicle(&self) -> &Vehicle {
+        &self.vehicle
+    }
+
+    /// Each magnet's parameters (its share of the weight in its mass).
+    pub fn magnets(&self) -> &[Params] {
+        &self.magnets
+    }
+
     /// Index of the first current (after the body states).
     fn currents(&self) -> usize {
         self.vehicle.body_states()
     }
 
-    /// Number of states.
-    pub fn dim(&self) -> usize {
+    /// Number of states of the plant and its PD/PID controllers (before any observer's).
+    fn plant_dim(&self) -> usize {
         let n = self.vehicle.magnets();
         self.currents()
             + n * (1 + usize::from(self.integral))
             + 2 * self.beams.len() * self.modes.modes()
+    }
+
+    /// Number of states.
+    pub fn dim(&self) -> usize {
+        self.plant_dim() + self.feedback.as_ref().map_or(0, StateFeedback::dim)
     }
 
     /// Names of the states.
@@ -129,6 +163,9 @@ impl StandingLoop {
             .into_iter()
             .skip(4),
         );
+        if let Some(f) = &self.feedback {
+            v.extend(f.names.iter().map(|n| format!("obs_{n}")));
+        }
         v
     }
 
@@ -156,46 +193,51 @@ impl StandingLoop {
         let nm = self.modes.modes();
         dx.fill(0.0);
         let c = self.currents();
-        let mut forces = vec![0.0; n];
-        let mut gaps = vec![(0.0, 0.0); n];
-        for j in 0..n {
-            let (mut r, mut rd) = (self.offset[j], 0.0);
-            if let Some((slot, phi)) = &self.at[j] {
-                for (m, p) in phi.iter().enumerate() {
-                    let k = self.mode_index(*slot, m);
-                    r += p * x[k];
-                    rd += p * x[k + 1];
-                }
-            }
-            let (zj, zdj) = v.magnet_motion(x, j);
-            let gap = zj - r;
-            let gap_rate = zdj - rd;
-            forces[j] = self.magnets[j].force_n(gap, x[c + j], self.force_switch);
-            gaps[j] = (gap, gap_rate);
-        }
+        let gaps = self.gaps(x);
+        let forces: Vec<f64> = (0..n)
+            .map(|j| self.magnets[j].force_n(gaps[j].0, x[c + j], self.force_switch))
+            .collect();
         // The body first: the magnets' accelerations z̈_j feed the inertial law.
         v.body_rhs(x, &forces, dx);
+        // State feedback: every command from the observer's estimate, which it then advances.
+        let commands = self.feedback.as_ref().map(|f| {
+            let base = self.plant_dim();
+            let xh = &x[base..base + f.dim()];
+            let y: Vec<f64> = (0..n)
+                .flat_map(|j| [gaps[j].0, gaps[j].1, x[c + j]])
+                .collect();
+            let u = f.command(xh);
+            f.observer_rhs(xh, &u, &y, &mut dx[base..base + f.dim()]);
+            u
+        });
         for j in 0..n {
             let (gap, gap_rate) = gaps[j];
             let i = x[c + j];
-            let e = gap - self.target_gap_m;
-            let integ = if self.integral { x[c + n + j] } else { 0.0 };
-            let extra = if self.inertial.is_none() {
-                0.0
+            let u = if let Some(u) = &commands {
+                if let Some(l) = laws.as_deref_mut() {
+                    l[j] = u[j];
+                }
+                held.map_or(u[j], |h| h[j])
             } else {
-                let (_, zdj) = v.magnet_motion(x, j);
-                let (_, zddj) = v.magnet_motion(dx, j);
-                self.inertial.voltage(zdj, zddj)
+                let e = gap - self.target_gap_m;
+                let integ = if self.integral { x[c + n + j] } else { 0.0 };
+                let extra = if self.inertial.is_none() {
+                    0.0
+                } else {
+                    let (_, zdj) = v.magnet_motion(x, j);
+                    let (_, zddj) = v.magnet_motion(dx, j);
+                    self.inertial.voltage(zdj, zddj)
+                };
+                let out = self.pids[j].output_plus(e, gap_rate, integ, extra);
+                if let Some(l) = laws.as_deref_mut() {
+                    l[j] = out.voltage_v;
+                }
+                if self.integral {
+                    dx[c + n + j] = self.pids[j].integrand(e, &out);
+                }
+                held.map_or(out.voltage_v, |h| h[j])
             };
-            let out = self.pids[j].output_plus(e, gap_rate, integ, extra);
-            if let Some(l) = laws.as_deref_mut() {
-                l[j] = out.voltage_v;
-            }
-            let u = held.map_or(out.voltage_v, |h| h[j]);
             dx[c + j] = crate::model::coil_di_dt(&self.magnets[j], gap, gap_rate, i, u);
-            if self.integral {
-                dx[c + n + j] = self.pids[j].integrand(e, &out);
-            }
         }
         for slot in 0..self.beams.len() {
             for m in 0..nm {
@@ -217,8 +259,37 @@ impl StandingLoop {
         }
     }
 
+    /// Each magnet's gap and gap rate at x.
+    fn gaps(&self, x: &[f64]) -> Vec<(f64, f64)> {
+        (0..self.vehicle.magnets())
+            .map(|j| {
+                let (mut r, mut rd) = (self.offset[j], 0.0);
+                if let Some((slot, phi)) = &self.at[j] {
+                    for (m, p) in phi.iter().enumerate() {
+                        let k = self.mode_index(*slot, m);
+                        r += p * x[k];
+                        rd += p * x[k + 1];
+                    }
+                }
+                let (zj, zdj) = self.vehicle.magnet_motion(x, j);
+                (zj - r, zdj - rd)
+            })
+            .collect()
+    }
+
+    /// What each magnet's sensor reads at x: gap, gap rate and coil current, magnet by
+    /// magnet (the observer's measurements).
+    pub fn measurements(&self, x: &[f64]) -> Vec<f64> {
+        let c = self.currents();
+        self.gaps(x)
+            .iter()
+            .enumerate()
+            .flat_map(|(j, &(g, gd))| [g, gd, x[c + j]])
+            .collect()
+    }
+
     /// Typical size of each state (finite-difference steps, Newton's convergence test).
-    fn scales(&self) -> Vec<f64> {
+    pub fn scales(&self) -> Vec<f64> {
         let n = self.vehicle.magnets();
         let d0 = self.target_gap_m;
         let w_ref = (2.0 * self.vehicle.gravity_m_s2 / d0).sqrt();
@@ -234,6 +305,9 @@ impl StandingLoop {
                 s.push(d0 * 0.1);
                 s.push(d0 * 0.1 * w);
             }
+        }
+        if let Some(f) = &self.feedback {
+            s.extend(&f.scales);
         }
         s
     }
@@ -341,17 +415,10 @@ impl StandingLoop {
         }
     }
 
-    /// The delay margin: the smallest dead time τ on every controller's output (the
-    /// co-simulation's actuator links, all alike) at which the loop, stable without it, has a
-    /// root on the imaginary axis; `None` if no crossing is found between 10⁻² and 10⁵ rad/s.
-    ///
-    /// Linearised at the fixed point as ẋ = A₀ x + B u(t − τ), u = K x (A₀ with the voltages
-    /// held, B = ∂ẋ/∂u, K the laws' Jacobian — K_a's z̈ included), a root s = jω needs an
-    /// eigenvalue λ of G(jω) = K (jωI − A₀)⁻¹ B with λ = e^{jωτ}: |λ| = 1 and τ = arg λ / ω.
-    /// The crossings of each modulus |λ|₍ₖ₎ (k-th largest) through 1 on a log grid of ω,
-    /// refined by bisection, give every candidate; the margin is the least.
-    pub fn delay_margin(&self) -> Result<Option<DelayCrossing>, String> {
-        use nalgebra::{Complex, DMatrix};
+    /// The loop linearised at its fixed point, the coil voltages as its inputs (held at their
+    /// equilibrium values: the open loop A₀), over its free states (the pinned pitch left out).
+    pub fn linearise(&self) -> Result<Linearisation, String> {
+        use nalgebra::DMatrix;
         let x0 = self.equilibrium()?;
         let d = self.dim();
         let n = self.vehicle.magnets();
@@ -364,21 +431,28 @@ impl StandingLoop {
         let (mut fp, mut fm) = (vec![0.0; d], vec![0.0; d]);
         let (mut lp, mut lm) = (vec![0.0; n], vec![0.0; n]);
         let m = free.len();
+        let y0 = self.measurements(&x0);
         let mut a0 = DMatrix::<f64>::zeros(m, m);
         let mut kx = DMatrix::<f64>::zeros(n, m);
+        let mut c = DMatrix::<f64>::zeros(y0.len(), m);
         let mut xp = x0.clone();
         for (cc, &col) in free.iter().enumerate() {
             let h = 1e-6 * scales[col];
             xp[col] = x0[col] + h;
             self.rhs_with(&xp, Some(&u0), &mut fp, Some(&mut lp));
+            let yp = self.measurements(&xp);
             xp[col] = x0[col] - h;
             self.rhs_with(&xp, Some(&u0), &mut fm, Some(&mut lm));
+            let ym = self.measurements(&xp);
             xp[col] = x0[col];
             for (r, &row) in free.iter().enumerate() {
                 a0[(r, cc)] = (fp[row] - fm[row]) / (2.0 * h);
             }
             for j in 0..n {
                 kx[(j, cc)] = (lp[j] - lm[j]) / (2.0 * h);
+            }
+            for r in 0..y0.len() {
+                c[(r, cc)] = (yp[r] - ym[r]) / (2.0 * h);
             }
         }
         let mut b = DMatrix::<f64>::zeros(m, n);
@@ -394,6 +468,35 @@ impl StandingLoop {
                 b[(r, j)] = (fp[row] - fm[row]) / (2.0 * h);
             }
         }
+        let names = self.state_names();
+        Ok(Linearisation {
+            names: free.iter().map(|&i| names[i].clone()).collect(),
+            scales: free.iter().map(|&i| scales[i]).collect(),
+            free,
+            x0,
+            u0,
+            a: a0,
+            b,
+            kx,
+            c,
+            y0,
+        })
+    }
+
+    /// The delay margin: the smallest dead time τ on every controller's output (the
+    /// co-simulation's actuator links, all alike) at which the loop, stable without it, has a
+    /// root on the imaginary axis; `None` if no crossing is found between 10⁻² and 10⁵ rad/s.
+    ///
+    /// Linearised at the fixed point as ẋ = A₀ x + B u(t − τ), u = K x (A₀ with the voltages
+    /// held, B = ∂ẋ/∂u, K the laws' Jacobian — K_a's z̈ included), a root s = jω needs an
+    /// eigenvalue λ of G(jω) = K (jωI − A₀)⁻¹ B with λ = e^{jωτ}: |λ| = 1 and τ = arg λ / ω.
+    /// The crossings of each modulus |λ|₍ₖ₎ (k-th largest) through 1 on a log grid of ω,
+    /// refined by bisection, give every candidate; the margin is the least.
+    pub fn delay_margin(&self) -> Result<Option<DelayCrossing>, String> {
+        use nalgebra::Complex;
+        let lin = self.linearise()?;
+        let (a0, b, kx) = (&lin.a, &lin.b, &lin.kx);
+        let (m, n) = (lin.free.len(), self.vehicle.magnets());
         let a0c = a0.map(|v| Complex::new(v, 0.0));
         let bc = b.map(|v| Complex::new(v, 0.0));
         let kc = kx.map(|v| Complex::new(v, 0.0));
@@ -472,4 +575,31 @@ pub struct DelayCrossing {
     pub delay_s: f64,
     /// The crossing's frequency ω  [rad/s].
     pub crossover_rad_s: f64,
+}
+
+/// A loop linearised at its fixed point x₀ with the coil voltages u as inputs:
+/// ẋ ≈ A (x − x₀) + B (u − u₀), the controllers' laws u ≈ u₀ + K_x (x − x₀), the sensors'
+/// readings y ≈ y₀ + C (x − x₀) (gap, gap rate, current per magnet), over the free states.
+#[derive(Debug, Clone)]
+pub struct Linearisation {
+    /// The free states' names.
+    pub names: Vec<String>,
+    /// The free states' indices in the loop's state.
+    pub free: Vec<usize>,
+    /// The fixed point (every state).
+    pub x0: Vec<f64>,
+    /// The coil voltages there  [V].
+    pub u0: Vec<f64>,
+    /// A₀ = ∂ẋ/∂x with the voltages held.
+    pub a: nalgebra::DMatrix<f64>,
+    /// B = ∂ẋ/∂u.
+    pub b: nalgebra::DMatrix<f64>,
+    /// K_x = ∂u/∂x of the loop's own controllers.
+    pub kx: nalgebra::DMatrix<f64>,
+    /// C = ∂y/∂x.
+    pub c: nalgebra::DMatrix<f64>,
+    /// The sensors' readings at the fixed point.
+    pub y0: Vec<f64>,
+    /// Typical size of each free state.
+    pub scales: Vec<f64>,
 }

@@ -191,15 +191,34 @@ pub fn graph(s: &Scenario) -> Result<Graph, GraphError> {
                 },
             )
         };
+        // State feedback: every controller's observer reads every magnet's sensor (its own
+        // first; each controller runs the same observer, so each magnet's controller stays a
+        // block, a process, a link of its own).
+        let lqr = s.controller.law == crate::scenario::ControllerLaw::Lqr;
+        if lqr {
+            crate::vehicle::StateFeedback::of(s).map_err(|reason| GraphError::Model {
+                key: "controller.lqr",
+                reason,
+            })?;
+        }
         for j in 1..=n {
-            let c = BlockSpec::new("controller", &format!("controller/{j}"))
-                .input(
-                    "sensor",
-                    &names::magnet(j, "sensor"),
-                    K::SensorMsg,
-                    Stage::Output,
-                )
-                .every(s.controller.period_ticks);
+            let mut c = BlockSpec::new("controller", &format!("controller/{j}")).input(
+                "sensor",
+                &names::magnet(j, "sensor"),
+                K::SensorMsg,
+                Stage::Output,
+            );
+            if lqr {
+                for o in (1..=n).filter(|&o| o != j) {
+                    c = c.input(
+                        "sensors",
+                        &names::magnet(o, "sensor"),
+                        K::SensorMsg,
+                        Stage::Output,
+                    );
+                }
+            }
+            let c = c.every(s.controller.period_ticks);
             blocks.push(if current {
                 c.output(
                     "current",
