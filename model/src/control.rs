@@ -147,6 +147,35 @@ impl Inertial {
     }
 }
 
+/// A voltage known ahead as a function of time, tabulated on an even grid (a feed-forward:
+/// [`crate::vehicle::DeflectionFeedForward`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct VoltageSchedule {
+    dt_s: f64,
+    table: std::sync::Arc<[f64]>,
+}
+
+impl VoltageSchedule {
+    /// The schedule with `table[i]` at t = i·`dt_s`.
+    pub fn new(dt_s: f64, table: Vec<f64>) -> Self {
+        Self {
+            dt_s,
+            table: table.into(),
+        }
+    }
+
+    /// The voltage at time t (linear between the table's points; 0 outside it)  [V].
+    pub fn voltage(&self, t_s: f64) -> f64 {
+        let x = t_s / self.dt_s;
+        let i = x.floor();
+        if i < 0.0 || i as usize + 1 >= self.table.len() {
+            return 0.0;
+        }
+        let (a, b) = (self.table[i as usize], self.table[i as usize + 1]);
+        a + (b - a) * (x - i)
+    }
+}
+
 /// The controller node's logic: a Mealy machine u_k = f(y_k) with a rectangle-rule integrator
 /// I_{k+1} = I_k + h e_k (the integral used at tick k holds the errors of ticks before k).
 ///
@@ -167,6 +196,8 @@ pub struct ControllerStep {
     pub integral: f64,
     /// Inertial feedback (none by default).
     pub inertial: Inertial,
+    /// A feed-forward voltage added to the law's output before the limit (none by default).
+    pub feedforward: Option<VoltageSchedule>,
     held: Option<PidOutput>,
     /// ż at the previous sample, for the acceleration.
     last_velocity: Option<f64>,
@@ -183,6 +214,7 @@ impl ControllerStep {
             period_ticks: period_ticks.max(1),
             integral: 0.0,
             inertial: Inertial::default(),
+            feedforward: None,
             held: None,
             last_velocity: None,
         }
@@ -208,8 +240,8 @@ impl ControllerStep {
         let (e, edot) = self
             .signal
             .error(y.gap_m, y.gap_rate_m_s, y.position_m, y.velocity_m_s);
-        let out = if self.inertial.is_none() {
-            self.pid.output(e, edot, self.integral)
+        let mut extra = if self.inertial.is_none() {
+            0.0
         } else {
             // z̈ by the backward difference over the sampling period (0 at the first sample).
             let period = self.period_ticks as f64 * self.tick_s;
@@ -217,9 +249,13 @@ impl ControllerStep {
                 .last_velocity
                 .map_or(0.0, |v| (y.velocity_m_s - v) / period);
             self.last_velocity = Some(y.velocity_m_s);
-            let extra = self.inertial.voltage(y.velocity_m_s, acc);
-            self.pid.output_plus(e, edot, self.integral, extra)
+            self.inertial.voltage(y.velocity_m_s, acc)
         };
+        if let Some(ff) = &self.feedforward {
+            extra += ff.voltage(k as f64 * self.tick_s);
+        }
+        // (output_plus with no extra is output, bit for bit.)
+        let out = self.pid.output_plus(e, edot, self.integral, extra);
         self.integral += self.period_ticks as f64 * self.tick_s * self.pid.integrand(e, &out);
         self.held = Some(out);
         out

@@ -1,6 +1,7 @@
 #![allow(clippy::unwrap_used, clippy::disallowed_methods)] // tests: panics are failures
 //! Issue 27, item 3: state feedback with an observer (`controller.law = "lqr"`,
-//! `emslev design lqr`). The gains and the observer's gain against SciPy's Riccati solver on the
+//! `emslev design lqr`) and the feed-forward of the static deflection line
+//! (`controller.feedforward = "static-deflection"`). The gains and the observer's gain against SciPy's Riccati solver on the
 //! same linearisation; the loop's spectrum (`analyze standing`) against the separation
 //! principle's eig(A − BK) ∪ eig(A − LC), computed by NumPy; the delay margin against the tick
 //! engine's controllers with the latency injected; the design at speed and as processes;
@@ -425,4 +426,51 @@ fn bad_lqr_input_is_refused_by_key() {
     }
     let out = emslev(&["design", "lqr", &scenario("ch6-pd.toml")]);
     assert_eq!(out.status.code(), Some(2));
+}
+
+/// One speed-study point as (peak |u| over the magnets, largest gap deviation, cabin rms
+/// acceleration, event).
+fn point(sc: &str, speed: &str, sets: &[&str]) -> (f64, f64, f64, serde_json::Value) {
+    let mut a = vec!["study", "speed", sc, "--speed", speed];
+    for s in sets {
+        a.push("--set");
+        a.push(s);
+    }
+    let v = emslev_json(&a);
+    let p = &v["points"][0];
+    let max = |k: &str| {
+        p[k].as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .fold(0.0f64, f64::max)
+    };
+    (
+        max("peak_voltage_v"),
+        max("max_gap_deviation_m"),
+        p["acc_rms_m_s2"].as_f64().unwrap(),
+        p["event"].clone(),
+    )
+}
+
+/// The feed-forward of the static deflection line lets the magnets follow the rail the
+/// vehicle's weight bends without waiting for a gap error: on the cruise design at 700 km/h
+/// (smooth rail) the cabin's rms acceleration falls to under half (measured 0.0213 → 0.0079
+/// m/s²); on the four thesis magnets with the thesis's PD gains over simple spans at 400 km/h
+/// the peak voltage and the gap deviation both fall by more than 15 % (measured 26 %, 23 %).
+#[test]
+fn feedforward_of_the_static_line_eases_the_ride() {
+    let ff = "controller.feedforward=\"static-deflection\"";
+    let smooth = "irregularity.kind=\"none\"";
+    let cruise = scenario("cruise-700.toml");
+    let (_, _, a0, e0) = point(&cruise, "700:700:1", &[smooth]);
+    let (_, _, a1, e1) = point(&cruise, "700:700:1", &[smooth, ff]);
+    assert!(e0.is_null() && e1.is_null(), "{e0} {e1}");
+    assert!(a1 < 0.5 * a0, "cabin rms {a0} -> {a1} m/s²");
+    let simple = scenario("guideway-simply-supported.toml");
+    let (u0, g0, _, _) = point(&simple, "400:400:1", &[smooth]);
+    let (u1, g1, _, e) = point(&simple, "400:400:1", &[smooth, ff]);
+    assert!(e.is_null(), "{e}");
+    assert!(u1 < 0.85 * u0, "peak |u| {u0} -> {u1} V");
+    assert!(g1 < 0.85 * g0, "gap deviation {g0} -> {g1} m");
 }

@@ -65,6 +65,20 @@ impl ControllerBlock {
             p.eq_voltage_v()
         };
         c.step.signal.target_position_m = s.magnet.target_gap_m;
+        let ff = |m: usize| {
+            (s.controller.feedforward == crate::scenario::Feedforward::StaticDeflection)
+                .then(|| {
+                    crate::vehicle::DeflectionFeedForward::new(
+                        &v,
+                        &crate::vehicle::TrackModes::of(s),
+                        &v.magnet_params(&s.params(), m),
+                        m,
+                        s.sim.duration_s,
+                    )
+                })
+                .flatten()
+        };
+        c.step.feedforward = ff(j - 1);
         if s.controller.law == crate::scenario::ControllerLaw::Lqr {
             // The graph's check built the same feedback: it cannot fail here.
             let f = crate::vehicle::StateFeedback::of(s).ok()??;
@@ -74,8 +88,11 @@ impl ControllerBlock {
                     spec.inputs.iter().position(|p| p.topic == topic)
                 })
                 .collect::<Option<Vec<_>>>()?;
+            let schedules: Vec<_> = (0..v.magnets()).filter_map(ff).collect();
             c.state = Some(Box::new(StateLaw {
-                step: f.digital(s.sim.tick_s, s.controller.period_ticks),
+                step: f
+                    .digital(s.sim.tick_s, s.controller.period_ticks)
+                    .with_feedforward(schedules),
                 y: vec![0.0; 3 * sensors.len()],
                 sensors,
                 j: j - 1,

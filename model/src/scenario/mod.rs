@@ -380,6 +380,22 @@ impl Scenario {
             value,
             reason: reason.into(),
         };
+        if c.feedforward != Feedforward::None {
+            if self.model.kind != ModelKind::Guideway {
+                return Err(bad(
+                    "controller.feedforward",
+                    "static-deflection".into(),
+                    "feeds forward the guideway's deflection line (model.kind = \"guideway\")",
+                ));
+            }
+            if c.output != ControllerOutput::Voltage {
+                return Err(bad(
+                    "controller.feedforward",
+                    "static-deflection".into(),
+                    "is a voltage: it needs controller.output = \"voltage\"",
+                ));
+            }
+        }
         if c.law == ControllerLaw::Pid {
             if c.lqr.is_some() {
                 return Err(bad(

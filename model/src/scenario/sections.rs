@@ -205,6 +205,24 @@ impl ControllerLaw {
     }
 }
 
+/// A feed-forward beside the gap law.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Feedforward {
+    /// None (the default).
+    #[default]
+    None,
+    /// The voltage that makes each magnet follow the guideway's static deflection line under
+    /// the vehicle's weight, computed ahead from the track's modes (guideway model).
+    StaticDeflection,
+}
+
+impl Feedforward {
+    fn is_none(&self) -> bool {
+        *self == Self::None
+    }
+}
+
 /// Which track the state feedback's design and observer model has under the magnets.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
@@ -654,6 +672,9 @@ pub struct ControllerSection {
     /// The state feedback (with `law = "lqr"`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub lqr: Option<LqrSection>,
+    /// A feed-forward added to every controller's voltage (default `none`).
+    #[serde(skip_serializing_if = "Feedforward::is_none")]
+    pub feedforward: Feedforward,
 }
 
 /// Largest controller period accepted  [ticks].
@@ -673,6 +694,7 @@ impl Default for ControllerSection {
             ka: 0.0,
             law: ControllerLaw::Pid,
             lqr: None,
+            feedforward: Feedforward::None,
         }
     }
 }

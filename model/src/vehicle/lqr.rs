@@ -355,6 +355,8 @@ impl StateFeedback {
             w: vec![0.0; n + ny],
             u: self.u0.clone(),
             sampled: false,
+            tick_s,
+            feedforward: Vec::new(),
         }
     }
 }
@@ -376,9 +378,18 @@ pub struct StateFeedbackStep {
     w: Vec<f64>,
     u: Vec<f64>,
     sampled: bool,
+    tick_s: f64,
+    feedforward: Vec<crate::control::VoltageSchedule>,
 }
 
 impl StateFeedbackStep {
+    /// The same controller with a feed-forward voltage per magnet added to each command
+    /// before the limit (the observer is told the command with it).
+    pub fn with_feedforward(mut self, per_magnet: Vec<crate::control::VoltageSchedule>) -> Self {
+        self.feedforward = per_magnet;
+        self
+    }
+
     /// Every magnet's command for tick k from the readings `y` (gap, gap rate, current per
     /// magnet): computed at a sampling tick (or before any sample), else held.
     pub fn step(&mut self, k: u64, y: &[f64]) -> &[f64] {
@@ -392,6 +403,9 @@ impl StateFeedbackStep {
             let mut u = self.u0[j];
             for c in 0..m {
                 u -= self.k[(j, c)] * self.x[c];
+            }
+            if let Some(ff) = self.feedforward.get(j) {
+                u += ff.voltage(k as f64 * self.tick_s);
             }
             self.u[j] = self.limit.map_or(u, |l| u.clamp(-l, l));
             self.w[j] = self.u[j] - self.u0[j];

@@ -18,10 +18,12 @@
 //! The three step machines here ([`GuidewayTrack`], [`VehicleStep`]) are the guideway model's
 //! track and plant nodes, driven one tick at a time with every coupling held over the tick.
 
+mod feedforward;
 mod lqr;
 mod modules;
 mod standing;
 
+pub use feedforward::*;
 pub use lqr::*;
 pub use modules::*;
 pub use standing::*;
