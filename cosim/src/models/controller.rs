@@ -65,21 +65,28 @@ impl ControllerBlock {
             p.eq_voltage_v()
         };
         c.step.signal.target_position_m = s.magnet.target_gap_m;
-        let ff = |m: usize| {
-            (s.controller.feedforward == crate::scenario::Feedforward::StaticDeflection)
-                .then(|| {
-                    crate::vehicle::DeflectionFeedForward::new(
-                        &v,
-                        &crate::vehicle::TrackModes::of(s),
-                        &v.magnet_params(&s.params(), m),
-                        m,
-                        s.sim.duration_s,
-                    )
-                })
-                .flatten()
-        };
-        c.step.feedforward = ff(j - 1);
-        if s.controller.law == crate::scenario::ControllerLaw::Lqr {
+        // The magnet's feed-forward; the state feedback's observer is told every magnet's.
+        let lqr = s.controller.law == crate::scenario::ControllerLaw::Lqr;
+        let schedules: Vec<crate::control::VoltageSchedule> =
+            if s.controller.feedforward == crate::scenario::Feedforward::StaticDeflection {
+                let modes = crate::vehicle::TrackModes::of(s);
+                (0..v.magnets())
+                    .filter(|&m| lqr || m == j - 1)
+                    .filter_map(|m| {
+                        crate::vehicle::DeflectionFeedForward::schedule(
+                            &v,
+                            &modes,
+                            &v.magnet_params(&s.params(), m),
+                            m,
+                            s.sim.duration_s,
+                        )
+                    })
+                    .collect()
+            } else {
+                Vec::new()
+            };
+        c.step.feedforward = schedules.get(if lqr { j - 1 } else { 0 }).cloned();
+        if lqr {
             // The graph's check built the same feedback: it cannot fail here.
             let f = crate::vehicle::StateFeedback::of(s).ok()??;
             let sensors = (1..=v.magnets())
@@ -88,7 +95,6 @@ impl ControllerBlock {
                     spec.inputs.iter().position(|p| p.topic == topic)
                 })
                 .collect::<Option<Vec<_>>>()?;
-            let schedules: Vec<_> = (0..v.magnets()).filter_map(ff).collect();
             c.state = Some(Box::new(StateLaw {
                 step: f
                     .digital(s.sim.tick_s, s.controller.period_ticks)

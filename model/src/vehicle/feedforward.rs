@@ -37,7 +37,7 @@ pub struct DeflectionFeedForward;
 impl DeflectionFeedForward {
     /// The feed-forward of magnet j (`magnet` its parameters, its share of the weight in its
     /// mass) of `vehicle` over `modes`, for t in [0, `duration_s`]; `None` standing still.
-    pub fn new(
+    pub fn schedule(
         vehicle: &Vehicle,
         modes: &TrackModes,
         magnet: &Params,
@@ -124,7 +124,7 @@ mod tests {
         let v = Vehicle::of(&s);
         let modes = TrackModes::of(&s);
         let p = v.magnet_params(&s.params(), 0);
-        let ff = DeflectionFeedForward::new(&v, &modes, &p, 0, 0.5).unwrap();
+        let ff = DeflectionFeedForward::schedule(&v, &modes, &p, 0, 0.5).unwrap();
         let (l, speed) = (24.0, 90.0);
         let a = v.loads_n[0] / (modes.modal_mass_kg[0] * modes.omega_rad_s[0].powi(2));
         // sin²(kt) = (1 − cos 2kt)/2, k = πv/L.
