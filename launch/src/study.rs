@@ -357,7 +357,7 @@ pub(crate) fn study(what: Study) -> Result<()> {
 }
 
 /// `--shard I/N` as (I, N).
-fn parse_shard(shard: Option<&str>) -> Result<(usize, usize)> {
+pub(crate) fn parse_shard(shard: Option<&str>) -> Result<(usize, usize)> {
     match shard {
         None => Ok((0, 1)),
         Some(t) => {

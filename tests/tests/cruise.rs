@@ -442,6 +442,21 @@ fn tune_at_speed_finds_gains_that_hold_and_resumes_from_its_journal() {
     let out = emslev(&other);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("another problem"));
+    // So is it as a shard's journal to merge (--journal-from), naming the file.
+    let merged = dir.path("merged.jsonl");
+    let mut merge = other.clone();
+    let at = merge.len() - 3;
+    merge[at] = merged.as_str();
+    merge.extend(["--journal-from", journal.as_str()]);
+    let out = emslev(&merge);
+    assert_eq!(out.status.code(), Some(2), "{merge:?}");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--journal-from")
+            && err.contains("j.jsonl")
+            && err.contains("another problem"),
+        "{err}"
+    );
 }
 
 /// Without a feasible point the tuner says which constraint binds at the nearest one found.
@@ -518,6 +533,51 @@ fn bad_tuning_arguments_are_refused_by_name() {
             "--min-delay-margin-us",
         ),
         (vec!["tune", &ch6, "--max-wz", "2.5"], "--speeds"),
+        // Sharding for a batch scheduler: each shard needs its own journal, and something to run.
+        (
+            vec!["tune", &gw, "--speeds", "700", "--shard", "0/2"],
+            "--journal",
+        ),
+        (
+            vec![
+                "tune",
+                &gw,
+                "--speeds",
+                "700",
+                "--starts",
+                "2",
+                "--shard",
+                "0/3",
+                "--journal",
+                "j.jsonl",
+            ],
+            "--shard 0/3",
+        ),
+        (
+            vec![
+                "tune",
+                &gw,
+                "--speeds",
+                "700",
+                "--shard",
+                "2/2",
+                "--journal",
+                "j.jsonl",
+            ],
+            "--shard",
+        ),
+        (vec!["tune", &ch6, "--shard", "0/2"], "--speeds"),
+        (
+            vec![
+                "tune",
+                &gw,
+                "--speeds",
+                "700",
+                "--journal-from",
+                "/nonexistent/shard-0.jsonl",
+            ],
+            "shard-0.jsonl",
+        ),
     ] {
         let out = emslev(&args);
         assert_eq!(out.status.code(), Some(2), "{args:?}");

@@ -51,14 +51,53 @@ fn sorted(text: &str) -> String {
     s
 }
 
-/// The private cluster, stopped and removed on drop.
+/// Slurm's ports are fixed (tests/slurm/cluster.sh): the tests of this file take turns.
+static ONE_CLUSTER: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// The private cluster, stopped and removed on drop (then the next test may start its own).
 struct Cluster {
     dir: String,
     conf: String,
+    _turn: std::sync::MutexGuard<'static, ()>,
 }
 
 impl Cluster {
+    /// Polls the queue until every job has left it, then checks that `n` jobs ran, all
+    /// COMPLETED.
+    fn wait_all_completed(&self, n: usize) {
+        let t0 = Instant::now();
+        loop {
+            let q = self.cmd("squeue").arg("-h").output().unwrap();
+            if q.status.success() && q.stdout.is_empty() {
+                break;
+            }
+            assert!(
+                t0.elapsed() < Duration::from_secs(180),
+                "jobs still queued: {}",
+                String::from_utf8_lossy(&q.stdout)
+            );
+            std::thread::sleep(Duration::from_millis(250));
+        }
+        let jobs = self
+            .cmd("scontrol")
+            .args(["-o", "show", "job"])
+            .output()
+            .unwrap();
+        let jobs = String::from_utf8_lossy(&jobs.stdout).to_string();
+        let states: Vec<&str> = jobs
+            .split_whitespace()
+            .filter(|w| w.starts_with("JobState="))
+            .collect();
+        assert_eq!(states.len(), n, "{jobs}");
+        assert!(
+            states.iter().all(|s| *s == "JobState=COMPLETED"),
+            "{states:?}"
+        );
+    }
+
     fn start(dir: &str) -> Self {
+        // A test that failed while holding the turn poisons it; the next one still runs.
+        let turn = ONE_CLUSTER.lock().unwrap_or_else(|p| p.into_inner());
         let out = Command::new("bash")
             .arg(repo("tests/slurm/cluster.sh"))
             .args(["start", dir])
@@ -67,6 +106,7 @@ impl Cluster {
         let c = Self {
             dir: dir.to_string(),
             conf: format!("{dir}/slurm.conf"),
+            _turn: turn,
         };
         assert!(
             out.status.success(),
@@ -113,35 +153,7 @@ fn slurm_job_array_recipe_merges_to_the_unsharded_sweep() {
     );
     let ids = String::from_utf8_lossy(&out.stdout).to_string();
     assert!(ids.starts_with("array "), "{ids}");
-    // Poll the queue until the array and the merge have left it.
-    let t0 = Instant::now();
-    loop {
-        let q = cluster.cmd("squeue").arg("-h").output().unwrap();
-        if q.status.success() && q.stdout.is_empty() {
-            break;
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(180),
-            "jobs still queued: {}",
-            String::from_utf8_lossy(&q.stdout)
-        );
-        std::thread::sleep(Duration::from_millis(250));
-    }
-    let jobs = cluster
-        .cmd("scontrol")
-        .args(["-o", "show", "job"])
-        .output()
-        .unwrap();
-    let jobs = String::from_utf8_lossy(&jobs.stdout).to_string();
-    let states: Vec<&str> = jobs
-        .split_whitespace()
-        .filter(|w| w.starts_with("JobState="))
-        .collect();
-    assert_eq!(states.len(), 5, "4 array tasks + the merge: {jobs}");
-    assert!(
-        states.iter().all(|s| *s == "JobState=COMPLETED"),
-        "{states:?}"
-    );
+    cluster.wait_all_completed(5);
     for i in 0..4 {
         let shard = std::fs::read_to_string(format!("{out_dir}/shard-{i}.csv")).unwrap();
         // 15 points over 4 shards: 4, 4, 4, 3 rows.
@@ -153,6 +165,65 @@ fn slurm_job_array_recipe_merges_to_the_unsharded_sweep() {
     }
     let merged = std::fs::read_to_string(format!("{out_dir}/sweep.csv")).unwrap();
     assert_eq!(merged, want, "merged sweep differs from the unsharded one");
+    drop(cluster);
+}
+
+/// `tune --speeds` on the cluster (issue 27, item 4): examples/slurm/submit-tune.sh runs the
+/// optimiser's starts as array tasks (`--shard I/N`, a journal each) and the merge replays
+/// them all (`--journal-from`): it runs nothing again, and its best point is the unsharded
+/// tune's, bit for bit.
+#[test]
+fn slurm_tune_recipe_merges_to_the_unsharded_tune() {
+    let dir = TempDir::new("slurm-tune");
+    let args = [
+        "--speeds",
+        "300",
+        "--set",
+        "guideway.spans=2",
+        "--set",
+        "sim.tick_s=1e-4",
+        "--param",
+        "controller.kp=15000:26000",
+        "--param",
+        "controller.kd=20000:40000",
+        "--max-evals",
+        "12",
+        "--starts",
+        "3",
+    ];
+    let gw = scenario("guideway-continuous.toml");
+    let mut a = vec!["tune", gw.as_str(), "--json"];
+    a.extend(args);
+    let out = emslev(&a);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let want: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let cluster = Cluster::start(&format!("/tmp/emslev-slurm-tune-{}", std::process::id()));
+    let out_dir = dir.path("out");
+    let mut c = cluster.cmd("bash");
+    c.arg(repo("examples/slurm/submit-tune.sh"))
+        .args(["3", &out_dir, &gw])
+        .args(args)
+        .env("EMSLEV", bin("emslev"));
+    let out = c.output().unwrap();
+    assert!(
+        out.status.success(),
+        "submit: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    cluster.wait_all_completed(4);
+    let got: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(format!("{out_dir}/tune.json")).unwrap())
+            .unwrap();
+    assert_eq!(got["evaluations"], 0, "the merge ran points again: {got}");
+    assert_eq!(got["replayed"], want["evaluations"], "{got}\n{want}");
+    assert_eq!(got["best"], want["best"], "{got}\n{want}");
+    assert!(std::fs::read_to_string(format!("{out_dir}/tuned.toml"))
+        .unwrap()
+        .contains("kp"));
     drop(cluster);
 }
 

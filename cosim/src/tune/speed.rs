@@ -469,6 +469,34 @@ impl Journal {
         })
     }
 
+    /// Takes in the evaluations of another journal of the same problem (`text`, a shard's):
+    /// kept and copied to this journal's file, those already here skipped; returns how many
+    /// were new. Another problem's journal is refused.
+    pub fn absorb(&mut self, text: &str, spec: &SpeedSpec) -> Result<usize, String> {
+        let mut lines = text.lines();
+        match lines.next() {
+            None => return Ok(0),
+            Some(h) if h == Self::header(spec) => {}
+            Some(_) => {
+                return Err(
+                    "it is the journal of another problem (other values, ranges, speeds, seeds, objective or constraints)".into(),
+                )
+            }
+        }
+        let mut new = 0;
+        for (n, l) in lines.enumerate() {
+            let e = serde_json::from_str::<SpeedEvaluation>(l)
+                .map_err(|e| format!("line {}: {e}", n + 2))?;
+            if self.seen.iter().any(|s| s.x_bits == e.x_bits) {
+                continue;
+            }
+            self.put(&e)?;
+            new += 1;
+        }
+        self.resumed += new;
+        Ok(new)
+    }
+
     fn get(&self, x: &[f64]) -> Option<SpeedEvaluation> {
         let bits: Vec<u64> = x.iter().map(|v| v.to_bits()).collect();
         self.seen.iter().find(|e| e.x_bits == bits).cloned()
@@ -501,12 +529,15 @@ pub struct SpeedTuneResult {
     pub replayed: usize,
 }
 
-/// Runs COBYLA from the scenario's values (and `spec.starts − 1` more points of the box).
+/// Runs COBYLA from the scenario's values (and `spec.starts − 1` more points of the box), or,
+/// with `shard` = (i, n), only from the starts k ≡ i (mod n) (every start's path depends only
+/// on its own evaluations, so a run over every start with the shards' journals replays them).
 /// `progress(made, replayed)` after each evaluation.
 pub fn tune(
     base: &Scenario,
     spec: &SpeedSpec,
     journal: &mut Journal,
+    shard: (usize, usize),
     progress: &dyn Fn(usize, usize),
 ) -> Result<SpeedTuneResult, StudyError> {
     let d = spec.params.len();
@@ -569,7 +600,8 @@ pub fn tune(
         );
     }
     let bounds = vec![(0.0, 1.0); d];
-    for xs in starts {
+    let (si, sn) = (shard.0, shard.1.max(1));
+    for (_, xs) in starts.into_iter().enumerate().filter(|(k, _)| k % sn == si) {
         let cached = |x: &[f64]| eval(x);
         let f = |x: &[f64], _: &mut ()| {
             cached(x).map_or(1e9, |e| {

@@ -78,4 +78,14 @@ pub struct TuneArgs {
     /// At speed: writes the scenario with the best point's values (the resolved scenario).
     #[arg(long, value_name = "FILE")]
     pub write_scenario: Option<emslev_sys::OutFile>,
+    /// At speed, for a batch scheduler (a Slurm job array, examples/slurm/submit-tune.sh):
+    /// run only the optimiser starts k with k mod N = I (each start is independent), into its
+    /// own --journal. Needs --journal.
+    #[arg(long, value_name = "I/N")]
+    pub shard: Option<String>,
+    /// At speed: evaluations of the same problem from other journals (the shards', repeatable),
+    /// replayed and copied into --journal: a run over every start then only replays, and picks
+    /// the best over all of them (the merge).
+    #[arg(long = "journal-from", value_name = "FILE")]
+    pub journal_from: Vec<emslev_sys::InFile>,
 }

@@ -82,6 +82,21 @@ pub fn run(a: TuneArgs) -> Result<()> {
     if !(10..=2000).contains(&a.max_evals) || !(1..=12).contains(&starts) {
         return Err(usage("--max-evals 10…2000, --starts 1…12"));
     }
+    let shard = crate::study::parse_shard(a.shard.as_deref())?;
+    if a.shard.is_some() {
+        if a.journal.is_none() {
+            return Err(usage(
+                "--shard: give each shard its own --journal (the merge replays them)",
+            ));
+        }
+        if shard.1 > starts {
+            return Err(usage(format!(
+                "--shard {}: {} shards of {starts} starts (--starts) leave shards with nothing to run",
+                a.shard.as_deref().unwrap_or_default(),
+                shard.1
+            )));
+        }
+    }
     for &v in &a.speeds {
         if !(v.is_finite() && (0.0..=7200.0).contains(&v)) {
             return Err(usage(format!(
@@ -186,6 +201,19 @@ pub fn run(a: TuneArgs) -> Result<()> {
                 .map_err(|e| usage(format!("--journal {}: {e}", p.display())))?
         }
     };
+    for p in &a.journal_from {
+        let text = emslev_sys::read::read_text(p, emslev_sys::Kind::JOURNAL).map_err(file_err)?;
+        // A last line cut short by a crash mid-write: its point is not taken.
+        let keep = if text.ends_with('\n') || text.is_empty() {
+            text.as_str()
+        } else {
+            &text[..text.rfind('\n').map_or(0, |i| i + 1)]
+        };
+        let n = journal
+            .absorb(keep, &spec)
+            .map_err(|e| usage(format!("--journal-from {}: {e}", p.display())))?;
+        emslev_sys::errln!("tune: {}: {n} evaluations taken in", p.display());
+    }
     if journal.resumed > 0 {
         emslev_sys::errln!(
             "tune: {} evaluations in the journal: replayed, not run again",
@@ -199,7 +227,7 @@ pub fn run(a: TuneArgs) -> Result<()> {
     }
     bar.set_message(format!("points ({runs} runs each)"));
     let mut started = emslev_cosim::pacing::Stopwatch::start();
-    let r = tune(&s, &spec, &mut journal, &|made, replayed| {
+    let r = tune(&s, &spec, &mut journal, shard, &|made, replayed| {
         bar.set_position((made + replayed) as u64);
         if bar.is_hidden() && made > 0 && made.is_multiple_of(10) {
             emslev_sys::errln!("tune: {made} points evaluated ({replayed} replayed)");

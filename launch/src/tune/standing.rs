@@ -51,6 +51,8 @@ pub fn run(a: TuneArgs) -> Result<()> {
         ("--max-stroke-mm", a.max_stroke_mm.is_some()),
         ("--journal", a.journal.is_some()),
         ("--write-scenario", a.write_scenario.is_some()),
+        ("--shard", a.shard.is_some()),
+        ("--journal-from", !a.journal_from.is_empty()),
     ] {
         if given {
             return Err(usage(format!("{flag} tunes at speed: give --speeds too")));
