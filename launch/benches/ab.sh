@@ -19,6 +19,10 @@ here=$(cd "$(dirname "$0")/../.." && pwd)
 sc=$here/scenarios
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
+# The guideway rows' load as it was measured: 500 km/h on an ideal supply (the bundled file now
+# runs at 100 km/h on a 3 kV chopper, which builds before issue 27 do not know).
+sed -e '/^\[actuator\]/,/^$/d' -e 's/^speed_m_s = .*/speed_m_s = 138.9/' \
+  "$sc/guideway-simply-supported.toml" > "$work/guideway-simply-supported.toml"
 
 # name | arguments (the scenario files are this checkout's)
 cmds=(
@@ -26,11 +30,11 @@ cmds=(
   "simulate reference, coupled 20 s|simulate $sc/ch8-coupled.toml --engine reference --set sim.duration_s=20 --json"
   "run 4 processes, coupled 10 s|run $sc/ch8-coupled.toml --set sim.duration_s=10 --out $work/r.mcap --json"
   "run inproc, coupled 10 s|run $sc/ch8-coupled.toml --transport inproc --set sim.duration_s=10 --out $work/i.mcap --json"
-  "run 4 processes, guideway 2 s|run $sc/guideway-simply-supported.toml --set sim.duration_s=2 --out $work/g.mcap --json"
+  "run 4 processes, guideway 2 s|run $work/guideway-simply-supported.toml --set sim.duration_s=2 --out $work/g.mcap --json"
   "study delay, ch6-pd|study delay $sc/ch6-pd.toml --json"
   "study sweep 100 points (tick)|study sweep $sc/ch6-pd.toml --grid controller.kp=16000:25000:10 --grid controller.kd=20000:40000:10 --engine tick --csv $work/s.csv --json"
   "study basin 12x12|study basin $sc/ch6-pd.toml --gap 0.005:0.025:12 --gap-rate -0.5:0.5:12 --json"
-  "study speed 4 speeds, guideway|study speed $sc/guideway-simply-supported.toml --speed 100:700:4 --json"
+  "study speed 4 speeds, guideway|study speed $work/guideway-simply-supported.toml --speed 100:700:4 --json"
   "study interaction, coupled|study interaction $sc/ch8-coupled.toml --json"
 )
 

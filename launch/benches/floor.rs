@@ -5,8 +5,8 @@
 //!   functions the blocks call (the track's SDOF beam, the plant's RK4, the PD law), no graph
 //!   and no messages — checked bit for bit against the tick engine's last sample;
 //! - the **tick engine** (`simulate --engine tick`, what every study runs on);
-//! - the **guideway floor**: `scenarios/guideway-simply-supported.toml` (4 magnets, 500 km/h,
-//!   20 modal spans, a random rail) as one loop over the vehicle, track and controller model
+//! - the **guideway floor**: `scenarios/guideway-simply-supported.toml` (4 magnets, at 500 km/h,
+//!   20 modal spans, a random rail, an ideal supply) as one loop over the vehicle, track and controller model
 //!   functions, beside its tick engine, checked equal at the end;
 //! - the **in-process run** (every block a thread, with the recorder: `run --transport inproc`);
 //! - the **4-process run** (track, plant, controller and recorder over iceoryx2: `emslev run`), and
@@ -128,13 +128,22 @@ fn tick_engine(s: &Scenario) -> (f64, [f64; 6]) {
 
 const GUIDEWAY: &str = include_str!("../../scenarios/guideway-simply-supported.toml");
 
-/// The 4-magnet guideway scenario (500 km/h over 20 simply supported spans), `seconds` long.
+/// The 4-magnet guideway scenario at 500 km/h over 20 simply supported spans on an ideal supply
+/// (the file's 3 kV chopper and 100 km/h left out: the floor has no chopper, and the figures of
+/// BENCHMARKS.md are of this load), `seconds` long.
 fn guideway_scenario(seconds: f64) -> Scenario {
     Scenario::from_toml_str(
         GUIDEWAY,
         "guideway-simply-supported",
-        &[format!("sim.duration_s={seconds}")],
+        &[
+            format!("sim.duration_s={seconds}"),
+            "vehicle.speed_m_s=138.9".to_string(),
+        ],
     )
+    .map(|mut s| {
+        s.actuator = Default::default();
+        s
+    })
     .unwrap()
 }
 

@@ -545,7 +545,7 @@ fn speed_study(
         t += &format!(
             "supply: {}\n",
             limit.map_or(
-                "no voltage limit (an ideal supply: set controller.voltage_limit_v)".into(),
+                "no voltage limit (an ideal supply: set actuator.supply_v, or controller.voltage_limit_v)".into(),
                 |l| format!("|u| ≤ {l} V")
             )
         );
@@ -571,7 +571,7 @@ fn speed_study(
         }
         let built = rows.iter().any(|r| r.1.max_stroke_m.is_some());
         t += &format!(
-            "  speed km/h  amplification  max gap dev mm (worst magnet)  peak A  peak |u| V  at limit %  acc rms  acc peak m/s²   Wz  {}event (peaks: the ticks before it)\n",
+            "  speed km/h  amplification  max gap dev mm (worst magnet)  peak A  peak |u| V  at limit %  acc rms  acc peak m/s²   Wz  {}event (peaks: while every gap was in δ₀/2…2δ₀)\n",
             if built { "stroke mm  " } else { " " }
         );
         for (_, r) in &rows {
@@ -598,7 +598,10 @@ fn speed_study(
                 r.acc_peak_m_s2,
                 r.sperling_wz,
                 r.max_stroke_m.map_or(String::new(), |x| format!("{:>9.3}  ", x * 1e3)),
-                r.event.as_ref().map_or("none".to_string(), |(e, t)| format!("{e} at {t:.4} s")),
+                r.event.as_ref().map_or("none".to_string(), |(e, t)| match r.out_of_band_s {
+                    Some(b) => format!("{e} at {t:.4} s (out of the band from {b:.4} s)"),
+                    None => format!("{e} at {t:.4} s"),
+                }),
                 resonances
                     .iter()
                     .find(|x| (x.speed_kmh - r.speed_kmh).abs() <= 0.05 * r.speed_kmh)

@@ -152,7 +152,9 @@ fn sperling_sums_the_lines_to_the_tenth_power() {
 /// body (Sperling's W_z of the cabin below 2.5, "good"; the one body's above 4).
 #[test]
 fn on_modules_the_cabin_rides_better_at_cruise_speed() {
-    let sc = scenario("guideway-continuous.toml");
+    // The thesis's magnets need tens of kV at 600 km/h: the ride on an ideal supply.
+    let dir = TempDir::new("modules-ride");
+    let sc = ideal_supply(&dir, "guideway-continuous.toml");
     let common = ["--speed", "600:600:1", "--set", "guideway.spans=8"];
     let one = emslev_json(&[&["study", "speed", &sc][..], &common].concat());
     let built = emslev_json(

@@ -14,6 +14,13 @@ fn scenario_file(file: &str, o: &[&str]) -> Scenario {
     Scenario::load(Some(std::path::Path::new(&harness::scenario(file))), &v).unwrap()
 }
 
+/// The same, on an ideal supply (its `[actuator]` left out).
+fn ideal_supply_file(file: &str, o: &[&str]) -> Scenario {
+    let mut s = scenario_file(file, o);
+    s.actuator = Default::default();
+    s
+}
+
 /// Per magnet, every state sample of the run, and the tick of the first physical event.
 fn states_and_event(s: &Scenario) -> (Vec<Vec<PlantStateMsg>>, Option<u64>) {
     let mut eng = emslev_cosim::models::engine(s, 0).unwrap();
@@ -43,57 +50,171 @@ fn states_and_event(s: &Scenario) -> (Vec<Vec<PlantStateMsg>>, Option<u64>) {
 }
 
 /// At 700 km/h with the force switch the bundled vehicle strikes the rail: the study names the
-/// contact and its peaks are the motion's up to the tick before it (today's report took the
-/// blown-up step of the contact itself: 10¹³ mm and 10¹³ A).
+/// contact, and its peaks are the motion's while every gap was still within δ₀/2 … 2δ₀ — the
+/// last tick in that band found here from the tick engine's own samples. What follows is the
+/// event's approach: on the 3 kV chopper, which cannot turn the current down, the bare 1/δ² law
+/// (no iron saturation) pulls the magnet in at kilo-g (its report took those samples, and
+/// before them the blown-up step of the contact itself: 10¹³ mm and 10¹³ A).
 #[test]
-fn the_peaks_stop_at_the_event() {
-    let s = scenario_file(
-        "guideway-continuous.toml",
-        &["model.force_switch=true", "vehicle.speed_m_s=194.44"],
-    );
-    let row = emslev_cosim::study::speed_point(&s, 194.44).unwrap();
-    let (ev_name, ev_t) = row.event.clone().expect("the vehicle strikes the rail");
-    assert_eq!(ev_name, "RailContact");
-    let (states, tick) = states_and_event(&s);
-    let tick = tick.unwrap();
-    assert!(
-        (ev_t - tick as f64 * s.sim.tick_s).abs() < 1e-9,
-        "{ev_t} vs tick {tick}"
-    );
-    let target = s.magnet.target_gap_m;
-    for (j, st) in states.iter().enumerate() {
-        let before = &st[..tick as usize];
-        let peak_i = before.iter().map(|m| m.current_a).fold(0.0, f64::max);
-        let dev = before
-            .iter()
-            .map(|m| (m.gap_m - target).abs())
-            .fold(0.0, f64::max);
-        let peak_u = before.iter().map(|m| m.voltage_v.abs()).fold(0.0, f64::max);
-        assert_eq!(row.peak_current_a[j], peak_i, "magnet {}", j + 1);
-        assert_eq!(row.max_gap_deviation_m[j], dev, "magnet {}", j + 1);
-        assert_eq!(row.peak_voltage_v[j], peak_u, "magnet {}", j + 1);
-        // Physical numbers: a gap between rail and target, a current of tens of amperes.
+fn the_peaks_stop_where_the_vehicle_was_last_held() {
+    for file_or_ideal in ["file", "ideal"] {
+        let o = ["model.force_switch=true", "vehicle.speed_m_s=194.44"];
+        let s = if file_or_ideal == "file" {
+            scenario_file("guideway-continuous.toml", &o)
+        } else {
+            ideal_supply_file("guideway-continuous.toml", &o)
+        };
+        let row = emslev_cosim::study::speed_point(&s, 194.44).unwrap();
+        let (ev_name, ev_t) = row.event.clone().expect("the vehicle strikes the rail");
+        assert_eq!(ev_name, "RailContact", "{file_or_ideal}");
+        let (states, tick) = states_and_event(&s);
+        let tick = tick.unwrap() as usize;
         assert!(
-            dev < target && peak_i < 500.0,
-            "magnet {}: {dev} m, {peak_i} A",
-            j + 1
+            (ev_t - tick as f64 * s.sim.tick_s).abs() < 1e-9,
+            "{ev_t} vs tick {tick}"
+        );
+        let target = s.magnet.target_gap_m;
+        let held = |k: usize| {
+            states
+                .iter()
+                .all(|st| (0.5 * target..=2.0 * target).contains(&st[k].gap_m))
+        };
+        let last = (0..tick).rev().find(|&k| held(k)).unwrap();
+        assert!(
+            last + 1 < tick,
+            "{file_or_ideal}: the approach is not one tick"
+        );
+        let out_t = states[0][last + 1].header.time_ns as f64 * 1e-9;
+        assert_eq!(row.out_of_band_s, Some(out_t), "{file_or_ideal}");
+        for (j, st) in states.iter().enumerate() {
+            let before = &st[..=last];
+            let peak_i = before.iter().map(|m| m.current_a).fold(0.0, f64::max);
+            let dev = before
+                .iter()
+                .map(|m| (m.gap_m - target).abs())
+                .fold(0.0, f64::max);
+            let peak_u = before.iter().map(|m| m.voltage_v.abs()).fold(0.0, f64::max);
+            assert_eq!(row.peak_current_a[j], peak_i, "magnet {}", j + 1);
+            assert_eq!(row.max_gap_deviation_m[j], dev, "magnet {}", j + 1);
+            assert_eq!(row.peak_voltage_v[j], peak_u, "magnet {}", j + 1);
+            // Physical numbers: a gap within the band, a current of tens of amperes.
+            assert!(
+                dev <= target && peak_i < 200.0,
+                "{file_or_ideal}, magnet {}: {dev} m, {peak_i} A",
+                j + 1
+            );
+        }
+        assert!(
+            row.acc_peak_m_s2.is_finite() && row.acc_peak_m_s2 < 100.0,
+            "{file_or_ideal}: {}",
+            row.acc_peak_m_s2
         );
     }
-    assert!(
-        row.acc_peak_m_s2.is_finite() && row.acc_peak_m_s2 < 1e3,
-        "{}",
-        row.acc_peak_m_s2
-    );
+}
+
+/// The bundled thesis-magnet guideways carry a 3 kV chopper and the force switch, and say so;
+/// at each file's own speed the thesis's gains hold the vehicle within the supply, and at
+/// 300 km/h they strike the rail: the row names the contact, its peak |u| is the supply itself
+/// and the voltage stood at it a share of the time. The text says the supply.
+#[test]
+fn the_bundled_guideways_carry_a_real_supply_and_show_where_it_binds() {
+    for file in ["guideway-continuous.toml", "guideway-simply-supported.toml"] {
+        let text = std::fs::read_to_string(harness::scenario(file)).unwrap();
+        assert!(
+            text.contains("DC link"),
+            "{file} says nothing of its supply"
+        );
+        let s = scenario_file(file, &[]);
+        assert!(s.model.force_switch, "{file}");
+        let u_s = s.actuator.supply_v.expect("a supply limit");
+        assert!((1000.0..=3300.0).contains(&u_s), "{file}: {u_s} V");
+        let own = s.vehicle.speed_m_s * 3.6;
+        let faster = 300.0;
+        let speeds = format!("{own}:{faster}:2");
+        let study = [
+            "study",
+            "speed",
+            &harness::scenario(file),
+            "--speed",
+            &speeds,
+            "--set",
+            "guideway.spans=6",
+        ];
+        let out = emslev(&study);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(
+            String::from_utf8_lossy(&out.stdout).contains(&format!("supply: |u| ≤ {u_s} V")),
+            "{file}"
+        );
+        let v = emslev_json(&study);
+        let (held, lost) = (&v["points"][0], &v["points"][1]);
+        assert!(held["event"].is_null(), "{file} at {own} km/h: {held}");
+        let share = |p: &serde_json::Value| {
+            p["at_limit_share"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .fold(0.0, f64::max)
+        };
+        assert!(share(held) < 0.5, "{file}: {held}");
+        for dev in held["max_gap_deviation_m"].as_array().unwrap() {
+            assert!(dev.as_f64().unwrap() < 0.005, "{file}: {held}");
+        }
+        assert_eq!(
+            lost["event"][0], "RailContact",
+            "{file} at {faster} km/h: {lost}"
+        );
+        assert!(share(lost) > 0.05, "{file}: {lost}");
+        let peak_u = lost["peak_voltage_v"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .fold(0.0, f64::max);
+        assert_eq!(peak_u, u_s, "{file}");
+        // `--set actuator.ideal=true` is the file without its [actuator] table, bit for bit.
+        let dir = TempDir::new("ideal-supply");
+        let row = |sc: &str, extra: &[&str]| {
+            let mut a = vec!["study", "speed", sc, "--speed", "300:300:1"];
+            a.extend_from_slice(&["--set", "guideway.spans=6"]);
+            a.extend_from_slice(extra);
+            emslev_json(&a)["points"][0].clone()
+        };
+        let ideal = row(&harness::scenario(file), &["--set", "actuator.ideal=true"]);
+        assert_eq!(
+            ideal,
+            row(&harness::ideal_supply(&dir, file), &[]),
+            "{file}"
+        );
+        // … which holds where the 3 kV supply could not, on more than it.
+        assert!(ideal["event"].is_null(), "{file}: {ideal}");
+        assert!(share(&ideal) == 0.0, "{file}: {ideal}");
+    }
+    let out = emslev(&[
+        "simulate",
+        &harness::scenario("guideway-continuous.toml"),
+        "--set",
+        "actuator.ideal=yes",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("actuator.ideal"));
 }
 
 /// With a supply limit the study reports the peak |u| (the limit itself when it is reached)
 /// and the share of ticks the voltage stood at it, counted here from the samples.
 #[test]
 fn the_voltage_columns_count_the_ticks_at_the_supply_limit() {
-    // A short track, a 2-magnet vehicle the thesis never had, a supply of 1.6 u₀.
-    let mut s = scenario_file(
+    // A short track, a 2-magnet vehicle the thesis never had at 500 km/h, the controller's own
+    // bound of 1.6 u₀ as the only supply limit (the file's 3 kV chopper left out).
+    let mut s = ideal_supply_file(
         "guideway-simply-supported.toml",
         &[
+            "vehicle.speed_m_s=138.9",
             "guideway.spans=4",
             "vehicle.mass_kg=30000",
             "vehicle.magnets_m=[-3.0, 3.0]",
@@ -110,7 +231,18 @@ fn the_voltage_columns_count_the_ticks_at_the_supply_limit() {
     let speed = s.vehicle.speed_m_s;
     let row = emslev_cosim::study::speed_point(&s, speed).unwrap();
     let (states, tick) = states_and_event(&s);
-    let end = tick.map_or(states[0].len(), |t| t as usize);
+    // With an event, the shares are of the motion while every gap was in δ₀/2 … 2δ₀.
+    let target = s.magnet.target_gap_m;
+    let end = tick.map_or(states[0].len(), |t| {
+        1 + (0..t as usize)
+            .rev()
+            .find(|&k| {
+                states
+                    .iter()
+                    .all(|st| (0.5 * target..=2.0 * target).contains(&st[k].gap_m))
+            })
+            .unwrap()
+    });
     for (j, st) in states.iter().enumerate() {
         let at = st[..end]
             .iter()
@@ -205,7 +337,7 @@ fn study_speed_prints_the_resonance_and_the_supply() {
         "--set",
         "guideway.spans=2",
         "--set",
-        "controller.voltage_limit_v=20000",
+        "actuator.supply_v=20000",
         "--set",
         "sim.duration_s=0.05",
     ]);
@@ -376,7 +508,11 @@ fn bad_supply_limits_are_refused_by_key() {
         "actuator.supply_v=400",
     ]);
     assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("actuator"));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("model.kind") && err.contains("[actuator]"),
+        "{err}"
+    );
 }
 
 /// Tuning at speed: the bundled vehicle falls at 700 km/h (2 seeds, a 180 m guideway); the
@@ -387,7 +523,8 @@ fn bad_supply_limits_are_refused_by_key() {
 fn tune_at_speed_finds_gains_that_hold_and_resumes_from_its_journal() {
     let dir = TempDir::new("tune-speed");
     let (journal, tuned) = (dir.path("j.jsonl"), dir.path("tuned.toml"));
-    let sc = harness::scenario("guideway-continuous.toml");
+    // PD gains for the thesis's magnets at 700 km/h exist on an ideal supply, not on 3 kV.
+    let sc = harness::ideal_supply(&dir, "guideway-continuous.toml");
     let args = [
         "tune",
         sc.as_str(),
@@ -463,7 +600,9 @@ fn tune_at_speed_finds_gains_that_hold_and_resumes_from_its_journal() {
 #[test]
 fn an_infeasible_tuning_names_what_binds() {
     let sc = harness::scenario("guideway-continuous.toml");
-    let v = emslev_json(&[
+    let dir = TempDir::new("tune-infeasible");
+    let tuned = dir.path("tuned.toml");
+    let (v, err) = emslev_json_and_stderr(&[
         "tune",
         &sc,
         "--speeds",
@@ -474,8 +613,17 @@ fn an_infeasible_tuning_names_what_binds() {
         "10",
         "--voltage-limit-v",
         "5000",
+        "--write-scenario",
+        &tuned,
     ]);
     assert!(v["best"].is_null(), "{v}");
+    // Nothing to write, and it says so.
+    assert!(!std::path::Path::new(&tuned).exists());
+    assert!(v["written"].is_null(), "{v}");
+    assert!(
+        err.contains("no point met every constraint") && err.contains("tuned.toml"),
+        "{err}"
+    );
     let n = &v["nearest"];
     let why: Vec<&str> = n["violations"]
         .as_array()

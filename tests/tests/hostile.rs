@@ -184,7 +184,7 @@ const BASES: &[Base] = &[
     b("emslev study merge", "--points 2 {shard} --out {out:out}"),
     b(
         "emslev tune",
-        "{gw} --speeds 300 --set guideway.spans=2 --set sim.tick_s=1e-4 --max-evals 10 --journal {out:journal} --write-scenario {out:write_scenario}",
+        "{gw} --set actuator.ideal=true --speeds 300 --set guideway.spans=2 --set sim.tick_s=1e-4 --max-evals 10 --journal {out:journal} --write-scenario {out:write_scenario}",
     ),
     b("emslev design lqr", "{gw} --write-scenario {out:write_scenario}"),
     b("emslev reproduce thesis", "--fast --out {out:out}"),

@@ -361,6 +361,9 @@ fn lqr_runs_as_processes_and_replays_identically() {
 fn bad_lqr_input_is_refused_by_key() {
     let dir = TempDir::new("lqr-bad");
     let (file, _) = design(&dir, "ok", &scenario("guideway-continuous.toml"), &[]);
+    // Without the chopper, which the thesis's models refuse first (by model.kind).
+    let ideal = ideal_supply(&dir, "guideway-continuous.toml");
+    let (file_ideal, _) = design(&dir, "ideal", &ideal, &[]);
     let gw = scenario("guideway-continuous.toml");
     for (sc, sets, words) in [
         (
@@ -395,10 +398,11 @@ fn bad_lqr_input_is_refused_by_key() {
             "controller.output",
         ),
         (
-            file.as_str(),
+            file_ideal.as_str(),
             vec!["model.kind=\"coupled\""],
             "controller.law",
         ),
+        (file.as_str(), vec!["model.kind=\"coupled\""], "[actuator]"),
     ] {
         let mut a = vec!["simulate", sc, "--engine", "tick"];
         for s in &sets {
@@ -467,7 +471,9 @@ fn feedforward_of_the_static_line_eases_the_ride() {
     let (_, _, a1, e1) = point(&cruise, "700:700:1", &[smooth, ff]);
     assert!(e0.is_null() && e1.is_null(), "{e0} {e1}");
     assert!(a1 < 0.5 * a0, "cabin rms {a0} -> {a1} m/s²");
-    let simple = scenario("guideway-simply-supported.toml");
+    // The thesis's magnets at 400 km/h need more than their 3 kV chopper: on an ideal supply.
+    let dir = TempDir::new("ff-simple");
+    let simple = ideal_supply(&dir, "guideway-simply-supported.toml");
     let (u0, g0, _, _) = point(&simple, "400:400:1", &[smooth]);
     let (u1, g1, _, e) = point(&simple, "400:400:1", &[smooth, ff]);
     assert!(e.is_null(), "{e}");

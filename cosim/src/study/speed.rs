@@ -35,11 +35,42 @@ pub struct SpeedRow {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub max_stroke_m: Option<f64>,
     /// The run's physical event (rail contact, falling away, divergence) and its time  [s].
-    /// Every peak, rms and the ride index are of the ticks before it: the tick of the event
-    /// is the event (a step that crossed the rail), not a sample of the motion.
+    /// Every peak, rms, share and the ride index of a run with an event are of the motion
+    /// while it was still held: up to the last tick at which every gap was within
+    /// [`HELD_BAND`] of the target ([`Self::out_of_band_s`] on). What follows is the event: a
+    /// magnet pulled in (the 1/δ² law without iron saturation gives it kilo-g and the current
+    /// that drives it) or falling off, and the tick that crossed the rail.
     pub event: Option<(String, f64)>,
+    /// With an event: the time of the first tick of its approach (some gap out of
+    /// [`HELD_BAND`] from then until the event)  [s].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub out_of_band_s: Option<f64>,
     /// Simulated time  [s].
     pub duration_s: f64,
+}
+
+/// The gaps of a vehicle still held, as multiples of the target gap: a run with an event
+/// reports its peaks up to the last tick at which every gap was within δ₀/2 … 2δ₀.
+pub const HELD_BAND: (f64, f64) = (0.5, 2.0);
+
+/// What [`speed_point`] accumulates over the ticks (kept as of the last tick every gap was
+/// held, for a run that ends in an event).
+#[derive(Clone, Default)]
+struct Peaks {
+    dev: Vec<f64>,
+    peak_i: Vec<f64>,
+    peak_u: Vec<f64>,
+    at_limit: Vec<u64>,
+    ticks: u64,
+    stroke: Option<f64>,
+    max_w: f64,
+    acc2: f64,
+    acc_peak: f64,
+    acc_n: u64,
+    bucket: f64,
+    filled: u64,
+    acc_ms: usize,
+    t_end: f64,
 }
 
 /// Sperling's ride index W_z = (Σ W_i^10)^(1/10), W_i = 0.896 (a_i³ F(f_i) / f_i)^(1/10) with
@@ -139,24 +170,26 @@ pub fn speed_point(s: &Scenario, speed_m_s: f64) -> Result<SpeedRow, StudyError>
     let modules: Vec<usize> = (1..=s.vehicle.modules.as_ref().map_or(0, |m| m.centres_m.len()))
         .filter_map(|m| g.channel(&names::module(m)))
         .collect();
-    let mut stroke = (!modules.is_empty()).then_some(0.0f64);
     let ev = g.channel(names::EVENTS);
     let target = s.magnet.target_gap_m;
     let levitated = s.vehicle.kind == crate::scenario::VehicleKind::Levitated;
-    let mut dev = vec![0.0f64; n];
-    let mut peak_i = vec![0.0f64; n];
-    let mut peak_u = vec![0.0f64; n];
-    let mut at_limit = vec![0u64; n];
-    let mut ticks = 0u64;
+    let mut p = Peaks {
+        dev: vec![0.0; n],
+        peak_i: vec![0.0; n],
+        peak_u: vec![0.0; n],
+        at_limit: vec![0; n],
+        stroke: (!modules.is_empty()).then_some(0.0),
+        ..Peaks::default()
+    };
+    // As of the last tick at which every gap was held, and the time of the tick after it.
+    let mut held = p.clone();
+    let mut out_of_band: Option<f64> = None;
     let limit = voltage_bound(&s);
-    let mut max_w = 0.0f64;
-    let (mut acc2, mut acc_peak, mut acc_n) = (0.0f64, 0.0f64, 0u64);
+    let band = (HELD_BAND.0 * target, HELD_BAND.1 * target);
     // Vertical acceleration averaged over 1 ms for the ride index.
     let per = ((1e-3 / s.sim.tick_s).round() as u64).max(1);
-    let (mut bucket, mut filled) = (0.0f64, 0u64);
     let mut acc_ms: Vec<f64> = Vec::new();
     let mut event = None;
-    let mut t_end = 0.0;
     while let Some(v) = eng.tick() {
         // A physical event ends the run at this tick, and its samples are the step that
         // crossed the rail or blew up: they are the event, not peaks of the motion.
@@ -171,25 +204,31 @@ pub fn speed_point(s: &Scenario, speed_m_s: f64) -> Result<SpeedRow, StudyError>
         if event.is_some() {
             break;
         }
-        ticks += 1;
+        p.ticks += 1;
+        let mut in_band = true;
         for (j, &c) in states.iter().enumerate() {
             if let Some(m) = v.first(c).and_then(|m| m.get::<PlantStateMsg>()) {
                 if levitated {
-                    dev[j] = dev[j].max((m.gap_m - target).abs());
+                    p.dev[j] = p.dev[j].max((m.gap_m - target).abs());
+                    in_band &= (band.0..=band.1).contains(&m.gap_m);
                 }
-                peak_i[j] = peak_i[j].max(m.current_a);
+                p.peak_i[j] = p.peak_i[j].max(m.current_a);
                 let u = m.voltage_v.abs();
-                peak_u[j] = peak_u[j].max(u);
+                p.peak_u[j] = p.peak_u[j].max(u);
                 // The controller clamps to exactly ±limit.
                 if limit.is_some_and(|l| u >= l) {
-                    at_limit[j] += 1;
+                    p.at_limit[j] += 1;
                 }
+                if in_band {
+                    continue;
+                }
+                out_of_band.get_or_insert(m.header.time_ns as f64 * 1e-9);
             }
         }
         for &c in &modules {
             if let (Some(m), Some(st)) = (
                 v.first(c).and_then(|m| m.get::<ModuleStateMsg>()),
-                stroke.as_mut(),
+                p.stroke.as_mut(),
             ) {
                 *st = st.max(m.stroke_m.abs());
             }
@@ -198,7 +237,7 @@ pub fn speed_point(s: &Scenario, speed_m_s: f64) -> Result<SpeedRow, StudyError>
             .and_then(|c| v.first(c))
             .and_then(|m| m.get::<TrackWatchMsg>())
         {
-            max_w = max_w.max(m.deflection_m);
+            p.max_w = p.max_w.max(m.deflection_m);
         }
         if let Some(m) = body
             .and_then(|c| v.first(c))
@@ -206,23 +245,51 @@ pub fn speed_point(s: &Scenario, speed_m_s: f64) -> Result<SpeedRow, StudyError>
         {
             let a = m.heave_acc_m_s2;
             if a.is_finite() {
-                acc2 += a * a;
-                acc_peak = acc_peak.max(a.abs());
-                acc_n += 1;
-                bucket += a;
-                filled += 1;
-                if filled == per {
-                    acc_ms.push(bucket / per as f64);
-                    bucket = 0.0;
-                    filled = 0;
+                p.acc2 += a * a;
+                p.acc_peak = p.acc_peak.max(a.abs());
+                p.acc_n += 1;
+                p.bucket += a;
+                p.filled += 1;
+                if p.filled == per {
+                    acc_ms.push(p.bucket / per as f64);
+                    p.bucket = 0.0;
+                    p.filled = 0;
                 }
             }
-            t_end = m.header.time_ns as f64 * 1e-9;
+            p.t_end = m.header.time_ns as f64 * 1e-9;
+        }
+        p.acc_ms = acc_ms.len();
+        if in_band {
+            // Back in the band: what left it was not the event's approach.
+            out_of_band = None;
+            held.clone_from(&p);
         }
         if v.last {
             break;
         }
     }
+    // A run that ends in an event: its peaks are those of the motion while held.
+    let run_end = p.t_end;
+    let out_of_band_s = if event.is_some() {
+        p = held;
+        acc_ms.truncate(p.acc_ms);
+        out_of_band
+    } else {
+        None
+    };
+    let Peaks {
+        dev,
+        peak_i,
+        peak_u,
+        at_limit,
+        ticks,
+        stroke,
+        max_w,
+        acc2,
+        acc_peak,
+        acc_n,
+        ..
+    } = p;
     let stat = static_midspan_max(&s);
     Ok(SpeedRow {
         speed_kmh: speed_m_s * 3.6,
@@ -257,7 +324,8 @@ pub fn speed_point(s: &Scenario, speed_m_s: f64) -> Result<SpeedRow, StudyError>
         sperling_wz: sperling_wz(&acc_ms, per as f64 * s.sim.tick_s),
         max_stroke_m: stroke,
         event,
-        duration_s: t_end,
+        out_of_band_s,
+        duration_s: run_end,
     })
 }
 

@@ -260,6 +260,12 @@ pub fn run(a: TuneArgs) -> Result<()> {
         .map_err(|e| anyhow::anyhow!("--write-scenario: {e}"))?;
         w.finish().map_err(file_err)?;
     }
+    if let (None, Some(p)) = (&r.best, &a.write_scenario) {
+        emslev_sys::errln!(
+            "tune: no point met every constraint: {} not written",
+            p.display()
+        );
+    }
     let v = json!({
         "spec": spec,
         "scenario": r.scenario,

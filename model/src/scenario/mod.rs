@@ -157,6 +157,7 @@ impl Scenario {
         for o in overrides {
             apply_override(&mut table, o, beside)?;
         }
+        take_ideal_supply(&mut table)?;
         let mut rest = toml::Table::new();
         for name in beside {
             if let Some(v) = table.remove(*name) {
@@ -624,9 +625,9 @@ impl Scenario {
         }
         if self.model.kind != ModelKind::Guideway {
             return Err(ConfigError::Invalid {
-                key: "actuator".into(),
+                key: "model.kind".into(),
                 value: format!("{:?}", self.model.kind.name()),
-                reason: "a chopper and a current loop feed the guideway model's coils (model.kind = \"guideway\"); the thesis's models have an ideal supply (controller.voltage_limit_v bounds the command)".into(),
+                reason: "[actuator] (a chopper, a current loop) feeds the guideway model's coils only (model.kind = \"guideway\"); the thesis's models have an ideal supply (controller.voltage_limit_v bounds the command)".into(),
             });
         }
         // The heaviest share sets the largest equilibrium current and voltage.
@@ -866,6 +867,32 @@ fn finite(key: &str, v: f64) -> Result<(), ConfigError> {
     } else {
         Err(invalid(key, v, "must be a finite number"))
     }
+}
+
+/// `actuator.ideal = true` (for `--set` on a file that has a chopper): the supply's limits of
+/// `[actuator]` are dropped (no `supply_v`, no `current_limit_a`, a full bridge), so the coil
+/// gets what its controller commands, as without the table; a current loop's gains stay. The
+/// key itself is taken out: the resolved scenario is the one without the limits.
+fn take_ideal_supply(table: &mut toml::Table) -> Result<(), ConfigError> {
+    let Some(toml::Value::Table(a)) = table.get_mut("actuator") else {
+        return Ok(());
+    };
+    match a.remove("ideal") {
+        None | Some(toml::Value::Boolean(false)) => {}
+        Some(toml::Value::Boolean(true)) => {
+            for k in ["supply_v", "current_limit_a", "bridge"] {
+                a.remove(k);
+            }
+        }
+        Some(v) => {
+            return Err(ConfigError::Invalid {
+                key: "actuator.ideal".into(),
+                value: v.to_string(),
+                reason: "must be true (drop the supply's limits) or false".into(),
+            })
+        }
+    }
+    Ok(())
 }
 
 fn invalid(key: &str, v: f64, reason: &str) -> ConfigError {

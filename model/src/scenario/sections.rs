@@ -131,7 +131,8 @@ pub enum Bridge {
 
 /// `[actuator]`: the chopper that feeds every levitation coil (docs/ACTUATOR-MODEL.md). With
 /// neither limit set (the default) the supply is ideal: the coil gets what the controller
-/// commands, and the graph has no chopper block.
+/// commands, and the graph has no chopper block. `ideal = true` in the document (e.g.
+/// `--set actuator.ideal=true`) drops a file's limits before this is read.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct ActuatorSection {

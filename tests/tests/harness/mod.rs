@@ -27,6 +27,30 @@ pub fn scenario(name: &str) -> String {
     p.to_str().expect("utf-8 path").to_string()
 }
 
+/// A copy in `dir` of a bundled scenario with its `[actuator]` table left out: the same vehicle
+/// on an ideal supply, for the checks of physics the supply would only cut short (the bundled
+/// thesis-magnet guideways carry a 3 kV chopper, which their gains outrun from 300 km/h).
+pub fn ideal_supply(dir: &TempDir, name: &str) -> String {
+    let text = std::fs::read_to_string(scenario(name)).expect("bundled scenario");
+    let mut out = String::new();
+    let (mut skip, mut had) = (false, false);
+    for line in text.lines() {
+        let t = line.trim_start();
+        if t.starts_with('[') {
+            skip = t.starts_with("[actuator]");
+            had |= skip;
+        }
+        if !skip {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    assert!(had, "{name} has no [actuator] table");
+    let p = dir.path(&format!("ideal-supply-{name}"));
+    std::fs::write(&p, out).expect("write the twin");
+    p
+}
+
 /// Runs `emslev` with arguments.
 pub fn emslev(args: &[&str]) -> Output {
     Command::new(bin("emslev"))
@@ -43,20 +67,23 @@ pub fn short_run(sc: &str, id: &str, seconds: &str, out: &str) -> Output {
 
 /// Runs `emslev ... --json`, asserts success and parses stdout.
 pub fn emslev_json(args: &[&str]) -> serde_json::Value {
+    emslev_json_and_stderr(args).0
+}
+
+/// Runs `emslev ... --json`, asserts success; stdout parsed, and stderr.
+pub fn emslev_json_and_stderr(args: &[&str]) -> (serde_json::Value, String) {
     let mut a = args.to_vec();
     a.push("--json");
     let out = emslev(&a);
-    assert!(
-        out.status.success(),
-        "emslev {a:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+    let err = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(out.status.success(), "emslev {a:?} failed: {err}");
+    let v = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
         panic!(
             "emslev {a:?}: not JSON ({e}): {}",
             String::from_utf8_lossy(&out.stdout)
         )
-    })
+    });
+    (v, err)
 }
 
 /// A scratch directory removed on drop.
