@@ -834,7 +834,7 @@ pub fn drive(path: &Path, node: &str, overrides: &[String]) -> Result<DriveRepor
             break;
         }
         for (port, m) in run.output(k) {
-            produced[*port].push(*m);
+            produced[port].push(*m);
         }
         for j in 0..run.advance_inputs().len() {
             let i = run.advance_inputs()[j];
@@ -848,7 +848,7 @@ pub fn drive(path: &Path, node: &str, overrides: &[String]) -> Result<DriveRepor
             break;
         }
         for (port, m) in run.hold(k) {
-            produced[*port].push(*m);
+            produced[port].push(*m);
         }
         if run.is_last() {
             break;

@@ -4,7 +4,7 @@
 //! [`crate::replay`]). Each runner only moves samples; what a block sees and when is decided
 //! in [`BlockRun`] alone, so the runners agree bit for bit by construction.
 
-use crate::block::{Block, Flow, Outbox};
+use crate::block::{Block, Flow, Inputs, Outbox, Written, OWN};
 use crate::graph::{Graph, Stage};
 use crate::latency::{noisy_any, DelayLine, LinkPlan};
 use crate::lockstep::{
@@ -38,8 +38,13 @@ impl Clock {
 }
 
 /// One block with what its runner keeps for it: the delay line of each input link, the
-/// inputs of the current tick, and whether this tick is its last. Every runner feeds it the
-/// lockstep sample of tick k on each input and sends what it returns.
+/// private slots of the inputs it cannot read in place, what it wrote in each phase of the
+/// current tick, and whether this tick is its last. Every runner feeds it the lockstep sample
+/// of tick k on each input it must copy and sends what it wrote.
+///
+/// Its output slots live in a table of the runner: the tick engine's one table for the graph
+/// (one slot per channel, where consumers read them in place), or the run's own (a process,
+/// `replay drive`: [`Self::output`], [`Self::hold`]).
 pub struct BlockRun<B: Block = Box<dyn Block>> {
     /// The block.
     pub block: B,
@@ -55,9 +60,19 @@ pub struct BlockRun<B: Block = Box<dyn Block>> {
     sampled_ahead: bool,
     have: Vec<Option<u64>>,
     raw_end: Vec<Option<u64>>,
-    inputs: Vec<AnyMsg>,
-    /// The outputs of the current tick: [output phase, hold phase].
-    outs: [Outbox; 2],
+    /// The private input slots (input i's is `own[i]`; unused for an input read in place).
+    own: Vec<AnyMsg>,
+    /// Per input: its slot ([`Inputs`]).
+    map: Vec<u32>,
+    /// Per stage: the inputs read in place from the table (the tick engine's undelayed links
+    /// whose producer has written by the time they are read).
+    in_place: [Vec<usize>; 2],
+    /// Its output slots in the table: `range.0 .. range.1`.
+    range: (u32, u32),
+    /// Its output slots when it runs alone (a process, `replay drive`).
+    local: Vec<AnyMsg>,
+    /// What it wrote in the current tick: [output phase, hold phase].
+    outs: [Written; 2],
     output_in: Vec<usize>,
     advance_in: Vec<usize>,
     /// Per stage, the inputs whose sample is chosen at the tick (a delayed link or a sampled
@@ -65,10 +80,14 @@ pub struct BlockRun<B: Block = Box<dyn Block>> {
     chosen: [Vec<usize>; 2],
     clock: Clock,
     last: bool,
+    /// It has an output of the hold phase (else its hold, which could write nothing, is not
+    /// called).
+    holds: bool,
 }
 
 impl<B: Block> BlockRun<B> {
-    /// Wraps a block for a clock.
+    /// Wraps a block for a clock, to run alone: every input in a private slot, its outputs
+    /// in slots of its own.
     pub fn new(block: B, clock: Clock) -> Self {
         let spec = block.spec();
         let plans: Vec<LinkPlan> = spec.inputs.iter().map(|p| p.link).collect();
@@ -81,6 +100,7 @@ impl<B: Block> BlockRun<B> {
                 .collect()
         };
         let n = plans.len();
+        let per_tick: Vec<bool> = spec.outputs.iter().map(|p| p.per_tick).collect();
         Self {
             lines: plans.iter().map(|p| DelayLine::new(*p)).collect(),
             identity: plans.iter().map(LinkPlan::is_identity).collect(),
@@ -89,15 +109,20 @@ impl<B: Block> BlockRun<B> {
             sampled_ahead: true,
             have: vec![None; n],
             raw_end: vec![None; n],
-            inputs: spec
+            own: spec
                 .inputs
                 .iter()
                 .map(|p| AnyMsg::default_of(p.kind))
                 .collect(),
-            outs: {
-                let per_tick: Vec<bool> = spec.outputs.iter().map(|p| p.per_tick).collect();
-                [Outbox::new(per_tick.clone()), Outbox::new(per_tick)]
-            },
+            map: (0..n as u32).map(|i| OWN | i).collect(),
+            in_place: [Vec::new(), Vec::new()],
+            range: (0, spec.outputs.len() as u32),
+            local: spec
+                .outputs
+                .iter()
+                .map(|p| AnyMsg::default_of(p.kind))
+                .collect(),
+            outs: [Written::new(per_tick.clone()), Written::new(per_tick)],
             chosen: [Stage::Output, Stage::Advance].map(|st| {
                 stage(st)
                     .into_iter()
@@ -106,6 +131,7 @@ impl<B: Block> BlockRun<B> {
             }),
             output_in: stage(Stage::Output),
             advance_in: stage(Stage::Advance),
+            holds: spec.outputs.iter().any(|p| p.stage == Stage::Advance),
             plans,
             clock,
             last: false,
@@ -118,6 +144,24 @@ impl<B: Block> BlockRun<B> {
     pub fn without_lookahead(mut self) -> Self {
         self.lookahead.iter_mut().for_each(|l| *l = 0);
         self.sampled_ahead = false;
+        self
+    }
+
+    /// Places it in a runner's table: its outputs are the slots `range`, and input i is read
+    /// in place from table slot `src` where `in_place[i] = Some(src)`.
+    fn in_table(mut self, range: (u32, u32), in_place: &[Option<u32>]) -> Self {
+        self.range = range;
+        self.local.clear();
+        let spec = self.block.spec();
+        let mut lists = [Vec::new(), Vec::new()];
+        for (i, src) in in_place.iter().enumerate() {
+            if let Some(s) = *src {
+                self.map[i] = s;
+                let st = usize::from(spec.inputs[i].stage == Stage::Advance);
+                lists[st].push(i);
+            }
+        }
+        self.in_place = lists;
         self
     }
 
@@ -171,7 +215,7 @@ impl<B: Block> BlockRun<B> {
             // A sampled input's end counts at its next sampling tick ([`Self::select`]),
             // whenever the runner happened to feed it.
             self.last |= h.is_final() && self.every[i] == 1;
-            self.inputs[i] = *raw;
+            self.own[i] = *raw;
         } else {
             self.lines[i].push_raw(*raw);
         }
@@ -202,45 +246,98 @@ impl<B: Block> BlockRun<B> {
                 self.last |= m.header().is_final()
                     || self.raw_end[i]
                         .is_some_and(|e| k >= e + plan.delay_ticks + plan.jitter_ticks);
-                self.inputs[i] = m;
+                self.own[i] = m;
             }
         }
     }
 
-    /// The outputs of tick k, stamped.
+    /// A FINAL sample of tick k read in place ends this tick, as a fed one does.
     #[inline]
-    pub fn output(&mut self, k: u64) -> &[(usize, AnyMsg)] {
-        if !self.chosen[0].is_empty() {
-            self.select(Stage::Output, k);
+    fn notice_end_in_place(&mut self, st: usize, k: u64, table: &[AnyMsg]) {
+        for &i in &self.in_place[st] {
+            if let Some(m) = table.get(self.map[i] as usize) {
+                let h = m.header();
+                self.last |= h.tick == k && h.is_final();
+            }
         }
-        self.last |= k >= self.clock.last_tick;
-        let t = k * self.clock.tick_ns;
-        self.outs[1].clear();
-        let out = &mut self.outs[0];
-        out.begin(k, t, self.last);
-        if self.block.output(k, &self.inputs, out) == Flow::Last {
-            self.last = true;
-            out.mark_last();
-        }
-        out.items()
     }
 
-    /// The outputs of tick k that need the advance inputs, stamped.
-    #[inline]
-    pub fn hold(&mut self, k: u64) -> &[(usize, AnyMsg)] {
-        if !self.chosen[1].is_empty() {
-            self.select(Stage::Advance, k);
+    /// Runs phase `st` (0: outputs, 1: holds) of tick k over the runner's table; `finals`:
+    /// some sample of this tick carries FINAL already (else no input read in place can).
+    #[inline(always)]
+    fn phase(&mut self, st: usize, k: u64, table: &mut [AnyMsg], finals: bool) {
+        if !self.chosen[st].is_empty() {
+            self.select(
+                if st == 0 {
+                    Stage::Output
+                } else {
+                    Stage::Advance
+                },
+                k,
+            );
         }
-        let out = &mut self.outs[1];
-        out.begin(k, k * self.clock.tick_ns, self.last);
-        self.block.hold(k, &self.inputs, out);
-        out.items()
+        if finals && !self.in_place[st].is_empty() {
+            self.notice_end_in_place(st, k, table);
+        }
+        if st == 0 {
+            self.last |= k >= self.clock.last_tick;
+            self.outs[1].clear();
+        } else if !self.holds {
+            return;
+        }
+        let (lo, rest) = table.split_at_mut(self.range.0 as usize);
+        let (mine, hi) = rest.split_at_mut((self.range.1 - self.range.0) as usize);
+        let inputs = Inputs::new(lo, hi, self.range.1, &self.own, &self.map);
+        let w = &mut self.outs[st];
+        w.begin(k, k * self.clock.tick_ns, self.last);
+        let mut out = Outbox::new(mine, w);
+        if st == 0 {
+            if self.block.output(k, &inputs, &mut out) == Flow::Last {
+                self.last = true;
+                out.mark_last();
+            }
+        } else {
+            self.block.hold(k, &inputs, &mut out);
+        }
     }
 
-    /// The outputs of the current tick of both phases (what [`Self::output`] and
-    /// [`Self::hold`] returned).
-    pub fn outputs(&self) -> impl Iterator<Item = &(usize, AnyMsg)> {
-        self.outs[0].items().iter().chain(self.outs[1].items())
+    /// Advances over [t_k, t_{k+1}] reading the runner's table.
+    #[inline]
+    fn advance_in(&mut self, k: u64, table: &[AnyMsg]) {
+        let (lo, rest) = table.split_at(self.range.0 as usize);
+        let hi = rest
+            .get((self.range.1 - self.range.0) as usize..)
+            .unwrap_or(&[]);
+        let inputs = Inputs::new(lo, hi, self.range.1, &self.own, &self.map);
+        self.block.advance(k, &inputs);
+    }
+
+    /// Runs a phase on its own output slots.
+    fn phase_alone(&mut self, st: usize, k: u64) {
+        let mut table = std::mem::take(&mut self.local);
+        self.phase(st, k, &mut table, false);
+        self.local = table;
+    }
+
+    /// The outputs of tick k, stamped (running alone): (port, message) in the order written.
+    #[inline]
+    pub fn output(&mut self, k: u64) -> impl Iterator<Item = (usize, &AnyMsg)> {
+        self.phase_alone(0, k);
+        self.outs[0].iter(&self.local)
+    }
+
+    /// The outputs of tick k that need the advance inputs, stamped (running alone).
+    #[inline]
+    pub fn hold(&mut self, k: u64) -> impl Iterator<Item = (usize, &AnyMsg)> {
+        self.phase_alone(1, k);
+        self.outs[1].iter(&self.local)
+    }
+
+    /// The outputs of the current tick of both phases (running alone).
+    pub fn outputs(&self) -> impl Iterator<Item = (usize, &AnyMsg)> {
+        self.outs[0]
+            .iter(&self.local)
+            .chain(self.outs[1].iter(&self.local))
     }
 
     /// Whether the current tick is the last.
@@ -248,22 +345,29 @@ impl<B: Block> BlockRun<B> {
         self.last
     }
 
-    /// Advances over [t_k, t_{k+1}].
+    /// Advances over [t_k, t_{k+1}] (running alone).
     #[inline]
     pub fn advance(&mut self, k: u64) {
-        self.block.advance(k, &self.inputs);
+        let table = std::mem::take(&mut self.local);
+        self.advance_in(k, &table);
+        self.local = table;
     }
 }
 
 /// All blocks of a graph in one thread: the tick engine. Outputs of a tick in schedule order,
-/// then the holds, then every block advances. A sample is read where its producer put it (no
-/// table of copies): a consumer's input is fed from the producer's outbox. Generic over the
-/// block type: over a model kind's [`crate::block_enum!`] the block calls are static; over
-/// `Box<dyn Block>` (the default) any blocks run.
+/// then the holds, then every block advances. The samples are one table with one slot per
+/// channel, which its producer writes and its consumers read in place (an undelayed link
+/// whose producer comes first in the tick); only a delayed or sampled input, or one whose
+/// producer comes later, is copied into the consumer's private slot — and only a sample of this
+/// tick is (a producer later in the schedule still holds its previous tick's: none is fed, as
+/// on a transport). Generic over the block type: over a model kind's [`crate::block_enum!`]
+/// the block calls are static; over `Box<dyn Block>` (the default) any blocks run.
 pub struct TickEngine<B: Block = Box<dyn Block>> {
     /// The graph.
     pub graph: Graph,
     runs: Vec<BlockRun<B>>,
+    /// One slot per channel: block b's outputs are the slots of its range.
+    table: Vec<AnyMsg>,
     /// Per phase (outputs, holds), in schedule order.
     steps: [Vec<Step>; 2],
     /// Per channel: (producing block, its output port).
@@ -273,9 +377,9 @@ pub struct TickEngine<B: Block = Box<dyn Block>> {
     finished: bool,
 }
 
-/// One block's turn in a phase of the tick engine: (block, [(input port, source block, source
-/// output port)]).
-type Step = (usize, Vec<(usize, usize, usize)>);
+/// One block's turn in a phase of the tick engine: (block, [(input port, source slot)]) — the
+/// inputs it copies (those read in place are not listed).
+type Step = (usize, Vec<(usize, usize)>);
 
 /// A tick engine whatever its block type: what the simulations and studies drive
 /// ([`engine`] builds the scenario's, through its model kind).
@@ -287,19 +391,17 @@ pub trait Engine: Send {
     fn tick(&mut self) -> Option<TickView<'_>>;
 }
 
-/// What a block wrote in one phase of a tick: (output port, message), in order.
-type Written<'a> = &'a [(usize, AnyMsg)];
-
 /// The outputs of every block of an engine's current tick, whatever the block type.
 trait Produced {
-    /// Block `b`'s outputs of the tick: (output phase, hold phase).
-    fn of(&self, b: usize) -> (Written<'_>, Written<'_>);
+    /// What block `b` wrote in the tick (output phase, hold phase) and where its output
+    /// slots start in the table.
+    fn of(&self, b: usize) -> (&Written, &Written, usize);
 }
 
 impl<B: Block> Produced for Vec<BlockRun<B>> {
-    fn of(&self, b: usize) -> (Written<'_>, Written<'_>) {
+    fn of(&self, b: usize) -> (&Written, &Written, usize) {
         let r = &self[b];
-        (r.outs[0].items(), r.outs[1].items())
+        (&r.outs[0], &r.outs[1], r.range.0 as usize)
     }
 }
 
@@ -310,6 +412,7 @@ pub struct TickView<'a> {
     /// This tick is the run's last.
     pub last: bool,
     runs: &'a dyn Produced,
+    table: &'a [AnyMsg],
     producer: &'a [(usize, usize)],
 }
 
@@ -318,9 +421,10 @@ impl<'a> TickView<'a> {
     /// several), in the order they were written.
     pub fn channel(&self, c: usize) -> impl Iterator<Item = &'a AnyMsg> + 'a {
         let (b, port) = self.producer[c];
-        let (o, h) = self.runs.of(b);
-        o.iter()
-            .chain(h)
+        let (o, h, at) = self.runs.of(b);
+        let slots = self.table.get(at..).unwrap_or(&[]);
+        o.iter(slots)
+            .chain(h.iter(slots))
             .filter(move |(p, _)| *p == port)
             .map(|(_, m)| m)
     }
@@ -336,19 +440,49 @@ impl<'a> TickView<'a> {
     }
 }
 
-/// The first sample on output `port` of block run `r` in this tick.
-#[inline]
-fn produced<B: Block>(r: &BlockRun<B>, port: usize) -> Option<&AnyMsg> {
-    r.outs[0].first(port).or_else(|| r.outs[1].first(port))
-}
-
 impl<B: Block> TickEngine<B> {
     /// An engine over blocks given in the graph's block order.
     pub fn new(graph: Graph, blocks: Vec<B>, clock: Clock) -> Self {
         let producer: Vec<(usize, usize)> = graph.channels.iter().map(|c| c.producer).collect();
+        // The table: block b's outputs at the slots of its range, in block order.
+        let mut ranges = Vec::with_capacity(graph.blocks.len());
+        let mut slot_of: Vec<Vec<usize>> = Vec::with_capacity(graph.blocks.len());
+        let mut table = Vec::new();
+        for spec in &graph.blocks {
+            let lo = table.len();
+            slot_of.push((lo..lo + spec.outputs.len()).collect());
+            table.extend(spec.outputs.iter().map(|p| AnyMsg::default_of(p.kind)));
+            ranges.push((lo as u32, table.len() as u32));
+        }
+        // When a port is written or read in a tick: (phase, place in the schedule).
+        let place: Vec<usize> = {
+            let mut p = vec![usize::MAX; graph.blocks.len()];
+            for (i, &b) in graph.order.iter().enumerate() {
+                p[b] = i;
+            }
+            p
+        };
+        let phase_of = |s: Stage| usize::from(s == Stage::Advance);
+        let mut in_place: Vec<Vec<Option<u32>>> = Vec::with_capacity(graph.blocks.len());
+        for (b, spec) in graph.blocks.iter().enumerate() {
+            in_place.push(
+                spec.inputs
+                    .iter()
+                    .enumerate()
+                    .map(|(i, p)| {
+                        let (sb, sp) = producer[graph.sources[b][i]];
+                        let written = (phase_of(graph.blocks[sb].outputs[sp].stage), place[sb]);
+                        let read = (phase_of(p.stage), place[b]);
+                        (p.link.is_identity() && p.every <= 1 && sb != b && written < read)
+                            .then_some(slot_of[sb][sp] as u32)
+                    })
+                    .collect(),
+            );
+        }
         let runs: Vec<BlockRun<B>> = blocks
             .into_iter()
-            .map(|b| BlockRun::new(b, clock))
+            .enumerate()
+            .map(|(b, block)| BlockRun::new(block, clock).in_table(ranges[b], &in_place[b]))
             .collect();
         let phase = |stage: Stage| -> Vec<Step> {
             graph
@@ -359,10 +493,10 @@ impl<B: Block> TickEngine<B> {
                         .inputs
                         .iter()
                         .enumerate()
-                        .filter(|(_, p)| p.stage == stage)
+                        .filter(|(i, p)| p.stage == stage && in_place[b][*i].is_none())
                         .map(|(i, _)| {
                             let (sb, sp) = producer[graph.sources[b][i]];
-                            (i, sb, sp)
+                            (i, slot_of[sb][sp])
                         })
                         .collect();
                     (b, feeds)
@@ -373,6 +507,7 @@ impl<B: Block> TickEngine<B> {
             steps: [phase(Stage::Output), phase(Stage::Advance)],
             producer,
             runs,
+            table,
             graph,
             k: 0,
             started: false,
@@ -394,48 +529,63 @@ impl<B: Block> TickEngine<B> {
                 return None;
             }
             for &b in &self.graph.order {
-                self.runs[b].advance(self.k);
+                self.runs[b].advance_in(self.k, &self.table);
             }
             self.k += 1;
         }
         self.started = true;
         let k = self.k;
-        for (phase, list) in self.steps.iter().enumerate() {
-            for (b, feeds) in list {
-                for &(i, sb, sp) in feeds {
-                    // Only a sample of this tick is fed (a producer later in the schedule
-                    // still holds its previous tick's: none is fed, as on a transport).
-                    if sb == *b {
-                        if let Some(m) = produced(&self.runs[sb], sp).copied() {
-                            if m.header().tick == k {
-                                self.runs[sb].feed(i, &m);
-                            }
-                        }
-                        continue;
-                    }
-                    let (src, dst) = pair(&mut self.runs, sb, *b);
-                    if let Some(m) = produced(src, sp) {
-                        if m.header().tick == k {
-                            dst.feed(i, m);
-                        }
-                    }
-                }
-                let run = &mut self.runs[*b];
-                if phase == 0 {
-                    run.output(k);
-                } else {
-                    run.hold(k);
-                }
-            }
-        }
+        let mut finals = false;
+        run_phase::<B, 0>(
+            &mut self.runs,
+            &mut self.table,
+            &self.steps[0],
+            k,
+            &mut finals,
+        );
+        run_phase::<B, 1>(
+            &mut self.runs,
+            &mut self.table,
+            &self.steps[1],
+            k,
+            &mut finals,
+        );
         let last = self.runs.iter().any(BlockRun::is_last);
         self.finished = last;
         Some(TickView {
             k,
             last,
             runs: &self.runs,
+            table: &self.table,
             producer: &self.producer,
         })
+    }
+}
+
+/// Phase `ST` (0: outputs, 1: holds) of tick k of the tick engine, in schedule order.
+#[inline(always)]
+fn run_phase<B: Block, const ST: usize>(
+    runs: &mut [BlockRun<B>],
+    table: &mut [AnyMsg],
+    steps: &[Step],
+    k: u64,
+    finals: &mut bool,
+) {
+    for (b, feeds) in steps {
+        let Some(run) = runs.get_mut(*b) else {
+            continue;
+        };
+        for &(i, src) in feeds {
+            // Only a sample of this tick is fed (a producer later in the schedule still
+            // holds its previous tick's: none is fed, as on a transport).
+            if let Some(m) = table.get(src) {
+                if m.header().tick == k {
+                    run.feed(i, m);
+                }
+            }
+        }
+        run.phase(ST, k, table, *finals);
+        *finals |= run.outs[ST].wrote_final();
     }
 }
 
@@ -446,22 +596,6 @@ impl<B: Block> Engine for TickEngine<B> {
 
     fn tick(&mut self) -> Option<TickView<'_>> {
         TickEngine::tick(self)
-    }
-}
-
-/// A shared borrow of `runs[a]` and a mutable one of `runs[b]` (a ≠ b).
-#[inline]
-fn pair<B: Block>(
-    runs: &mut [BlockRun<B>],
-    a: usize,
-    b: usize,
-) -> (&BlockRun<B>, &mut BlockRun<B>) {
-    if a < b {
-        let (l, r) = runs.split_at_mut(b);
-        (&l[a], &mut r[0])
-    } else {
-        let (l, r) = runs.split_at_mut(a);
-        (&r[0], &mut l[b])
     }
 }
 
@@ -594,12 +728,10 @@ pub fn run_group<T: Transport>(
                         m.run.feed(i, &msg);
                     }
                 }
-                let items = match stage {
-                    Stage::Output => m.run.output(k),
-                    Stage::Advance => m.run.hold(k),
-                };
-                for (port, msg) in items {
-                    m.pubs[*port].send(msg).map_err(at(name, k))?;
+                let st = usize::from(stage == Stage::Advance);
+                m.run.phase_alone(st, k);
+                for (port, msg) in m.run.outs[st].iter(&m.run.local) {
+                    m.pubs[port].send(msg).map_err(at(name, k))?;
                 }
             }
         }

@@ -4,11 +4,11 @@
 //! tick engine, by the iceoryx2 runner (each block its own iceoryx2 node, with the real
 //! recorder) and by the in-process runner: all three records are identical, bit for bit.
 
-use emslev_cosim::block::{input, Block, Flow, Outbox};
+use emslev_cosim::block::{input, Block, Flow, Inputs, Outbox};
 use emslev_cosim::codec::{encode_any, Encoding};
 use emslev_cosim::graph::{BlockSpec, Graph, Stage};
 use emslev_cosim::log::Recording;
-use emslev_cosim::msg::{names, AnyMsg, Header, MsgKind, SensorMsg};
+use emslev_cosim::msg::{names, Header, MsgKind, SensorMsg};
 use emslev_cosim::node::{NodeError, NodeOptions, NodeReport};
 use emslev_cosim::runner::{run_node, Clock, TickEngine};
 use emslev_cosim::transport::iox::{remove_run_files, run_files, Iceoryx2};
@@ -52,7 +52,7 @@ impl Block for LowPass {
         &self.spec
     }
 
-    fn output(&mut self, _k: u64, inputs: &[AnyMsg], out: &mut Outbox) -> Flow {
+    fn output(&mut self, _k: u64, inputs: &Inputs<'_>, out: &mut Outbox<'_>) -> Flow {
         let y: SensorMsg = input(inputs, 0);
         let prev = self.state.unwrap_or(y);
         self.out = SensorMsg {
@@ -65,7 +65,7 @@ impl Block for LowPass {
         Flow::Continue
     }
 
-    fn advance(&mut self, _k: u64, _inputs: &[AnyMsg]) {
+    fn advance(&mut self, _k: u64, _inputs: &Inputs<'_>) {
         self.state = Some(self.out);
     }
 }

@@ -17,7 +17,7 @@ use std::path::Path;
 
 /// The toy kind: everything it is, in one place.
 mod toy {
-    use emslev_cosim::block::{input, Block, Flow, Outbox};
+    use emslev_cosim::block::{input, Block, Flow, Inputs, Outbox};
     use emslev_cosim::graph::{BlockSpec, Graph, GraphError, Stage};
     use emslev_cosim::models::{Kind, Watch};
     use emslev_cosim::msg::{
@@ -97,7 +97,7 @@ mod toy {
         fn spec(&self) -> &BlockSpec {
             &self.spec
         }
-        fn output(&mut self, _k: u64, _inputs: &[AnyMsg], out: &mut Outbox) -> Flow {
+        fn output(&mut self, _k: u64, _inputs: &Inputs<'_>, out: &mut Outbox<'_>) -> Flow {
             out.put(
                 0,
                 SensorMsg {
@@ -111,7 +111,7 @@ mod toy {
             );
             Flow::Continue
         }
-        fn hold(&mut self, _k: u64, inputs: &[AnyMsg], out: &mut Outbox) {
+        fn hold(&mut self, _k: u64, inputs: &Inputs<'_>, out: &mut Outbox<'_>) {
             let f: VoltageMsg = input(inputs, 0);
             self.u = f.voltage_v;
             out.put(
@@ -127,7 +127,7 @@ mod toy {
                 },
             );
         }
-        fn advance(&mut self, _k: u64, _inputs: &[AnyMsg]) {
+        fn advance(&mut self, _k: u64, _inputs: &Inputs<'_>) {
             self.v += self.h * (-SPRING_N_M * self.x + self.u) / self.m;
             self.x += self.h * self.v;
         }
@@ -144,7 +144,7 @@ mod toy {
         fn spec(&self) -> &BlockSpec {
             &self.spec
         }
-        fn output(&mut self, _k: u64, inputs: &[AnyMsg], out: &mut Outbox) -> Flow {
+        fn output(&mut self, _k: u64, inputs: &Inputs<'_>, out: &mut Outbox<'_>) -> Flow {
             let y: SensorMsg = input(inputs, 0);
             let u = -self.kp * y.position_m - self.kd * y.velocity_m_s;
             out.put(
@@ -160,7 +160,7 @@ mod toy {
             );
             Flow::Continue
         }
-        fn advance(&mut self, _k: u64, _inputs: &[AnyMsg]) {}
+        fn advance(&mut self, _k: u64, _inputs: &Inputs<'_>) {}
     }
 }
 

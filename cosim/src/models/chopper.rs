@@ -4,9 +4,9 @@
 //! ideal.
 
 use crate::actuator::Chopper;
-use crate::block::{input, Block, Flow, Outbox};
+use crate::block::{input, Block, Flow, Inputs, Outbox};
 use crate::graph::BlockSpec;
-use crate::msg::{AnyMsg, Header, SensorMsg, VoltageMsg};
+use crate::msg::{Header, SensorMsg, VoltageMsg};
 use crate::scenario::Scenario;
 
 /// The chopper, a Mealy block: u_k = chopper(command_k, i_k). Its output is the voltage the
@@ -38,7 +38,7 @@ impl Block for ChopperBlock {
         &self.spec
     }
 
-    fn output(&mut self, _k: u64, inputs: &[AnyMsg], out: &mut Outbox) -> Flow {
+    fn output(&mut self, _k: u64, inputs: &Inputs<'_>, out: &mut Outbox<'_>) -> Flow {
         let c: VoltageMsg = input(inputs, self.command);
         let y: SensorMsg = input(inputs, self.sensor);
         let a = self.chopper.apply(c.voltage_v, y.current_a);
@@ -53,5 +53,5 @@ impl Block for ChopperBlock {
         Flow::Continue
     }
 
-    fn advance(&mut self, _k: u64, _inputs: &[AnyMsg]) {}
+    fn advance(&mut self, _k: u64, _inputs: &Inputs<'_>) {}
 }

@@ -1,10 +1,10 @@
 //! The voltage controller on one magnet's gap: the block every model kind with magnets runs
 //! (the thesis's one, the guideway vehicle's `controller/j`).
 
-use crate::block::{input, Block, Flow, Outbox};
+use crate::block::{input, Block, Flow, Inputs, Outbox};
 use crate::control::ControllerStep;
 use crate::graph::BlockSpec;
-use crate::msg::{AnyMsg, CurrentCommandMsg, Header, SensorMsg, VoltageMsg};
+use crate::msg::{CurrentCommandMsg, Header, SensorMsg, VoltageMsg};
 use crate::scenario::Scenario;
 use crate::vehicle::StateFeedbackStep;
 
@@ -113,7 +113,7 @@ impl Block for ControllerBlock {
         &self.spec
     }
 
-    fn output(&mut self, k: u64, inputs: &[AnyMsg], out: &mut Outbox) -> Flow {
+    fn output(&mut self, k: u64, inputs: &Inputs<'_>, out: &mut Outbox<'_>) -> Flow {
         if let Some(st) = &mut self.state {
             for (o, &slot) in st.sensors.iter().enumerate() {
                 let y: SensorMsg = input(inputs, slot);
@@ -174,5 +174,5 @@ impl Block for ControllerBlock {
         Flow::Continue
     }
 
-    fn advance(&mut self, _k: u64, _inputs: &[AnyMsg]) {}
+    fn advance(&mut self, _k: u64, _inputs: &Inputs<'_>) {}
 }

@@ -3,9 +3,9 @@
 //! "current"`; model: `emslev_model::actuator::CurrentLoop`, docs/ACTUATOR-MODEL.md).
 
 use crate::actuator::CurrentLoop;
-use crate::block::{input, Block, Flow, Outbox};
+use crate::block::{input, Block, Flow, Inputs, Outbox};
 use crate::graph::BlockSpec;
-use crate::msg::{AnyMsg, CurrentCommandMsg, Header, SensorMsg, VoltageMsg};
+use crate::msg::{CurrentCommandMsg, Header, SensorMsg, VoltageMsg};
 use crate::scenario::Scenario;
 
 /// The current loop, a Mealy block: u_k = R i*_k + K_p (i*_k − i_k) + K_i I_k. Its output is a
@@ -38,7 +38,7 @@ impl Block for CurrentBlock {
         &self.spec
     }
 
-    fn output(&mut self, _k: u64, inputs: &[AnyMsg], out: &mut Outbox) -> Flow {
+    fn output(&mut self, _k: u64, inputs: &Inputs<'_>, out: &mut Outbox<'_>) -> Flow {
         let c: CurrentCommandMsg = input(inputs, self.command);
         let y: SensorMsg = input(inputs, self.sensor);
         let integral = self.lp.integral;
@@ -57,5 +57,5 @@ impl Block for CurrentBlock {
         Flow::Continue
     }
 
-    fn advance(&mut self, _k: u64, _inputs: &[AnyMsg]) {}
+    fn advance(&mut self, _k: u64, _inputs: &Inputs<'_>) {}
 }

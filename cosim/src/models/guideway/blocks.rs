@@ -8,11 +8,11 @@
 //! t_k and the rail samples, then its state sample once the voltages of tick k are in, and
 //! advances holding voltages and rail samples.
 
-use crate::block::{input, Block, Flow, Outbox};
+use crate::block::{input, Block, Flow, Inputs, Outbox};
 use crate::graph::BlockSpec;
 use crate::msg::{
-    names, AnyMsg, EventKindCode, ForceMsg, Header, ModuleStateMsg, PlantStateMsg, RailMsg,
-    SensorMsg, TrackWatchMsg, VehicleStateMsg, VoltageMsg,
+    names, EventKindCode, ForceMsg, Header, ModuleStateMsg, PlantStateMsg, RailMsg, SensorMsg,
+    TrackWatchMsg, VehicleStateMsg, VoltageMsg,
 };
 use crate::scenario::{Scenario, VehicleKind};
 use emslev_model::irregularity::PathSampler;
@@ -104,7 +104,7 @@ impl Block for GuidewayBlock {
         &self.spec
     }
 
-    fn output(&mut self, k: u64, _inputs: &[AnyMsg], out: &mut Outbox) -> Flow {
+    fn output(&mut self, k: u64, _inputs: &Inputs<'_>, out: &mut Outbox<'_>) -> Flow {
         let t = (k * self.tick_ns) as f64 * 1e-9;
         let v = self.vehicle.speed_m_s;
         for j in 0..self.rail.len() {
@@ -136,7 +136,7 @@ impl Block for GuidewayBlock {
         Flow::Continue
     }
 
-    fn advance(&mut self, k: u64, inputs: &[AnyMsg]) {
+    fn advance(&mut self, k: u64, inputs: &Inputs<'_>) {
         self.loads.clear();
         for j in 0..self.force.len() {
             let f: ForceMsg = input(inputs, self.force[j]);
@@ -223,7 +223,7 @@ impl Block for VehicleBlock {
         &self.spec
     }
 
-    fn output(&mut self, k: u64, inputs: &[AnyMsg], out: &mut Outbox) -> Flow {
+    fn output(&mut self, k: u64, inputs: &Inputs<'_>, out: &mut Outbox<'_>) -> Flow {
         // A magnet that struck the rail inside the last tick: that is the event, whatever
         // the blown-up step left (a gap past the limit, a non-finite one).
         let mut event =
@@ -275,7 +275,7 @@ impl Block for VehicleBlock {
         crate::block::run_events(out, self.events, k, self.last_tick, event)
     }
 
-    fn hold(&mut self, k: u64, inputs: &[AnyMsg], out: &mut Outbox) {
+    fn hold(&mut self, k: u64, inputs: &Inputs<'_>, out: &mut Outbox<'_>) {
         for j in 0..self.state.len() {
             let u = if self.levitated {
                 let v: VoltageMsg = input(inputs, self.voltage[j]);
@@ -332,7 +332,7 @@ impl Block for VehicleBlock {
         }
     }
 
-    fn advance(&mut self, _k: u64, _inputs: &[AnyMsg]) {
+    fn advance(&mut self, _k: u64, _inputs: &Inputs<'_>) {
         self.step
             .advance(&self.held_u, &self.held_rail, self.tick_s);
     }

@@ -1,10 +1,10 @@
 //! The thesis's plant (vehicle + magnet) and track (the SDOF beam) blocks.
 
-use crate::block::{input, run_events, Block, Flow, Outbox};
+use crate::block::{input, run_events, Block, Flow, Inputs, Outbox};
 use crate::graph::BlockSpec;
 use crate::model::{PlantStep, SensorSample, TrackStep};
 use crate::msg::{
-    AnyMsg, DeflectionMsg, EventKindCode, ForceMsg, Header, PlantStateMsg, SensorMsg, VoltageMsg,
+    DeflectionMsg, EventKindCode, ForceMsg, Header, PlantStateMsg, SensorMsg, VoltageMsg,
 };
 use crate::scenario::{ModelKind, Scenario};
 
@@ -67,7 +67,7 @@ impl Block for PlantBlock {
         &self.spec
     }
 
-    fn output(&mut self, k: u64, inputs: &[AnyMsg], out: &mut Outbox) -> Flow {
+    fn output(&mut self, k: u64, inputs: &Inputs<'_>, out: &mut Outbox<'_>) -> Flow {
         let (w, wd) = match self.ports.deflection {
             Some(i) => {
                 let d: DeflectionMsg = input(inputs, i);
@@ -122,7 +122,7 @@ impl Block for PlantBlock {
         run_events(out, self.ports.events, k, self.last_tick, event)
     }
 
-    fn hold(&mut self, _k: u64, inputs: &[AnyMsg], out: &mut Outbox) {
+    fn hold(&mut self, _k: u64, inputs: &Inputs<'_>, out: &mut Outbox<'_>) {
         let v: VoltageMsg = input(inputs, self.ports.voltage);
         let applied = if self.fixed_current {
             self.u0
@@ -145,7 +145,7 @@ impl Block for PlantBlock {
         );
     }
 
-    fn advance(&mut self, _k: u64, _inputs: &[AnyMsg]) {
+    fn advance(&mut self, _k: u64, _inputs: &Inputs<'_>) {
         let (u, w, wd) = self.held;
         self.step.advance(u, w, wd, self.tick_s);
     }
@@ -179,7 +179,7 @@ impl Block for TrackBlock {
         &self.spec
     }
 
-    fn output(&mut self, _k: u64, _inputs: &[AnyMsg], out: &mut Outbox) -> Flow {
+    fn output(&mut self, _k: u64, _inputs: &Inputs<'_>, out: &mut Outbox<'_>) -> Flow {
         let (w, wd) = self.step.output();
         out.put(
             self.deflection,
@@ -192,7 +192,7 @@ impl Block for TrackBlock {
         Flow::Continue
     }
 
-    fn advance(&mut self, _k: u64, inputs: &[AnyMsg]) {
+    fn advance(&mut self, _k: u64, inputs: &Inputs<'_>) {
         let f: ForceMsg = input(inputs, self.force);
         self.step.advance(f.force_n, self.tick_s);
     }
@@ -203,8 +203,8 @@ mod tests {
     use super::*;
     use crate::graph::Graph;
     use crate::models::controller::ControllerBlock;
-    use crate::msg::EventMsg;
     use crate::msg::Stamped;
+    use crate::msg::{AnyMsg, EventMsg};
 
     /// A non-finite state is a `Diverged` event that ends the run, in the block itself, so
     /// every runner reports it the same way.
@@ -225,16 +225,18 @@ mod tests {
             ..Default::default()
         }
         .into();
-        let mut out = Outbox::default();
-        assert_eq!(plant.output(5, &inputs, &mut out), Flow::Last);
-        let ev: Vec<EventMsg> = out.items().iter().filter_map(|(_, m)| m.get()).collect();
+        let (flow, out) = crate::block::output_of(&mut plant, 5, &inputs);
+        assert_eq!(flow, Flow::Last);
+        let ev: Vec<EventMsg> = out.iter().filter_map(|(_, m)| m.get()).collect();
         assert_eq!(ev.len(), 1);
         assert_eq!(ev[0].kind, EventKindCode::Diverged as u64);
         assert!(ev[0].header().is_final());
         // And a finite state goes on.
         inputs[d] = DeflectionMsg::default().into();
-        out.clear();
-        assert_eq!(plant.output(5, &inputs, &mut out), Flow::Continue);
+        assert_eq!(
+            crate::block::output_of(&mut plant, 5, &inputs).0,
+            Flow::Continue
+        );
     }
 
     /// A digital controller (period 5) needs its sensor only at sampling ticks when it runs
@@ -277,7 +279,7 @@ mod tests {
                     // The plant's last sample is tick 7.
                     r.feed(0, &sensor(t, t == 7));
                 }
-                let o: Vec<VoltageMsg> = r.output(k).iter().filter_map(|(_, m)| m.get()).collect();
+                let o: Vec<VoltageMsg> = r.output(k).filter_map(|(_, m)| m.get()).collect();
                 outs[j].extend(o);
             }
         }
