@@ -372,6 +372,8 @@ pub struct TickEngine<B: Block = Box<dyn Block>> {
     steps: [Vec<Step>; 2],
     /// Per channel: (producing block, its output port).
     producer: Vec<(usize, usize)>,
+    /// Per channel: its slot in `table`.
+    chan_slot: Vec<usize>,
     k: u64,
     started: bool,
     finished: bool,
@@ -414,24 +416,47 @@ pub struct TickView<'a> {
     runs: &'a dyn Produced,
     table: &'a [AnyMsg],
     producer: &'a [(usize, usize)],
+    /// Per channel: its slot in `table`.
+    chan_slot: &'a [usize],
 }
 
 impl<'a> TickView<'a> {
+    /// The table slot of channel `c` and whether it is known not to have been written in this
+    /// tick (a port's first message of a tick is in its slot, stamped with the tick; at tick 0
+    /// a slot never written looks the same, so there the list of what was written decides).
+    #[inline]
+    fn slot(&self, c: usize) -> (Option<&'a AnyMsg>, bool) {
+        let m = self.chan_slot.get(c).and_then(|&at| self.table.get(at));
+        let quiet = self.k > 0 && m.is_none_or(|m| m.header().tick != self.k);
+        (m, quiet)
+    }
+
     /// The samples of tick k on channel `c` (a per-tick channel has one; events none or
     /// several), in the order they were written.
     pub fn channel(&self, c: usize) -> impl Iterator<Item = &'a AnyMsg> + 'a {
         let (b, port) = self.producer[c];
-        let (o, h, at) = self.runs.of(b);
-        let slots = self.table.get(at..).unwrap_or(&[]);
-        o.iter(slots)
-            .chain(h.iter(slots))
-            .filter(move |(p, _)| *p == port)
-            .map(|(_, m)| m)
+        let (_, quiet) = self.slot(c);
+        let table = self.table;
+        (!quiet)
+            .then(|| self.runs.of(b))
+            .into_iter()
+            .flat_map(move |(o, h, at)| {
+                let slots = table.get(at..).unwrap_or(&[]);
+                o.iter(slots)
+                    .chain(h.iter(slots))
+                    .filter(move |(p, _)| *p == port)
+                    .map(|(_, m)| m)
+            })
     }
 
     /// The first sample of tick k on channel `c`.
+    #[inline]
     pub fn first(&self, c: usize) -> Option<&'a AnyMsg> {
-        self.channel(c).next()
+        match self.slot(c) {
+            (_, true) => None,
+            (m, false) if self.k > 0 => m,
+            _ => self.channel(c).next(),
+        }
     }
 
     /// Number of channels.
@@ -505,6 +530,7 @@ impl<B: Block> TickEngine<B> {
         };
         Self {
             steps: [phase(Stage::Output), phase(Stage::Advance)],
+            chan_slot: producer.iter().map(|&(b, p)| slot_of[b][p]).collect(),
             producer,
             runs,
             table,
@@ -558,6 +584,7 @@ impl<B: Block> TickEngine<B> {
             runs: &self.runs,
             table: &self.table,
             producer: &self.producer,
+            chan_slot: &self.chan_slot,
         })
     }
 }
