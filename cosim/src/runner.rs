@@ -831,3 +831,130 @@ pub const STOP_LINGER: std::time::Duration = std::time::Duration::from_millis(25
 /// Longest drain of a stopped recorder: it writes what every node sent until each has said it
 /// sends no more.
 pub const STOP_DRAIN: std::time::Duration = std::time::Duration::from_millis(1500);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::graph::BlockSpec;
+    use crate::msg::{MsgKind, SensorMsg, VoltageMsg};
+
+    /// A source that writes x_k = k on /x (and, at tick `end`, says it is the last) and a
+    /// consumer that writes y_k = 2 x_k + (its previous x) on /y: one input read in place
+    /// (`x`, undelayed, producer first) and, on the consumer's second input, the consumer's
+    /// own previous output (/y fed back, read in its advance: a private, copied slot).
+    struct Src(BlockSpec, u64);
+    struct Dst(BlockSpec, f64);
+
+    impl Block for Src {
+        fn spec(&self) -> &BlockSpec {
+            &self.0
+        }
+        fn output(&mut self, k: u64, _: &Inputs<'_>, out: &mut Outbox<'_>) -> Flow {
+            out.put(
+                0,
+                SensorMsg {
+                    gap_m: k as f64,
+                    ..Default::default()
+                },
+            );
+            if k == self.1 {
+                Flow::Last
+            } else {
+                Flow::Continue
+            }
+        }
+        fn advance(&mut self, _: u64, _: &Inputs<'_>) {}
+    }
+
+    impl Block for Dst {
+        fn spec(&self) -> &BlockSpec {
+            &self.0
+        }
+        fn output(&mut self, _: u64, inputs: &Inputs<'_>, out: &mut Outbox<'_>) -> Flow {
+            let x: SensorMsg = inputs.get(0);
+            out.put(
+                0,
+                VoltageMsg {
+                    voltage_v: 2.0 * x.gap_m + self.1,
+                    ..Default::default()
+                },
+            );
+            Flow::Continue
+        }
+        fn advance(&mut self, _: u64, inputs: &Inputs<'_>) {
+            self.1 = inputs.get::<VoltageMsg>(1).voltage_v;
+        }
+    }
+
+    fn blocks(end: u64) -> (Graph, Vec<Box<dyn Block>>) {
+        let src =
+            BlockSpec::new("src", "src").output("x", "/x", MsgKind::SensorMsg, Stage::Output, true);
+        let dst = BlockSpec::new("dst", "dst")
+            .input("x", "/x", MsgKind::SensorMsg, Stage::Output)
+            .input("y", "/y", MsgKind::VoltageMsg, Stage::Advance)
+            .output("y", "/y", MsgKind::VoltageMsg, Stage::Output, true);
+        let g = Graph::new(vec![dst.clone(), src.clone()]).unwrap();
+        let b: Vec<Box<dyn Block>> = vec![Box::new(Dst(dst, 0.0)), Box::new(Src(src, end))];
+        (g, b)
+    }
+
+    /// (tick, flags, value bits) of every /y sample.
+    type Trace = Vec<(u64, u64, u64)>;
+
+    /// The engine reads x in place and y through a copy, and ends the consumer's tick on the
+    /// FINAL x it read in place: the same samples, bit for bit and flag for flag, as each block
+    /// run alone and fed by hand (the process runners' way), and as the closed form.
+    #[test]
+    fn inputs_read_in_place_give_what_fed_copies_give() {
+        let clock = Clock {
+            tick_ns: 10,
+            last_tick: 100,
+        };
+        let (g, b) = blocks(5);
+        let y = g.channel("/y").unwrap();
+        let mut eng = TickEngine::new(g, b, clock);
+        // x is read in place, the fed-back y is copied.
+        assert_eq!(eng.runs[0].in_place[0], vec![0]);
+        assert!(eng.runs[0].in_place[1].is_empty());
+        let mut engine: Trace = Vec::new();
+        while let Some(v) = eng.tick() {
+            for m in v.channel(y) {
+                let h = m.header();
+                let u = m.get::<VoltageMsg>().unwrap().voltage_v;
+                engine.push((h.tick, h.flags, u.to_bits()));
+            }
+        }
+        // Alone: the source's samples fed to the consumer, its own output fed back.
+        let (_, mut b) = blocks(5);
+        let mut src = BlockRun::new(b.pop().unwrap(), clock);
+        let mut dst = BlockRun::new(b.pop().unwrap(), clock);
+        let mut alone: Trace = Vec::new();
+        for k in 0..=clock.last_tick {
+            let x: Vec<AnyMsg> = src.output(k).map(|(_, m)| *m).collect();
+            dst.feed(0, &x[0]);
+            let out: Vec<AnyMsg> = dst.output(k).map(|(_, m)| *m).collect();
+            dst.feed(1, &out[0]);
+            for m in &out {
+                let u = m.get::<VoltageMsg>().unwrap().voltage_v;
+                alone.push((m.header().tick, m.header().flags, u.to_bits()));
+            }
+            if src.is_last() || dst.is_last() {
+                break;
+            }
+            src.advance(k);
+            dst.advance(k);
+        }
+        assert_eq!(engine, alone);
+        // y_k = 2k + y_{k-1}: 0, 2, 6, 12, 20, 30; FINAL on the last (tick 5) only.
+        let want: Vec<f64> = (0..=5u64)
+            .scan(0.0, |prev, k| {
+                *prev += 2.0 * k as f64;
+                Some(*prev)
+            })
+            .collect();
+        let got: Vec<f64> = engine.iter().map(|t| f64::from_bits(t.2)).collect();
+        assert_eq!(got, want);
+        let finals: Vec<bool> = engine.iter().map(|t| t.1 & Header::FINAL != 0).collect();
+        assert_eq!(finals, [false, false, false, false, false, true]);
+    }
+}
