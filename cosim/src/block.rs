@@ -184,11 +184,6 @@ impl Written {
         self.wrote_final
     }
 
-    /// Whether nothing was written.
-    pub fn is_empty(&self) -> bool {
-        self.list.is_empty()
-    }
-
     /// What was written, in order: (port, message), the messages read from `slots` (the
     /// block's output slots) or from the overflow.
     #[inline]
