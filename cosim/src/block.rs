@@ -217,7 +217,7 @@ impl<'a> Outbox<'a> {
     /// Writes `m` on output port `port`, stamped with the tick (the block leaves the header
     /// default; an event's own FINAL flag is kept). A port the block does not have is ignored.
     #[inline(always)]
-    pub fn put<M: Message>(&mut self, port: usize, mut m: M) {
+    pub fn put<M: Stamped + Into<AnyMsg>>(&mut self, port: usize, mut m: M) {
         let w = &mut *self.w;
         let (Some(slot), Some(ps)) = (self.slots.get_mut(port), w.ports.get_mut(port)) else {
             return;
@@ -307,6 +307,11 @@ pub trait Block: Send {
     fn hold(&mut self, _k: u64, _inputs: &Inputs<'_>, _out: &mut Outbox<'_>) {}
     /// Advances over [t_k, t_{k+1}] holding the inputs of tick k.
     fn advance(&mut self, k: u64, inputs: &Inputs<'_>);
+    /// Why the block ended the run, if it failed rather than ended (an FMU call refused): the
+    /// run still ends in order, and the runner then reports this as its failure.
+    fn failure(&self) -> Option<String> {
+        None
+    }
 }
 
 /// A boxed block is a block: the runners' default, for a graph whose blocks are known only at
@@ -327,6 +332,9 @@ impl<T: Block + ?Sized> Block for Box<T> {
     #[inline]
     fn advance(&mut self, k: u64, inputs: &Inputs<'_>) {
         (**self).advance(k, inputs)
+    }
+    fn failure(&self) -> Option<String> {
+        (**self).failure()
     }
 }
 
@@ -369,6 +377,9 @@ macro_rules! block_enum {
             #[inline]
             fn advance(&mut self, k: u64, inputs: &$crate::block::Inputs<'_>) {
                 match self { $( $name::$var(b) => b.advance(k, inputs), )+ }
+            }
+            fn failure(&self) -> Option<String> {
+                match self { $( $name::$var(b) => b.failure(), )+ }
             }
         }
         $(

@@ -218,6 +218,14 @@ pub enum GraphError {
         /// Why.
         reason: String,
     },
+    /// A `[blocks."NAME"]` FMU entry that cannot run.
+    #[error("{key}: {reason}")]
+    Fmu {
+        /// The scenario key (`blocks.controller.inputs.u`).
+        key: String,
+        /// Why.
+        reason: String,
+    },
     /// A latency entry names no link of the graph.
     #[error("latency: no link into {block} on {topic}")]
     NoSuchLink {

@@ -87,6 +87,14 @@ pub enum NodeError {
         /// Error.
         source: crate::live::LiveError,
     },
+    /// A block ended the run because it failed ([`crate::block::Block::failure`]).
+    #[error("{node}: {reason}")]
+    Block {
+        /// Node.
+        node: String,
+        /// What failed (the block names itself, the call and the tick).
+        reason: String,
+    },
     /// A block thread panicked (in-process runs).
     #[error("{node}: panicked")]
     Panicked {

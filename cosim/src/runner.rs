@@ -391,6 +391,8 @@ pub trait Engine: Send {
     /// Runs the next tick (advancing over the previous one first); `None` once the last tick
     /// is past.
     fn tick(&mut self) -> Option<TickView<'_>>;
+    /// Why a block ended the run, if one failed ([`Block::failure`]).
+    fn failure(&self) -> Option<String>;
 }
 
 /// The outputs of every block of an engine's current tick, whatever the block type.
@@ -621,6 +623,10 @@ impl<B: Block> Engine for TickEngine<B> {
         &self.graph
     }
 
+    fn failure(&self) -> Option<String> {
+        self.runs.iter().find_map(|r| r.block.failure())
+    }
+
     fn tick(&mut self) -> Option<TickView<'_>> {
         TickEngine::tick(self)
     }
@@ -780,6 +786,17 @@ pub fn run_group<T: Transport>(
             } else {
                 let pubs: Vec<AnyPub> = members.iter_mut().flat_map(|m| m.pubs.drain(..)).collect();
                 crate::lockstep::await_consumers_gone(&pubs, stop, LINGER_TIMEOUT);
+            }
+            // A block that ended the run because it failed (an FMU call refused) fails the
+            // process, after the run ended in order.
+            if let Some((m, why)) = members
+                .iter()
+                .find_map(|m| m.run.block.failure().map(|w| (m, w)))
+            {
+                return Err(NodeError::Block {
+                    node: g.blocks[m.b].name.clone(),
+                    reason: why,
+                });
             }
             return Ok(NodeReport {
                 last_tick: k,

@@ -90,6 +90,9 @@ fn simulate_tick(
             progress(t);
         }
     }
+    if let Some(why) = eng.failure() {
+        return Err(SimError::Block(why));
+    }
     if every.is_some() && samples.last() != Some(&last) {
         samples.push(last);
     }

@@ -97,6 +97,9 @@ pub enum SimError {
     /// does not have).
     #[error("{0}")]
     Setup(String),
+    /// A block ended the run because it failed (an FMU call refused): the block's account.
+    #[error("{0}")]
+    Block(String),
 }
 
 /// Summary of a run.

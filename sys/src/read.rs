@@ -54,6 +54,11 @@ impl Kind {
         name: "--attach",
         cap: 4 << 20,
     };
+    /// An FMU archive (unpacked whole into a private directory).
+    pub const FMU: Self = Self {
+        name: "fmu",
+        cap: 1 << 30,
+    };
     /// An MCAP record: streamed a chunk at a time, so only the file system bounds it.
     pub const RECORD: Self = Self {
         name: "record",

@@ -7,6 +7,7 @@
 pub mod chopper;
 pub mod controller;
 pub mod current;
+pub mod fmu;
 pub mod guideway;
 pub mod thesis;
 
@@ -100,15 +101,19 @@ pub fn of(s: &Scenario) -> Result<&'static dyn Kind, GraphError> {
 }
 
 impl Graph {
-    /// The graph of a scenario, from the model kind that runs it.
+    /// The graph of a scenario, from the model kind that runs it, with the scenario's FMU
+    /// blocks in it ([`fmu::splice`]).
     pub fn of(s: &Scenario) -> Result<Self, GraphError> {
-        of(s)?.graph(s)
+        fmu::splice(of(s)?.graph(s)?, s)
     }
 }
 
 /// The block of a spec of the scenario's graph, from the model kind that runs it (`None`: a
 /// block type this crate does not know).
 pub fn block(spec: &BlockSpec, s: &Scenario) -> Option<Box<dyn Block>> {
+    if spec.kind == fmu::KIND {
+        return fmu::block(spec, s);
+    }
     of(s).ok()?.block(spec, s)
 }
 
@@ -122,6 +127,12 @@ pub fn engine(
     let mut g = Graph::of(s)?;
     if let Some(p) = g.port_mut("plant", crate::msg::names::VOLTAGE) {
         p.link.delay_ticks += extra_actuator_delay_ticks;
+    }
+    if g.blocks.iter().any(|b| b.kind == fmu::KIND) {
+        // FMU blocks beside the kind's own: every block boxed (the FMU's calls cost far more
+        // than a dynamic call).
+        let blocks = standard_blocks(&g, s)?;
+        return Ok(Box::new(TickEngine::new(g, blocks, Clock::of(s))));
     }
     of(s)?.engine(g, s)
 }
@@ -188,13 +199,22 @@ pub fn validate(s: &Scenario) -> Result<(), crate::ConfigError> {
 /// The graph of a (valid) scenario, or why it does not run as a scenario error naming the key.
 pub fn checked_graph(s: &Scenario) -> Result<Graph, crate::ConfigError> {
     Graph::of(s).map_err(|e| crate::ConfigError::Schema {
-        key: match e {
-            GraphError::BadProcess(_) => "processes.groups",
-            GraphError::NoKind(_) => "model.kind",
-            GraphError::Model { key, .. } => key,
-            _ => "latency.link",
-        }
-        .into(),
+        key: match &e {
+            GraphError::BadProcess(_) => "processes.groups".into(),
+            GraphError::NoKind(_) => "model.kind".into(),
+            GraphError::Model { key, .. } => (*key).into(),
+            GraphError::Fmu { key, .. } => key.clone(),
+            // A graph that FMU blocks broke (a port they dropped, a loop they closed).
+            GraphError::Unconnected { .. }
+            | GraphError::TypeMismatch { .. }
+            | GraphError::AlgebraicLoop(_)
+            | GraphError::DuplicateTopic { .. }
+                if !s.blocks.is_empty() =>
+            {
+                "blocks".into()
+            }
+            _ => "latency.link".into(),
+        },
         reason: match &e {
             GraphError::NoKind(name) => format!(
                 "unknown value `{name}`, expected one of {}",
@@ -205,7 +225,7 @@ pub fn checked_graph(s: &Scenario) -> Result<Graph, crate::ConfigError> {
                     .collect::<Vec<_>>()
                     .join(", ")
             ),
-            GraphError::Model { reason, .. } => reason.clone(),
+            GraphError::Model { reason, .. } | GraphError::Fmu { reason, .. } => reason.clone(),
             _ => e.to_string(),
         },
     })

@@ -121,6 +121,9 @@ pub trait Message:
     const LOSSLESS: bool;
     /// Field `i` after the header.
     fn value(&self, i: usize) -> Value;
+    /// Sets field `i` after the header from a number (a u64 field takes it truncated; no such
+    /// field: nothing).
+    fn set_value(&mut self, i: usize, v: f64);
     /// Appends header and fields, little-endian, in declaration order (the CDR body).
     fn write_le(&self, out: &mut Vec<u8>);
     /// Reads header and fields back from exactly `size_of::<Self>()` little-endian bytes.
@@ -153,6 +156,15 @@ macro_rules! field_type {
     };
     (u64) => {
         FieldType::U64
+    };
+}
+
+macro_rules! from_f64 {
+    (f64, $v:expr) => {
+        $v
+    };
+    (u64, $v:expr) => {
+        $v as u64
     };
 }
 
@@ -228,6 +240,18 @@ macro_rules! messages {
                         n += 1;
                     )*
                     Value::U64(0)
+                }
+
+                #[allow(unused_variables, unused_mut, unused_assignments)]
+                fn set_value(&mut self, i: usize, v: f64) {
+                    let mut n = 0;
+                    $(
+                        if n == i {
+                            self.$field = from_f64!($fty, v);
+                            return;
+                        }
+                        n += 1;
+                    )*
                 }
 
                 fn write_le(&self, out: &mut Vec<u8>) {
@@ -334,6 +358,27 @@ macro_rules! messages {
             /// The typed message, if it is of kind `M`.
             pub fn get<M: Message>(&self) -> Option<M> {
                 M::from_any(self)
+            }
+
+            /// Field `i` after the header ([`Message::value`]).
+            pub fn value(&self, i: usize) -> Value {
+                match self {
+                    $( AnyMsg::$name(m) => m.value(i), )*
+                }
+            }
+
+            /// Sets field `i` after the header ([`Message::set_value`]).
+            pub fn set_value(&mut self, i: usize, v: f64) {
+                match self {
+                    $( AnyMsg::$name(m) => m.set_value(i, v), )*
+                }
+            }
+
+            /// The fields after the header ([`Message::FIELDS`]).
+            pub fn fields(kind: MsgKind) -> &'static [Field] {
+                match kind {
+                    $( MsgKind::$name => <$name as Message>::FIELDS, )*
+                }
             }
         }
 
@@ -445,6 +490,12 @@ messages! {
         deflection_m: f64 ["m"],
         /// Its rate ∂w/∂t  [m/s].
         deflection_rate_m_s: f64 ["m/s"],
+    }
+    /// an FMU block → anyone: one output variable of an FMU on a topic of its own
+    /// (`[blocks."NAME"].outputs`, docs/FMI.md), in the variable's own unit.
+    SignalMsg = "EmsSignalV1", "emslev_msgs/msg/Signal", true {
+        /// The variable's value at t_k (its unit: the FMU's model description).
+        value: f64 ["FMU"],
     }
     /// any node → recorder: physical and run events ([`EventKindCode`]).
     EventMsg = "EmsEventV1", "emslev_msgs/msg/Event", true {

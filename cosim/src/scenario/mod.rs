@@ -3,8 +3,10 @@
 //! parsed once. A [`Scenario`] reads as the physics' (it dereferences to it), so the model's
 //! functions take it as they are.
 
+mod blocks;
 mod deployment;
 
+pub use blocks::*;
 pub use deployment::*;
 pub use emslev_model::scenario::*;
 
@@ -12,7 +14,7 @@ use std::ops::{Deref, DerefMut};
 use std::path::Path;
 
 /// The sections of a scenario document that are the deployment's, not the physics'.
-const DEPLOYMENT: &[&str] = &["processes", "placement"];
+const DEPLOYMENT: &[&str] = &["processes", "placement", "blocks"];
 
 /// A whole scenario document: the physics and where it runs. `Scenario::default()` is the
 /// thesis case of chapter 6 on one host, every block in its own process.
@@ -24,6 +26,8 @@ pub struct Scenario {
     pub processes: ProcessesSection,
     /// `[placement]`
     pub placement: PlacementSection,
+    /// `[blocks."NAME"]`: FMU block instances (docs/FMI.md).
+    pub blocks: std::collections::BTreeMap<String, FmuBlockSection>,
 }
 
 impl Deref for Scenario {
@@ -57,6 +61,8 @@ struct Written<'a> {
     processes: &'a ProcessesSection,
     #[serde(skip_serializing_if = "PlacementSection::is_default")]
     placement: &'a PlacementSection,
+    #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    blocks: &'a std::collections::BTreeMap<String, FmuBlockSection>,
 }
 
 impl serde::Serialize for Scenario {
@@ -65,6 +71,7 @@ impl serde::Serialize for Scenario {
             physics: &self.physics,
             processes: &self.processes,
             placement: &self.placement,
+            blocks: &self.blocks,
         }
         .serialize(ser)
     }
@@ -74,7 +81,17 @@ impl Scenario {
     /// Reads a scenario file (or the defaults when `path` is `None`) and applies overrides.
     pub fn load(path: Option<&Path>, overrides: &[String]) -> Result<Self, ConfigError> {
         let (text, origin) = read_document(path)?;
-        Self::from_toml_str(&text, &origin, overrides)
+        let mut s = Self::from_toml_str(&text, &origin, overrides)?;
+        if let Some(dir) = path.and_then(Path::parent) {
+            let dir = if dir.as_os_str().is_empty() {
+                Path::new(".")
+            } else {
+                dir
+            };
+            let dir = std::path::absolute(dir).unwrap_or_else(|_| dir.to_path_buf());
+            anchor(&mut s.blocks, &dir);
+        }
+        Ok(s)
     }
 
     /// Parses TOML text, merges overrides (of any section), reads the physics and the
@@ -93,10 +110,12 @@ impl Scenario {
         let processes: ProcessesSection = from_value(part("processes"), "processes")?;
         let placement: PlacementSection = from_value(part("placement"), "placement")?;
         placement.validate()?;
+        let blocks = from_value(part("blocks"), "blocks")?;
         Ok(Self {
             physics,
             processes,
             placement,
+            blocks,
         })
     }
 

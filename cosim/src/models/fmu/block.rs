@@ -1,0 +1,320 @@
+//! The FMU block: one co-simulation FMU instance stepped tick by tick.
+//!
+//! Tick k (communication step n ticks, `period_ticks`; k_s the sampling tick k − k mod n):
+//! 1. outputs — at k_s: the output-stage inputs of tick k_s set, then the output-stage outputs
+//!    read (after the `doStep` that ended at t_k, or initialisation at k = 0); between, held;
+//! 2. hold — the same for the advance-stage ports;
+//! 3. advance — at k_s the advance-stage inputs set; at the last tick of a step,
+//!    `doStep(t_{k_s}, n·h)`.
+//!
+//! A call the FMU refuses (Discard, Error, Fatal) or an FMU that asks to terminate ends the run
+//! at that tick, in order: the block writes its last outputs (FINAL) and names the instance,
+//! the FMU, the call and the tick ([`FmuBlock::failure`]).
+
+use super::Mapping;
+use crate::block::{Block, Flow, Inputs, Outbox};
+use crate::graph::{BlockSpec, Stage};
+use crate::msg::{AnyMsg, Value};
+use crate::scenario::Scenario;
+use emslev_fmu::{Fmu, Instance, StepEnd, Variable};
+use std::path::PathBuf;
+
+struct Live {
+    // Dropped first: the instance, then the unpacked archive it came from.
+    inst: Instance,
+    _fmu: Fmu,
+}
+
+/// An FMU instance as a block ([`super`]).
+pub struct FmuBlock {
+    spec: BlockSpec,
+    path: PathBuf,
+    live: Option<Live>,
+    variables: Vec<Variable>,
+    mapping: Mapping,
+    period: u64,
+    tick_s: f64,
+    /// Per FMU input variable set by a port or a constant: its values.
+    inputs: Vec<(usize, Vec<f64>)>,
+    /// Per FMU output variable read: its values.
+    outputs: Vec<(usize, Vec<f64>)>,
+    /// Per output port: the message last computed.
+    msgs: Vec<AnyMsg>,
+    /// Why the run ends at the next output (a refused call, the FMU's own request).
+    end: Option<String>,
+    failed: bool,
+}
+
+fn slot(list: &mut Vec<(usize, Vec<f64>)>, var: usize, len: usize, start: &[f64]) -> usize {
+    if let Some(i) = list.iter().position(|(v, _)| *v == var) {
+        return i;
+    }
+    let mut x = vec![0.0; len];
+    for (a, b) in x.iter_mut().zip(start) {
+        *a = *b;
+    }
+    list.push((var, x));
+    list.len() - 1
+}
+
+impl FmuBlock {
+    /// The FMU instance of `spec` (its `[blocks."NAME"]` entry): unpacked, instantiated,
+    /// parameters set and initialised. A failure here ends the run at tick 0, named.
+    pub fn new(spec: &BlockSpec, s: &Scenario) -> Self {
+        let sec = s.blocks.get(&spec.name);
+        let mut b = Self {
+            spec: spec.clone(),
+            path: sec.map(|x| x.fmu.clone()).unwrap_or_default(),
+            live: None,
+            variables: Vec::new(),
+            mapping: Mapping {
+                inputs: Vec::new(),
+                constants: Vec::new(),
+                outputs: Vec::new(),
+                parameters: Vec::new(),
+            },
+            period: sec.map_or(1, |x| x.period_ticks.max(1)),
+            tick_s: s.sim.tick_s,
+            inputs: Vec::new(),
+            outputs: Vec::new(),
+            msgs: spec
+                .outputs
+                .iter()
+                .map(|p| AnyMsg::default_of(p.kind))
+                .collect(),
+            end: None,
+            failed: false,
+        };
+        let Some(sec) = sec else {
+            b.fail(
+                0,
+                format!("no [blocks.\"{}\"] entry in the scenario", spec.name),
+            );
+            return b;
+        };
+        if let Err(e) = b.start(sec, s) {
+            b.fail(0, e);
+        }
+        b
+    }
+
+    fn start(
+        &mut self,
+        sec: &crate::scenario::FmuBlockSection,
+        s: &Scenario,
+    ) -> Result<(), String> {
+        let fmu = Fmu::open(&sec.fmu).map_err(|e| e.to_string())?;
+        let d = &fmu.description;
+        // The mapping again, over the ports the graph gave this instance (its inputs' topics
+        // are the producers', its outputs the ports it writes).
+        let producers = self
+            .spec
+            .inputs
+            .iter()
+            .map(|p| (p.topic.clone(), (p.kind, true)))
+            .collect();
+        let (_, mapping) = super::spec_of(&self.spec.name, sec, d, Some(&self.spec), &producers)
+            .map_err(|e| e.to_string())?;
+        self.variables = d.variables.clone();
+        for (_, _, r) in &mapping.inputs {
+            let v = &d.variables[r.var];
+            slot(&mut self.inputs, r.var, r.len, &v.start);
+        }
+        for (r, _) in &mapping.constants {
+            let v = &d.variables[r.var];
+            slot(&mut self.inputs, r.var, r.len, &v.start);
+        }
+        for (_, _, r) in &mapping.outputs {
+            slot(&mut self.outputs, r.var, r.len, &[]);
+        }
+        let mut inst = fmu
+            .instantiate(&self.spec.name)
+            .map_err(|e| e.to_string())?;
+        let structural: Vec<(&Variable, Vec<f64>)> = mapping
+            .parameters
+            .iter()
+            .filter(|(v, _)| {
+                d.variables[*v].causality == emslev_fmu::Causality::StructuralParameter
+            })
+            .map(|(v, x)| (&d.variables[*v], x.clone()))
+            .collect();
+        inst.configure(&structural).map_err(|e| e.to_string())?;
+        for (v, x) in &mapping.parameters {
+            let var = &d.variables[*v];
+            if var.causality != emslev_fmu::Causality::StructuralParameter {
+                inst.set(var, x).map_err(|e| e.to_string())?;
+            }
+        }
+        let stop = s.ticks() as f64 * s.sim.tick_s;
+        inst.enter_initialization(0.0, stop)
+            .map_err(|e| e.to_string())?;
+        for (r, c) in &mapping.constants {
+            let i = slot(&mut self.inputs, r.var, r.len, &[]);
+            self.inputs[i].1[r.elem] = *c;
+        }
+        // Constants (and the start values of the mapped inputs) before initialisation ends.
+        for (var, x) in &self.inputs {
+            inst.set(&d.variables[*var], x).map_err(|e| e.to_string())?;
+        }
+        inst.exit_initialization().map_err(|e| e.to_string())?;
+        self.mapping = mapping;
+        self.live = Some(Live { inst, _fmu: fmu });
+        Ok(())
+    }
+
+    fn fail(&mut self, k: u64, why: String) {
+        let msg = format!(
+            "FMU block {} ({}) stopped the run at tick {k}: {why}",
+            self.spec.name,
+            self.path.display()
+        );
+        tracing::error!("{msg}");
+        self.failed = true;
+        self.end = Some(msg);
+        self.live = None;
+    }
+
+    /// Sets the inputs of stage `st` from the tick's samples.
+    fn set_inputs(&mut self, st: Stage, inputs: &Inputs<'_>) -> Result<(), String> {
+        let Some(live) = &mut self.live else {
+            return Ok(());
+        };
+        let mut dirty: Vec<usize> = Vec::new();
+        for (port, field, r) in &self.mapping.inputs {
+            if self.spec.inputs[*port].stage != st {
+                continue;
+            }
+            let x = match inputs.msg(*port).map(|m| m.value(*field)) {
+                Some(Value::F64(x)) => x,
+                Some(Value::U64(n)) => n as f64,
+                None => continue,
+            };
+            if let Some(i) = self.inputs.iter().position(|(v, _)| *v == r.var) {
+                self.inputs[i].1[r.elem] = x;
+                if !dirty.contains(&i) {
+                    dirty.push(i);
+                }
+            }
+        }
+        for i in dirty {
+            let (var, x) = &self.inputs[i];
+            live.inst
+                .set(&self.variables[*var], x)
+                .map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    }
+
+    /// Reads the outputs of the ports of stage `st` into their messages.
+    fn get_outputs(&mut self, st: Stage) -> Result<(), String> {
+        let Some(live) = &mut self.live else {
+            return Ok(());
+        };
+        let mut read: Vec<usize> = Vec::new();
+        for (port, field, r) in &self.mapping.outputs {
+            if self.spec.outputs[*port].stage != st {
+                continue;
+            }
+            let Some(i) = self.outputs.iter().position(|(v, _)| *v == r.var) else {
+                continue;
+            };
+            if !read.contains(&i) {
+                let (var, x) = &mut self.outputs[i];
+                live.inst
+                    .get(&self.variables[*var], x)
+                    .map_err(|e| e.to_string())?;
+                read.push(i);
+            }
+            self.msgs[*port].set_value(*field, self.outputs[i].1[r.elem]);
+        }
+        Ok(())
+    }
+
+    fn put(&self, st: Stage, out: &mut Outbox<'_>) {
+        for (p, m) in self.msgs.iter().enumerate() {
+            if self.spec.outputs[p].stage == st {
+                out.put(p, *m);
+            }
+        }
+    }
+
+    fn phase(&mut self, k: u64, st: Stage, inputs: &Inputs<'_>, out: &mut Outbox<'_>) {
+        if self.end.is_none() && k.is_multiple_of(self.period) {
+            let r = self
+                .set_inputs(st, inputs)
+                .and_then(|()| self.get_outputs(st));
+            if let Err(e) = r {
+                self.fail(k, e);
+            }
+        }
+        self.put(st, out);
+    }
+}
+
+impl Block for FmuBlock {
+    fn spec(&self) -> &BlockSpec {
+        &self.spec
+    }
+
+    fn output(&mut self, k: u64, inputs: &Inputs<'_>, out: &mut Outbox<'_>) -> Flow {
+        self.phase(k, Stage::Output, inputs, out);
+        if self.end.is_some() {
+            Flow::Last
+        } else {
+            Flow::Continue
+        }
+    }
+
+    fn hold(&mut self, k: u64, inputs: &Inputs<'_>, out: &mut Outbox<'_>) {
+        self.phase(k, Stage::Advance, inputs, out);
+    }
+
+    /// Why this block ended the run, if an FMU call failed (named: instance, FMU, call, tick).
+    fn failure(&self) -> Option<String> {
+        if self.failed {
+            self.end.clone()
+        } else {
+            None
+        }
+    }
+
+    fn advance(&mut self, k: u64, inputs: &Inputs<'_>) {
+        if self.end.is_some() {
+            return;
+        }
+        let mut r = Ok(());
+        if k.is_multiple_of(self.period) {
+            r = self.set_inputs(Stage::Advance, inputs);
+        }
+        if r.is_ok() && (k + 1).is_multiple_of(self.period) {
+            let t0 = (k + 1 - self.period) as f64 * self.tick_s;
+            let h = self.period as f64 * self.tick_s;
+            if let Some(live) = &mut self.live {
+                match live.inst.do_step(t0, h) {
+                    Ok(StepEnd::Done) => {}
+                    Ok(StepEnd::Terminate) => {
+                        let msg = format!(
+                            "FMU block {} ({}) asked to end the run after tick {k}",
+                            self.spec.name,
+                            self.path.display()
+                        );
+                        tracing::info!("{msg}");
+                        self.end = Some(msg);
+                    }
+                    Err(e) => r = Err(e.to_string()),
+                }
+            }
+        }
+        if let Err(e) = r {
+            self.fail(k, e);
+        }
+    }
+}
+
+impl Drop for FmuBlock {
+    fn drop(&mut self) {
+        if let Some(live) = &mut self.live {
+            let _ = live.inst.terminate();
+        }
+    }
+}

@@ -1,0 +1,284 @@
+//! Co-simulation FMUs (FMI 2.0 and 3.0, Linux x86_64 binaries) for emslev: an archive opened and
+//! checked ([`Fmu::open`]: a zip, its `modelDescription.xml`, the FMI version, the
+//! co-simulation interface, the binary for this platform), unpacked into a private directory
+//! that is removed with it, its model description ([`Description`]) and its instances
+//! ([`Instance`]: parameters, initialisation, inputs, `doStep`, outputs).
+//!
+//! The calls into the FMU are the FMI C functions, declared in [`ffi`] from the standard's
+//! headers and loaded with libloading (why not the `fmi` crate: [`ffi`]'s documentation). This
+//! is the workspace's one crate that allows `unsafe` code, and all of it is in [`ffi`].
+#![allow(unsafe_code)]
+
+pub mod description;
+pub mod ffi;
+
+pub use description::{Causality, Description, Dimension, VarType, Variability, Variable, Version};
+
+use emslev_sys::dir::PrivateDir;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+/// What is wrong with an FMU, or a call into it that failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FmuError {
+    /// The file cannot be read.
+    #[error("cannot read it: {0}")]
+    Read(String),
+    /// Not a zip archive.
+    #[error("not a zip archive ({0})")]
+    NotZip(String),
+    /// No `modelDescription.xml` at the archive's root.
+    #[error("no modelDescription.xml in the archive")]
+    NoDescription,
+    /// `modelDescription.xml` is not well-formed XML.
+    #[error("modelDescription.xml is not valid XML: {0}")]
+    Xml(String),
+    /// The model description does not say what emslev needs.
+    #[error("modelDescription.xml: {0}")]
+    Description(String),
+    /// An FMI version other than 2.0 and 3.0.
+    #[error("FMI version {0}: emslev runs FMI 2.0 and 3.0")]
+    Version(String),
+    /// A model-exchange-only (or scheduled-execution-only) FMU.
+    #[error("no co-simulation interface (<CoSimulation>): emslev runs co-simulation FMUs only")]
+    NoCoSimulation,
+    /// No binary for this platform.
+    #[error("no binary for this platform: {0} is not in the archive")]
+    NoBinary(String),
+    /// Unpacking or loading failed.
+    #[error("{0}")]
+    Load(String),
+    /// An FMI call returned Discard, Error or Fatal (or the instance could not be made).
+    #[error("{call} returned {status}")]
+    Call {
+        /// The FMI function.
+        call: &'static str,
+        /// Its status.
+        status: String,
+    },
+}
+
+/// An FMU, unpacked and checked: its model description and what instantiates it.
+pub struct Fmu {
+    /// The model description.
+    pub description: Description,
+    /// The file it came from.
+    pub path: PathBuf,
+    /// The unpacked archive (removed when dropped).
+    dir: PrivateDir,
+}
+
+impl std::fmt::Debug for Fmu {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Fmu")
+            .field("path", &self.path)
+            .field("model", &self.description.model_name)
+            .finish()
+    }
+}
+
+/// The binary's place in an FMU archive for this platform.
+fn binary_path(version: Version, model_identifier: &str) -> String {
+    let folder = match version {
+        Version::Fmi2 => "linux64",
+        Version::Fmi3 => "x86_64-linux",
+    };
+    format!("binaries/{folder}/{model_identifier}.so")
+}
+
+impl Fmu {
+    /// Opens an FMU file: checks that it is a zip with a valid model description of an FMI 2.0
+    /// or 3.0 co-simulation FMU and a binary for this platform, and unpacks it into a private
+    /// directory (0700) that is removed when the `Fmu` is dropped (or a signal ends the
+    /// process).
+    pub fn open(path: &Path) -> Result<Self, FmuError> {
+        let (mut zip, description) = Self::read(path)?;
+        let dir = PrivateDir::new("emslev-fmu-").map_err(|e| FmuError::Load(e.to_string()))?;
+        // (zip refuses entries that would land outside the directory.)
+        zip.extract(dir.path())
+            .map_err(|e| FmuError::Load(format!("unpacking: {e}")))?;
+        Ok(Self {
+            description,
+            path: path.to_path_buf(),
+            dir,
+        })
+    }
+
+    /// Checks an FMU file as [`Self::open`] does and returns its model description, without
+    /// unpacking it.
+    pub fn inspect(path: &Path) -> Result<Description, FmuError> {
+        Ok(Self::read(path)?.1)
+    }
+
+    fn read(path: &Path) -> Result<(zip::ZipArchive<std::fs::File>, Description), FmuError> {
+        let file = emslev_sys::read::open(path, emslev_sys::read::Kind::FMU)
+            .map_err(|e| FmuError::Read(e.to_string()))?;
+        let mut zip = zip::ZipArchive::new(file).map_err(|e| FmuError::NotZip(e.to_string()))?;
+        let xml = {
+            let mut f = zip
+                .by_name("modelDescription.xml")
+                .map_err(|_| FmuError::NoDescription)?;
+            let mut s = String::new();
+            f.read_to_string(&mut s)
+                .map_err(|e| FmuError::Xml(format!("not UTF-8 text ({e})")))?;
+            s
+        };
+        let description = Description::parse(&xml)?;
+        let bin = binary_path(
+            description.version,
+            &description.co_simulation.model_identifier,
+        );
+        if zip.by_name(&bin).is_err() {
+            return Err(FmuError::NoBinary(bin));
+        }
+        Ok((zip, description))
+    }
+
+    /// Where the archive is unpacked (a private directory, removed when the `Fmu` is dropped).
+    pub fn unpacked(&self) -> &Path {
+        self.dir.path()
+    }
+
+    /// A new co-simulation instance named `name` (loads the shared library).
+    pub fn instantiate(&self, name: &str) -> Result<Instance, FmuError> {
+        let d = &self.description;
+        let lib = self
+            .dir
+            .path()
+            .join(binary_path(d.version, &d.co_simulation.model_identifier));
+        let raw = ffi::Raw::instantiate(
+            d.version == Version::Fmi3,
+            &lib,
+            name,
+            &d.token,
+            &self.dir.path().join("resources"),
+        )
+        .map_err(|status| FmuError::Call {
+            call: match d.version {
+                Version::Fmi2 => "fmi2Instantiate",
+                Version::Fmi3 => "fmi3InstantiateCoSimulation",
+            },
+            status,
+        })?;
+        Ok(Instance {
+            raw,
+            version: d.version,
+        })
+    }
+}
+
+/// One co-simulation instance of an FMU (freed when dropped; keep its [`Fmu`] alive as long,
+/// for its resources).
+pub struct Instance {
+    raw: ffi::Raw,
+    version: Version,
+}
+
+/// How a `doStep` ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StepEnd {
+    /// The step reached the next communication point.
+    Done,
+    /// The FMU asks to end the simulation (FMI 3.0 `terminateSimulation`, FMI 2.0 fmi2Discard
+    /// with the `fmi2Terminated` status).
+    Terminate,
+}
+
+impl Instance {
+    /// The FMI version.
+    pub fn version(&self) -> Version {
+        self.version
+    }
+
+    fn check(&self, call: &'static str, s: i32) -> Result<(), FmuError> {
+        if s <= 1 {
+            return Ok(());
+        }
+        let mut status = ffi::status_name(s).to_string();
+        if let Some(m) = self.raw.last_message() {
+            status.push_str(": ");
+            status.push_str(&m);
+        }
+        Err(FmuError::Call { call, status })
+    }
+
+    fn name(&self, v2: &'static str, v3: &'static str) -> &'static str {
+        match self.version {
+            Version::Fmi2 => v2,
+            Version::Fmi3 => v3,
+        }
+    }
+
+    /// Sets structural parameters (FMI 3.0 configuration mode; FMI 2.0 has none).
+    pub fn configure(&mut self, values: &[(&Variable, Vec<f64>)]) -> Result<(), FmuError> {
+        if values.is_empty() || self.version == Version::Fmi2 {
+            return Ok(());
+        }
+        let s = self.raw.configuration(true);
+        self.check("fmi3EnterConfigurationMode", s)?;
+        for (v, x) in values {
+            self.set(v, x)?;
+        }
+        let s = self.raw.configuration(false);
+        self.check("fmi3ExitConfigurationMode", s)
+    }
+
+    /// Sets a variable's values (all its elements), converted to its type.
+    pub fn set(&mut self, v: &Variable, x: &[f64]) -> Result<(), FmuError> {
+        let ty = v.ty.name(self.version);
+        if let VarType::Other(t) = v.ty {
+            return Err(FmuError::Call {
+                call: self.name("fmi2Set", "fmi3Set"),
+                status: format!("a {t} variable cannot be set from a number"),
+            });
+        }
+        let s = self.raw.set(v.vr, &ty, x);
+        let call = match (self.version, v.ty) {
+            (Version::Fmi2, VarType::Float64 | VarType::Float32) => "fmi2SetReal",
+            (Version::Fmi2, VarType::Boolean) => "fmi2SetBoolean",
+            (Version::Fmi2, _) => "fmi2SetInteger",
+            (Version::Fmi3, VarType::Float64) => "fmi3SetFloat64",
+            (Version::Fmi3, VarType::Boolean) => "fmi3SetBoolean",
+            (Version::Fmi3, _) => "fmi3Set (integer or Float32)",
+        };
+        self.check(call, s)
+    }
+
+    /// Reads a floating-point variable's values (all its elements) into `out`.
+    pub fn get(&mut self, v: &Variable, out: &mut [f64]) -> Result<(), FmuError> {
+        let s = self.raw.get(v.vr, v.ty == VarType::Float32, out);
+        self.check(self.name("fmi2GetReal", "fmi3GetFloat64"), s)
+    }
+
+    /// Enters initialisation mode for a run from `start` to `stop` [s].
+    pub fn enter_initialization(&mut self, start: f64, stop: f64) -> Result<(), FmuError> {
+        let (call, s) = self.raw.enter_initialization(start, stop);
+        self.check(call, s)
+    }
+
+    /// Leaves initialisation mode (into step mode).
+    pub fn exit_initialization(&mut self) -> Result<(), FmuError> {
+        let s = self.raw.exit_initialization();
+        self.check(
+            self.name("fmi2ExitInitializationMode", "fmi3ExitInitializationMode"),
+            s,
+        )
+    }
+
+    /// One communication step over [t, t + h].
+    pub fn do_step(&mut self, t: f64, h: f64) -> Result<StepEnd, FmuError> {
+        let (s, term) = self.raw.do_step(t, h);
+        if term {
+            return Ok(StepEnd::Terminate);
+        }
+        self.check(self.name("fmi2DoStep", "fmi3DoStep"), s)?;
+        Ok(StepEnd::Done)
+    }
+
+    /// Ends the simulation (`fmi2Terminate` / `fmi3Terminate`); the instance is freed when
+    /// dropped.
+    pub fn terminate(&mut self) -> Result<(), FmuError> {
+        let s = self.raw.terminate();
+        self.check(self.name("fmi2Terminate", "fmi3Terminate"), s)
+    }
+}
