@@ -77,6 +77,32 @@ impl std::fmt::Debug for Fmu {
     }
 }
 
+/// The name every directory an FMU is unpacked into by process `pid` starts with.
+fn unpack_prefix(pid: u32) -> String {
+    format!("emslev-fmu-{pid}-")
+}
+
+/// Removes what process `pid` unpacked and could not remove itself (it died of a signal — a
+/// crash inside an FMU's library): its private directories in the temporary directory.
+/// Returns how many were removed.
+pub fn remove_unpacked_of(pid: u32) -> usize {
+    let prefix = unpack_prefix(pid);
+    let Ok(rd) = std::fs::read_dir(std::env::temp_dir()) else {
+        return 0;
+    };
+    let mut n = 0;
+    for e in rd.flatten() {
+        let is_dir = e.file_type().is_ok_and(|t| t.is_dir());
+        if is_dir
+            && e.file_name().to_string_lossy().starts_with(&prefix)
+            && std::fs::remove_dir_all(e.path()).is_ok()
+        {
+            n += 1;
+        }
+    }
+    n
+}
+
 /// The binary's place in an FMU archive for this platform.
 fn binary_path(version: Version, model_identifier: &str) -> String {
     let folder = match version {
@@ -93,7 +119,8 @@ impl Fmu {
     /// process).
     pub fn open(path: &Path) -> Result<Self, FmuError> {
         let (mut zip, description) = Self::read(path)?;
-        let dir = PrivateDir::new("emslev-fmu-").map_err(|e| FmuError::Load(e.to_string()))?;
+        let dir = PrivateDir::new(&unpack_prefix(std::process::id()))
+            .map_err(|e| FmuError::Load(e.to_string()))?;
         // (zip refuses entries that would land outside the directory.)
         zip.extract(dir.path())
             .map_err(|e| FmuError::Load(format!("unpacking: {e}")))?;

@@ -91,6 +91,84 @@ fn check_against_reference(version: u8, name: &str) -> usize {
     rows.len()
 }
 
+/// What emslev-fmu reads of `name`'s float outputs stepping at the CSV's communication points,
+/// row by row (time first).
+fn stepped(version: u8, name: &str) -> (Vec<String>, Vec<Vec<f64>>) {
+    let f = Fmu::open(&fmu(version, name)).unwrap();
+    let d = &f.description;
+    let (head, rows) = reference(name);
+    let outs: Vec<&Variable> = head
+        .iter()
+        .skip(1)
+        .filter_map(|n| {
+            d.variable(n)
+                .filter(|v| v.ty.is_float() && v.dims.is_empty())
+        })
+        .collect();
+    let mut inst = f.instantiate(name).unwrap();
+    inst.enter_initialization(0.0, rows.last().unwrap()[0][0])
+        .unwrap();
+    inst.exit_initialization().unwrap();
+    let mut t = 0.0;
+    let mut got = Vec::new();
+    for (r, row) in rows.iter().enumerate() {
+        if r > 0 {
+            inst.do_step(t, row[0][0] - t).unwrap();
+            t = row[0][0];
+        }
+        let mut line = vec![t];
+        for v in &outs {
+            let mut x = [0.0];
+            inst.get(v, &mut x).unwrap();
+            line.push(x[0]);
+        }
+        got.push(line);
+    }
+    (outs.iter().map(|v| v.name.clone()).collect(), got)
+}
+
+/// FMPy (0.3.32 from PyPI, a master none of us wrote) simulating the same FMUs with the same
+/// communication step gives what emslev-fmu's stepping gives, to 1e-12.
+#[test]
+fn fmpy_steps_the_reference_fmus_as_emslev_does() {
+    let py = fmus::fmpy_python();
+    for v in [3u8, 2] {
+        for name in ["Dahlquist", "VanDerPol", "BouncingBall"] {
+            let (names, ours) = stepped(v, name);
+            let (t_end, dt) = (ours.last().unwrap()[0], ours[1][0] - ours[0][0]);
+            let script = format!(
+                "import sys\nfrom fmpy import simulate_fmu\n\
+                 r = simulate_fmu(sys.argv[1], start_time=0, stop_time={t_end:?}, output_interval={dt:?}, fmi_type='CoSimulation', output={names:?})\n\
+                 for row in r: print(','.join(repr(float(x)) for x in row))\n"
+            );
+            let out = std::process::Command::new(&py)
+                .args(["-c", &script])
+                .arg(fmu(v, name))
+                .output()
+                .unwrap();
+            assert!(
+                out.status.success(),
+                "FMPy on {name}: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            let theirs: Vec<Vec<f64>> = String::from_utf8_lossy(&out.stdout)
+                .lines()
+                .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+                .collect();
+            assert_eq!(theirs.len(), ours.len(), "FMI {v} {name}: rows");
+            for (a, b) in ours.iter().zip(&theirs) {
+                for (x, y) in a.iter().zip(b) {
+                    assert!(
+                        (x - y).abs() <= 1e-12 * (1.0 + y.abs()),
+                        "FMI {v} {name} at t = {}: emslev {x}, FMPy {y}",
+                        a[0]
+                    );
+                }
+            }
+        }
+    }
+}
+
 #[test]
 fn dahlquist_van_der_pol_and_the_bouncing_ball_follow_upstreams_results_in_fmi_3_and_2() {
     for v in [3, 2] {
@@ -515,5 +593,85 @@ fn bad_fmu_entries_are_refused_by_key_with_exit_2() {
             );
         }
     }
+    assert!(unpacked(&tmp).is_empty(), "{:?}", unpacked(&tmp));
+}
+
+/// ch6-pd for 0.2 s with the tests' failing FMU as a new instance `probe` (y = u on the gap),
+/// failing at its doStep `fail_at` (5000: the advance of tick 4999).
+fn with_failing_probe(dir: &TempDir, crash: bool) -> String {
+    let text = format!(
+        "{}\n[blocks.\"probe\"]\nfmu = \"{}\"\ninputs = {{ u = \"/plant/sensor.gap_m\" }}\n\
+         outputs = {{ y = \"/probe/y\" }}\nparameters = {{ fail_at = 5000.0, crash = {} }}\n",
+        std::fs::read_to_string(harness::scenario("ch6-pd.toml")).unwrap(),
+        fmus::failing(std::path::Path::new(&dir.path(""))).display(),
+        if crash { "1.0" } else { "0.0" },
+    )
+    .replace("duration_s = 10.0", "duration_s = 0.2");
+    let p = dir.path(if crash { "crash.toml" } else { "fail.toml" });
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// An FMU that returns Error stops the run in order: the tick engine and the process run both
+/// fail (exit 1) naming the instance, the FMU, the call, the tick and the FMU's own message; the
+/// record keeps every tick up to the failure; nothing is left behind.
+#[test]
+fn an_fmu_returning_error_stops_the_run_in_order_named_with_the_record_kept() {
+    let dir = TempDir::new("fmi-error");
+    let sc = with_failing_probe(&dir, false);
+    let tmp = dir.path("tmp");
+    std::fs::create_dir_all(&tmp).unwrap();
+    let named = "stopped the run at tick 4999: fmi3DoStep returned Error: the test FMU fails here on purpose";
+    let out = emslev_tmp(&tmp, &["simulate", "--engine", "tick", &sc]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("FMU block probe (") && err.contains("failing.fmu)") && err.contains(named),
+        "{err}"
+    );
+    let rec = dir.path("fail.mcap");
+    let id = format!("fmierr{}", std::process::id());
+    let out = emslev_tmp(&tmp, &["run", &sc, "--out", &rec, "--run-id", &id]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("fmu-node") && err.contains(named), "{err}");
+    let p = harness::payloads(&rec);
+    // Ticks 0 … 5000: the block wrote its last outputs (FINAL) at the tick after the step
+    // that failed, and every other node stopped in order with the record complete to there.
+    assert_eq!(p["/probe/y"].len(), 5001);
+    assert!(p[names::STATE].len() >= 5001, "{}", p[names::STATE].len());
+    assert!(
+        harness::leftovers(&id).is_empty(),
+        "{:?}",
+        harness::leftovers(&id)
+    );
+    assert!(unpacked(&tmp).is_empty(), "{:?}", unpacked(&tmp));
+}
+
+/// A segfault inside an FMU's library kills its node; the run stops in order, names the node
+/// and the FMU, keeps the record, and leaves nothing unpacked or in shared memory.
+#[test]
+fn a_segfault_inside_an_fmu_stops_the_run_in_order_with_the_record_kept() {
+    let dir = TempDir::new("fmi-crash");
+    let sc = with_failing_probe(&dir, true);
+    let tmp = dir.path("tmp");
+    std::fs::create_dir_all(&tmp).unwrap();
+    let rec = dir.path("crash.mcap");
+    let id = format!("fmicrash{}", std::process::id());
+    let out = emslev_tmp(&tmp, &["run", &sc, "--out", &rec, "--run-id", &id]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("fmu-node (probe: ") && err.contains("failing.fmu) failed (signal 11"),
+        "{err}"
+    );
+    let p = harness::payloads(&rec);
+    // The probe's samples up to the tick it died in: ticks 0 … 4999.
+    assert_eq!(p["/probe/y"].len(), 5000);
+    assert!(
+        harness::leftovers(&id).is_empty(),
+        "{:?}",
+        harness::leftovers(&id)
+    );
     assert!(unpacked(&tmp).is_empty(), "{:?}", unpacked(&tmp));
 }

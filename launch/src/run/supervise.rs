@@ -150,6 +150,20 @@ impl Meter {
     }
 }
 
+/// How a node process is named in a failure: its binary, and for an FMU node the instances and
+/// their FMU files (a crash inside an FMU's library names the FMU).
+fn node_label(role: &spawn::Role, s: &Scenario) -> String {
+    if role.bin != "fmu-node" {
+        return role.bin.clone();
+    }
+    let fmus: Vec<String> = role
+        .name
+        .split('+')
+        .filter_map(|n| s.blocks.get(n).map(|b| format!("{n}: {}", b.fmu.display())))
+        .collect();
+    format!("{} ({})", role.bin, fmus.join(", "))
+}
+
 /// Starts the run's node processes, watches them to the end, stops them on a failure or a
 /// signal. Returns the outcome, the wall time and the paced node's overruns.
 pub async fn supervise(
@@ -251,9 +265,13 @@ pub async fn supervise(
         for c in children.iter_mut().filter(|c| c.status.is_none()) {
             if let Ok(Some(st)) = c.child.try_wait() {
                 c.status = Some(st);
+                if !st.success() && c.role.bin == "fmu-node" {
+                    // A node that died inside an FMU's library left the FMU unpacked.
+                    emslev_fmu::remove_unpacked_of(c.pid as u32);
+                }
                 watch.exited(
                     c.role.code,
-                    &c.role.bin,
+                    &node_label(&c.role, s),
                     st.success(),
                     st.code(),
                     &describe(&st),

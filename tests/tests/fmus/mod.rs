@@ -26,7 +26,27 @@ pub fn run(cmd: &mut Command) {
     );
 }
 
-/// CMake: on PATH, or pip's `cmake` in a venv of the scratch directory.
+static VENV: Mutex<()> = Mutex::new(());
+
+/// The scratch directory's venv with `packages` installed (pip, from PyPI), made once.
+fn venv_with(packages: &[&str]) -> PathBuf {
+    let _g = VENV.lock().unwrap_or_else(|p| p.into_inner());
+    let venv = scratch().join("venv");
+    if !venv.join("bin/python").exists() {
+        std::fs::create_dir_all(scratch()).expect("scratch dir");
+        run(Command::new("python3").args(["-m", "venv"]).arg(&venv));
+    }
+    for p in packages {
+        let stamp = venv.join(format!("emslev-installed-{p}"));
+        if !stamp.exists() {
+            run(Command::new(venv.join("bin/pip")).args(["install", "-q", p]));
+            std::fs::write(&stamp, b"").expect("stamp");
+        }
+    }
+    venv
+}
+
+/// CMake: on PATH, or pip's `cmake` in the scratch directory's venv.
 fn cmake() -> PathBuf {
     if Command::new("cmake")
         .arg("--version")
@@ -35,13 +55,12 @@ fn cmake() -> PathBuf {
     {
         return PathBuf::from("cmake");
     }
-    let venv = scratch().join("venv");
-    let bin = venv.join("bin/cmake");
-    if !bin.exists() {
-        run(Command::new("python3").args(["-m", "venv"]).arg(&venv));
-        run(Command::new(venv.join("bin/pip")).args(["install", "-q", "cmake"]));
-    }
-    bin
+    venv_with(&["cmake"]).join("bin/cmake")
+}
+
+/// A Python with FMPy 0.3.32 (PyPI) in the scratch directory's venv.
+pub fn fmpy_python() -> PathBuf {
+    venv_with(&["fmpy==0.3.32"]).join("bin/python")
 }
 
 static BUILD: Mutex<()> = Mutex::new(());
