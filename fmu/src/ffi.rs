@@ -12,7 +12,85 @@
 
 use std::ffi::{c_char, c_int, c_void, CStr, CString};
 use std::path::Path;
-use std::sync::Mutex;
+use std::sync::atomic::{AtomicPtr, AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Mutex, OnceLock};
+
+/// What a crash inside an FMU's library says before the process dies: the note of the
+/// instance whose call is under way (its bytes and length), and the tick. Set around every call
+/// into an FMU ([`Raw::note_call`]); read only by [`on_crash`].
+static NOTE: AtomicPtr<u8> = AtomicPtr::new(std::ptr::null_mut());
+static NOTE_LEN: AtomicUsize = AtomicUsize::new(0);
+static NOTE_TICK: AtomicU64 = AtomicU64::new(0);
+/// The handlers that were there before (the standard library's), put back by [`on_crash`].
+static PREVIOUS: OnceLock<[nix::sys::signal::SigAction; 2]> = OnceLock::new();
+
+/// SIGSEGV / SIGBUS during a call into an FMU: writes the instance's note and the tick to
+/// stderr, puts the previous handlers back and returns, so the fault happens again and ends the
+/// process as it would have (signal 11 or 7). Only async-signal-safe calls: write, sigaction.
+extern "C" fn on_crash(sig: c_int) {
+    let p = NOTE.load(Ordering::Acquire);
+    let n = NOTE_LEN.load(Ordering::Acquire);
+    if !p.is_null() {
+        let mut digits = [0u8; 24];
+        let mut i = digits.len();
+        let mut t = NOTE_TICK.load(Ordering::Relaxed);
+        loop {
+            i -= 1;
+            digits[i] = b'0' + (t % 10) as u8;
+            t /= 10;
+            if t == 0 {
+                break;
+            }
+        }
+        let sig_text: &[u8] = if sig == nix::libc::SIGBUS {
+            b" (SIGBUS) at tick "
+        } else {
+            b" (SIGSEGV) at tick "
+        };
+        // SAFETY: `p`/`n` are a leaked note that is never freed (see `Raw::instantiate`), and
+        // the other buffers are locals; write(2) is async-signal-safe.
+        unsafe {
+            nix::libc::write(2, p as *const c_void, n);
+            nix::libc::write(2, sig_text.as_ptr() as *const c_void, sig_text.len());
+            nix::libc::write(2, digits[i..].as_ptr() as *const c_void, digits.len() - i);
+            nix::libc::write(2, b"\n".as_ptr() as *const c_void, 1);
+        }
+    }
+    if let Some([segv, bus]) = PREVIOUS.get() {
+        use nix::sys::signal::{sigaction, Signal};
+        // SAFETY: putting back the handlers that were installed before ours (async-signal-safe).
+        unsafe {
+            let _ = sigaction(Signal::SIGSEGV, segv);
+            let _ = sigaction(Signal::SIGBUS, bus);
+        }
+    }
+}
+
+/// Installs [`on_crash`] for SIGSEGV and SIGBUS, once per process.
+fn install_crash_note() {
+    use nix::sys::signal::{sigaction, SaFlags, SigAction, SigHandler, SigSet, Signal};
+    PREVIOUS.get_or_init(|| {
+        let ours = SigAction::new(
+            SigHandler::Handler(on_crash),
+            SaFlags::SA_ONSTACK | SaFlags::SA_NODEFER,
+            SigSet::empty(),
+        );
+        // SAFETY: `on_crash` only calls async-signal-safe functions and reads atomics.
+        let old = unsafe {
+            [
+                sigaction(Signal::SIGSEGV, &ours),
+                sigaction(Signal::SIGBUS, &ours),
+            ]
+        };
+        let keep = |r: nix::Result<SigAction>| {
+            r.unwrap_or_else(|_| {
+                SigAction::new(SigHandler::SigDfl, SaFlags::empty(), SigSet::empty())
+            })
+        };
+        let [a, b] = old;
+        [keep(a), keep(b)]
+    });
+}
 
 /// What an FMU logged (its messages go into the instance's log; the last few are kept for the
 /// error of a failed call).
@@ -193,6 +271,9 @@ enum Fns {
 pub struct Raw {
     fns: Fns,
     ptr: *mut c_void,
+    /// What a crash during one of its calls says ([`on_crash`]); leaked, never freed (a handler
+    /// may read it at any time).
+    note: &'static [u8],
     /// The FMI 2.0 callbacks (the FMU may keep the pointer for the instance's life).
     _callbacks: Option<Box<Fmi2Callbacks>>,
     /// Where the FMU logs; outlives `ptr`.
@@ -240,7 +321,14 @@ impl Raw {
         name: &str,
         token: &str,
         resources: &Path,
+        note: &str,
     ) -> Result<Self, String> {
+        install_crash_note();
+        let note: &'static [u8] =
+            Box::leak(format!("error: {note}").into_bytes().into_boxed_slice());
+        // (Loading and instantiating count as tick 0; the caller turns the note off.)
+        NOTE_TICK.store(0, Ordering::Relaxed);
+        Self::note_on(note);
         // SAFETY: loading runs the library's initialisers; it is an FMU's binary, which the user
         // chose to run (as every FMI importer does).
         let lib = unsafe { libloading::Library::new(lib) }.map_err(|e| e.to_string())?;
@@ -303,6 +391,7 @@ impl Raw {
             Ok(Self {
                 fns: Fns::V3(fns),
                 ptr,
+                note,
                 _callbacks: None,
                 log,
                 _lib: lib,
@@ -350,11 +439,29 @@ impl Raw {
             Ok(Self {
                 fns: Fns::V2(fns),
                 ptr,
+                note,
                 _callbacks: Some(callbacks),
                 log,
                 _lib: lib,
             })
         }
+    }
+
+    fn note_on(note: &'static [u8]) {
+        NOTE_LEN.store(note.len(), Ordering::Release);
+        NOTE.store(note.as_ptr() as *mut u8, Ordering::Release);
+    }
+
+    /// No call into an FMU is under way.
+    pub fn note_off() {
+        NOTE.store(std::ptr::null_mut(), Ordering::Release);
+    }
+
+    /// The tick the next calls belong to (named if the FMU crashes in one of them), and this
+    /// instance as the one whose call is under way.
+    pub fn note_call(&self, tick: u64) {
+        NOTE_TICK.store(tick, Ordering::Relaxed);
+        Self::note_on(self.note);
     }
 
     fn failed_instantiation(log: &Log) -> String {

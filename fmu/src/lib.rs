@@ -82,6 +82,41 @@ fn unpack_prefix(pid: u32) -> String {
     format!("emslev-fmu-{pid}-")
 }
 
+/// No call into an FMU is under way (after a failed one): a crash from here on is not an FMU's.
+pub fn no_call_under_way() {
+    ffi::Raw::note_off();
+}
+
+/// Removes what processes that are gone unpacked and could not remove (they died of a signal
+/// inside an FMU's library with no launcher to clean up: `simulate`, a node started by hand).
+/// Only this user's directories named for a process that no longer exists.
+fn sweep_stale() {
+    use std::os::unix::fs::MetadataExt;
+    let Ok(rd) = std::fs::read_dir(std::env::temp_dir()) else {
+        return;
+    };
+    for e in rd.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let Some(pid) = name
+            .strip_prefix("emslev-fmu-")
+            .and_then(|r| r.split_once('-'))
+            .and_then(|(p, _)| p.parse::<i32>().ok())
+        else {
+            continue;
+        };
+        let mine = e
+            .metadata()
+            .is_ok_and(|m| m.is_dir() && m.uid() == nix::unistd::Uid::effective().as_raw());
+        let gone = matches!(
+            nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid), None),
+            Err(nix::errno::Errno::ESRCH)
+        );
+        if mine && gone && pid > 0 {
+            let _ = std::fs::remove_dir_all(e.path());
+        }
+    }
+}
+
 /// Removes what process `pid` unpacked and could not remove itself (it died of a signal — a
 /// crash inside an FMU's library): its private directories in the temporary directory.
 /// Returns how many were removed.
@@ -119,6 +154,7 @@ impl Fmu {
     /// process).
     pub fn open(path: &Path) -> Result<Self, FmuError> {
         let (mut zip, description) = Self::read(path)?;
+        sweep_stale();
         let dir = PrivateDir::new(&unpack_prefix(std::process::id()))
             .map_err(|e| FmuError::Load(e.to_string()))?;
         // (zip refuses entries that would land outside the directory.)
@@ -173,12 +209,17 @@ impl Fmu {
             .dir
             .path()
             .join(binary_path(d.version, &d.co_simulation.model_identifier));
+        let note = format!(
+            "FMU block {name} ({}) crashed inside its library",
+            self.path.display()
+        );
         let raw = ffi::Raw::instantiate(
             d.version == Version::Fmi3,
             &lib,
             name,
             &d.token,
             &self.dir.path().join("resources"),
+            &note,
         )
         .map_err(|status| FmuError::Call {
             call: match d.version {
@@ -215,6 +256,18 @@ impl Instance {
     /// The FMI version.
     pub fn version(&self) -> Version {
         self.version
+    }
+
+    /// The tick the next calls belong to: a crash inside the FMU's library during them prints
+    /// `error: FMU block NAME (FILE) crashed inside its library (SIGSEGV) at tick K` before the
+    /// process dies.
+    pub fn at_tick(&self, k: u64) {
+        self.raw.note_call(k);
+    }
+
+    /// The calls of the tick are over: a crash from here on is not this FMU's.
+    pub fn calls_done(&self) {
+        ffi::Raw::note_off();
     }
 
     fn check(&self, call: &'static str, s: i32) -> Result<(), FmuError> {

@@ -665,6 +665,12 @@ fn a_segfault_inside_an_fmu_stops_the_run_in_order_with_the_record_kept() {
         err.contains("fmu-node (probe: ") && err.contains("failing.fmu) failed (signal 11"),
         "{err}"
     );
+    // The node's own last word, from its crash handler: the instance, the FMU and the tick.
+    let note = "crashed inside its library (SIGSEGV) at tick 4999";
+    assert!(
+        err.contains("FMU block probe (") && err.contains(note),
+        "{err}"
+    );
     let p = harness::payloads(&rec);
     // The probe's samples up to the tick it died in: ticks 0 … 4999.
     assert_eq!(p["/probe/y"].len(), 5000);

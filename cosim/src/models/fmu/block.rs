@@ -157,6 +157,7 @@ impl FmuBlock {
             inst.set(&d.variables[*var], x).map_err(|e| e.to_string())?;
         }
         inst.exit_initialization().map_err(|e| e.to_string())?;
+        inst.calls_done();
         self.mapping = mapping;
         self.live = Some(Live { inst, _fmu: fmu });
         Ok(())
@@ -169,6 +170,7 @@ impl FmuBlock {
             self.path.display()
         );
         tracing::error!("{msg}");
+        emslev_fmu::no_call_under_way();
         self.failed = true;
         self.end = Some(msg);
         self.live = None;
@@ -240,9 +242,15 @@ impl FmuBlock {
 
     fn phase(&mut self, k: u64, st: Stage, inputs: &Inputs<'_>, out: &mut Outbox<'_>) {
         if self.end.is_none() && k.is_multiple_of(self.period) {
+            if let Some(l) = &self.live {
+                l.inst.at_tick(k);
+            }
             let r = self
                 .set_inputs(st, inputs)
                 .and_then(|()| self.get_outputs(st));
+            if let Some(l) = &self.live {
+                l.inst.calls_done();
+            }
             if let Err(e) = r {
                 self.fail(k, e);
             }
@@ -282,6 +290,9 @@ impl Block for FmuBlock {
         if self.end.is_some() {
             return;
         }
+        if let Some(l) = &self.live {
+            l.inst.at_tick(k);
+        }
         let mut r = Ok(());
         if k.is_multiple_of(self.period) {
             r = self.set_inputs(Stage::Advance, inputs);
@@ -304,6 +315,9 @@ impl Block for FmuBlock {
                     Err(e) => r = Err(e.to_string()),
                 }
             }
+        }
+        if let Some(l) = &self.live {
+            l.inst.calls_done();
         }
         if let Err(e) = r {
             self.fail(k, e);
