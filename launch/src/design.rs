@@ -2,7 +2,7 @@
 //! gains from the linearised vehicle (and guideway) by the Riccati equation, written into a
 //! scenario.
 
-use crate::{create_out, file_err, load, print, usage, ScenarioArgs};
+use crate::{create_out, file_err, print, usage, ScenarioArgs};
 use anyhow::Result;
 use clap::{Args, Subcommand, ValueEnum};
 use emslev_cosim::scenario::{ControllerLaw, LqrSection, LqrTrack};
@@ -79,7 +79,7 @@ fn fmt_eig(l: &emslev_cosim::analysis::Complex<f64>) -> String {
 }
 
 fn lqr(a: LqrArgs) -> Result<()> {
-    let s = load(&a.s)?;
+    let s = crate::load_model(&a.s, "design lqr")?;
     if s.model.kind != emslev_cosim::ModelKind::Guideway {
         return Err(usage(format!(
             "design lqr designs the guideway model's state feedback; this scenario's model.kind is `{}`",

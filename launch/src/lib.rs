@@ -197,10 +197,31 @@ pub(crate) fn load(s: &ScenarioArgs) -> Result<Scenario> {
     s.load().map_err(usage)
 }
 
+/// Loads a scenario for a command that analyses the model's own equations (linearisation,
+/// tuning, design): a scenario whose `[blocks]` put an FMU in place of a block of the model is
+/// refused by key, since the analysis would be of the block the FMU replaced.
+pub(crate) fn load_model(s: &ScenarioArgs, command: &str) -> Result<Scenario> {
+    let sc = load(s)?;
+    refuse_replaced(&sc, command)?;
+    Ok(sc)
+}
+
+fn refuse_replaced(sc: &Scenario, command: &str) -> Result<()> {
+    if let Some(name) = emslev_cosim::models::fmu::replacing(sc).first() {
+        return Err(usage(format!(
+            "blocks.{name}: {command} analyses the model's own {name} block, which this scenario replaces with an FMU; run it with `emslev simulate --engine tick`, `emslev run` or a study"
+        )));
+    }
+    Ok(())
+}
+
 /// Loads a scenario for a command built on the thesis's one-magnet model; the guideway model
 /// (several magnets, a modal track) is refused by name with the commands that take it.
 pub(crate) fn load_thesis(s: &ScenarioArgs, command: &str) -> Result<Scenario> {
     let sc = load(s)?;
+    if command.starts_with("analyze") || command.starts_with("tune") {
+        refuse_replaced(&sc, command)?;
+    }
     if !sc.model.kind.is_thesis() {
         let other = if sc.model.kind == emslev_cosim::ModelKind::Guideway {
             "`emslev simulate --engine tick`, `emslev run`, `emslev study speed` or `emslev analyze guideway`"

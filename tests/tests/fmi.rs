@@ -416,6 +416,35 @@ fn a_state_space_fmu_takes_the_controllers_place_and_holds_the_vehicle() {
     assert!(swing(200_000..300_001) < 0.6 * swing(0..100_000));
 }
 
+/// The linear analyses, the tuners and `design lqr` analyse the model's own equations: with an
+/// FMU in place of the controller they refuse by key (exit 2) rather than analyse the block the
+/// FMU replaced; the engine's studies run it.
+#[test]
+fn analyses_of_the_model_refuse_a_scenario_whose_controller_is_an_fmu() {
+    let dir = TempDir::new("fmi-analyse");
+    let sc = state_space_controller(&dir, 0.05);
+    for cmd in [
+        vec!["analyze", "eigen", sc.as_str()],
+        vec!["analyze", "stability", sc.as_str()],
+        vec![
+            "analyze",
+            "locus",
+            sc.as_str(),
+            "--param",
+            "controller.kp=10000:30000:3",
+        ],
+        vec!["tune", sc.as_str()],
+    ] {
+        let out = harness::emslev(&cmd);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{cmd:?}: {err}");
+        assert!(
+            err.contains("blocks.controller: ") && err.contains("replaces with an FMU"),
+            "{cmd:?}: {err}"
+        );
+    }
+}
+
 /// Every channel's encoded samples of a tick-engine run, as a record would hold them.
 fn engine_payloads(s: &emslev_cosim::Scenario) -> BTreeMap<String, Vec<Vec<u8>>> {
     let mut eng = emslev_cosim::models::engine(s, 0).unwrap();

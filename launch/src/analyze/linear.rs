@@ -382,7 +382,7 @@ pub(super) fn standing(
     show: usize,
 ) -> Result<()> {
     use emslev_cosim::vehicle::StandingLoop;
-    let s = load(a)?;
+    let s = crate::load_model(a, "analyze standing")?;
     if s.model.kind != emslev_cosim::ModelKind::Guideway {
         return Err(usage(format!(
             "analyze standing analyses the guideway model; this scenario's model.kind is `{}` (analyze eigen and analyze stability cover it)",
@@ -581,7 +581,7 @@ pub(super) fn locus(
     csv: Option<OutFile>,
     png: Option<OutFile>,
 ) -> Result<()> {
-    let base = load(a)?;
+    let base = crate::load_model(a, "analyze locus")?;
     let (csv_out, png_out) = (
         create_out(csv.as_ref(), "--csv")?,
         create_out(png.as_ref(), "--png")?,

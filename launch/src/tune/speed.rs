@@ -3,7 +3,7 @@
 //! printed, the tuned scenario written.
 
 use super::args::TuneArgs;
-use crate::{create_out, file_err, load, print, usage};
+use crate::{create_out, file_err, print, usage};
 use anyhow::Result;
 use emslev_cosim::tune::speed::{
     scenario_at, tune, value_of, Journal, Param, SpeedEvaluation, SpeedObjective, SpeedSpec,
@@ -54,7 +54,7 @@ fn point(name: &str, params: &[Param], e: &SpeedEvaluation) -> String {
 
 /// Runs the tuner at speed.
 pub fn run(a: TuneArgs) -> Result<()> {
-    let s = load(&a.s)?;
+    let s = crate::load_model(&a.s, "tune --speeds")?;
     if s.model.kind != emslev_cosim::ModelKind::Guideway {
         return Err(usage(format!(
             "tune --speeds runs the guideway model; this scenario's model.kind is `{}` (without --speeds, tune tunes the thesis's standing loop)",

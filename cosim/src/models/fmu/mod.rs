@@ -418,6 +418,19 @@ pub fn splice(g: Graph, s: &Scenario) -> Result<Graph, GraphError> {
     Ok(g)
 }
 
+/// The scenario's `[blocks]` entries that take the place of a block of its model's own graph
+/// (not those that add an instance): what a linear analysis of the model would not see.
+pub fn replacing(s: &Scenario) -> Vec<String> {
+    let Ok(g) = super::of(s).and_then(|k| k.graph(s)) else {
+        return Vec::new();
+    };
+    s.blocks
+        .keys()
+        .filter(|n| g.block(n).is_some())
+        .cloned()
+        .collect()
+}
+
 /// The model description of entry `name` (read from the archive, not unpacked), its errors
 /// named by the entry's `fmu` key.
 pub fn describe(name: &str, sec: &FmuBlockSection) -> Result<Description, GraphError> {
