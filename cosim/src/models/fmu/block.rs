@@ -38,11 +38,26 @@ pub struct FmuBlock {
     inputs: Vec<(usize, Vec<f64>)>,
     /// Per FMU output variable read: its values.
     outputs: Vec<(usize, Vec<f64>)>,
+    /// Per stage (outputs, hold): (input port, field, slot of `inputs`, element) of the
+    /// mapped inputs read, and the slots they touch (each set once).
+    in_binds: [Vec<Bind>; 2],
+    in_sets: [Vec<usize>; 2],
+    /// Per stage: (output port, field, slot of `outputs`, element) of the mapped outputs
+    /// written, and the slots they read (each got once).
+    out_binds: [Vec<Bind>; 2],
+    out_gets: [Vec<usize>; 2],
     /// Per output port: the message last computed.
     msgs: Vec<AnyMsg>,
     /// Why the run ends at the next output (a refused call, the FMU's own request).
     end: Option<String>,
     failed: bool,
+}
+
+/// (port, message field, slot of the block's value buffers, element of the variable).
+type Bind = (usize, usize, usize, usize);
+
+fn stage_index(st: Stage) -> usize {
+    usize::from(st == Stage::Advance)
 }
 
 fn slot(list: &mut Vec<(usize, Vec<f64>)>, var: usize, len: usize, start: &[f64]) -> usize {
@@ -77,6 +92,10 @@ impl FmuBlock {
             tick_s: s.sim.tick_s,
             inputs: Vec::new(),
             outputs: Vec::new(),
+            in_binds: [Vec::new(), Vec::new()],
+            in_sets: [Vec::new(), Vec::new()],
+            out_binds: [Vec::new(), Vec::new()],
+            out_gets: [Vec::new(), Vec::new()],
             msgs: spec
                 .outputs
                 .iter()
@@ -116,16 +135,28 @@ impl FmuBlock {
         let (_, mapping) = super::spec_of(&self.spec.name, sec, d, Some(&self.spec), &producers)
             .map_err(|e| e.to_string())?;
         self.variables = d.variables.clone();
-        for (_, _, r) in &mapping.inputs {
+        // Where each mapped value goes, per stage, worked out once (nothing searched or
+        // allocated per tick).
+        for &(port, field, ref r) in &mapping.inputs {
             let v = &d.variables[r.var];
-            slot(&mut self.inputs, r.var, r.len, &v.start);
+            let at = slot(&mut self.inputs, r.var, r.len, &v.start);
+            let st = stage_index(self.spec.inputs[port].stage);
+            self.in_binds[st].push((port, field, at, r.elem));
+            if !self.in_sets[st].contains(&at) {
+                self.in_sets[st].push(at);
+            }
         }
         for (r, _) in &mapping.constants {
             let v = &d.variables[r.var];
             slot(&mut self.inputs, r.var, r.len, &v.start);
         }
-        for (_, _, r) in &mapping.outputs {
-            slot(&mut self.outputs, r.var, r.len, &[]);
+        for &(port, field, ref r) in &mapping.outputs {
+            let at = slot(&mut self.outputs, r.var, r.len, &[]);
+            let st = stage_index(self.spec.outputs[port].stage);
+            self.out_binds[st].push((port, field, at, r.elem));
+            if !self.out_gets[st].contains(&at) {
+                self.out_gets[st].push(at);
+            }
         }
         let mut inst = fmu
             .instantiate(&self.spec.name)
@@ -181,25 +212,16 @@ impl FmuBlock {
         let Some(live) = &mut self.live else {
             return Ok(());
         };
-        let mut dirty: Vec<usize> = Vec::new();
-        for (port, field, r) in &self.mapping.inputs {
-            if self.spec.inputs[*port].stage != st {
-                continue;
-            }
-            let x = match inputs.msg(*port).map(|m| m.value(*field)) {
-                Some(Value::F64(x)) => x,
-                Some(Value::U64(n)) => n as f64,
-                None => continue,
-            };
-            if let Some(i) = self.inputs.iter().position(|(v, _)| *v == r.var) {
-                self.inputs[i].1[r.elem] = x;
-                if !dirty.contains(&i) {
-                    dirty.push(i);
-                }
+        let st = stage_index(st);
+        for &(port, field, at, elem) in &self.in_binds[st] {
+            match inputs.msg(port).map(|m| m.value(field)) {
+                Some(Value::F64(x)) => self.inputs[at].1[elem] = x,
+                Some(Value::U64(n)) => self.inputs[at].1[elem] = n as f64,
+                None => {}
             }
         }
-        for i in dirty {
-            let (var, x) = &self.inputs[i];
+        for &at in &self.in_sets[st] {
+            let (var, x) = &self.inputs[at];
             live.inst
                 .set(&self.variables[*var], x)
                 .map_err(|e| e.to_string())?;
@@ -212,22 +234,15 @@ impl FmuBlock {
         let Some(live) = &mut self.live else {
             return Ok(());
         };
-        let mut read: Vec<usize> = Vec::new();
-        for (port, field, r) in &self.mapping.outputs {
-            if self.spec.outputs[*port].stage != st {
-                continue;
-            }
-            let Some(i) = self.outputs.iter().position(|(v, _)| *v == r.var) else {
-                continue;
-            };
-            if !read.contains(&i) {
-                let (var, x) = &mut self.outputs[i];
-                live.inst
-                    .get(&self.variables[*var], x)
-                    .map_err(|e| e.to_string())?;
-                read.push(i);
-            }
-            self.msgs[*port].set_value(*field, self.outputs[i].1[r.elem]);
+        let st = stage_index(st);
+        for &at in &self.out_gets[st] {
+            let (var, x) = &mut self.outputs[at];
+            live.inst
+                .get(&self.variables[*var], x)
+                .map_err(|e| e.to_string())?;
+        }
+        for &(port, field, at, elem) in &self.out_binds[st] {
+            self.msgs[port].set_value(field, self.outputs[at].1[elem]);
         }
         Ok(())
     }
