@@ -16,6 +16,7 @@ struct Cli {
 
 fn main() {
     emslev_sys::proc::init();
+    emslev_fmu::register();
     let cli = Cli::parse();
     std::process::exit(emslev_cosim::node::node_main(
         Some("current"),

@@ -1,5 +1,5 @@
-//! The FMU node: one co-simulation FMU instance, the block `emslev_cosim::models::fmu::FmuBlock`, run in lockstep by `emslev_cosim::runner::run_node` over any transport.
+//! The FMU node: one co-simulation FMU instance, the block `emslev_fmu::FmuBlock`, run in lockstep by `emslev_cosim::runner::run_node` over any transport.
 
-pub use emslev_cosim::models::fmu::FmuBlock;
 /// Runs instance `index` of the graph (an FMU block) for the whole scenario.
 pub use emslev_cosim::models::run_standard as run;
+pub use emslev_fmu::FmuBlock;

@@ -9,54 +9,18 @@
 //! is the workspace's one crate that allows `unsafe` code, and all of it is in [`ffi`].
 #![allow(unsafe_code)]
 
-pub mod description;
+mod block;
+mod export;
 pub mod ffi;
 
-pub use description::{Causality, Description, Dimension, VarType, Variability, Variable, Version};
+pub use block::FmuBlock;
+pub use emslev_cosim::models::fmu::archive::{self, binary_path, FmuError};
+pub use emslev_cosim::models::fmu::description::{
+    Causality, Description, Dimension, VarType, Variability, Variable, Version,
+};
 
 use emslev_sys::dir::PrivateDir;
-use std::io::Read;
 use std::path::{Path, PathBuf};
-
-/// What is wrong with an FMU, or a call into it that failed.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum FmuError {
-    /// The file cannot be read.
-    #[error("cannot read it: {0}")]
-    Read(String),
-    /// Not a zip archive.
-    #[error("not a zip archive ({0})")]
-    NotZip(String),
-    /// No `modelDescription.xml` at the archive's root.
-    #[error("no modelDescription.xml in the archive")]
-    NoDescription,
-    /// `modelDescription.xml` is not well-formed XML.
-    #[error("modelDescription.xml is not valid XML: {0}")]
-    Xml(String),
-    /// The model description does not say what emslev needs.
-    #[error("modelDescription.xml: {0}")]
-    Description(String),
-    /// An FMI version other than 2.0 and 3.0.
-    #[error("FMI version {0}: emslev runs FMI 2.0 and 3.0")]
-    Version(String),
-    /// A model-exchange-only (or scheduled-execution-only) FMU.
-    #[error("no co-simulation interface (<CoSimulation>): emslev runs co-simulation FMUs only")]
-    NoCoSimulation,
-    /// No binary for this platform.
-    #[error("no binary for this platform: {0} is not in the archive")]
-    NoBinary(String),
-    /// Unpacking or loading failed.
-    #[error("{0}")]
-    Load(String),
-    /// An FMI call returned Discard, Error or Fatal (or the instance could not be made).
-    #[error("{call} returned {status}")]
-    Call {
-        /// The FMI function.
-        call: &'static str,
-        /// Its status.
-        status: String,
-    },
-}
 
 /// An FMU, unpacked and checked: its model description and what instantiates it.
 pub struct Fmu {
@@ -80,6 +44,12 @@ impl std::fmt::Debug for Fmu {
 /// The name every directory an FMU is unpacked into by process `pid` starts with.
 fn unpack_prefix(pid: u32) -> String {
     format!("emslev-fmu-{pid}-")
+}
+
+/// Makes this process run FMU blocks: installs the factory of [`FmuBlock`] in emslev-cosim
+/// (`models::fmu::register`). Every binary that runs blocks calls it at its start.
+pub fn register() {
+    emslev_cosim::models::fmu::register(|spec, s| Box::new(FmuBlock::new(spec, s)));
 }
 
 /// No call into an FMU is under way (after a failed one): a crash from here on is not an FMU's.
@@ -138,22 +108,13 @@ pub fn remove_unpacked_of(pid: u32) -> usize {
     n
 }
 
-/// The binary's place in an FMU archive for this platform.
-fn binary_path(version: Version, model_identifier: &str) -> String {
-    let folder = match version {
-        Version::Fmi2 => "linux64",
-        Version::Fmi3 => "x86_64-linux",
-    };
-    format!("binaries/{folder}/{model_identifier}.so")
-}
-
 impl Fmu {
     /// Opens an FMU file: checks that it is a zip with a valid model description of an FMI 2.0
     /// or 3.0 co-simulation FMU and a binary for this platform, and unpacks it into a private
     /// directory (0700) that is removed when the `Fmu` is dropped (or a signal ends the
     /// process).
     pub fn open(path: &Path) -> Result<Self, FmuError> {
-        let (mut zip, description) = Self::read(path)?;
+        let (mut zip, description) = archive::read(path)?;
         sweep_stale();
         let dir = PrivateDir::new(&unpack_prefix(std::process::id()))
             .map_err(|e| FmuError::Load(e.to_string()))?;
@@ -170,31 +131,7 @@ impl Fmu {
     /// Checks an FMU file as [`Self::open`] does and returns its model description, without
     /// unpacking it.
     pub fn inspect(path: &Path) -> Result<Description, FmuError> {
-        Ok(Self::read(path)?.1)
-    }
-
-    fn read(path: &Path) -> Result<(zip::ZipArchive<std::fs::File>, Description), FmuError> {
-        let file = emslev_sys::read::open(path, emslev_sys::read::Kind::FMU)
-            .map_err(|e| FmuError::Read(e.to_string()))?;
-        let mut zip = zip::ZipArchive::new(file).map_err(|e| FmuError::NotZip(e.to_string()))?;
-        let xml = {
-            let mut f = zip
-                .by_name("modelDescription.xml")
-                .map_err(|_| FmuError::NoDescription)?;
-            let mut s = String::new();
-            f.read_to_string(&mut s)
-                .map_err(|e| FmuError::Xml(format!("not UTF-8 text ({e})")))?;
-            s
-        };
-        let description = Description::parse(&xml)?;
-        let bin = binary_path(
-            description.version,
-            &description.co_simulation.model_identifier,
-        );
-        if zip.by_name(&bin).is_err() {
-            return Err(FmuError::NoBinary(bin));
-        }
-        Ok((zip, description))
+        archive::inspect(path)
     }
 
     /// Where the archive is unpacked (a private directory, removed when the `Fmu` is dropped).

@@ -9,6 +9,7 @@ pub mod agent;
 pub mod analyze;
 pub mod clean;
 pub mod design;
+pub mod export;
 pub mod plot;
 pub mod replay;
 pub mod reproduce;
@@ -69,6 +70,13 @@ pub enum Command {
         /// What to design.
         #[command(subcommand)]
         what: design::Design,
+    },
+    /// A block of a scenario's graph as an FMI 3.0 / 2.0 co-simulation FMU for other tools:
+    /// `export fmu SCENARIO --block plant --out plant.fmu`.
+    Export {
+        /// What to export.
+        #[command(subcommand)]
+        what: export::Export,
     },
     /// Regenerate every quantitative result of a source: `reproduce thesis --out DIR` writes
     /// a Markdown report (thesis value, emslev value, difference, command, verdict per item)
@@ -179,6 +187,7 @@ pub fn run(cli: Cli) -> Result<i32> {
         Command::Replay { what } => replay::replay(what),
         Command::Tune(a) => tune::run(a).map(|_| 0),
         Command::Design { what } => design::design(what).map(|_| 0),
+        Command::Export { what } => export::export(what).map(|_| 0),
         Command::Reproduce { what } => reproduce::run(what),
         Command::Plot { mcap, out } => plot::command(&mcap, &out).map(|_| 0),
     }

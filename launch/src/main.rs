@@ -4,6 +4,7 @@ use clap::Parser;
 
 fn main() {
     emslev_sys::proc::init();
+    emslev_fmu::register();
     let cli = emslev_launch::Cli::parse();
     match emslev_launch::run(cli) {
         Ok(code) => std::process::exit(code),

@@ -447,6 +447,7 @@ fn analyses_of_the_model_refuse_a_scenario_whose_controller_is_an_fmu() {
 
 /// Every channel's encoded samples of a tick-engine run, as a record would hold them.
 fn engine_payloads(s: &emslev_cosim::Scenario) -> BTreeMap<String, Vec<Vec<u8>>> {
+    emslev_fmu::register();
     let mut eng = emslev_cosim::models::engine(s, 0).unwrap();
     let topics: Vec<String> = eng
         .graph()

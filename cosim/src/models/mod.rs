@@ -39,6 +39,11 @@ pub trait Kind: Sync {
         let blocks = blocks_of(&g, |spec| self.block(spec, s))?;
         Ok(Box::new(TickEngine::new(g, blocks, Clock::of(s))))
     }
+    /// The scenario sections (`[magnet]`, `[controller]` …) a block of its graph reads: the
+    /// parameters of the block exported as an FMU (`emslev export fmu`). `None`: every section.
+    fn reads(&self, _spec: &BlockSpec) -> Option<&'static [&'static str]> {
+        None
+    }
     /// The channels of the magnet a run's summary and plot follow.
     fn watch(&self) -> Watch;
     /// The deflection under the watched magnet, from a sample of its rail channel.

@@ -410,6 +410,8 @@ pub fn engine_series<M: emslev_cosim::msg::Message>(
     s: &emslev_cosim::Scenario,
     topic: &str,
 ) -> Vec<M> {
+    // (This process runs FMU blocks, like every emslev binary.)
+    emslev_fmu::register();
     let mut eng = emslev_cosim::models::engine(s, 0).expect("the scenario's engine");
     let c = eng.graph().channel(topic).expect("a channel of the graph");
     let mut out = Vec::new();

@@ -7,14 +7,15 @@
 //! variables directly (the model description's dependencies), else only by the advance; an
 //! output port keeps the stage of the port it replaces (a new topic is an output-stage port).
 
-mod block;
-
-pub use block::FmuBlock;
+pub mod archive;
+pub mod description;
+pub mod error;
+pub mod export;
 
 use crate::graph::{BlockSpec, Graph, GraphError, InPort, OutPort, Stage};
-use crate::msg::{AnyMsg, FieldType, MsgKind};
+use crate::msg::{AnyMsg, MsgKind};
 use crate::scenario::{FmuBlockSection, InputSource, Scenario};
-use emslev_fmu::{Causality, Description, Variable};
+use description::{Causality, Description, Variable};
 use std::collections::BTreeMap;
 
 /// The block type of an FMU instance (its node binary: `fmu-node`).
@@ -131,15 +132,12 @@ fn topic_field(s: &str) -> Option<(&str, &str)> {
         .filter(|(t, f)| !t.is_empty() && !f.is_empty())
 }
 
-/// The field index of `field` in messages of `kind`, which must be a float.
+/// The field index of `field` in messages of `kind` (an integer field — a run event's kind —
+/// carries the variable's value as a whole number).
 fn field_of(kind: MsgKind, topic: &str, field: &str, key: &str) -> Result<usize, GraphError> {
     let fields = AnyMsg::fields(kind);
     match fields.iter().position(|f| f.name == field) {
-        Some(i) if fields[i].ty == FieldType::F64 => Ok(i),
-        Some(_) => Err(err(
-            key.into(),
-            format!("{topic}.{field} is an integer field; FMU variables map to f64 fields"),
-        )),
+        Some(i) => Ok(i),
         None => Err(err(
             key.into(),
             format!(
@@ -199,7 +197,7 @@ pub fn spec_of(
                 ),
             ));
         }
-        if matches!(v.ty, emslev_fmu::VarType::Other(_)) {
+        if matches!(v.ty, description::VarType::Other(_)) {
             return Err(err(
                 k,
                 format!("`{p}` is a {} variable", v.ty.name(d.version)),
@@ -237,6 +235,34 @@ pub fn spec_of(
         outputs: Vec::new(),
         parameters,
     };
+    // The ports of the replaced block that the mapping writes and reads keep its order (the
+    // record's channels and a block's writes within a tick come in port order).
+    let topic_of = |t: &str| topic_field(t).map_or(t, |(t, _)| t).to_string();
+    if let Some(o) = old {
+        for p in &o.outputs {
+            if sec.outputs.values().any(|t| topic_of(t) == p.topic) {
+                spec = spec.output(p.name, &p.topic, p.kind, p.stage, p.per_tick);
+            }
+        }
+        for p in &o.inputs {
+            let read = sec
+                .inputs
+                .values()
+                .any(|s| matches!(s, InputSource::Field(f) if topic_of(f) == p.topic));
+            if read
+                && producers
+                    .get(&p.topic)
+                    .is_some_and(|(k, t)| *k == p.kind && *t)
+            {
+                spec = spec
+                    .input(p.name, &p.topic, p.kind, Stage::Advance)
+                    .every(sec.period_ticks);
+                if let Some(q) = spec.inputs.last_mut() {
+                    q.link = p.link;
+                }
+            }
+        }
+    }
     // Outputs: one port per topic.
     for (var, target) in &sec.outputs {
         let k = key(&format!("outputs.{var}"));
@@ -316,7 +342,7 @@ pub fn spec_of(
         let v = &d.variables[r.var];
         match src {
             InputSource::Constant(c) => {
-                if matches!(v.ty, emslev_fmu::VarType::Other(_)) {
+                if matches!(v.ty, description::VarType::Other(_)) {
                     return Err(err(
                         k,
                         format!("`{var}` is a {} variable", v.ty.name(d.version)),
@@ -434,7 +460,7 @@ pub fn replacing(s: &Scenario) -> Vec<String> {
 /// The model description of entry `name` (read from the archive, not unpacked), its errors
 /// named by the entry's `fmu` key.
 pub fn describe(name: &str, sec: &FmuBlockSection) -> Result<Description, GraphError> {
-    emslev_fmu::Fmu::inspect(&sec.fmu).map_err(|e| {
+    archive::inspect(&sec.fmu).map_err(|e| {
         err(
             format!("blocks.{name}.fmu"),
             format!("{}: {e}", sec.fmu.display()),
@@ -442,10 +468,79 @@ pub fn describe(name: &str, sec: &FmuBlockSection) -> Result<Description, GraphE
     })
 }
 
-/// The block of an FMU instance's spec, or `None` for another block type.
+/// What makes the block of an FMU instance's spec: the FMU's library loaded and called
+/// (`emslev_fmu::register` installs it; cosim itself calls no foreign code).
+pub type Factory = fn(&BlockSpec, &Scenario) -> Box<dyn crate::block::Block>;
+
+static FACTORY: std::sync::OnceLock<Factory> = std::sync::OnceLock::new();
+
+/// Installs the factory of FMU blocks for this process (once; later calls are ignored). Every
+/// emslev binary that runs blocks calls `emslev_fmu::register()` at its start.
+pub fn register(f: Factory) {
+    let _ = FACTORY.set(f);
+}
+
+/// The block of an FMU instance's spec, or `None` for another block type. Without a
+/// registered factory ([`register`]), a block that ends the run at tick 0 saying so.
 pub fn block(spec: &BlockSpec, s: &Scenario) -> Option<Box<dyn crate::block::Block>> {
     if spec.kind != KIND {
         return None;
     }
-    Some(Box::new(FmuBlock::new(spec, s)))
+    Some(match FACTORY.get() {
+        Some(make) => make(spec, s),
+        None => Box::new(Unsupported(spec.clone())),
+    })
+}
+
+/// An FMU block in a process that cannot load FMUs: it ends the run at tick 0, named.
+struct Unsupported(BlockSpec);
+
+impl Unsupported {
+    fn why(&self) -> String {
+        format!(
+            "FMU block {}: this program was built without FMU support (emslev_fmu::register \
+             was not called at its start)",
+            self.0.name
+        )
+    }
+}
+
+impl crate::block::Block for Unsupported {
+    fn spec(&self) -> &BlockSpec {
+        &self.0
+    }
+    fn output(
+        &mut self,
+        _k: u64,
+        _inputs: &crate::block::Inputs<'_>,
+        _out: &mut crate::block::Outbox<'_>,
+    ) -> crate::block::Flow {
+        crate::block::Flow::Last
+    }
+    fn advance(&mut self, _k: u64, _inputs: &crate::block::Inputs<'_>) {}
+    fn failure(&self) -> Option<String> {
+        Some(self.why())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A program that never registered the FMU factory (`emslev_fmu::register`) runs an FMU
+    /// block as one that ends the run at tick 0 and says why — not as a silent default.
+    #[test]
+    fn an_fmu_block_without_the_factory_ends_the_run_saying_why() {
+        let spec = BlockSpec::new(KIND, "controller");
+        let s = Scenario::default();
+        let mut b = block(&spec, &s).expect("an FMU block");
+        let (flow, _) = crate::block::output_of(&mut b, 0, &[]);
+        assert_eq!(flow, crate::block::Flow::Last);
+        let why = b.failure().expect("a failure");
+        assert!(
+            why.contains("controller") && why.contains("emslev_fmu::register"),
+            "{why}"
+        );
+        assert!(block(&BlockSpec::new("plant", "plant"), &s).is_none());
+    }
 }

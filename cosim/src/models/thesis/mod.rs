@@ -31,6 +31,32 @@ impl super::Kind for Thesis {
         Ok(Box::new(TickEngine::new(g, blocks, Clock::of(s))))
     }
 
+    fn reads(&self, spec: &BlockSpec) -> Option<&'static [&'static str]> {
+        Some(match spec.kind.as_str() {
+            "plant" => &[
+                "model",
+                "vehicle",
+                "magnet",
+                "track",
+                "initial",
+                "sim",
+                "irregularity",
+                "actuator",
+            ],
+            "track" => &["model", "vehicle", "magnet", "track", "initial", "sim"],
+            "controller" => &[
+                "model",
+                "vehicle",
+                "magnet",
+                "controller",
+                "initial",
+                "sim",
+                "actuator",
+            ],
+            _ => return None,
+        })
+    }
+
     fn watch(&self) -> super::Watch {
         super::Watch {
             state: names::STATE,

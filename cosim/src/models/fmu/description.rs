@@ -5,7 +5,7 @@
 //! §2.4.8 `<ModelStructure><Output dependencies=…>`; no `dependencies` attribute means the
 //! output may depend on every input.
 
-use crate::FmuError;
+use super::error::FmuError;
 
 /// The FMI major version.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -1,4 +1,5 @@
-//! The FMU block: one co-simulation FMU instance stepped tick by tick.
+//! The FMU block: one co-simulation FMU instance stepped tick by tick (the block of a
+//! scenario's `[blocks."NAME"]` entry, `emslev_cosim::models::fmu`).
 //!
 //! Tick k (communication step n ticks, `period_ticks`; k_s the sampling tick k − k mod n):
 //! 1. outputs — at k_s: the output-stage inputs of tick k_s set, then the output-stage outputs
@@ -11,12 +12,12 @@
 //! at that tick, in order: the block writes its last outputs (FINAL) and names the instance,
 //! the FMU, the call and the tick ([`FmuBlock::failure`]).
 
-use super::Mapping;
-use crate::block::{Block, Flow, Inputs, Outbox};
-use crate::graph::{BlockSpec, Stage};
-use crate::msg::{AnyMsg, Value};
-use crate::scenario::Scenario;
-use emslev_fmu::{Fmu, Instance, StepEnd, Variable};
+use crate::{Fmu, Instance, StepEnd, Variable};
+use emslev_cosim::block::{Block, Flow, Inputs, Outbox};
+use emslev_cosim::graph::{BlockSpec, Stage};
+use emslev_cosim::models::fmu::Mapping;
+use emslev_cosim::msg::{AnyMsg, EventKindCode, Header, Value};
+use emslev_cosim::scenario::Scenario;
 use std::path::PathBuf;
 
 struct Live {
@@ -48,6 +49,11 @@ pub struct FmuBlock {
     out_gets: [Vec<usize>; 2],
     /// Per output port: the message last computed.
     msgs: Vec<AnyMsg>,
+    /// Per output port not written every tick (run events): it got a value other than 0 at
+    /// the last read, so it is written at this tick.
+    fresh: Vec<bool>,
+    /// A run event that ends the run came at this tick (FINAL).
+    last: bool,
     /// Why the run ends at the next output (a refused call, the FMU's own request).
     end: Option<String>,
     failed: bool,
@@ -101,6 +107,8 @@ impl FmuBlock {
                 .iter()
                 .map(|p| AnyMsg::default_of(p.kind))
                 .collect(),
+            fresh: vec![false; spec.outputs.len()],
+            last: false,
             end: None,
             failed: false,
         };
@@ -119,7 +127,7 @@ impl FmuBlock {
 
     fn start(
         &mut self,
-        sec: &crate::scenario::FmuBlockSection,
+        sec: &emslev_cosim::scenario::FmuBlockSection,
         s: &Scenario,
     ) -> Result<(), String> {
         let fmu = Fmu::open(&sec.fmu).map_err(|e| e.to_string())?;
@@ -132,8 +140,14 @@ impl FmuBlock {
             .iter()
             .map(|p| (p.topic.clone(), (p.kind, true)))
             .collect();
-        let (_, mapping) = super::spec_of(&self.spec.name, sec, d, Some(&self.spec), &producers)
-            .map_err(|e| e.to_string())?;
+        let (_, mapping) = emslev_cosim::models::fmu::spec_of(
+            &self.spec.name,
+            sec,
+            d,
+            Some(&self.spec),
+            &producers,
+        )
+        .map_err(|e| e.to_string())?;
         self.variables = d.variables.clone();
         // Where each mapped value goes, per stage, worked out once (nothing searched or
         // allocated per tick).
@@ -164,15 +178,13 @@ impl FmuBlock {
         let structural: Vec<(&Variable, Vec<f64>)> = mapping
             .parameters
             .iter()
-            .filter(|(v, _)| {
-                d.variables[*v].causality == emslev_fmu::Causality::StructuralParameter
-            })
+            .filter(|(v, _)| d.variables[*v].causality == crate::Causality::StructuralParameter)
             .map(|(v, x)| (&d.variables[*v], x.clone()))
             .collect();
         inst.configure(&structural).map_err(|e| e.to_string())?;
         for (v, x) in &mapping.parameters {
             let var = &d.variables[*v];
-            if var.causality != emslev_fmu::Causality::StructuralParameter {
+            if var.causality != crate::Causality::StructuralParameter {
                 inst.set(var, x).map_err(|e| e.to_string())?;
             }
         }
@@ -201,7 +213,7 @@ impl FmuBlock {
             self.path.display()
         );
         tracing::error!("{msg}");
-        emslev_fmu::no_call_under_way();
+        crate::no_call_under_way();
         self.failed = true;
         self.end = Some(msg);
         self.live = None;
@@ -241,15 +253,36 @@ impl FmuBlock {
                 .get(&self.variables[*var], x)
                 .map_err(|e| e.to_string())?;
         }
+        for &(port, _, _, _) in &self.out_binds[st] {
+            self.fresh[port] = false;
+        }
         for &(port, field, at, elem) in &self.out_binds[st] {
-            self.msgs[port].set_value(field, self.outputs[at].1[elem]);
+            let x = self.outputs[at].1[elem];
+            self.msgs[port].set_value(field, x);
+            self.fresh[port] |= x != 0.0;
+        }
+        // A run event other than run-started ends the run at this tick, like a plant's.
+        for &(port, _, _, _) in &self.out_binds[st] {
+            if let AnyMsg::EventMsg(e) = &mut self.msgs[port] {
+                let ends = self.fresh[port] && e.kind != EventKindCode::RunStarted as u64;
+                e.header.flags = if ends { Header::FINAL } else { 0 };
+                self.last |= ends;
+            }
         }
         Ok(())
     }
 
-    fn put(&self, st: Stage, out: &mut Outbox<'_>) {
+    /// Writes the ports of stage `st`: every tick the per-tick ones, the others (run events)
+    /// at the tick the FMU gave them a value.
+    fn put(&mut self, st: Stage, out: &mut Outbox<'_>) {
         for (p, m) in self.msgs.iter().enumerate() {
-            if self.spec.outputs[p].stage == st {
+            let port = &self.spec.outputs[p];
+            if port.stage != st {
+                continue;
+            }
+            // (`fresh` is cleared either way: a run event is written once.)
+            let fresh = std::mem::take(&mut self.fresh[p]);
+            if port.per_tick || fresh {
                 out.put(p, *m);
             }
         }
@@ -281,7 +314,7 @@ impl Block for FmuBlock {
 
     fn output(&mut self, k: u64, inputs: &Inputs<'_>, out: &mut Outbox<'_>) -> Flow {
         self.phase(k, Stage::Output, inputs, out);
-        if self.end.is_some() {
+        if self.end.is_some() || self.last {
             Flow::Last
         } else {
             Flow::Continue
