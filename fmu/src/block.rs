@@ -47,6 +47,16 @@ pub struct FmuBlock {
     /// written, and the slots they read (each got once).
     out_binds: [Vec<Bind>; 2],
     out_gets: [Vec<usize>; 2],
+    /// Per stage: the value references of its inputs set and outputs read when all are scalar
+    /// Float64 (FMI 2.0: Real) — one call each a tick instead of one per variable — and their
+    /// values in the order of `in_sets` / `out_gets`.
+    in_batch: [Option<(Vec<u32>, Vec<f64>)>; 2],
+    out_batch: [Option<(Vec<u32>, Vec<f64>)>; 2],
+    /// Per stage, per bind of `in_binds` / `out_binds`: its place in the stage's batch.
+    in_bi: [Vec<usize>; 2],
+    out_bi: [Vec<usize>; 2],
+    /// The advance-stage inputs of this tick were set (by the hold): 1 + the tick.
+    advance_set: u64,
     /// Per output port: the message last computed.
     msgs: Vec<AnyMsg>,
     /// Per output port not written every tick (run events): it got a value other than 0 at
@@ -102,6 +112,11 @@ impl FmuBlock {
             in_sets: [Vec::new(), Vec::new()],
             out_binds: [Vec::new(), Vec::new()],
             out_gets: [Vec::new(), Vec::new()],
+            in_batch: [None, None],
+            out_batch: [None, None],
+            in_bi: [Vec::new(), Vec::new()],
+            out_bi: [Vec::new(), Vec::new()],
+            advance_set: 0,
             msgs: spec
                 .outputs
                 .iter()
@@ -172,6 +187,37 @@ impl FmuBlock {
                 self.out_gets[st].push(at);
             }
         }
+        let scalar = |var: usize| {
+            let v = &d.variables[var];
+            v.ty == crate::VarType::Float64 && v.dims.is_empty()
+        };
+        for st in 0..2 {
+            let ins: Vec<usize> = self.in_sets[st]
+                .iter()
+                .map(|&at| self.inputs[at].0)
+                .collect();
+            if ins.iter().all(|&v| scalar(v)) {
+                let vrs: Vec<u32> = ins.iter().map(|&v| d.variables[v].vr).collect();
+                self.in_batch[st] = Some((vrs, vec![0.0; ins.len()]));
+            }
+            let outs: Vec<usize> = self.out_gets[st]
+                .iter()
+                .map(|&at| self.outputs[at].0)
+                .collect();
+            if outs.iter().all(|&v| scalar(v)) {
+                let vrs: Vec<u32> = outs.iter().map(|&v| d.variables[v].vr).collect();
+                self.out_batch[st] = Some((vrs, vec![0.0; outs.len()]));
+            }
+            let place = |sets: &[usize], at: usize| sets.iter().position(|&a| a == at).unwrap_or(0);
+            self.in_bi[st] = self.in_binds[st]
+                .iter()
+                .map(|b| place(&self.in_sets[st], b.2))
+                .collect();
+            self.out_bi[st] = self.out_binds[st]
+                .iter()
+                .map(|b| place(&self.out_gets[st], b.2))
+                .collect();
+        }
         let mut inst = fmu
             .instantiate(&self.spec.name)
             .map_err(|e| e.to_string())?;
@@ -225,11 +271,26 @@ impl FmuBlock {
             return Ok(());
         };
         let st = stage_index(st);
+        let value = |port: usize, field: usize| match inputs.msg(port).map(|m| m.value(field)) {
+            Some(Value::F64(x)) => Some(x),
+            Some(Value::U64(n)) => Some(n as f64),
+            None => None,
+        };
+        if let Some((vrs, x)) = &mut self.in_batch[st] {
+            // Scalars: each bound field straight into the batch, one call.
+            for (&(port, field, _, _), &bi) in self.in_binds[st].iter().zip(&self.in_bi[st]) {
+                if let (Some(v), Some(slot)) = (value(port, field), x.get_mut(bi)) {
+                    *slot = v;
+                }
+            }
+            if vrs.is_empty() {
+                return Ok(());
+            }
+            return live.inst.set_scalars(vrs, x).map_err(|e| e.to_string());
+        }
         for &(port, field, at, elem) in &self.in_binds[st] {
-            match inputs.msg(port).map(|m| m.value(field)) {
-                Some(Value::F64(x)) => self.inputs[at].1[elem] = x,
-                Some(Value::U64(n)) => self.inputs[at].1[elem] = n as f64,
-                None => {}
+            if let Some(v) = value(port, field) {
+                self.inputs[at].1[elem] = v;
             }
         }
         for &at in &self.in_sets[st] {
@@ -247,11 +308,28 @@ impl FmuBlock {
             return Ok(());
         };
         let st = stage_index(st);
-        for &at in &self.out_gets[st] {
-            let (var, x) = &mut self.outputs[at];
-            live.inst
-                .get(&self.variables[*var], x)
-                .map_err(|e| e.to_string())?;
+        if let Some((vrs, x)) = &mut self.out_batch[st] {
+            if !vrs.is_empty() {
+                live.inst.get_scalars(vrs, x).map_err(|e| e.to_string())?;
+            }
+            for &(port, _, _, _) in &self.out_binds[st] {
+                self.fresh[port] = false;
+            }
+            // Scalars: each bound field straight from the batch.
+            for (&(port, field, _, _), &bi) in self.out_binds[st].iter().zip(&self.out_bi[st]) {
+                let v = x.get(bi).copied().unwrap_or(0.0);
+                self.msgs[port].set_value(field, v);
+                self.fresh[port] |= v != 0.0;
+            }
+            self.events(st);
+            return Ok(());
+        } else {
+            for &at in &self.out_gets[st] {
+                let (var, x) = &mut self.outputs[at];
+                live.inst
+                    .get(&self.variables[*var], x)
+                    .map_err(|e| e.to_string())?;
+            }
         }
         for &(port, _, _, _) in &self.out_binds[st] {
             self.fresh[port] = false;
@@ -261,7 +339,12 @@ impl FmuBlock {
             self.msgs[port].set_value(field, x);
             self.fresh[port] |= x != 0.0;
         }
-        // A run event other than run-started ends the run at this tick, like a plant's.
+        self.events(st);
+        Ok(())
+    }
+
+    /// A run event other than run-started ends the run at this tick, like a plant's (FINAL).
+    fn events(&mut self, st: usize) {
         for &(port, _, _, _) in &self.out_binds[st] {
             if let AnyMsg::EventMsg(e) = &mut self.msgs[port] {
                 let ends = self.fresh[port] && e.kind != EventKindCode::RunStarted as u64;
@@ -269,7 +352,6 @@ impl FmuBlock {
                 self.last |= ends;
             }
         }
-        Ok(())
     }
 
     /// Writes the ports of stage `st`: every tick the per-tick ones, the others (run events)
@@ -296,6 +378,9 @@ impl FmuBlock {
             let r = self
                 .set_inputs(st, inputs)
                 .and_then(|()| self.get_outputs(st));
+            if st == Stage::Advance && r.is_ok() {
+                self.advance_set = k + 1;
+            }
             if let Some(l) = &self.live {
                 l.inst.calls_done();
             }
@@ -342,7 +427,8 @@ impl Block for FmuBlock {
             l.inst.at_tick(k);
         }
         let mut r = Ok(());
-        if k.is_multiple_of(self.period) {
+        // (The hold of this tick set them already when the block has advance-stage outputs.)
+        if k.is_multiple_of(self.period) && self.advance_set != k + 1 {
             r = self.set_inputs(Stage::Advance, inputs);
         }
         if r.is_ok() && (k + 1).is_multiple_of(self.period) {

@@ -176,10 +176,7 @@ fn get_f64(
         }
         // SAFETY: the master passes nvr references and nvr values (FMI).
         let (vr, out) = unsafe { arrays(vr, nvr, values) }.ok_or("null array")?;
-        for (r, x) in vr.iter().zip(out.iter_mut()) {
-            *x = s.inner.get(*r)?;
-        }
-        Ok(())
+        s.inner.get_many(vr, out)
     })
 }
 
@@ -199,10 +196,7 @@ fn set_f64(
         }
         // SAFETY: the master passes nvr references and nvr values (FMI); they are only read.
         let (vr, x) = unsafe { arrays(vr, nvr, values as *mut f64) }.ok_or("null array")?;
-        for (r, x) in vr.iter().zip(x.iter()) {
-            s.inner.set(*r, *x)?;
-        }
-        Ok(())
+        s.inner.set_many(vr, x)
     })
 }
 

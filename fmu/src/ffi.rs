@@ -8,7 +8,7 @@
 //! C compiler every machine here has). The functions are few and their C types plain, so they
 //! are written out here once; everything else of emslev's FMI support is safe Rust.
 //!
-//! Every `unsafe` block of the workspace's FMI support is in this file.
+//! Every `unsafe` block of the import is in this file; the export's are in `export.rs`.
 
 use std::ffi::{c_char, c_int, c_void, CStr, CString};
 use std::path::Path;
@@ -542,6 +542,28 @@ impl Raw {
                     unsafe { (f.set_bool)(p, vrs.as_ptr(), 1, n.as_ptr(), n.len()) }
                 }
             },
+        }
+    }
+
+    /// Sets scalar Float64 (FMI 2.0: Real) variables `vrs` to `x` (one value each), in one call.
+    pub fn set_f64s(&mut self, vrs: &[Vr], x: &[f64]) -> Status {
+        let (p, n) = (self.ptr, vrs.len().min(x.len()));
+        match &self.fns {
+            // SAFETY: `n` value references and `n` values (FMI 2.0 variables are scalars).
+            Fns::V2(f) => unsafe { (f.set_real)(p, vrs.as_ptr(), n, x.as_ptr()) },
+            // SAFETY: `n` scalar value references, `n` values.
+            Fns::V3(f) => unsafe { (f.set_f64)(p, vrs.as_ptr(), n, x.as_ptr(), n) },
+        }
+    }
+
+    /// Reads scalar Float64 (FMI 2.0: Real) variables `vrs` into `out`, in one call.
+    pub fn get_f64s(&mut self, vrs: &[Vr], out: &mut [f64]) -> Status {
+        let (p, n) = (self.ptr, vrs.len().min(out.len()));
+        match &self.fns {
+            // SAFETY: `n` value references and room for `n` values.
+            Fns::V2(f) => unsafe { (f.get_real)(p, vrs.as_ptr(), n, out.as_mut_ptr()) },
+            // SAFETY: `n` scalar value references, room for `n` values.
+            Fns::V3(f) => unsafe { (f.get_f64)(p, vrs.as_ptr(), n, out.as_mut_ptr(), n) },
         }
     }
 

@@ -1,12 +1,19 @@
-//! Co-simulation FMUs (FMI 2.0 and 3.0, Linux x86_64 binaries) for emslev: an archive opened and
-//! checked ([`Fmu::open`]: a zip, its `modelDescription.xml`, the FMI version, the
-//! co-simulation interface, the binary for this platform), unpacked into a private directory
-//! that is removed with it, its model description ([`Description`]) and its instances
-//! ([`Instance`]: parameters, initialisation, inputs, `doStep`, outputs).
+//! FMI 2.0 and 3.0 co-simulation for emslev, both ways.
 //!
-//! The calls into the FMU are the FMI C functions, declared in [`ffi`] from the standard's
+//! **Import.** An FMU archive opened and checked ([`Fmu::open`]: emslev-cosim's
+//! `models::fmu::archive` reads the zip, the model description, the version, the co-simulation
+//! interface and the binary for this platform), unpacked into a private directory that is
+//! removed with it, its instances ([`Instance`]: parameters, initialisation, inputs, `doStep`,
+//! outputs) and [`FmuBlock`], an instance as a block of emslev's graph, which emslev-cosim builds
+//! through the factory [`register`] installs.
+//!
+//! **Export.** This crate built as a shared library is the binary inside every FMU `emslev
+//! export fmu` writes: `export.rs` exports the fmi3*/fmi2* functions and hands each call to
+//! emslev-cosim's `models::fmu::export::Exported`, the block stepped by its own code.
+//!
+//! The calls into an FMU are the FMI C functions, declared in [`ffi`] from the standard's
 //! headers and loaded with libloading (why not the `fmi` crate: [`ffi`]'s documentation). This
-//! is the workspace's one crate that allows `unsafe` code, and all of it is in [`ffi`].
+//! is the workspace's one crate that allows `unsafe` code: [`ffi`] (import) and `export.rs`.
 #![allow(unsafe_code)]
 
 mod block;
@@ -259,6 +266,18 @@ impl Instance {
             (Version::Fmi3, _) => "fmi3Set (integer or Float32)",
         };
         self.check(call, s)
+    }
+
+    /// Sets scalar Float64 (FMI 2.0: Real) variables by value reference, in one call.
+    pub fn set_scalars(&mut self, vrs: &[u32], x: &[f64]) -> Result<(), FmuError> {
+        let s = self.raw.set_f64s(vrs, x);
+        self.check(self.name("fmi2SetReal", "fmi3SetFloat64"), s)
+    }
+
+    /// Reads scalar Float64 (FMI 2.0: Real) variables by value reference, in one call.
+    pub fn get_scalars(&mut self, vrs: &[u32], out: &mut [f64]) -> Result<(), FmuError> {
+        let s = self.raw.get_f64s(vrs, out);
+        self.check(self.name("fmi2GetReal", "fmi3GetFloat64"), s)
     }
 
     /// Reads a floating-point variable's values (all its elements) into `out`.

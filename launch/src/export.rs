@@ -80,8 +80,14 @@ fn model_identifier(block: &str) -> String {
 fn library_beside() -> Result<PathBuf> {
     let exe = std::env::current_exe().context("where this program is")?;
     let dir = exe.parent().unwrap_or(Path::new("."));
-    // (A test binary runs from target/*/deps, the library is one folder up.)
-    for d in [dir, dir.parent().unwrap_or(dir)] {
+    // (`cargo build` puts it beside the binaries; `cargo test` leaves it in deps/.)
+    let up = dir.parent().unwrap_or(dir);
+    for d in [
+        dir.to_path_buf(),
+        dir.join("deps"),
+        up.to_path_buf(),
+        up.join("deps"),
+    ] {
         let p = d.join("libemslev_fmu.so");
         if p.is_file() {
             return Ok(p);

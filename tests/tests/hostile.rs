@@ -187,6 +187,7 @@ const BASES: &[Base] = &[
         "{gw} --set actuator.ideal=true --speeds 300 --set guideway.spans=2 --set sim.tick_s=1e-4 --max-evals 10 --journal {out:journal} --write-scenario {out:write_scenario}",
     ),
     b("emslev design lqr", "{gw} --write-scenario {out:write_scenario}"),
+    b("emslev export fmu", "{sc8} --block plant --out {out:out}"),
     b("emslev reproduce thesis", "--fast --out {out:out}"),
     b("emslev replay summary", "{rec}"),
     b(

@@ -678,10 +678,28 @@ pub enum Stepped {
     Terminate,
 }
 
+/// What a value reference reads or writes, without its name (the calls' lookup table).
+#[derive(Debug, Clone, Copy)]
+enum Slot {
+    Time,
+    Input {
+        port: usize,
+        field: usize,
+    },
+    Output {
+        port: usize,
+        field: usize,
+        stage: Stage,
+        per_tick: bool,
+    },
+    Parameter,
+}
+
 /// An exported block's instance: the interface, the values set, the block once initialised.
 pub struct Exported {
     /// The interface (variables by value reference).
     pub iface: Interface,
+    slots: Vec<Slot>,
     text: String,
     values: Vec<f64>,
     stop: Option<f64>,
@@ -722,8 +740,29 @@ impl Exported {
                 ));
             }
         }
+        let slots = iface
+            .vars
+            .iter()
+            .map(|v| match v.role {
+                Role::Time => Slot::Time,
+                Role::Input { port, field } => Slot::Input { port, field },
+                Role::Output {
+                    port,
+                    field,
+                    stage,
+                    per_tick,
+                } => Slot::Output {
+                    port,
+                    field,
+                    stage,
+                    per_tick,
+                },
+                Role::Parameter { .. } => Slot::Parameter,
+            })
+            .collect();
         Ok(Self {
             values: iface.vars.iter().map(|v| v.start).collect(),
+            slots,
             iface,
             text,
             stop: None,
@@ -853,43 +892,110 @@ impl Exported {
     /// Reads variable `vr` (an output of the current communication point is computed at its
     /// first read, [`self`]'s module documentation).
     pub fn get(&mut self, vr: u32) -> Result<f64, String> {
-        let v = self.var(vr)?.clone();
-        match v.role {
-            Role::Time => Ok(self
-                .run
-                .as_ref()
-                .map_or(0.0, |r| r.k as f64 * self.iface.tick_s)),
-            Role::Input { .. } | Role::Parameter { .. } => Ok(self.values[vr as usize]),
+        let v = self.var(vr)?;
+        let (port, field, stage, per_tick) = match v.role {
+            Role::Time => {
+                return Ok(self
+                    .run
+                    .as_ref()
+                    .map_or(0.0, |r| r.k as f64 * self.iface.tick_s))
+            }
+            Role::Input { .. } | Role::Parameter { .. } => return Ok(self.values[vr as usize]),
             Role::Output {
                 port,
                 field,
                 stage,
                 per_tick,
-            } => {
-                if self.mode == Mode::Instantiated {
-                    return Err(format!(
-                        "{}: outputs are known from initialisation mode on",
-                        v.name
-                    ));
+            } => (port, field, stage, per_tick),
+        };
+        if self.mode == Mode::Instantiated {
+            return Err(format!(
+                "{}: outputs are known from initialisation mode on",
+                v.name
+            ));
+        }
+        if self.dirty || self.run.is_none() {
+            self.run = Some(self.build()?);
+            self.dirty = false;
+        }
+        let r = self.run.as_mut().ok_or("no block")?;
+        match stage {
+            Stage::Output => r.output(),
+            Stage::Advance => r.hold(),
+        }
+        if !per_tick && !r.written[port] {
+            return Ok(0.0);
+        }
+        Ok(match r.outs[port].value(field) {
+            Value::F64(x) => x,
+            Value::U64(n) => n as f64,
+        })
+    }
+
+    /// Reads variables `vrs` into `out` ([`Self::get`] for each; in step mode the outputs
+    /// straight from the block's slots).
+    pub fn get_many(&mut self, vrs: &[u32], out: &mut [f64]) -> Result<(), String> {
+        if self.mode != Mode::Step || self.dirty || self.run.is_none() {
+            for (vr, x) in vrs.iter().zip(out.iter_mut()) {
+                *x = self.get(*vr)?;
+            }
+            return Ok(());
+        }
+        let tick = self.iface.tick_s;
+        let Some(r) = self.run.as_mut() else {
+            return Err("no block".into());
+        };
+        for (&vr, x) in vrs.iter().zip(out.iter_mut()) {
+            *x = match self.slots.get(vr as usize) {
+                Some(&Slot::Output {
+                    port,
+                    field,
+                    stage,
+                    per_tick,
+                }) => {
+                    match stage {
+                        Stage::Output => r.output(),
+                        Stage::Advance => r.hold(),
+                    }
+                    if !per_tick && !r.written[port] {
+                        0.0
+                    } else {
+                        match r.outs[port].value(field) {
+                            Value::F64(x) => x,
+                            Value::U64(n) => n as f64,
+                        }
+                    }
                 }
-                if self.dirty || self.run.is_none() {
-                    self.run = Some(self.build()?);
-                    self.dirty = false;
+                Some(Slot::Time) => r.k as f64 * tick,
+                Some(_) => self.values[vr as usize],
+                None => return Err(format!("no variable with value reference {vr}")),
+            };
+        }
+        Ok(())
+    }
+
+    /// Sets variables `vrs` to `x` ([`Self::set`] for each; in step mode the inputs straight
+    /// into the block's input slots).
+    pub fn set_many(&mut self, vrs: &[u32], x: &[f64]) -> Result<(), String> {
+        let inputs = |s: &Self| {
+            vrs.iter()
+                .all(|&vr| matches!(s.slots.get(vr as usize), Some(Slot::Input { .. })))
+        };
+        if self.mode == Mode::Step && inputs(self) {
+            if let Some(r) = self.run.as_mut() {
+                for (&vr, &v) in vrs.iter().zip(x) {
+                    if let Some(&Slot::Input { port, field }) = self.slots.get(vr as usize) {
+                        self.values[vr as usize] = v;
+                        r.ins[port].set_value(field, v);
+                    }
                 }
-                let r = self.run.as_mut().ok_or("no block")?;
-                match stage {
-                    Stage::Output => r.output(),
-                    Stage::Advance => r.hold(),
-                }
-                if !per_tick && !r.written[port] {
-                    return Ok(0.0);
-                }
-                Ok(match r.outs[port].value(field) {
-                    Value::F64(x) => x,
-                    Value::U64(n) => n as f64,
-                })
+                return Ok(());
             }
         }
+        for (&vr, &v) in vrs.iter().zip(x) {
+            self.set(vr, v)?;
+        }
+        Ok(())
     }
 
     /// Enters initialisation for a run from `start` (0: a block's run starts at tick 0) to
