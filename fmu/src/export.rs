@@ -1221,3 +1221,27 @@ pub extern "C" fn fmi2SetRealInputDerivatives(inst: *mut c_void) -> c_int {
 pub extern "C" fn fmi2SetTime(inst: *mut c_void) -> c_int {
     unsupported(inst, "fmi2SetTime")
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::resource_dir;
+    use std::path::Path;
+
+    /// FMI 2.0's resource location is a file URI, percent-encoded (FMPy's `Path.as_uri()`,
+    /// other masters' `file:/…` and `file://localhost/…`).
+    #[test]
+    fn a_resource_location_is_read_as_a_path() {
+        let p = |u: &str| resource_dir(u).unwrap();
+        assert_eq!(
+            p("file:///tmp/a%20b/resources/"),
+            Path::new("/tmp/a b/resources/")
+        );
+        assert_eq!(p("file:/tmp/x/resources"), Path::new("/tmp/x/resources"));
+        assert_eq!(p("file://localhost/tmp/%C3%A9/r"), Path::new("/tmp/é/r"));
+        assert_eq!(p("file:///tmp/100%/r"), Path::new("/tmp/100%/r"));
+        assert!(resource_dir("/tmp/x")
+            .unwrap_err()
+            .contains("not a file URI"));
+    }
+}

@@ -11,6 +11,7 @@ and every FMU steps. This is the order emslev's tick engine runs its blocks in.
 usage: master.py STEP STOP VAR,VAR,... FMU [FMU ...]
 """
 
+import shutil
 import sys
 import time as clock
 
@@ -29,7 +30,7 @@ def load(path):
         modelIdentifier=md.coSimulation.modelIdentifier,
         instanceName=md.coSimulation.modelIdentifier,
     )
-    return md, fmu
+    return md, fmu, d
 
 
 def main():
@@ -38,7 +39,7 @@ def main():
     wanted = sys.argv[3].split(",")
     units = []
     for path in sys.argv[4:]:
-        md, fmu = load(path)
+        md, fmu, unpacked = load(path)
         v3 = md.fmiVersion.startswith("3")
         fmu.instantiate()
         if v3:
@@ -55,7 +56,7 @@ def main():
             outputs.append((o.variable.name, deps))
         get = fmu.getFloat64 if v3 else fmu.getReal
         put = fmu.setFloat64 if v3 else fmu.setReal
-        units.append(dict(fmu=fmu, v3=v3, vr=vr, inputs=inputs, outputs=outputs, get=get, put=put))
+        units.append(dict(fmu=fmu, dir=unpacked, v3=v3, vr=vr, inputs=inputs, outputs=outputs, get=get, put=put))
     producer = {}
     for u in units:
         for name, _ in u["outputs"]:
@@ -122,6 +123,8 @@ def main():
     for u in units:
         u["fmu"].terminate()
         u["fmu"].freeInstance()
+        u["fmu"].freeLibrary()
+        shutil.rmtree(u["dir"], ignore_errors=True)
 
 
 if __name__ == "__main__":
