@@ -517,3 +517,47 @@ fn the_foxglove_layout_plots_fields_that_the_bundled_graphs_publish() {
     ids.sort();
     assert_eq!(placed, ids);
 }
+
+/// An FMU block is served live like any block: ch6-pd's plant exported as an FMU
+/// (`emslev export fmu`) and run back as the plant block (in `fmu-node`), its state seen by the
+/// client with the record's values.
+#[test]
+fn a_foxglove_client_sees_an_fmu_blocks_channel_live() {
+    use emslev_cosim::msg::PlantStateMsg;
+    let dir = TempDir::new("live-fmu");
+    let fmu = dir.path("plant.fmu");
+    let sc = scenario("ch6-pd.toml");
+    let o = harness::emslev(&["export", "fmu", &sc, "--block", "plant", "--out", &fmu]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let d = emslev_fmu::Fmu::inspect(Path::new(&fmu)).unwrap();
+    let list = |c: emslev_fmu::Causality| {
+        d.variables
+            .iter()
+            .filter(|v| v.causality == c)
+            .map(|v| format!("{:?} = {:?}", v.name, v.name))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let with = dir.path("fmu-plant.toml");
+    std::fs::write(
+        &with,
+        format!(
+            "{}\n[blocks.\"plant\"]\nfmu = {fmu:?}\ninputs = {{ {} }}\noutputs = {{ {} }}\n",
+            std::fs::read_to_string(&sc).unwrap(),
+            list(emslev_fmu::Causality::Input),
+            list(emslev_fmu::Causality::Output)
+        ),
+    )
+    .unwrap();
+    let (lines, rec, _err, _d) = live_run(
+        "fmu",
+        &with,
+        &["--set", "sim.duration_s=0.5", "--live-rate-hz", "200"],
+        &["/plant/state"],
+        &[],
+    );
+    check_advertised(&lines, &rec);
+    check_topic::<PlantStateMsg>(&lines, &rec, "/plant/state", 500, 10_000);
+    check_clock(&lines, 500_000_000, 10_000);
+    assert_eq!(rec.channels["/plant/state"].count, 50_001);
+}
