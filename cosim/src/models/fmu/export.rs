@@ -890,7 +890,7 @@ impl Exported {
     }
 
     /// Reads variable `vr` (an output of the current communication point is computed at its
-    /// first read, [`self`]'s module documentation).
+    /// first read: the module documentation, "A communication point").
     pub fn get(&mut self, vr: u32) -> Result<f64, String> {
         let v = self.var(vr)?;
         let (port, field, stage, per_tick) = match v.role {
