@@ -297,6 +297,30 @@ fn stepped(s: &mut Slave, t: f64, h: f64) -> Result<bool, String> {
     }
 }
 
+/// Exports `NAME(instance, value references, count) -> status` for each name: a get or set of a
+/// type no variable of an emslev FMU has ([`other_type`]).
+macro_rules! other_type_fns {
+    ($($name:ident),+ $(,)?) => {$(
+        #[doc = concat!("`", stringify!($name), "`: no variable has this type.")]
+        #[no_mangle]
+        pub extern "C" fn $name(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
+            other_type(inst, stringify!($name), nvr)
+        }
+    )+};
+}
+
+/// Exports `NAME(instance, …) -> status` for each name: a function emslev's FMUs do not support
+/// ([`unsupported`]; the arguments after the instance are the caller's, module documentation).
+macro_rules! unsupported_fns {
+    ($($name:ident),+ $(,)?) => {$(
+        #[doc = concat!("`", stringify!($name), "`: not supported (Error).")]
+        #[no_mangle]
+        pub extern "C" fn $name(inst: *mut c_void) -> c_int {
+            unsupported(inst, stringify!($name))
+        }
+    )+};
+}
+
 // ---- FMI 3.0 ----------------------------------------------------------------------------
 
 /// `fmi3GetVersion`.
@@ -499,371 +523,72 @@ pub extern "C" fn fmi3DoStep(
     status
 }
 
-/// `fmi3GetFloat32`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi3GetFloat32(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi3GetFloat32", nvr)
-}
+other_type_fns!(
+    fmi3GetFloat32,
+    fmi3SetFloat32,
+    fmi3GetInt8,
+    fmi3SetInt8,
+    fmi3GetUInt8,
+    fmi3SetUInt8,
+    fmi3GetInt16,
+    fmi3SetInt16,
+    fmi3GetUInt16,
+    fmi3SetUInt16,
+    fmi3GetInt32,
+    fmi3SetInt32,
+    fmi3GetUInt32,
+    fmi3SetUInt32,
+    fmi3GetInt64,
+    fmi3SetInt64,
+    fmi3GetUInt64,
+    fmi3SetUInt64,
+    fmi3GetBoolean,
+    fmi3SetBoolean,
+    fmi3GetString,
+    fmi3SetString,
+    fmi3GetBinary,
+    fmi3SetBinary,
+    fmi3GetClock,
+    fmi3SetClock,
+);
 
-/// `fmi3SetFloat32`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi3SetFloat32(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi3SetFloat32", nvr)
-}
-
-/// `fmi3GetInt8`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi3GetInt8(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi3GetInt8", nvr)
-}
-
-/// `fmi3SetInt8`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi3SetInt8(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi3SetInt8", nvr)
-}
-
-/// `fmi3GetUInt8`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi3GetUInt8(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi3GetUInt8", nvr)
-}
-
-/// `fmi3SetUInt8`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi3SetUInt8(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi3SetUInt8", nvr)
-}
-
-/// `fmi3GetInt16`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi3GetInt16(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi3GetInt16", nvr)
-}
-
-/// `fmi3SetInt16`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi3SetInt16(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi3SetInt16", nvr)
-}
-
-/// `fmi3GetUInt16`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi3GetUInt16(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi3GetUInt16", nvr)
-}
-
-/// `fmi3SetUInt16`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi3SetUInt16(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi3SetUInt16", nvr)
-}
-
-/// `fmi3GetInt32`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi3GetInt32(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi3GetInt32", nvr)
-}
-
-/// `fmi3SetInt32`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi3SetInt32(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi3SetInt32", nvr)
-}
-
-/// `fmi3GetUInt32`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi3GetUInt32(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi3GetUInt32", nvr)
-}
-
-/// `fmi3SetUInt32`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi3SetUInt32(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi3SetUInt32", nvr)
-}
-
-/// `fmi3GetInt64`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi3GetInt64(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi3GetInt64", nvr)
-}
-
-/// `fmi3SetInt64`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi3SetInt64(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi3SetInt64", nvr)
-}
-
-/// `fmi3GetUInt64`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi3GetUInt64(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi3GetUInt64", nvr)
-}
-
-/// `fmi3SetUInt64`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi3SetUInt64(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi3SetUInt64", nvr)
-}
-
-/// `fmi3GetBoolean`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi3GetBoolean(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi3GetBoolean", nvr)
-}
-
-/// `fmi3SetBoolean`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi3SetBoolean(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi3SetBoolean", nvr)
-}
-
-/// `fmi3GetString`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi3GetString(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi3GetString", nvr)
-}
-
-/// `fmi3SetString`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi3SetString(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi3SetString", nvr)
-}
-
-/// `fmi3GetBinary`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi3GetBinary(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi3GetBinary", nvr)
-}
-
-/// `fmi3SetBinary`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi3SetBinary(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi3SetBinary", nvr)
-}
-
-/// `fmi3GetClock`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi3GetClock(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi3GetClock", nvr)
-}
-
-/// `fmi3SetClock`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi3SetClock(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi3SetClock", nvr)
-}
-
-/// `fmi3ActivateModelPartition`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3ActivateModelPartition(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3ActivateModelPartition")
-}
-
-/// `fmi3CompletedIntegratorStep`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3CompletedIntegratorStep(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3CompletedIntegratorStep")
-}
-
-/// `fmi3DeserializeFMUState`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3DeserializeFMUState(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3DeserializeFMUState")
-}
-
-/// `fmi3EnterConfigurationMode`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3EnterConfigurationMode(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3EnterConfigurationMode")
-}
-
-/// `fmi3EnterContinuousTimeMode`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3EnterContinuousTimeMode(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3EnterContinuousTimeMode")
-}
-
-/// `fmi3EnterEventMode`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3EnterEventMode(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3EnterEventMode")
-}
-
-/// `fmi3EvaluateDiscreteStates`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3EvaluateDiscreteStates(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3EvaluateDiscreteStates")
-}
-
-/// `fmi3ExitConfigurationMode`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3ExitConfigurationMode(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3ExitConfigurationMode")
-}
-
-/// `fmi3FreeFMUState`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3FreeFMUState(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3FreeFMUState")
-}
-
-/// `fmi3GetAdjointDerivative`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3GetAdjointDerivative(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3GetAdjointDerivative")
-}
-
-/// `fmi3GetContinuousStateDerivatives`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3GetContinuousStateDerivatives(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3GetContinuousStateDerivatives")
-}
-
-/// `fmi3GetContinuousStates`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3GetContinuousStates(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3GetContinuousStates")
-}
-
-/// `fmi3GetDirectionalDerivative`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3GetDirectionalDerivative(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3GetDirectionalDerivative")
-}
-
-/// `fmi3GetEventIndicators`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3GetEventIndicators(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3GetEventIndicators")
-}
-
-/// `fmi3GetFMUState`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3GetFMUState(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3GetFMUState")
-}
-
-/// `fmi3GetIntervalDecimal`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3GetIntervalDecimal(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3GetIntervalDecimal")
-}
-
-/// `fmi3GetIntervalFraction`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3GetIntervalFraction(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3GetIntervalFraction")
-}
-
-/// `fmi3GetNominalsOfContinuousStates`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3GetNominalsOfContinuousStates(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3GetNominalsOfContinuousStates")
-}
-
-/// `fmi3GetNumberOfContinuousStates`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3GetNumberOfContinuousStates(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3GetNumberOfContinuousStates")
-}
-
-/// `fmi3GetNumberOfEventIndicators`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3GetNumberOfEventIndicators(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3GetNumberOfEventIndicators")
-}
-
-/// `fmi3GetNumberOfVariableDependencies`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3GetNumberOfVariableDependencies(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3GetNumberOfVariableDependencies")
-}
-
-/// `fmi3GetOutputDerivatives`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3GetOutputDerivatives(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3GetOutputDerivatives")
-}
-
-/// `fmi3GetShiftDecimal`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3GetShiftDecimal(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3GetShiftDecimal")
-}
-
-/// `fmi3GetShiftFraction`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3GetShiftFraction(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3GetShiftFraction")
-}
-
-/// `fmi3GetVariableDependencies`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3GetVariableDependencies(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3GetVariableDependencies")
-}
-
-/// `fmi3SerializeFMUState`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3SerializeFMUState(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3SerializeFMUState")
-}
-
-/// `fmi3SerializedFMUStateSize`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3SerializedFMUStateSize(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3SerializedFMUStateSize")
-}
-
-/// `fmi3SetContinuousStates`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3SetContinuousStates(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3SetContinuousStates")
-}
-
-/// `fmi3SetFMUState`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3SetFMUState(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3SetFMUState")
-}
-
-/// `fmi3SetIntervalDecimal`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3SetIntervalDecimal(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3SetIntervalDecimal")
-}
-
-/// `fmi3SetIntervalFraction`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3SetIntervalFraction(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3SetIntervalFraction")
-}
-
-/// `fmi3SetShiftDecimal`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3SetShiftDecimal(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3SetShiftDecimal")
-}
-
-/// `fmi3SetShiftFraction`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3SetShiftFraction(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3SetShiftFraction")
-}
-
-/// `fmi3SetTime`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3SetTime(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3SetTime")
-}
-
-/// `fmi3UpdateDiscreteStates`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi3UpdateDiscreteStates(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi3UpdateDiscreteStates")
-}
+unsupported_fns!(
+    fmi3ActivateModelPartition,
+    fmi3CompletedIntegratorStep,
+    fmi3DeserializeFMUState,
+    fmi3EnterConfigurationMode,
+    fmi3EnterContinuousTimeMode,
+    fmi3EnterEventMode,
+    fmi3EvaluateDiscreteStates,
+    fmi3ExitConfigurationMode,
+    fmi3FreeFMUState,
+    fmi3GetAdjointDerivative,
+    fmi3GetContinuousStateDerivatives,
+    fmi3GetContinuousStates,
+    fmi3GetDirectionalDerivative,
+    fmi3GetEventIndicators,
+    fmi3GetFMUState,
+    fmi3GetIntervalDecimal,
+    fmi3GetIntervalFraction,
+    fmi3GetNominalsOfContinuousStates,
+    fmi3GetNumberOfContinuousStates,
+    fmi3GetNumberOfEventIndicators,
+    fmi3GetNumberOfVariableDependencies,
+    fmi3GetOutputDerivatives,
+    fmi3GetShiftDecimal,
+    fmi3GetShiftFraction,
+    fmi3GetVariableDependencies,
+    fmi3SerializeFMUState,
+    fmi3SerializedFMUStateSize,
+    fmi3SetContinuousStates,
+    fmi3SetFMUState,
+    fmi3SetIntervalDecimal,
+    fmi3SetIntervalFraction,
+    fmi3SetShiftDecimal,
+    fmi3SetShiftFraction,
+    fmi3SetTime,
+    fmi3UpdateDiscreteStates,
+);
 
 // ---- FMI 2.0 ----------------------------------------------------------------------------
 
@@ -1048,179 +773,40 @@ pub extern "C" fn fmi2GetRealStatus(inst: *mut c_void, kind: c_int, value: *mut 
     })
 }
 
-/// `fmi2GetInteger`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi2GetInteger(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi2GetInteger", nvr)
-}
+other_type_fns!(
+    fmi2GetInteger,
+    fmi2SetInteger,
+    fmi2GetBoolean,
+    fmi2SetBoolean,
+    fmi2GetString,
+    fmi2SetString,
+);
 
-/// `fmi2SetInteger`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi2SetInteger(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi2SetInteger", nvr)
-}
-
-/// `fmi2GetBoolean`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi2GetBoolean(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi2GetBoolean", nvr)
-}
-
-/// `fmi2SetBoolean`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi2SetBoolean(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi2SetBoolean", nvr)
-}
-
-/// `fmi2GetString`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi2GetString(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi2GetString", nvr)
-}
-
-/// `fmi2SetString`: no variable has this type.
-#[no_mangle]
-pub extern "C" fn fmi2SetString(inst: *mut c_void, _vr: *const u32, nvr: usize) -> c_int {
-    other_type(inst, "fmi2SetString", nvr)
-}
-
-/// `fmi2CancelStep`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi2CancelStep(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi2CancelStep")
-}
-
-/// `fmi2CompletedIntegratorStep`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi2CompletedIntegratorStep(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi2CompletedIntegratorStep")
-}
-
-/// `fmi2DeSerializeFMUstate`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi2DeSerializeFMUstate(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi2DeSerializeFMUstate")
-}
-
-/// `fmi2EnterContinuousTimeMode`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi2EnterContinuousTimeMode(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi2EnterContinuousTimeMode")
-}
-
-/// `fmi2EnterEventMode`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi2EnterEventMode(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi2EnterEventMode")
-}
-
-/// `fmi2FreeFMUstate`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi2FreeFMUstate(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi2FreeFMUstate")
-}
-
-/// `fmi2GetContinuousStates`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi2GetContinuousStates(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi2GetContinuousStates")
-}
-
-/// `fmi2GetDerivatives`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi2GetDerivatives(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi2GetDerivatives")
-}
-
-/// `fmi2GetDirectionalDerivative`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi2GetDirectionalDerivative(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi2GetDirectionalDerivative")
-}
-
-/// `fmi2GetEventIndicators`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi2GetEventIndicators(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi2GetEventIndicators")
-}
-
-/// `fmi2GetFMUstate`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi2GetFMUstate(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi2GetFMUstate")
-}
-
-/// `fmi2GetIntegerStatus`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi2GetIntegerStatus(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi2GetIntegerStatus")
-}
-
-/// `fmi2GetNominalsOfContinuousStates`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi2GetNominalsOfContinuousStates(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi2GetNominalsOfContinuousStates")
-}
-
-/// `fmi2GetRealOutputDerivatives`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi2GetRealOutputDerivatives(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi2GetRealOutputDerivatives")
-}
-
-/// `fmi2GetStatus`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi2GetStatus(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi2GetStatus")
-}
-
-/// `fmi2GetStringStatus`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi2GetStringStatus(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi2GetStringStatus")
-}
-
-/// `fmi2NewDiscreteStates`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi2NewDiscreteStates(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi2NewDiscreteStates")
-}
-
-/// `fmi2SerializeFMUstate`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi2SerializeFMUstate(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi2SerializeFMUstate")
-}
-
-/// `fmi2SerializedFMUstateSize`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi2SerializedFMUstateSize(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi2SerializedFMUstateSize")
-}
-
-/// `fmi2SetContinuousStates`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi2SetContinuousStates(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi2SetContinuousStates")
-}
-
-/// `fmi2SetFMUstate`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi2SetFMUstate(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi2SetFMUstate")
-}
-
-/// `fmi2SetRealInputDerivatives`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi2SetRealInputDerivatives(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi2SetRealInputDerivatives")
-}
-
-/// `fmi2SetTime`: not supported (Error).
-#[no_mangle]
-pub extern "C" fn fmi2SetTime(inst: *mut c_void) -> c_int {
-    unsupported(inst, "fmi2SetTime")
-}
+unsupported_fns!(
+    fmi2CancelStep,
+    fmi2CompletedIntegratorStep,
+    fmi2DeSerializeFMUstate,
+    fmi2EnterContinuousTimeMode,
+    fmi2EnterEventMode,
+    fmi2FreeFMUstate,
+    fmi2GetContinuousStates,
+    fmi2GetDerivatives,
+    fmi2GetDirectionalDerivative,
+    fmi2GetEventIndicators,
+    fmi2GetFMUstate,
+    fmi2GetIntegerStatus,
+    fmi2GetNominalsOfContinuousStates,
+    fmi2GetRealOutputDerivatives,
+    fmi2GetStatus,
+    fmi2GetStringStatus,
+    fmi2NewDiscreteStates,
+    fmi2SerializeFMUstate,
+    fmi2SerializedFMUstateSize,
+    fmi2SetContinuousStates,
+    fmi2SetFMUstate,
+    fmi2SetRealInputDerivatives,
+    fmi2SetTime,
+);
 
 #[cfg(test)]
 mod tests {

@@ -45,25 +45,6 @@ fn emslev(args: &[&str]) -> f64 {
     t.elapsed().as_secs_f64()
 }
 
-/// The mapping that runs an exported FMU as the block it came from (every variable to the
-/// channel field it is named after), read from its model description.
-fn by_name(fmu: &Path) -> String {
-    let d = emslev_fmu::Fmu::inspect(fmu).unwrap();
-    let list = |c: emslev_fmu::Causality| {
-        d.variables
-            .iter()
-            .filter(|v| v.causality == c)
-            .map(|v| format!("{:?} = {:?}", v.name, v.name))
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
-    format!(
-        "inputs = {{ {} }}\noutputs = {{ {} }}\n",
-        list(emslev_fmu::Causality::Input),
-        list(emslev_fmu::Causality::Output)
-    )
-}
-
 fn fmpy_python(dir: &Path) -> PathBuf {
     let venv = dir.join("venv");
     if !venv.join("bin/python").exists() {
@@ -118,11 +99,9 @@ fn main() {
         fmus.push((block, f));
     }
     let entry = |block: &str, f: &Path| {
-        format!(
-            "\n[blocks.\"{block}\"]\nfmu = {:?}\n{}",
-            f.to_str().unwrap(),
-            by_name(f)
-        )
+        let d = emslev_fmu::Fmu::inspect(f).unwrap();
+        let e = emslev_cosim::models::fmu::export::entry_by_name(block, f.to_str().unwrap(), &d);
+        format!("\n{e}")
     };
     let plant_fmu = dir.join("plant-fmu.toml");
     std::fs::write(&plant_fmu, format!("{base}{}", entry("plant", &fmus[0].1))).unwrap();

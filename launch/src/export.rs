@@ -7,7 +7,6 @@
 use crate::{create_out, usage, ScenarioArgs};
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand, ValueEnum};
-use emslev_cosim::graph::Graph;
 use emslev_cosim::models::fmu::archive::binary_path;
 use emslev_cosim::models::fmu::description::Version;
 use emslev_cosim::models::fmu::export::{Interface, Role, BLOCK_FILE, SCENARIO_FILE};
@@ -108,11 +107,6 @@ fn fmu(a: &FmuArgs) -> Result<()> {
     let s = Scenario::from_toml_str(&text, "(resolved)", &[]).map_err(usage)?;
     let iface =
         Interface::of(&s, &a.block).map_err(|e| usage(format!("--block {}: {e}", a.block)))?;
-    let g = Graph::of(&s).map_err(usage)?;
-    let spec = g
-        .block(&a.block)
-        .map(|b| g.blocks[b].clone())
-        .ok_or_else(|| usage(format!("--block {}: not in the graph", a.block)))?;
     let lib_path = match &a.library {
         Some(p) => p.to_path_buf(),
         None => library_beside()?,
@@ -125,7 +119,7 @@ fn fmu(a: &FmuArgs) -> Result<()> {
     };
     let id = model_identifier(&a.block);
     let token = iface.token(&text);
-    let xml = iface.model_description(&spec, version, &id, &token);
+    let xml = iface.model_description(version, &id, &token);
     let mut out = create_out(Some(&a.out), "--out")?.context("--out")?;
     let mut buf = std::io::Cursor::new(Vec::new());
     {

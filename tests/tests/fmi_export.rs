@@ -180,23 +180,11 @@ fn fmpy_stepping_the_exported_blocks_reproduces_the_tick_engine() {
     );
 }
 
-/// The mapping that runs an FMU emslev exported as the block it came from: every variable to
-/// the channel field it is named after.
-fn by_name_mapping(fmu: &str) -> String {
+/// The `[blocks."plant"]` entry that runs the exported FMU `fmu` (named `as_written` in the
+/// entry) back as the plant.
+fn plant_entry(fmu: &str, as_written: &str) -> String {
     let d = emslev_fmu::Fmu::inspect(std::path::Path::new(fmu)).unwrap();
-    let list = |c: emslev_fmu::Causality| {
-        d.variables
-            .iter()
-            .filter(|v| v.causality == c)
-            .map(|v| format!("{:?} = {:?}", v.name, v.name))
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
-    format!(
-        "inputs = {{ {} }}\noutputs = {{ {} }}\n",
-        list(emslev_fmu::Causality::Input),
-        list(emslev_fmu::Causality::Output)
-    )
+    emslev_cosim::models::fmu::export::entry_by_name("plant", as_written, &d)
 }
 
 /// Round trip: the coupled model's plant exported as an FMU and run back as the plant block of
@@ -212,14 +200,7 @@ fn an_exported_plant_runs_back_as_the_plant_byte_for_byte() {
     let fmu = dir.path("plant.fmu");
     export(&sc, "plant", &fmu, &[]);
     let with = dir.path("with-fmu.toml");
-    std::fs::write(
-        &with,
-        format!(
-            "{base}\n[blocks.\"plant\"]\nfmu = \"plant.fmu\"\n{}",
-            by_name_mapping(&fmu)
-        ),
-    )
-    .unwrap();
+    std::fs::write(&with, format!("{base}\n{}", plant_entry(&fmu, "plant.fmu"))).unwrap();
     let (a, b) = (dir.path("built-in.mcap"), dir.path("fmu.mcap"));
     harness::run_ok(&[&sc, "--out", &a]);
     harness::run_ok(&[&with, "--out", &b]);

@@ -530,22 +530,13 @@ fn a_foxglove_client_sees_an_fmu_blocks_channel_live() {
     let o = harness::emslev(&["export", "fmu", &sc, "--block", "plant", "--out", &fmu]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let d = emslev_fmu::Fmu::inspect(Path::new(&fmu)).unwrap();
-    let list = |c: emslev_fmu::Causality| {
-        d.variables
-            .iter()
-            .filter(|v| v.causality == c)
-            .map(|v| format!("{:?} = {:?}", v.name, v.name))
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
     let with = dir.path("fmu-plant.toml");
     std::fs::write(
         &with,
         format!(
-            "{}\n[blocks.\"plant\"]\nfmu = {fmu:?}\ninputs = {{ {} }}\noutputs = {{ {} }}\n",
+            "{}\n{}",
             std::fs::read_to_string(&sc).unwrap(),
-            list(emslev_fmu::Causality::Input),
-            list(emslev_fmu::Causality::Output)
+            emslev_cosim::models::fmu::export::entry_by_name("plant", &fmu, &d)
         ),
     )
     .unwrap();

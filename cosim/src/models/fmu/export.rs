@@ -35,7 +35,7 @@ pub const SCENARIO_FILE: &str = "scenario.toml";
 pub const BLOCK_FILE: &str = "block.txt";
 
 /// What an exported variable is.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Role {
     /// The independent variable `time` [s].
     Time,
@@ -57,10 +57,8 @@ pub enum Role {
         /// The port is written every tick (else: 0 where nothing was written).
         per_tick: bool,
     },
-    /// A number of the scenario, by its key.
+    /// A number of the scenario; its key (`magnet.turns`) is the variable's name.
     Parameter {
-        /// Dotted key (`magnet.turns`).
-        key: String,
         /// Written as an integer in the scenario.
         integer: bool,
     },
@@ -98,6 +96,8 @@ pub struct Interface {
     pub last_tick: u64,
     /// Every variable, by value reference.
     pub vars: Vec<Var>,
+    /// The block's spec in the scenario's graph (its ports' stages give the dependencies).
+    pub spec: BlockSpec,
 }
 
 /// The unit of a scenario key, from its suffix (emslev's keys end in their unit).
@@ -264,10 +264,10 @@ impl Interface {
         }
         for (key, x, integer) in nums {
             if !not_a_parameter(&key) {
-                let unit = key_unit(&key_suffix_base(&key));
+                let unit = key_unit(&key);
                 push(
-                    key.clone(),
-                    Role::Parameter { key, integer },
+                    key,
+                    Role::Parameter { integer },
                     unit,
                     x,
                     "scenario key".into(),
@@ -281,6 +281,7 @@ impl Interface {
             tick_s: s.sim.tick_s,
             last_tick: s.ticks(),
             vars,
+            spec: spec.clone(),
         })
     }
 
@@ -312,12 +313,12 @@ impl Interface {
 
     /// The value references an output depends on directly: an output-stage port's on the
     /// output-stage inputs, an advance-stage port's on every input.
-    pub fn dependencies(&self, spec: &BlockSpec, stage: Stage) -> Vec<u32> {
+    pub fn dependencies(&self, stage: Stage) -> Vec<u32> {
         self.vars
             .iter()
             .filter(|v| match v.role {
                 Role::Input { port, .. } => {
-                    stage == Stage::Advance || spec.inputs[port].stage == Stage::Output
+                    stage == Stage::Advance || self.spec.inputs[port].stage == Stage::Output
                 }
                 _ => false,
             })
@@ -326,10 +327,9 @@ impl Interface {
     }
 
     /// The model description of this interface (FMI `version`), its binary named
-    /// `model_identifier`, `spec` the block's spec (for the dependencies).
+    /// `model_identifier`.
     pub fn model_description(
         &self,
-        spec: &BlockSpec,
         version: Version,
         model_identifier: &str,
         token: &str,
@@ -466,7 +466,7 @@ impl Interface {
             x.open("Outputs", &[]);
         }
         for (v, stage) in &outputs {
-            let deps = self.dependencies(spec, *stage);
+            let deps = self.dependencies(*stage);
             let list: Vec<String> = deps
                 .iter()
                 .map(|d| if v3 { d.to_string() } else { index(*d) })
@@ -503,10 +503,33 @@ impl Interface {
     }
 }
 
-/// The key without a trailing index-like part (`guideway.span_m` stays): the suffix read for
-/// the unit.
-fn key_suffix_base(key: &str) -> String {
-    key.rsplit('.').next().unwrap_or(key).to_string()
+/// The scenario entry that runs the FMU at `fmu` (as the entry will name it) as block `block`
+/// when emslev exported it: every input and output variable mapped to the channel field it is
+/// named after (`"/plant/sensor.gap_m" = "/plant/sensor.gap_m"`). `description`: its model
+/// description. TOML text, `[blocks."BLOCK"]` and its keys.
+pub fn entry_by_name(
+    block: &str,
+    fmu: &str,
+    description: &super::description::Description,
+) -> String {
+    use super::description::Causality;
+    let by_name = |c: Causality| -> toml::Table {
+        description
+            .variables
+            .iter()
+            .filter(|v| v.causality == c)
+            .map(|v| (v.name.clone(), toml::Value::String(v.name.clone())))
+            .collect()
+    };
+    let mut e = toml::Table::new();
+    e.insert("fmu".into(), fmu.into());
+    e.insert("inputs".into(), by_name(Causality::Input).into());
+    e.insert("outputs".into(), by_name(Causality::Output).into());
+    let mut blocks = toml::Table::new();
+    blocks.insert(block.into(), e.into());
+    let mut doc = toml::Table::new();
+    doc.insert("blocks".into(), blocks.into());
+    toml::to_string(&doc).unwrap_or_default()
 }
 
 /// A number as the model description writes it: the shortest text that reads back the same.
@@ -678,28 +701,10 @@ pub enum Stepped {
     Terminate,
 }
 
-/// What a value reference reads or writes, without its name (the calls' lookup table).
-#[derive(Debug, Clone, Copy)]
-enum Slot {
-    Time,
-    Input {
-        port: usize,
-        field: usize,
-    },
-    Output {
-        port: usize,
-        field: usize,
-        stage: Stage,
-        per_tick: bool,
-    },
-    Parameter,
-}
-
 /// An exported block's instance: the interface, the values set, the block once initialised.
 pub struct Exported {
     /// The interface (variables by value reference).
     pub iface: Interface,
-    slots: Vec<Slot>,
     text: String,
     values: Vec<f64>,
     stop: Option<f64>,
@@ -740,29 +745,8 @@ impl Exported {
                 ));
             }
         }
-        let slots = iface
-            .vars
-            .iter()
-            .map(|v| match v.role {
-                Role::Time => Slot::Time,
-                Role::Input { port, field } => Slot::Input { port, field },
-                Role::Output {
-                    port,
-                    field,
-                    stage,
-                    per_tick,
-                } => Slot::Output {
-                    port,
-                    field,
-                    stage,
-                    per_tick,
-                },
-                Role::Parameter { .. } => Slot::Parameter,
-            })
-            .collect();
         Ok(Self {
             values: iface.vars.iter().map(|v| v.start).collect(),
-            slots,
             iface,
             text,
             stop: None,
@@ -792,11 +776,12 @@ impl Exported {
     fn build(&self) -> Result<Running, String> {
         let mut set = Vec::new();
         for (v, x) in self.iface.vars.iter().zip(&self.values) {
-            if let Role::Parameter { key, integer } = &v.role {
+            if let Role::Parameter { integer } = v.role {
+                let key = &v.name;
                 if x.to_bits() == v.start.to_bits() {
                     continue;
                 }
-                if *integer {
+                if integer {
                     if x.fract() != 0.0 || !x.is_finite() {
                         return Err(format!("{key} = {x}: a whole number"));
                     }
@@ -854,9 +839,8 @@ impl Exported {
     /// Sets variable `vr`: an input (any time), a parameter (before initialisation ends).
     pub fn set(&mut self, vr: u32, x: f64) -> Result<(), String> {
         let v = self.var(vr)?;
-        match &v.role {
+        match v.role {
             Role::Input { port, field } => {
-                let (port, field) = (*port, *field);
                 self.values[vr as usize] = x;
                 match (&mut self.run, self.mode) {
                     (Some(r), Mode::Step) => r.ins[port].set_value(field, x),
@@ -864,7 +848,8 @@ impl Exported {
                 }
                 Ok(())
             }
-            Role::Parameter { key, .. } => {
+            Role::Parameter { .. } => {
+                let key = &v.name;
                 if self.mode == Mode::Step || self.mode == Mode::Terminated {
                     return Err(format!(
                         "{key} is a fixed parameter: set it before initialisation ends"
@@ -946,8 +931,8 @@ impl Exported {
             return Err("no block".into());
         };
         for (&vr, x) in vrs.iter().zip(out.iter_mut()) {
-            *x = match self.slots.get(vr as usize) {
-                Some(&Slot::Output {
+            *x = match self.iface.vars.get(vr as usize).map(|v| v.role) {
+                Some(Role::Output {
                     port,
                     field,
                     stage,
@@ -966,7 +951,7 @@ impl Exported {
                         }
                     }
                 }
-                Some(Slot::Time) => r.k as f64 * tick,
+                Some(Role::Time) => r.k as f64 * tick,
                 Some(_) => self.values[vr as usize],
                 None => return Err(format!("no variable with value reference {vr}")),
             };
@@ -979,12 +964,13 @@ impl Exported {
     pub fn set_many(&mut self, vrs: &[u32], x: &[f64]) -> Result<(), String> {
         let inputs = |s: &Self| {
             vrs.iter()
-                .all(|&vr| matches!(s.slots.get(vr as usize), Some(Slot::Input { .. })))
+                .all(|&vr| matches!(s.var(vr).map(|v| v.role), Ok(Role::Input { .. })))
         };
         if self.mode == Mode::Step && inputs(self) {
             if let Some(r) = self.run.as_mut() {
                 for (&vr, &v) in vrs.iter().zip(x) {
-                    if let Some(&Slot::Input { port, field }) = self.slots.get(vr as usize) {
+                    let role = self.iface.vars.get(vr as usize).map(|v| v.role);
+                    if let Some(Role::Input { port, field }) = role {
                         self.values[vr as usize] = v;
                         r.ins[port].set_value(field, v);
                     }
@@ -1161,10 +1147,8 @@ mod tests {
                 .iface
                 .vars
                 .iter()
-                .filter_map(|v| match &v.role {
-                    Role::Parameter { key, .. } => Some(key.clone()),
-                    _ => None,
-                })
+                .filter(|v| matches!(v.role, Role::Parameter { .. }))
+                .map(|v| v.name.clone())
                 .collect();
             assert!(!params.is_empty(), "{block}");
             let reference = run(&mut e, &ins, 300);
