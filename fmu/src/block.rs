@@ -57,6 +57,12 @@ pub struct FmuBlock {
     out_bi: [Vec<usize>; 2],
     /// The advance-stage inputs of this tick were set (by the hold): 1 + the tick.
     advance_set: u64,
+    /// Per stage: its output ports; the binds (of `out_binds`) whose value decides whether
+    /// their port is written (a port not written every tick) or ends the run (run events);
+    /// and those ports.
+    stage_ports: [Vec<usize>; 2],
+    watched: [Vec<usize>; 2],
+    watched_ports: [Vec<usize>; 2],
     /// Per output port: the message last computed.
     msgs: Vec<AnyMsg>,
     /// Per output port not written every tick (run events): it got a value other than 0 at
@@ -117,6 +123,13 @@ impl FmuBlock {
             in_bi: [Vec::new(), Vec::new()],
             out_bi: [Vec::new(), Vec::new()],
             advance_set: 0,
+            stage_ports: [0, 1].map(|st| {
+                (0..spec.outputs.len())
+                    .filter(|&p| stage_index(spec.outputs[p].stage) == st)
+                    .collect()
+            }),
+            watched: [Vec::new(), Vec::new()],
+            watched_ports: [Vec::new(), Vec::new()],
             msgs: spec
                 .outputs
                 .iter()
@@ -217,6 +230,22 @@ impl FmuBlock {
                 .iter()
                 .map(|b| place(&self.out_gets[st], b.2))
                 .collect();
+            let spec = &self.spec;
+            let watch = |p: usize| {
+                !spec.outputs[p].per_tick
+                    || spec.outputs[p].kind == emslev_cosim::msg::MsgKind::EventMsg
+            };
+            self.watched[st] = (0..self.out_binds[st].len())
+                .filter(|&b| watch(self.out_binds[st][b].0))
+                .collect();
+            let mut ports: Vec<usize> = self.watched[st]
+                .iter()
+                .map(|&b| self.out_binds[st][b].0)
+                .collect();
+            ports.dedup();
+            ports.sort_unstable();
+            ports.dedup();
+            self.watched_ports[st] = ports;
         }
         let mut inst = fmu
             .instantiate(&self.spec.name)
@@ -277,14 +306,14 @@ impl FmuBlock {
             None => None,
         };
         if let Some((vrs, x)) = &mut self.in_batch[st] {
+            if vrs.is_empty() {
+                return Ok(());
+            }
             // Scalars: each bound field straight into the batch, one call.
             for (&(port, field, _, _), &bi) in self.in_binds[st].iter().zip(&self.in_bi[st]) {
                 if let (Some(v), Some(slot)) = (value(port, field), x.get_mut(bi)) {
                     *slot = v;
                 }
-            }
-            if vrs.is_empty() {
-                return Ok(());
             }
             return live.inst.set_scalars(vrs, x).map_err(|e| e.to_string());
         }
@@ -312,17 +341,10 @@ impl FmuBlock {
             if !vrs.is_empty() {
                 live.inst.get_scalars(vrs, x).map_err(|e| e.to_string())?;
             }
-            for &(port, _, _, _) in &self.out_binds[st] {
-                self.fresh[port] = false;
-            }
             // Scalars: each bound field straight from the batch.
             for (&(port, field, _, _), &bi) in self.out_binds[st].iter().zip(&self.out_bi[st]) {
-                let v = x.get(bi).copied().unwrap_or(0.0);
-                self.msgs[port].set_value(field, v);
-                self.fresh[port] |= v != 0.0;
+                self.msgs[port].set_value(field, x.get(bi).copied().unwrap_or(0.0));
             }
-            self.events(st);
-            return Ok(());
         } else {
             for &at in &self.out_gets[st] {
                 let (var, x) = &mut self.outputs[at];
@@ -330,14 +352,21 @@ impl FmuBlock {
                     .get(&self.variables[*var], x)
                     .map_err(|e| e.to_string())?;
             }
+            for &(port, field, at, elem) in &self.out_binds[st] {
+                self.msgs[port].set_value(field, self.outputs[at].1[elem]);
+            }
         }
-        for &(port, _, _, _) in &self.out_binds[st] {
-            self.fresh[port] = false;
+        // Whether a port not written every tick got a value, whether a run event came.
+        for &p in &self.watched_ports[st] {
+            self.fresh[p] = false;
         }
-        for &(port, field, at, elem) in &self.out_binds[st] {
-            let x = self.outputs[at].1[elem];
-            self.msgs[port].set_value(field, x);
-            self.fresh[port] |= x != 0.0;
+        for &b in &self.watched[st] {
+            let (port, _, at, elem) = self.out_binds[st][b];
+            let v = match &self.out_batch[st] {
+                Some((_, x)) => x.get(self.out_bi[st][b]).copied().unwrap_or(0.0),
+                None => self.outputs[at].1[elem],
+            };
+            self.fresh[port] |= v != 0.0;
         }
         self.events(st);
         Ok(())
@@ -345,7 +374,7 @@ impl FmuBlock {
 
     /// A run event other than run-started ends the run at this tick, like a plant's (FINAL).
     fn events(&mut self, st: usize) {
-        for &(port, _, _, _) in &self.out_binds[st] {
+        for &port in &self.watched_ports[st] {
             if let AnyMsg::EventMsg(e) = &mut self.msgs[port] {
                 let ends = self.fresh[port] && e.kind != EventKindCode::RunStarted as u64;
                 e.header.flags = if ends { Header::FINAL } else { 0 };
@@ -357,15 +386,11 @@ impl FmuBlock {
     /// Writes the ports of stage `st`: every tick the per-tick ones, the others (run events)
     /// at the tick the FMU gave them a value.
     fn put(&mut self, st: Stage, out: &mut Outbox<'_>) {
-        for (p, m) in self.msgs.iter().enumerate() {
-            let port = &self.spec.outputs[p];
-            if port.stage != st {
-                continue;
-            }
+        for &p in &self.stage_ports[stage_index(st)] {
             // (`fresh` is cleared either way: a run event is written once.)
             let fresh = std::mem::take(&mut self.fresh[p]);
-            if port.per_tick || fresh {
-                out.put(p, *m);
+            if self.spec.outputs[p].per_tick || fresh {
+                out.put(p, self.msgs[p]);
             }
         }
     }

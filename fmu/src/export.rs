@@ -282,7 +282,7 @@ fn instantiate(
 /// Ends a step: where the block is now, and whether it ended the run.
 fn stepped(s: &mut Slave, t: f64, h: f64) -> Result<bool, String> {
     let r = s.inner.do_step(t, h);
-    s.time = s.inner.get(0).unwrap_or(t + h);
+    s.time = s.inner.time();
     match r? {
         Stepped::Done => Ok(false),
         Stepped::Terminate => {

@@ -214,16 +214,24 @@ impl Instance {
         ffi::Raw::note_off();
     }
 
+    #[inline]
     fn check(&self, call: &'static str, s: i32) -> Result<(), FmuError> {
         if s <= 1 {
-            return Ok(());
+            Ok(())
+        } else {
+            Err(self.refused(call, s))
         }
+    }
+
+    #[cold]
+    #[inline(never)]
+    fn refused(&self, call: &'static str, s: i32) -> FmuError {
         let mut status = ffi::status_name(s).to_string();
         if let Some(m) = self.raw.last_message() {
             status.push_str(": ");
             status.push_str(&m);
         }
-        Err(FmuError::Call { call, status })
+        FmuError::Call { call, status }
     }
 
     fn name(&self, v2: &'static str, v3: &'static str) -> &'static str {

@@ -617,6 +617,8 @@ struct Running {
     ended: bool,
     /// Per output port: written at this point (a port not written every tick reads 0 else).
     written: Vec<bool>,
+    /// The output ports not written every tick (the only ones `written` is kept for).
+    sparse: Vec<usize>,
 }
 
 impl Running {
@@ -631,6 +633,9 @@ impl Running {
     }
 
     fn note_written(&mut self) {
+        if self.sparse.is_empty() {
+            return;
+        }
         for (p, _) in self.w.iter(&self.outs) {
             if let Some(x) = self.written.get_mut(p) {
                 *x = true;
@@ -638,15 +643,17 @@ impl Running {
         }
     }
 
+    #[inline]
     fn output(&mut self) {
-        if self.out_done {
-            return;
+        if !self.out_done {
+            self.compute_output();
         }
-        for (p, x) in self.written.iter_mut().enumerate() {
-            *x = false;
-            if !self.spec.outputs[p].per_tick {
-                self.outs[p] = AnyMsg::default_of(self.spec.outputs[p].kind);
-            }
+    }
+
+    fn compute_output(&mut self) {
+        for &p in &self.sparse {
+            self.written[p] = false;
+            self.outs[p] = AnyMsg::default_of(self.spec.outputs[p].kind);
         }
         self.begin();
         let flow = self.block.output(
@@ -659,11 +666,15 @@ impl Running {
         self.out_done = true;
     }
 
+    #[inline]
     fn hold(&mut self) {
-        self.output();
-        if self.hold_done {
-            return;
+        if !self.hold_done {
+            self.compute_hold();
         }
+    }
+
+    fn compute_hold(&mut self) {
+        self.output();
         if self.has_hold {
             self.begin();
             self.block.hold(
@@ -823,6 +834,9 @@ impl Exported {
             block,
             has_hold: spec.outputs.iter().any(|p| p.stage == Stage::Advance),
             written: vec![false; spec.outputs.len()],
+            sparse: (0..spec.outputs.len())
+                .filter(|&p| !spec.outputs[p].per_tick)
+                .collect(),
             spec,
             ins,
             outs,
@@ -879,12 +893,7 @@ impl Exported {
     pub fn get(&mut self, vr: u32) -> Result<f64, String> {
         let v = self.var(vr)?;
         let (port, field, stage, per_tick) = match v.role {
-            Role::Time => {
-                return Ok(self
-                    .run
-                    .as_ref()
-                    .map_or(0.0, |r| r.k as f64 * self.iface.tick_s))
-            }
+            Role::Time => return Ok(self.time()),
             Role::Input { .. } | Role::Parameter { .. } => return Ok(self.values[vr as usize]),
             Role::Output {
                 port,
@@ -982,6 +991,13 @@ impl Exported {
             self.set(vr, v)?;
         }
         Ok(())
+    }
+
+    /// The time of the current communication point [s] (`time`).
+    pub fn time(&self) -> f64 {
+        self.run
+            .as_ref()
+            .map_or(0.0, |r| r.k as f64 * self.iface.tick_s)
     }
 
     /// Enters initialisation for a run from `start` (0: a block's run starts at tick 0) to
