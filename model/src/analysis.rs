@@ -6,6 +6,7 @@
 //! Everything is computed from the model's Jacobian, for any parameter set; the thesis
 //! numbers appear only in tests.
 
+use crate::guidance::{self, GuidanceGains, GuidancePair};
 use crate::model::{Model, State, INT};
 use crate::poly::Poly;
 pub use nalgebra::Complex;
@@ -113,6 +114,31 @@ impl Linear {
             ki_row,
             states: st,
             has_input: model.has_input(),
+            open,
+            adj,
+        }
+    }
+
+    /// A loop given by its parts (a loop that is not a [`Model`], e.g. the lateral guidance
+    /// loop of [`crate::guidance`]): open-loop matrix, input column, the error's, its rate's
+    /// and its integral's rows, and the names of the states by index (`states`).
+    pub fn from_parts(
+        a0: DMatrix<f64>,
+        b: DVector<f64>,
+        kp_row: DVector<f64>,
+        kd_row: DVector<f64>,
+        ki_row: DVector<f64>,
+        states: Vec<usize>,
+    ) -> Self {
+        let (open, adj) = faddeev_leverrier(&a0);
+        Self {
+            a0,
+            b,
+            kp_row,
+            kd_row,
+            ki_row,
+            states,
+            has_input: true,
             open,
             adj,
         }
@@ -947,5 +973,27 @@ impl OpenLoopPortrait {
         (2.0 * (self.saddle_energy - self.potential(z)))
             .max(0.0)
             .sqrt()
+    }
+}
+
+impl GuidancePair {
+    /// The loop linearised at the steady state under `f_ext` (0: the design point), in the
+    /// form the vertical loop's analysis takes (D-decomposition, delay margin, Hopf points):
+    /// error e = y, ė = ẏ, and the integral state ∫y when K_i ≠ 0 (without it, like the
+    /// vertical loop's, it is left out: it would only add a root at 0).
+    pub fn linear(&self, g: GuidanceGains, f_ext: f64) -> Option<Linear> {
+        let x = self.steady_state(g, f_ext)?;
+        let (a, b) = self.jacobian(&x, guidance::control_voltage(&x, g));
+        let st: Vec<usize> = if g.ki != 0.0 {
+            (0..guidance::NY).collect()
+        } else {
+            vec![guidance::Y, guidance::YD, guidance::IR, guidance::IL]
+        };
+        let n = st.len();
+        let a0 = DMatrix::from_fn(n, n, |i, j| a[(st[i], st[j])]);
+        let b = DVector::from_fn(n, |i, _| b[st[i]]);
+        let unit = |k: usize| DVector::from_fn(n, |i, _| if st[i] == k { 1.0 } else { 0.0 });
+        let rows = (unit(guidance::Y), unit(guidance::YD), unit(guidance::INT_Y));
+        Some(Linear::from_parts(a0, b, rows.0, rows.1, rows.2, st))
     }
 }

@@ -9,6 +9,7 @@ pub mod body;
 pub mod control;
 pub mod cycles;
 pub mod delay;
+pub mod guidance;
 pub mod guideway;
 pub mod integrate;
 pub mod irregularity;

@@ -124,6 +124,10 @@ const BASES: &[Base] = &[
         "{sc} --kp 0:120000:5 --kd 0:100000:5 --lines 5 --csv {out:csv} --png {out:png}",
     ),
     b("emslev analyze delay-margin", "{sc}"),
+    b(
+        "emslev analyze guidance",
+        "{sc} --set guidance.kp=12000 --speed-km-h 300 --radius-m 4000",
+    ),
     b("emslev analyze sampled", "{sc} --max-delay-ticks 20"),
     b(
         "emslev analyze delay-spectrum",

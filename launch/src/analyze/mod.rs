@@ -2,11 +2,13 @@
 //! its own, in the file of what it analyses (linear, nonlinear, delay, track).
 
 mod delay;
+mod guidance;
 mod linear;
 mod nonlinear;
 mod track;
 
 use delay::*;
+use guidance::*;
 use linear::*;
 use nonlinear::*;
 use track::*;
@@ -79,6 +81,24 @@ pub enum Analyze {
     /// beside the chapter-9 Taylor approximation, and the same for the thesis's placement of
     /// the delay (eqs. 9.5–9.7).
     DelayMargin(ScenarioArgs),
+    /// The lateral guidance loop of `[guidance]` (a differential pair of guidance magnets):
+    /// its stiffness and current gain, the exact stable K_p interval at a K_d and the smallest
+    /// K_d (D-decomposition, checked by eigenvalues), the eigenvalues and delay margin at the
+    /// section's gains, and, in a steady curve, the offset and coil currents.
+    Guidance {
+        /// Scenario (with a `[guidance]` section).
+        #[command(flatten)]
+        s: ScenarioArgs,
+        /// K_d of the stability line [V·s/m] (default: guidance.kd).
+        #[arg(long)]
+        kd: Option<f64>,
+        /// A steady curve: speed [km/h] (with --radius-m).
+        #[arg(long, requires = "radius_m")]
+        speed_km_h: Option<f64>,
+        /// A steady curve: radius [m] (with --speed-km-h; the cant is guidance.cant_rad).
+        #[arg(long, requires = "speed_km_h")]
+        radius_m: Option<f64>,
+    },
     /// The digital controller's loop (`controller.period_ticks`): exact stable K_p range and
     /// delay margin of the discrete-time closed loop (continuous plant, controller sampling
     /// every n ticks with a zero-order hold, total loop delay in whole ticks), beside the
@@ -359,6 +379,12 @@ pub(crate) fn analyze(what: Analyze) -> Result<()> {
             max_delay_ticks,
         } => sampled(&a, period_ticks, delay_ticks, kd, max_delay_ticks),
         Analyze::DelayMargin(a) => delay_margin(&a),
+        Analyze::Guidance {
+            s: a,
+            kd,
+            speed_km_h,
+            radius_m,
+        } => guidance(&a, kd, speed_km_h.zip(radius_m)),
         Analyze::Hopf {
             s: a,
             kd,

@@ -87,6 +87,9 @@ pub struct Scenario {
     /// `[actuator]`
     #[serde(skip_serializing_if = "ActuatorSection::is_ideal")]
     pub actuator: ActuatorSection,
+    /// `[guidance]` (the lateral guidance pair; absent: no guidance loop)
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub guidance: Option<GuidanceSection>,
 }
 
 /// A scenario file's text and its name for messages (empty, "(defaults)" without a file).
@@ -113,6 +116,7 @@ const SECTIONS: &[&str] = &[
     "guideway",
     "irregularity",
     "actuator",
+    "guidance",
 ];
 
 impl Scenario {
@@ -370,8 +374,73 @@ impl Scenario {
             self.validate_guideway_run()?;
         }
         self.validate_actuator()?;
+        self.validate_guidance()?;
         self.validate_law()?;
         self.validate_latency()
+    }
+
+    fn validate_guidance(&self) -> Result<(), ConfigError> {
+        let Some(g) = &self.guidance else {
+            return Ok(());
+        };
+        let positive = [
+            ("guidance.turns", g.turns),
+            ("guidance.pole_area_m2", g.pole_area_m2),
+            ("guidance.resistance_ohm", g.resistance_ohm),
+            ("guidance.gap_m", g.gap_m),
+            ("guidance.bias_current_a", g.bias_current_a),
+            (
+                "guidance.mass_kg",
+                g.mass_kg.unwrap_or(self.vehicle.mass_kg),
+            ),
+        ];
+        for (key, v) in positive {
+            finite(key, v)?;
+            if v <= 0.0 {
+                return Err(invalid(key, v, "must be greater than zero"));
+            }
+        }
+        for (key, v) in [
+            ("guidance.kp", g.kp),
+            ("guidance.kd", g.kd),
+            ("guidance.ki", g.ki),
+            ("guidance.cant_rad", g.cant_rad),
+        ] {
+            finite(key, v)?;
+        }
+        if g.cant_rad.abs() >= std::f64::consts::FRAC_PI_2 {
+            return Err(invalid(
+                "guidance.cant_rad",
+                g.cant_rad,
+                "a cant is an angle below π/2 (90°)",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The guidance pair and its gains of `[guidance]` (`None` without the section).
+    pub fn guidance_pair(
+        &self,
+    ) -> Option<(
+        crate::guidance::GuidancePair,
+        crate::guidance::GuidanceGains,
+    )> {
+        let g = self.guidance.as_ref()?;
+        Some((
+            crate::guidance::GuidancePair {
+                turns: g.turns,
+                pole_area_m2: g.pole_area_m2,
+                resistance_ohm: g.resistance_ohm,
+                gap_m: g.gap_m,
+                bias_current_a: g.bias_current_a,
+                mass_kg: g.mass_kg.unwrap_or(self.vehicle.mass_kg),
+            },
+            crate::guidance::GuidanceGains {
+                kp: g.kp,
+                kd: g.kd,
+                ki: g.ki,
+            },
+        ))
     }
 
     fn validate_law(&self) -> Result<(), ConfigError> {

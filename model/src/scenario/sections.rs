@@ -755,3 +755,51 @@ impl Default for SimSection {
         }
     }
 }
+
+/// `[guidance]`: one differential pair of lateral guidance magnets (left and right of the
+/// vehicle, each pulling toward its own guidance rail) and its controller on the lateral
+/// offset, Δu = K_p y + K_d ẏ + K_i ∫y (docs/LATERAL-MODEL.md). The defaults are a pair sized
+/// for the thesis vehicle (not from the thesis, which has no guidance).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GuidanceSection {
+    /// Coil turns N [-] (default 400).
+    pub turns: f64,
+    /// Pole area A [m²] (default 0.1).
+    pub pole_area_m2: f64,
+    /// Coil resistance R [Ω] (default 4).
+    pub resistance_ohm: f64,
+    /// Nominal lateral gap s₀ of each magnet [m] (default 0.012).
+    pub gap_m: f64,
+    /// Bias current i₀ of both coils [A] (default 20).
+    pub bias_current_a: f64,
+    /// The body mass the pair guides [kg] (default: `vehicle.mass_kg`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mass_kg: Option<f64>,
+    /// K_p on the lateral offset [V/m] (default 12 000).
+    pub kp: f64,
+    /// K_d [V·s/m] (default 5 000).
+    pub kd: f64,
+    /// K_i [V/(m·s)] (default 0).
+    pub ki: f64,
+    /// Track cant θ in a curve [rad] (default 0): the unbalanced lateral force is
+    /// m (v²/R cos θ − g sin θ).
+    pub cant_rad: f64,
+}
+
+impl Default for GuidanceSection {
+    fn default() -> Self {
+        Self {
+            turns: 400.0,
+            pole_area_m2: 0.1,
+            resistance_ohm: 4.0,
+            gap_m: 0.012,
+            bias_current_a: 20.0,
+            mass_kg: None,
+            kp: 12_000.0,
+            kd: 5_000.0,
+            ki: 0.0,
+            cant_rad: 0.0,
+        }
+    }
+}

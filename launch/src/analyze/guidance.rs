@@ -1,0 +1,164 @@
+//! `emslev analyze guidance`: the lateral guidance loop of `[guidance]` (docs/LATERAL-MODEL.md).
+
+use super::{finite_arg, interval_json};
+use crate::{load, print, usage, ScenarioArgs};
+use anyhow::Result;
+use emslev_cosim::analysis::{self, Gains};
+use emslev_cosim::guidance::{curve_force_n, IL, IR, Y};
+use serde_json::json;
+
+/// The loop's closed forms, its exact PD/PID stability line, eigenvalues and delay margin at
+/// the gains, and a steady curve when given.
+pub(super) fn guidance(a: &ScenarioArgs, kd: Option<f64>, curve: Option<(f64, f64)>) -> Result<()> {
+    let s = load(a)?;
+    let Some((pair, g)) = s.guidance_pair() else {
+        return Err(usage(
+            "analyze guidance: the scenario has no [guidance] section (the lateral guidance \
+             pair; docs/LATERAL-MODEL.md lists its keys)",
+        ));
+    };
+    let kd_line = finite_arg("kd", kd.unwrap_or(g.kd))?;
+    let cant = s.guidance.as_ref().map_or(0.0, |x| x.cant_rad);
+    let f_ext = match curve {
+        None => 0.0,
+        Some((v, r)) => {
+            let v = finite_arg("speed-km-h", v)?;
+            let r = finite_arg("radius-m", r)?;
+            if v < 0.0 {
+                return Err(usage(format!(
+                    "--speed-km-h = {v}: a speed is not negative"
+                )));
+            }
+            if r <= 0.0 {
+                return Err(usage(format!(
+                    "--radius-m = {r}: a curve's radius must be greater than zero"
+                )));
+            }
+            curve_force_n(pair.mass_kg, v / 3.6, r, cant, s.sim.gravity_m_s2)
+        }
+    };
+    let gains = Gains {
+        kp: g.kp,
+        kd: g.kd,
+        ki: g.ki,
+    };
+    let line = pair
+        .linear(g, 0.0)
+        .ok_or_else(|| usage("analyze guidance: the pair has no equilibrium"))?;
+    let st = analysis::kp_stability(&line, kd_line, g.ki)?;
+    let eig = analysis::eigenvalues(&line.closed_matrix(gains));
+    let stable = eig.iter().all(|c| c.re < 0.0);
+    let margin = stable
+        .then(|| analysis::delay_margin(&line, gains).ok())
+        .flatten();
+    let steady = pair.steady_state(g, f_ext);
+    let steady_stable = steady
+        .and(pair.linear(g, f_ext))
+        .map(|l| analysis::spectral_abscissa(&l.closed_matrix(gains)) < 0.0);
+    let main = st.main();
+    let v = json!({
+        "stiffness_n_per_m": pair.stiffness_n_per_m(),
+        "current_gain_n_per_a": pair.current_gain_n_per_a(),
+        "bias_force_n": pair.magnet_force_n(pair.gap_m, pair.bias_current_a),
+        "bias_voltage_v": pair.bias_voltage_v(),
+        "kd_min": pair.kd_min(),
+        "kd": kd_line,
+        "ki": g.ki,
+        "kp_min": main.and_then(|iv| iv.lo.map(|c| c.value)),
+        "kp_max": main.and_then(|iv| iv.hi.map(|c| c.value)),
+        "intervals": st.intervals.iter().map(interval_json).collect::<Vec<_>>(),
+        "confirmed_by_eigenvalues": st.confirmed_by_eigenvalues,
+        "gains": {"kp": g.kp, "kd": g.kd, "ki": g.ki},
+        "eigenvalues": eig.iter().map(|c| json!([c.re, c.im])).collect::<Vec<_>>(),
+        "stable": stable,
+        "delay_margin_s": margin.and_then(|m| m.delay_margin_s),
+        "curve": curve.map(|(v, r)| json!({
+            "speed_km_h": v,
+            "radius_m": r,
+            "cant_rad": cant,
+            "lateral_force_n": f_ext,
+            "share_of_bias_force": f_ext / pair.magnet_force_n(pair.gap_m, pair.bias_current_a),
+            "offset_m": steady.map(|x| x[Y]),
+            "current_right_a": steady.map(|x| x[IR]),
+            "current_left_a": steady.map(|x| x[IL]),
+            "stable": steady_stable,
+        })),
+    });
+    print(a.json, &v, || {
+        let mut t = String::new();
+        t += &format!(
+            "guidance pair: stiffness k_s = 4C i0^2/s0^3 = {:.6e} N/m, current gain k_i = 4C i0/s0^2 = {:.6e} N/A\n",
+            pair.stiffness_n_per_m(),
+            pair.current_gain_n_per_a()
+        );
+        t += &format!(
+            "  bias: {:.4} A at {:.4} V each coil, {:.1} N per magnet; guided mass {:.1} kg\n",
+            pair.bias_current_a,
+            pair.bias_voltage_v(),
+            pair.magnet_force_n(pair.gap_m, pair.bias_current_a),
+            pair.mass_kg
+        );
+        t += &format!(
+            "  smallest K_d with a stable K_p (PD): 4C i0/s0^2 = {:.4} V·s/m\n",
+            pair.kd_min()
+        );
+        t += &format!("stable K_p at K_d = {kd_line} (K_i {}):\n", g.ki);
+        if st.intervals.is_empty() {
+            t += "  none: no K_p stabilises the guidance loop at this K_d\n";
+        }
+        for iv in &st.intervals {
+            let end = |c: Option<analysis::Crossing>| match c {
+                None => "∞".to_string(),
+                Some(c) if c.is_hopf() => {
+                    format!("{:.4} (Hopf, ω = {:.4} rad/s)", c.value, c.omega_rad_s)
+                }
+                Some(c) => format!("{:.4} (real root through 0)", c.value),
+            };
+            t += &format!("  {} < K_p < {}\n", end(iv.lo), end(iv.hi));
+        }
+        t += &format!(
+            "  confirmed by eigenvalues: {}\n",
+            if st.confirmed_by_eigenvalues {
+                "yes"
+            } else {
+                "NO"
+            }
+        );
+        t += &format!(
+            "at K_p = {}, K_d = {}, K_i = {}: {}\n",
+            g.kp,
+            g.kd,
+            g.ki,
+            if stable { "stable" } else { "UNSTABLE" }
+        );
+        for c in &eig {
+            t += &format!("  {:+.6} {:+.6}i 1/s\n", c.re, c.im);
+        }
+        if let Some(m) = margin {
+            match m.delay_margin_s {
+                Some(d) => t += &format!("  delay margin: {:.3} ms\n", d * 1e3),
+                None => t += "  delay margin: none (no delay destabilises the loop)\n",
+            }
+        }
+        if let Some((v, r)) = curve {
+            t += &format!(
+                "steady curve: {v} km/h, R = {r} m, cant {cant} rad: lateral force {:.1} N ({:.1} % of one magnet's bias force)\n",
+                f_ext,
+                100.0 * f_ext / pair.magnet_force_n(pair.gap_m, pair.bias_current_a)
+            );
+            match steady {
+                Some(x) => {
+                    t += &format!(
+                        "  offset {:.4} mm toward the outer rail, currents right {:.4} A, left {:.4} A, {}\n",
+                        x[Y] * 1e3,
+                        x[IR],
+                        x[IL],
+                        if steady_stable == Some(true) { "stable" } else { "UNSTABLE" }
+                    );
+                }
+                None => t += "  no steady state: the pair cannot carry this force within its gap\n",
+            }
+        }
+        t
+    })
+}

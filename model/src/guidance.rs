@@ -1,0 +1,262 @@
+//! Lateral guidance (docs/LATERAL-MODEL.md): a differential pair of guidance magnets, left and
+//! right of the vehicle, each pulling the vehicle toward its own guidance rail, and the sway of
+//! the body they hold. The force law and the coil circuit are the levitation magnet's (MODEL.md
+//! eqs. 3.9–3.12): F = C i²/s², L = 2C/s, with back-EMF.
+//!
+//! Coordinates: y is the body's lateral offset toward the right rail [m]; the right gap is
+//! s₀ − y, the left s₀ + y. Both coils carry the bias current i₀ at u₀ = R i₀; the guidance
+//! controller commands a differential voltage Δu = K_p y + K_d ẏ + K_i ∫y: u_R = u₀ − Δu,
+//! u_L = u₀ + Δu. An external lateral force F_ext (the curve's unbalanced centrifugal force,
+//! a gust) acts on the body, positive toward the right rail.
+//!
+//! State x = [y, ẏ, i_R, i_L, ∫y]. Linearised at y = 0 (docs/LATERAL-MODEL.md, "The pair
+//! linearised"): the pair is a negative spring k_s = 4C i₀²/s₀³ with a current gain
+//! k_i = 4C i₀/s₀² on the differential current; with PD the loop is stable for
+//! R i₀/s₀ < K_p < (s₀ R/2C)·K_d − R i₀/s₀.
+
+use crate::integrate::rk4_step;
+use crate::params::MU0;
+use nalgebra::{DMatrix, DVector, SVector};
+
+// (The loop in the vertical loop's analysis form, `GuidancePair::linear`, is in
+// crate::analysis, which builds on this module.)
+
+/// Number of states of the lateral loop.
+pub const NY: usize = 5;
+/// The lateral state [y, ẏ, i_R, i_L, ∫y].
+pub type LateralState = SVector<f64, NY>;
+/// Index of y, the lateral offset toward the right rail [m].
+pub const Y: usize = 0;
+/// Index of ẏ [m/s].
+pub const YD: usize = 1;
+/// Index of the right coil's current [A].
+pub const IR: usize = 2;
+/// Index of the left coil's current [A].
+pub const IL: usize = 3;
+/// Index of ∫y dt [m·s].
+pub const INT_Y: usize = 4;
+
+/// One differential pair of guidance magnets and the body mass it guides.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GuidancePair {
+    /// Coil turns N [-].
+    pub turns: f64,
+    /// Pole area A [m²].
+    pub pole_area_m2: f64,
+    /// Coil resistance R [Ω].
+    pub resistance_ohm: f64,
+    /// Nominal lateral gap s₀ of each magnet [m].
+    pub gap_m: f64,
+    /// Bias current i₀ of both coils [A].
+    pub bias_current_a: f64,
+    /// The body mass the pair guides [kg].
+    pub mass_kg: f64,
+}
+
+/// Guidance controller gains on the lateral offset: Δu = K_p y + K_d ẏ + K_i ∫y.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GuidanceGains {
+    /// K_p [V/m].
+    pub kp: f64,
+    /// K_d [V·s/m].
+    pub kd: f64,
+    /// K_i [V/(m·s)].
+    pub ki: f64,
+}
+
+impl GuidancePair {
+    /// Magnet constant C = μ₀ N² A / 4 [H·m] (the levitation magnet's).
+    pub fn magnet_constant(&self) -> f64 {
+        MU0 * self.turns * self.turns * self.pole_area_m2 / 4.0
+    }
+
+    /// Bias voltage u₀ = R i₀ [V].
+    pub fn bias_voltage_v(&self) -> f64 {
+        self.resistance_ohm * self.bias_current_a
+    }
+
+    /// Attraction of one magnet at gap `s` and current `i`: C i²/s² [N] (toward its rail).
+    pub fn magnet_force_n(&self, gap_m: f64, current_a: f64) -> f64 {
+        self.magnet_constant() * current_a * current_a / (gap_m * gap_m)
+    }
+
+    /// The pair's lateral force at offset y with currents i_R, i_L [N] (toward the right rail).
+    pub fn force_n(&self, y: f64, i_r: f64, i_l: f64) -> f64 {
+        self.magnet_force_n(self.gap_m - y, i_r) - self.magnet_force_n(self.gap_m + y, i_l)
+    }
+
+    /// Negative stiffness of the pair at y = 0, k_s = ∂F/∂y = 4C i₀²/s₀³ [N/m].
+    pub fn stiffness_n_per_m(&self) -> f64 {
+        4.0 * self.magnet_constant() * self.bias_current_a.powi(2) / self.gap_m.powi(3)
+    }
+
+    /// Current gain of the pair at y = 0 on the differential current Δi = (i_R − i_L)/2,
+    /// k_i = ∂F/∂Δi = 4C i₀/s₀² [N/A].
+    pub fn current_gain_n_per_a(&self) -> f64 {
+        4.0 * self.magnet_constant() * self.bias_current_a / self.gap_m.powi(2)
+    }
+
+    /// PD: the lower K_p boundary R i₀/s₀ [V/m] (a real root through 0).
+    pub fn kp_min(&self) -> f64 {
+        self.resistance_ohm * self.bias_current_a / self.gap_m
+    }
+
+    /// PD: the upper K_p boundary at K_d, (s₀ R/2C) K_d − R i₀/s₀ [V/m] (a Hopf crossing).
+    pub fn kp_max(&self, kd: f64) -> f64 {
+        self.gap_m * self.resistance_ohm / (2.0 * self.magnet_constant()) * kd - self.kp_min()
+    }
+
+    /// PD: the smallest K_d with any stable K_p, 4C i₀/s₀² [V·s/m].
+    pub fn kd_min(&self) -> f64 {
+        4.0 * self.magnet_constant() * self.bias_current_a / self.gap_m.powi(2)
+    }
+
+    /// The coil voltages under the control voltage Δu: (u_R, u_L).
+    pub fn voltages(&self, du: f64) -> (f64, f64) {
+        let u0 = self.bias_voltage_v();
+        (u0 - du, u0 + du)
+    }
+
+    /// ẋ of the lateral loop with the differential voltage `du` held and the external force
+    /// `f_ext` on the body.
+    pub fn rhs(&self, x: &LateralState, du: f64, f_ext: f64) -> LateralState {
+        let c = self.magnet_constant();
+        let r = self.resistance_ohm;
+        let (y, yd, i_r, i_l) = (x[Y], x[YD], x[IR], x[IL]);
+        let (s_r, s_l) = (self.gap_m - y, self.gap_m + y);
+        let (u_r, u_l) = self.voltages(du);
+        let mut d = LateralState::zeros();
+        d[Y] = yd;
+        d[YD] = (self.force_n(y, i_r, i_l) + f_ext) / self.mass_kg;
+        // di/dt = s/(2C)(u − iR) − i ṡ/s, ṡ_R = −ẏ, ṡ_L = +ẏ.
+        d[IR] = s_r / (2.0 * c) * (u_r - i_r * r) + i_r * yd / s_r;
+        d[IL] = s_l / (2.0 * c) * (u_l - i_l * r) - i_l * yd / s_l;
+        d[INT_Y] = y;
+        d
+    }
+
+    /// The closed loop's ẋ under `g` (the control voltage from the state).
+    pub fn closed_rhs(&self, x: &LateralState, g: GuidanceGains, f_ext: f64) -> LateralState {
+        self.rhs(x, control_voltage(x, g), f_ext)
+    }
+
+    /// ∂ẋ/∂x with Δu held, and ∂ẋ/∂Δu, at state x (exact derivatives of [`Self::rhs`]).
+    pub fn jacobian(&self, x: &LateralState, du: f64) -> (DMatrix<f64>, DVector<f64>) {
+        let c = self.magnet_constant();
+        let r = self.resistance_ohm;
+        let m = self.mass_kg;
+        let (y, yd, i_r, i_l) = (x[Y], x[YD], x[IR], x[IL]);
+        let (s_r, s_l) = (self.gap_m - y, self.gap_m + y);
+        let (u_r, u_l) = self.voltages(du);
+        let mut a = DMatrix::zeros(NY, NY);
+        a[(Y, YD)] = 1.0;
+        a[(YD, Y)] = (2.0 * c * i_r * i_r / s_r.powi(3) + 2.0 * c * i_l * i_l / s_l.powi(3)) / m;
+        a[(YD, IR)] = 2.0 * c * i_r / (s_r * s_r) / m;
+        a[(YD, IL)] = -2.0 * c * i_l / (s_l * s_l) / m;
+        a[(IR, Y)] = -(u_r - r * i_r) / (2.0 * c) + i_r * yd / (s_r * s_r);
+        a[(IR, YD)] = i_r / s_r;
+        a[(IR, IR)] = -s_r * r / (2.0 * c) + yd / s_r;
+        a[(IL, Y)] = (u_l - r * i_l) / (2.0 * c) + i_l * yd / (s_l * s_l);
+        a[(IL, YD)] = -i_l / s_l;
+        a[(IL, IL)] = -s_l * r / (2.0 * c) - yd / s_l;
+        a[(INT_Y, Y)] = 1.0;
+        let mut b = DVector::zeros(NY);
+        b[IR] = -s_r / (2.0 * c);
+        b[IL] = s_l / (2.0 * c);
+        (a, b)
+    }
+
+    /// The steady state under a constant external force `f_ext` and gains `g`: with K_i ≠ 0
+    /// the offset is 0 and the differential current carries the force exactly
+    /// (C((i₀+d)² − (i₀−d)²)/s₀² = 4C i₀ d/s₀² = −F_ext); with PD the offset solves the
+    /// force balance with the coils at their steady currents u/R. `None` when no offset
+    /// within the gap balances the force.
+    pub fn steady_state(&self, g: GuidanceGains, f_ext: f64) -> Option<LateralState> {
+        let r = self.resistance_ohm;
+        let i0 = self.bias_current_a;
+        let mut x = LateralState::zeros();
+        if g.ki != 0.0 {
+            let d = -f_ext / self.current_gain_n_per_a();
+            let du = -d * r;
+            x[IR] = i0 + d;
+            x[IL] = i0 - d;
+            x[INT_Y] = du / g.ki;
+            return (x[IR] >= 0.0 && x[IL] >= 0.0).then_some(x);
+        }
+        // PD: Δu = K_p y, i_R = i₀ − K_p y/R, i_L = i₀ + K_p y/R; balance F(y) + F_ext = 0.
+        let balance = |y: f64| {
+            let d = g.kp * y / r;
+            self.force_n(y, i0 - d, i0 + d) + f_ext
+        };
+        // The root on the branch through y = 0: from 0 outward in the direction the force
+        // pushes, to the first sign change (bisection; the balance is continuous in the gap).
+        let dir = if f_ext >= 0.0 { 1.0 } else { -1.0 };
+        let f0 = balance(0.0);
+        if f0 == 0.0 {
+            x[IR] = i0;
+            x[IL] = i0;
+            return Some(x);
+        }
+        let steps = 10_000;
+        let mut lo = 0.0;
+        let mut hi = None;
+        for k in 1..steps {
+            let y = dir * self.gap_m * k as f64 / steps as f64;
+            if balance(y).signum() != f0.signum() {
+                hi = Some(y);
+                break;
+            }
+            lo = y;
+        }
+        let mut hi = hi?;
+        for _ in 0..200 {
+            let mid = 0.5 * (lo + hi);
+            if balance(mid).signum() == f0.signum() {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        let y = 0.5 * (lo + hi);
+        let d = g.kp * y / r;
+        x[Y] = y;
+        x[IR] = i0 - d;
+        x[IL] = i0 + d;
+        (x[IR] >= 0.0 && x[IL] >= 0.0).then_some(x)
+    }
+
+    /// Simulates the closed loop from `x0` for `duration_s` with step `h_s` (RK4, the control
+    /// voltage held over each step, like a plant node's), under a constant external force.
+    pub fn simulate(
+        &self,
+        g: GuidanceGains,
+        f_ext: f64,
+        x0: LateralState,
+        h_s: f64,
+        duration_s: f64,
+    ) -> LateralState {
+        let n = (duration_s / h_s).round() as u64;
+        let mut x = x0;
+        for _ in 0..n {
+            let du = control_voltage(&x, g);
+            x = rk4_step(
+                &|_, s: &LateralState, d: &mut LateralState| *d = self.rhs(s, du, f_ext),
+                0.0,
+                &x,
+                h_s,
+            );
+        }
+        x
+    }
+}
+
+/// Δu = K_p y + K_d ẏ + K_i ∫y [V].
+pub fn control_voltage(x: &LateralState, g: GuidanceGains) -> f64 {
+    g.kp * x[Y] + g.kd * x[YD] + g.ki * x[INT_Y]
+}
+
+/// The lateral force on a body of mass m in a steady curve of radius R at speed v with cant θ,
+/// in the canted track plane: m (v²/R cos θ − g sin θ) [N], positive outward.
+pub fn curve_force_n(mass_kg: f64, speed_m_s: f64, radius_m: f64, cant_rad: f64, g: f64) -> f64 {
+    mass_kg * (speed_m_s * speed_m_s / radius_m * cant_rad.cos() - g * cant_rad.sin())
+}
