@@ -122,6 +122,25 @@ pub enum Study {
         #[arg(long, value_name = "I/N")]
         shard: Option<String>,
     },
+    /// The lateral guidance pair of `[guidance]` through the curve of `[curve]` at each speed
+    /// and radius (its transitions and cant as the file says): the largest lateral gap change,
+    /// the coil currents, the passenger's lateral acceleration and jerk, the state at the
+    /// arc's middle. The nonlinear lateral loop (docs/LATERAL-MODEL.md), RK4 at sim.tick_s with
+    /// the voltage held over each tick, in parallel.
+    Curve {
+        /// Scenario (with `[guidance]` and `[curve]`).
+        #[command(flatten)]
+        s: ScenarioArgs,
+        /// Speeds START:END:N [km/h].
+        #[arg(long, value_name = "A:B:N", default_value = "200:600:5")]
+        speed: GridRange,
+        /// Radii START:END:N [m] (default: the file's curve.radius_m).
+        #[arg(long, value_name = "A:B:N")]
+        radius: Option<GridRange>,
+        /// Write one CSV row per (speed, radius).
+        #[arg(long, value_name = "FILE")]
+        csv: Option<OutFile>,
+    },
     /// Batch runs over a grid of any scenario keys; one CSV row of metrics per point.
     /// Resumable (points already in the CSV are skipped) and shardable for a batch scheduler.
     Sweep {
@@ -166,6 +185,12 @@ pub enum Study {
 
 pub(crate) fn study(what: Study) -> Result<()> {
     match what {
+        Study::Curve {
+            s: a,
+            speed,
+            radius,
+            csv,
+        } => curve_study(&a, speed, radius, csv),
         Study::Speed {
             s: a,
             speed,
@@ -1046,6 +1071,156 @@ fn moving_load(
                 p.amplification,
                 p.speed_m_s * 3.6,
                 p.alpha
+            );
+        }
+        t
+    })
+}
+
+/// Most points of `study curve`.
+const MAX_CURVE_POINTS: usize = 10_000;
+
+fn curve_study(
+    a: &ScenarioArgs,
+    speeds: GridRange,
+    radii: Option<GridRange>,
+    csv: Option<OutFile>,
+) -> Result<()> {
+    use rayon::prelude::*;
+    let s = load(a)?;
+    let Some((pair, g)) = s.guidance_pair() else {
+        return Err(usage(
+            "study curve: the scenario has no [guidance] section (the lateral guidance pair; \
+             docs/LATERAL-MODEL.md)",
+        ));
+    };
+    let Some(section) = s.curve.clone() else {
+        return Err(usage(
+            "study curve: the scenario has no [curve] section (radius_m, length_m, \
+             transition_m, cant_rad, entry_m; docs/LATERAL-MODEL.md)",
+        ));
+    };
+    let radii = radii.unwrap_or(GridRange {
+        start: section.radius_m,
+        end: section.radius_m,
+        n: 1,
+    });
+    if speeds.n * radii.n > MAX_CURVE_POINTS {
+        return Err(usage(format!(
+            "--speed × --radius: {} points; at most {MAX_CURVE_POINTS}",
+            speeds.n * radii.n
+        )));
+    }
+    let mut points = Vec::new();
+    for i in 0..speeds.n {
+        let v = speeds.at(i);
+        if !(v.is_finite() && v > 0.0 && v <= 7200.0) {
+            return Err(usage(format!(
+                "--speed: {v} km/h; a speed above 0 and at most 7200 km/h"
+            )));
+        }
+        for j in 0..radii.n {
+            let mut c = section.curve();
+            c.radius_m = radii.at(j);
+            c.check()
+                .map_err(|(key, x, reason)| usage(format!("--radius: {key} = {x}: {reason}")))?;
+            points.push((v, c));
+        }
+    }
+    let csv_out = create_out(csv.as_ref(), "--csv")?;
+    let total = points.len();
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let h = s.sim.tick_s;
+    let rows: Vec<(emslev_cosim::guidance::CurveRun, f64)> = points
+        .par_iter()
+        .map(|(v, c)| {
+            let r = pair.through_curve(g, c, v / 3.6, s.sim.gravity_m_s2, h);
+            let k = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
+            errln!(
+                "curve: {k}/{total} done ({v:.1} km/h, R {:.0} m: offset {:.3} mm{})",
+                c.radius_m,
+                r.max_offset_m * 1e3,
+                r.contact_s
+                    .map_or(String::new(), |t| format!(", rail contact at {t:.3} s"))
+            );
+            let wy = emslev_cosim::study::sperling_wy(
+                &r.passenger_acc,
+                emslev_cosim::guidance::ACC_SAMPLE_S,
+            );
+            (r, wy)
+        })
+        .collect();
+    let cols = [
+        "speed_kmh",
+        "radius_m",
+        "track_acc_m_s2",
+        "max_offset_m",
+        "min_gap_m",
+        "max_current_a",
+        "min_current_a",
+        "peak_passenger_acc_m_s2",
+        "peak_jerk_m_s3",
+        "sperling_wy",
+        "arc_offset_m",
+        "arc_current_right_a",
+        "arc_current_left_a",
+        "contact_s",
+        "duration_s",
+    ];
+    if let Some(w) = csv_out {
+        let mut t = Table::new(w, &cols)?;
+        for (r, wy) in &rows {
+            let kmh = r.speed_m_s * 3.6;
+            let contact = Opt(r.contact_s);
+            t.row([
+                &kmh as &dyn Display,
+                &r.radius_m,
+                &r.track_acc_m_s2,
+                &r.max_offset_m,
+                &r.min_gap_m,
+                &r.max_current_a,
+                &r.min_current_a,
+                &r.peak_passenger_acc_m_s2,
+                &r.peak_jerk_m_s3,
+                wy,
+                &r.arc_offset_m,
+                &r.arc_current_right_a,
+                &r.arc_current_left_a,
+                &contact,
+                &r.duration_s,
+            ])?;
+        }
+        t.into_inner()?.finish().map_err(file_err)?;
+    }
+    let v = json!({ "points": rows.iter().map(|(r, wy)| {
+        let mut p = serde_json::to_value(r).unwrap_or_default();
+        p["sperling_wy"] = json!(wy);
+        p
+    }).collect::<Vec<_>>() });
+    print(a.json, &v, || {
+        let mut t = format!(
+            "guidance pair through a curve: length {} m, transitions {} m, cant {} rad (gap {} mm, bias {} A)\n",
+            section.length_m,
+            section.transition_m,
+            section.cant_rad,
+            pair.gap_m * 1e3,
+            pair.bias_current_a
+        );
+        t += "  km/h   radius m  track m/s²  max offset mm  currents A (min–max)  passenger m/s²  jerk m/s³  W_y\n";
+        for (r, wy) in &rows {
+            t += &format!(
+                "  {:>5.1}  {:>9.1}  {:>10.4}  {:>13.4}  {:>8.3}–{:<8.3}     {:>14.4}  {:>9.4}  {:>4.2}{}\n",
+                r.speed_m_s * 3.6,
+                r.radius_m,
+                r.track_acc_m_s2,
+                r.max_offset_m * 1e3,
+                r.min_current_a,
+                r.max_current_a,
+                r.peak_passenger_acc_m_s2,
+                r.peak_jerk_m_s3,
+                wy,
+                r.contact_s
+                    .map_or(String::new(), |t| format!("  RAIL CONTACT at {t:.3} s"))
             );
         }
         t

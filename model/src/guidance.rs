@@ -260,3 +260,131 @@ pub fn control_voltage(x: &LateralState, g: GuidanceGains) -> f64 {
 pub fn curve_force_n(mass_kg: f64, speed_m_s: f64, radius_m: f64, cant_rad: f64, g: f64) -> f64 {
     mass_kg * (speed_m_s * speed_m_s / radius_m * cant_rad.cos() - g * cant_rad.sin())
 }
+
+/// What a run of the pair through a curve shows (`GuidancePair::through_curve`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct CurveRun {
+    /// Speed [m/s].
+    pub speed_m_s: f64,
+    /// The arc's radius [m].
+    pub radius_m: f64,
+    /// The track's unbalanced lateral acceleration on the arc, v²/R cos θ − g sin θ [m/s²].
+    pub track_acc_m_s2: f64,
+    /// The largest lateral offset |y| [m] (the largest change of either lateral gap).
+    pub max_offset_m: f64,
+    /// The smallest lateral gap of either magnet [m].
+    pub min_gap_m: f64,
+    /// The largest and smallest coil current of either magnet [A].
+    pub max_current_a: f64,
+    /// See [`Self::max_current_a`].
+    pub min_current_a: f64,
+    /// The passenger's lateral acceleration a_unc − ÿ: its largest magnitude [m/s²].
+    pub peak_passenger_acc_m_s2: f64,
+    /// Its rate of change over 10 ms windows: the largest magnitude [m/s³].
+    pub peak_jerk_m_s3: f64,
+    /// At the arc's midpoint: the offset [m] and the right and left currents [A].
+    pub arc_offset_m: f64,
+    /// See [`Self::arc_offset_m`].
+    pub arc_current_right_a: f64,
+    /// See [`Self::arc_offset_m`].
+    pub arc_current_left_a: f64,
+    /// A magnet touched its rail (a lateral gap reached 0) at this time [s].
+    pub contact_s: Option<f64>,
+    /// The time run [s].
+    pub duration_s: f64,
+    /// The passenger's lateral acceleration every [`ACC_SAMPLE_S`] (for a ride index).
+    #[serde(skip)]
+    pub passenger_acc: Vec<f64>,
+}
+
+/// The sampling interval of `CurveRun::passenger_acc` and of its jerk [s].
+pub const ACC_SAMPLE_S: f64 = 0.01;
+
+impl GuidancePair {
+    /// Runs the closed loop through `curve` at constant speed, from the design point on the
+    /// straight before it to the straight after it: RK4 with step `h_s`, the control voltage
+    /// held over each step (like a plant node's tick). The external force is the curve's
+    /// unbalanced lateral force at the body's position, m (v² κ cos θ − g sin θ).
+    pub fn through_curve(
+        &self,
+        g: GuidanceGains,
+        curve: &crate::curve::Curve,
+        speed_m_s: f64,
+        gravity: f64,
+        h_s: f64,
+    ) -> CurveRun {
+        let duration = if speed_m_s > 0.0 {
+            curve.end_m() / speed_m_s
+        } else {
+            0.0
+        };
+        let n = (duration / h_s).round() as u64;
+        let window = ((ACC_SAMPLE_S / h_s).round() as u64).max(1);
+        let mid = curve.entry_m + 0.5 * curve.length_m;
+        let arc_acc = speed_m_s * speed_m_s / curve.radius_m * curve.cant_rad.cos()
+            - gravity * curve.cant_rad.sin();
+        let mut x = LateralState::zeros();
+        x[IR] = self.bias_current_a;
+        x[IL] = self.bias_current_a;
+        let mut r = CurveRun {
+            speed_m_s,
+            radius_m: curve.radius_m,
+            track_acc_m_s2: arc_acc,
+            max_offset_m: 0.0,
+            min_gap_m: self.gap_m,
+            max_current_a: self.bias_current_a,
+            min_current_a: self.bias_current_a,
+            peak_passenger_acc_m_s2: 0.0,
+            peak_jerk_m_s3: 0.0,
+            arc_offset_m: 0.0,
+            arc_current_right_a: self.bias_current_a,
+            arc_current_left_a: self.bias_current_a,
+            contact_s: None,
+            duration_s: duration,
+            passenger_acc: Vec::with_capacity((n / window) as usize + 1),
+        };
+        let mut last_acc = 0.0;
+        let mut mid_done = false;
+        for k in 0..n {
+            let t = k as f64 * h_s;
+            let s = speed_m_s * t;
+            let a_unc = curve.track_acc(s, speed_m_s, gravity);
+            let f = self.mass_kg * a_unc;
+            let du = control_voltage(&x, g);
+            let d = self.rhs(&x, du, f);
+            // The passenger feels the magnets' force per mass: a_unc − ÿ, outward.
+            let acc = a_unc - d[YD];
+            r.peak_passenger_acc_m_s2 = r.peak_passenger_acc_m_s2.max(acc.abs());
+            if k % window == 0 {
+                if k > 0 {
+                    let jerk = (acc - last_acc) / (window as f64 * h_s);
+                    r.peak_jerk_m_s3 = r.peak_jerk_m_s3.max(jerk.abs());
+                }
+                last_acc = acc;
+                r.passenger_acc.push(acc);
+            }
+            if !mid_done && s >= mid {
+                mid_done = true;
+                r.arc_offset_m = x[Y];
+                r.arc_current_right_a = x[IR];
+                r.arc_current_left_a = x[IL];
+            }
+            x = crate::integrate::rk4_step(
+                &|_, st: &LateralState, out: &mut LateralState| *out = self.rhs(st, du, f),
+                t,
+                &x,
+                h_s,
+            );
+            r.max_offset_m = r.max_offset_m.max(x[Y].abs());
+            r.min_gap_m = r.min_gap_m.min(self.gap_m - x[Y].abs());
+            r.max_current_a = r.max_current_a.max(x[IR]).max(x[IL]);
+            r.min_current_a = r.min_current_a.min(x[IR]).min(x[IL]);
+            if self.gap_m - x[Y].abs() <= 0.0 || !x.iter().all(|v| v.is_finite()) {
+                r.contact_s = Some(t + h_s);
+                r.duration_s = t + h_s;
+                break;
+            }
+        }
+        r
+    }
+}

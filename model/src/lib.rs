@@ -7,6 +7,7 @@ pub mod actuator;
 pub mod analysis;
 pub mod body;
 pub mod control;
+pub mod curve;
 pub mod cycles;
 pub mod delay;
 pub mod guidance;

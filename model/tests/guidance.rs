@@ -379,3 +379,76 @@ fn no_lateral_input_no_lateral_motion() {
         assert_eq!(end, x0, "{p:?}: at rest stays at rest, bit for bit");
     }
 }
+
+#[test]
+fn the_curves_heading_change_and_a_run_through_it_at_two_steps() {
+    use emslev_model::curve::Curve;
+    let c = Curve {
+        entry_m: 50.0,
+        length_m: 1700.0,
+        transition_m: 350.0,
+        radius_m: 4200.0,
+        cant_rad: 0.04,
+    };
+    assert!(c.check().is_ok());
+    // ∫κ ds by the midpoint rule: the heading change, (L − L_t)/R in closed form (two
+    // clothoids of L_t/(2R) each and the arc's (L − 2L_t)/R).
+    let n = 200_000;
+    let ds = c.end_m() / n as f64;
+    let turn: f64 = (0..n)
+        .map(|k| c.curvature((k as f64 + 0.5) * ds) * ds)
+        .sum();
+    let want = (c.length_m - c.transition_m) / c.radius_m;
+    assert!((turn - want).abs() < 1e-6 * want, "{turn} vs {want}");
+    assert_eq!(c.cant(c.entry_m + 0.5 * c.length_m), 0.04);
+    assert_eq!(c.curvature(c.entry_m - 1.0), 0.0);
+    assert_eq!(c.curvature(c.entry_m + c.length_m + 1.0), 0.0);
+    // Refused: a transition pair longer than the curve, a radius of 0.
+    assert_eq!(
+        Curve {
+            transition_m: 900.0,
+            ..c
+        }
+        .check()
+        .unwrap_err()
+        .0,
+        "curve.transition_m"
+    );
+    assert_eq!(
+        Curve { radius_m: 0.0, ..c }.check().unwrap_err().0,
+        "curve.radius_m"
+    );
+    // A run through it at 10 µs and 5 µs: the same peaks to the step's error.
+    let p = pairs()[0];
+    let p = GuidancePair {
+        mass_kg: 1900.0,
+        ..p
+    };
+    let kd = 2.0 * p.kd_min();
+    let g = GuidanceGains {
+        kp: 0.5 * (p.kp_min() + p.kp_max(kd)),
+        kd,
+        ki: 0.0,
+    };
+    let v = 120.0;
+    let a = p.through_curve(g, &c, v, 9.81, 1e-5);
+    let b = p.through_curve(g, &c, v, 9.81, 5e-6);
+    assert!(a.contact_s.is_none());
+    assert!(
+        (a.max_offset_m - b.max_offset_m).abs() < 1e-4 * a.max_offset_m,
+        "{a:?}\n{b:?}"
+    );
+    assert!((a.max_current_a - b.max_current_a).abs() < 1e-4 * a.max_current_a);
+    assert!(
+        (a.peak_passenger_acc_m_s2 - b.peak_passenger_acc_m_s2).abs()
+            < 1e-3 * a.peak_passenger_acc_m_s2
+    );
+    // The arc's offset is the steady state under its force (sway settled by the middle).
+    let f = 1900.0 * (v * v / c.radius_m * 0.04_f64.cos() - 9.81 * 0.04_f64.sin());
+    let y = p.steady_state(g, f).unwrap()[Y];
+    assert!(
+        ((a.arc_offset_m - y) / y).abs() < 0.03,
+        "{} vs {y}",
+        a.arc_offset_m
+    );
+}

@@ -125,6 +125,10 @@ const BASES: &[Base] = &[
     ),
     b("emslev analyze delay-margin", "{sc}"),
     b(
+        "emslev study curve",
+        "{sc} --set guidance.kp=12000 --set curve.radius_m=5000 --speed 300:300:1 --csv {out:csv}",
+    ),
+    b(
         "emslev analyze guidance",
         "{sc} --set guidance.kp=12000 --speed-km-h 300 --radius-m 4000",
     ),

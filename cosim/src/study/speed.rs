@@ -86,6 +86,34 @@ struct Peaks {
 /// bin as a component instead (a³ of a spread-out line sums to less or more than the line's)
 /// was off by 2–3 % for a sine, depending on where its frequency fell between bins.
 pub fn sperling_wz(acc: &[f64], dt: f64) -> f64 {
+    sperling(acc, dt, |f| {
+        if f < 5.9 {
+            0.325 * f * f
+        } else if f < 20.0 {
+            400.0 / (f * f)
+        } else {
+            1.0
+        }
+    })
+}
+
+/// Sperling's ride index W_y of a **lateral** acceleration: as [`sperling_wz`] with the
+/// lateral weighting F(f) = 0.8 f² (0.5–5.4 Hz), 650/f² (5.4–26 Hz), 1 above 26 Hz (Sperling
+/// 1941, as in Garg & Dukkipati, Dynamics of Railway Vehicle Systems, §11).
+pub fn sperling_wy(acc: &[f64], dt: f64) -> f64 {
+    sperling(acc, dt, |f| {
+        if f < 5.4 {
+            0.8 * f * f
+        } else if f < 26.0 {
+            650.0 / (f * f)
+        } else {
+            1.0
+        }
+    })
+}
+
+/// Sperling's W = (Σ W_i^10)^(1/10) over the spectrum's lines, with the weighting `weight`.
+fn sperling(acc: &[f64], dt: f64, weight: impl Fn(f64) -> f64) -> f64 {
     if acc.len() < 16 {
         return 0.0;
     }
@@ -121,14 +149,7 @@ pub fn sperling_wz(acc: &[f64], dt: f64) -> f64 {
         }
         // The component's amplitude, in cm/s².
         let a = (2.0 * power).sqrt() * 100.0;
-        let weight = if f < 5.9 {
-            0.325 * f * f
-        } else if f < 20.0 {
-            400.0 / (f * f)
-        } else {
-            1.0
-        };
-        sum += 0.896f64.powi(10) * a * a * a * weight / f;
+        sum += 0.896f64.powi(10) * a * a * a * weight(f) / f;
     };
     let mut start = 1;
     for m in 2..p.len() {

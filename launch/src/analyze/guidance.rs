@@ -18,7 +18,7 @@ pub(super) fn guidance(a: &ScenarioArgs, kd: Option<f64>, curve: Option<(f64, f6
         ));
     };
     let kd_line = finite_arg("kd", kd.unwrap_or(g.kd))?;
-    let cant = s.guidance.as_ref().map_or(0.0, |x| x.cant_rad);
+    let cant = s.curve.as_ref().map_or(0.0, |x| x.cant_rad);
     let f_ext = match curve {
         None => 0.0,
         Some((v, r)) => {

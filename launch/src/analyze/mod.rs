@@ -95,7 +95,7 @@ pub enum Analyze {
         /// A steady curve: speed [km/h] (with --radius-m).
         #[arg(long, requires = "radius_m")]
         speed_km_h: Option<f64>,
-        /// A steady curve: radius [m] (with --speed-km-h; the cant is guidance.cant_rad).
+        /// A steady curve: radius [m] (with --speed-km-h; the cant is curve.cant_rad).
         #[arg(long, requires = "speed_km_h")]
         radius_m: Option<f64>,
     },

@@ -90,6 +90,9 @@ pub struct Scenario {
     /// `[guidance]` (the lateral guidance pair; absent: no guidance loop)
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub guidance: Option<GuidanceSection>,
+    /// `[curve]` (the line's horizontal curve; absent: straight track)
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub curve: Option<CurveSection>,
 }
 
 /// A scenario file's text and its name for messages (empty, "(defaults)" without a file).
@@ -117,6 +120,7 @@ const SECTIONS: &[&str] = &[
     "irregularity",
     "actuator",
     "guidance",
+    "curve",
 ];
 
 impl Scenario {
@@ -375,6 +379,7 @@ impl Scenario {
         }
         self.validate_actuator()?;
         self.validate_guidance()?;
+        self.validate_curve()?;
         self.validate_law()?;
         self.validate_latency()
     }
@@ -404,18 +409,20 @@ impl Scenario {
             ("guidance.kp", g.kp),
             ("guidance.kd", g.kd),
             ("guidance.ki", g.ki),
-            ("guidance.cant_rad", g.cant_rad),
         ] {
             finite(key, v)?;
         }
-        if g.cant_rad.abs() >= std::f64::consts::FRAC_PI_2 {
-            return Err(invalid(
-                "guidance.cant_rad",
-                g.cant_rad,
-                "a cant is an angle below π/2 (90°)",
-            ));
-        }
         Ok(())
+    }
+
+    fn validate_curve(&self) -> Result<(), ConfigError> {
+        match &self.curve {
+            None => Ok(()),
+            Some(c) => c
+                .curve()
+                .check()
+                .map_err(|(key, v, reason)| invalid(key, v, reason)),
+        }
     }
 
     /// The guidance pair and its gains of `[guidance]` (`None` without the section).

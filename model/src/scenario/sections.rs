@@ -782,9 +782,6 @@ pub struct GuidanceSection {
     pub kd: f64,
     /// K_i [V/(m·s)] (default 0).
     pub ki: f64,
-    /// Track cant θ in a curve [rad] (default 0): the unbalanced lateral force is
-    /// m (v²/R cos θ − g sin θ).
-    pub cant_rad: f64,
 }
 
 impl Default for GuidanceSection {
@@ -799,7 +796,49 @@ impl Default for GuidanceSection {
             kp: 12_000.0,
             kd: 5_000.0,
             ki: 0.0,
+        }
+    }
+}
+
+/// `[curve]`: the line's horizontal curve (docs/LATERAL-MODEL.md, "Through a curve"): straight
+/// track, a clothoid entry transition, a circular arc at full cant, an exit transition.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CurveSection {
+    /// The arc's radius R [m] (default 5 000).
+    pub radius_m: f64,
+    /// The whole curve, both transitions and the arc [m] (default 1 500).
+    pub length_m: f64,
+    /// Each transition's length [m] (default 300).
+    pub transition_m: f64,
+    /// The arc's cant θ [rad] (default 0); the unbalanced lateral force is
+    /// m (v²/R cos θ − g sin θ).
+    pub cant_rad: f64,
+    /// Straight track before the curve [m] (default 100).
+    pub entry_m: f64,
+}
+
+impl Default for CurveSection {
+    fn default() -> Self {
+        Self {
+            radius_m: 5_000.0,
+            length_m: 1_500.0,
+            transition_m: 300.0,
             cant_rad: 0.0,
+            entry_m: 100.0,
+        }
+    }
+}
+
+impl CurveSection {
+    /// The curve it describes.
+    pub fn curve(&self) -> crate::curve::Curve {
+        crate::curve::Curve {
+            entry_m: self.entry_m,
+            length_m: self.length_m,
+            transition_m: self.transition_m,
+            radius_m: self.radius_m,
+            cant_rad: self.cant_rad,
         }
     }
 }
