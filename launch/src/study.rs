@@ -125,8 +125,9 @@ pub enum Study {
     /// The lateral guidance pair of `[guidance]` through the curve of `[curve]` at each speed
     /// and radius (its transitions and cant as the file says): the largest lateral gap change,
     /// the coil currents, the passenger's lateral acceleration and jerk, the state at the
-    /// arc's middle. The nonlinear lateral loop (docs/LATERAL-MODEL.md), RK4 at sim.tick_s with
-    /// the voltage held over each tick, in parallel.
+    /// arc's middle; with `[gust]`, a lateral gust on the body during each run. The nonlinear
+    /// lateral loop (docs/LATERAL-MODEL.md), RK4 at sim.tick_s with the voltage held over each
+    /// tick, in parallel.
     Curve {
         /// Scenario (with `[guidance]` and `[curve]`).
         #[command(flatten)]
@@ -1131,10 +1132,11 @@ fn curve_study(
     let total = points.len();
     let done = std::sync::atomic::AtomicUsize::new(0);
     let h = s.sim.tick_s;
+    let gust = s.gust.as_ref().map(|x| x.gust());
     let rows: Vec<(emslev_cosim::guidance::CurveRun, f64)> = points
         .par_iter()
         .map(|(v, c)| {
-            let r = pair.through_curve(g, c, v / 3.6, s.sim.gravity_m_s2, h);
+            let r = pair.through_curve(g, c, v / 3.6, s.sim.gravity_m_s2, h, gust.as_ref());
             let k = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
             errln!(
                 "curve: {k}/{total} done ({v:.1} km/h, R {:.0} m: offset {:.3} mm{})",
@@ -1164,6 +1166,7 @@ fn curve_study(
         "arc_offset_m",
         "arc_current_right_a",
         "arc_current_left_a",
+        "end_offset_m",
         "contact_s",
         "duration_s",
     ];
@@ -1186,6 +1189,7 @@ fn curve_study(
                 &r.arc_offset_m,
                 &r.arc_current_right_a,
                 &r.arc_current_left_a,
+                &r.end_offset_m,
                 &contact,
                 &r.duration_s,
             ])?;
@@ -1206,6 +1210,12 @@ fn curve_study(
             pair.gap_m * 1e3,
             pair.bias_current_a
         );
+        if let Some(w) = &gust {
+            t += &format!(
+                "  gust: {} N from {} s for {} s\n",
+                w.force_n, w.start_s, w.duration_s
+            );
+        }
         t += "  km/h   radius m  track m/s²  max offset mm  currents A (min–max)  passenger m/s²  jerk m/s³  W_y\n";
         for (r, wy) in &rows {
             t += &format!(

@@ -288,6 +288,8 @@ pub struct CurveRun {
     pub arc_current_right_a: f64,
     /// See [`Self::arc_offset_m`].
     pub arc_current_left_a: f64,
+    /// The offset at the run's end [m].
+    pub end_offset_m: f64,
     /// A magnet touched its rail (a lateral gap reached 0) at this time [s].
     pub contact_s: Option<f64>,
     /// The time run [s].
@@ -304,7 +306,8 @@ impl GuidancePair {
     /// Runs the closed loop through `curve` at constant speed, from the design point on the
     /// straight before it to the straight after it: RK4 with step `h_s`, the control voltage
     /// held over each step (like a plant node's tick). The external force is the curve's
-    /// unbalanced lateral force at the body's position, m (v² κ cos θ − g sin θ).
+    /// unbalanced lateral force at the body's position, m (v² κ cos θ − g sin θ), and the
+    /// gust's while it blows.
     pub fn through_curve(
         &self,
         g: GuidanceGains,
@@ -312,6 +315,7 @@ impl GuidancePair {
         speed_m_s: f64,
         gravity: f64,
         h_s: f64,
+        gust: Option<&Gust>,
     ) -> CurveRun {
         let duration = if speed_m_s > 0.0 {
             curve.end_m() / speed_m_s
@@ -339,6 +343,7 @@ impl GuidancePair {
             arc_offset_m: 0.0,
             arc_current_right_a: self.bias_current_a,
             arc_current_left_a: self.bias_current_a,
+            end_offset_m: 0.0,
             contact_s: None,
             duration_s: duration,
             passenger_acc: Vec::with_capacity((n / window) as usize + 1),
@@ -349,10 +354,11 @@ impl GuidancePair {
             let t = k as f64 * h_s;
             let s = speed_m_s * t;
             let a_unc = curve.track_acc(s, speed_m_s, gravity);
-            let f = self.mass_kg * a_unc;
+            let f = self.mass_kg * a_unc + gust.map_or(0.0, |w| w.force_at(t));
             let du = control_voltage(&x, g);
             let d = self.rhs(&x, du, f);
-            // The passenger feels the magnets' force per mass: a_unc − ÿ, outward.
+            // The passenger feels the forces on the body other than gravity, per mass, outward:
+            // −(F_y + F_gust)/m = a_unc − ÿ (a gust pushes the shell, the seat passes it on).
             let acc = a_unc - d[YD];
             r.peak_passenger_acc_m_s2 = r.peak_passenger_acc_m_s2.max(acc.abs());
             if k % window == 0 {
@@ -379,6 +385,7 @@ impl GuidancePair {
             r.min_gap_m = r.min_gap_m.min(self.gap_m - x[Y].abs());
             r.max_current_a = r.max_current_a.max(x[IR]).max(x[IL]);
             r.min_current_a = r.min_current_a.min(x[IR]).min(x[IL]);
+            r.end_offset_m = x[Y];
             if self.gap_m - x[Y].abs() <= 0.0 || !x.iter().all(|v| v.is_finite()) {
                 r.contact_s = Some(t + h_s);
                 r.duration_s = t + h_s;
@@ -386,5 +393,28 @@ impl GuidancePair {
             }
         }
         r
+    }
+}
+
+/// A lateral gust: a constant force on the body over an interval (a pulse), positive toward
+/// the right (outer) rail.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gust {
+    /// The force [N].
+    pub force_n: f64,
+    /// When it starts [s].
+    pub start_s: f64,
+    /// How long it blows [s].
+    pub duration_s: f64,
+}
+
+impl Gust {
+    /// The force at time t [N].
+    pub fn force_at(&self, t: f64) -> f64 {
+        if t >= self.start_s && t < self.start_s + self.duration_s {
+            self.force_n
+        } else {
+            0.0
+        }
     }
 }

@@ -431,8 +431,8 @@ fn the_curves_heading_change_and_a_run_through_it_at_two_steps() {
         ki: 0.0,
     };
     let v = 120.0;
-    let a = p.through_curve(g, &c, v, 9.81, 1e-5);
-    let b = p.through_curve(g, &c, v, 9.81, 5e-6);
+    let a = p.through_curve(g, &c, v, 9.81, 1e-5, None);
+    let b = p.through_curve(g, &c, v, 9.81, 5e-6, None);
     assert!(a.contact_s.is_none());
     assert!(
         (a.max_offset_m - b.max_offset_m).abs() < 1e-4 * a.max_offset_m,
@@ -451,4 +451,70 @@ fn the_curves_heading_change_and_a_run_through_it_at_two_steps() {
         "{} vs {y}",
         a.arc_offset_m
     );
+}
+
+#[test]
+fn a_gust_on_straight_track_holds_the_offset_of_its_force_and_lets_go() {
+    use emslev_model::curve::Curve;
+    use emslev_model::guidance::Gust;
+    // Straight track: a curve so wide its force is nothing (10¹⁵ m).
+    let straight = Curve {
+        entry_m: 0.0,
+        length_m: 1000.0,
+        transition_m: 0.0,
+        radius_m: 1e15,
+        cant_rad: 0.0,
+    };
+    for p in pairs() {
+        let kd = 4.0 * p.kd_min();
+        let g = GuidanceGains {
+            kp: 0.5 * (p.kp_min() + p.kp_max(kd)),
+            kd,
+            ki: 0.0,
+        };
+        let lin = p.linear(g, 0.0).unwrap();
+        let gains = emslev_model::analysis::Gains {
+            kp: g.kp,
+            kd: g.kd,
+            ki: 0.0,
+        };
+        let slowest = eigenvalues(&lin.closed_matrix(gains))
+            .iter()
+            .map(|c| -c.re)
+            .fold(f64::INFINITY, f64::min);
+        // A gust of a twentieth of one magnet's bias force, long enough to settle, then as
+        // long again to let go.
+        let bias = c_of(&p) * (p.bias_current_a / p.gap_m).powi(2);
+        let settle = 14.0 / slowest;
+        let gust = Gust {
+            force_n: 0.05 * bias,
+            start_s: 0.1,
+            duration_s: settle,
+        };
+        let speed = 1000.0 / (0.1 + 2.0 * settle);
+        let during = Curve {
+            length_m: speed * (0.1 + settle),
+            ..straight
+        };
+        let r = p.through_curve(g, &during, speed, 9.81, 2e-5, Some(&gust));
+        let want = p.steady_state(g, gust.force_n).unwrap();
+        // At the gust's end the body sits at its force's steady offset; the largest offset
+        // is at least that; and long after it the body is back at the centre.
+        assert!(
+            (r.end_offset_m - want[Y]).abs() < 0.01 * want[Y],
+            "{p:?}: {} vs {}",
+            r.end_offset_m,
+            want[Y]
+        );
+        assert!(r.max_offset_m >= 0.99 * want[Y]);
+        assert!(r.contact_s.is_none());
+        let whole = p.through_curve(g, &straight, speed, 9.81, 2e-5, Some(&gust));
+        assert!(
+            whole.end_offset_m.abs() < 0.01 * want[Y],
+            "{p:?}: {}",
+            whole.end_offset_m
+        );
+        // The passenger feels the gust while the magnets hold it: at least its F/m.
+        assert!(whole.peak_passenger_acc_m_s2 >= 0.99 * gust.force_n / p.mass_kg);
+    }
 }

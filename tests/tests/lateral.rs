@@ -236,7 +236,8 @@ fn study_curve_reaches_the_steady_curve_and_refuses_bad_geometry() {
     };
     assert!(at(500.0, 3000.0) > at(300.0, 3000.0) && at(300.0, 3000.0) > at(300.0, 9000.0));
     // Bad geometry, refused by key before anything runs.
-    let cases: [(&[&str], &str); 4] = [
+    let cases: [(&[&str], &str); 5] = [
+        (&["--set", "gust.duration_s=-1"], "gust.duration_s"),
         (&["--set", "curve.radius_m=0"], "curve.radius_m"),
         (&["--set", "curve.transition_m=1200"], "curve.transition_m"),
         (&["--radius", "0:100:2"], "curve.radius_m"),

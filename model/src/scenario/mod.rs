@@ -93,6 +93,9 @@ pub struct Scenario {
     /// `[curve]` (the line's horizontal curve; absent: straight track)
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub curve: Option<CurveSection>,
+    /// `[gust]` (a lateral gust on the body in `study curve`; absent: none)
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gust: Option<GustSection>,
 }
 
 /// A scenario file's text and its name for messages (empty, "(defaults)" without a file).
@@ -121,6 +124,7 @@ const SECTIONS: &[&str] = &[
     "actuator",
     "guidance",
     "curve",
+    "gust",
 ];
 
 impl Scenario {
@@ -380,6 +384,7 @@ impl Scenario {
         self.validate_actuator()?;
         self.validate_guidance()?;
         self.validate_curve()?;
+        self.validate_gust()?;
         self.validate_law()?;
         self.validate_latency()
     }
@@ -411,6 +416,23 @@ impl Scenario {
             ("guidance.ki", g.ki),
         ] {
             finite(key, v)?;
+        }
+        Ok(())
+    }
+
+    fn validate_gust(&self) -> Result<(), ConfigError> {
+        let Some(g) = &self.gust else {
+            return Ok(());
+        };
+        finite("gust.force_n", g.force_n)?;
+        for (key, v) in [
+            ("gust.start_s", g.start_s),
+            ("gust.duration_s", g.duration_s),
+        ] {
+            finite(key, v)?;
+            if v < 0.0 {
+                return Err(invalid(key, v, "must not be negative"));
+            }
         }
         Ok(())
     }

@@ -842,3 +842,37 @@ impl CurveSection {
         }
     }
 }
+
+/// `[gust]`: a lateral gust on the body, a constant force over an interval of the run
+/// (`study curve`), positive toward the right (outer) rail.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GustSection {
+    /// The force [N] (default 2 000).
+    pub force_n: f64,
+    /// When it starts, from the run's start [s] (default 1).
+    pub start_s: f64,
+    /// How long it blows [s] (default 0.5).
+    pub duration_s: f64,
+}
+
+impl Default for GustSection {
+    fn default() -> Self {
+        Self {
+            force_n: 2_000.0,
+            start_s: 1.0,
+            duration_s: 0.5,
+        }
+    }
+}
+
+impl GustSection {
+    /// The gust it describes.
+    pub fn gust(&self) -> crate::guidance::Gust {
+        crate::guidance::Gust {
+            force_n: self.force_n,
+            start_s: self.start_s,
+            duration_s: self.duration_s,
+        }
+    }
+}
