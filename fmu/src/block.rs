@@ -242,7 +242,6 @@ impl FmuBlock {
                 .iter()
                 .map(|&b| self.out_binds[st][b].0)
                 .collect();
-            ports.dedup();
             ports.sort_unstable();
             ports.dedup();
             self.watched_ports[st] = ports;

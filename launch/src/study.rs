@@ -1089,7 +1089,7 @@ fn curve_study(
 ) -> Result<()> {
     use rayon::prelude::*;
     let s = load(a)?;
-    let Some((pair, g)) = s.guidance_pair() else {
+    let Some((pair, g)) = emslev_cosim::guidance::GuidancePair::of(&s) else {
         return Err(usage(
             "study curve: the scenario has no [guidance] section (the lateral guidance pair; \
              docs/LATERAL-MODEL.md)",

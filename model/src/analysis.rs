@@ -105,17 +105,9 @@ impl Linear {
         let kp_row = DVector::from_fn(n, |i, _| ol.de[st[i]]);
         let kd_row = DVector::from_fn(n, |i, _| ol.dedot[st[i]]);
         let ki_row = DVector::from_fn(n, |i, _| if st[i] == INT { 1.0 } else { 0.0 });
-        let (open, adj) = faddeev_leverrier(&a0);
         Self {
-            a0,
-            b,
-            kp_row,
-            kd_row,
-            ki_row,
-            states: st,
             has_input: model.has_input(),
-            open,
-            adj,
+            ..Self::from_parts(a0, b, kp_row, kd_row, ki_row, st)
         }
     }
 

@@ -5,6 +5,7 @@
 
 use crate::actuator::{Chopper, CurrentLoop};
 use crate::control::{ControllerStep, ErrorSignal, Inertial, Pid};
+use crate::guidance::{GuidanceGains, GuidancePair};
 use crate::model::{Model, PlantStep, TrackStep};
 use crate::scenario::{ControllerLaw, LqrTrack, ModelKind, Scenario};
 use crate::vehicle::{
@@ -222,6 +223,28 @@ impl CurrentLoop {
             tick_s: s.sim.tick_s,
             integral: 0.0,
         })
+    }
+}
+
+impl GuidancePair {
+    /// The guidance pair of `[guidance]` and its gains (`None` without the section).
+    pub fn of(s: &Scenario) -> Option<(Self, GuidanceGains)> {
+        let g = s.guidance.as_ref()?;
+        Some((
+            Self {
+                turns: g.turns,
+                pole_area_m2: g.pole_area_m2,
+                resistance_ohm: g.resistance_ohm,
+                gap_m: g.gap_m,
+                bias_current_a: g.bias_current_a,
+                mass_kg: g.mass_kg.unwrap_or(s.vehicle.mass_kg),
+            },
+            GuidanceGains {
+                kp: g.kp,
+                kd: g.kd,
+                ki: g.ki,
+            },
+        ))
     }
 }
 

@@ -11,7 +11,7 @@ use serde_json::json;
 /// the gains, and a steady curve when given.
 pub(super) fn guidance(a: &ScenarioArgs, kd: Option<f64>, curve: Option<(f64, f64)>) -> Result<()> {
     let s = load(a)?;
-    let Some((pair, g)) = s.guidance_pair() else {
+    let Some((pair, g)) = emslev_cosim::guidance::GuidancePair::of(&s) else {
         return Err(usage(
             "analyze guidance: the scenario has no [guidance] section (the lateral guidance \
              pair; docs/LATERAL-MODEL.md lists its keys)",

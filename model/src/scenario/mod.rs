@@ -447,31 +447,6 @@ impl Scenario {
         }
     }
 
-    /// The guidance pair and its gains of `[guidance]` (`None` without the section).
-    pub fn guidance_pair(
-        &self,
-    ) -> Option<(
-        crate::guidance::GuidancePair,
-        crate::guidance::GuidanceGains,
-    )> {
-        let g = self.guidance.as_ref()?;
-        Some((
-            crate::guidance::GuidancePair {
-                turns: g.turns,
-                pole_area_m2: g.pole_area_m2,
-                resistance_ohm: g.resistance_ohm,
-                gap_m: g.gap_m,
-                bias_current_a: g.bias_current_a,
-                mass_kg: g.mass_kg.unwrap_or(self.vehicle.mass_kg),
-            },
-            crate::guidance::GuidanceGains {
-                kp: g.kp,
-                kd: g.kd,
-                ki: g.ki,
-            },
-        ))
-    }
-
     fn validate_law(&self) -> Result<(), ConfigError> {
         let c = &self.controller;
         let bad = |key: &str, value: String, reason: &str| ConfigError::Invalid {
