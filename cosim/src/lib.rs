@@ -33,8 +33,8 @@ pub mod transport;
 pub mod tune;
 
 pub use emslev_model::{
-    actuator, analysis, control, cycles, delay, guidance, guideway, integrate, irregularity, model,
-    params, poly, sampled, vehicle,
+    actuator, analysis, control, coupled, cycles, delay, guidance, guideway, integrate,
+    irregularity, model, offset_magnet, params, poly, sampled, vehicle,
 };
 pub use scenario::{ConfigError, Feedback, ModelKind, Scenario};
 #[cfg(test)]

@@ -216,6 +216,7 @@ pub fn stream_summary(path: &Path, scenario: Option<&Scenario>) -> Result<Stream
                     (m.current_right_a, m.current_left_a),
                     m.passenger_acc_m_s2,
                     m.voltage_v,
+                    (m.gap_right_m, m.gap_left_m),
                 );
             }
             names::EVENTS => {

@@ -95,6 +95,7 @@ fn simulate_tick(
                 (y.current_right_a, y.current_left_a),
                 y.passenger_acc_m_s2,
                 y.voltage_v,
+                (y.gap_right_m, y.gap_left_m),
             );
         }
         last = smp;

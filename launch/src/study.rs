@@ -142,6 +142,34 @@ pub enum Study {
         #[arg(long, value_name = "FILE")]
         csv: Option<OutFile>,
     },
+    /// The vehicle through the lane switch of `[switch]` at each speed, heave and sway
+    /// together in the tick engine (the co-simulation's exact semantics; the levitation
+    /// magnets' coupling with `guidance.lev_pole_width_m`), in parallel: the levitation gap,
+    /// the lateral gaps to the rails that are there, the coil currents, the passenger's
+    /// lateral acceleration, any event; and the highest speed of the sweep up to which every
+    /// gap stays within its limit. Each run goes to the end of the switch, its coils' return
+    /// and `[curve]`, then --settle-s more.
+    Switch {
+        /// Scenario (with `[guidance]` and `[switch]`).
+        #[command(flatten)]
+        s: ScenarioArgs,
+        /// Speeds START:END:N [km/h].
+        #[arg(long, value_name = "A:B:N", default_value = "120:480:7")]
+        speed: GridRange,
+        /// Simulated time after the switch and the curve [s].
+        #[arg(long, default_value_t = 1.0)]
+        settle_s: f64,
+        /// The smallest lateral gap allowed [mm] (default: half of guidance.gap_m).
+        #[arg(long)]
+        min_lateral_gap_mm: Option<f64>,
+        /// The largest levitation gap deviation allowed [mm] (default: a third of
+        /// magnet.target_gap_m).
+        #[arg(long)]
+        max_gap_deviation_mm: Option<f64>,
+        /// Write one CSV row per speed.
+        #[arg(long, value_name = "FILE")]
+        csv: Option<OutFile>,
+    },
     /// Batch runs over a grid of any scenario keys; one CSV row of metrics per point.
     /// Resumable (points already in the CSV are skipped) and shardable for a batch scheduler.
     Sweep {
@@ -199,6 +227,20 @@ pub(crate) fn study(what: Study) -> Result<()> {
             png,
             shard,
         } => speed_study(&a, speed, csv, png, shard.as_deref()),
+        Study::Switch {
+            s: a,
+            speed,
+            settle_s,
+            min_lateral_gap_mm,
+            max_gap_deviation_mm,
+            csv,
+        } => switch_study(
+            &a,
+            speed,
+            settle_s,
+            (min_lateral_gap_mm, max_gap_deviation_mm),
+            csv,
+        ),
         Study::MovingLoad {
             s: a,
             speed_kmh,
@@ -1078,6 +1120,179 @@ fn moving_load(
     })
 }
 
+/// Most speeds of `study switch`.
+const MAX_SWITCH_SPEEDS: usize = 1_000;
+
+fn switch_study(
+    a: &ScenarioArgs,
+    speeds: GridRange,
+    settle_s: f64,
+    (min_lat_mm, max_dev_mm): (Option<f64>, Option<f64>),
+    csv: Option<OutFile>,
+) -> Result<()> {
+    use emslev_cosim::study::{highest_holding, switch_point, SwitchLimits, SwitchRow};
+    use rayon::prelude::*;
+    let s = load(a)?;
+    let Some(g) = s.guidance.clone() else {
+        return Err(usage(
+            "study switch: the scenario has no [guidance] section (the lateral guidance pair; \
+             docs/LATERAL-MODEL.md)",
+        ));
+    };
+    let Some(w) = s.switch.clone() else {
+        return Err(usage(
+            "study switch: the scenario has no [switch] section (at_m, length_m, follow, \
+             off_lead_m, on_lag_m; docs/LATERAL-MODEL.md, \"A lane switch\")",
+        ));
+    };
+    if speeds.n > MAX_SWITCH_SPEEDS {
+        return Err(usage(format!(
+            "--speed: {} speeds; at most {MAX_SWITCH_SPEEDS}",
+            speeds.n
+        )));
+    }
+    if !(settle_s.is_finite() && (0.0..=600.0).contains(&settle_s)) {
+        return Err(usage(format!("--settle-s: {settle_s}; 0 to 600 s")));
+    }
+    let limits = SwitchLimits {
+        min_lateral_gap_m: min_lat_mm.map_or(0.5 * g.gap_m, |x| x * 1e-3),
+        max_gap_deviation_m: max_dev_mm.map_or(s.magnet.target_gap_m / 3.0, |x| x * 1e-3),
+    };
+    for (flag, v, most) in [
+        ("--min-lateral-gap-mm", limits.min_lateral_gap_m, g.gap_m),
+        (
+            "--max-gap-deviation-mm",
+            limits.max_gap_deviation_m,
+            s.magnet.target_gap_m,
+        ),
+    ] {
+        if !(v.is_finite() && v >= 0.0 && v <= most) {
+            return Err(usage(format!(
+                "{flag}: {} mm; 0 to the nominal gap ({} mm)",
+                v * 1e3,
+                most * 1e3
+            )));
+        }
+    }
+    let mut v = Vec::with_capacity(speeds.n);
+    for i in 0..speeds.n {
+        let x = speeds.at(i);
+        if !(x.is_finite() && x > 0.0 && x <= 7200.0) {
+            return Err(usage(format!(
+                "--speed: {x} km/h; a speed above 0 and at most 7200 km/h"
+            )));
+        }
+        v.push(x / 3.6);
+    }
+    let csv_out = create_out(csv.as_ref(), "--csv")?;
+    let total = v.len();
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let rows: Vec<SwitchRow> = v
+        .par_iter()
+        .map(|&x| -> Result<SwitchRow> {
+            let r = switch_point(&s, x, settle_s, &limits).map_err(usage)?;
+            let c = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
+            errln!(
+                "switch: {c}/{total} done ({:.1} km/h: lateral gap ≥ {:.3} mm, gap deviation {:.3} mm{})",
+                r.speed_kmh,
+                r.min_lateral_gap_m * 1e3,
+                r.max_gap_deviation_m * 1e3,
+                r.event
+                    .as_ref()
+                    .map_or(String::new(), |(e, t)| format!(", {e} at {t:.4} s"))
+            );
+            Ok(r)
+        })
+        .collect::<Result<_>>()?;
+    let (best, fail) = highest_holding(&rows);
+    if let Some(o) = csv_out {
+        let cols = [
+            "speed_kmh",
+            "duration_s",
+            "min_gap_m",
+            "max_gap_m",
+            "max_gap_deviation_m",
+            "min_lateral_gap_m",
+            "max_offset_m",
+            "max_guidance_current_a",
+            "peak_current_a",
+            "peak_guidance_voltage_v",
+            "peak_passenger_acc_m_s2",
+            "event",
+            "event_s",
+            "holds",
+        ];
+        let mut t = Table::new(o, &cols)?;
+        for r in &rows {
+            let (e, es) = match &r.event {
+                Some((e, t)) => (e.clone(), Opt(Some(*t))),
+                None => (String::new(), Opt(None)),
+            };
+            t.row([
+                &r.speed_kmh as &dyn Display,
+                &r.duration_s,
+                &r.min_gap_m,
+                &r.max_gap_m,
+                &r.max_gap_deviation_m,
+                &r.min_lateral_gap_m,
+                &r.max_offset_m,
+                &r.max_guidance_current_a,
+                &r.peak_current_a,
+                &r.peak_guidance_voltage_v,
+                &r.peak_passenger_acc_m_s2,
+                &e,
+                &es,
+                &r.holds,
+            ])?;
+        }
+        t.into_inner()?.finish().map_err(file_err)?;
+    }
+    let j = json!({
+        "limits": limits,
+        "rows": rows,
+        "highest_holding_kmh": best,
+        "first_failing_kmh": fail,
+    });
+    print(a.json, &j, || {
+        let mut t = format!(
+            "lane switch at {} m, one-sided over {} m following the {} rail (other coils off {} m before, on {} m after); limits: lateral gap ≥ {:.3} mm, levitation gap deviation ≤ {:.3} mm\n",
+            w.at_m,
+            w.length_m,
+            w.follow.name(),
+            w.off_lead_m,
+            w.on_lag_m,
+            limits.min_lateral_gap_m * 1e3,
+            limits.max_gap_deviation_m * 1e3
+        );
+        t += "   km/h  lev gap mm (min–max)  lateral gap mm  max |y| mm  guid. A  passenger m/s²  holds\n";
+        for r in &rows {
+            t += &format!(
+                "  {:>5.1}  {:>8.4}–{:<8.4}     {:>10.4}  {:>10.4}  {:>7.3}  {:>14.4}  {}{}\n",
+                r.speed_kmh,
+                r.min_gap_m * 1e3,
+                r.max_gap_m * 1e3,
+                r.min_lateral_gap_m * 1e3,
+                r.max_offset_m * 1e3,
+                r.max_guidance_current_a,
+                r.peak_passenger_acc_m_s2,
+                if r.holds { "yes" } else { "no" },
+                r.event
+                    .as_ref()
+                    .map_or(String::new(), |(e, t)| format!("  {e} at {t:.4} s"))
+            );
+        }
+        t += &match (best, fail) {
+            (Some(b), Some(f)) => {
+                format!("holds every gap up to {b:.1} km/h; at {f:.1} km/h it does not\n")
+            }
+            (Some(b), None) => format!("holds every gap at every speed up to {b:.1} km/h\n"),
+            (None, Some(f)) => format!("does not hold at the first speed, {f:.1} km/h\n"),
+            (None, None) => String::new(),
+        };
+        t
+    })
+}
+
 /// Most points of `study curve`.
 const MAX_CURVE_POINTS: usize = 10_000;
 
@@ -1133,10 +1348,21 @@ fn curve_study(
     let done = std::sync::atomic::AtomicUsize::new(0);
     let h = s.sim.tick_s;
     let gust = s.gust.as_ref().map(|x| x.gust());
+    // With guidance.lev_pole_width_m the levitation magnets, carrying the body's weight at
+    // their target gap, pull it back toward their rails.
+    let levitation = emslev_cosim::guidance::SwayStep::of(&s).and_then(|b| b.levitation);
     let rows: Vec<(emslev_cosim::guidance::CurveRun, f64)> = points
         .par_iter()
         .map(|(v, c)| {
-            let r = pair.through_curve(g, c, v / 3.6, s.sim.gravity_m_s2, h, gust.as_ref());
+            let r = pair.through_curve(
+                g,
+                c,
+                v / 3.6,
+                s.sim.gravity_m_s2,
+                h,
+                gust.as_ref(),
+                levitation.as_ref(),
+            );
             let k = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
             errln!(
                 "curve: {k}/{total} done ({v:.1} km/h, R {:.0} m: offset {:.3} mm{})",

@@ -120,17 +120,53 @@ impl GuidancePair {
     /// ẋ of the lateral loop with the differential voltage `du` held and the external force
     /// `f_ext` on the body.
     pub fn rhs(&self, x: &LateralState, du: f64, f_ext: f64) -> LateralState {
+        self.rhs_on(x, du, f_ext, Rails::BOTH)
+    }
+
+    /// The pair's lateral force with only the rails of `rails` there [N].
+    pub fn force_on(&self, y: f64, i_r: f64, i_l: f64, rails: Rails) -> f64 {
+        let mut f = 0.0;
+        if rails.right {
+            f += self.magnet_force_n(self.gap_m - y, i_r.max(0.0));
+        }
+        if rails.left {
+            f -= self.magnet_force_n(self.gap_m + y, i_l.max(0.0));
+        }
+        f
+    }
+
+    /// [`Self::rhs`] with only the rails of `rails` there (a lane switch): a magnet without
+    /// its rail pulls on nothing, and its coil is switched off (u = 0; its circuit keeps the
+    /// inductance of the nominal gap's, 2C/s).
+    pub fn rhs_on(&self, x: &LateralState, du: f64, f_ext: f64, rails: Rails) -> LateralState {
         let c = self.magnet_constant();
         let r = self.resistance_ohm;
         let (y, yd, i_r, i_l) = (x[Y], x[YD], x[IR], x[IL]);
         let (s_r, s_l) = (self.gap_m - y, self.gap_m + y);
         let (u_r, u_l) = self.voltages(du);
+        let (u_r, u_l) = (
+            if rails.right_on { u_r } else { 0.0 },
+            if rails.left_on { u_l } else { 0.0 },
+        );
         let mut d = LateralState::zeros();
         d[Y] = yd;
-        d[YD] = (self.force_n(y, i_r, i_l) + f_ext) / self.mass_kg;
-        // di/dt = s/(2C)(u − iR) − i ṡ/s, ṡ_R = −ẏ, ṡ_L = +ẏ.
-        d[IR] = s_r / (2.0 * c) * (u_r - i_r * r) + i_r * yd / s_r;
-        d[IL] = s_l / (2.0 * c) * (u_l - i_l * r) - i_l * yd / s_l;
+        d[YD] = (self.force_on(y, i_r, i_l, rails) + f_ext) / self.mass_kg;
+        // di/dt = s/(2C)(u − iR) − i ṡ/s, ṡ_R = −ẏ, ṡ_L = +ẏ; a coil without its rail keeps
+        // the nominal gap's inductance and sees no motion.
+        let s0 = self.gap_m;
+        let di_r = if rails.right {
+            s_r / (2.0 * c) * (u_r - i_r * r) + i_r * yd / s_r
+        } else {
+            s0 / (2.0 * c) * (u_r - i_r * r)
+        };
+        let di_l = if rails.left {
+            s_l / (2.0 * c) * (u_l - i_l * r) - i_l * yd / s_l
+        } else {
+            s0 / (2.0 * c) * (u_l - i_l * r)
+        };
+        // Two-quadrant choppers: the voltage reverses, the current does not go below 0.
+        d[IR] = if i_r <= 0.0 && di_r < 0.0 { 0.0 } else { di_r };
+        d[IL] = if i_l <= 0.0 && di_l < 0.0 { 0.0 } else { di_l };
         d[INT_Y] = y;
         d
     }
@@ -307,7 +343,10 @@ impl GuidancePair {
     /// straight before it to the straight after it: RK4 with step `h_s`, the control voltage
     /// held over each step (like a plant node's tick). The external force is the curve's
     /// unbalanced lateral force at the body's position, m (v² κ cos θ − g sin θ), and the
-    /// gust's while it blows.
+    /// gust's while it blows. With `levitation`, the levitation magnets pull the body back
+    /// toward their rails (`guidance.lev_pole_width_m`; their lift and gaps as given, held:
+    /// the lateral loop alone).
+    #[allow(clippy::too_many_arguments)]
     pub fn through_curve(
         &self,
         g: GuidanceGains,
@@ -316,6 +355,7 @@ impl GuidancePair {
         gravity: f64,
         h_s: f64,
         gust: Option<&Gust>,
+        levitation: Option<&crate::offset_magnet::Levitation>,
     ) -> CurveRun {
         let duration = if speed_m_s > 0.0 {
             curve.end_m() / speed_m_s
@@ -352,10 +392,12 @@ impl GuidancePair {
             LateralLoad {
                 curve: Some(*curve),
                 gust: gust.copied(),
+                switch: None,
                 speed_m_s,
                 gravity,
             },
         );
+        body.levitation = levitation.cloned();
         for k in 0..n {
             let t = k as f64 * h_s;
             let s = speed_m_s * t;
@@ -401,6 +443,156 @@ impl GuidancePair {
     }
 }
 
+/// Which guidance rails are there and which coils are switched on, at one place of the line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Rails {
+    /// The right guidance rail is there.
+    pub right: bool,
+    /// The left guidance rail is there.
+    pub left: bool,
+    /// The right coil is energised (u_R = u₀ − Δu; off: u_R = 0).
+    pub right_on: bool,
+    /// The left coil is energised (u_L = u₀ + Δu; off: u_L = 0).
+    pub left_on: bool,
+}
+
+impl Rails {
+    /// Both rails, both coils on (everywhere but a lane switch).
+    pub const BOTH: Rails = Rails {
+        right: true,
+        left: true,
+        right_on: true,
+        left_on: true,
+    };
+}
+
+/// A side of the vehicle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Side {
+    /// Toward +y.
+    Right,
+    /// Toward −y.
+    Left,
+}
+
+impl Side {
+    /// "right" or "left".
+    pub fn name(self) -> &'static str {
+        match self {
+            Side::Right => "right",
+            Side::Left => "left",
+        }
+    }
+}
+
+/// A lane switch with no moving track parts (docs/LATERAL-MODEL.md, "A lane switch"): from
+/// `at_m` on, over `length_m`, the route the vehicle takes has a guidance rail on one side only,
+/// the side it follows (the outer rail of its route: the branch's side to take the branch, the
+/// other to go through); the other side's rail diverges away and the crossing rails are
+/// interrupted. The vehicle switches that side's coils off `off_lead_m` before the one-sided
+/// stretch (their current decays while their rail still holds) and back on `on_lag_m` after
+/// the other rail resumes at its nominal place.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Switch {
+    /// Where the one-sided stretch starts [m].
+    pub at_m: f64,
+    /// Its length [m].
+    pub length_m: f64,
+    /// The side whose rail the vehicle follows through it.
+    pub follow: Side,
+    /// How far before the stretch the other side's coils are switched off [m].
+    pub off_lead_m: f64,
+    /// How far after the stretch they are switched back on [m].
+    pub on_lag_m: f64,
+}
+
+impl Switch {
+    /// What is wrong with the geometry, by key ("switch.KEY"), if anything; `line_m` is the
+    /// length of line the run covers.
+    pub fn check(&self, line_m: f64) -> Result<(), (&'static str, f64, String)> {
+        for (k, v) in [
+            ("switch.at_m", self.at_m),
+            ("switch.length_m", self.length_m),
+            ("switch.off_lead_m", self.off_lead_m),
+            ("switch.on_lag_m", self.on_lag_m),
+        ] {
+            if !v.is_finite() {
+                return Err((k, v, "must be a finite number".into()));
+            }
+        }
+        if self.at_m < 0.0 {
+            return Err((
+                "switch.at_m",
+                self.at_m,
+                "the switch starts on the line (0 or more)".into(),
+            ));
+        }
+        if self.length_m <= 0.0 {
+            return Err((
+                "switch.length_m",
+                self.length_m,
+                "must be greater than zero".into(),
+            ));
+        }
+        if self.off_lead_m < 0.0 || self.off_lead_m > self.at_m {
+            return Err((
+                "switch.off_lead_m",
+                self.off_lead_m,
+                format!(
+                    "the coils go off on the line before the switch: 0 to switch.at_m ({})",
+                    self.at_m
+                ),
+            ));
+        }
+        if self.on_lag_m < 0.0 {
+            return Err((
+                "switch.on_lag_m",
+                self.on_lag_m,
+                "must not be negative".into(),
+            ));
+        }
+        if self.at_m + self.length_m > line_m {
+            return Err((
+                "switch.at_m",
+                self.at_m,
+                format!(
+                    "the switch ends at {} m, beyond the line the run covers ({line_m} m: \
+                     vehicle.speed_m_s × sim.duration_s)",
+                    self.at_m + self.length_m
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Where the one-sided stretch ends [m].
+    pub fn end_m(&self) -> f64 {
+        self.at_m + self.length_m
+    }
+
+    /// The rails and coils at place s.
+    pub fn rails_at(&self, s: f64) -> Rails {
+        let end = self.end_m();
+        let absent = s >= self.at_m && s < end;
+        let off = s >= self.at_m - self.off_lead_m && s < end + self.on_lag_m;
+        match self.follow {
+            Side::Right => Rails {
+                right: true,
+                left: !absent,
+                right_on: true,
+                left_on: !off,
+            },
+            Side::Left => Rails {
+                right: !absent,
+                left: true,
+                right_on: !off,
+                left_on: true,
+            },
+        }
+    }
+}
+
 /// A lateral gust: a constant force on the body over an interval (a pulse), positive toward
 /// the right (outer) rail.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -432,6 +624,8 @@ pub struct LateralLoad {
     pub curve: Option<crate::curve::Curve>,
     /// A gust on the body.
     pub gust: Option<Gust>,
+    /// A lane switch (`None`: both rails everywhere).
+    pub switch: Option<Switch>,
     /// The vehicle's speed v [m/s] (the body is at s = v t).
     pub speed_m_s: f64,
     /// g [m/s²].
@@ -449,17 +643,27 @@ impl LateralLoad {
         let f = mass_kg * a_unc + self.gust.map_or(0.0, |w| w.force_at(t));
         (a_unc, f)
     }
+
+    /// The rails and coils at time t (at s = v t).
+    pub fn rails(&self, t: f64) -> Rails {
+        self.switch
+            .map_or(Rails::BOTH, |w| w.rails_at(self.speed_m_s * t))
+    }
 }
 
 /// The sway of the body in the guidance pair as a plant steps it, tick by tick: the outputs
-/// of the state at t_k, then RK4 over [t_k, t_{k+1}] holding the control voltage Δu_k and
-/// the external force of t_k ([`GuidancePair::through_curve`] steps the same way).
+/// of the state at t_k, then RK4 over [t_k, t_{k+1}] holding the control voltage Δu_k, the
+/// external force, the rails and coils of t_k and the levitation magnets' lift and gaps
+/// ([`GuidancePair::through_curve`] steps the same way).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SwayStep {
     /// The pair.
     pub pair: GuidancePair,
     /// What pushes the body.
     pub load: LateralLoad,
+    /// The levitation magnets' pull back toward their rails (`None`: the sway does not feel
+    /// them; `guidance.lev_pole_width_m` unset).
+    pub levitation: Option<crate::offset_magnet::Levitation>,
     /// The state [y, ẏ, i_R, i_L, ∫y] at the current tick.
     pub x: LateralState,
     /// A lateral gap reached 0 inside a step (at an RK4 stage or its end): a magnet struck its
@@ -484,6 +688,12 @@ pub struct SwaySample {
     pub external_force_n: f64,
     /// The track's unbalanced lateral acceleration at t_k [m/s²].
     pub track_acc_m_s2: f64,
+    /// The levitation magnets' lateral force on the pair's share of the body [N].
+    pub levitation_force_n: f64,
+    /// The right magnet's lateral gap s₀ − y (NaN where its rail is not there) [m].
+    pub gap_right_m: f64,
+    /// The left magnet's lateral gap s₀ + y (NaN where its rail is not there) [m].
+    pub gap_left_m: f64,
 }
 
 impl SwayStep {
@@ -495,23 +705,45 @@ impl SwayStep {
         Self {
             pair,
             load,
+            levitation: None,
             x,
             touched: false,
         }
+    }
+
+    /// The levitation magnets' lateral force at offset y [N] (0 without them).
+    pub fn levitation_force_n(&self, y: f64) -> f64 {
+        self.levitation
+            .as_ref()
+            .map_or(0.0, |l| l.lateral_force_n(y))
+    }
+
+    /// The lateral gaps (right, left) at offset y with `rails` (NaN where a rail is not there).
+    pub fn gaps(&self, y: f64, rails: Rails) -> (f64, f64) {
+        let s0 = self.pair.gap_m;
+        (
+            if rails.right { s0 - y } else { f64::NAN },
+            if rails.left { s0 + y } else { f64::NAN },
+        )
     }
 
     /// The sample of the state at time t.
     pub fn output(&self, t: f64) -> SwaySample {
         let x = &self.x;
         let (a_unc, f) = self.load.at(self.pair.mass_kg, t);
+        let rails = self.load.rails(t);
+        let (gap_right_m, gap_left_m) = self.gaps(x[Y], rails);
         SwaySample {
             offset_m: x[Y],
             offset_rate_m_s: x[YD],
             current_right_a: x[IR],
             current_left_a: x[IL],
-            force_n: self.pair.force_n(x[Y], x[IR], x[IL]),
+            force_n: self.pair.force_on(x[Y], x[IR], x[IL], rails),
             external_force_n: f,
             track_acc_m_s2: a_unc,
+            levitation_force_n: self.levitation_force_n(x[Y]),
+            gap_right_m,
+            gap_left_m,
         }
     }
 
@@ -519,27 +751,56 @@ impl SwayStep {
     /// the body other than gravity, per mass, outward) [m/s²].
     pub fn passenger_acc(&self, du: f64, t: f64) -> f64 {
         let (a_unc, f) = self.load.at(self.pair.mass_kg, t);
-        a_unc - self.pair.rhs(&self.x, du, f)[YD]
+        let f = match &self.levitation {
+            Some(l) => f + l.lateral_force_n(self.x[Y]),
+            None => f,
+        };
+        a_unc - self.pair.rhs_on(&self.x, du, f, self.load.rails(t))[YD]
     }
 
-    /// Advances from t over one step h holding Δu and the external force of t.
+    /// Advances from t over one step h holding Δu, the external force, the rails and coils
+    /// of t and the levitation magnets as they are.
     pub fn advance(&mut self, du: f64, t: f64, h: f64) {
         let (_, f) = self.load.at(self.pair.mass_kg, t);
+        let rails = self.load.rails(t);
         let pair = self.pair;
+        let lev = self.levitation.as_ref();
         let least = std::cell::Cell::new(f64::INFINITY);
+        let gap_of = |y: f64| -> f64 {
+            let r = if rails.right {
+                pair.gap_m - y
+            } else {
+                f64::INFINITY
+            };
+            let l = if rails.left {
+                pair.gap_m + y
+            } else {
+                f64::INFINITY
+            };
+            r.min(l)
+        };
         self.x = rk4_step(
             &|_, st: &LateralState, out: &mut LateralState| {
-                least.set(least.get().min(pair.gap_m - st[Y].abs()));
-                *out = pair.rhs(st, du, f)
+                least.set(least.get().min(gap_of(st[Y])));
+                let f = match lev {
+                    Some(l) => f + l.lateral_force_n(st[Y]),
+                    None => f,
+                };
+                *out = pair.rhs_on(st, du, f, rails)
             },
             t,
             &self.x,
             h,
         );
-        self.touched |= least.get() <= 0.0 || self.min_gap_m() <= 0.0;
+        // The step's end is judged with the rails of its end (a rail that resumes there).
+        let end_rails = self.load.rails(t + h);
+        let (r, l) = self.gaps(self.x[Y], end_rails);
+        let end = r.min(l);
+        self.touched |= least.get() <= 0.0 || end <= 0.0 || self.x[Y].is_nan();
     }
 
-    /// The smaller of the two lateral gaps now [m] (≤ 0: a magnet touched its rail).
+    /// The smaller of the two lateral gaps now, with both rails there [m] (≤ 0: a magnet
+    /// touched its rail).
     pub fn min_gap_m(&self) -> f64 {
         self.pair.gap_m - self.x[Y].abs()
     }
@@ -551,7 +812,8 @@ impl SwayStep {
 pub struct SwaySummary {
     /// The largest lateral offset |y| [m].
     pub max_offset_m: f64,
-    /// The smallest lateral gap of either magnet, s₀ − max |y| [m].
+    /// The smallest lateral gap of a magnet to its rail where the rail is there (a lane
+    /// switch leaves one side without one), s₀ − max |y| without a switch [m].
     pub min_lateral_gap_m: f64,
     /// The offset at the last sample [m].
     pub end_offset_m: f64,
@@ -591,12 +853,21 @@ impl SwayMetrics {
         }
     }
 
-    /// One sample: y, the two currents, the passenger's acceleration, Δu. A sample at or
-    /// past a rail (|y| ≥ s₀, or not finite: the step that struck it) counts as the magnet at
-    /// its rail, y = ±s₀; its other values (what the step computed past the rail, the force
-    /// ~1/s² exploding) are not the body's and are left out.
-    pub fn push(&mut self, offset_m: f64, currents_a: (f64, f64), acc_m_s2: f64, du_v: f64) {
-        if offset_m.is_nan() || offset_m.abs() >= self.gap_m {
+    /// One sample: y, the two currents, the passenger's acceleration, Δu and the two lateral
+    /// gaps (NaN where a rail is not there: a lane switch). A sample at or past a rail (a gap
+    /// ≤ 0, or y not finite: the step that struck it) counts as the magnet at its rail,
+    /// y = ±s₀; its other values (what the step computed past the rail, the force ~1/s²
+    /// exploding) are not the body's and are left out.
+    pub fn push(
+        &mut self,
+        offset_m: f64,
+        currents_a: (f64, f64),
+        acc_m_s2: f64,
+        du_v: f64,
+        gaps_m: (f64, f64),
+    ) {
+        let gap = gaps_m.0.min(gaps_m.1);
+        if offset_m.is_nan() || gap <= 0.0 {
             let s = &mut self.s;
             s.max_offset_m = self.gap_m;
             s.min_lateral_gap_m = 0.0;
@@ -610,7 +881,7 @@ impl SwayMetrics {
         }
         let s = &mut self.s;
         s.max_offset_m = s.max_offset_m.max(offset_m.abs());
-        s.min_lateral_gap_m = self.gap_m - s.max_offset_m;
+        s.min_lateral_gap_m = s.min_lateral_gap_m.min(gap);
         s.end_offset_m = offset_m;
         s.peak_passenger_acc_m_s2 = s.peak_passenger_acc_m_s2.max(acc_m_s2.abs());
         s.peak_voltage_v = s.peak_voltage_v.max(du_v.abs());

@@ -251,17 +251,34 @@ impl GuidancePair {
 impl crate::guidance::SwayStep {
     /// The body's sway under `[guidance]` along the scenario's line (`[curve]`, `[gust]`, at
     /// `vehicle.speed_m_s`), at the design point (`None` without `[guidance]`).
+    /// With `guidance.lev_pole_width_m`, the levitation magnets pull the pair's share of the
+    /// body (its mass over the vehicle's) back toward their rails, starting from the body's
+    /// weight carried at the target gap (a plant then gives them each tick's lift and gap).
     pub fn of(s: &Scenario) -> Option<Self> {
         let (pair, _) = GuidancePair::of(s)?;
-        Some(Self::new(
+        let mut step = Self::new(
             pair,
             crate::guidance::LateralLoad {
                 curve: s.curve.as_ref().map(|c| c.curve()),
                 gust: s.gust.as_ref().map(|g| g.gust()),
+                switch: s.switch.as_ref().map(|w| w.switch()),
                 speed_m_s: s.vehicle.speed_m_s,
                 gravity: s.sim.gravity_m_s2,
             },
-        ))
+        );
+        step.levitation =
+            s.guidance
+                .as_ref()?
+                .lev_pole_width_m
+                .map(|w| crate::offset_magnet::Levitation {
+                    pole_width_m: w,
+                    share: pair.mass_kg / s.vehicle.mass_kg,
+                    magnets: vec![(
+                        s.vehicle.mass_kg * s.sim.gravity_m_s2,
+                        s.magnet.target_gap_m,
+                    )],
+                });
+        Some(step)
     }
 }
 

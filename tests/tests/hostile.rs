@@ -129,6 +129,10 @@ const BASES: &[Base] = &[
         "{sc} --set guidance.kp=12000 --set curve.radius_m=5000 --speed 300:300:1 --csv {out:csv}",
     ),
     b(
+        "emslev study switch",
+        "{sc} --set guidance.kp=16000 --set switch.at_m=20 --set vehicle.speed_m_s=100 --set sim.duration_s=1 --speed 360:360:1 --settle-s 0.05 --csv {out:csv}",
+    ),
+    b(
         "emslev analyze guidance",
         "{sc} --set guidance.kp=12000 --speed-km-h 300 --radius-m 4000",
     ),

@@ -336,6 +336,36 @@ tick_s = 1e-5
 duration_s = 5.4
 "#;
 
+/// The runners a record must not depend on: processes, threads, plain lockstep.
+const RUNNERS: &[(&str, &[&str])] = &[
+    ("procs.mcap", &[]),
+    ("threads.mcap", &["--transport", "inproc"]),
+    ("plain.mcap", &["--no-lookahead"]),
+];
+
+/// `emslev run SC SET --out DIR/NAME EXTRA` for each runner, `check` on each summary; the
+/// records' paths.
+fn run_each(
+    dir: &TempDir,
+    sc: &str,
+    set: &[&str],
+    runners: &[(&str, &[&str])],
+    check: impl Fn(&str, &serde_json::Value),
+) -> Vec<String> {
+    runners
+        .iter()
+        .map(|(name, extra)| {
+            let out = dir.path(name);
+            let mut a: Vec<&str> = vec![sc];
+            a.extend_from_slice(set);
+            a.extend_from_slice(&["--out", &out]);
+            a.extend_from_slice(extra);
+            check(name, &run_ok(&a));
+            out
+        })
+        .collect()
+}
+
 /// The tick engine's `/guidance/state` through a whole curve: its arc offset is the force
 /// balance solved here (Newton on the magnets' forces, pd_offset) to 1 %, and its samples are
 /// `study curve`'s loop (`GuidancePair::through_curve`, a driver without graph, messages or
@@ -358,6 +388,7 @@ fn the_cosim_sway_through_a_curve_is_the_force_balance_and_study_curves_loop() {
         s.sim.gravity_m_s2,
         s.sim.tick_s,
         gust.as_ref(),
+        None,
     );
     assert!(r.contact_s.is_none());
     let max = series.iter().fold(0.0f64, |m, x| m.max(x.offset_m.abs()));
@@ -485,18 +516,7 @@ noise_m = 1e-6
     );
     // Through the gust (0.1 s to 0.3 s) and a little after.
     let set = ["--set", "sim.duration_s=0.35"];
-    let mut recs = Vec::new();
-    for (name, extra) in [
-        ("procs.mcap", &[][..]),
-        ("threads.mcap", &["--transport", "inproc"][..]),
-        ("plain.mcap", &["--no-lookahead"][..]),
-    ] {
-        let out = dir.path(name);
-        let mut a: Vec<&str> = vec![&sc];
-        a.extend_from_slice(&set);
-        a.extend_from_slice(&["--out", &out]);
-        a.extend_from_slice(extra);
-        let v = run_ok(&a);
+    let recs = run_each(&dir, &sc, &set, RUNNERS, |name, v| {
         assert_eq!(v["counts"][names::GUIDANCE_STATE], 35_001, "{name}: {v}");
         let w = &v["summary"]["sway"];
         // The gust's 1 kN against the pair's net stiffness k_i K_p/R − k_s moves the body by
@@ -504,8 +524,7 @@ noise_m = 1e-6
         let y = w["max_offset_m"].as_f64().unwrap();
         assert!(y > 5e-5 && y < 1e-3, "{name}: {w}");
         assert_eq!(w["min_lateral_gap_m"].as_f64().unwrap(), 0.012 - y);
-        recs.push(out);
-    }
+    });
     let p0 = payloads(&recs[0]);
     for r in &recs[1..] {
         assert!(payloads(r) == p0, "{r} differs from the process run");
@@ -642,4 +661,154 @@ fn a_weak_guidance_loop_ends_in_guide_contact_and_a_digital_one_holds_its_voltag
     assert!((10_005..20_000)
         .step_by(5)
         .all(|k| du[k].voltage_v != du[k - 5].voltage_v));
+}
+
+/// The bundled lane switch (scenarios/lane-switch.toml: 360 km/h onto the branch, the inner
+/// rail followed over 60 m): as processes (plant, levitation controller, guidance controller,
+/// recorder) it takes the switch with every gap inside its limit and no event, the record is
+/// the threads' and the tick engine's byte for byte and replays identically (drive each node,
+/// resim). In the record: the outer rail's gap is absent (NaN) over the one-sided stretch and
+/// only there, the outer coils' current has decayed while they are off, and the coupling is the
+/// offset magnet's law (model/src/offset_magnet.rs, checked there against its flux paths):
+/// each tick's lift is the aligned magnet's C i²/δ² times q(δ, y) of the tick before, the
+/// levitation magnets' lateral pull the pair's share of C i²/δ² times the lateral factor now.
+#[test]
+fn the_lane_switch_runs_as_processes_holds_its_gaps_and_replays_identically() {
+    use emslev_cosim::msg::PlantStateMsg;
+    use emslev_cosim::offset_magnet::{lateral_factor, lift_factor};
+    let dir = TempDir::new("lane-switch");
+    let sc = scenario("lane-switch.toml");
+    let cmds = emslev(&["run", &sc, "--print-commands"]);
+    let text = String::from_utf8_lossy(&cmds.stdout);
+    for node in ["plant-node", "controller-node", "guidance-node", "recorder"] {
+        assert_eq!(
+            text.lines().filter(|l| l.starts_with(node)).count(),
+            1,
+            "{node}: {text}"
+        );
+    }
+    // To 20 m past the coils' return (180 m at 100 m/s).
+    let set = ["--set", "sim.duration_s=2.0"];
+    let recs = run_each(&dir, &sc, &set, &RUNNERS[..2], |name, v| {
+        assert_eq!(v["summary"]["events"].as_array().unwrap().len(), 0, "{v}");
+        let w = &v["summary"]["sway"];
+        let gap = w["min_lateral_gap_m"].as_f64().unwrap();
+        assert!(gap > 0.006 && gap < 0.012, "{name}: {w}");
+        let dev = v["summary"]["max_gap_deviation_m"].as_f64().unwrap();
+        assert!(dev < 0.005, "{name}: {v}");
+    });
+    let p0 = payloads(&recs[0]);
+    assert!(payloads(&recs[1]) == p0, "the threads' record differs");
+    let s = Scenario::load(
+        Some(std::path::Path::new(&sc)),
+        &["sim.duration_s=2.0".into()],
+    )
+    .unwrap();
+    let rec = Recording::read(std::path::Path::new(&recs[0])).unwrap();
+    let sway = rec.decode::<SwayStateMsg>(names::GUIDANCE_STATE).unwrap();
+    let plant = rec.decode::<PlantStateMsg>(names::STATE).unwrap();
+    let engine = engine_series::<SwayStateMsg>(&s, names::GUIDANCE_STATE);
+    assert_eq!(sway.len(), engine.len());
+    // (Debug prints the shortest text that reads back to the same bits, NaN as NaN.)
+    for (a, b) in sway.iter().zip(&engine) {
+        assert_eq!(format!("{a:?}"), format!("{b:?}"));
+    }
+    // Ticks of 10 µs at 100 m/s: the stretch is s ∈ [100, 160) m, ticks [100 000, 160 000);
+    // the right (outer) coils are off from 60 m to 180 m.
+    for (k, y) in sway.iter().enumerate().step_by(997) {
+        let absent = (100_000..160_000).contains(&k);
+        assert_eq!(y.gap_right_m.is_nan(), absent, "tick {k}");
+        assert!(y.gap_left_m.is_finite(), "tick {k}");
+        if (75_000..180_000).contains(&k) {
+            // Off for 0.15 s or more, τ = L/R = 2C/(s₀R) = 0.21 s: below e^(−0.7) of 20 A.
+            assert!(
+                y.current_right_a < 20.0 * (-0.7f64).exp(),
+                "tick {k}: {y:?}"
+            );
+        }
+    }
+    let c0 = 4e-7 * PI * 800.0 * 800.0 * 0.25 / 4.0;
+    let (share, w) = (1912.5 / 15300.0, 0.06);
+    let mut coupled = 0;
+    for k in (1..plant.len()).step_by(1009) {
+        let (p, q) = (&plant[k], &plant[k - 1]);
+        let aligned = c0 * p.current_a * p.current_a / (p.gap_m * p.gap_m);
+        let lift = aligned * lift_factor(q.gap_m, sway[k - 1].offset_m, w);
+        assert!((p.force_n - lift).abs() <= 1e-12 * lift, "tick {k}: {p:?}");
+        let pull = share * aligned * lateral_factor(p.gap_m, sway[k].offset_m, w);
+        let got = sway[k].levitation_force_n;
+        assert!(
+            (got - pull).abs() <= 1e-12 * pull.abs() + 1e-9,
+            "tick {k}: {got} vs {pull}"
+        );
+        coupled += usize::from(sway[k].offset_m.abs() > 1e-3);
+    }
+    assert!(coupled > 20, "the body hardly swayed: {coupled}");
+    for node in ["plant", "guidance", "controller"] {
+        let d = emslev_json(&["replay", "drive", &recs[0], "--node", node]);
+        assert_eq!(d["identical"], true, "{node}: {d}");
+    }
+    let r = emslev_json(&["replay", "resim", &recs[0]]);
+    assert_eq!(r["identical"], true, "{r}");
+    // Without the levitation magnets' coupling the same switch moves the heave less: the
+    // offset costs lift.
+    let mut flat = s.clone();
+    flat.guidance.as_mut().unwrap().lev_pole_width_m = None;
+    let dev = |x: &[PlantStateMsg]| {
+        x.iter()
+            .map(|m| (m.gap_m - 0.015).abs())
+            .fold(0.0, f64::max)
+    };
+    let free = engine_series::<PlantStateMsg>(&flat, names::STATE);
+    assert!(
+        dev(&plant) > 1.5 * dev(&free),
+        "{} vs {}",
+        dev(&plant),
+        dev(&free)
+    );
+}
+
+/// Bad lateral geometry is refused by key with exit 2 before anything starts, in `run`,
+/// `simulate` and `study switch`: a curve of radius 0, a transition longer than half the
+/// curve, a switch beyond the line the run covers, a switch without [guidance], a coil lead
+/// before the line starts.
+#[test]
+fn bad_switch_geometry_is_refused_by_key() {
+    let sc = scenario("lane-switch.toml");
+    let cases: [(&[&str], &str); 5] = [
+        (&["--set", "curve.radius_m=0"], "curve.radius_m"),
+        (&["--set", "curve.transition_m=100"], "curve.transition_m"),
+        (&["--set", "switch.at_m=290"], "switch.at_m"),
+        (&["--set", "switch.off_lead_m=120"], "switch.off_lead_m"),
+        (
+            &["--set", "guidance.lev_pole_width_m=-0.01"],
+            "guidance.lev_pole_width_m",
+        ),
+    ];
+    for cmd in [&["run"][..], &["simulate"][..], &["study", "switch"][..]] {
+        for (extra, key) in &cases {
+            let mut a: Vec<&str> = cmd.to_vec();
+            a.push(&sc);
+            a.extend_from_slice(extra);
+            let o = emslev(&a);
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(o.status.code(), Some(2), "{a:?}: {err}");
+            assert!(err.contains(key), "{a:?}: {err}");
+        }
+    }
+    // A switch alone, without the guidance pair.
+    let dir = TempDir::new("switch-alone");
+    let p = dir.path("alone.toml");
+    std::fs::write(
+        &p,
+        "[vehicle]\nspeed_m_s = 100.0\n[switch]\nat_m = 10.0\n[sim]\nduration_s = 1.0\n",
+    )
+    .unwrap();
+    let o = emslev(&["simulate", &p]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("switch.at_m") && err.contains("[guidance]"),
+        "{err}"
+    );
 }

@@ -78,6 +78,8 @@ pub struct Sway {
     tick_s: f64,
     y: SwaySample,
     du: f64,
+    base_area: Vec<f64>,
+    ratio: Vec<f64>,
 }
 
 impl Sway {
@@ -92,6 +94,8 @@ impl Sway {
             tick_s: s.sim.tick_s,
             y: SwaySample::default(),
             du: 0.0,
+            base_area: Vec::new(),
+            ratio: Vec::new(),
         })
     }
 
@@ -143,11 +147,45 @@ impl Sway {
                 track_acc_m_s2: y.track_acc_m_s2,
                 passenger_acc_m_s2: self.step.passenger_acc(self.du, self.t(k)),
                 voltage_v: self.du,
+                levitation_force_n: y.levitation_force_n,
+                gap_right_m: y.gap_right_m,
+                gap_left_m: y.gap_left_m,
             },
         );
     }
 
-    /// RK4 over [t_k, t_{k+1}] holding Δu_k and the external force of t_k.
+    /// Tick k's Output stage, after the plant's own outputs and before [`Self::output`], with
+    /// `guidance.lev_pole_width_m`: the
+    /// coupling of heave and sway through the plant's levitation magnets (`magnets`, with
+    /// their lift and gap at t_k in `lifts`). Each magnet's lift over the tick is its aligned
+    /// lift times q(s_k, y_k) (its pole area scaled by q, so its constant C and inductance
+    /// 2C/s with it), and the sway's step holds their aligned lifts and gaps of t_k. Without
+    /// the key nothing is touched.
+    pub fn couple(
+        &mut self,
+        magnets: &mut [emslev_model::params::Params],
+        lifts: impl Iterator<Item = (f64, f64)>,
+    ) {
+        let Some(l) = self.step.levitation.as_mut() else {
+            return;
+        };
+        if self.base_area.len() != magnets.len() {
+            self.base_area = magnets.iter().map(|m| m.pole_area_m2).collect();
+            self.ratio = vec![1.0; magnets.len()];
+        }
+        let y = self.step.x[emslev_model::guidance::Y];
+        l.magnets.clear();
+        for (j, (lift, gap)) in lifts.enumerate().take(magnets.len()) {
+            // The lift at t_k came from the area of the last tick's q.
+            l.magnets.push((lift / self.ratio[j], gap));
+            let q = emslev_model::offset_magnet::lift_factor(gap, y, l.pole_width_m);
+            magnets[j].pole_area_m2 = self.base_area[j] * q;
+            self.ratio[j] = q;
+        }
+    }
+
+    /// RK4 over [t_k, t_{k+1}] holding Δu_k, the external force of t_k and the levitation
+    /// magnets of t_k ([`Self::couple`]).
     pub fn advance(&mut self, k: u64) {
         self.step.advance(self.du, self.t(k), self.tick_s);
     }

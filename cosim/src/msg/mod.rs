@@ -556,7 +556,7 @@ messages! {
     }
     /// plant → recorder (`[guidance]`): the body's sway at t_k with the guidance controller's
     /// differential voltage it applies over the tick (`/guidance/state`).
-    SwayStateMsg = "EmsSwayStateV1", "emslev_msgs/msg/SwayState", true {
+    SwayStateMsg = "EmsSwayStateV2", "emslev_msgs/msg/SwayState", true {
         /// Lateral offset y toward the right rail  [m].
         offset_m: f64 ["m"],
         /// ẏ  [m/s].
@@ -575,6 +575,13 @@ messages! {
         passenger_acc_m_s2: f64 ["m/s²"],
         /// The differential voltage Δu applied over [t_k, t_{k+1}] (u_R = u₀ − Δu, u_L = u₀ + Δu)  [V].
         voltage_v: f64 ["V"],
+        /// The levitation magnets' lateral pull on the pair's share of the body
+        /// (`guidance.lev_pole_width_m`; 0 without)  [N].
+        levitation_force_n: f64 ["N"],
+        /// The right magnet's lateral gap s₀ − y (NaN where a lane switch leaves no right rail)  [m].
+        gap_right_m: f64 ["m"],
+        /// The left magnet's lateral gap s₀ + y (NaN where a lane switch leaves no left rail)  [m].
+        gap_left_m: f64 ["m"],
     }
     /// guideway plant → recorder: magnet module m of a vehicle as built at t_k
     /// (`/vehicle/module/m/state`, `[vehicle.modules]`).

@@ -8,6 +8,7 @@ mod hopf;
 mod interaction;
 mod speed;
 mod sweep;
+mod switch;
 
 pub use basin::*;
 pub use delay::*;
@@ -15,6 +16,7 @@ pub use hopf::*;
 pub use interaction::*;
 pub use speed::*;
 pub use sweep::*;
+pub use switch::*;
 
 use crate::analysis::{hopf_points, spectral_abscissa, AnalysisError, Gains, Linear};
 use crate::model::Model;

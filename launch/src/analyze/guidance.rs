@@ -56,6 +56,21 @@ pub(super) fn guidance(a: &ScenarioArgs, kd: Option<f64>, curve: Option<(f64, f6
         .and(pair.linear(g, f_ext))
         .map(|l| analysis::spectral_abscissa(&l.closed_matrix(gains)) < 0.0);
     let main = st.main();
+    // Heave and sway on one body (guidance.lev_pole_width_m, thesis kinds).
+    let coupled = emslev_cosim::coupled::CoupledLoop::of(&s, f_ext).map(|c| (c.spectrum(), c));
+    let coupled_json = coupled.as_ref().map(|(sp, c)| match sp {
+        None => json!({"equilibrium": null}),
+        Some(sp) => json!({
+            "pole_width_m": c.pole_width_m,
+            "share": c.share,
+            "offset_m": sp.x[sp.heave_states],
+            "coupling": sp.coupling,
+            "stable": sp.coupled.iter().all(|e| e.re < 0.0),
+            "eigenvalues": sp.coupled.iter().map(|e| json!([e.re, e.im])).collect::<Vec<_>>(),
+            "heave_block": sp.heave.iter().map(|e| json!([e.re, e.im])).collect::<Vec<_>>(),
+            "lateral_block": sp.lateral.iter().map(|e| json!([e.re, e.im])).collect::<Vec<_>>(),
+        }),
+    });
     let v = json!({
         "stiffness_n_per_m": pair.stiffness_n_per_m(),
         "current_gain_n_per_a": pair.current_gain_n_per_a(),
@@ -72,6 +87,7 @@ pub(super) fn guidance(a: &ScenarioArgs, kd: Option<f64>, curve: Option<(f64, f6
         "eigenvalues": eig.iter().map(|c| json!([c.re, c.im])).collect::<Vec<_>>(),
         "stable": stable,
         "delay_margin_s": margin.and_then(|m| m.delay_margin_s),
+        "coupled": coupled_json,
         "curve": curve.map(|(v, r)| json!({
             "speed_km_h": v,
             "radius_m": r,
@@ -157,6 +173,36 @@ pub(super) fn guidance(a: &ScenarioArgs, kd: Option<f64>, curve: Option<(f64, f6
                     );
                 }
                 None => t += "  no steady state: the pair cannot carry this force within its gap\n",
+            }
+        }
+        match &coupled {
+            None => {}
+            Some((None, _)) => {
+                t += "heave and sway coupled: no equilibrium of the two loops on one body\n";
+            }
+            Some((Some(sp), c)) => {
+                t += &format!(
+                    "heave and sway coupled (levitation poles {} mm, the pair's share {:.4}): offset {:.4} mm, coupling {:.3e}, {}\n",
+                    c.pole_width_m * 1e3,
+                    c.share,
+                    sp.x[sp.heave_states] * 1e3,
+                    sp.coupling,
+                    if sp.coupled.iter().all(|e| e.re < 0.0) { "stable" } else { "UNSTABLE" }
+                );
+                t += "  coupled eigenvalues 1/s           heave block alone      lateral block alone\n";
+                let n = sp.coupled.len();
+                let cell = |v: &[emslev_cosim::analysis::Complex<f64>], k: usize| {
+                    v.get(k)
+                        .map_or(String::new(), |c| format!("{:+.5} {:+.5}i", c.re, c.im))
+                };
+                for k in 0..n {
+                    t += &format!(
+                        "  {:<32} {:<22} {}\n",
+                        cell(&sp.coupled, k),
+                        cell(&sp.heave, k),
+                        cell(&sp.lateral, k)
+                    );
+                }
             }
         }
         t

@@ -96,6 +96,9 @@ pub struct Scenario {
     /// `[gust]` (a lateral gust on the body in `study curve`; absent: none)
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub gust: Option<GustSection>,
+    /// `[switch]` (a lane switch; absent: both guidance rails everywhere)
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub switch: Option<SwitchSection>,
 }
 
 /// A scenario file's text and its name for messages (empty, "(defaults)" without a file).
@@ -125,6 +128,7 @@ const SECTIONS: &[&str] = &[
     "guidance",
     "curve",
     "gust",
+    "switch",
 ];
 
 impl Scenario {
@@ -385,6 +389,7 @@ impl Scenario {
         self.validate_guidance()?;
         self.validate_curve()?;
         self.validate_gust()?;
+        self.validate_switch()?;
         self.validate_law()?;
         self.validate_latency()
     }
@@ -417,6 +422,16 @@ impl Scenario {
         ] {
             finite(key, v)?;
         }
+        if let Some(w) = g.lev_pole_width_m {
+            finite("guidance.lev_pole_width_m", w)?;
+            if w <= 0.0 {
+                return Err(invalid(
+                    "guidance.lev_pole_width_m",
+                    w,
+                    "must be greater than zero",
+                ));
+            }
+        }
         if g.period_ticks == 0 || g.period_ticks > MAX_CONTROLLER_PERIOD_TICKS {
             return Err(invalid(
                 "guidance.period_ticks",
@@ -425,6 +440,23 @@ impl Scenario {
             ));
         }
         Ok(())
+    }
+
+    fn validate_switch(&self) -> Result<(), ConfigError> {
+        let Some(w) = &self.switch else {
+            return Ok(());
+        };
+        if self.guidance.is_none() {
+            return Err(invalid(
+                "switch.at_m",
+                w.at_m,
+                "a lane switch needs the guidance pair ([guidance])",
+            ));
+        }
+        let line = self.vehicle.speed_m_s * self.sim.duration_s;
+        w.switch()
+            .check(line)
+            .map_err(|(key, v, reason)| invalid(key, v, &reason))
     }
 
     fn validate_gust(&self) -> Result<(), ConfigError> {

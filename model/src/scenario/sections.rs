@@ -785,6 +785,12 @@ pub struct GuidanceSection {
     /// The guidance controller samples every n ticks and holds its output (default 1), as
     /// `controller.period_ticks` does for the levitation controller.
     pub period_ticks: u64,
+    /// The levitation magnets' pole width w, the width of the rail heads under them [m]
+    /// (default unset: the sway does not feel the levitation magnets). Set, a sway y pulls
+    /// the levitation magnets back toward their rails and costs them lift (docs/LATERAL-MODEL.md,
+    /// "The levitation magnet offset under its rail"): heave and sway interact.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lev_pole_width_m: Option<f64>,
 }
 
 impl Default for GuidanceSection {
@@ -800,6 +806,7 @@ impl Default for GuidanceSection {
             kd: 5_000.0,
             ki: 0.0,
             period_ticks: 1,
+            lev_pole_width_m: None,
         }
     }
 }
@@ -877,6 +884,50 @@ impl GustSection {
             force_n: self.force_n,
             start_s: self.start_s,
             duration_s: self.duration_s,
+        }
+    }
+}
+
+/// `[switch]`: a lane switch with no moving track parts (docs/LATERAL-MODEL.md, "A lane
+/// switch"): over `length_m` from `at_m` the vehicle's route has a guidance rail on the side
+/// it follows only; the other side's coils are off from `off_lead_m` before the stretch to
+/// `on_lag_m` after it. The route's curvature (a branch) is `[curve]`'s.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SwitchSection {
+    /// Where the one-sided stretch starts, from the run's start s = v t [m] (default 100).
+    pub at_m: f64,
+    /// The one-sided stretch's length [m] (default 60).
+    pub length_m: f64,
+    /// The side whose rail the vehicle follows: "right" or "left" (default "right").
+    pub follow: crate::guidance::Side,
+    /// How far before the stretch the other side's coils go off [m] (default 0).
+    pub off_lead_m: f64,
+    /// How far after the stretch they come back on [m] (default 0).
+    pub on_lag_m: f64,
+}
+
+impl Default for SwitchSection {
+    fn default() -> Self {
+        Self {
+            at_m: 100.0,
+            length_m: 60.0,
+            follow: crate::guidance::Side::Right,
+            off_lead_m: 0.0,
+            on_lag_m: 0.0,
+        }
+    }
+}
+
+impl SwitchSection {
+    /// The switch it describes.
+    pub fn switch(&self) -> crate::guidance::Switch {
+        crate::guidance::Switch {
+            at_m: self.at_m,
+            length_m: self.length_m,
+            follow: self.follow,
+            off_lead_m: self.off_lead_m,
+            on_lag_m: self.on_lag_m,
         }
     }
 }

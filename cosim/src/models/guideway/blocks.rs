@@ -272,6 +272,10 @@ impl Block for VehicleBlock {
         }
         self.acc = self.step.accelerations(&self.forces);
         if let Some(sway) = &mut self.sway {
+            sway.couple(
+                &mut self.step.magnets,
+                self.y.iter().map(|m| (m.force_n, m.gap_m)),
+            );
             // The body's heave ends the run first; its sway then (a guidance magnet at its rail).
             let lateral = sway.output(k, out);
             event = event.or(lateral);

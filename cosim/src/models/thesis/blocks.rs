@@ -122,6 +122,10 @@ impl Block for PlantBlock {
             (e, value)
         });
         if let Some(sway) = &mut self.sway {
+            sway.couple(
+                std::slice::from_mut(&mut self.step.params),
+                std::iter::once((y.force_n, y.gap_m)),
+            );
             // The body's heave ends the run first; its sway then (a guidance magnet at its rail).
             let lateral = sway.output(k, out);
             if event.is_none_or(|(e, _)| e == EventKindCode::RunCompleted) {
