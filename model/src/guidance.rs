@@ -51,6 +51,8 @@ pub struct GuidancePair {
     pub bias_current_a: f64,
     /// The body mass the pair guides [kg].
     pub mass_kg: f64,
+    /// Each coil's chopper supply U: its voltage is held within ±U (`None`: an ideal supply).
+    pub supply_v: Option<f64>,
 }
 
 /// Guidance controller gains on the lateral offset: Δu = K_p y + K_d ẏ + K_i ∫y.
@@ -144,9 +146,11 @@ impl GuidancePair {
         let (y, yd, i_r, i_l) = (x[Y], x[YD], x[IR], x[IL]);
         let (s_r, s_l) = (self.gap_m - y, self.gap_m + y);
         let (u_r, u_l) = self.voltages(du);
+        // The chopper cannot give more than its supply.
+        let supply = |u: f64| self.supply_v.map_or(u, |s| u.clamp(-s, s));
         let (u_r, u_l) = (
-            if rails.right_on { u_r } else { 0.0 },
-            if rails.left_on { u_l } else { 0.0 },
+            if rails.right_on { supply(u_r) } else { 0.0 },
+            if rails.left_on { supply(u_l) } else { 0.0 },
         );
         let mut d = LateralState::zeros();
         d[Y] = yd;
@@ -176,7 +180,8 @@ impl GuidancePair {
         self.rhs(x, control_voltage(x, g), f_ext)
     }
 
-    /// ∂ẋ/∂x with Δu held, and ∂ẋ/∂Δu, at state x (exact derivatives of [`Self::rhs`]).
+    /// ∂ẋ/∂x with Δu held, and ∂ẋ/∂Δu, at state x (exact derivatives of [`Self::rhs`] with
+    /// both coils inside their supply and at positive currents).
     pub fn jacobian(&self, x: &LateralState, du: f64) -> (DMatrix<f64>, DVector<f64>) {
         let c = self.magnet_constant();
         let r = self.resistance_ohm;

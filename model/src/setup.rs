@@ -238,6 +238,7 @@ impl GuidancePair {
                 gap_m: g.gap_m,
                 bias_current_a: g.bias_current_a,
                 mass_kg: g.mass_kg.unwrap_or(s.vehicle.mass_kg),
+                supply_v: g.supply_v,
             },
             GuidanceGains {
                 kp: g.kp,

@@ -60,6 +60,7 @@ fn body(f_ext: f64, pole_width_m: f64) -> CoupledLoop {
             gap_m: 0.02,
             bias_current_a: 55.0,
             mass_kg: 1_050.0,
+            supply_v: None,
         },
         gains: GuidanceGains {
             kp: 9_000.0,

@@ -19,6 +19,7 @@ fn pairs() -> Vec<GuidancePair> {
             gap_m: 0.012,
             bias_current_a: 20.0,
             mass_kg: 15_300.0,
+            supply_v: None,
         },
         GuidancePair {
             turns: 250.0,
@@ -27,6 +28,7 @@ fn pairs() -> Vec<GuidancePair> {
             gap_m: 0.02,
             bias_current_a: 55.0,
             mass_kg: 4_200.0,
+            supply_v: None,
         },
         GuidancePair {
             turns: 900.0,
@@ -35,6 +37,7 @@ fn pairs() -> Vec<GuidancePair> {
             gap_m: 0.008,
             bias_current_a: 6.0,
             mass_kg: 31_000.0,
+            supply_v: None,
         },
     ]
 }

@@ -6,7 +6,8 @@
 
 use emslev_model::curve::Curve;
 use emslev_model::guidance::{
-    control_voltage, GuidanceGains, GuidancePair, LateralLoad, Side, SwayStep, Switch, IL, IR, Y,
+    control_voltage, GuidanceGains, GuidancePair, LateralLoad, LateralState, Side, SwayStep,
+    Switch, IL, IR, Y,
 };
 use emslev_model::offset_magnet::Levitation;
 use std::f64::consts::PI;
@@ -19,6 +20,7 @@ fn pair() -> GuidancePair {
         gap_m: 0.018,
         bias_current_a: 48.0,
         mass_kg: 3_600.0,
+        supply_v: None,
     }
 }
 
@@ -194,4 +196,30 @@ fn the_switch_geometry_says_where_each_rail_and_coil_is_and_refuses_bad_keys() {
     assert_eq!(bad(&|x| x.off_lead_m = 201.0), "switch.off_lead_m");
     assert_eq!(bad(&|x| x.on_lag_m = -1.0), "switch.on_lag_m");
     assert_eq!(bad(&|x| x.at_m = f64::NAN), "switch.at_m");
+}
+
+/// A coil's chopper gives no more than its supply: the circuit sees u₀ ∓ Δu clamped to ±U, and
+/// exactly u₀ ∓ Δu inside it; the current never goes below 0 (two quadrants).
+#[test]
+fn a_coil_gets_no_more_than_its_supply_and_its_current_stays_positive() {
+    let mut p = pair();
+    let (r, i0) = (p.resistance_ohm, p.bias_current_a);
+    let u0 = r * i0;
+    let big = 1.3 * u0;
+    p.supply_v = Some(big);
+    let c = c_of(&p);
+    let mut x = LateralState::zeros();
+    x[IR] = i0;
+    x[IL] = i0;
+    for du in [-1e4, -0.2 * u0, 0.0, 0.25 * u0, 1e4] {
+        let d = p.rhs(&x, du, 0.0);
+        let want_r = p.gap_m / (2.0 * c) * ((u0 - du).clamp(-big, big) - i0 * r);
+        let want_l = p.gap_m / (2.0 * c) * ((u0 + du).clamp(-big, big) - i0 * r);
+        approx::assert_relative_eq!(d[IR], want_r, max_relative = 1e-12, epsilon = 1e-12);
+        approx::assert_relative_eq!(d[IL], want_l, max_relative = 1e-12, epsilon = 1e-12);
+    }
+    // At zero current, driven down: held at 0; driven up: rises.
+    x[IR] = 0.0;
+    assert_eq!(p.rhs(&x, 1e4, 0.0)[IR], 0.0);
+    assert!(p.rhs(&x, -1e4, 0.0)[IR] > 0.0);
 }

@@ -101,10 +101,15 @@ fn analyze_guidance_gives_the_closed_form_boundaries_and_the_curve_balance() {
 fn bad_guidance_input_is_refused_by_name() {
     let sc = scenario("guidance-pair.toml");
     let sc6 = scenario("ch6-pd.toml");
-    let cases: [(&[&str], &str); 6] = [
+    let cases: [(&[&str], &str); 7] = [
         (
             &["analyze", "guidance", &sc, "--set", "guidance.gap_m=0"],
             "guidance.gap_m",
+        ),
+        (
+            // Below the bias voltage R i₀ = 80 V: the supply cannot hold the bias.
+            &["simulate", &sc, "--set", "guidance.supply_v=79"],
+            "guidance.supply_v",
         ),
         (
             &[

@@ -432,6 +432,20 @@ impl Scenario {
                 ));
             }
         }
+        if let Some(u) = g.supply_v {
+            finite("guidance.supply_v", u)?;
+            let bias = g.resistance_ohm * g.bias_current_a;
+            if u <= bias {
+                return Err(invalid(
+                    "guidance.supply_v",
+                    u,
+                    &format!(
+                        "must exceed the coils' bias voltage R i₀ = {} V",
+                        short_number(bias)
+                    ),
+                ));
+            }
+        }
         if g.period_ticks == 0 || g.period_ticks > MAX_CONTROLLER_PERIOD_TICKS {
             return Err(invalid(
                 "guidance.period_ticks",

@@ -791,6 +791,10 @@ pub struct GuidanceSection {
     /// "The levitation magnet offset under its rail"): heave and sway interact.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub lev_pole_width_m: Option<f64>,
+    /// Each guidance coil's chopper supply U [V]: the coil voltage u₀ ∓ Δu is held within ±U
+    /// (default unset: an ideal supply). It must exceed the bias voltage R i₀.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub supply_v: Option<f64>,
 }
 
 impl Default for GuidanceSection {
@@ -807,6 +811,7 @@ impl Default for GuidanceSection {
             ki: 0.0,
             period_ticks: 1,
             lev_pole_width_m: None,
+            supply_v: None,
         }
     }
 }
