@@ -34,7 +34,8 @@ pub mod tune;
 
 pub use emslev_model::{
     actuator, alignment, alignment_response, analysis, control, coupled, cycles, delay, guidance,
-    guideway, integrate, irregularity, model, offset_magnet, params, poly, sampled, vehicle,
+    guideway, integrate, irregularity, lateral_spans, model, offset_magnet, params, poly, sampled,
+    vehicle,
 };
 pub use scenario::{ConfigError, Feedback, ModelKind, Scenario};
 #[cfg(test)]

@@ -123,6 +123,7 @@ pub fn stream_summary(path: &Path, scenario: Option<&Scenario>) -> Result<Stream
     let mut tick_ns: Option<u64> = None;
     let mut bad_decode: Option<String> = None;
     let mut sway: Option<emslev_model::guidance::SwayMetrics> = None;
+    let mut rails: Option<emslev_model::sim::RailsLateral> = None;
     let rec = Recording::scan(path, &mut |c, t, data| {
         let enc = crate::codec::Encoding::from_message_encoding(&c.data.encoding);
         let Some(enc) = enc else { return };
@@ -191,6 +192,15 @@ pub fn stream_summary(path: &Path, scenario: Option<&Scenario>) -> Result<Stream
                     mt.push(ts, m.gap_m, m.current_a);
                 }
                 last = sample_of(&m, &defl);
+            }
+            names::GUIDANCE_RAIL => {
+                let Ok(m) = crate::codec::decode::<crate::msg::LateralRailMsg>(enc, data) else {
+                    bad_decode.get_or_insert_with(|| format!("{} at t = {t} ns", c.topic));
+                    return;
+                };
+                rails
+                    .get_or_insert_with(Default::default)
+                    .push(m.deflection_m, m.watch_m);
             }
             names::GUIDANCE_STATE => {
                 let Ok(m) = crate::codec::decode::<crate::msg::SwayStateMsg>(enc, data) else {
@@ -285,6 +295,7 @@ pub fn stream_summary(path: &Path, scenario: Option<&Scenario>) -> Result<Stream
                 None,
             );
             sm.sway = sway.and_then(|m| m.summary());
+            sm.rails_lateral = rails;
             Some(sm)
         }
         _ => None,

@@ -40,6 +40,8 @@ fn simulate_tick(
     let rail = watch.rail.and_then(|r| g.channel(r));
     let ev = g.channel(names::EVENTS);
     let sway_ch = g.channel(names::GUIDANCE_STATE);
+    let rails_ch = g.channel(names::GUIDANCE_RAIL);
+    let mut rails = rails_ch.map(|_| emslev_model::sim::RailsLateral::default());
     let mut sway = s
         .guidance
         .as_ref()
@@ -99,6 +101,14 @@ fn simulate_tick(
                 (y.gap_right_m, y.gap_left_m),
             );
         }
+        if let (Some(m), Some(r)) = (
+            rails.as_mut(),
+            rails_ch
+                .and_then(|c| view.first(c))
+                .and_then(|m| m.get::<crate::msg::LateralRailMsg>()),
+        ) {
+            m.push(r.deflection_m, r.watch_m);
+        }
         last = smp;
         if every.is_some_and(|e| k.is_multiple_of(e)) && !view.last {
             samples.push(smp);
@@ -118,6 +128,7 @@ fn simulate_tick(
     }
     let mut summary = metrics.summary(Engine::Tick, s.model.kind, k, last, events, None);
     summary.sway = sway.and_then(|m| m.summary());
+    summary.rails_lateral = rails;
     Ok(SimResult { samples, summary })
 }
 

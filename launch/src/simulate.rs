@@ -100,6 +100,14 @@ pub fn summary_text(s: &Summary, target_gap_m: f64) -> String {
             w.ride_index_wy,
         );
     }
+    if let Some(r) = &s.rails_lateral {
+        t += &format!(
+            "  rails lateral      largest deflection under the pair {:.4} mm, at the watched mid-span {:.4} mm\n",
+            r.max_deflection_m * 1e3,
+            r.max_watch_m * 1e3
+        );
+    }
+
     if s.events.is_empty() {
         t += "  events             none\n";
     }

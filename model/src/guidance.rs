@@ -693,6 +693,11 @@ pub struct SwayStep {
     /// then the body's offset from the rails, and their lateral acceleration adds −r̈ to the
     /// frame's.
     pub alignment: Option<crate::alignment::Alignment>,
+    /// The rails' lateral deflection w at t_k toward the right rail [m] and its rate along
+    /// the body's path ∂w/∂t + v ∂w/∂x [m/s], held over the tick as w_k + ẇ_k τ (the spans'
+    /// lateral bending, `guideway.lateral_modes`; (0, 0) where they do not bend). The state's
+    /// y stays the body's offset from the undeflected rails; every magnet sees y − w.
+    pub rail: (f64, f64),
     /// The state [y, ẏ, i_R, i_L, ∫y] at the current tick.
     pub x: LateralState,
     /// A lateral gap reached 0 inside a step (at an RK4 stage or its end): a magnet struck its
@@ -737,6 +742,7 @@ impl SwayStep {
             load,
             levitation: None,
             alignment: None,
+            rail: (0.0, 0.0),
             x,
             touched: false,
         }
@@ -771,10 +777,20 @@ impl SwayStep {
         }
     }
 
+    /// The state as the magnets see it at τ into the tick: offset and rate relative to the
+    /// rails where they have bent to ([`Self::rail`]).
+    fn seen(&self, x: &LateralState, tau: f64) -> LateralState {
+        let (w, wd) = self.rail;
+        let mut e = *x;
+        e[Y] -= w + wd * tau;
+        e[YD] -= wd;
+        e
+    }
+
     /// The sample of the state at time t.
     pub fn output(&mut self, t: f64) -> SwaySample {
         let (a_unc, f) = self.frame_at(t);
-        let x = &self.x;
+        let x = &self.seen(&self.x, 0.0);
         let rails = self.load.rails(t);
         let (gap_right_m, gap_left_m) = self.gaps(x[Y], rails);
         SwaySample {
@@ -795,11 +811,12 @@ impl SwayStep {
     /// the body other than gravity, per mass, outward; a_frame = a_unc − r̈) [m/s²].
     pub fn passenger_acc(&mut self, du: f64, t: f64) -> f64 {
         let (a_unc, f) = self.frame_at(t);
+        let e = self.seen(&self.x, 0.0);
         let f = match &self.levitation {
-            Some(l) => f + l.lateral_force_n(self.x[Y]),
+            Some(l) => f + l.lateral_force_n(e[Y]),
             None => f,
         };
-        a_unc - self.pair.rhs_on(&self.x, du, f, self.load.rails(t))[YD]
+        a_unc - self.pair.rhs_on(&e, du, f, self.load.rails(t))[YD]
     }
 
     /// Advances from t over one step h holding Δu, the external force, the rails and coils
@@ -823,22 +840,28 @@ impl SwayStep {
             };
             r.min(l)
         };
-        self.x = rk4_step(
-            &|_, st: &LateralState, out: &mut LateralState| {
-                least.set(least.get().min(gap_of(st[Y])));
+        let this = &*self;
+        let x = rk4_step(
+            &|tau, st: &LateralState, out: &mut LateralState| {
+                // What the magnets see: the offset from the rails where they have bent to.
+                let e = this.seen(st, tau - t);
+                least.set(least.get().min(gap_of(e[Y])));
                 let f = match lev {
-                    Some(l) => f + l.lateral_force_n(st[Y]),
+                    Some(l) => f + l.lateral_force_n(e[Y]),
                     None => f,
                 };
-                *out = pair.rhs_on(st, du, f, rails)
+                *out = pair.rhs_on(&e, du, f, rails);
+                // The body moves at its own rate; the integral is of what the sensor sees.
+                out[Y] = st[YD];
             },
             t,
             &self.x,
             h,
         );
+        self.x = x;
         // The step's end is judged with the rails of its end (a rail that resumes there).
         let end_rails = self.load.rails(t + h);
-        let (r, l) = self.gaps(self.x[Y], end_rails);
+        let (r, l) = self.gaps(self.seen(&self.x, h)[Y], end_rails);
         let end = r.min(l);
         self.touched |= least.get() <= 0.0 || end <= 0.0 || self.x[Y].is_nan();
     }
@@ -846,7 +869,7 @@ impl SwayStep {
     /// The smaller of the two lateral gaps now, with both rails there [m] (≤ 0: a magnet
     /// touched its rail).
     pub fn min_gap_m(&self) -> f64 {
-        self.pair.gap_m - self.x[Y].abs()
+        self.pair.gap_m - self.seen(&self.x, 0.0)[Y].abs()
     }
 }
 

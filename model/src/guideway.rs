@@ -99,6 +99,15 @@ pub fn rail_offset_for_inertia(g: &TubeGeometry, inertia_m4: f64) -> Option<f64>
     (d2 >= 0.0).then(|| d2.sqrt())
 }
 
+/// The section's second moment about its vertical axis I_z (lateral bending) with each rail's
+/// centroid `rail_lateral_offset_m` to the side of the axis: π((r+t)⁴ − r⁴)/4 +
+/// 2(h b³/12 + b h e²)  [m⁴] (the tube is round: its I_z is its I_y).
+pub fn lateral_inertia_m4(g: &TubeGeometry, rail_lateral_offset_m: f64) -> f64 {
+    let s = g.section();
+    let (b, h, e) = (g.rail_width_m, g.rail_height_m, rail_lateral_offset_m);
+    s.tube_inertia_m4 + 2.0 * (h * b.powi(3) / 12.0 + b * h * e * e)
+}
+
 /// Circular frequency of bending mode n (1, 2, …) of a simply supported span:
 /// ω_n = (nπ/L)² √(EI/m')  [rad/s].
 pub fn simply_supported_omega(n: usize, span_m: f64, ei: f64, mass_per_m: f64) -> f64 {

@@ -17,6 +17,7 @@ pub mod guidance;
 pub mod guideway;
 pub mod integrate;
 pub mod irregularity;
+pub mod lateral_spans;
 pub mod linalg;
 pub mod model;
 pub mod offset_magnet;

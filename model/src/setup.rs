@@ -261,6 +261,29 @@ impl crate::alignment::Alignment {
     }
 }
 
+impl crate::lateral_spans::SpanLoad {
+    /// How the guidance pair loads the spans' lateral modes and sees them
+    /// (`guideway.lateral_modes` on the guideway model with `[guidance]`; `None` otherwise).
+    pub fn of(s: &Scenario) -> Option<Self> {
+        if s.guideway.lateral_modes == 0 || s.model.kind != ModelKind::Guideway {
+            return None;
+        }
+        let (pair, _) = GuidancePair::of(s)?;
+        let v = Vehicle::of(s);
+        // The cabin and its magnet modules, if built so.
+        let modules = s
+            .vehicle
+            .modules
+            .as_ref()
+            .map_or(0.0, |m| m.mass_kg * m.centres_m.len() as f64);
+        Some(Self::new(
+            &v.loads_n,
+            s.vehicle.mass_kg + modules,
+            pair.mass_kg,
+        ))
+    }
+}
+
 impl crate::guidance::SwayStep {
     /// The body's sway under `[guidance]` along the scenario's line (`[curve]`, `[gust]`, at
     /// `vehicle.speed_m_s`), at the design point (`None` without `[guidance]`).

@@ -138,6 +138,28 @@ pub struct Summary {
     /// The body's sway (`[guidance]`, in the engines that run it: tick and co-simulation).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub sway: Option<crate::guidance::SwaySummary>,
+    /// The spans' lateral bending under the pair (`guideway.lateral_modes`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rails_lateral: Option<RailsLateral>,
+}
+
+/// The rails' lateral deflection over a run (`guideway.lateral_modes`), from the track's
+/// `/guidance/rail` samples, one a tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct RailsLateral {
+    /// The largest |w̄|, the deflection the guidance pair saw (share-weighted under the
+    /// stations)  [m].
+    pub max_deflection_m: f64,
+    /// The largest |w| at the watched span's middle  [m].
+    pub max_watch_m: f64,
+}
+
+impl RailsLateral {
+    /// Adds one tick's sample.
+    pub fn push(&mut self, deflection_m: f64, watch_m: f64) {
+        self.max_deflection_m = self.max_deflection_m.max(deflection_m.abs());
+        self.max_watch_m = self.max_watch_m.max(watch_m.abs());
+    }
 }
 
 /// Result of a run.
@@ -224,6 +246,7 @@ impl Metrics {
             events,
             solver_steps,
             sway: None,
+            rails_lateral: None,
         }
     }
 

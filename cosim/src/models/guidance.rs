@@ -17,7 +17,8 @@ use crate::control::{ControllerStep, ErrorSignal, Measurement, Pid};
 use crate::graph::{BlockSpec, Stage};
 use crate::guidance::{SwaySample, SwayStep};
 use crate::msg::{
-    names, EventKindCode, GuidanceSensorMsg, Header, MsgKind, SwayStateMsg, VoltageMsg,
+    names, EventKindCode, GuidanceSensorMsg, Header, LateralForceMsg, LateralRailMsg, MsgKind,
+    SwayStateMsg, VoltageMsg,
 };
 use crate::scenario::Scenario;
 use crate::Feedback;
@@ -74,6 +75,9 @@ pub struct Sway {
     sensor: usize,
     voltage: usize,
     state: usize,
+    /// The rails' lateral bending (`guideway.lateral_modes`): the track's rail in, the
+    /// lateral forces out.
+    lateral: Option<(usize, usize)>,
     step: SwayStep,
     tick_s: f64,
     y: SwaySample,
@@ -90,6 +94,9 @@ impl Sway {
             sensor: spec.output_index("lateral")?,
             voltage: spec.input_index("guidance")?,
             state: spec.output_index("sway")?,
+            lateral: spec
+                .input_index("lateral_rail")
+                .zip(spec.output_index("lateral_force")),
             step: SwayStep::of(s)?,
             tick_s: s.sim.tick_s,
             y: SwaySample::default(),
@@ -105,9 +112,28 @@ impl Sway {
 
     /// Tick k's Output stage: the lateral sensor sample of the state at t_k, and the event if
     /// a guidance magnet touched its rail in the last tick (or the state is not finite).
-    pub fn output(&mut self, k: u64, out: &mut Outbox<'_>) -> Option<(EventKindCode, f64)> {
+    pub fn output(
+        &mut self,
+        k: u64,
+        inputs: &Inputs<'_>,
+        out: &mut Outbox<'_>,
+    ) -> Option<(EventKindCode, f64)> {
+        if let Some((rail, _)) = self.lateral {
+            let r: LateralRailMsg = input(inputs, rail);
+            self.step.rail = (r.deflection_m, r.rate_m_s);
+        }
         let y = self.step.output(self.t(k));
         self.y = y;
+        if let Some((_, force)) = self.lateral {
+            out.put(
+                force,
+                LateralForceMsg {
+                    header: Header::default(),
+                    guidance_force_n: y.force_n,
+                    levitation_force_n: y.levitation_force_n,
+                },
+            );
+        }
         out.put(
             self.sensor,
             GuidanceSensorMsg {

@@ -583,6 +583,28 @@ messages! {
         /// The left magnet's lateral gap s₀ + y (NaN where a lane switch leaves no left rail)  [m].
         gap_left_m: f64 ["m"],
     }
+    /// guideway track → plant (`guideway.lateral_modes`): the rails' lateral bending under
+    /// the guidance pair at t_k (`/guidance/rail`), held by the plant over [t_k, t_{k+1}].
+    LateralRailMsg = "EmsLateralRailV1", "emslev_msgs/msg/LateralRail", true {
+        /// The body's centre along the track  [m].
+        x_m: f64 ["m"],
+        /// The rails' lateral deflection the pair sees, toward the right rail: the mean of
+        /// w(x_j) over the magnet stations, weighted by their shares of the weight  [m].
+        deflection_m: f64 ["m"],
+        /// Its rate along the body's path, ∂w/∂t + v ∂w/∂x  [m/s].
+        rate_m_s: f64 ["m/s"],
+        /// The watched span's mid-span lateral deflection, toward the right rail  [m].
+        watch_m: f64 ["m"],
+    }
+    /// guideway plant → track (`guideway.lateral_modes`): the lateral forces on the pair's
+    /// share of the body at t_k (`/guidance/force`), their reaction held by the track on the
+    /// rails over [t_k, t_{k+1}].
+    LateralForceMsg = "EmsLateralForceV1", "emslev_msgs/msg/LateralForce", true {
+        /// The guidance pair's force on the body, toward the right rail  [N].
+        guidance_force_n: f64 ["N"],
+        /// The levitation magnets' lateral pull on the pair's share of the body  [N].
+        levitation_force_n: f64 ["N"],
+    }
     /// guideway plant → recorder: magnet module m of a vehicle as built at t_k
     /// (`/vehicle/module/m/state`, `[vehicle.modules]`).
     ModuleStateMsg = "EmsModuleStateV1", "emslev_msgs/msg/ModuleState", true {
@@ -711,6 +733,10 @@ pub mod names {
     pub const GUIDANCE_VOLTAGE: &str = "/guidance/voltage";
     /// [`super::SwayStateMsg`] of the plant.
     pub const GUIDANCE_STATE: &str = "/guidance/state";
+    /// [`super::LateralRailMsg`] of the guideway track (`guideway.lateral_modes`).
+    pub const GUIDANCE_RAIL: &str = "/guidance/rail";
+    /// [`super::LateralForceMsg`] of the guideway plant (`guideway.lateral_modes`).
+    pub const GUIDANCE_FORCE: &str = "/guidance/force";
     /// The first magnet's state: what summaries of a guideway record report (like
     /// [`STATE`] of the thesis's models).
     pub const MAGNET1_STATE: &str = "/magnet/1/state";

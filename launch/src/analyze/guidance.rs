@@ -123,6 +123,21 @@ pub(super) fn guidance(
             .collect(),
         None => Vec::new(),
     };
+    let spans = spans_spectrum(&s, &pair, &a_cl);
+    let spans_json = spans.as_ref().map(|sp| {
+        let list = |v: &[emslev_cosim::analysis::Complex<f64>]| {
+            v.iter().map(|c| json!([c.re, c.im])).collect::<Vec<_>>()
+        };
+        json!({
+            "centre_m": sp.centre,
+            "places_m": sp.places,
+            "scale": sp.scale,
+            "stable": sp.coupled.iter().all(|e| e.re < 0.0),
+            "eigenvalues": list(&sp.coupled),
+            "sway_alone": list(&sp.sway),
+            "span_modes_alone": list(&sp.modes),
+        })
+    });
     let worst = sweep
         .iter()
         .max_by(|x, y| x.rms_offset_m.total_cmp(&y.rms_offset_m));
@@ -157,6 +172,7 @@ pub(super) fn guidance(
         "stable": stable,
         "delay_margin_s": margin.and_then(|m| m.delay_margin_s),
         "coupled": coupled_json,
+        "lateral_spans": spans_json,
         "alignment": alignment_json,
         "alignment_speeds": sweep.iter().map(|r| json!({
             "speed_km_h": r.speed_m_s * 3.6,
@@ -300,6 +316,28 @@ pub(super) fn guidance(
                 );
             }
         }
+        if let Some(sp) = &spans {
+            t += &format!(
+                "sway and the spans' lateral bending ({} at {:.2} m, stations at {} m; the rails carry {:.3} × the pair's forces): {}\n",
+                if s.vehicle.speed_m_s == 0.0 { "the vehicle standing, its centre" } else { "the moving vehicle frozen with its centre over the watched span's middle" },
+                sp.centre,
+                sp.places.iter().map(|x| format!("{x:.2}")).collect::<Vec<_>>().join(", "),
+                sp.scale,
+                if sp.coupled.iter().all(|e| e.re < 0.0) { "stable" } else { "UNSTABLE" }
+            );
+            t += "  coupled eigenvalues 1/s (Im ≥ 0)  sway alone             span modes alone\n";
+            let upper = |v: &[emslev_cosim::analysis::Complex<f64>]| -> Vec<String> {
+                v.iter()
+                    .filter(|c| c.im >= 0.0)
+                    .map(|c| format!("{:+.5} {:+.5}i", c.re, c.im))
+                    .collect()
+            };
+            let (c, w, m) = (upper(&sp.coupled), upper(&sp.sway), upper(&sp.modes));
+            for k in 0..c.len().max(w.len()).max(m.len()) {
+                let cell = |v: &[String]| v.get(k).cloned().unwrap_or_default();
+                t += &format!("  {:<32} {:<22} {}\n", cell(&c), cell(&w), cell(&m));
+            }
+        }
         match &coupled {
             None => {}
             Some((None, _)) => {
@@ -331,5 +369,56 @@ pub(super) fn guidance(
             }
         }
         t
+    })
+}
+
+/// The sway and the spans' lateral modes linearised together, for a vehicle standing where it
+/// stands, or a moving one frozen with its centre over the watched span's middle
+/// (`guideway.lateral_modes`; docs/LATERAL-MODEL.md, "The spans' lateral bending").
+struct SpansSpectrum {
+    centre: f64,
+    places: Vec<f64>,
+    scale: f64,
+    coupled: Vec<emslev_cosim::analysis::Complex<f64>>,
+    sway: Vec<emslev_cosim::analysis::Complex<f64>>,
+    modes: Vec<emslev_cosim::analysis::Complex<f64>>,
+}
+
+fn spans_spectrum(
+    s: &emslev_cosim::Scenario,
+    pair: &emslev_cosim::guidance::GuidancePair,
+    a_cl: &nalgebra::DMatrix<f64>,
+) -> Option<SpansSpectrum> {
+    use emslev_cosim::lateral_spans::{coupled_matrix, spectrum, SpanLoad};
+    let load = SpanLoad::of(s)?;
+    let modes = emslev_cosim::vehicle::TrackModes::lateral(&s.guideway)?;
+    let v = emslev_cosim::vehicle::Vehicle::of(s);
+    // Standing: where it stands; moving: frozen with its centre over the watched span's middle.
+    let g = &s.guideway;
+    let centre = if v.speed_m_s == 0.0 {
+        v.entry_m
+    } else {
+        let w = g.watch_span.unwrap_or(g.spans.div_ceil(2).max(1));
+        (w as f64 - 0.5) * g.span_m
+    };
+    let places: Vec<f64> = v.offsets_m.iter().map(|a| centre + a).collect();
+    let a = coupled_matrix(a_cl, pair.mass_kg, &modes, &load, &places);
+    let z = modes.damping_ratio;
+    let mut bare: Vec<emslev_cosim::analysis::Complex<f64>> = modes
+        .omega_rad_s
+        .iter()
+        .flat_map(|&w| {
+            let d = w * (1.0 - z * z).sqrt();
+            [-1.0, 1.0].map(|sg| emslev_cosim::analysis::Complex::new(-z * w, sg * d))
+        })
+        .collect();
+    bare.sort_by(|x, y| x.im.total_cmp(&y.im));
+    Some(SpansSpectrum {
+        centre,
+        places,
+        scale: load.scale,
+        coupled: spectrum(&a),
+        sway: spectrum(a_cl),
+        modes: bare,
     })
 }

@@ -41,6 +41,18 @@ pub(super) fn guideway(s: &Scenario, json_mode: bool, speeds: usize) -> Result<(
     let c_eq_thesis = 2.0 * 32.2492 + 0.2250;
     let xi_eq = c_eq_thesis / (2.0 * (1.2892e8 * 1941.7f64).sqrt());
     let d_for_035 = rail_offset_for_inertia(&geom, 0.35);
+    // The spans' lateral bending: the layout's modes of E I_z (a run bends them with
+    // guideway.lateral_modes > 0; listed with the vertical's count otherwise).
+    let (ei_z, _) = gw.lateral_beam();
+    let lateral_hz: Vec<f64> = {
+        let mut g = gw.clone();
+        if g.lateral_modes == 0 {
+            g.lateral_modes = gw.modes;
+        }
+        emslev_cosim::vehicle::TrackModes::lateral(&g)
+            .map(|m| m.omega_rad_s.iter().map(|w| w / two_pi).collect())
+            .unwrap_or_default()
+    };
     let value = json!({
         "section": if given { Value::Null } else { serde_json::to_value(sec)? },
         "bending_stiffness_n_m2": ei,
@@ -57,6 +69,15 @@ pub(super) fn guideway(s: &Scenario, json_mode: bool, speeds: usize) -> Result<(
             "beta_l": cont.iter().map(|m| m.beta_l()).collect::<Vec<_>>(),
         },
         "critical_speeds_m_s": v,
+        "lateral": {
+            "inertia_m4": emslev_cosim::guideway::lateral_inertia_m4(&geom, gw.rail_lateral_offset_m),
+            "bending_stiffness_n_m2": ei_z,
+            "given": gw.lateral_bending_stiffness_n_m2.is_some(),
+            "rail_lateral_offset_m": gw.rail_lateral_offset_m,
+            "frequencies_hz": lateral_hz,
+            "modes_in_run": gw.lateral_modes,
+            "damping_ratio": gw.lateral_damping(),
+        },
         "thesis": {
             "sdof_stiffness_n_m": sdof_k,
             "sdof_mass_kg": sdof_m,
@@ -98,6 +119,28 @@ pub(super) fn guideway(s: &Scenario, json_mode: bool, speeds: usize) -> Result<(
             "continuous over {k} spans: f = {} Hz (βL = {})\n",
             list(&cont.iter().map(|m| m.frequency_hz()).collect::<Vec<_>>()),
             list(&cont.iter().map(|m| m.beta_l()).collect::<Vec<_>>())
+        );
+        t += &format!(
+            "lateral bending ({}): EI_z {ei_z:.5e} N·m², f = {} Hz, ζ {}; {}\n",
+            if gw.lateral_bending_stiffness_n_m2.is_some() {
+                "given".to_string()
+            } else {
+                format!(
+                    "the tube and the rails {} m to the side: I_z {:.5} m⁴",
+                    gw.rail_lateral_offset_m,
+                    emslev_cosim::guideway::lateral_inertia_m4(&geom, gw.rail_lateral_offset_m)
+                )
+            },
+            list(&lateral_hz),
+            gw.lateral_damping(),
+            if gw.lateral_modes == 0 {
+                "a run keeps the rails straight (guideway.lateral_modes = 0)".to_string()
+            } else {
+                format!(
+                    "a run bends them in {} modes per beam under the guidance forces",
+                    gw.lateral_modes
+                )
+            }
         );
         t += "critical speeds of a moving load, 2·f₁·L/i:";
         for (i, v) in v.iter().enumerate() {

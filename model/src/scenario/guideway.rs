@@ -59,6 +59,18 @@ pub struct GuidewaySection {
     /// The span whose mid-span deflection is published on `/track/watch` (1-based; default
     /// the middle span of the track).
     pub watch_span: Option<usize>,
+    /// Lateral bending modes per beam (default 0: the rails do not bend sideways). With
+    /// `[guidance]` on the guideway model, the guidance and levitation magnets' lateral
+    /// forces load the spans' lateral bending modes and every magnet sees the rails where
+    /// they have bent to (docs/LATERAL-MODEL.md, "The spans' lateral bending").
+    pub lateral_modes: usize,
+    /// Lateral EI given directly  [N·m²] (instead of the geometry's, E I_z).
+    pub lateral_bending_stiffness_n_m2: Option<f64>,
+    /// Each rail's centroid offset e to the side of the tube's axis  [m] (default 0; the
+    /// rails add 2(h b³/12 + b h e²) to the tube's I_z).
+    pub rail_lateral_offset_m: f64,
+    /// Modal damping ratio of the lateral modes (default `damping_ratio`).
+    pub lateral_damping_ratio: Option<f64>,
 }
 
 impl Default for GuidewaySection {
@@ -83,6 +95,10 @@ impl Default for GuidewaySection {
             mode_mass_kg: None,
             mode_stiffness_n_m: None,
             watch_span: None,
+            lateral_modes: 0,
+            lateral_bending_stiffness_n_m2: None,
+            rail_lateral_offset_m: 0.0,
+            lateral_damping_ratio: None,
         }
     }
 }
@@ -112,6 +128,23 @@ impl GuidewaySection {
         }
     }
 
+    /// (lateral EI  [N·m²], m'  [kg/m]): E I_z of the tube and both rails at
+    /// `rail_lateral_offset_m` to the side (or `lateral_bending_stiffness_n_m2`), with the
+    /// vertical's mass per metre.
+    pub fn lateral_beam(&self) -> (f64, f64) {
+        let (_, m) = self.beam();
+        let ei = self.lateral_bending_stiffness_n_m2.unwrap_or_else(|| {
+            self.youngs_modulus_pa
+                * crate::guideway::lateral_inertia_m4(&self.geometry(), self.rail_lateral_offset_m)
+        });
+        (ei, m)
+    }
+
+    /// The lateral modes' damping ratio.
+    pub fn lateral_damping(&self) -> f64 {
+        self.lateral_damping_ratio.unwrap_or(self.damping_ratio)
+    }
+
     /// Spans per beam of the layout (1 for simply supported).
     pub fn spans_per_beam(&self) -> usize {
         match self.layout {
@@ -139,6 +172,7 @@ impl GuidewaySection {
             ("guideway.rail_width_m", self.rail_width_m),
             ("guideway.rail_height_m", self.rail_height_m),
             ("guideway.rail_offset_m", self.rail_offset_m),
+            ("guideway.rail_lateral_offset_m", self.rail_lateral_offset_m),
         ];
         for (key, v) in non_negative {
             finite(key, v)?;
@@ -161,6 +195,10 @@ impl GuidewaySection {
             ("guideway.mass_per_m_kg", self.mass_per_m_kg),
             ("guideway.mode_mass_kg", self.mode_mass_kg),
             ("guideway.mode_stiffness_n_m", self.mode_stiffness_n_m),
+            (
+                "guideway.lateral_bending_stiffness_n_m2",
+                self.lateral_bending_stiffness_n_m2,
+            ),
         ] {
             if let Some(v) = v {
                 finite(key, v)?;
@@ -184,7 +222,24 @@ impl GuidewaySection {
                 reason: format!("must be 1 to {max_spans}"),
             });
         }
+        if let Some(z) = self.lateral_damping_ratio {
+            finite("guideway.lateral_damping_ratio", z)?;
+            if !(0.0..1.0).contains(&z) {
+                return Err(invalid(
+                    "guideway.lateral_damping_ratio",
+                    z,
+                    "must be at least 0 and below 1 (an underdamped mode)",
+                ));
+            }
+        }
         let max_modes = crate::guideway::MAX_MODES;
+        if self.lateral_modes * self.spans_per_beam() > max_modes {
+            return Err(ConfigError::Invalid {
+                key: "guideway.lateral_modes".into(),
+                value: self.lateral_modes.to_string(),
+                reason: format!("lateral modes × spans per beam must be at most {max_modes}"),
+            });
+        }
         if self.modes == 0 || self.modes * self.spans_per_beam() > max_modes {
             return Err(ConfigError::Invalid {
                 key: "guideway.modes".into(),

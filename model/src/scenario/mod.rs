@@ -391,6 +391,7 @@ impl Scenario {
         }
         self.validate_actuator()?;
         self.validate_guidance()?;
+        self.validate_lateral_spans()?;
         self.validate_curve()?;
         self.validate_gust()?;
         self.validate_switch()?;
@@ -466,6 +467,32 @@ impl Scenario {
                 "guidance.period_ticks",
                 g.period_ticks as f64,
                 &format!("must be 1 to {MAX_CONTROLLER_PERIOD_TICKS} ticks"),
+            ));
+        }
+        Ok(())
+    }
+
+    /// `guideway.lateral_modes`: the spans' lateral bending needs spans (the guideway model)
+    /// and the lateral forces that load them (`[guidance]`).
+    fn validate_lateral_spans(&self) -> Result<(), ConfigError> {
+        let n = self.guideway.lateral_modes;
+        if n == 0 {
+            return Ok(());
+        }
+        let refuse = |reason: &str| ConfigError::Invalid {
+            key: "guideway.lateral_modes".into(),
+            value: n.to_string(),
+            reason: reason.into(),
+        };
+        if self.model.kind != ModelKind::Guideway {
+            return Err(refuse(
+                "the spans' lateral bending is the guideway model's (model.kind = \"guideway\"); \
+                 the thesis's models have no spans",
+            ));
+        }
+        if self.guidance.is_none() {
+            return Err(refuse(
+                "the spans bend sideways under the guidance pair's forces: it needs [guidance]",
             ));
         }
         Ok(())

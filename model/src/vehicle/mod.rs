@@ -200,32 +200,53 @@ impl TrackModes {
     /// The guideway that `[guideway]` describes.
     pub fn new(g: &GuidewaySection) -> Self {
         let (ei, mpm) = g.beam();
+        let mut t = Self::of_beam(g, ei, mpm, g.modes, g.damping_ratio);
+        if let (Some(m1), Some(k1)) = (g.mode_mass_kg, g.mode_stiffness_n_m) {
+            t.modal_mass_kg[0] = m1;
+            t.omega_rad_s[0] = (k1 / m1).sqrt();
+        }
+        t
+    }
+
+    /// The spans' lateral bending (`guideway.lateral_modes` modes of the lateral EI, same
+    /// supports and layout as the vertical; w positive toward the right rail). `None` with
+    /// `lateral_modes = 0`.
+    pub fn lateral(g: &GuidewaySection) -> Option<Self> {
+        if g.lateral_modes == 0 {
+            return None;
+        }
+        let (ei, mpm) = g.lateral_beam();
+        Some(Self::of_beam(
+            g,
+            ei,
+            mpm,
+            g.lateral_modes,
+            g.lateral_damping(),
+        ))
+    }
+
+    fn of_beam(g: &GuidewaySection, ei: f64, mpm: f64, modes: usize, zeta: f64) -> Self {
         let k = g.spans_per_beam();
         let beam_m = g.span_m * k as f64;
-        let (mut omega, shapes) = match g.layout {
+        let (omega, shapes) = match g.layout {
             GuidewayLayout::SimplySupported => (
-                (1..=g.modes)
+                (1..=modes)
                     .map(|n| crate::guideway::simply_supported_omega(n, g.span_m, ei, mpm))
                     .collect::<Vec<_>>(),
                 Shapes::Sine { span_m: g.span_m },
             ),
             GuidewayLayout::Continuous => {
-                let modes = continuous_modes(k, g.span_m, ei, mpm, g.modes);
+                let modes = continuous_modes(k, g.span_m, ei, mpm, modes);
                 (
                     modes.iter().map(|m| m.omega_rad_s).collect(),
                     Shapes::Continuous(modes),
                 )
             }
         };
-        let mut mass = vec![mpm * beam_m / 2.0; omega.len()];
-        if let (Some(m1), Some(k1)) = (g.mode_mass_kg, g.mode_stiffness_n_m) {
-            mass[0] = m1;
-            omega[0] = (k1 / m1).sqrt();
-        }
         Self {
+            modal_mass_kg: vec![mpm * beam_m / 2.0; omega.len()],
             omega_rad_s: omega,
-            modal_mass_kg: mass,
-            damping_ratio: g.damping_ratio,
+            damping_ratio: zeta,
             span_m: g.span_m,
             beam_m,
             beams: g.spans / k,
@@ -326,12 +347,83 @@ pub struct GuidewayTrack {
     dphi: Vec<f64>,
     load: Vec<f64>,
     loaded: Vec<usize>,
+    /// The shapes at the last few places read or loaded (a tick reads the rail under each
+    /// magnet, then loads the same places): [`ShapeCache`].
+    cache: ShapeCache,
+}
+
+/// φ_n and φ_n' at the last `cap` places evaluated, keyed by the place's bits (a pure function
+/// of the place, so never stale): the output and the advance of a tick evaluate the modes at
+/// the same places, and a standing vehicle or the watched mid-span at the same place every tick.
+#[derive(Debug, Clone)]
+struct ShapeCache {
+    keys: Vec<u64>,
+    beam: Vec<usize>,
+    phi: Vec<f64>,
+    dphi: Vec<f64>,
+    next: usize,
+}
+
+impl ShapeCache {
+    fn new(cap: usize) -> Self {
+        Self {
+            keys: Vec::with_capacity(cap),
+            beam: Vec::with_capacity(cap),
+            phi: Vec::new(),
+            dphi: Vec::new(),
+            next: 0,
+        }
+    }
+
+    /// The slot of place x (its beam there), evaluating the modes on a miss; `None` off the
+    /// track.
+    #[inline]
+    fn slot(&mut self, modes: &TrackModes, x: f64) -> Option<(usize, usize)> {
+        let key = x.to_bits();
+        if let Some(i) = self.keys.iter().position(|&k| k == key) {
+            return Some((i, self.beam[i]));
+        }
+        let (b, xi) = modes.locate(x)?;
+        let n = modes.modes();
+        let cap = self.keys.capacity().max(1);
+        let i = if self.keys.len() < cap {
+            self.keys.push(key);
+            self.beam.push(b);
+            self.phi.resize(self.keys.len() * n, 0.0);
+            self.dphi.resize(self.keys.len() * n, 0.0);
+            self.keys.len() - 1
+        } else {
+            let i = self.next;
+            self.next = (self.next + 1) % cap;
+            self.keys[i] = key;
+            self.beam[i] = b;
+            i
+        };
+        modes.eval(
+            xi,
+            &mut self.phi[i * n..(i + 1) * n],
+            &mut self.dphi[i * n..(i + 1) * n],
+        );
+        Some((i, b))
+    }
 }
 
 impl GuidewayTrack {
     /// The track of `modes` at rest in the static deflection under `v`'s static loads at
     /// t = 0 (magnets off the track load nothing), stepped exactly over ticks of `tick_s`.
     pub fn new(modes: TrackModes, v: &Vehicle, tick_s: f64) -> Self {
+        let loads: Vec<(f64, f64)> = v
+            .loads_n
+            .iter()
+            .enumerate()
+            .map(|(j, &f)| (v.x(j, 0.0), f))
+            .collect();
+        Self::loaded(modes, &loads, tick_s)
+    }
+
+    /// The track of `modes` at rest in the static deflection under the forces `(x, F)` at
+    /// t = 0 (none: straight), stepped exactly over ticks of `tick_s`.
+    pub fn loaded(modes: TrackModes, loads: &[(f64, f64)], tick_s: f64) -> Self {
         let n = modes.modes();
         let beams = modes.beams;
         let h = tick_s;
@@ -347,12 +439,14 @@ impl GuidewayTrack {
             h,
             phi: vec![0.0; n],
             dphi: vec![0.0; n],
-            load: vec![0.0; beams.min(v.magnets() + 1) * n],
-            loaded: Vec::with_capacity(v.magnets() + 1),
+            load: vec![0.0; beams.min(loads.len() + 1) * n],
+            loaded: Vec::with_capacity(loads.len() + 1),
+            // The magnets' places and the watched mid-span, with room to spare.
+            cache: ShapeCache::new(2 * loads.len() + 4),
             modes,
         };
-        for (j, f) in v.loads_n.iter().enumerate() {
-            if let Some((b, xi)) = t.modes.locate(v.x(j, 0.0)) {
+        for &(x, f) in loads {
+            if let Some((b, xi)) = t.modes.locate(x) {
                 t.modes.eval(xi, &mut t.phi, &mut t.dphi);
                 for m in 0..n {
                     let w2 = t.modes.omega_rad_s[m] * t.modes.omega_rad_s[m];
@@ -362,6 +456,13 @@ impl GuidewayTrack {
             }
         }
         t
+    }
+
+    /// Room in the shape cache for `places` places read and loaded each tick (the magnets'
+    /// and the watched mid-span; more only costs their evaluation every time).
+    pub fn expecting(mut self, places: usize) -> Self {
+        self.cache = ShapeCache::new(2 * places + 4);
+        self
     }
 
     /// Brings beam b's state to tick k (free vibration since it was last loaded).
@@ -393,18 +494,19 @@ impl GuidewayTrack {
 
     /// At tick k: (w, ∂w/∂t, ∂w/∂x) at track position x (zeros off the track).
     pub fn deflection(&mut self, k: u64, x: f64) -> (f64, f64, f64) {
-        let Some((b, xi)) = self.modes.locate(x) else {
+        let Some((c, b)) = self.cache.slot(&self.modes, x) else {
             return (0.0, 0.0, 0.0);
         };
         self.catch_up(b, k);
         let n = self.modes.modes();
-        self.modes.eval(xi, &mut self.phi, &mut self.dphi);
+        let phi = &self.cache.phi[c * n..(c + 1) * n];
+        let dphi = &self.cache.dphi[c * n..(c + 1) * n];
         let (mut w, mut wt, mut wx) = (0.0, 0.0, 0.0);
         for m in 0..n {
             let i = b * n + m;
-            w += self.phi[m] * self.q[i];
-            wt += self.phi[m] * self.qd[i];
-            wx += self.dphi[m] * self.q[i];
+            w += phi[m] * self.q[i];
+            wt += phi[m] * self.qd[i];
+            wx += dphi[m] * self.q[i];
         }
         (w, wt, wx)
     }
@@ -416,7 +518,7 @@ impl GuidewayTrack {
         let n = self.modes.modes();
         self.loaded.clear();
         for &(x, f) in loads {
-            let Some((b, xi)) = self.modes.locate(x) else {
+            let Some((c, b)) = self.cache.slot(&self.modes, x) else {
                 continue;
             };
             let slot = match self.loaded.iter().position(|&l| l == b) {
@@ -431,9 +533,10 @@ impl GuidewayTrack {
                     s
                 }
             };
-            self.modes.eval(xi, &mut self.phi, &mut self.dphi);
-            for m in 0..n {
-                self.load[slot * n + m] += f * self.phi[m] / self.modes.modal_mass_kg[m];
+            let phi = &self.cache.phi[c * n..(c + 1) * n];
+            let load = &mut self.load[slot * n..(slot + 1) * n];
+            for ((l, p), mm) in load.iter_mut().zip(phi).zip(&self.modes.modal_mass_kg) {
+                *l += f * p / mm;
             }
         }
         for s in 0..self.loaded.len() {

@@ -11,11 +11,12 @@
 use crate::block::{input, Block, Flow, Inputs, Outbox};
 use crate::graph::BlockSpec;
 use crate::msg::{
-    names, EventKindCode, ForceMsg, Header, ModuleStateMsg, PlantStateMsg, RailMsg, SensorMsg,
-    TrackWatchMsg, VehicleStateMsg, VoltageMsg,
+    names, EventKindCode, ForceMsg, Header, LateralForceMsg, LateralRailMsg, ModuleStateMsg,
+    PlantStateMsg, RailMsg, SensorMsg, TrackWatchMsg, VehicleStateMsg, VoltageMsg,
 };
 use crate::scenario::{Scenario, VehicleKind};
 use emslev_model::irregularity::PathSampler;
+use emslev_model::lateral_spans::SpanLoad;
 use emslev_model::vehicle::{GuidewayTrack, MagnetSample, RailSample, Vehicle, VehicleStep};
 
 fn out_port(spec: &BlockSpec, topic: &str) -> usize {
@@ -46,6 +47,35 @@ fn rail_at_start(s: &Scenario) -> Vec<f64> {
         .collect()
 }
 
+/// The spans' lateral bending under the guidance pair (`guideway.lateral_modes`): the
+/// rails carry the reaction of the pair's lateral forces at every magnet station and the pair
+/// sees the share-weighted mean of their deflection ([`SpanLoad`]).
+pub struct LateralSpans {
+    track: GuidewayTrack,
+    rail: usize,
+    force: usize,
+    load: SpanLoad,
+    loads: Vec<(f64, f64)>,
+}
+
+impl LateralSpans {
+    fn new(spec: &BlockSpec, s: &Scenario, vehicle: &Vehicle) -> Option<Self> {
+        let modes = emslev_model::vehicle::TrackModes::lateral(&s.guideway)?;
+        Some(Self {
+            track: GuidewayTrack::loaded(modes, &[], s.sim.tick_s).expecting(vehicle.magnets() + 1),
+            rail: spec.output_index("lateral_rail")?,
+            force: spec.input_index("lateral_force")?,
+            load: SpanLoad::of(s)?,
+            loads: Vec::with_capacity(vehicle.magnets()),
+        })
+    }
+
+    /// The lateral modes' state (for tests).
+    pub fn track(&self) -> &GuidewayTrack {
+        &self.track
+    }
+}
+
 /// The track of the guideway model.
 pub struct GuidewayBlock {
     spec: BlockSpec,
@@ -61,6 +91,7 @@ pub struct GuidewayBlock {
     /// Places of tick k, held for the advance.
     places: Vec<f64>,
     loads: Vec<(f64, f64)>,
+    lateral: Option<Box<LateralSpans>>,
 }
 
 impl GuidewayBlock {
@@ -89,6 +120,7 @@ impl GuidewayBlock {
             tick_ns: s.tick_ns(),
             places: vec![0.0; n],
             loads: Vec::with_capacity(n),
+            lateral: LateralSpans::new(spec, s, &vehicle).map(Box::new),
             vehicle,
         }
     }
@@ -96,6 +128,11 @@ impl GuidewayBlock {
     /// The track's state (for tests and benchmarks).
     pub fn track(&self) -> &GuidewayTrack {
         &self.track
+    }
+
+    /// The spans' lateral bending (`None` without `guideway.lateral_modes`).
+    pub fn lateral(&self) -> Option<&LateralSpans> {
+        self.lateral.as_deref()
     }
 }
 
@@ -133,6 +170,25 @@ impl Block for GuidewayBlock {
                 deflection_rate_m_s: wt,
             },
         );
+        if let Some(lat) = &mut self.lateral {
+            let (mut w, mut rate) = (0.0, 0.0);
+            for (j, &x) in self.places.iter().enumerate() {
+                let (wj, wt, wx) = lat.track.deflection(k, x);
+                w += lat.load.shares[j] * wj;
+                rate += lat.load.shares[j] * (wt + v * wx);
+            }
+            let (watch_m, _, _) = lat.track.deflection(k, self.watched.1);
+            out.put(
+                lat.rail,
+                LateralRailMsg {
+                    header: Header::default(),
+                    x_m: self.vehicle.entry_m + v * t,
+                    deflection_m: w,
+                    rate_m_s: rate,
+                    watch_m,
+                },
+            );
+        }
         Flow::Continue
     }
 
@@ -143,6 +199,16 @@ impl Block for GuidewayBlock {
             self.loads.push((self.places[j], f.force_n));
         }
         self.track.advance(k, &self.loads);
+        if let Some(lat) = &mut self.lateral {
+            let f: LateralForceMsg = input(inputs, lat.force);
+            // The rails feel the opposite of what their magnets do to the body.
+            lat.load.on_rails(
+                &self.places,
+                f.guidance_force_n + f.levitation_force_n,
+                &mut lat.loads,
+            );
+            lat.track.advance(k, &lat.loads);
+        }
     }
 }
 
@@ -277,7 +343,7 @@ impl Block for VehicleBlock {
                 self.y.iter().map(|m| (m.force_n, m.gap_m)),
             );
             // The body's heave ends the run first; its sway then (a guidance magnet at its rail).
-            let lateral = sway.output(k, out);
+            let lateral = sway.output(k, inputs, out);
             event = event.or(lateral);
         }
         let event = event

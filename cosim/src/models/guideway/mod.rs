@@ -181,6 +181,38 @@ pub fn graph(s: &Scenario) -> Result<Graph, GraphError> {
     if s.guidance.is_some() {
         plant = guidance::ports(plant);
     }
+    if s.guidance.is_some() && s.guideway.lateral_modes > 0 {
+        // The spans' lateral bending: the rails under the pair from the track, the lateral
+        // forces on the body back to it (both Moore, like the magnets' rail and force).
+        track = track
+            .output(
+                "lateral_rail",
+                names::GUIDANCE_RAIL,
+                K::LateralRailMsg,
+                Stage::Output,
+                true,
+            )
+            .input(
+                "lateral_force",
+                names::GUIDANCE_FORCE,
+                K::LateralForceMsg,
+                Stage::Advance,
+            );
+        plant = plant
+            .input(
+                "lateral_rail",
+                names::GUIDANCE_RAIL,
+                K::LateralRailMsg,
+                Stage::Output,
+            )
+            .output(
+                "lateral_force",
+                names::GUIDANCE_FORCE,
+                K::LateralForceMsg,
+                Stage::Output,
+                true,
+            );
+    }
     let mut blocks = vec![track, plant];
     if s.guidance.is_some() {
         blocks.push(guidance::controller_spec(s));

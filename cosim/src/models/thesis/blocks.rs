@@ -127,7 +127,7 @@ impl Block for PlantBlock {
                 std::iter::once((y.force_n, y.gap_m)),
             );
             // The body's heave ends the run first; its sway then (a guidance magnet at its rail).
-            let lateral = sway.output(k, out);
+            let lateral = sway.output(k, inputs, out);
             if event.is_none_or(|(e, _)| e == EventKindCode::RunCompleted) {
                 event = lateral.or(event);
             }
