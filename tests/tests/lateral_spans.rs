@@ -270,8 +270,8 @@ fn the_coupled_spectrum_is_the_cosims_free_response() {
 /// controller its own process, threads and plain lockstep record the same bytes; the record
 /// holds the tick engine's rails and forces sample for sample; the plant, the track and the
 /// guidance controller re-driven from the record answer what they sent, `replay resim`
-/// reproduces it; the summary names the rails' bending in the run, in `replay summary`, and
-/// in `simulate`. Without `guideway.lateral_modes` the graph has neither topic.
+/// reproduces it; the summary names the rails' bending in the run and in `replay summary`,
+/// the plot draws the lateral row, and `simulate` of rigid rails names none. Without `guideway.lateral_modes` the graph has neither topic.
 #[test]
 fn the_bending_spans_run_in_every_runner_and_replay_identically() {
     let dir = TempDir::new("spans-runners");
@@ -342,6 +342,14 @@ fn the_bending_spans_run_in_every_runner_and_replay_identically() {
         text.contains("rails lateral      largest deflection"),
         "{text}"
     );
+    // The plot of a guideway record with the sway has its fourth row (PNG height in IHDR).
+    let png = dir.path("run.png");
+    let o = emslev(&["plot", &recs[0], "--out", &png]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let img = std::fs::read(&png).unwrap();
+    assert_eq!(&img[1..4], b"PNG");
+    let height = u32::from_be_bytes(img[20..24].try_into().unwrap());
+    assert_eq!(height, 40 + 4 * 387);
     // Rigid rails: no such topic, no such summary.
     let mut a: Vec<&str> = vec!["simulate", &sc];
     a.extend_from_slice(&set);

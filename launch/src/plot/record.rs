@@ -255,12 +255,20 @@ pub(super) struct GuidewaySeries {
     body: Vec<(f64, f64, f64)>,
     /// (t, mid-span deflection of the watched span).
     watch: Vec<(f64, f64)>,
+    /// With `[guidance]`: (t, offset from the rails, passenger's and track's lateral
+    /// acceleration).
+    sway: Vec<(f64, f64, f64, f64)>,
+    /// With `guideway.lateral_modes`: (t, the rails' lateral bending under the pair, at the
+    /// watched mid-span).
+    lateral: Vec<(f64, f64, f64)>,
 }
 
 /// Every `every`-th tick of a guideway record (per magnet and per topic), in one pass.
 pub(super) fn read_guideway(mcap: &Path, every: u64) -> Result<(GuidewaySeries, u64, String)> {
     use emslev_cosim::codec::{decode, Encoding};
-    use emslev_cosim::msg::{PlantStateMsg, RailMsg, TrackWatchMsg, VehicleStateMsg};
+    use emslev_cosim::msg::{
+        LateralRailMsg, PlantStateMsg, RailMsg, SwayStateMsg, TrackWatchMsg, VehicleStateMsg,
+    };
     let mut g = GuidewaySeries::default();
     let mut ticks = 0u64;
     let magnet_of = |topic: &str, what: &str| -> Option<usize> {
@@ -317,6 +325,27 @@ pub(super) fn read_guideway(mcap: &Path, every: u64) -> Result<(GuidewaySeries, 
                         .push((m.header.time_ns as f64 * 1e-9, m.deflection_m));
                 }
             }
+        } else if c.topic == emslev_cosim::msg::names::GUIDANCE_STATE {
+            if let Ok(m) = decode::<SwayStateMsg>(enc, data) {
+                if m.header.tick.is_multiple_of(every) {
+                    g.sway.push((
+                        m.header.time_ns as f64 * 1e-9,
+                        m.offset_m,
+                        m.passenger_acc_m_s2,
+                        m.track_acc_m_s2,
+                    ));
+                }
+            }
+        } else if c.topic == emslev_cosim::msg::names::GUIDANCE_RAIL {
+            if let Ok(m) = decode::<LateralRailMsg>(enc, data) {
+                if m.header.tick.is_multiple_of(every) {
+                    g.lateral.push((
+                        m.header.time_ns as f64 * 1e-9,
+                        m.deflection_m,
+                        m.watch_m,
+                    ));
+                }
+            }
         }
     })
     .map_err(crate::usage)?;
@@ -326,7 +355,8 @@ pub(super) fn read_guideway(mcap: &Path, every: u64) -> Result<(GuidewaySeries, 
 
 /// A guideway record: per magnet gap, current, voltage and force, the rail under each magnet
 /// (deflection and irregularity), the car body's heave and pitch, and the watched span's
-/// mid-span deflection, against simulated time.
+/// mid-span deflection, against simulated time; with `[guidance]` the body's offset from the
+/// rails (and their lateral bending) and the lateral accelerations.
 pub(super) fn draw_guideway(name: &str, g: &GuidewaySeries, out: emslev_sys::Output) -> Result<()> {
     register_font();
     if g.magnets.iter().all(Vec::is_empty) {
@@ -337,7 +367,10 @@ pub(super) fn draw_guideway(name: &str, g: &GuidewaySeries, out: emslev_sys::Out
         .iter()
         .flat_map(|m| m.last().map(|x| x.0))
         .fold(1e-9f64, f64::max);
-    render(out, (1400, 1200), |root| {
+    // With the body's sway recorded, a fourth row: the lateral offset (and the rails' lateral
+    // bending) and the lateral accelerations.
+    let rows = if g.sway.is_empty() { 3 } else { 4 };
+    render(out, (1400, 40 + 387 * rows as u32), |root| {
         root.fill(&WHITE).map_err(draw_err)?;
         let (title, body) = root.split_vertically(40);
         title
@@ -346,7 +379,7 @@ pub(super) fn draw_guideway(name: &str, g: &GuidewaySeries, out: emslev_sys::Out
                 ("sans-serif", 22),
             )
             .map_err(draw_err)?;
-        let panels = body.split_evenly((3, 2));
+        let panels = body.split_evenly((rows, 2));
         let colours = [&BLUE, &RED, &GREEN, &MAGENTA, &CYAN, &BLACK];
         type Line = (String, Vec<(f64, f64)>);
         let draw = |area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
@@ -443,6 +476,37 @@ pub(super) fn draw_guideway(name: &str, g: &GuidewaySeries, out: emslev_sys::Out
             g.watch.iter().map(|x| (x.0, x.1 * 1e3)).collect(),
         ));
         draw(&panels[5], "body and span", body_lines)?;
+        if rows == 4 {
+            let mut lines: Vec<Line> = vec![(
+                "offset from the rails [mm]".into(),
+                g.sway.iter().map(|x| (x.0, x.1 * 1e3)).collect(),
+            )];
+            if !g.lateral.is_empty() {
+                lines.push((
+                    "rails' lateral bending under the pair [mm]".into(),
+                    g.lateral.iter().map(|x| (x.0, x.1 * 1e3)).collect(),
+                ));
+                lines.push((
+                    "at the watched mid-span [mm]".into(),
+                    g.lateral.iter().map(|x| (x.0, x.2 * 1e3)).collect(),
+                ));
+            }
+            draw(&panels[6], "lateral  [mm]", lines)?;
+            draw(
+                &panels[7],
+                "lateral acceleration  [m/s²]",
+                vec![
+                    (
+                        "passenger".into(),
+                        g.sway.iter().map(|x| (x.0, x.2)).collect(),
+                    ),
+                    (
+                        "track's unbalanced".into(),
+                        g.sway.iter().map(|x| (x.0, x.3)).collect(),
+                    ),
+                ],
+            )?;
+        }
         root.present().map_err(draw_err)?;
         Ok(())
     })
