@@ -339,11 +339,8 @@ pub(super) fn read_guideway(mcap: &Path, every: u64) -> Result<(GuidewaySeries, 
         } else if c.topic == emslev_cosim::msg::names::GUIDANCE_RAIL {
             if let Ok(m) = decode::<LateralRailMsg>(enc, data) {
                 if m.header.tick.is_multiple_of(every) {
-                    g.lateral.push((
-                        m.header.time_ns as f64 * 1e-9,
-                        m.deflection_m,
-                        m.watch_m,
-                    ));
+                    g.lateral
+                        .push((m.header.time_ns as f64 * 1e-9, m.deflection_m, m.watch_m));
                 }
             }
         }
