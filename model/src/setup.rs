@@ -270,26 +270,27 @@ impl crate::lateral_spans::SpanLoad {
         }
         let (pair, _) = GuidancePair::of(s)?;
         let v = Vehicle::of(s);
-        // The cabin and its magnet modules, if built so.
-        let modules = s
-            .vehicle
+        Some(Self::new(&v.loads_n, whole_mass_kg(s), pair.mass_kg))
+    }
+}
+
+/// The vehicle's whole mass: the body's, or a cabin's and its magnet modules' when built so
+/// (`[vehicle.modules]`) — what its levitation magnets carry between them  [kg].
+fn whole_mass_kg(s: &Scenario) -> f64 {
+    s.vehicle.mass_kg
+        + s.vehicle
             .modules
             .as_ref()
-            .map_or(0.0, |m| m.mass_kg * m.centres_m.len() as f64);
-        Some(Self::new(
-            &v.loads_n,
-            s.vehicle.mass_kg + modules,
-            pair.mass_kg,
-        ))
-    }
+            .map_or(0.0, |m| m.mass_kg * m.centres_m.len() as f64)
 }
 
 impl crate::guidance::SwayStep {
     /// The body's sway under `[guidance]` along the scenario's line (`[curve]`, `[gust]`, at
     /// `vehicle.speed_m_s`), at the design point (`None` without `[guidance]`).
     /// With `guidance.lev_pole_width_m`, the levitation magnets pull the pair's share of the
-    /// body (its mass over the vehicle's) back toward their rails, starting from the body's
-    /// weight carried at the target gap (a plant then gives them each tick's lift and gap).
+    /// body (its mass over the vehicle's whole mass, modules included) back toward their
+    /// rails, starting from the whole weight carried at the target gap (a plant then gives
+    /// them each tick's lift and gap).
     pub fn of(s: &Scenario) -> Option<Self> {
         let (pair, _) = GuidancePair::of(s)?;
         let mut step = Self::new(
@@ -310,11 +311,8 @@ impl crate::guidance::SwayStep {
                 .lev_pole_width_m
                 .map(|w| crate::offset_magnet::Levitation {
                     pole_width_m: w,
-                    share: pair.mass_kg / s.vehicle.mass_kg,
-                    magnets: vec![(
-                        s.vehicle.mass_kg * s.sim.gravity_m_s2,
-                        s.magnet.target_gap_m,
-                    )],
+                    share: pair.mass_kg / whole_mass_kg(s),
+                    magnets: vec![(whole_mass_kg(s) * s.sim.gravity_m_s2, s.magnet.target_gap_m)],
                 });
         Some(step)
     }
