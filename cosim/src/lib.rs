@@ -33,9 +33,9 @@ pub mod transport;
 pub mod tune;
 
 pub use emslev_model::{
-    actuator, alignment, alignment_response, analysis, control, coupled, cycles, delay, guidance,
-    guideway, integrate, irregularity, lateral_spans, model, offset_magnet, params, poly, sampled,
-    vehicle,
+    actuator, alignment, alignment_response, analysis, control, coupled, curve, cycles, delay,
+    guidance, guideway, integrate, irregularity, lateral_spans, model, offset_magnet, params, poly,
+    sampled, vehicle, yaw,
 };
 pub use scenario::{ConfigError, Feedback, ModelKind, Scenario};
 #[cfg(test)]

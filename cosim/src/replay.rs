@@ -122,7 +122,10 @@ pub fn stream_summary(path: &Path, scenario: Option<&Scenario>) -> Result<Stream
     let mut states: u64 = 0;
     let mut tick_ns: Option<u64> = None;
     let mut bad_decode: Option<String> = None;
-    let mut sway: Option<emslev_model::guidance::SwayMetrics> = None;
+    // One pair's sway, or several pairs' by topic (`/guidance/p/state`), and the body's yaw.
+    let mut sway: std::collections::BTreeMap<String, emslev_model::guidance::SwayMetrics> =
+        Default::default();
+    let mut yaw: Option<emslev_model::yaw::YawSummary> = None;
     let mut rails: Option<emslev_model::sim::RailsLateral> = None;
     let rec = Recording::scan(path, &mut |c, t, data| {
         let enc = crate::codec::Encoding::from_message_encoding(&c.data.encoding);
@@ -202,12 +205,26 @@ pub fn stream_summary(path: &Path, scenario: Option<&Scenario>) -> Result<Stream
                     .get_or_insert_with(Default::default)
                     .push(m.deflection_m, m.watch_m);
             }
-            names::GUIDANCE_STATE => {
+            names::GUIDANCE_YAW => {
+                let Ok(m) = crate::codec::decode::<crate::msg::YawStateMsg>(enc, data) else {
+                    bad_decode.get_or_insert_with(|| format!("{} at t = {t} ns", c.topic));
+                    return;
+                };
+                yaw.get_or_insert_with(Default::default).push(
+                    m.yaw_rad,
+                    m.yaw_rate_rad_s,
+                    m.moment_n_m,
+                );
+            }
+            topic
+                if topic == names::GUIDANCE_STATE
+                    || names::guidance_pair_state(topic).is_some() =>
+            {
                 let Ok(m) = crate::codec::decode::<crate::msg::SwayStateMsg>(enc, data) else {
                     bad_decode.get_or_insert_with(|| format!("{} at t = {t} ns", c.topic));
                     return;
                 };
-                let sw = sway.get_or_insert_with(|| {
+                let sw = sway.entry(topic.to_string()).or_insert_with(|| {
                     let gap = match scenario {
                         Some(s) => s.guidance.as_ref().map(|g| g.gap_m),
                         None => c
@@ -294,8 +311,10 @@ pub fn stream_summary(path: &Path, scenario: Option<&Scenario>) -> Result<Stream
                 events.clone(),
                 None,
             );
-            sm.sway = sway.and_then(|m| m.summary());
+            let sways: Vec<_> = sway.values().filter_map(|m| m.summary()).collect();
+            sm.sway = emslev_model::guidance::SwaySummary::worst(&sways);
             sm.rails_lateral = rails;
+            sm.yaw = yaw;
             Some(sm)
         }
         _ => None,

@@ -39,13 +39,27 @@ fn simulate_tick(
     let defl = g.channel(names::DEFLECTION);
     let rail = watch.rail.and_then(|r| g.channel(r));
     let ev = g.channel(names::EVENTS);
-    let sway_ch = g.channel(names::GUIDANCE_STATE);
+    // One pair's sway, or several pairs' (each its own state) and the body's yaw.
+    let sway_chs: Vec<_> = g
+        .channels
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| {
+            c.topic == names::GUIDANCE_STATE || names::guidance_pair_state(&c.topic).is_some()
+        })
+        .map(|(i, _)| i)
+        .collect();
+    let yaw_ch = g.channel(names::GUIDANCE_YAW);
+    let mut yaw = yaw_ch.map(|_| emslev_model::yaw::YawSummary::default());
     let rails_ch = g.channel(names::GUIDANCE_RAIL);
     let mut rails = rails_ch.map(|_| emslev_model::sim::RailsLateral::default());
-    let mut sway = s
-        .guidance
-        .as_ref()
-        .map(|g| emslev_model::guidance::SwayMetrics::new(g.gap_m));
+    let mut sway: Vec<_> = match s.guidance.as_ref() {
+        Some(g) => sway_chs
+            .iter()
+            .map(|_| emslev_model::guidance::SwayMetrics::new(g.gap_m))
+            .collect(),
+        None => Vec::new(),
+    };
     let mut metrics = Metrics::new(s.magnet.target_gap_m, ticks);
     let mut samples = Vec::new();
     let mut events = Vec::new();
@@ -86,12 +100,13 @@ fn simulate_tick(
         if smp.gap_m.is_finite() && smp.current_a.is_finite() {
             metrics.push(t, smp.gap_m, smp.current_a);
         }
-        if let (Some(m), Some(y)) = (
-            sway.as_mut(),
-            sway_ch
-                .and_then(|c| view.first(c))
-                .and_then(|m| m.get::<crate::msg::SwayStateMsg>()),
-        ) {
+        for (m, &c) in sway.iter_mut().zip(&sway_chs) {
+            let Some(y) = view
+                .first(c)
+                .and_then(|m| m.get::<crate::msg::SwayStateMsg>())
+            else {
+                continue;
+            };
             m.push(
                 y.header.time_ns,
                 y.offset_m,
@@ -100,6 +115,14 @@ fn simulate_tick(
                 y.voltage_v,
                 (y.gap_right_m, y.gap_left_m),
             );
+        }
+        if let (Some(w), Some(y)) = (
+            yaw.as_mut(),
+            yaw_ch
+                .and_then(|c| view.first(c))
+                .and_then(|m| m.get::<crate::msg::YawStateMsg>()),
+        ) {
+            w.push(y.yaw_rad, y.yaw_rate_rad_s, y.moment_n_m);
         }
         if let (Some(m), Some(r)) = (
             rails.as_mut(),
@@ -127,8 +150,10 @@ fn simulate_tick(
         samples.push(last);
     }
     let mut summary = metrics.summary(Engine::Tick, s.model.kind, k, last, events, None);
-    summary.sway = sway.and_then(|m| m.summary());
+    let sways: Vec<_> = sway.iter().filter_map(|m| m.summary()).collect();
+    summary.sway = emslev_model::guidance::SwaySummary::worst(&sways);
     summary.rails_lateral = rails;
+    summary.yaw = yaw;
     Ok(SimResult { samples, summary })
 }
 

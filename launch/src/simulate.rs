@@ -100,6 +100,15 @@ pub fn summary_text(s: &Summary, target_gap_m: f64) -> String {
             w.ride_index_wy,
         );
     }
+    if let Some(y) = &s.yaw {
+        t += &format!(
+            "  yaw                max |ψ| {:.4} mrad, |ψ̇| {:.4} mrad/s, end ψ {:.4} mrad, pairs' moment ≤ {:.1} N·m (sway: the worst pair's)\n",
+            y.peak_yaw_rad * 1e3,
+            y.peak_yaw_rate_rad_s * 1e3,
+            y.end_yaw_rad * 1e3,
+            y.peak_moment_n_m
+        );
+    }
     if let Some(r) = &s.rails_lateral {
         t += &format!(
             "  rails lateral      largest deflection under the pair {:.4} mm, at the watched mid-span {:.4} mm\n",

@@ -1360,10 +1360,35 @@ fn curve_study(
         levitation: emslev_cosim::guidance::SwayStep::of(&s).and_then(|b| b.levitation),
         alignment: emslev_cosim::alignment::Alignment::profile_of(&s),
     };
-    let rows: Vec<(emslev_cosim::guidance::CurveRun, f64)> = points
+    // Several pairs along the body (guidance.pairs_at_m): the body sways and yaws.
+    let pairs = emslev_cosim::yaw::PairsBody::of(&s);
+    let lever = s.gust.as_ref().map_or(0.0, |x| x.lever_m);
+    let rows: Vec<(
+        emslev_cosim::guidance::CurveRun,
+        f64,
+        Option<emslev_cosim::yaw::YawRun>,
+    )> = points
         .par_iter()
         .map(|(v, c)| {
-            let r = pair.through_curve(g, c, v / 3.6, s.sim.gravity_m_s2, h, gust.as_ref(), &along);
+            let (r, yaw) = match &pairs {
+                None => (
+                    pair.through_curve(g, c, v / 3.6, s.sim.gravity_m_s2, h, gust.as_ref(), &along),
+                    None,
+                ),
+                Some(b) => {
+                    let (r, y) = b.through_curve(
+                        g,
+                        c,
+                        v / 3.6,
+                        s.sim.gravity_m_s2,
+                        h,
+                        gust.as_ref(),
+                        lever,
+                        &along,
+                    );
+                    (r, Some(y))
+                }
+            };
             let k = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
             errln!(
                 "curve: {k}/{total} done ({v:.1} km/h, R {:.0} m: offset {:.3} mm{})",
@@ -1376,10 +1401,10 @@ fn curve_study(
                 &r.passenger_acc,
                 emslev_cosim::guidance::ACC_SAMPLE_S,
             );
-            (r, wy)
+            (r, wy, yaw)
         })
         .collect();
-    let cols = [
+    let mut cols = vec![
         "speed_kmh",
         "radius_m",
         "track_acc_m_s2",
@@ -1397,12 +1422,32 @@ fn curve_study(
         "contact_s",
         "duration_s",
     ];
+    if pairs.is_some() {
+        cols.extend([
+            "peak_yaw_rad",
+            "peak_yaw_rate_rad_s",
+            "arc_yaw_rad",
+            "arc_centre_offset_m",
+        ]);
+    }
     if let Some(w) = csv_out {
         let mut t = Table::new(w, &cols)?;
-        for (r, wy) in &rows {
+        for (r, wy, yaw) in &rows {
             let kmh = r.speed_m_s * 3.6;
             let contact = Opt(r.contact_s);
-            t.row([
+            let y = yaw.map(|y| {
+                [
+                    y.peak_yaw_rad,
+                    y.peak_yaw_rate_rad_s,
+                    y.arc_yaw_rad,
+                    y.arc_centre_offset_m,
+                ]
+            });
+            let extra: Vec<&dyn Display> = match &y {
+                Some(v) => v.iter().map(|x| x as &dyn Display).collect(),
+                None => Vec::new(),
+            };
+            let base: [&dyn Display; 16] = [
                 &kmh as &dyn Display,
                 &r.radius_m,
                 &r.track_acc_m_s2,
@@ -1419,13 +1464,17 @@ fn curve_study(
                 &r.end_offset_m,
                 &contact,
                 &r.duration_s,
-            ])?;
+            ];
+            t.row(base.into_iter().chain(extra))?;
         }
         t.into_inner()?.finish().map_err(file_err)?;
     }
-    let v = json!({ "points": rows.iter().map(|(r, wy)| {
+    let v = json!({ "points": rows.iter().map(|(r, wy, yaw)| {
         let mut p = serde_json::to_value(r).unwrap_or_default();
         p["sperling_wy"] = json!(wy);
+        if let Some(y) = yaw {
+            p["yaw"] = serde_json::to_value(y).unwrap_or_default();
+        }
         p
     }).collect::<Vec<_>>() });
     print(a.json, &v, || {
@@ -1449,10 +1498,25 @@ fn curve_study(
                 p.variance().sqrt() * 1e3
             );
         }
-        t += "  km/h   radius m  track m/s²  max offset mm  currents A (min–max)  passenger m/s²  jerk m/s³  W_y\n";
-        for (r, wy) in &rows {
+        if let Some(b) = &pairs {
             t += &format!(
-                "  {:>5.1}  {:>9.1}  {:>10.4}  {:>13.4}  {:>8.3}–{:<8.3}     {:>14.4}  {:>9.4}  {:>4.2}{}\n",
+                "  {} pairs at {} m along a body of {:.1} kg, yaw inertia {:.1} kg·m² (offsets: the worst pair's from its rails; jerk: the largest at a pair's place, W_y: the place that rides worst){}\n",
+                b.places_m.len(),
+                b.places_m.iter().map(|x| format!("{x:.2}")).collect::<Vec<_>>().join(", "),
+                b.mass_kg,
+                b.inertia_kg_m2,
+                if lever != 0.0 { format!("; the gust {lever} m ahead of the centre") } else { String::new() }
+            );
+        }
+        t += "  km/h   radius m  track m/s²  max offset mm  currents A (min–max)  passenger m/s²  jerk m/s³  W_y";
+        t += if pairs.is_some() {
+            "   peak yaw mrad  arc yaw mrad  arc centre mm\n"
+        } else {
+            "\n"
+        };
+        for (r, wy, yaw) in &rows {
+            t += &format!(
+                "  {:>5.1}  {:>9.1}  {:>10.4}  {:>13.4}  {:>8.3}–{:<8.3}     {:>14.4}  {:>9.4}  {:>4.2}{}{}\n",
                 r.speed_m_s * 3.6,
                 r.radius_m,
                 r.track_acc_m_s2,
@@ -1462,6 +1526,12 @@ fn curve_study(
                 r.peak_passenger_acc_m_s2,
                 r.peak_jerk_m_s3,
                 wy,
+                yaw.map_or(String::new(), |y| format!(
+                    "   {:>13.5}  {:>12.5}  {:>13.4}",
+                    y.peak_yaw_rad * 1e3,
+                    y.arc_yaw_rad * 1e3,
+                    y.arc_centre_offset_m * 1e3
+                )),
                 r.contact_s
                     .map_or(String::new(), |t| format!("  RAIL CONTACT at {t:.3} s"))
             );

@@ -106,6 +106,78 @@ impl Curve {
         speed_m_s * speed_m_s * self.curvature(s) * th.cos() - g * th.sin()
     }
 
+    /// The versine: how far the line at s + x lies from its tangent at s, toward the curve's
+    /// inside, ∫₀ˣ (x − u) κ(s + u) du [m] (small angles; x < 0 behind s), and its rate along
+    /// the line at fixed x, ∂/∂s = ∫₀ˣ κ'(s + u)(x − u) du = θ(s + x) − θ(s) − x κ(s) [1/m·m]:
+    /// multiply by v for a body moving at v. Exact for the piecewise-linear κ (its ramps'
+    /// integrals in closed form, each taken locally so that nothing large cancels).
+    pub fn versine(&self, s: f64, x: f64) -> (f64, f64) {
+        let (e, l, t) = (self.entry_m, self.length_m, self.transition_m);
+        // κ R as a sum of ramps c (z − k)₊ (or steps c H(z − k) without transitions); for
+        // each, with a = s − k: ∫₀ˣ (x − u) f(a + u) du and ∫₀ˣ f'(a + u)(x − u) du.
+        let ramp = |a: f64| -> (f64, f64) {
+            let b = a + x;
+            if a >= 0.0 && b >= 0.0 {
+                (a * x * x / 2.0 + x * x * x / 6.0, x * x / 2.0)
+            } else if a <= 0.0 && b <= 0.0 {
+                (0.0, 0.0)
+            } else {
+                let p = |z: f64| z.max(0.0);
+                let g2 = |z: f64| p(z).powi(3) / 6.0;
+                let g1 = |z: f64| p(z).powi(2) / 2.0;
+                (g2(b) - g2(a) - x * g1(a), g1(b) - g1(a) - x * p(a))
+            }
+        };
+        let step = |a: f64| -> (f64, f64) {
+            let b = a + x;
+            if a >= 0.0 && b >= 0.0 {
+                (x * x / 2.0, 0.0)
+            } else if a <= 0.0 && b <= 0.0 {
+                (0.0, 0.0)
+            } else {
+                let p = |z: f64| z.max(0.0);
+                let h1 = |z: f64| if z > 0.0 { 1.0 } else { 0.0 };
+                (
+                    p(b).powi(2) / 2.0 - p(a).powi(2) / 2.0 - x * p(a),
+                    p(b) - p(a) - x * h1(a),
+                )
+            }
+        };
+        let terms: Vec<(f64, f64)> = if t > 0.0 {
+            vec![
+                (e, 1.0 / t),
+                (e + t, -1.0 / t),
+                (e + l - t, -1.0 / t),
+                (e + l, 1.0 / t),
+            ]
+        } else {
+            vec![(e, 1.0), (e + l, -1.0)]
+        };
+        let (mut d, mut r) = (0.0, 0.0);
+        for (k, c) in terms {
+            let (a, b) = if t > 0.0 { ramp(s - k) } else { step(s - k) };
+            d += c * a;
+            r += c * b;
+        }
+        (d / self.radius_m, r / self.radius_m)
+    }
+
+    /// dκ/ds at s [1/m²] (0 on the arc and the straights; a step has none: its jump is in
+    /// [`Self::versine`]).
+    pub fn curvature_slope(&self, s: f64) -> f64 {
+        let x = s - self.entry_m;
+        let (l, t) = (self.length_m, self.transition_m);
+        if t <= 0.0 || x <= 0.0 || x >= l {
+            0.0
+        } else if x < t {
+            1.0 / (t * self.radius_m)
+        } else if x > l - t {
+            -1.0 / (t * self.radius_m)
+        } else {
+            0.0
+        }
+    }
+
     /// Where the line of the run ends: the curve and as much straight track after it as before.
     pub fn end_m(&self) -> f64 {
         2.0 * self.entry_m + self.length_m

@@ -900,6 +900,31 @@ pub struct SwaySummary {
     pub ride_index_wy: f64,
 }
 
+impl SwaySummary {
+    /// Several pairs' summaries as one, the worst of each (`guidance.pairs_at_m`): the largest
+    /// offset, the smallest gap, the widest current range, the largest Δu, passenger
+    /// acceleration, jerk and ride index (each at its own pair's place), the end offset of
+    /// largest magnitude (`None` for none).
+    pub fn worst(list: &[SwaySummary]) -> Option<SwaySummary> {
+        let mut it = list.iter();
+        let mut w = *it.next()?;
+        for s in it {
+            w.max_offset_m = w.max_offset_m.max(s.max_offset_m);
+            w.min_lateral_gap_m = w.min_lateral_gap_m.min(s.min_lateral_gap_m);
+            if s.end_offset_m.abs() > w.end_offset_m.abs() || s.end_offset_m.is_nan() {
+                w.end_offset_m = s.end_offset_m;
+            }
+            w.peak_passenger_acc_m_s2 = w.peak_passenger_acc_m_s2.max(s.peak_passenger_acc_m_s2);
+            w.peak_voltage_v = w.peak_voltage_v.max(s.peak_voltage_v);
+            w.max_current_a = w.max_current_a.max(s.max_current_a);
+            w.min_current_a = w.min_current_a.min(s.min_current_a);
+            w.peak_jerk_m_s3 = w.peak_jerk_m_s3.max(s.peak_jerk_m_s3);
+            w.ride_index_wy = w.ride_index_wy.max(s.ride_index_wy);
+        }
+        Some(w)
+    }
+}
+
 /// The window of the passenger acceleration's means that the jerk and the ride index use [ns].
 pub const RIDE_WINDOW_NS: u64 = 1_000_000;
 

@@ -30,5 +30,6 @@ pub mod scenario;
 pub mod setup;
 pub mod sim;
 pub mod vehicle;
+pub mod yaw;
 
 pub use scenario::{ConfigError, Feedback, ModelKind, Scenario};

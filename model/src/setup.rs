@@ -237,7 +237,9 @@ impl GuidancePair {
                 resistance_ohm: g.resistance_ohm,
                 gap_m: g.gap_m,
                 bias_current_a: g.bias_current_a,
-                mass_kg: g.mass_kg.unwrap_or(s.vehicle.mass_kg),
+                // Several pairs along the body share its mass equally (`pairs_at_m`).
+                mass_kg: g.mass_kg.unwrap_or(s.vehicle.mass_kg)
+                    / g.pairs_at_m.as_ref().map_or(1.0, |p| p.len() as f64),
                 supply_v: g.supply_v,
             },
             GuidanceGains {
@@ -246,6 +248,27 @@ impl GuidancePair {
                 ki: g.ki,
             },
         ))
+    }
+}
+
+impl crate::yaw::PairsBody {
+    /// The pairs of `guidance.pairs_at_m` holding the body in sway and yaw (`None` without
+    /// them: one pair, sway only). Each pair's share of the mass is M/n; the yaw inertia is
+    /// `guidance.yaw_inertia_kg_m2`, by default Σ (M/n) x_p².
+    pub fn of(s: &Scenario) -> Option<Self> {
+        let g = s.guidance.as_ref()?;
+        let places = g.pairs_at_m.clone()?;
+        let (pair, _) = GuidancePair::of(s)?;
+        let mass = pair.mass_kg * places.len() as f64;
+        let inertia = g
+            .yaw_inertia_kg_m2
+            .unwrap_or_else(|| places.iter().map(|x| pair.mass_kg * x * x).sum());
+        Some(Self {
+            pair,
+            places_m: places,
+            mass_kg: mass,
+            inertia_kg_m2: inertia,
+        })
     }
 }
 

@@ -141,6 +141,10 @@ pub struct Summary {
     /// The spans' lateral bending under the pair (`guideway.lateral_modes`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub rails_lateral: Option<RailsLateral>,
+    /// The body's yaw between several guidance pairs (`guidance.pairs_at_m`; `sway` is then
+    /// the worst pair's).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub yaw: Option<crate::yaw::YawSummary>,
 }
 
 /// The rails' lateral deflection over a run (`guideway.lateral_modes`), from the track's
@@ -247,6 +251,7 @@ impl Metrics {
             solver_steps,
             sway: None,
             rails_lateral: None,
+            yaw: None,
         }
     }
 

@@ -2,7 +2,7 @@
 //! sway between the guidance pair, a part of every model kind's plant (one body, heave and
 //! sway), and the guidance controller, its own block (`guidance`, a process of its own) on
 //! the differential voltage Δu. A kind with `[guidance]` adds [`ports`] to its plant's spec
-//! and [`controller_spec`] to its graph; without the section its graph and records are
+//! and [`controller_specs`] to its graph; without the section its graph and records are
 //! unchanged.
 //!
 //! The loop steps as [`emslev_model::guidance::GuidancePair::through_curve`] does: the plant
@@ -18,60 +18,304 @@ use crate::graph::{BlockSpec, Stage};
 use crate::guidance::{SwaySample, SwayStep};
 use crate::msg::{
     names, EventKindCode, GuidanceSensorMsg, Header, LateralForceMsg, LateralRailMsg, MsgKind,
-    SwayStateMsg, VoltageMsg,
+    SwayStateMsg, VoltageMsg, YawStateMsg,
 };
 use crate::scenario::Scenario;
 use crate::Feedback;
+use emslev_model::yaw::{YawSample, YawStep};
 
 /// The plant's spec with the sway's ports: `lateral` (its sensor out), `guidance` (the
-/// controller's Δu in) and `sway` (its state out).
-pub fn ports(plant: BlockSpec) -> BlockSpec {
-    plant
-        .output(
-            "lateral",
-            names::GUIDANCE_SENSOR,
-            MsgKind::GuidanceSensorMsg,
-            Stage::Output,
-            true,
-        )
-        .input(
-            "guidance",
-            names::GUIDANCE_VOLTAGE,
-            MsgKind::VoltageMsg,
-            Stage::Advance,
-        )
-        .output(
-            "sway",
-            names::GUIDANCE_STATE,
-            MsgKind::SwayStateMsg,
-            Stage::Advance,
-            true,
-        )
+/// controller's Δu in) and `sway` (its state out); with several pairs (`guidance.pairs_at_m`)
+/// one of each per pair on `/guidance/p/…`, and `yaw` (the body's, `/guidance/yaw`).
+pub fn ports(plant: BlockSpec, s: &Scenario) -> BlockSpec {
+    let Some(n) = pairs(s) else {
+        return plant
+            .output(
+                "lateral",
+                names::GUIDANCE_SENSOR,
+                MsgKind::GuidanceSensorMsg,
+                Stage::Output,
+                true,
+            )
+            .input(
+                "guidance",
+                names::GUIDANCE_VOLTAGE,
+                MsgKind::VoltageMsg,
+                Stage::Advance,
+            )
+            .output(
+                "sway",
+                names::GUIDANCE_STATE,
+                MsgKind::SwayStateMsg,
+                Stage::Advance,
+                true,
+            );
+    };
+    let mut plant = plant;
+    for p in 1..=n {
+        plant = plant
+            .output(
+                "lateral",
+                &names::guidance(p, "sensor"),
+                MsgKind::GuidanceSensorMsg,
+                Stage::Output,
+                true,
+            )
+            .input(
+                "guidance",
+                &names::guidance(p, "voltage"),
+                MsgKind::VoltageMsg,
+                Stage::Advance,
+            )
+            .output(
+                "sway",
+                &names::guidance(p, "state"),
+                MsgKind::SwayStateMsg,
+                Stage::Advance,
+                true,
+            );
+    }
+    plant.output(
+        "yaw",
+        names::GUIDANCE_YAW,
+        MsgKind::YawStateMsg,
+        Stage::Advance,
+        true,
+    )
 }
 
-/// The guidance controller's spec (`guidance`): the plant's lateral sensor in, sampled every
-/// `guidance.period_ticks`, Δu out.
-pub fn controller_spec(s: &Scenario) -> BlockSpec {
+/// The number of guidance pairs along the body when there are several.
+fn pairs(s: &Scenario) -> Option<usize> {
+    s.guidance.as_ref()?.pairs_at_m.as_ref().map(|p| p.len())
+}
+
+/// The guidance controllers' specs: one (`guidance`) for one pair, `guidance/p` for pair p of
+/// several; each takes its pair's lateral sensor in, sampled every `guidance.period_ticks`, and
+/// puts its Δu out.
+pub fn controller_specs(s: &Scenario) -> Vec<BlockSpec> {
     let period = s.guidance.as_ref().map_or(1, |g| g.period_ticks);
-    BlockSpec::new("guidance", "guidance")
-        .input(
-            "sensor",
+    let one = |name: &str, sensor: &str, voltage: &str| {
+        BlockSpec::new("guidance", name)
+            .input("sensor", sensor, MsgKind::GuidanceSensorMsg, Stage::Output)
+            .every(period)
+            .output("voltage", voltage, MsgKind::VoltageMsg, Stage::Output, true)
+    };
+    match pairs(s) {
+        None => vec![one(
+            "guidance",
             names::GUIDANCE_SENSOR,
-            MsgKind::GuidanceSensorMsg,
-            Stage::Output,
-        )
-        .every(period)
-        .output(
-            "voltage",
             names::GUIDANCE_VOLTAGE,
-            MsgKind::VoltageMsg,
-            Stage::Output,
-            true,
-        )
+        )],
+        Some(n) => (1..=n)
+            .map(|p| {
+                one(
+                    &format!("guidance/{p}"),
+                    &names::guidance(p, "sensor"),
+                    &names::guidance(p, "voltage"),
+                )
+            })
+            .collect(),
+    }
 }
 
-/// The body's sway inside a plant block: its three ports and the step.
-pub struct Sway {
+/// The body's sway inside a plant block: one pair's ([`OnePair`]) or several pairs' with the
+/// body's yaw ([`Pairs`]).
+pub enum Sway {
+    /// One pair: the sway.
+    One(OnePair),
+    /// Several pairs: sway and yaw.
+    Pairs(Pairs),
+}
+
+impl Sway {
+    /// The sway of a scenario with `[guidance]` for the plant's spec (`None` without the
+    /// section, or a spec without the ports).
+    pub fn new(spec: &BlockSpec, s: &Scenario) -> Option<Self> {
+        if pairs(s).is_some() {
+            Pairs::new(spec, s).map(Sway::Pairs)
+        } else {
+            OnePair::new(spec, s).map(Sway::One)
+        }
+    }
+
+    /// Tick k's Output stage: the lateral sensor samples of the state at t_k, and the event if
+    /// a guidance magnet touched its rail in the last tick (or the state is not finite).
+    pub fn output(
+        &mut self,
+        k: u64,
+        inputs: &Inputs<'_>,
+        out: &mut Outbox<'_>,
+    ) -> Option<(EventKindCode, f64)> {
+        match self {
+            Sway::One(w) => w.output(k, inputs, out),
+            Sway::Pairs(w) => w.output(k, out),
+        }
+    }
+
+    /// Tick k's Advance stage before the step: every Δu_k read and held, the state samples.
+    pub fn hold(&mut self, k: u64, inputs: &Inputs<'_>, out: &mut Outbox<'_>) {
+        match self {
+            Sway::One(w) => w.hold(k, inputs, out),
+            Sway::Pairs(w) => w.hold(k, inputs, out),
+        }
+    }
+
+    /// The coupling of heave and sway through the plant's levitation magnets
+    /// ([`OnePair::couple`]; several pairs are refused with `guidance.lev_pole_width_m`).
+    pub fn couple(
+        &mut self,
+        magnets: &mut [emslev_model::params::Params],
+        lifts: impl Iterator<Item = (f64, f64)>,
+    ) {
+        if let Sway::One(w) = self {
+            w.couple(magnets, lifts);
+        }
+    }
+
+    /// RK4 over [t_k, t_{k+1}] holding the Δu_k.
+    pub fn advance(&mut self, k: u64) {
+        match self {
+            Sway::One(w) => w.advance(k),
+            Sway::Pairs(w) => w.advance(k),
+        }
+    }
+}
+
+/// Several pairs along the body (`guidance.pairs_at_m`): each pair's sensor, Δu and state on
+/// its own topics, the body's yaw on `/guidance/yaw`.
+pub struct Pairs {
+    sensor: Vec<usize>,
+    voltage: Vec<usize>,
+    state: Vec<usize>,
+    yaw: usize,
+    step: YawStep,
+    tick_s: f64,
+    y: YawSample,
+    du: Vec<f64>,
+}
+
+impl Pairs {
+    fn new(spec: &BlockSpec, s: &Scenario) -> Option<Self> {
+        let body = emslev_model::yaw::PairsBody::of(s)?;
+        let n = body.places_m.len();
+        let out = |what: &str| -> Option<Vec<usize>> {
+            (1..=n)
+                .map(|p| {
+                    let t = names::guidance(p, what);
+                    spec.outputs.iter().position(|o| o.topic == t)
+                })
+                .collect()
+        };
+        let voltage = (1..=n)
+            .map(|p| {
+                let t = names::guidance(p, "voltage");
+                spec.inputs.iter().position(|o| o.topic == t)
+            })
+            .collect::<Option<Vec<usize>>>()?;
+        let one = SwayStep::of(s)?;
+        let mut step = YawStep::new(body, one.load);
+        step.gust_lever_m = s.gust.as_ref().map_or(0.0, |g| g.lever_m);
+        step.alignment = emslev_model::alignment::Alignment::profile_of(s);
+        Some(Self {
+            sensor: out("sensor")?,
+            voltage,
+            state: out("state")?,
+            yaw: spec.output_index("yaw")?,
+            step,
+            tick_s: s.sim.tick_s,
+            y: YawSample::default(),
+            du: vec![0.0; n],
+        })
+    }
+
+    fn t(&self, k: u64) -> f64 {
+        k as f64 * self.tick_s
+    }
+
+    fn output(&mut self, k: u64, out: &mut Outbox<'_>) -> Option<(EventKindCode, f64)> {
+        let y = self.step.output(self.t(k));
+        for (p, q) in y.pairs.iter().enumerate() {
+            out.put(
+                self.sensor[p],
+                GuidanceSensorMsg {
+                    header: Header::default(),
+                    offset_m: q.offset_m,
+                    offset_rate_m_s: q.offset_rate_m_s,
+                    current_right_a: q.current_right_a,
+                    current_left_a: q.current_left_a,
+                },
+            );
+        }
+        let worst = y
+            .pairs
+            .iter()
+            .map(|q| q.offset_m)
+            .max_by(|a, b| a.abs().total_cmp(&b.abs()))
+            .unwrap_or(0.0);
+        self.y = y;
+        if self.step.touched {
+            Some((EventKindCode::GuideContact, worst))
+        } else if !self.step.x.iter().all(|v| v.is_finite()) {
+            Some((EventKindCode::Diverged, worst))
+        } else {
+            None
+        }
+    }
+
+    fn hold(&mut self, k: u64, inputs: &Inputs<'_>, out: &mut Outbox<'_>) {
+        for (p, &port) in self.voltage.iter().enumerate() {
+            let v: VoltageMsg = input(inputs, port);
+            self.du[p] = v.voltage_v;
+        }
+        let acc = self.step.passenger_acc(self.t(k));
+        let mut moment = 0.0;
+        for (p, q) in self.y.pairs.iter().enumerate() {
+            moment += self.step.body.places_m[p] * q.force_n;
+            out.put(
+                self.state[p],
+                SwayStateMsg {
+                    header: Header::default(),
+                    offset_m: q.offset_m,
+                    offset_rate_m_s: q.offset_rate_m_s,
+                    current_right_a: q.current_right_a,
+                    current_left_a: q.current_left_a,
+                    force_n: q.force_n,
+                    external_force_n: q.external_force_n,
+                    track_acc_m_s2: q.track_acc_m_s2,
+                    passenger_acc_m_s2: acc[p],
+                    voltage_v: self.du[p],
+                    levitation_force_n: q.levitation_force_n,
+                    gap_right_m: q.gap_right_m,
+                    gap_left_m: q.gap_left_m,
+                },
+            );
+        }
+        let x = &self.step.x;
+        out.put(
+            self.yaw,
+            YawStateMsg {
+                header: Header::default(),
+                offset_m: x[emslev_model::yaw::BY],
+                offset_rate_m_s: x[emslev_model::yaw::BYD],
+                yaw_rad: x[emslev_model::yaw::PSI],
+                yaw_rate_rad_s: x[emslev_model::yaw::PSID],
+                moment_n_m: moment,
+            },
+        );
+    }
+
+    fn advance(&mut self, k: u64) {
+        self.step.advance(&self.du, self.t(k), self.tick_s);
+    }
+
+    /// The body's state (for tests).
+    pub fn step(&self) -> &YawStep {
+        &self.step
+    }
+}
+
+/// One pair's sway inside a plant block: its three ports and the step.
+pub struct OnePair {
     sensor: usize,
     voltage: usize,
     state: usize,
@@ -86,7 +330,7 @@ pub struct Sway {
     ratio: Vec<f64>,
 }
 
-impl Sway {
+impl OnePair {
     /// The sway of a scenario with `[guidance]` for the plant's spec (`None` without the
     /// section, or a spec without the ports).
     pub fn new(spec: &BlockSpec, s: &Scenario) -> Option<Self> {

@@ -583,6 +583,22 @@ messages! {
         /// The left magnet's lateral gap s₀ + y (NaN where a lane switch leaves no left rail)  [m].
         gap_left_m: f64 ["m"],
     }
+    /// plant → recorder (`guidance.pairs_at_m`): the body held by several guidance pairs at
+    /// t_k, its centre's sway and its yaw (`/guidance/yaw`; each pair's own offset, currents
+    /// and Δu on `/guidance/p/state`).
+    YawStateMsg = "EmsYawStateV1", "emslev_msgs/msg/YawState", true {
+        /// The body centre's lateral offset y toward the right rail, from the design line's
+        /// tangent at the centre (in a curve the rails at the pairs lie inside it)  [m].
+        offset_m: f64 ["m"],
+        /// ẏ  [m/s].
+        offset_rate_m_s: f64 ["m/s"],
+        /// The yaw ψ from the design line's tangent, nose toward the right rail positive  [rad].
+        yaw_rad: f64 ["rad"],
+        /// ψ̇  [rad/s].
+        yaw_rate_rad_s: f64 ["rad/s"],
+        /// The pairs' yaw moment on the body, Σ x_p F_p  [N·m].
+        moment_n_m: f64 ["N·m"],
+    }
     /// guideway track → plant (`guideway.lateral_modes`): the rails' lateral bending under
     /// the guidance pair at t_k (`/guidance/rail`), held by the plant over [t_k, t_{k+1}].
     LateralRailMsg = "EmsLateralRailV1", "emslev_msgs/msg/LateralRail", true {
@@ -733,6 +749,19 @@ pub mod names {
     pub const GUIDANCE_VOLTAGE: &str = "/guidance/voltage";
     /// [`super::SwayStateMsg`] of the plant.
     pub const GUIDANCE_STATE: &str = "/guidance/state";
+    /// [`super::YawStateMsg`] of the plant (`guidance.pairs_at_m`).
+    pub const GUIDANCE_YAW: &str = "/guidance/yaw";
+    /// A topic of guidance pair p (1-based) of a body held by several
+    /// (`guidance.pairs_at_m`): `/guidance/p/<what>` (`sensor`, `state` of the plant,
+    /// `voltage` of the controller `guidance/p`).
+    pub fn guidance(p: usize, what: &str) -> String {
+        format!("/guidance/{p}/{what}")
+    }
+    /// The pair p of a topic `/guidance/p/state` (several pairs' states), `None` otherwise.
+    pub fn guidance_pair_state(topic: &str) -> Option<usize> {
+        let p = topic.strip_prefix("/guidance/")?.strip_suffix("/state")?;
+        p.parse().ok().filter(|p| *p >= 1)
+    }
     /// [`super::LateralRailMsg`] of the guideway track (`guideway.lateral_modes`).
     pub const GUIDANCE_RAIL: &str = "/guidance/rail";
     /// [`super::LateralForceMsg`] of the guideway plant (`guideway.lateral_modes`).

@@ -124,6 +124,28 @@ pub(super) fn guidance(
         None => Vec::new(),
     };
     let spans = spans_spectrum(&s, &pair, &a_cl);
+    let yaw = yaw_spectrum(&s, g, curve.map(|(v, r)| (v / 3.6, r, cant)));
+    let yaw_json = yaw.as_ref().map(|y| {
+        let list = |v: &[emslev_cosim::analysis::Complex<f64>]| {
+            v.iter().map(|c| json!([c.re, c.im])).collect::<Vec<_>>()
+        };
+        json!({
+            "places_m": y.body.places_m,
+            "mass_kg": y.body.mass_kg,
+            "yaw_inertia_kg_m2": y.body.inertia_kg_m2,
+            "yaw_equivalent_mass_kg": y.yaw_mass,
+            "symmetric": y.symmetric,
+            "stable": y.eig.iter().all(|e| e.re < 0.0),
+            "eigenvalues": list(&y.eig),
+            "sway_alone": list(&y.sway),
+            "yaw_alone": list(&y.yaw),
+            "steady_curve": y.steady.as_ref().map(|(c, e)| json!({
+                "centre_offset_m": c[0],
+                "yaw_rad": c[1],
+                "pair_offsets_m": e,
+            })),
+        })
+    });
     let spans_json = spans.as_ref().map(|sp| {
         let list = |v: &[emslev_cosim::analysis::Complex<f64>]| {
             v.iter().map(|c| json!([c.re, c.im])).collect::<Vec<_>>()
@@ -173,6 +195,7 @@ pub(super) fn guidance(
         "delay_margin_s": margin.and_then(|m| m.delay_margin_s),
         "coupled": coupled_json,
         "lateral_spans": spans_json,
+        "yaw": yaw_json,
         "alignment": alignment_json,
         "alignment_speeds": sweep.iter().map(|r| json!({
             "speed_km_h": r.speed_m_s * 3.6,
@@ -338,6 +361,9 @@ pub(super) fn guidance(
                 t += &format!("  {:<32} {:<22} {}\n", cell(&c), cell(&w), cell(&m));
             }
         }
+        if let Some(y) = &yaw {
+            t += &yaw_text(y, curve);
+        }
         match &coupled {
             None => {}
             Some((None, _)) => {
@@ -421,4 +447,110 @@ fn spans_spectrum(
         sway: spectrum(a_cl),
         modes: bare,
     })
+}
+
+/// Several pairs holding the body in sway and yaw (`guidance.pairs_at_m`; docs/LATERAL-MODEL.md,
+/// "Several pairs: the body's yaw"): the closed loop's eigenvalues at rest on straight track,
+/// beside those of one pair guiding its share M/n in sway and one guiding the yaw's
+/// equivalent mass I/Σx_p² (the two loops the body splits into when Σ x_p = 0), and the
+/// steady state on an arc.
+struct YawSpectrum {
+    body: emslev_cosim::yaw::PairsBody,
+    yaw_mass: f64,
+    symmetric: bool,
+    eig: Vec<emslev_cosim::analysis::Complex<f64>>,
+    sway: Vec<emslev_cosim::analysis::Complex<f64>>,
+    yaw: Vec<emslev_cosim::analysis::Complex<f64>>,
+    /// On the arc of --speed-km-h/--radius-m: (centre offset, yaw) and every pair's offset.
+    steady: Option<([f64; 2], Vec<f64>)>,
+}
+
+fn yaw_spectrum(
+    s: &emslev_cosim::Scenario,
+    g: emslev_cosim::guidance::GuidanceGains,
+    arc: Option<(f64, f64, f64)>,
+) -> Option<YawSpectrum> {
+    let body = emslev_cosim::yaw::PairsBody::of(s)?;
+    let (a, _) = body.linear(g);
+    let eig = analysis::eigenvalues(&a);
+    let sum_x2: f64 = body.places_m.iter().map(|x| x * x).sum();
+    let sum_x: f64 = body.places_m.iter().sum();
+    let spread = body.places_m.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+    let yaw_mass = body.inertia_kg_m2 / sum_x2;
+    let one = |m: f64| {
+        let mut p = body.pair;
+        p.mass_kg = m;
+        let gains = Gains {
+            kp: g.kp,
+            kd: g.kd,
+            ki: g.ki,
+        };
+        p.linear(g, 0.0)
+            .map(|l| analysis::eigenvalues(&l.closed_matrix(gains)))
+            .unwrap_or_default()
+    };
+    let steady = arc.map(|(v, r, cant)| {
+        let c = emslev_cosim::curve::Curve {
+            entry_m: 0.0,
+            length_m: 1e12,
+            transition_m: 0.0,
+            radius_m: r,
+            cant_rad: cant,
+        };
+        body.steady_on_arc(g, &c, v, s.sim.gravity_m_s2)
+    });
+    Some(YawSpectrum {
+        yaw_mass,
+        symmetric: sum_x.abs() <= 1e-9 * spread,
+        sway: one(body.pair.mass_kg),
+        yaw: one(yaw_mass),
+        eig,
+        body,
+        steady: steady.flatten(),
+    })
+}
+
+fn yaw_text(y: &YawSpectrum, curve: Option<(f64, f64)>) -> String {
+    let mut t = format!(
+        "sway and yaw between {} pairs at {} m (body {:.1} kg, yaw inertia {:.1} kg·m², the yaw's equivalent mass I/Σx² = {:.1} kg): {}\n",
+        y.body.places_m.len(),
+        y.body.places_m.iter().map(|x| format!("{x:.2}")).collect::<Vec<_>>().join(", "),
+        y.body.mass_kg,
+        y.body.inertia_kg_m2,
+        y.yaw_mass,
+        if y.eig.iter().all(|e| e.re < 0.0) { "stable" } else { "UNSTABLE" }
+    );
+    t += &format!(
+        "  eigenvalues 1/s (Im ≥ 0)          one pair, its share    one pair, the yaw's mass{}\n",
+        if y.symmetric {
+            ""
+        } else {
+            " (the pairs are not symmetric about the centre: sway and yaw couple)"
+        }
+    );
+    let upper = |v: &[emslev_cosim::analysis::Complex<f64>]| -> Vec<String> {
+        let mut v: Vec<_> = v.iter().filter(|c| c.im >= 0.0).copied().collect();
+        v.sort_by(|a, b| a.re.total_cmp(&b.re).then(a.im.total_cmp(&b.im)));
+        v.iter()
+            .map(|c| format!("{:+.5} {:+.5}i", c.re, c.im))
+            .collect()
+    };
+    let (c, w, m) = (upper(&y.eig), upper(&y.sway), upper(&y.yaw));
+    for k in 0..c.len().max(w.len()).max(m.len()) {
+        let cell = |v: &[String]| v.get(k).cloned().unwrap_or_default();
+        t += &format!("  {:<32} {:<22} {}\n", cell(&c), cell(&w), cell(&m));
+    }
+    match (&y.steady, curve) {
+        (Some((c, e)), Some((v, r))) => {
+            t += &format!(
+                "  steady on the arc ({v} km/h, R = {r} m): centre {:.4} mm, yaw {:.4e} rad; pairs' offsets from their rails {} mm\n",
+                c[0] * 1e3,
+                c[1],
+                e.iter().map(|x| format!("{:.4}", x * 1e3)).collect::<Vec<_>>().join(", ")
+            );
+        }
+        (None, Some(_)) => t += "  steady on the arc: none found (the pairs cannot carry the force within their gaps, or the integrals wind up against each other)\n",
+        _ => {}
+    }
+    t
 }

@@ -214,15 +214,42 @@ pub(crate) fn draw_run(
 /// One sample of the body's sway: (t, lateral offset y, the passenger's lateral acceleration).
 pub(crate) type SwayPoint = (f64, f64, f64);
 
-/// The body's sway of a record (`/guidance/state`), decimated to 4 000–8 000 points.
+/// Whether a topic carries a sway state: one pair's (`/guidance/state`) or pair p's of several
+/// (`/guidance/p/state`).
+fn is_sway(topic: &str) -> bool {
+    topic == emslev_cosim::msg::names::GUIDANCE_STATE
+        || emslev_cosim::msg::names::guidance_pair_state(topic).is_some()
+}
+
+/// Of several pairs' series, the one whose offset reaches farthest (the pair a run's summary
+/// reports as the worst); one pair's as it is.
+fn worst_pair<T>(
+    series: std::collections::BTreeMap<String, Vec<T>>,
+    offset: fn(&T) -> f64,
+) -> Vec<T> {
+    series
+        .into_values()
+        .max_by(|a, b| {
+            let far = |v: &Vec<T>| v.iter().map(|p| offset(p).abs()).fold(0.0, f64::max);
+            far(a).total_cmp(&far(b))
+        })
+        .unwrap_or_default()
+}
+
+/// The body's sway of a record (`/guidance/state`; with several pairs the pair whose offset
+/// reaches farthest), decimated to 4 000–8 000 points.
 pub(crate) fn read_sway(mcap: &Path) -> Result<Vec<SwayPoint>> {
     use emslev_cosim::codec::{decode, Encoding};
     use emslev_cosim::msg::SwayStateMsg;
-    let mut d = emslev_cosim::replay::Decimator::new(4000);
+    let mut ds: std::collections::BTreeMap<String, emslev_cosim::replay::Decimator<SwayPoint>> =
+        Default::default();
     emslev_cosim::log::Recording::scan(mcap, &mut |c, _t, data| {
-        if c.topic != emslev_cosim::msg::names::GUIDANCE_STATE {
+        if !is_sway(c.topic) {
             return;
         }
+        let d = ds
+            .entry(c.topic.to_string())
+            .or_insert_with(|| emslev_cosim::replay::Decimator::new(4000));
         let Some(enc) = Encoding::from_message_encoding(&c.data.encoding) else {
             return;
         };
@@ -238,7 +265,11 @@ pub(crate) fn read_sway(mcap: &Path) -> Result<Vec<SwayPoint>> {
         }
     })
     .map_err(crate::usage)?;
-    Ok(d.kept.into_iter().map(|(_, p)| p).collect())
+    let series = ds
+        .into_iter()
+        .map(|(k, d)| (k, d.kept.into_iter().map(|(_, p)| p).collect::<Vec<_>>()))
+        .collect();
+    Ok(worst_pair(series, |p: &SwayPoint| p.1))
 }
 
 /// One magnet's sample: (t, gap, current, voltage, force).
@@ -270,6 +301,8 @@ pub(super) fn read_guideway(mcap: &Path, every: u64) -> Result<(GuidewaySeries, 
         LateralRailMsg, PlantStateMsg, RailMsg, SwayStateMsg, TrackWatchMsg, VehicleStateMsg,
     };
     let mut g = GuidewaySeries::default();
+    let mut sways: std::collections::BTreeMap<String, Vec<(f64, f64, f64, f64)>> =
+        Default::default();
     let mut ticks = 0u64;
     let magnet_of = |topic: &str, what: &str| -> Option<usize> {
         let rest = topic.strip_prefix("/magnet/")?;
@@ -325,10 +358,10 @@ pub(super) fn read_guideway(mcap: &Path, every: u64) -> Result<(GuidewaySeries, 
                         .push((m.header.time_ns as f64 * 1e-9, m.deflection_m));
                 }
             }
-        } else if c.topic == emslev_cosim::msg::names::GUIDANCE_STATE {
+        } else if is_sway(c.topic) {
             if let Ok(m) = decode::<SwayStateMsg>(enc, data) {
                 if m.header.tick.is_multiple_of(every) {
-                    g.sway.push((
+                    sways.entry(c.topic.to_string()).or_default().push((
                         m.header.time_ns as f64 * 1e-9,
                         m.offset_m,
                         m.passenger_acc_m_s2,
@@ -346,6 +379,7 @@ pub(super) fn read_guideway(mcap: &Path, every: u64) -> Result<(GuidewaySeries, 
         }
     })
     .map_err(crate::usage)?;
+    g.sway = worst_pair(sways, |p: &(f64, f64, f64, f64)| p.1);
     let rec = rec.trusted().map_err(crate::usage)?;
     Ok((g, ticks, rec.path.clone()))
 }

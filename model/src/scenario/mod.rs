@@ -462,6 +462,65 @@ impl Scenario {
                 ));
             }
         }
+        if let Some(places) = &g.pairs_at_m {
+            let value = format!("{places:?}");
+            let bad = |reason: &str| ConfigError::Invalid {
+                key: "guidance.pairs_at_m".into(),
+                value: value.clone(),
+                reason: reason.into(),
+            };
+            if places.len() < 2 || places.len() > MAX_GUIDANCE_PAIRS {
+                return Err(bad(&format!(
+                    "two to {MAX_GUIDANCE_PAIRS} places along the body (one pair: leave it unset)"
+                )));
+            }
+            if places.iter().any(|x| !x.is_finite()) {
+                return Err(bad("every place must be a finite number"));
+            }
+            let mut sorted = places.clone();
+            sorted.sort_by(f64::total_cmp);
+            if sorted.windows(2).any(|w| w[1] - w[0] < 1e-3) {
+                return Err(bad(
+                    "two pairs at one place (at least 1 mm apart): they would guide no yaw",
+                ));
+            }
+            if self.guideway.lateral_modes > 0 {
+                return Err(ConfigError::Invalid {
+                    key: "guideway.lateral_modes".into(),
+                    value: self.guideway.lateral_modes.to_string(),
+                    reason: "the spans' lateral bending is loaded by one guidance pair; with \
+                             guidance.pairs_at_m (several pairs, the body's yaw) it is not \
+                             built yet (docs/LATERAL-MODEL.md, what is left out)"
+                        .into(),
+                });
+            }
+            if let Some(w) = g.lev_pole_width_m {
+                return Err(invalid(
+                    "guidance.lev_pole_width_m",
+                    w,
+                    "the levitation magnets' lateral pull couples one guidance pair's sway; with \
+                     guidance.pairs_at_m (several pairs, the body's yaw) each levitation magnet \
+                     would need its own offset: not built yet (docs/LATERAL-MODEL.md)",
+                ));
+            }
+        }
+        if let Some(i) = g.yaw_inertia_kg_m2 {
+            finite("guidance.yaw_inertia_kg_m2", i)?;
+            if g.pairs_at_m.is_none() {
+                return Err(invalid(
+                    "guidance.yaw_inertia_kg_m2",
+                    i,
+                    "the body yaws between several pairs: set guidance.pairs_at_m too",
+                ));
+            }
+            if i <= 0.0 {
+                return Err(invalid(
+                    "guidance.yaw_inertia_kg_m2",
+                    i,
+                    "must be greater than zero",
+                ));
+            }
+        }
         if g.period_ticks == 0 || g.period_ticks > MAX_CONTROLLER_PERIOD_TICKS {
             return Err(invalid(
                 "guidance.period_ticks",
@@ -562,6 +621,7 @@ impl Scenario {
             return Ok(());
         };
         finite("gust.force_n", g.force_n)?;
+        finite("gust.lever_m", g.lever_m)?;
         for (key, v) in [
             ("gust.start_s", g.start_s),
             ("gust.duration_s", g.duration_s),

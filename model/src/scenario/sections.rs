@@ -681,6 +681,9 @@ pub struct ControllerSection {
 /// Largest controller period accepted  [ticks].
 pub const MAX_CONTROLLER_PERIOD_TICKS: u64 = 1_000_000;
 
+/// Most guidance pairs along one body (`guidance.pairs_at_m`).
+pub const MAX_GUIDANCE_PAIRS: usize = 16;
+
 impl Default for ControllerSection {
     fn default() -> Self {
         Self {
@@ -800,6 +803,17 @@ pub struct GuidanceSection {
     /// an alignment wave of wavenumber Ω is seen scaled by sin(Ωℓ/2)/(Ωℓ/2).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub magnet_length_m: Option<f64>,
+    /// Several pairs along the body: their places from the body's centre, forward positive
+    /// [m] (default unset: one pair, the body sways only). Set (two or more), the pairs hold
+    /// one rigid body of mass `guidance.mass_kg` (shared equally) in sway and yaw, each pair
+    /// with its own controller on its own offset from the rails at its place
+    /// (docs/LATERAL-MODEL.md, "Several pairs: the body's yaw").
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pairs_at_m: Option<Vec<f64>>,
+    /// The body's yaw moment of inertia about its centre [kg·m²] (with `pairs_at_m`; default:
+    /// each pair's share of the mass at its place, Σ (M/n) x_p²).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub yaw_inertia_kg_m2: Option<f64>,
 }
 
 impl Default for GuidanceSection {
@@ -818,6 +832,8 @@ impl Default for GuidanceSection {
             lev_pole_width_m: None,
             supply_v: None,
             magnet_length_m: None,
+            pairs_at_m: None,
+            yaw_inertia_kg_m2: None,
         }
     }
 }
@@ -876,6 +892,10 @@ pub struct GustSection {
     pub start_s: f64,
     /// How long it blows [s] (default 0.5).
     pub duration_s: f64,
+    /// Its centre of pressure ahead of the body's centre [m] (default 0): a yaw moment
+    /// force × lever on a body held by several pairs (`guidance.pairs_at_m`).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub lever_m: f64,
 }
 
 impl Default for GustSection {
@@ -884,6 +904,7 @@ impl Default for GustSection {
             force_n: 2_000.0,
             start_s: 1.0,
             duration_s: 0.5,
+            lever_m: 0.0,
         }
     }
 }

@@ -179,7 +179,7 @@ pub fn graph(s: &Scenario) -> Result<Graph, GraphError> {
         }
     }
     if s.guidance.is_some() {
-        plant = guidance::ports(plant);
+        plant = guidance::ports(plant, s);
     }
     if s.guidance.is_some() && s.guideway.lateral_modes > 0 {
         // The spans' lateral bending: the rails under the pair from the track, the lateral
@@ -215,7 +215,7 @@ pub fn graph(s: &Scenario) -> Result<Graph, GraphError> {
     }
     let mut blocks = vec![track, plant];
     if s.guidance.is_some() {
-        blocks.push(guidance::controller_spec(s));
+        blocks.extend(guidance::controller_specs(s));
     }
     if levitated {
         // Controller j → [current/j] → [chopper/j] → coil j: each stage on its own topic, the

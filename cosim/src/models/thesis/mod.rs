@@ -141,7 +141,7 @@ pub fn graph(s: &Scenario) -> Result<Graph, GraphError> {
             true,
         );
     if s.guidance.is_some() {
-        plant = guidance::ports(plant);
+        plant = guidance::ports(plant, s);
     }
     blocks.push(plant);
     blocks.push(
@@ -157,7 +157,7 @@ pub fn graph(s: &Scenario) -> Result<Graph, GraphError> {
             ),
     );
     if s.guidance.is_some() {
-        blocks.push(guidance::controller_spec(s));
+        blocks.extend(guidance::controller_specs(s));
     }
     let mut g = Graph::new(blocks)?;
     let plan = crate::latency::LatencyPlan::of(s);
