@@ -354,6 +354,39 @@ pub struct CurveRun {
 /// The interval of `CurveRun::passenger_acc`'s means (a run summary's, [`RIDE_WINDOW_NS`]) [s].
 pub const ACC_SAMPLE_S: f64 = RIDE_WINDOW_NS as f64 * 1e-9;
 
+impl CurveRun {
+    /// A run of `pair`'s kind through `curve` before its first step: nothing moved yet, the
+    /// coils at the bias current, the arc's unbalanced acceleration v²/R cos θ − g sin θ.
+    pub fn at_start(
+        pair: &GuidancePair,
+        curve: &crate::curve::Curve,
+        speed_m_s: f64,
+        gravity: f64,
+        duration_s: f64,
+    ) -> Self {
+        let i0 = pair.bias_current_a;
+        CurveRun {
+            speed_m_s,
+            radius_m: curve.radius_m,
+            track_acc_m_s2: speed_m_s * speed_m_s / curve.radius_m * curve.cant_rad.cos()
+                - gravity * curve.cant_rad.sin(),
+            max_offset_m: 0.0,
+            min_gap_m: pair.gap_m,
+            max_current_a: i0,
+            min_current_a: i0,
+            peak_passenger_acc_m_s2: 0.0,
+            peak_jerk_m_s3: 0.0,
+            arc_offset_m: 0.0,
+            arc_current_right_a: i0,
+            arc_current_left_a: i0,
+            end_offset_m: 0.0,
+            contact_s: None,
+            duration_s,
+            passenger_acc: Vec::new(),
+        }
+    }
+}
+
 impl GuidancePair {
     /// Runs the closed loop through `curve` at constant speed, from the design point on the
     /// straight before it to the straight after it: RK4 with step `h_s`, the control voltage
@@ -383,26 +416,7 @@ impl GuidancePair {
         // The passenger's jerk and ride series as a run's summary takes them (1 ms means).
         let mut ride = SwayMetrics::new(self.gap_m);
         let mid = curve.entry_m + 0.5 * curve.length_m;
-        let arc_acc = speed_m_s * speed_m_s / curve.radius_m * curve.cant_rad.cos()
-            - gravity * curve.cant_rad.sin();
-        let mut r = CurveRun {
-            speed_m_s,
-            radius_m: curve.radius_m,
-            track_acc_m_s2: arc_acc,
-            max_offset_m: 0.0,
-            min_gap_m: self.gap_m,
-            max_current_a: self.bias_current_a,
-            min_current_a: self.bias_current_a,
-            peak_passenger_acc_m_s2: 0.0,
-            peak_jerk_m_s3: 0.0,
-            arc_offset_m: 0.0,
-            arc_current_right_a: self.bias_current_a,
-            arc_current_left_a: self.bias_current_a,
-            end_offset_m: 0.0,
-            contact_s: None,
-            duration_s: duration,
-            passenger_acc: Vec::new(),
-        };
+        let mut r = CurveRun::at_start(self, curve, speed_m_s, gravity, duration);
         let mut mid_done = false;
         let mut body = SwayStep::new(
             *self,

@@ -89,14 +89,16 @@ impl PairsBody {
         ])
     }
 
-    /// ẋ with each pair's Δu, its rails (ρ_p, ρ̇_p) and coils held, the external force and
-    /// yaw moment on the body and the frame's angular acceleration.
+    /// ẋ at τ into a step with each pair's Δu, its rails (ρ_p, ρ̇_p at the step's start, held
+    /// as ρ_p + ρ̇_p τ) and coils, the external force and yaw moment on the body and the
+    /// frame's angular acceleration.
     #[allow(clippy::too_many_arguments)]
     pub fn rhs(
         &self,
         x: &DVector<f64>,
         du: &[f64],
         rails: &[(f64, f64)],
+        tau: f64,
         on: &[Rails],
         force_n: f64,
         moment_n_m: f64,
@@ -105,7 +107,8 @@ impl PairsBody {
         let mut d = DVector::zeros(self.states());
         let (mut f, mut m) = (force_n, moment_n_m);
         for (p, &xp) in self.places_m.iter().enumerate() {
-            let e = self.view(x, p, rails[p]);
+            let (r, rd) = rails[p];
+            let e = self.view(x, p, (r + rd * tau, rd));
             let fp = self.pair.force_on(e[Y], e[IR], e[IL], on[p]);
             f += fp;
             m += xp * fp;
@@ -140,7 +143,7 @@ impl PairsBody {
         let on = vec![Rails::BOTH; n];
         let f = |x: &DVector<f64>| {
             let du = self.control(x, &rails, g);
-            self.rhs(x, &du, &rails, &on, 0.0, 0.0, 0.0)
+            self.rhs(x, &du, &rails, 0.0, &on, 0.0, 0.0, 0.0)
         };
         let kept: Vec<usize> = (0..self.states())
             .filter(|&i| g.ki != 0.0 || i < BODY || (i - BODY) % 3 != 2)
@@ -411,8 +414,7 @@ impl YawStep {
     /// Advances from t over one step h holding each pair's Δu (`du`), its rails (as
     /// ρ_p + ρ̇_p τ) and coils, the external force and moment and the frame's turn of t.
     pub fn advance(&mut self, du: &[f64], t: f64, h: f64) {
-        let (_, f) = self.load.at(self.body.mass_kg, t);
-        let (a_unc, _) = self.load.at(self.body.mass_kg, t);
+        let (a_unc, f) = self.load.at(self.body.mass_kg, t);
         let moment = (f - self.body.mass_kg * a_unc) * self.gust_lever_m;
         let turn = self.frame_turn(t);
         let (rails, on) = self.rails(t);
@@ -420,14 +422,13 @@ impl YawStep {
         let least = std::cell::Cell::new(f64::INFINITY);
         let body = &self.body;
         let stage = |tau: f64, x: &DVector<f64>| -> DVector<f64> {
-            let held: Vec<(f64, f64)> = rails.iter().map(|&(r, rd)| (r + rd * tau, rd)).collect();
-            for (p, r) in held.iter().enumerate() {
-                let e = x[BY] + body.places_m[p] * x[PSI] - r.0;
+            for (p, &(r, rd)) in rails.iter().enumerate() {
+                let e = x[BY] + body.places_m[p] * x[PSI] - (r + rd * tau);
                 let g = if on[p].right { s0 - e } else { f64::INFINITY };
                 let g = g.min(if on[p].left { s0 + e } else { f64::INFINITY });
                 least.set(least.get().min(g));
             }
-            body.rhs(x, du, &held, &on, f, moment, turn)
+            body.rhs(x, du, &rails, tau, &on, f, moment, turn)
         };
         let x0 = self.x.clone();
         let k1 = stage(0.0, &x0);
@@ -494,26 +495,7 @@ impl PairsBody {
         let np = self.places_m.len();
         let mut ride: Vec<SwayMetrics> = (0..np).map(|_| SwayMetrics::new(pair.gap_m)).collect();
         let mid = curve.entry_m + 0.5 * curve.length_m;
-        let arc_acc = speed_m_s * speed_m_s / curve.radius_m * curve.cant_rad.cos()
-            - gravity * curve.cant_rad.sin();
-        let mut r = crate::guidance::CurveRun {
-            speed_m_s,
-            radius_m: curve.radius_m,
-            track_acc_m_s2: arc_acc,
-            max_offset_m: 0.0,
-            min_gap_m: pair.gap_m,
-            max_current_a: pair.bias_current_a,
-            min_current_a: pair.bias_current_a,
-            peak_passenger_acc_m_s2: 0.0,
-            peak_jerk_m_s3: 0.0,
-            arc_offset_m: 0.0,
-            arc_current_right_a: pair.bias_current_a,
-            arc_current_left_a: pair.bias_current_a,
-            end_offset_m: 0.0,
-            contact_s: None,
-            duration_s: duration,
-            passenger_acc: Vec::new(),
-        };
+        let mut r = crate::guidance::CurveRun::at_start(&pair, curve, speed_m_s, gravity, duration);
         let mut yaw = YawRun {
             peak_yaw_rad: 0.0,
             peak_yaw_rate_rad_s: 0.0,
@@ -544,11 +526,11 @@ impl PairsBody {
                 })
                 .unwrap_or(0)
         };
+        let mut o = step.output(0.0);
         for k in 0..n {
             let t = k as f64 * h_s;
             let s = speed_m_s * t;
             let du = step.control(t, g);
-            let o = step.output(t);
             let acc = step.passenger_acc(t);
             for p in 0..np {
                 let q = &o.pairs[p];
@@ -580,7 +562,8 @@ impl PairsBody {
                 r.duration_s = t + h_s;
                 break;
             }
-            let o = step.output(t + h_s);
+            // The state at t + h: this step's end, the next step's start.
+            o = step.output((k + 1) as f64 * h_s);
             for q in &o.pairs {
                 r.max_offset_m = r.max_offset_m.max(q.offset_m.abs());
                 r.min_gap_m = r.min_gap_m.min(pair.gap_m - q.offset_m.abs());

@@ -118,6 +118,36 @@ pub fn controller_specs(s: &Scenario) -> Vec<BlockSpec> {
     }
 }
 
+/// A pair's lateral sensor sample (its offset from its rails, the rate, the two currents).
+fn sensor_msg(y: &SwaySample) -> GuidanceSensorMsg {
+    GuidanceSensorMsg {
+        header: Header::default(),
+        offset_m: y.offset_m,
+        offset_rate_m_s: y.offset_rate_m_s,
+        current_right_a: y.current_right_a,
+        current_left_a: y.current_left_a,
+    }
+}
+
+/// A pair's state sample with the passenger's acceleration at its place and the Δu it holds.
+fn state_msg(y: &SwaySample, passenger_acc_m_s2: f64, voltage_v: f64) -> SwayStateMsg {
+    SwayStateMsg {
+        header: Header::default(),
+        offset_m: y.offset_m,
+        offset_rate_m_s: y.offset_rate_m_s,
+        current_right_a: y.current_right_a,
+        current_left_a: y.current_left_a,
+        force_n: y.force_n,
+        external_force_n: y.external_force_n,
+        track_acc_m_s2: y.track_acc_m_s2,
+        passenger_acc_m_s2,
+        voltage_v,
+        levitation_force_n: y.levitation_force_n,
+        gap_right_m: y.gap_right_m,
+        gap_left_m: y.gap_left_m,
+    }
+}
+
 /// The body's sway inside a plant block: one pair's ([`OnePair`]) or several pairs' with the
 /// body's yaw ([`Pairs`]).
 pub enum Sway {
@@ -235,16 +265,7 @@ impl Pairs {
     fn output(&mut self, k: u64, out: &mut Outbox<'_>) -> Option<(EventKindCode, f64)> {
         let y = self.step.output(self.t(k));
         for (p, q) in y.pairs.iter().enumerate() {
-            out.put(
-                self.sensor[p],
-                GuidanceSensorMsg {
-                    header: Header::default(),
-                    offset_m: q.offset_m,
-                    offset_rate_m_s: q.offset_rate_m_s,
-                    current_right_a: q.current_right_a,
-                    current_left_a: q.current_left_a,
-                },
-            );
+            out.put(self.sensor[p], sensor_msg(q));
         }
         let worst = y
             .pairs
@@ -271,24 +292,7 @@ impl Pairs {
         let mut moment = 0.0;
         for (p, q) in self.y.pairs.iter().enumerate() {
             moment += self.step.body.places_m[p] * q.force_n;
-            out.put(
-                self.state[p],
-                SwayStateMsg {
-                    header: Header::default(),
-                    offset_m: q.offset_m,
-                    offset_rate_m_s: q.offset_rate_m_s,
-                    current_right_a: q.current_right_a,
-                    current_left_a: q.current_left_a,
-                    force_n: q.force_n,
-                    external_force_n: q.external_force_n,
-                    track_acc_m_s2: q.track_acc_m_s2,
-                    passenger_acc_m_s2: acc[p],
-                    voltage_v: self.du[p],
-                    levitation_force_n: q.levitation_force_n,
-                    gap_right_m: q.gap_right_m,
-                    gap_left_m: q.gap_left_m,
-                },
-            );
+            out.put(self.state[p], state_msg(q, acc[p], self.du[p]));
         }
         let x = &self.step.x;
         out.put(
@@ -378,16 +382,7 @@ impl OnePair {
                 },
             );
         }
-        out.put(
-            self.sensor,
-            GuidanceSensorMsg {
-                header: Header::default(),
-                offset_m: y.offset_m,
-                offset_rate_m_s: y.offset_rate_m_s,
-                current_right_a: y.current_right_a,
-                current_left_a: y.current_left_a,
-            },
-        );
+        out.put(self.sensor, sensor_msg(&y));
         // A magnet that struck its rail inside the last tick: that is the event, whatever the
         // blown-up step left.
         if self.step.touched {
@@ -403,25 +398,8 @@ impl OnePair {
     pub fn hold(&mut self, k: u64, inputs: &Inputs<'_>, out: &mut Outbox<'_>) {
         let v: VoltageMsg = input(inputs, self.voltage);
         self.du = v.voltage_v;
-        let y = self.y;
-        out.put(
-            self.state,
-            SwayStateMsg {
-                header: Header::default(),
-                offset_m: y.offset_m,
-                offset_rate_m_s: y.offset_rate_m_s,
-                current_right_a: y.current_right_a,
-                current_left_a: y.current_left_a,
-                force_n: y.force_n,
-                external_force_n: y.external_force_n,
-                track_acc_m_s2: y.track_acc_m_s2,
-                passenger_acc_m_s2: self.step.passenger_acc(self.du, self.t(k)),
-                voltage_v: self.du,
-                levitation_force_n: y.levitation_force_n,
-                gap_right_m: y.gap_right_m,
-                gap_left_m: y.gap_left_m,
-            },
-        );
+        let acc = self.step.passenger_acc(self.du, self.t(k));
+        out.put(self.state, state_msg(&self.y, acc, self.du));
     }
 
     /// Tick k's Output stage, after the plant's own outputs and before [`Self::output`], with
