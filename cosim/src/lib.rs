@@ -35,7 +35,7 @@ pub mod tune;
 pub use emslev_model::{
     actuator, alignment, alignment_response, analysis, control, coupled, curve, cycles, delay,
     guidance, guideway, integrate, irregularity, lateral_spans, model, offset_magnet, params, poly,
-    sampled, vehicle, yaw,
+    roll, sampled, vehicle, yaw,
 };
 pub use scenario::{ConfigError, Feedback, ModelKind, Scenario};
 #[cfg(test)]

@@ -126,6 +126,7 @@ pub fn stream_summary(path: &Path, scenario: Option<&Scenario>) -> Result<Stream
     let mut sway: std::collections::BTreeMap<String, emslev_model::guidance::SwayMetrics> =
         Default::default();
     let mut yaw: Option<emslev_model::yaw::YawSummary> = None;
+    let mut roll: Option<emslev_model::sim::RollSummary> = None;
     let mut rails: Option<emslev_model::sim::RailsLateral> = None;
     let rec = Recording::scan(path, &mut |c, t, data| {
         let enc = crate::codec::Encoding::from_message_encoding(&c.data.encoding);
@@ -204,6 +205,17 @@ pub fn stream_summary(path: &Path, scenario: Option<&Scenario>) -> Result<Stream
                 rails
                     .get_or_insert_with(Default::default)
                     .push(m.deflection_m, m.watch_m);
+            }
+            names::VEHICLE_ROLL => {
+                let Ok(m) = crate::codec::decode::<crate::msg::RollStateMsg>(enc, data) else {
+                    bad_decode.get_or_insert_with(|| format!("{} at t = {t} ns", c.topic));
+                    return;
+                };
+                roll.get_or_insert_with(Default::default).push(
+                    m.roll_rad,
+                    m.roll_rate_rad_s,
+                    m.guidance_moment_n_m,
+                );
             }
             names::GUIDANCE_YAW => {
                 let Ok(m) = crate::codec::decode::<crate::msg::YawStateMsg>(enc, data) else {
@@ -315,6 +327,7 @@ pub fn stream_summary(path: &Path, scenario: Option<&Scenario>) -> Result<Stream
             sm.sway = emslev_model::guidance::SwaySummary::worst(&sways);
             sm.rails_lateral = rails;
             sm.yaw = yaw;
+            sm.roll = roll;
             Some(sm)
         }
         _ => None,

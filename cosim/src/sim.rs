@@ -50,6 +50,8 @@ fn simulate_tick(
         .map(|(i, _)| i)
         .collect();
     let yaw_ch = g.channel(names::GUIDANCE_YAW);
+    let roll_ch = g.channel(names::VEHICLE_ROLL);
+    let mut roll = roll_ch.map(|_| emslev_model::sim::RollSummary::default());
     let mut yaw = yaw_ch.map(|_| emslev_model::yaw::YawSummary::default());
     let rails_ch = g.channel(names::GUIDANCE_RAIL);
     let mut rails = rails_ch.map(|_| emslev_model::sim::RailsLateral::default());
@@ -124,6 +126,14 @@ fn simulate_tick(
         ) {
             w.push(y.yaw_rad, y.yaw_rate_rad_s, y.moment_n_m);
         }
+        if let (Some(w), Some(r)) = (
+            roll.as_mut(),
+            roll_ch
+                .and_then(|c| view.first(c))
+                .and_then(|m| m.get::<crate::msg::RollStateMsg>()),
+        ) {
+            w.push(r.roll_rad, r.roll_rate_rad_s, r.guidance_moment_n_m);
+        }
         if let (Some(m), Some(r)) = (
             rails.as_mut(),
             rails_ch
@@ -154,6 +164,7 @@ fn simulate_tick(
     summary.sway = emslev_model::guidance::SwaySummary::worst(&sways);
     summary.rails_lateral = rails;
     summary.yaw = yaw;
+    summary.roll = roll;
     Ok(SimResult { samples, summary })
 }
 

@@ -109,6 +109,15 @@ pub fn summary_text(s: &Summary, target_gap_m: f64) -> String {
             y.peak_moment_n_m
         );
     }
+    if let Some(r) = &s.roll {
+        t += &format!(
+            "  roll               max |φ| {:.4} mrad, |φ̇| {:.4} mrad/s, end φ {:.4} mrad, guidance's roll moment ≤ {:.1} N·m\n",
+            r.peak_roll_rad * 1e3,
+            r.peak_roll_rate_rad_s * 1e3,
+            r.end_roll_rad * 1e3,
+            r.peak_guidance_moment_n_m
+        );
+    }
     if let Some(r) = &s.rails_lateral {
         t += &format!(
             "  rails lateral      largest deflection under the pair {:.4} mm, at the watched mid-span {:.4} mm\n",

@@ -25,6 +25,7 @@ pub mod params;
 pub mod poly;
 pub mod riccati;
 pub mod ride;
+pub mod roll;
 pub mod sampled;
 pub mod scenario;
 pub mod setup;

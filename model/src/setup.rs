@@ -341,6 +341,31 @@ impl crate::guidance::SwayStep {
     }
 }
 
+impl crate::roll::RollSway {
+    /// The rolling body's vertical loop (standing, on a rigid rail) and its one guidance pair
+    /// under a constant lateral force `f_ext` on the pair's share (`None` unless the body rolls,
+    /// `vehicle.magnets_lateral_m`, with one pair of `[guidance]`; several pairs are not
+    /// built here). An error if the standing loop cannot be built.
+    pub fn of(s: &Scenario, f_ext: f64) -> Option<Result<Self, String>> {
+        if !s.vehicle.rolls() {
+            return None;
+        }
+        let g = s.guidance.as_ref()?;
+        if g.pairs_at_m.is_some() {
+            return None;
+        }
+        let (pair, gains) = GuidancePair::of(s)?;
+        Some(StandingLoop::of(s).map(|standing| Self {
+            standing: standing.on_rigid_rail(),
+            pair,
+            gains,
+            height_m: g.roll_height_m.unwrap_or(0.0),
+            pairs: s.vehicle.mass_kg / pair.mass_kg,
+            f_ext,
+        }))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

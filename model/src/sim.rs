@@ -145,6 +145,34 @@ pub struct Summary {
     /// the worst pair's).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub yaw: Option<crate::yaw::YawSummary>,
+    /// The guideway body's roll (`vehicle.magnets_lateral_m`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub roll: Option<RollSummary>,
+}
+
+/// The body's roll over a run (`vehicle.magnets_lateral_m`), from the plant's `/vehicle/roll`
+/// samples, one a tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct RollSummary {
+    /// The largest |φ| [rad].
+    pub peak_roll_rad: f64,
+    /// The largest |φ̇| [rad/s].
+    pub peak_roll_rate_rad_s: f64,
+    /// φ at the last sample [rad].
+    pub end_roll_rad: f64,
+    /// The largest |h_g ΣF_y|, the guidance forces' roll moment [N·m].
+    pub peak_guidance_moment_n_m: f64,
+}
+
+impl RollSummary {
+    /// One sample: φ, φ̇ and the guidance's roll moment.
+    pub fn push(&mut self, roll_rad: f64, roll_rate_rad_s: f64, guidance_moment_n_m: f64) {
+        self.peak_roll_rad = self.peak_roll_rad.max(roll_rad.abs());
+        self.peak_roll_rate_rad_s = self.peak_roll_rate_rad_s.max(roll_rate_rad_s.abs());
+        self.peak_guidance_moment_n_m =
+            self.peak_guidance_moment_n_m.max(guidance_moment_n_m.abs());
+        self.end_roll_rad = roll_rad;
+    }
 }
 
 /// The rails' lateral deflection over a run (`guideway.lateral_modes`), from the track's
@@ -252,6 +280,7 @@ impl Metrics {
             sway: None,
             rails_lateral: None,
             yaw: None,
+            roll: None,
         }
     }
 

@@ -297,6 +297,10 @@ pub struct YawStep {
     pub x: DVector<f64>,
     /// A lateral gap reached 0 inside a step.
     pub touched: bool,
+    /// Where the body's roll has moved every pair sideways at t_k, h_g φ, and its rate h_g φ̇,
+    /// toward the right [m, m/s] (`guidance.roll_height_m`; (0, 0) without): every pair sees
+    /// its rails shifted by the opposite, held over the tick as a rail is.
+    pub roll_shift: (f64, f64),
 }
 
 impl YawStep {
@@ -310,6 +314,7 @@ impl YawStep {
             alignment: None,
             x,
             touched: false,
+            roll_shift: (0.0, 0.0),
         }
     }
 
@@ -328,7 +333,7 @@ impl YawStep {
             r += a.at(s + xp);
             rd += v * a.slope(s + xp);
         }
-        (r, rd)
+        (r - self.roll_shift.0, rd - self.roll_shift.1)
     }
 
     /// Pair p's rails and coils at time t (a switch at s + x_p).

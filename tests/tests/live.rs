@@ -468,6 +468,7 @@ fn the_foxglove_layout_plots_fields_that_the_bundled_graphs_publish() {
         "lateral-curve.toml",
         "lateral-spans.toml",
         "yaw-curve.toml",
+        "roll-curve.toml",
     ] {
         let s = emslev_cosim::Scenario::load(Some(Path::new(&scenario(sc))), &[]).unwrap();
         for c in Graph::of(&s).unwrap().channels {

@@ -209,6 +209,25 @@ impl Sway {
             Sway::Pairs(w) => w.advance(k),
         }
     }
+
+    /// Before tick k's [`Self::output`]: the body's roll has moved the guidance magnets
+    /// sideways by h_g φ_k toward the right (rate h_g φ̇_k); every pair sees its rails shifted
+    /// by the opposite, held over the tick (`guidance.roll_height_m`).
+    pub fn roll(&mut self, shift_m: f64, rate_m_s: f64) {
+        match self {
+            Sway::One(w) => w.roll_shift = (shift_m, rate_m_s),
+            Sway::Pairs(w) => w.step.roll_shift = (shift_m, rate_m_s),
+        }
+    }
+
+    /// The pairs' lateral force on the body at t_k (after [`Self::output`]), toward the right
+    /// rail [N].
+    pub fn force_n(&self) -> f64 {
+        match self {
+            Sway::One(w) => w.y.force_n,
+            Sway::Pairs(w) => w.y.pairs.iter().map(|q| q.force_n).sum(),
+        }
+    }
 }
 
 /// Several pairs along the body (`guidance.pairs_at_m`): each pair's sensor, Δu and state on
@@ -332,6 +351,8 @@ pub struct OnePair {
     du: f64,
     base_area: Vec<f64>,
     ratio: Vec<f64>,
+    /// The body's roll at the guidance magnets, h_g φ and h_g φ̇ ([`Sway::roll`]).
+    roll_shift: (f64, f64),
 }
 
 impl OnePair {
@@ -351,6 +372,7 @@ impl OnePair {
             du: 0.0,
             base_area: Vec::new(),
             ratio: Vec::new(),
+            roll_shift: (0.0, 0.0),
         })
     }
 
@@ -366,10 +388,16 @@ impl OnePair {
         inputs: &Inputs<'_>,
         out: &mut Outbox<'_>,
     ) -> Option<(EventKindCode, f64)> {
-        if let Some((rail, _)) = self.lateral {
-            let r: LateralRailMsg = input(inputs, rail);
-            self.step.rail = (r.deflection_m, r.rate_m_s);
-        }
+        // The rails as the magnets see them: bent by w (the spans' lateral bending), shifted
+        // by −h_g φ (the body's roll).
+        let (w, wd) = match self.lateral {
+            Some((rail, _)) => {
+                let r: LateralRailMsg = input(inputs, rail);
+                (r.deflection_m, r.rate_m_s)
+            }
+            None => (0.0, 0.0),
+        };
+        self.step.rail = (w - self.roll_shift.0, wd - self.roll_shift.1);
         let y = self.step.output(self.t(k));
         self.y = y;
         if let Some((_, force)) = self.lateral {

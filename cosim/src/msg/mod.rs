@@ -482,6 +482,21 @@ messages! {
         /// θ̈ at t_k  [rad/s²].
         pitch_acc_rad_s2: f64 ["rad/s²"],
     }
+    /// guideway plant → recorder (`vehicle.magnets_lateral_m`): the body's roll at t_k
+    /// (`/vehicle/roll`).
+    RollStateMsg = "EmsRollStateV1", "emslev_msgs/msg/RollState", true {
+        /// Roll φ, right side down positive  [rad].
+        roll_rad: f64 ["rad"],
+        /// φ̇  [rad/s].
+        roll_rate_rad_s: f64 ["rad/s"],
+        /// φ̈ at t_k  [rad/s²].
+        roll_acc_rad_s2: f64 ["rad/s²"],
+        /// The magnets' roll moment on the body, −Σ b_j F_j  [N·m].
+        magnets_moment_n_m: f64 ["N·m"],
+        /// The guidance forces' roll moment on the body, h_g ΣF_y (`guidance.roll_height_m`;
+        /// 0 without), held over [t_k, t_{k+1}]  [N·m].
+        guidance_moment_n_m: f64 ["N·m"],
+    }
     /// guideway track → recorder: the watched span's mid-span deflection (`/track/watch`).
     TrackWatchMsg = "EmsTrackWatchV1", "emslev_msgs/msg/TrackWatch", true {
         /// The span (1-based).
@@ -737,6 +752,8 @@ pub mod names {
     pub const EVENTS: &str = "/events";
     /// [`super::VehicleStateMsg`] of the guideway model's plant.
     pub const VEHICLE_STATE: &str = "/vehicle/state";
+    /// [`super::RollStateMsg`] of the guideway model's plant (`vehicle.magnets_lateral_m`).
+    pub const VEHICLE_ROLL: &str = "/vehicle/roll";
     /// [`super::TrackWatchMsg`] of the guideway model's track.
     pub const TRACK_WATCH: &str = "/track/watch";
     /// [`super::ModuleStateMsg`] of module m (1-based) of a vehicle as built.

@@ -146,6 +146,37 @@ pub(super) fn guidance(
             })),
         })
     });
+    // A rolling guideway body (vehicle.magnets_lateral_m): roll and sway through the pair's
+    // height above the centre of mass.
+    let roll = emslev_cosim::roll::RollSway::of(&s, f_ext)
+        .map(|r| r.and_then(|r| Ok((r.spectrum()?, r.equilibrium()?, r))));
+    let roll = roll
+        .transpose()
+        .map_err(|e| usage(format!("analyze guidance: roll: {e}")))?;
+    let roll_json = roll.as_ref().map(|(sp, (v, l), r)| {
+        let list = |v: &[emslev_cosim::analysis::Complex<f64>]| {
+            v.iter().map(|c| json!([c.re, c.im])).collect::<Vec<_>>()
+        };
+        let phi = v[emslev_cosim::vehicle::ROLL];
+        json!({
+            "height_m": r.height_m,
+            "pairs": r.pairs,
+            "roll_inertia_kg_m2": r.standing.vehicle().roll_inertia_kg_m2,
+            "coupling": sp.coupling,
+            "stable": sp.coupled.iter().all(|e| e.re < 0.0),
+            "eigenvalues": list(&sp.coupled),
+            "vertical_alone": list(&sp.heave),
+            "sway_alone": list(&sp.lateral),
+            "steady": {
+                "lateral_force_n": f_ext,
+                "roll_rad": phi,
+                "body_offset_m": l[Y],
+                "pair_offset_m": l[Y] + r.height_m * phi,
+                "roll_moment_n_m": r.height_m * r.pairs
+                    * r.pair.force_n(l[Y] + r.height_m * phi, l[IR], l[IL]),
+            },
+        })
+    });
     let spans_json = spans.as_ref().map(|sp| {
         let list = |v: &[emslev_cosim::analysis::Complex<f64>]| {
             v.iter().map(|c| json!([c.re, c.im])).collect::<Vec<_>>()
@@ -196,6 +227,7 @@ pub(super) fn guidance(
         "coupled": coupled_json,
         "lateral_spans": spans_json,
         "yaw": yaw_json,
+        "roll": roll_json,
         "alignment": alignment_json,
         "alignment_speeds": sweep.iter().map(|r| json!({
             "speed_km_h": r.speed_m_s * 3.6,
@@ -363,6 +395,38 @@ pub(super) fn guidance(
         }
         if let Some(y) = &yaw {
             t += &yaw_text(y, curve);
+        }
+        if let Some((sp, (v, l), r)) = &roll {
+            let phi = v[emslev_cosim::vehicle::ROLL];
+            t += &format!(
+                "roll and sway coupled (the standing body on a rigid rail, roll inertia {:.1} kg·m²; the pair {:.3} m above the centre of mass, standing for {:.3} pairs): coupling {:.3e}, {}\n",
+                r.standing.vehicle().roll_inertia_kg_m2,
+                r.height_m,
+                r.pairs,
+                sp.coupling,
+                if sp.coupled.iter().all(|e| e.re < 0.0) { "stable" } else { "UNSTABLE" }
+            );
+            t += &format!(
+                "  under {:.1} N on the pair's share{}: roll {:.6} mrad, body offset {:.6} mm, the pair's offset from its rails {:.6} mm\n",
+                f_ext,
+                if curve.is_some() { " (the steady curve)" } else { "" },
+                phi * 1e3,
+                l[Y] * 1e3,
+                (l[Y] + r.height_m * phi) * 1e3
+            );
+            t += "  coupled eigenvalues 1/s (Im ≥ 0)  vertical loop alone    sway alone\n";
+            let upper = |v: &[emslev_cosim::analysis::Complex<f64>]| -> Vec<String> {
+                let mut v: Vec<_> = v.iter().filter(|c| c.im >= 0.0).copied().collect();
+                v.sort_by(|a, b| b.re.total_cmp(&a.re));
+                v.iter()
+                    .map(|c| format!("{:+.5} {:+.5}i", c.re, c.im))
+                    .collect()
+            };
+            let (c, h, w) = (upper(&sp.coupled), upper(&sp.heave), upper(&sp.lateral));
+            for k in 0..c.len().max(h.len()).max(w.len()) {
+                let cell = |v: &[String]| v.get(k).cloned().unwrap_or_default();
+                t += &format!("  {:<32} {:<22} {}\n", cell(&c), cell(&h), cell(&w));
+            }
         }
         match &coupled {
             None => {}

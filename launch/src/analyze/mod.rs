@@ -222,8 +222,9 @@ pub enum Analyze {
         png: Option<OutFile>,
     },
     /// Linear stability of the guideway model's vehicle standing at `vehicle.entry_m`: the
-    /// eigenvalues of the whole loop (body in heave and pitch, every magnet's current and
-    /// controller, every mode of the beams it stands on) at its fixed point; with `--gain`,
+    /// eigenvalues of the whole loop (body in heave and pitch, and in roll on magnets left and
+    /// right, every magnet's current and controller, every mode of the beams it stands on) at
+    /// its fixed point; with `--gain`,
     /// the intervals of one scenario value where the loop is stable (the spectral abscissa
     /// swept over the grid and bisected at every sign change).
     Standing {

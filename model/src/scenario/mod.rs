@@ -379,6 +379,13 @@ impl Scenario {
                 });
             }
         }
+        if self.vehicle.magnets_lateral_m.is_some() && self.model.kind != ModelKind::Guideway {
+            return Err(ConfigError::Invalid {
+                key: "vehicle.magnets_lateral_m".into(),
+                value: format!("{:?}", self.model.kind.name()),
+                reason: "a rolling body on magnets left and right is a vehicle of the guideway model (model.kind = \"guideway\"); the thesis's models move one mass".into(),
+            });
+        }
         if self.vehicle.modules.is_some() && self.model.kind != ModelKind::Guideway {
             return Err(ConfigError::Invalid {
                 key: "vehicle.modules".into(),
@@ -520,6 +527,32 @@ impl Scenario {
                     "must be greater than zero",
                 ));
             }
+        }
+        if let Some(h) = g.roll_height_m {
+            finite("guidance.roll_height_m", h)?;
+            if h.abs() > 10.0 {
+                return Err(invalid(
+                    "guidance.roll_height_m",
+                    h,
+                    "must lie within 10 m of the centre of mass",
+                ));
+            }
+            if !self.vehicle.rolls() {
+                return Err(invalid(
+                    "guidance.roll_height_m",
+                    h,
+                    "the guidance rolls a body that can roll: set vehicle.magnets_lateral_m too (model.kind = \"guideway\")",
+                ));
+            }
+        }
+        if let (Some(w), true) = (g.lev_pole_width_m, self.vehicle.rolls()) {
+            return Err(invalid(
+                "guidance.lev_pole_width_m",
+                w,
+                "the levitation magnets' lateral pull is built for a body that does not roll; with \
+                 vehicle.magnets_lateral_m each magnet would be offset by its roll too: not built \
+                 yet (docs/GUIDEWAY-MODEL.md, \"Roll\")",
+            ));
         }
         if g.period_ticks == 0 || g.period_ticks > MAX_CONTROLLER_PERIOD_TICKS {
             return Err(invalid(

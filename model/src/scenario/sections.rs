@@ -348,6 +348,16 @@ pub struct VehicleSection {
     /// body's). Present: `mass_kg` and `pitch_inertia_kg_m2` are the cabin's.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub modules: Option<ModulesSection>,
+    /// Guideway model: the magnets' lateral places from the centre of mass, toward the right
+    /// rail positive [m], one per entry of `magnets_m` (default unset: the body does not roll).
+    /// Set (not all 0), the body rolls (φ, right side down positive) and magnet j sits at
+    /// z + a_j θ + b_j φ (docs/GUIDEWAY-MODEL.md, "Roll").
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub magnets_lateral_m: Option<Vec<f64>>,
+    /// Guideway model: roll inertia I_x about the centre of mass [kg·m²] (with
+    /// `magnets_lateral_m`; default: the body's mass shared out over its magnets, m Σ b_j² / n).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub roll_inertia_kg_m2: Option<f64>,
 }
 
 /// `[vehicle.modules]`: magnet modules (bogies), each a rigid body in heave and pitch carrying
@@ -479,6 +489,8 @@ impl Default for VehicleSection {
             suspension_stiffness_n_m: 2.0e6,
             suspension_damping_n_s_m: 2.0e4,
             modules: None,
+            magnets_lateral_m: None,
+            roll_inertia_kg_m2: None,
         }
     }
 }
@@ -508,6 +520,93 @@ impl VehicleSection {
                 .modules
                 .as_ref()
                 .map_or(0.0, |m| m.mass_kg * m.centres_m.len() as f64)
+    }
+
+    /// The body rolls: lateral places given and not all 0.
+    pub fn rolls(&self) -> bool {
+        self.magnets_lateral_m
+            .as_ref()
+            .is_some_and(|b| b.iter().any(|&x| x != 0.0))
+    }
+
+    fn validate_roll(&self) -> Result<(), ConfigError> {
+        const KEY: &str = "vehicle.magnets_lateral_m";
+        if let Some(i) = self.roll_inertia_kg_m2 {
+            finite("vehicle.roll_inertia_kg_m2", i)?;
+            if i <= 0.0 {
+                return Err(invalid(
+                    "vehicle.roll_inertia_kg_m2",
+                    i,
+                    "must be greater than zero",
+                ));
+            }
+            if !self.rolls() {
+                return Err(invalid(
+                    "vehicle.roll_inertia_kg_m2",
+                    i,
+                    "the body rolls on magnets left and right of its centre: set vehicle.magnets_lateral_m too",
+                ));
+            }
+        }
+        let Some(b) = &self.magnets_lateral_m else {
+            return Ok(());
+        };
+        if b.len() != self.magnets_m.len() {
+            return Err(ConfigError::Invalid {
+                key: KEY.into(),
+                value: format!("{} places", b.len()),
+                reason: format!(
+                    "must give one lateral place per magnet of vehicle.magnets_m ({})",
+                    self.magnets_m.len()
+                ),
+            });
+        }
+        for &x in b {
+            finite(KEY, x)?;
+            if x.abs() > 10.0 {
+                return Err(invalid(
+                    KEY,
+                    x,
+                    "must lie within 10 m of the centre of mass",
+                ));
+            }
+        }
+        if !self.rolls() {
+            return Err(ConfigError::Invalid {
+                key: KEY.into(),
+                value: format!("{b:?}"),
+                reason: "every magnet at the centre line: the body cannot roll on them (leave the key out for a body in heave and pitch)".into(),
+            });
+        }
+        if self.modules.is_some() {
+            return Err(ConfigError::Invalid {
+                key: KEY.into(),
+                value: format!("{b:?}"),
+                reason: "a rolling body is one rigid body; with vehicle.modules (a cabin on magnet modules) it is not built".into(),
+            });
+        }
+        if self.kind == VehicleKind::MovingForce {
+            return Err(ConfigError::Invalid {
+                key: KEY.into(),
+                value: "moving-force".into(),
+                reason: "a moving force has no body to roll (vehicle.kind = \"levitated\" or \"sprung-mass\")".into(),
+            });
+        }
+        // The static shares (from the places along the body) must not roll it either.
+        let shares = crate::body::static_shares(&self.magnets_m, 1.0);
+        let moment: f64 = shares.iter().zip(b).map(|(s, x)| s * x).sum();
+        let reach = b.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        if moment.abs() > 1e-9 * reach {
+            return Err(ConfigError::Invalid {
+                key: KEY.into(),
+                value: format!("{b:?}"),
+                reason: format!(
+                    "the magnets' shares of the weight would roll the body (Σ b_j F_j = {:.4} m times the weight): place them left and right of the centre of mass in balance",
+                    moment
+                ),
+            });
+        }
+        Ok(())
     }
 
     pub(super) fn validate(&self) -> Result<(), ConfigError> {
@@ -565,6 +664,7 @@ impl VehicleSection {
                 return Err(invalid(key, v, "must not be negative"));
             }
         }
+        self.validate_roll()?;
         if let Some(m) = &self.modules {
             return m.validate(self);
         }
@@ -814,6 +914,13 @@ pub struct GuidanceSection {
     /// each pair's share of the mass at its place, Σ (M/n) x_p²).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub yaw_inertia_kg_m2: Option<f64>,
+    /// The guidance magnets' line of action above the body's centre of mass h_g [m] (with a
+    /// rolling body, `vehicle.magnets_lateral_m`; default unset: 0, the guidance does not roll
+    /// the body). Set, the guidance forces roll the body (moment h_g ΣF_y, the one pair's force
+    /// scaled to the body as `vehicle.mass_kg / guidance.mass_kg` pairs) and its roll moves the
+    /// guidance magnets sideways by h_g φ (docs/GUIDEWAY-MODEL.md, "Roll").
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub roll_height_m: Option<f64>,
 }
 
 impl Default for GuidanceSection {
@@ -834,6 +941,7 @@ impl Default for GuidanceSection {
             magnet_length_m: None,
             pairs_at_m: None,
             yaw_inertia_kg_m2: None,
+            roll_height_m: None,
         }
     }
 }

@@ -63,6 +63,11 @@ pub struct Vehicle {
     /// A vehicle as built: its magnet modules and secondary suspension (`mass_kg` and
     /// `pitch_inertia_kg_m2` are then the cabin's).
     pub modules: Option<Modules>,
+    /// Magnet positions b_j across the body, toward the right rail positive [m]; empty when
+    /// the body does not roll.
+    pub lateral_m: Vec<f64>,
+    /// Roll inertia I_x [kg·m²]; 0 when the body does not roll.
+    pub roll_inertia_kg_m2: f64,
 }
 
 impl Vehicle {
@@ -126,7 +131,16 @@ impl Vehicle {
                 (cabin, m.layout.magnet_loads_n.clone())
             }
         };
+        let (lateral, roll) = if v.rolls() {
+            let b = v.magnets_lateral_m.clone().unwrap_or_default();
+            let default = v.mass_kg * b.iter().map(|x| x * x).sum::<f64>() / n;
+            (b, v.roll_inertia_kg_m2.unwrap_or(default))
+        } else {
+            (Vec::new(), 0.0)
+        };
         Self {
+            lateral_m: lateral,
+            roll_inertia_kg_m2: roll,
             kind: v.kind,
             mass_kg: v.mass_kg,
             pitch_inertia_kg_m2: pitch,
@@ -144,6 +158,22 @@ impl Vehicle {
     /// Number of magnets n.
     pub fn magnets(&self) -> usize {
         self.offsets_m.len()
+    }
+
+    /// The body rolls (its magnets stand left and right of its centre).
+    #[inline]
+    pub fn rolls(&self) -> bool {
+        self.roll_inertia_kg_m2 > 0.0
+    }
+
+    /// Roll acceleration φ̈ of the body under the magnet forces `forces` and the external roll
+    /// moment `moment_n_m` (0 when it does not roll)  [rad/s²].
+    pub fn roll_acc(&self, forces: &[f64], moment_n_m: f64) -> f64 {
+        if !self.rolls() || self.kind == VehicleKind::MovingForce {
+            return 0.0;
+        }
+        let m: f64 = forces.iter().zip(&self.lateral_m).map(|(f, b)| b * f).sum();
+        (moment_n_m - m) / self.roll_inertia_kg_m2
     }
 
     /// Magnet j's place on the track at time t  [m].
@@ -606,13 +636,19 @@ pub struct VehicleStep {
     /// struck the rail there, even if the step then blew up (the force ~1/δ² explodes) to a
     /// gap past the limit or a non-finite one.
     pub touched_rail: bool,
+    /// The external roll moment on the body, held over the tick (the guidance forces' h_g ΣF_y,
+    /// `guidance.roll_height_m`)  [N·m].
+    pub roll_moment_n_m: f64,
     k: [Vec<f64>; 4],
     tmp: Vec<f64>,
 }
 
-/// Index of the first current in [`VehicleStep::state`] of a one-body vehicle (in general
-/// [`Vehicle::body_states`]).
+/// Index of the first current in [`VehicleStep::state`] of a one-body vehicle that does not
+/// roll (in general [`Vehicle::body_states`]).
 pub const CURRENTS: usize = 4;
+
+/// Index of the roll φ in the body states of a rolling body (φ̇ after it).
+pub const ROLL: usize = 4;
 
 impl VehicleStep {
     /// The plant of vehicle `v` carried by magnets like `magnet` (each with its share of the
@@ -636,9 +672,10 @@ impl VehicleStep {
             .map(|r| r + if levitated { gap0 } else { 0.0 })
             .collect();
         let mut state = v.fit_body(&target);
-        let currents = state.len();
         let rate = init.gap_rate_m_s.unwrap_or(0.0);
-        for b in (0..currents).step_by(4) {
+        // The heave rate of every body (its roll is at rest).
+        let bodies = 4 * (1 + v.modules.as_ref().map_or(0, Modules::count));
+        for b in (0..bodies).step_by(4) {
             state[b + 1] = rate;
         }
         if levitated {
@@ -656,6 +693,7 @@ impl VehicleStep {
             substeps,
             state,
             touched_rail: false,
+            roll_moment_n_m: 0.0,
             k: std::array::from_fn(|_| vec![0.0; len]),
             tmp: vec![0.0; len],
         }
@@ -687,9 +725,10 @@ impl VehicleStep {
         let n = self.substeps.max(1);
         let dt = h / f64::from(n);
         let (v, mags, sw) = (&self.vehicle, &self.magnets, self.force_switch);
+        let moment = self.roll_moment_n_m;
         let least = std::cell::Cell::new(f64::INFINITY);
         let f = |x: &[f64], dx: &mut [f64]| {
-            let g = rhs(v, mags, sw, x, u, rail, dx);
+            let g = rhs(v, mags, sw, x, u, rail, moment, dx);
             if g < least.get() {
                 least.set(g);
             }
@@ -703,6 +742,36 @@ impl VehicleStep {
                 .fold(f64::INFINITY, f64::min);
             self.touched_rail |= least.get() <= 0.0 || end <= 0.0;
         }
+    }
+}
+
+/// (z, θ, φ) that best put z + a_j θ + b_j φ on `target_j` (θ = 0 without pitch; φ = 0
+/// without `b`): least squares, the normal equations solved by Cholesky.
+fn fit_heave_pitch_roll(a: &[f64], b: &[f64], target: &[f64], pitch: bool) -> (f64, f64, f64) {
+    if b.is_empty() {
+        let (z, th) = fit_heave_pitch(a, target, pitch);
+        return (z, th, 0.0);
+    }
+    let cols: Vec<Vec<f64>> = if pitch {
+        vec![vec![1.0; a.len()], a.to_vec(), b.to_vec()]
+    } else {
+        vec![vec![1.0; a.len()], b.to_vec()]
+    };
+    let k = cols.len();
+    let n = nalgebra::DMatrix::from_fn(k, k, |r, c| {
+        cols[r].iter().zip(&cols[c]).map(|(p, q)| p * q).sum()
+    });
+    let rhs = nalgebra::DVector::from_fn(k, |r, _| {
+        cols[r].iter().zip(target).map(|(p, q)| p * q).sum()
+    });
+    let sol = n
+        .cholesky()
+        .map(|c| c.solve(&rhs))
+        .unwrap_or_else(|| nalgebra::DVector::zeros(k));
+    if pitch {
+        (sol[0], sol[1], sol[2])
+    } else {
+        (sol[0], 0.0, sol[1])
     }
 }
 
@@ -787,6 +856,7 @@ fn body_acc(v: &Vehicle, forces: &[f64]) -> (f64, f64) {
 /// ẋ of the plant with voltages and rail samples held.
 /// The body's and the coils' derivatives; returns the least magnet gap at `x` (∞ unless
 /// levitated).
+#[allow(clippy::too_many_arguments)]
 fn rhs(
     v: &Vehicle,
     mags: &[Params],
@@ -794,6 +864,7 @@ fn rhs(
     x: &[f64],
     u: &[f64],
     rail: &[RailSample],
+    roll_moment_n_m: f64,
     dx: &mut [f64],
 ) -> f64 {
     dx.fill(0.0);
@@ -803,8 +874,9 @@ fn rhs(
     if v.modules.is_some() {
         return built_rhs(v, mags, sw, x, u, rail, dx);
     }
-    let (mut total, mut moment) = (0.0, 0.0);
+    let (mut total, mut moment, mut roll) = (0.0, 0.0, 0.0);
     let mut least = f64::INFINITY;
+    let currents = v.body_states();
     for j in 0..v.magnets() {
         let m = magnet_of(v, mags, sw, x, j, &rail[j]);
         if v.kind == VehicleKind::Levitated {
@@ -812,8 +884,11 @@ fn rhs(
         }
         total += m.force_n;
         moment += v.offsets_m[j] * m.force_n;
+        if let Some(b) = v.lateral_m.get(j) {
+            roll += b * m.force_n;
+        }
         if v.kind == VehicleKind::Levitated {
-            dx[CURRENTS + j] = crate::model::coil_di_dt(
+            dx[currents + j] = crate::model::coil_di_dt(
                 &mags[j],
                 m.gap_m,
                 m.gap_rate_m_s,
@@ -827,6 +902,10 @@ fn rhs(
     if v.pitch_inertia_kg_m2 > 0.0 {
         dx[2] = x[3];
         dx[3] = -moment / v.pitch_inertia_kg_m2;
+    }
+    if v.rolls() {
+        dx[ROLL] = x[ROLL + 1];
+        dx[ROLL + 1] = (roll_moment_n_m - roll) / v.roll_inertia_kg_m2;
     }
     least
 }

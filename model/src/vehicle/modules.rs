@@ -85,9 +85,9 @@ impl Modules {
 }
 
 impl Vehicle {
-    /// Number of body states: 4 for one body, 4 more per module.
+    /// Number of body states: 4 for one body (6 when it rolls), 4 more per module.
     pub fn body_states(&self) -> usize {
-        BODY * (1 + self.modules.as_ref().map_or(0, Modules::count))
+        BODY * (1 + self.modules.as_ref().map_or(0, Modules::count)) + 2 * usize::from(self.rolls())
     }
 
     /// Magnet j's position z_j and velocity ż_j at the body state x  [m, m/s].
@@ -96,7 +96,13 @@ impl Vehicle {
         match &self.modules {
             None => {
                 let a = self.offsets_m[j];
-                (x[0] + a * x[2], x[1] + a * x[3])
+                match self.lateral_m.get(j) {
+                    Some(&b) => (
+                        x[0] + a * x[2] + b * x[super::ROLL],
+                        x[1] + a * x[3] + b * x[super::ROLL + 1],
+                    ),
+                    None => (x[0] + a * x[2], x[1] + a * x[3]),
+                }
             }
             Some(m) => {
                 let b = Modules::at(m.layout.of_magnet[j]);
@@ -114,6 +120,10 @@ impl Vehicle {
             for (f, a) in forces.iter().zip(&self.offsets_m) {
                 total += f;
                 moment += a * f;
+            }
+            if self.rolls() {
+                dx[super::ROLL] = x[super::ROLL + 1];
+                dx[super::ROLL + 1] = self.roll_acc(forces, 0.0);
             }
             dx[0] = x[1];
             dx[1] = self.gravity_m_s2 - total / self.mass_kg;
@@ -176,10 +186,17 @@ impl Vehicle {
     pub fn fit_body(&self, target: &[f64]) -> Vec<f64> {
         let mut x = vec![0.0; self.body_states()];
         let Some(m) = &self.modules else {
-            let (z, th) =
-                super::fit_heave_pitch(&self.offsets_m, target, self.pitch_inertia_kg_m2 > 0.0);
+            let (z, th, phi) = super::fit_heave_pitch_roll(
+                &self.offsets_m,
+                &self.lateral_m,
+                target,
+                self.pitch_inertia_kg_m2 > 0.0,
+            );
             x[0] = z;
             x[2] = th;
+            if self.rolls() {
+                x[super::ROLL] = phi;
+            }
             return x;
         };
         for module in 0..m.count() {
@@ -233,6 +250,9 @@ impl Vehicle {
             .iter()
             .map(|s| s.to_string())
             .collect();
+        if self.rolls() {
+            v.extend(["phi".to_string(), "phidot".to_string()]);
+        }
         if let Some(m) = &self.modules {
             for module in 1..=m.count() {
                 for s in ["z", "zdot", "theta", "thetadot"] {

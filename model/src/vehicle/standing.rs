@@ -176,7 +176,19 @@ impl StandingLoop {
 
     /// ẋ = f(x).
     pub fn rhs(&self, x: &[f64], dx: &mut [f64]) {
-        self.rhs_with(x, None, dx, None);
+        self.rhs_with(x, None, dx, None, 0.0);
+    }
+
+    /// ẋ = f(x) with an external roll moment on the body (a rolling body; the guidance forces'
+    /// h_g ΣF_y)  [N·m].
+    pub fn rhs_with_roll_moment(&self, x: &[f64], moment_n_m: f64, dx: &mut [f64]) {
+        self.rhs_with(x, None, dx, None, moment_n_m);
+    }
+
+    /// The body states that do not move (a pitch without inertia), left out of the linear
+    /// analysis.
+    pub fn pinned(&self) -> Vec<usize> {
+        self.vehicle.pinned()
     }
 
     /// ẋ with the coil voltages `held` instead of the controllers' (the open loop), the
@@ -187,6 +199,7 @@ impl StandingLoop {
         held: Option<&[f64]>,
         dx: &mut [f64],
         mut laws: Option<&mut [f64]>,
+        roll_moment_n_m: f64,
     ) {
         let v = &self.vehicle;
         let n = v.magnets();
@@ -199,6 +212,9 @@ impl StandingLoop {
             .collect();
         // The body first: the magnets' accelerations z̈_j feed the inertial law.
         v.body_rhs(x, &forces, dx);
+        if roll_moment_n_m != 0.0 && v.rolls() {
+            dx[super::ROLL + 1] += roll_moment_n_m / v.roll_inertia_kg_m2;
+        }
         // State feedback: every command from the observer's estimate, which it then advances.
         let commands = self.feedback.as_ref().map(|f| {
             let base = self.plant_dim();
@@ -293,9 +309,14 @@ impl StandingLoop {
         let n = self.vehicle.magnets();
         let d0 = self.target_gap_m;
         let w_ref = (2.0 * self.vehicle.gravity_m_s2 / d0).sqrt();
-        let mut s: Vec<f64> = (0..self.currents() / 4)
+        let bodies = 1 + self.vehicle.modules.as_ref().map_or(0, Modules::count);
+        let mut s: Vec<f64> = (0..bodies)
             .flat_map(|_| [d0, d0 * w_ref, d0 / 10.0, d0 * w_ref / 10.0])
             .collect();
+        if self.vehicle.rolls() {
+            // The roll right after the one body's heave and pitch.
+            s.splice(super::ROLL..super::ROLL, [d0 / 10.0, d0 * w_ref / 10.0]);
+        }
         s.extend(self.magnets.iter().map(|p| p.eq_current_a().max(1.0)));
         if self.integral {
             s.extend(std::iter::repeat_n(d0 * 0.1, n));
@@ -426,7 +447,7 @@ impl StandingLoop {
         let free: Vec<usize> = (0..d).filter(|i| !pinned.contains(i)).collect();
         let mut u0 = vec![0.0; n];
         let mut f = vec![0.0; d];
-        self.rhs_with(&x0, None, &mut f, Some(&mut u0));
+        self.rhs_with(&x0, None, &mut f, Some(&mut u0), 0.0);
         let scales = self.scales();
         let (mut fp, mut fm) = (vec![0.0; d], vec![0.0; d]);
         let (mut lp, mut lm) = (vec![0.0; n], vec![0.0; n]);
@@ -439,10 +460,10 @@ impl StandingLoop {
         for (cc, &col) in free.iter().enumerate() {
             let h = 1e-6 * scales[col];
             xp[col] = x0[col] + h;
-            self.rhs_with(&xp, Some(&u0), &mut fp, Some(&mut lp));
+            self.rhs_with(&xp, Some(&u0), &mut fp, Some(&mut lp), 0.0);
             let yp = self.measurements(&xp);
             xp[col] = x0[col] - h;
-            self.rhs_with(&xp, Some(&u0), &mut fm, Some(&mut lm));
+            self.rhs_with(&xp, Some(&u0), &mut fm, Some(&mut lm), 0.0);
             let ym = self.measurements(&xp);
             xp[col] = x0[col];
             for (r, &row) in free.iter().enumerate() {
@@ -460,9 +481,9 @@ impl StandingLoop {
         for j in 0..n {
             let h = 1e-6 * u0[j].abs().max(1.0);
             up[j] = u0[j] + h;
-            self.rhs_with(&x0, Some(&up), &mut fp, None);
+            self.rhs_with(&x0, Some(&up), &mut fp, None, 0.0);
             up[j] = u0[j] - h;
-            self.rhs_with(&x0, Some(&up), &mut fm, None);
+            self.rhs_with(&x0, Some(&up), &mut fm, None, 0.0);
             up[j] = u0[j];
             for (r, &row) in free.iter().enumerate() {
                 b[(r, j)] = (fp[row] - fm[row]) / (2.0 * h);

@@ -12,12 +12,12 @@ use crate::block::{input, Block, Flow, Inputs, Outbox};
 use crate::graph::BlockSpec;
 use crate::msg::{
     names, EventKindCode, ForceMsg, Header, LateralForceMsg, LateralRailMsg, ModuleStateMsg,
-    PlantStateMsg, RailMsg, SensorMsg, TrackWatchMsg, VehicleStateMsg, VoltageMsg,
+    PlantStateMsg, RailMsg, RollStateMsg, SensorMsg, TrackWatchMsg, VehicleStateMsg, VoltageMsg,
 };
 use crate::scenario::{Scenario, VehicleKind};
 use emslev_model::irregularity::PathSampler;
 use emslev_model::lateral_spans::SpanLoad;
-use emslev_model::vehicle::{GuidewayTrack, MagnetSample, RailSample, Vehicle, VehicleStep};
+use emslev_model::vehicle::{GuidewayTrack, MagnetSample, RailSample, Vehicle, VehicleStep, ROLL};
 
 fn out_port(spec: &BlockSpec, topic: &str) -> usize {
     spec.outputs
@@ -236,6 +236,12 @@ pub struct VehicleBlock {
     forces: Vec<f64>,
     acc: (f64, f64),
     sway: Option<Box<super::super::guidance::Sway>>,
+    /// A rolling body (`vehicle.magnets_lateral_m`): its `/vehicle/roll` port.
+    roll_out: Option<usize>,
+    /// The guidance magnets' height above the centre of mass h_g and the number of pairs the
+    /// one pair's force stands for (`vehicle.mass_kg / guidance.mass_kg`; 1 for several pairs,
+    /// which carry the whole body) (`guidance.roll_height_m`).
+    roll_height: Option<(f64, f64)>,
 }
 
 impl VehicleBlock {
@@ -276,6 +282,16 @@ impl VehicleBlock {
             forces: vec![0.0; n],
             acc: (0.0, 0.0),
             sway: super::super::guidance::Sway::new(spec, s).map(Box::new),
+            roll_out: spec.output_index("roll"),
+            roll_height: s.guidance.as_ref().and_then(|g| {
+                let h = g.roll_height_m?;
+                let share = if g.pairs_at_m.is_some() {
+                    1.0
+                } else {
+                    s.vehicle.mass_kg / g.mass_kg.unwrap_or(s.vehicle.mass_kg)
+                };
+                Some((h, share))
+            }),
             step,
         }
     }
@@ -342,9 +358,17 @@ impl Block for VehicleBlock {
                 &mut self.step.magnets,
                 self.y.iter().map(|m| (m.force_n, m.gap_m)),
             );
+            if let Some((h, _)) = self.roll_height {
+                let x = &self.step.state;
+                sway.roll(h * x[ROLL], h * x[ROLL + 1]);
+            }
             // The body's heave ends the run first; its sway then (a guidance magnet at its rail).
             let lateral = sway.output(k, inputs, out);
             event = event.or(lateral);
+            if let Some((h, share)) = self.roll_height {
+                // The guidance forces of t_k roll the body over the tick.
+                self.step.roll_moment_n_m = h * share * sway.force_n();
+            }
         }
         let event = event
             .or((k == self.last_tick)
@@ -393,6 +417,27 @@ impl Block for VehicleBlock {
                 pitch_acc_rad_s2: self.acc.1,
             },
         );
+        if let Some(port) = self.roll_out {
+            let v = &self.step.vehicle;
+            let moment = self.step.roll_moment_n_m;
+            let magnets: f64 = -self
+                .forces
+                .iter()
+                .zip(&v.lateral_m)
+                .map(|(f, b)| b * f)
+                .sum::<f64>();
+            out.put(
+                port,
+                RollStateMsg {
+                    header: Header::default(),
+                    roll_rad: x[ROLL],
+                    roll_rate_rad_s: x[ROLL + 1],
+                    roll_acc_rad_s2: v.roll_acc(&self.forces, moment),
+                    magnets_moment_n_m: magnets,
+                    guidance_moment_n_m: moment,
+                },
+            );
+        }
         if let Some(m) = &self.step.vehicle.modules {
             for (i, &port) in self.module_out.iter().enumerate() {
                 let [z, zd, th, thd, stroke, force] = m.state(x, i);

@@ -167,6 +167,15 @@ pub fn graph(s: &Scenario) -> Result<Graph, GraphError> {
         Stage::Advance,
         true,
     );
+    if s.vehicle.rolls() {
+        plant = plant.output(
+            "roll",
+            names::VEHICLE_ROLL,
+            K::RollStateMsg,
+            Stage::Advance,
+            true,
+        );
+    }
     if let Some(m) = &s.vehicle.modules {
         for i in 1..=m.centres_m.len() {
             plant = plant.output(
