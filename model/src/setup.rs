@@ -263,11 +263,30 @@ impl crate::yaw::PairsBody {
         let inertia = g
             .yaw_inertia_kg_m2
             .unwrap_or_else(|| places.iter().map(|x| pair.mass_kg * x * x).sum());
+        // The levitation magnets' pull (guidance.lev_pole_width_m): each at its place along the
+        // vehicle (the thesis's one magnet at its centre), carrying its static share at the
+        // target gap to start (a plant then gives each tick's lift and gap).
+        let levitation = g.lev_pole_width_m.map(|w| {
+            let (places, lifts) = if s.model.kind == ModelKind::Guideway {
+                let v = Vehicle::of(s);
+                (v.offsets_m.clone(), v.loads_n.clone())
+            } else {
+                (vec![0.0], vec![whole_mass_kg(s) * s.sim.gravity_m_s2])
+            };
+            crate::yaw::LevPull {
+                pole_width_m: w,
+                share: mass / whole_mass_kg(s),
+                rails: vec![(0.0, 0.0); places.len()],
+                magnets: lifts.iter().map(|&f| (f, s.magnet.target_gap_m)).collect(),
+                places_m: places,
+            }
+        });
         Some(Self {
             pair,
             places_m: places,
             mass_kg: mass,
             inertia_kg_m2: inertia,
+            levitation,
         })
     }
 }

@@ -41,6 +41,49 @@ pub const PSID: usize = 3;
 /// The body's states before the pairs' (each pair then has i_R, i_L and ∫e).
 pub const BODY: usize = 4;
 
+/// The levitation magnets' lateral pull on a body held by several pairs
+/// (`guidance.lev_pole_width_m`; [`crate::offset_magnet`]'s law): each levitation magnet j at
+/// x_j along the body is offset from its rail by e_j = y + x_j ψ − ρ_j and pulls the body back
+/// with lift_j · lateral_factor(s_j, e_j, w), the lift and gap held over a tick as the plant
+/// gives them, its rail ρ_j (the curve's versine and the alignment at s + x_j) held as
+/// ρ_j + ρ̇_j τ like the pairs'.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LevPull {
+    /// The levitation magnets' pole width w [m].
+    pub pole_width_m: f64,
+    /// The body's share of the levitation magnets' pull: its mass over the vehicle's [-].
+    pub share: f64,
+    /// Each levitation magnet's place along the body from its centre x_j [m].
+    pub places_m: Vec<f64>,
+    /// Each magnet's aligned lift C i²/s² [N] and gap s [m] now.
+    pub magnets: Vec<(f64, f64)>,
+    /// Each magnet's rail ρ_j and its rate at the step's start [m, m/s].
+    pub rails: Vec<(f64, f64)>,
+}
+
+impl LevPull {
+    /// The pull on the body at state x, τ into a step: its force (toward the right rail) and
+    /// yaw moment Σ x_j F_j [N, N·m].
+    pub fn force_and_moment(&self, x: &DVector<f64>, tau: f64) -> (f64, f64) {
+        let (mut f, mut m) = (0.0, 0.0);
+        for ((&xj, &(lift, gap)), &(r, rd)) in
+            self.places_m.iter().zip(&self.magnets).zip(&self.rails)
+        {
+            let e = x[BY] + xj * x[PSI] - (r + rd * tau);
+            let fj =
+                self.share * lift * crate::offset_magnet::lateral_factor(gap, e, self.pole_width_m);
+            f += fj;
+            m += xj * fj;
+        }
+        (f, m)
+    }
+
+    /// Magnet j's offset from its rail at state x (τ = 0) [m].
+    pub fn offset_m(&self, x: &DVector<f64>, j: usize) -> f64 {
+        x[BY] + self.places_m[j] * x[PSI] - self.rails[j].0
+    }
+}
+
 /// Several guidance pairs holding one rigid body in sway and yaw.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PairsBody {
@@ -52,6 +95,8 @@ pub struct PairsBody {
     pub mass_kg: f64,
     /// The body's yaw moment of inertia about its centre I [kg·m²].
     pub inertia_kg_m2: f64,
+    /// The levitation magnets' lateral pull (`None`: the body does not feel them).
+    pub levitation: Option<LevPull>,
 }
 
 impl PairsBody {
@@ -118,6 +163,11 @@ impl PairsBody {
             d[c] = de[IR];
             d[c + 1] = de[IL];
             d[c + 2] = e[Y];
+        }
+        if let Some(l) = &self.levitation {
+            let (fl, ml) = l.force_and_moment(x, tau);
+            f += fl;
+            m += ml;
         }
         d[BY] = x[BYD];
         d[BYD] = f / self.mass_kg;
@@ -229,6 +279,17 @@ impl PairsBody {
                 f[0] += force(*e);
                 f[1] += x * force(*e);
             }
+            // The levitation magnets at their places, on the same versine.
+            if let Some(l) = &self.levitation {
+                for (&xj, &(lift, gap)) in l.places_m.iter().zip(&l.magnets) {
+                    let ej = v[0] + xj * v[1] + k * xj * xj / 2.0;
+                    let fj = l.share
+                        * lift
+                        * crate::offset_magnet::lateral_factor(gap, ej, l.pole_width_m);
+                    f[0] += fj;
+                    f[1] += xj * fj;
+                }
+            }
             f
         };
         let mut v = aligned;
@@ -320,9 +381,26 @@ impl YawStep {
 
     /// Pair p's rails at time t in the body's frame, toward the right: ρ_p and ρ̇_p.
     pub fn rail(&self, p: usize, t: f64) -> (f64, f64) {
+        self.rail_at(self.body.places_m[p], t)
+    }
+
+    /// Every levitation magnet's rail at time t, held for the step that starts there
+    /// ([`LevPull::rails`]; nothing without the pull).
+    pub fn hold_lev_rails(&mut self, t: f64) {
+        let Some(l) = &self.body.levitation else {
+            return;
+        };
+        let rails: Vec<(f64, f64)> = l.places_m.iter().map(|&x| self.rail_at(x, t)).collect();
+        if let Some(l) = &mut self.body.levitation {
+            l.rails = rails;
+        }
+    }
+
+    /// The rails at x along the body at time t in the body's frame, toward the right: the
+    /// curve's versine, the alignment at s + x, the body's roll shift.
+    fn rail_at(&self, xp: f64, t: f64) -> (f64, f64) {
         let v = self.load.speed_m_s;
         let s = v * t;
-        let xp = self.body.places_m[p];
         let (mut r, mut rd) = (0.0, 0.0);
         if let Some(c) = &self.load.curve {
             let (d, dd) = c.versine(s, xp);
@@ -366,11 +444,19 @@ impl YawStep {
         self.body.control(&self.x, &rails, g)
     }
 
-    /// The sample of the state at time t.
-    pub fn output(&self, t: f64) -> YawSample {
+    /// The sample of the state at time t (the levitation magnets' rails held at t).
+    pub fn output(&mut self, t: f64) -> YawSample {
+        self.hold_lev_rails(t);
         let (a_unc, f) = self.load.at(self.body.mass_kg, t);
         let (rails, on) = self.rails(t);
         let s0 = self.body.pair.gap_m;
+        // The levitation magnets' pull, shared out over the pairs as their samples report it.
+        let lev = self
+            .body
+            .levitation
+            .as_ref()
+            .map_or(0.0, |l| l.force_and_moment(&self.x, 0.0).0)
+            / self.body.places_m.len() as f64;
         let pairs = (0..self.body.places_m.len())
             .map(|p| {
                 let e = self.body.view(&self.x, p, rails[p]);
@@ -382,7 +468,7 @@ impl YawStep {
                     force_n: self.body.pair.force_on(e[Y], e[IR], e[IL], on[p]),
                     external_force_n: f,
                     track_acc_m_s2: a_unc,
-                    levitation_force_n: 0.0,
+                    levitation_force_n: lev,
                     gap_right_m: if on[p].right { s0 - e[Y] } else { f64::NAN },
                     gap_left_m: if on[p].left { s0 + e[Y] } else { f64::NAN },
                 }
@@ -403,6 +489,11 @@ impl YawStep {
         let gust = f - self.body.mass_kg * a_unc;
         let (rails, on) = self.rails(t);
         let (mut sum, mut mom) = (gust, gust * self.gust_lever_m);
+        if let Some(l) = &self.body.levitation {
+            let (fl, ml) = l.force_and_moment(&self.x, 0.0);
+            sum += fl;
+            mom += ml;
+        }
         for (p, &xp) in self.body.places_m.iter().enumerate() {
             let e = self.body.view(&self.x, p, rails[p]);
             let fp = self.body.pair.force_on(e[Y], e[IR], e[IL], on[p]);
@@ -419,6 +510,7 @@ impl YawStep {
     /// Advances from t over one step h holding each pair's Δu (`du`), its rails (as
     /// ρ_p + ρ̇_p τ) and coils, the external force and moment and the frame's turn of t.
     pub fn advance(&mut self, du: &[f64], t: f64, h: f64) {
+        self.hold_lev_rails(t);
         let (a_unc, f) = self.load.at(self.body.mass_kg, t);
         let moment = (f - self.body.mass_kg * a_unc) * self.gust_lever_m;
         let turn = self.frame_turn(t);

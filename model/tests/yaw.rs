@@ -43,6 +43,7 @@ fn body(places: &[f64], inertia: f64) -> PairsBody {
         places_m: places.to_vec(),
         mass_kg: p.mass_kg * places.len() as f64,
         inertia_kg_m2: inertia,
+        levitation: None,
     }
 }
 
@@ -153,6 +154,69 @@ fn symmetric_pairs_split_into_one_pairs_sway_and_one_pairs_yaw() {
     let mut want = n_pair(3_600.0);
     want.extend(n_pair(2.1e5 / (2.0 * 6.4 * 6.4)));
     assert_same_spectrum(&sorted(eigenvalues(&a)), &sorted(want), 1e-6);
+}
+
+#[test]
+fn with_the_levitation_pull_symmetric_pairs_still_split_each_loop_with_its_share_of_the_pull() {
+    // Four levitation magnets at ±2 and ±7.5 m (not at the pairs' places), pole width 48 mm at
+    // 13 mm, the body 0.9 of the vehicle their lifts carry. The sway: one pair with its share
+    // M/n and the pull over n (the single pair's closed loop with its levitation, a separate
+    // code path: alignment_response::closed_loop); the yaw: one pair guiding I/Σx_p² with each
+    // magnet's pull weighted by x_j² over Σx_p² (the pull is linear in the lift).
+    let places = [-6.4, 6.4];
+    let mut b = body(&places, 2.1e5);
+    let lev_x = [-7.5, -2.0, 2.0, 7.5];
+    let lifts = [40_000.0, 35_000.0, 35_000.0, 40_000.0];
+    let (w, gap, share) = (0.048, 0.013, 0.9);
+    b.levitation = Some(emslev_model::yaw::LevPull {
+        pole_width_m: w,
+        share,
+        places_m: lev_x.to_vec(),
+        magnets: lifts.iter().map(|&f| (f, gap)).collect(),
+        rails: vec![(0.0, 0.0); 4],
+    });
+    let (a, _) = b.linear(PD);
+    let sxx: f64 = places.iter().map(|x| x * x).sum();
+    let one = |m: f64, lev: emslev_model::offset_magnet::Levitation| {
+        let mut p = pair();
+        p.mass_kg = m;
+        let full = emslev_model::alignment_response::closed_loop(&p, PD, Some(&lev));
+        // Without K_i the integral is left out, as the pairs' analysis leaves theirs.
+        let keep = [0, 1, 2, 3];
+        eigenvalues(&full.select_rows(&keep).select_columns(&keep))
+    };
+    let mut want = one(
+        3_600.0,
+        emslev_model::offset_magnet::Levitation {
+            pole_width_m: w,
+            share: share / 2.0,
+            magnets: lifts.iter().map(|&f| (f, gap)).collect(),
+        },
+    );
+    want.extend(one(
+        2.1e5 / sxx,
+        emslev_model::offset_magnet::Levitation {
+            pole_width_m: w,
+            share: share / sxx,
+            magnets: lifts
+                .iter()
+                .zip(&lev_x)
+                .map(|(&f, x)| (f * x * x, gap))
+                .collect(),
+        },
+    ));
+    // (The pull has a y|y| term from its fringing paths: a central difference over ±h reads
+    // its slope at 0 plus O(h/s); the two analyses step differently, 0.1 µm and 1 µm.)
+    assert_same_spectrum(&sorted(eigenvalues(&a)), &sorted(want), 2e-4);
+    // The pull stiffens both: without it the spectrum is another.
+    b.levitation = None;
+    let (bare, _) = b.linear(PD);
+    let d = sorted(eigenvalues(&bare))
+        .iter()
+        .zip(sorted(eigenvalues(&a)).iter())
+        .map(|(p, q)| (p - q).norm())
+        .fold(0.0, f64::max);
+    assert!(d > 1e-3, "{d}");
 }
 
 /// Steps the body with each pair's controller from its sample at each step (Δu held).

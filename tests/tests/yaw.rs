@@ -94,12 +94,7 @@ fn several_pairs_run_as_processes_follow_their_own_rails_and_replay_identically(
     );
     let s = Scenario::load(Some(std::path::Path::new(&sc)), &[]).unwrap();
     let rec = Recording::read(std::path::Path::new(&recs[0])).unwrap();
-    let rear = rec
-        .decode::<SwayStateMsg>(&names::guidance(1, "state"))
-        .unwrap();
-    let front = rec
-        .decode::<SwayStateMsg>(&names::guidance(2, "state"))
-        .unwrap();
+    let (rear, front) = (pair_states(&rec, 1), pair_states(&rec, 2));
     let yaw = rec.decode::<YawStateMsg>(names::GUIDANCE_YAW).unwrap();
     assert!(
         rec.decode::<SwayStateMsg>(names::GUIDANCE_STATE).is_err() || {
@@ -159,18 +154,29 @@ fn several_pairs_run_as_processes_follow_their_own_rails_and_replay_identically(
     assert_eq!(again("peak_yaw_rad"), peak);
 }
 
-#[test]
-fn analyze_guidance_splits_symmetric_pairs_into_one_pairs_sway_and_yaw() {
-    let sc = scenario("yaw-curve.toml");
-    let v = emslev_json(&[
+/// Pair p's recorded states.
+fn pair_states(rec: &Recording, p: usize) -> Vec<SwayStateMsg> {
+    rec.decode::<SwayStateMsg>(&names::guidance(p, "state"))
+        .unwrap()
+}
+
+/// `emslev analyze guidance SC` with the steady state on a 4 km arc at 360 km/h.
+fn arc_analysis(sc: &str) -> serde_json::Value {
+    emslev_json(&[
         "analyze",
         "guidance",
-        &sc,
+        sc,
         "--speed-km-h",
         "360",
         "--radius-m",
         "4000",
-    ]);
+    ])
+}
+
+#[test]
+fn analyze_guidance_splits_symmetric_pairs_into_one_pairs_sway_and_yaw() {
+    let sc = scenario("yaw-curve.toml");
+    let v = arc_analysis(&sc);
     let y = &v["yaw"];
     assert_eq!(y["symmetric"], true, "{y}");
     assert_eq!(y["stable"], true, "{y}");
@@ -237,7 +243,7 @@ fn analyze_guidance_splits_symmetric_pairs_into_one_pairs_sway_and_yaw() {
 #[test]
 fn bad_pairs_are_refused_by_key_in_every_command() {
     let sc = scenario("yaw-curve.toml");
-    let cases: [(&[&str], &str); 6] = [
+    let cases: [(&[&str], &str); 5] = [
         (
             &["--set", "guidance.pairs_at_m=[3.0]"],
             "guidance.pairs_at_m",
@@ -253,10 +259,6 @@ fn bad_pairs_are_refused_by_key_in_every_command() {
         (
             &["--set", "guidance.yaw_inertia_kg_m2=-5.0"],
             "guidance.yaw_inertia_kg_m2",
-        ),
-        (
-            &["--set", "guidance.lev_pole_width_m=0.06"],
-            "guidance.lev_pole_width_m",
         ),
         (&["--set", "gust.lever_m=inf"], "gust.lever_m"),
     ];
@@ -295,4 +297,57 @@ fn bad_pairs_are_refused_by_key_in_every_command() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("guideway.lateral_modes"), "{err}");
+}
+
+#[test]
+fn with_the_levitation_pull_the_pairs_body_runs_alike_everywhere_and_settles_as_analysed() {
+    // yaw-curve.toml with the levitation magnet's lateral pull (48 mm poles): heave and the
+    // pairs' sway and yaw on one body. As processes and in the tick engine byte for byte; every
+    // pair reports its share of the pull; on the arc the body's centre sits where `analyze
+    // guidance` puts it (Newton on the force and moment balance with the pull, a separate
+    // code path from the stepped body).
+    let dir = TempDir::new("yaw-lev");
+    let text = std::fs::read_to_string(scenario("yaw-curve.toml")).unwrap();
+    let sc = dir.path("yaw-lev.toml");
+    std::fs::write(
+        &sc,
+        text.replace("[guidance]\n", "[guidance]\nlev_pole_width_m = 0.048\n"),
+    )
+    .unwrap();
+    let out = dir.path("lev.mcap");
+    let v = run_ok(&[&sc, "--out", &out, "--set", "sim.duration_s=2.6"]);
+    assert_eq!(v["summary"]["events"].as_array().unwrap().len(), 0, "{v}");
+    let s = Scenario::load(
+        Some(std::path::Path::new(&sc)),
+        &["sim.duration_s=2.6".to_string()],
+    )
+    .unwrap();
+    let rec = Recording::read(std::path::Path::new(&out)).unwrap();
+    let yaw = rec.decode::<YawStateMsg>(names::GUIDANCE_YAW).unwrap();
+    let engine = engine_series::<YawStateMsg>(&s, names::GUIDANCE_YAW);
+    assert_eq!(yaw.len(), engine.len());
+    for (a, b) in yaw.iter().zip(&engine) {
+        assert_eq!(format!("{a:?}"), format!("{b:?}"));
+    }
+    let (rear, front) = (pair_states(&rec, 1), pair_states(&rec, 2));
+    let mut pulled = 0.0f64;
+    for (a, b) in rear.iter().zip(&front) {
+        assert_eq!(a.levitation_force_n, b.levitation_force_n);
+        pulled = pulled.max(a.levitation_force_n.abs());
+    }
+    assert!(pulled > 10.0, "{pulled}");
+    let d = emslev_json(&["replay", "drive", &out, "--node", "plant"]);
+    assert_eq!(d["identical"], true, "{d}");
+    // Mid-arc (s = 250 m at 100 m/s): the centre against the steady state on a 4 km arc.
+    let a = arc_analysis(&sc);
+    let want = a["yaw"]["steady_curve"]["centre_offset_m"]
+        .as_f64()
+        .unwrap();
+    let bare = arc_analysis(&scenario("yaw-curve.toml"))["yaw"]["steady_curve"]["centre_offset_m"]
+        .as_f64()
+        .unwrap();
+    let got = yaw[250_000].offset_m;
+    assert!((got - want).abs() < 0.02 * want.abs(), "{got} vs {want}");
+    // The pull holds the centre nearer its rail than the pairs alone do.
+    assert!(want.abs() < bare.abs() - 1e-4, "{want} vs {bare}");
 }

@@ -190,15 +190,17 @@ impl Sway {
         }
     }
 
-    /// The coupling of heave and sway through the plant's levitation magnets
-    /// ([`OnePair::couple`]; several pairs are refused with `guidance.lev_pole_width_m`).
+    /// The coupling of heave and sway through the plant's levitation magnets at tick k
+    /// ([`OnePair::couple`], [`Pairs::couple`]).
     pub fn couple(
         &mut self,
+        k: u64,
         magnets: &mut [emslev_model::params::Params],
         lifts: impl Iterator<Item = (f64, f64)>,
     ) {
-        if let Sway::One(w) = self {
-            w.couple(magnets, lifts);
+        match self {
+            Sway::One(w) => w.couple(magnets, lifts),
+            Sway::Pairs(w) => w.couple(k, magnets, lifts),
         }
     }
 
@@ -241,6 +243,8 @@ pub struct Pairs {
     tick_s: f64,
     y: YawSample,
     du: Vec<f64>,
+    base_area: Vec<f64>,
+    ratio: Vec<f64>,
 }
 
 impl Pairs {
@@ -274,6 +278,8 @@ impl Pairs {
             tick_s: s.sim.tick_s,
             y: YawSample::default(),
             du: vec![0.0; n],
+            base_area: Vec::new(),
+            ratio: Vec::new(),
         })
     }
 
@@ -329,6 +335,40 @@ impl Pairs {
 
     fn advance(&mut self, k: u64) {
         self.step.advance(&self.du, self.t(k), self.tick_s);
+    }
+
+    /// Tick k's Output stage, before [`Self::output`], with `guidance.lev_pole_width_m`: as
+    /// [`OnePair::couple`] with each levitation magnet at its own offset from its rail,
+    /// e_j = y + x_j ψ − ρ_j (its lift over the tick its aligned lift times q(s_k, e_j), the
+    /// body's step holding every magnet's aligned lift and gap of t_k). Without the key
+    /// nothing is touched.
+    pub fn couple(
+        &mut self,
+        k: u64,
+        magnets: &mut [emslev_model::params::Params],
+        lifts: impl Iterator<Item = (f64, f64)>,
+    ) {
+        if self.step.body.levitation.is_none() {
+            return;
+        }
+        if self.base_area.len() != magnets.len() {
+            self.base_area = magnets.iter().map(|m| m.pole_area_m2).collect();
+            self.ratio = vec![1.0; magnets.len()];
+        }
+        let t = self.t(k);
+        self.step.hold_lev_rails(t);
+        let x = self.step.x.clone();
+        let Some(l) = self.step.body.levitation.as_mut() else {
+            return;
+        };
+        l.magnets.clear();
+        for (j, (lift, gap)) in lifts.enumerate().take(magnets.len()) {
+            l.magnets.push((lift / self.ratio[j], gap));
+            let e = l.offset_m(&x, j);
+            let q = emslev_model::offset_magnet::lift_factor(gap, e, l.pole_width_m);
+            magnets[j].pole_area_m2 = self.base_area[j] * q;
+            self.ratio[j] = q;
+        }
     }
 
     /// The body's state (for tests).

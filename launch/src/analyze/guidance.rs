@@ -541,7 +541,25 @@ fn yaw_spectrum(
     let sum_x: f64 = body.places_m.iter().sum();
     let spread = body.places_m.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
     let yaw_mass = body.inertia_kg_m2 / sum_x2;
-    let one = |m: f64| {
+    // One pair with its share of the levitation magnets' pull, when the body feels it: over n
+    // for the sway, each magnet weighted by x_j²/Σx_p² for the yaw (the pull is linear in
+    // the lift).
+    let n = body.places_m.len() as f64;
+    let pull = |yaw: bool| {
+        body.levitation
+            .as_ref()
+            .map(|l| emslev_cosim::offset_magnet::Levitation {
+                pole_width_m: l.pole_width_m,
+                share: l.share / if yaw { sum_x2 } else { n },
+                magnets: l
+                    .magnets
+                    .iter()
+                    .zip(&l.places_m)
+                    .map(|(&(f, s), x)| (if yaw { f * x * x } else { f }, s))
+                    .collect(),
+            })
+    };
+    let one = |m: f64, lev: Option<emslev_cosim::offset_magnet::Levitation>| {
         let mut p = body.pair;
         p.mass_kg = m;
         let gains = Gains {
@@ -549,10 +567,31 @@ fn yaw_spectrum(
             kd: g.kd,
             ki: g.ki,
         };
-        p.linear(g, 0.0)
-            .map(|l| analysis::eigenvalues(&l.closed_matrix(gains)))
-            .unwrap_or_default()
+        match lev {
+            None => p
+                .linear(g, 0.0)
+                .map(|l| analysis::eigenvalues(&l.closed_matrix(gains)))
+                .unwrap_or_default(),
+            Some(lev) => {
+                let a = emslev_cosim::alignment_response::closed_loop(&p, g, Some(&lev));
+                let keep: Vec<usize> = (0..a.nrows())
+                    .filter(|&i| g.ki != 0.0 || i != emslev_cosim::guidance::INT_Y)
+                    .collect();
+                analysis::eigenvalues(&a.select_rows(&keep).select_columns(&keep))
+            }
+        }
     };
+    // The pull does not couple sway and yaw when its moment arm balances too.
+    let lev_balanced = body.levitation.as_ref().is_none_or(|l| {
+        let m: f64 = l
+            .magnets
+            .iter()
+            .zip(&l.places_m)
+            .map(|(f, x)| f.0 * x)
+            .sum();
+        let w: f64 = l.magnets.iter().map(|f| f.0).sum();
+        m.abs() <= 1e-9 * w * spread.max(1.0)
+    });
     let steady = arc.map(|(v, r, cant)| {
         let c = emslev_cosim::curve::Curve {
             entry_m: 0.0,
@@ -565,9 +604,9 @@ fn yaw_spectrum(
     });
     Some(YawSpectrum {
         yaw_mass,
-        symmetric: sum_x.abs() <= 1e-9 * spread,
-        sway: one(body.pair.mass_kg),
-        yaw: one(yaw_mass),
+        symmetric: sum_x.abs() <= 1e-9 * spread && lev_balanced,
+        sway: one(body.pair.mass_kg, pull(false)),
+        yaw: one(yaw_mass, pull(true)),
         eig,
         body,
         steady: steady.flatten(),

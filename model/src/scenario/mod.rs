@@ -501,15 +501,6 @@ impl Scenario {
                         .into(),
                 });
             }
-            if let Some(w) = g.lev_pole_width_m {
-                return Err(invalid(
-                    "guidance.lev_pole_width_m",
-                    w,
-                    "the levitation magnets' lateral pull couples one guidance pair's sway; with \
-                     guidance.pairs_at_m (several pairs, the body's yaw) each levitation magnet \
-                     would need its own offset: not built yet (docs/LATERAL-MODEL.md)",
-                ));
-            }
         }
         if let Some(i) = g.yaw_inertia_kg_m2 {
             finite("guidance.yaw_inertia_kg_m2", i)?;

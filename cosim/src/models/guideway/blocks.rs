@@ -355,6 +355,7 @@ impl Block for VehicleBlock {
         self.acc = self.step.accelerations(&self.forces);
         if let Some(sway) = &mut self.sway {
             sway.couple(
+                k,
                 &mut self.step.magnets,
                 self.y.iter().map(|m| (m.force_n, m.gap_m)),
             );

@@ -123,6 +123,7 @@ impl Block for PlantBlock {
         });
         if let Some(sway) = &mut self.sway {
             sway.couple(
+                k,
                 std::slice::from_mut(&mut self.step.params),
                 std::iter::once((y.force_n, y.gap_m)),
             );
