@@ -16,11 +16,12 @@ use emslev_cosim::Scenario;
 use harness::*;
 
 /// roll-curve.toml with its curve from the start, entered by a 5 m clothoid (the arc from
-/// 0.18 s on), 0.5 s.
+/// 0.18 s on), 0.35 s, its coils on an ideal supply (no choppers: 12 processes, not 20).
 fn on_the_curve(dir: &TempDir) -> String {
     let text = std::fs::read_to_string(scenario("roll-curve.toml")).unwrap();
     let text = text
-        .replace("duration_s = 4.0", "duration_s = 0.5")
+        .replace("[actuator]\nsupply_v = 3000.0\n", "")
+        .replace("duration_s = 4.0", "duration_s = 0.35")
         .replace("transition_m = 30.0", "transition_m = 5.0")
         .replace("entry_m = 10.0", "entry_m = 0.0");
     let p = dir.path("roll-on-curve.toml");
@@ -129,6 +130,9 @@ fn a_steady_push_on_a_standing_body_rolls_it_by_the_static_balance() {
         "irregularity.kind=none",
         "--set",
         "sim.duration_s=8",
+        // (The statics do not depend on the step: 20 µs ticks halve the run.)
+        "--set",
+        "sim.tick_s=2e-5",
     ]);
     // At rest the pair's force balances the push, F = −4 kN, on each of the body's 8 pairs; the
     // moment h · 8 · F rolls the body until the magnets' forces balance it. Each magnet's

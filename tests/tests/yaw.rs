@@ -315,13 +315,17 @@ fn with_the_levitation_pull_the_pairs_body_runs_alike_everywhere_and_settles_as_
     )
     .unwrap();
     let out = dir.path("lev.mcap");
-    let v = run_ok(&[&sc, "--out", &out, "--set", "sim.duration_s=2.6"]);
+    // As processes through the gust (0.1–0.3 s), against the tick engine.
+    let v = run_ok(&[&sc, "--out", &out, "--set", "sim.duration_s=0.6"]);
     assert_eq!(v["summary"]["events"].as_array().unwrap().len(), 0, "{v}");
-    let s = Scenario::load(
-        Some(std::path::Path::new(&sc)),
-        &["sim.duration_s=2.6".to_string()],
-    )
-    .unwrap();
+    let load = |d: &str| {
+        Scenario::load(
+            Some(std::path::Path::new(&sc)),
+            &[format!("sim.duration_s={d}")],
+        )
+        .unwrap()
+    };
+    let s = load("0.6");
     let rec = Recording::read(std::path::Path::new(&out)).unwrap();
     let yaw = rec.decode::<YawStateMsg>(names::GUIDANCE_YAW).unwrap();
     let engine = engine_series::<YawStateMsg>(&s, names::GUIDANCE_YAW);
@@ -346,7 +350,7 @@ fn with_the_levitation_pull_the_pairs_body_runs_alike_everywhere_and_settles_as_
     let bare = arc_analysis(&scenario("yaw-curve.toml"))["yaw"]["steady_curve"]["centre_offset_m"]
         .as_f64()
         .unwrap();
-    let got = yaw[250_000].offset_m;
+    let got = engine_series::<YawStateMsg>(&load("2.5"), names::GUIDANCE_YAW)[250_000].offset_m;
     assert!((got - want).abs() < 0.02 * want.abs(), "{got} vs {want}");
     // The pull holds the centre nearer its rail than the pairs alone do.
     assert!(want.abs() < bare.abs() - 1e-4, "{want} vs {bare}");
