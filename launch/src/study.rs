@@ -1017,7 +1017,29 @@ fn moving_load(
     let g = &s.guideway;
     let (ei, mp) = g.beam();
     let k = g.spans_per_beam();
-    let modes = continuous_modes(k, g.span_m, ei, mp, g.modes * k);
+    // Euler–Bernoulli modes, or Timoshenko ones with guideway.theory = "timoshenko".
+    let (eb, tim) = match g.shear() {
+        None => (
+            continuous_modes(k, g.span_m, ei, mp, g.modes * k),
+            Vec::new(),
+        ),
+        Some(sh) => (
+            Vec::new(),
+            emslev_cosim::guideway::timoshenko::continuous_modes(
+                k,
+                g.span_m,
+                ei,
+                mp,
+                &sh,
+                g.modes * k,
+            ),
+        ),
+    };
+    let (mode_count, first_hz) = if tim.is_empty() {
+        (eb.len(), eb.first().map(|m| m.frequency_hz()))
+    } else {
+        (tim.len(), tim.first().map(|m| m.frequency_hz()))
+    };
     let length = g.span_m * k as f64;
     let v: Vec<f64> = (0..speeds.n).map(|i| speeds.at(i) / 3.6).collect();
     for &x in &v {
@@ -1038,15 +1060,12 @@ fn moving_load(
     let rows: Vec<_> = v
         .par_iter()
         .map(|&x| {
-            moving_force(
-                &modes,
-                mp,
-                g.damping_ratio,
-                force_n,
-                x,
-                g.span_m / 2.0,
-                step_s,
-            )
+            let (z, mid) = (g.damping_ratio, g.span_m / 2.0);
+            if tim.is_empty() {
+                moving_force(&eb, mp, z, force_n, x, mid, step_s)
+            } else {
+                moving_force(&tim, mp, z, force_n, x, mid, step_s)
+            }
         })
         .collect();
     if let Some(w) = csv_out {
@@ -1082,19 +1101,21 @@ fn moving_load(
         "force_n": force_n,
         "span_m": g.span_m,
         "spans_per_beam": k,
-        "modes": modes.len(),
+        "modes": mode_count,
+        "theory": if tim.is_empty() { "euler-bernoulli" } else { "timoshenko" },
         "damping_ratio": g.damping_ratio,
-        "first_frequency_hz": modes.first().map(|m| m.frequency_hz()),
+        "first_frequency_hz": first_hz,
         "points": rows,
     });
     print(json_mode, &value, || {
         let mut t = format!(
-            "moving force {force_n} N over {} ({} m spans, {} modes, ζ {}; f₁ {:.3} Hz); deflection at x = {} m\n  speed km/h    α      max mm    static mm   amplification   residual mm\n",
+            "moving force {force_n} N over {} ({} m spans, {} {}modes, ζ {}; f₁ {:.3} Hz); deflection at x = {} m\n  speed km/h    α      max mm    static mm   amplification   residual mm\n",
             if k == 1 { "a simply supported span".to_string() } else { format!("a continuous beam of {k} spans") },
             g.span_m,
-            modes.len(),
+            mode_count,
+            if tim.is_empty() { "" } else { "Timoshenko " },
             g.damping_ratio,
-            modes.first().map_or(0.0, |m| m.frequency_hz()),
+            first_hz.unwrap_or(0.0),
             g.span_m / 2.0
         );
         for r in &rows {

@@ -7,6 +7,8 @@
 //! downward, modes normalised so that the modal mass is m'·(beam length)/2 for every mode (the
 //! simply supported span's sin(nπx/L) has exactly that).
 
+pub mod timoshenko;
+
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
@@ -180,8 +182,6 @@ impl BeamMode {
 fn conditions(spans: usize, bl: f64) -> DMatrix<f64> {
     let (s, c) = bl.sin_cos();
     let e = (-bl).exp();
-    let n = 4 * spans;
-    let mut m = DMatrix::<f64>::zeros(n, n);
     // Values, slopes/β, moments/β² at ξ = 0 and ξ = L, as rows over [a, b, c, d].
     let w0 = [0.0, 1.0, 1.0, e];
     let wl = [s, c, e, 1.0];
@@ -189,6 +189,17 @@ fn conditions(spans: usize, bl: f64) -> DMatrix<f64> {
     let dl = [c, -s, -e, 1.0];
     let m0 = [0.0, -1.0, 1.0, e];
     let ml = [-s, -c, e, 1.0];
+    pinned_spans(spans, [w0, d0, m0], [wl, dl, ml])
+}
+
+/// The 4k × 4k conditions of k spans pinned at every support, from each span's rows over its
+/// four coefficients of [deflection, rotation, moment] at ξ = 0 (`start`) and ξ = L (`end`):
+/// no deflection at any support, no moment at the beam's ends, rotation and moment continuous
+/// over the inner supports.
+pub(crate) fn pinned_spans(spans: usize, start: [[f64; 4]; 3], end: [[f64; 4]; 3]) -> DMatrix<f64> {
+    let ([w0, d0, m0], [wl, dl, ml]) = (start, end);
+    let n = 4 * spans;
+    let mut m = DMatrix::<f64>::zeros(n, n);
     let mut row = 0;
     let put = |m: &mut DMatrix<f64>, row: usize, span: usize, v: [f64; 4], sign: f64| {
         for (j, x) in v.iter().enumerate() {
@@ -236,22 +247,45 @@ pub fn continuous_modes(
 ) -> Vec<BeamMode> {
     let spans = spans.clamp(1, MAX_SPANS_PER_BEAM);
     let count = count.min(MAX_MODES);
-    let step = 0.002;
-    let mut roots = Vec::new();
-    let mut x0 = 0.5;
-    let mut f0 = det(spans, x0);
     // A beam of k spans has k roots in every band (nπ, (n+1)π]: the count-th lies below this.
     let end = std::f64::consts::PI * (count as f64 / spans as f64 + 2.0);
+    let roots = scan_roots(|x| det(spans, x), 0.5, end, None, count);
+    roots
+        .into_iter()
+        .map(|bl| mode_at(spans, span_m, ei, mass_per_m, bl))
+        .collect()
+}
+
+/// Roots of `f`, at most `count`, by a scan from `start` in steps of 0.002 while below `end`
+/// (every step's far end kept below `hard_end` when given) and 80 bisections of each sign
+/// change.
+pub(crate) fn scan_roots(
+    f: impl Fn(f64) -> f64,
+    start: f64,
+    end: f64,
+    hard_end: Option<f64>,
+    count: usize,
+) -> Vec<f64> {
+    let step = 0.002;
+    let mut roots = Vec::new();
+    let mut x0 = start;
+    let mut f0 = f(x0);
     while roots.len() < count && x0 < end {
-        let x1 = x0 + step;
-        let f1 = det(spans, x1);
+        let x1 = match hard_end {
+            Some(h) => (x0 + step).min(h),
+            None => x0 + step,
+        };
+        if x1 <= x0 {
+            break;
+        }
+        let f1 = f(x1);
         if f0 == 0.0 {
             roots.push(x0);
         } else if f0.signum() != f1.signum() && f1 != 0.0 {
             let (mut a, mut b, mut fa) = (x0, x1, f0);
             for _ in 0..80 {
                 let m = 0.5 * (a + b);
-                let fm = det(spans, m);
+                let fm = f(m);
                 if fm == 0.0 {
                     a = m;
                     b = m;
@@ -270,9 +304,6 @@ pub fn continuous_modes(
         f0 = f1;
     }
     roots
-        .into_iter()
-        .map(|bl| mode_at(spans, span_m, ei, mass_per_m, bl))
-        .collect()
 }
 
 fn mode_at(spans: usize, span_m: f64, ei: f64, mass_per_m: f64, bl: f64) -> BeamMode {
@@ -406,12 +437,63 @@ pub struct MovingForce {
     pub residual_m: f64,
 }
 
+/// A mode a moving force can be stepped on: Euler–Bernoulli ([`BeamMode`]) or Timoshenko
+/// ([`timoshenko::TimoshenkoMode`]).
+pub trait CrossingMode {
+    /// Circular frequency  [rad/s].
+    fn omega(&self) -> f64;
+    /// Deflection shape at x along the beam.
+    fn deflection(&self, x: f64) -> f64;
+    /// Span length  [m].
+    fn span(&self) -> f64;
+    /// Spans of the beam.
+    fn span_count(&self) -> usize;
+    /// Modal mass, given the beam's m'·(length)/2  [kg].
+    fn modal_mass(&self, euler_mass_kg: f64) -> f64;
+}
+
+impl CrossingMode for BeamMode {
+    fn omega(&self) -> f64 {
+        self.omega_rad_s
+    }
+    fn deflection(&self, x: f64) -> f64 {
+        self.shape(x)
+    }
+    fn span(&self) -> f64 {
+        self.span_m
+    }
+    fn span_count(&self) -> usize {
+        self.spans()
+    }
+    fn modal_mass(&self, euler_mass_kg: f64) -> f64 {
+        euler_mass_kg
+    }
+}
+
+impl CrossingMode for timoshenko::TimoshenkoMode {
+    fn omega(&self) -> f64 {
+        self.omega_rad_s
+    }
+    fn deflection(&self, x: f64) -> f64 {
+        self.shape(x)
+    }
+    fn span(&self) -> f64 {
+        self.span_m
+    }
+    fn span_count(&self) -> usize {
+        self.spans()
+    }
+    fn modal_mass(&self, _: f64) -> f64 {
+        self.modal_mass_kg
+    }
+}
+
 /// A constant downward force `force_n` crossing `modes` (all of one beam of `beam_length_m`,
 /// mass per metre `mass_per_m`) at `speed`, entering at x = 0; the deflection at `x_obs`.
 /// Each mode is stepped exactly with the force's modal share held over a step of `h` (the
 /// force's position taken at the step's start).
-pub fn moving_force(
-    modes: &[BeamMode],
+pub fn moving_force<M: CrossingMode>(
+    modes: &[M],
     mass_per_m: f64,
     zeta: f64,
     force_n: f64,
@@ -419,25 +501,28 @@ pub fn moving_force(
     x_obs: f64,
     h: f64,
 ) -> MovingForce {
-    let length = modes.first().map_or(0.0, |m| m.span_m * m.spans() as f64);
-    let modal_mass = mass_per_m * length / 2.0;
+    let length = modes
+        .first()
+        .map_or(0.0, |m| m.span() * m.span_count() as f64);
+    let euler_mass = mass_per_m * length / 2.0;
+    let masses: Vec<f64> = modes.iter().map(|m| m.modal_mass(euler_mass)).collect();
     let steps: Vec<ModalStep> = modes
         .iter()
-        .map(|m| ModalStep::new(m.omega_rad_s, zeta, h))
+        .map(|m| ModalStep::new(m.omega(), zeta, h))
         .collect();
-    let at_obs: Vec<f64> = modes.iter().map(|m| m.shape(x_obs)).collect();
+    let at_obs: Vec<f64> = modes.iter().map(|m| m.deflection(x_obs)).collect();
     let mut q = vec![0.0; modes.len()];
     let mut qd = vec![0.0; modes.len()];
     let crossing = (length / speed / h).ceil() as usize;
     let period = modes.first().map_or(0, |m| {
-        (2.0 * std::f64::consts::PI / m.omega_rad_s / h).ceil() as usize
+        (2.0 * std::f64::consts::PI / m.omega() / h).ceil() as usize
     });
     let (mut max_w, mut residual) = (0.0f64, 0.0f64);
     for k in 0..crossing + period {
         let x = k as f64 * h * speed;
         for (j, m) in modes.iter().enumerate() {
             let p = if x <= length {
-                force_n * m.shape(x) / modal_mass
+                force_n * m.deflection(x) / masses[j]
             } else {
                 0.0
             };
@@ -452,10 +537,13 @@ pub fn moving_force(
     let static_w: f64 = modes
         .iter()
         .zip(&at_obs)
-        .map(|(m, f)| force_n * f * f / (modal_mass * m.omega_rad_s * m.omega_rad_s))
+        .zip(&masses)
+        .map(|((m, f), mm)| force_n * f * f / (mm * m.omega() * m.omega()))
         .sum();
-    let f1 = modes.first().map_or(1.0, BeamMode::frequency_hz);
-    let span = modes.first().map_or(1.0, |m| m.span_m);
+    let f1 = modes
+        .first()
+        .map_or(1.0, |m| m.omega() / (2.0 * std::f64::consts::PI));
+    let span = modes.first().map_or(1.0, |m| m.span());
     MovingForce {
         speed_m_s: speed,
         alpha: speed / (2.0 * f1 * span),

@@ -11,7 +11,6 @@ use emslev_cosim::msg::{names, PlantStateMsg, SignalMsg};
 use emslev_fmu::{Causality, Fmu, FmuError, StepEnd, Variable};
 use fmus::{fmu, vendor};
 use harness::TempDir;
-use std::collections::BTreeMap;
 
 /// The reference result: its column names and rows (arrays as their elements in order).
 fn reference(name: &str) -> (Vec<String>, Vec<Vec<Vec<f64>>>) {
@@ -445,30 +444,6 @@ fn analyses_of_the_model_refuse_a_scenario_whose_controller_is_an_fmu() {
     }
 }
 
-/// Every channel's encoded samples of a tick-engine run, as a record would hold them.
-fn engine_payloads(s: &emslev_cosim::Scenario) -> BTreeMap<String, Vec<Vec<u8>>> {
-    emslev_fmu::register();
-    let mut eng = emslev_cosim::models::engine(s, 0).unwrap();
-    let topics: Vec<String> = eng
-        .graph()
-        .channels
-        .iter()
-        .map(|c| c.topic.clone())
-        .collect();
-    let mut out: BTreeMap<String, Vec<Vec<u8>>> = BTreeMap::new();
-    while let Some(v) = eng.tick() {
-        for (c, topic) in topics.iter().enumerate() {
-            for m in v.channel(c) {
-                let mut b = Vec::new();
-                emslev_cosim::codec::encode_any(emslev_cosim::codec::Encoding::Cdr, m, &mut b);
-                out.entry(topic.clone()).or_default().push(b);
-            }
-        }
-    }
-    assert!(eng.failure().is_none(), "{:?}", eng.failure());
-    out
-}
-
 /// An FMU block's record is byte-identical across the runners: the tick engine, every block a
 /// thread (`--transport inproc`), every block its own process (`emslev run`, the FMU in
 /// `fmu-node`), and `replay drive` of the FMU block from the record.
@@ -477,7 +452,7 @@ fn an_fmu_blocks_record_is_identical_in_every_runner() {
     let dir = TempDir::new("fmi-runners");
     let sc = state_space_controller(&dir, 0.2);
     let s = emslev_cosim::models::load_scenario(Some(std::path::Path::new(&sc)), &[]).unwrap();
-    let engine = engine_payloads(&s);
+    let engine = harness::engine_payloads(&s);
     assert_eq!(engine[names::VOLTAGE].len(), 20_001);
     let (procs, inproc) = (dir.path("procs.mcap"), dir.path("inproc.mcap"));
     let tmp = dir.path("tmp");

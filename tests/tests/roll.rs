@@ -43,23 +43,11 @@ fn a_rolling_body_runs_as_processes_equal_to_threads_and_the_engine_and_replays_
         "{text}"
     );
     let mut recs = Vec::new();
-    for (name, extra) in [
-        ("procs.mcap", &[][..]),
-        ("threads.mcap", &["--transport", "inproc"][..]),
-    ] {
-        let out = dir.path(name);
-        let mut a = vec![sc.as_str(), "--out", &out];
-        a.extend_from_slice(extra);
-        let v = run_ok(&a);
-        assert_eq!(v["summary"]["events"].as_array().unwrap().len(), 0, "{v}");
+    for (out, v) in processes_and_threads(&dir, &sc) {
         let r = &v["summary"]["roll"];
         assert!(r["peak_roll_rad"].as_f64().unwrap() > 1e-5, "{v}");
         recs.push(out);
     }
-    assert!(
-        payloads(&recs[1]) == payloads(&recs[0]),
-        "the threads' record differs"
-    );
     let s = Scenario::load(Some(std::path::Path::new(&sc)), &[]).unwrap();
     let rec = Recording::read(std::path::Path::new(&recs[0])).unwrap();
     let roll = rec.decode::<RollStateMsg>(names::VEHICLE_ROLL).unwrap();

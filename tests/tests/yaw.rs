@@ -70,28 +70,16 @@ fn several_pairs_run_as_processes_follow_their_own_rails_and_replay_identically(
         "{text}"
     );
     let mut recs = Vec::new();
-    for (name, extra) in [
-        ("procs.mcap", &[][..]),
-        ("threads.mcap", &["--transport", "inproc"][..]),
-    ] {
-        let out = dir.path(name);
-        let mut a = vec![sc.as_str(), "--out", &out];
-        a.extend_from_slice(extra);
-        let v = run_ok(&a);
-        assert_eq!(v["summary"]["events"].as_array().unwrap().len(), 0, "{v}");
+    for (out, v) in processes_and_threads(&dir, &sc) {
         let w = &v["summary"]["sway"];
         let gap = w["min_lateral_gap_m"].as_f64().unwrap();
-        assert!(gap > 0.006 && gap < 0.012, "{name}: {w}");
+        assert!(gap > 0.006 && gap < 0.012, "{out}: {w}");
         assert!(
             v["summary"]["yaw"]["peak_yaw_rad"].as_f64().unwrap() > 1e-5,
             "{v}"
         );
         recs.push(out);
     }
-    assert!(
-        payloads(&recs[1]) == payloads(&recs[0]),
-        "the threads' record differs"
-    );
     let s = Scenario::load(Some(std::path::Path::new(&sc)), &[]).unwrap();
     let rec = Recording::read(std::path::Path::new(&recs[0])).unwrap();
     let (rear, front) = (pair_states(&rec, 1), pair_states(&rec, 2));

@@ -26,7 +26,13 @@ pub(super) fn guideway(s: &Scenario, json_mode: bool, speeds: usize) -> Result<(
     };
     let cont = continuous_modes(k, l, ei, mp, n * k);
     let f1 = ss[0];
-    let v = critical_speeds(f1, l, speeds);
+    // The critical speeds of the run's theory.
+    let tim = timoshenko_side(gw, k, n);
+    let f1_run = match (&tim, gw.theory) {
+        (Some(t), emslev_cosim::scenario::GuidewayTheory::Timoshenko) => t.bending_hz[0],
+        _ => f1,
+    };
+    let v = critical_speeds(f1_run, l, speeds);
     // The thesis's arithmetic, recomputed from its own formulas (§3.1, eqs. 3.1–3.7).
     let sdof_k = 48.0 * ei / l.powi(3);
     let sdof_m = mp * 1.0;
@@ -54,6 +60,11 @@ pub(super) fn guideway(s: &Scenario, json_mode: bool, speeds: usize) -> Result<(
             .unwrap_or_default()
     };
     let value = json!({
+        "timoshenko": tim.as_ref().map(|t| t.json(&ss)),
+        "theory": match gw.theory {
+            emslev_cosim::scenario::GuidewayTheory::EulerBernoulli => "euler-bernoulli",
+            emslev_cosim::scenario::GuidewayTheory::Timoshenko => "timoshenko",
+        },
         "section": if given { Value::Null } else { serde_json::to_value(sec)? },
         "bending_stiffness_n_m2": ei,
         "mass_per_m_kg": mp,
@@ -142,7 +153,18 @@ pub(super) fn guideway(s: &Scenario, json_mode: bool, speeds: usize) -> Result<(
                 )
             }
         );
-        t += "critical speeds of a moving load, 2·f₁·L/i:";
+        match &tim {
+            Some(tm) => t += &tm.text(&ss, k, gw.theory == emslev_cosim::scenario::GuidewayTheory::Timoshenko),
+            None => t += "Timoshenko beside it: not computed (EI given directly: give guideway.shear_stiffness_n and guideway.rotary_inertia_kg_m)\n",
+        }
+        t += &format!(
+            "critical speeds of a moving load, 2·f₁·L/i ({} f₁ {f1_run:.3} Hz):",
+            if f1_run == f1 {
+                "Euler–Bernoulli"
+            } else {
+                "Timoshenko"
+            }
+        );
         for (i, v) in v.iter().enumerate() {
             t += &format!("  i={} {:.1} m/s ({:.0} km/h)", i + 1, v, v * 3.6);
         }
@@ -163,6 +185,112 @@ pub(super) fn guideway(s: &Scenario, json_mode: bool, speeds: usize) -> Result<(
         );
         t
     })
+}
+
+/// The Timoshenko beam beside the Euler–Bernoulli one in `analyze guideway`.
+struct TimoshenkoSide {
+    shear: emslev_cosim::guideway::timoshenko::Shear,
+    kappa: Option<f64>,
+    shear_modulus_pa: f64,
+    /// Bending branch per n = 1…N  [Hz].
+    bending_hz: Vec<f64>,
+    /// The span's modes below the cutoff, at most N  [Hz].
+    below: usize,
+    continuous_hz: Vec<f64>,
+    cutoff_hz: f64,
+    span_1pct: Option<f64>,
+    span_5pct: Option<f64>,
+    span_m: f64,
+}
+
+fn timoshenko_side(
+    gw: &emslev_cosim::scenario::GuidewaySection,
+    k: usize,
+    n: usize,
+) -> Option<TimoshenkoSide> {
+    use emslev_cosim::guideway::timoshenko as tm;
+    let sh = gw.timoshenko_shear()?;
+    let (ei, mp) = gw.beam();
+    let l = gw.span_m;
+    let two_pi = 2.0 * std::f64::consts::PI;
+    Some(TimoshenkoSide {
+        shear: sh,
+        kappa: gw.shear_stiffness_n.is_none().then(|| gw.kappa()),
+        shear_modulus_pa: gw.youngs_modulus_pa / (2.0 * (1.0 + gw.poisson_ratio)),
+        bending_hz: (1..=n)
+            .map(|i| tm::simply_supported_omegas(i, l, ei, mp, &sh)[0] / two_pi)
+            .collect(),
+        below: tm::simply_supported_modes(l, ei, mp, &sh, n).len(),
+        continuous_hz: tm::continuous_modes(k, l, ei, mp, &sh, n * k)
+            .iter()
+            .map(|m| m.frequency_hz())
+            .collect(),
+        cutoff_hz: sh.cutoff_rad_s() / two_pi,
+        span_1pct: tm::span_where_shear_matters(ei, mp, &sh, 0.01),
+        span_5pct: tm::span_where_shear_matters(ei, mp, &sh, 0.05),
+        span_m: l,
+    })
+}
+
+impl TimoshenkoSide {
+    fn json(&self, eb: &[f64]) -> Value {
+        json!({
+            "shear_coefficient": self.kappa,
+            "shear_modulus_pa": self.shear_modulus_pa,
+            "shear_stiffness_n": self.shear.shear_stiffness_n,
+            "rotary_inertia_kg_m": self.shear.rotary_inertia_kg_m,
+            "cutoff_hz": self.cutoff_hz,
+            "simply_supported_bending_hz": self.bending_hz,
+            "ratio_to_euler_bernoulli": self.bending_hz.iter().zip(eb).map(|(t, e)| t / e).collect::<Vec<_>>(),
+            "simply_supported_below_cutoff": self.below,
+            "continuous_hz": self.continuous_hz,
+            "span_below_which_1pct_m": self.span_1pct,
+            "span_below_which_5pct_m": self.span_5pct,
+        })
+    }
+
+    fn text(&self, eb: &[f64], k: usize, in_run: bool) -> String {
+        let list = |f: &mut dyn Iterator<Item = String>| f.collect::<Vec<_>>().join(", ");
+        let mut t = format!(
+            "Timoshenko beside it ({}): S = κGA {:.4e} N{}, ρI {:.1} kg·m; second spectrum from {:.1} Hz\n",
+            if in_run { "the theory of a run: guideway.theory = \"timoshenko\"" } else { "a run keeps Euler–Bernoulli; guideway.theory = \"timoshenko\" takes this" },
+            self.shear.shear_stiffness_n,
+            self.kappa.map_or(" (given)".to_string(), |k| format!(
+                " (κ {k:.4}, G {:.4e} Pa, the tube's wall area)",
+                self.shear_modulus_pa
+            )),
+            self.shear.rotary_inertia_kg_m,
+            self.cutoff_hz
+        );
+        t += "  simply supported span, mode n: Euler–Bernoulli Hz → Timoshenko Hz (ratio)\n   ";
+        for (i, (e, tm)) in eb.iter().zip(&self.bending_hz).enumerate() {
+            t += &format!(" n={} {e:.3} → {tm:.3} ({:.4})", i + 1, tm / e);
+        }
+        t += "\n";
+        if self.below < eb.len() {
+            t += &format!(
+                "  (modes above n = {} lie above the cutoff: a Timoshenko run takes at most {} there)\n",
+                self.below, self.below
+            );
+        }
+        t += &format!(
+            "  continuous over {k} spans: f = {} Hz{}\n",
+            list(&mut self.continuous_hz.iter().map(|f| format!("{f:.3}"))),
+            if self.continuous_hz.len() < eb.len() * k {
+                " (all below the cutoff)"
+            } else {
+                ""
+            }
+        );
+        let at = |x: Option<f64>| x.map_or("-".to_string(), |l| format!("{l:.2} m"));
+        t += &format!(
+            "  shear lowers the first mode by more than 1 % below a span of {}, 5 % below {} (mode n: n × those; this span {} m)\n",
+            at(self.span_1pct),
+            at(self.span_5pct),
+            self.span_m
+        );
+        t
+    }
 }
 
 /// Most samples `analyze irregularity` takes.

@@ -14,7 +14,19 @@ pub enum GuidewayLayout {
     Continuous,
 }
 
-/// `[guideway]`: the track as an Euler–Bernoulli beam (docs/GUIDEWAY-MODEL.md). Its section
+/// The beam theory of the guideway's spans.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum GuidewayTheory {
+    /// Bending only (the default).
+    #[default]
+    EulerBernoulli,
+    /// Bending with shear deformation and rotary inertia (docs/GUIDEWAY-MODEL.md,
+    /// "Timoshenko spans").
+    Timoshenko,
+}
+
+/// `[guideway]`: the track as an Euler–Bernoulli (or Timoshenko) beam (docs/GUIDEWAY-MODEL.md). Its section
 /// comes from the tube's geometry (thesis §3.1) unless `bending_stiffness_n_m2` and
 /// `mass_per_m_kg` are given. The thesis's models (`rigid`, `coupled`) do not use it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -71,6 +83,18 @@ pub struct GuidewaySection {
     pub rail_lateral_offset_m: f64,
     /// Modal damping ratio of the lateral modes (default `damping_ratio`).
     pub lateral_damping_ratio: Option<f64>,
+    /// Beam theory (default `euler-bernoulli`; `timoshenko` adds shear and rotary inertia).
+    pub theory: GuidewayTheory,
+    /// Poisson's ratio ν of the steel (default 0.3): G = E/(2(1+ν)) and Cowper's κ.
+    pub poisson_ratio: f64,
+    /// Shear coefficient κ (default Cowper's thin-walled tube, 2(1+ν)/(4+3ν)); the tube's
+    /// wall carries the shear: S = κ G A_tube.
+    pub shear_coefficient: Option<f64>,
+    /// Shear stiffness κGA given directly  [N] (needed with `bending_stiffness_n_m2`).
+    pub shear_stiffness_n: Option<f64>,
+    /// Rotary inertia per metre ρI given directly  [kg·m] (needed with
+    /// `bending_stiffness_n_m2`).
+    pub rotary_inertia_kg_m: Option<f64>,
 }
 
 impl Default for GuidewaySection {
@@ -99,6 +123,11 @@ impl Default for GuidewaySection {
             lateral_bending_stiffness_n_m2: None,
             rail_lateral_offset_m: 0.0,
             lateral_damping_ratio: None,
+            theory: GuidewayTheory::default(),
+            poisson_ratio: 0.3,
+            shear_coefficient: None,
+            shear_stiffness_n: None,
+            rotary_inertia_kg_m: None,
         }
     }
 }
@@ -138,6 +167,49 @@ impl GuidewaySection {
                 * crate::guideway::lateral_inertia_m4(&self.geometry(), self.rail_lateral_offset_m)
         });
         (ei, m)
+    }
+
+    /// The shear coefficient κ: given, or Cowper's for a thin-walled tube.
+    pub fn kappa(&self) -> f64 {
+        self.shear_coefficient.unwrap_or_else(|| {
+            crate::guideway::timoshenko::thin_tube_shear_coefficient(self.poisson_ratio)
+        })
+    }
+
+    /// The Timoshenko terms of the vertical bending whatever the theory (for comparisons):
+    /// S = κGA_tube and J' = ρI from the geometry, or the keys given; `None` when EI is given
+    /// directly without them.
+    pub fn timoshenko_shear(&self) -> Option<crate::guideway::timoshenko::Shear> {
+        let sec = self.geometry().section();
+        let given = self.bending_stiffness_n_m2.is_some();
+        let g = self.youngs_modulus_pa / (2.0 * (1.0 + self.poisson_ratio));
+        let s = self
+            .shear_stiffness_n
+            .or((!given).then(|| self.kappa() * g * sec.tube_area_m2))?;
+        let j = self
+            .rotary_inertia_kg_m
+            .or((!given).then_some(self.density_kg_m3 * sec.inertia_m4))?;
+        Some(crate::guideway::timoshenko::Shear {
+            shear_stiffness_n: s,
+            rotary_inertia_kg_m: j,
+        })
+    }
+
+    /// The vertical bending's Timoshenko terms with `theory = "timoshenko"`, else `None`.
+    pub fn shear(&self) -> Option<crate::guideway::timoshenko::Shear> {
+        (self.theory == GuidewayTheory::Timoshenko)
+            .then(|| self.timoshenko_shear())
+            .flatten()
+    }
+
+    /// The lateral bending's: the same S (a round tube), J' = ρ I_z.
+    pub fn lateral_shear(&self) -> Option<crate::guideway::timoshenko::Shear> {
+        let s = self.shear()?;
+        let iz = crate::guideway::lateral_inertia_m4(&self.geometry(), self.rail_lateral_offset_m);
+        Some(crate::guideway::timoshenko::Shear {
+            rotary_inertia_kg_m: self.density_kg_m3 * iz,
+            ..s
+        })
     }
 
     /// The lateral modes' damping ratio.
@@ -214,6 +286,7 @@ impl GuidewaySection {
                 reason: "give both bending_stiffness_n_m2 and mass_per_m_kg, or neither (then the geometry gives them)".into(),
             });
         }
+        self.validate_theory()?;
         let max_spans = crate::guideway::MAX_SPANS_PER_BEAM;
         if self.spans_per_beam == 0 || self.spans_per_beam > max_spans {
             return Err(ConfigError::Invalid {
@@ -248,6 +321,122 @@ impl GuidewaySection {
                     "must be at least 1, and modes × spans per beam at most {max_modes}"
                 ),
             });
+        }
+        self.validate_below_cutoff()
+    }
+
+    /// Timoshenko spans: the modes asked for must lie below the cutoff ω_c = √(S/J').
+    fn validate_below_cutoff(&self) -> Result<(), ConfigError> {
+        use crate::guideway::timoshenko as tm;
+        let count = |ei: f64, m: f64, sh: &tm::Shear, n: usize| match self.layout {
+            GuidewayLayout::SimplySupported => {
+                tm::simply_supported_modes(self.span_m, ei, m, sh, n).len()
+            }
+            GuidewayLayout::Continuous => {
+                tm::continuous_modes(self.spans_per_beam, self.span_m, ei, m, sh, n).len()
+            }
+        };
+        let two_pi = 2.0 * std::f64::consts::PI;
+        let (ei, m) = self.beam();
+        if let Some(sh) = self.shear() {
+            let have = count(ei, m, &sh, self.modes);
+            if have < self.modes {
+                return Err(ConfigError::Invalid {
+                    key: "guideway.modes".into(),
+                    value: self.modes.to_string(),
+                    reason: format!(
+                        "the Timoshenko spans have {have} modes per beam below the cutoff {:.1} Hz, where the second spectrum begins (docs/GUIDEWAY-MODEL.md, \"Timoshenko spans\"): at most {have}",
+                        sh.cutoff_rad_s() / two_pi
+                    ),
+                });
+            }
+        }
+        if let (Some(sh), true) = (self.lateral_shear(), self.lateral_modes > 0) {
+            let (ei, m) = self.lateral_beam();
+            let have = count(ei, m, &sh, self.lateral_modes);
+            if have < self.lateral_modes {
+                return Err(ConfigError::Invalid {
+                    key: "guideway.lateral_modes".into(),
+                    value: self.lateral_modes.to_string(),
+                    reason: format!(
+                        "the Timoshenko spans have {have} lateral modes per beam below the cutoff {:.1} Hz: at most {have}",
+                        sh.cutoff_rad_s() / two_pi
+                    ),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+impl GuidewaySection {
+    fn validate_theory(&self) -> Result<(), ConfigError> {
+        let nu = self.poisson_ratio;
+        finite("guideway.poisson_ratio", nu)?;
+        if !(nu > -1.0 && nu <= 0.5) {
+            return Err(invalid(
+                "guideway.poisson_ratio",
+                nu,
+                "must be above -1 and at most 0.5",
+            ));
+        }
+        if let Some(k) = self.shear_coefficient {
+            finite("guideway.shear_coefficient", k)?;
+            if !(k > 0.0 && k <= 1.0) {
+                return Err(invalid(
+                    "guideway.shear_coefficient",
+                    k,
+                    "must be above 0 and at most 1 (a thin tube's is about 0.53)",
+                ));
+            }
+        }
+        if let Some(v) = self.shear_stiffness_n {
+            finite("guideway.shear_stiffness_n", v)?;
+            if v <= 0.0 {
+                return Err(invalid(
+                    "guideway.shear_stiffness_n",
+                    v,
+                    "must be greater than zero",
+                ));
+            }
+        }
+        if let Some(v) = self.rotary_inertia_kg_m {
+            finite("guideway.rotary_inertia_kg_m", v)?;
+            if v < 0.0 {
+                return Err(invalid(
+                    "guideway.rotary_inertia_kg_m",
+                    v,
+                    "must not be negative",
+                ));
+            }
+        }
+        if self.theory != GuidewayTheory::Timoshenko {
+            return Ok(());
+        }
+        let refuse = |key: &str, reason: &str| ConfigError::Invalid {
+            key: key.into(),
+            value: "given".into(),
+            reason: reason.into(),
+        };
+        if self.bending_stiffness_n_m2.is_some()
+            && (self.shear_stiffness_n.is_none() || self.rotary_inertia_kg_m.is_none())
+        {
+            return Err(refuse(
+                "guideway.bending_stiffness_n_m2",
+                "with theory = \"timoshenko\" and EI given directly, give guideway.shear_stiffness_n and guideway.rotary_inertia_kg_m too (the geometry gives them otherwise)",
+            ));
+        }
+        if self.mode_mass_kg.is_some() || self.mode_stiffness_n_m.is_some() {
+            return Err(refuse(
+                "guideway.mode_mass_kg",
+                "the thesis's SDOF beam as one mode is an Euler–Bernoulli stand-in: not with theory = \"timoshenko\"",
+            ));
+        }
+        if self.lateral_modes > 0 && self.lateral_bending_stiffness_n_m2.is_some() {
+            return Err(refuse(
+                "guideway.lateral_bending_stiffness_n_m2",
+                "with theory = \"timoshenko\" the lateral modes take their rotary inertia from the geometry's I_z: leave the lateral EI to the geometry",
+            ));
         }
         Ok(())
     }

@@ -28,6 +28,7 @@ pub use lqr::*;
 pub use modules::*;
 pub use standing::*;
 
+use crate::guideway::timoshenko::{self, Shear, TimoshenkoMode};
 use crate::guideway::{continuous_modes, BeamMode, ModalStep};
 use crate::irregularity::Profile;
 use crate::params::Params;
@@ -202,10 +203,13 @@ impl Vehicle {
 /// Mode shapes of one beam of the guideway.
 #[derive(Debug, Clone, PartialEq)]
 enum Shapes {
-    /// sin(nπξ/L), n = 1…N.
-    Sine { span_m: f64 },
+    /// sin(nπξ/L), n = `numbers[i]` for mode i (1…N for Euler–Bernoulli spans; a
+    /// Timoshenko span's second spectrum repeats numbers).
+    Sine { span_m: f64, numbers: Vec<usize> },
     /// Continuous beam modes.
     Continuous(Vec<BeamMode>),
+    /// Continuous Timoshenko beam modes.
+    Timoshenko(Vec<TimoshenkoMode>),
 }
 
 /// The modes of the guideway's beams (every beam alike): frequencies, modal masses, shapes.
@@ -230,7 +234,7 @@ impl TrackModes {
     /// The guideway that `[guideway]` describes.
     pub fn new(g: &GuidewaySection) -> Self {
         let (ei, mpm) = g.beam();
-        let mut t = Self::of_beam(g, ei, mpm, g.modes, g.damping_ratio);
+        let mut t = Self::of_beam(g, ei, mpm, g.shear(), g.modes, g.damping_ratio);
         if let (Some(m1), Some(k1)) = (g.mode_mass_kg, g.mode_stiffness_n_m) {
             t.modal_mass_kg[0] = m1;
             t.omega_rad_s[0] = (k1 / m1).sqrt();
@@ -250,31 +254,64 @@ impl TrackModes {
             g,
             ei,
             mpm,
+            g.lateral_shear(),
             g.lateral_modes,
             g.lateral_damping(),
         ))
     }
 
-    fn of_beam(g: &GuidewaySection, ei: f64, mpm: f64, modes: usize, zeta: f64) -> Self {
+    fn of_beam(
+        g: &GuidewaySection,
+        ei: f64,
+        mpm: f64,
+        shear: Option<Shear>,
+        modes: usize,
+        zeta: f64,
+    ) -> Self {
         let k = g.spans_per_beam();
         let beam_m = g.span_m * k as f64;
-        let (omega, shapes) = match g.layout {
-            GuidewayLayout::SimplySupported => (
+        let euler_mass = |n: usize| vec![mpm * beam_m / 2.0; n];
+        let (omega, modal_mass, shapes) = match (g.layout, shear) {
+            (GuidewayLayout::SimplySupported, None) => (
                 (1..=modes)
                     .map(|n| crate::guideway::simply_supported_omega(n, g.span_m, ei, mpm))
                     .collect::<Vec<_>>(),
-                Shapes::Sine { span_m: g.span_m },
+                euler_mass(modes),
+                Shapes::Sine {
+                    span_m: g.span_m,
+                    numbers: (1..=modes).collect(),
+                },
             ),
-            GuidewayLayout::Continuous => {
+            (GuidewayLayout::SimplySupported, Some(sh)) => {
+                let m = timoshenko::simply_supported_modes(g.span_m, ei, mpm, &sh, modes);
+                (
+                    m.iter().map(|m| m.omega_rad_s).collect(),
+                    m.iter().map(|m| m.modal_mass_kg).collect(),
+                    Shapes::Sine {
+                        span_m: g.span_m,
+                        numbers: m.iter().map(|m| m.number).collect(),
+                    },
+                )
+            }
+            (GuidewayLayout::Continuous, None) => {
                 let modes = continuous_modes(k, g.span_m, ei, mpm, modes);
                 (
                     modes.iter().map(|m| m.omega_rad_s).collect(),
+                    euler_mass(modes.len()),
                     Shapes::Continuous(modes),
+                )
+            }
+            (GuidewayLayout::Continuous, Some(sh)) => {
+                let modes = timoshenko::continuous_modes(k, g.span_m, ei, mpm, &sh, modes);
+                (
+                    modes.iter().map(|m| m.omega_rad_s).collect(),
+                    modes.iter().map(|m| m.modal_mass_kg).collect(),
+                    Shapes::Timoshenko(modes),
                 )
             }
         };
         Self {
-            modal_mass_kg: vec![mpm * beam_m / 2.0; omega.len()],
+            modal_mass_kg: modal_mass,
             omega_rad_s: omega,
             damping_ratio: zeta,
             span_m: g.span_m,
@@ -308,9 +345,9 @@ impl TrackModes {
     #[inline]
     pub fn eval(&self, xi: f64, phi: &mut [f64], dphi: &mut [f64]) {
         match &self.shapes {
-            Shapes::Sine { span_m } => {
-                for (n, (p, d)) in phi.iter_mut().zip(dphi.iter_mut()).enumerate() {
-                    let kn = (n + 1) as f64 * std::f64::consts::PI / span_m;
+            Shapes::Sine { span_m, numbers } => {
+                for (num, (p, d)) in numbers.iter().zip(phi.iter_mut().zip(dphi.iter_mut())) {
+                    let kn = *num as f64 * std::f64::consts::PI / span_m;
                     let (s, c) = (kn * xi).sin_cos();
                     *p = s;
                     *d = kn * c;
@@ -320,6 +357,13 @@ impl TrackModes {
                 for (m, (p, d)) in modes.iter().zip(phi.iter_mut().zip(dphi.iter_mut())) {
                     *p = m.derivative(xi, 0);
                     *d = m.derivative(xi, 1);
+                }
+            }
+            Shapes::Timoshenko(modes) => {
+                for (m, (p, d)) in modes.iter().zip(phi.iter_mut().zip(dphi.iter_mut())) {
+                    let [w, dw, _, _] = m.at(xi);
+                    *p = w;
+                    *d = dw;
                 }
             }
         }

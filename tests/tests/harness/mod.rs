@@ -427,3 +427,57 @@ pub fn engine_series<M: emslev_cosim::msg::Message>(
     }
     out
 }
+
+/// Every channel's encoded samples of a tick-engine run of `s`, as a record would hold them
+/// (compare with [`payloads`] of a record).
+pub fn engine_payloads(
+    s: &emslev_cosim::Scenario,
+) -> std::collections::BTreeMap<String, Vec<Vec<u8>>> {
+    emslev_fmu::register();
+    let mut eng = emslev_cosim::models::engine(s, 0).expect("the scenario's engine");
+    let topics: Vec<String> = eng
+        .graph()
+        .channels
+        .iter()
+        .map(|c| c.topic.clone())
+        .collect();
+    let mut out: std::collections::BTreeMap<String, Vec<Vec<u8>>> = Default::default();
+    while let Some(v) = eng.tick() {
+        for (c, topic) in topics.iter().enumerate() {
+            for m in v.channel(c) {
+                let mut b = Vec::new();
+                emslev_cosim::codec::encode_any(emslev_cosim::codec::Encoding::Cdr, m, &mut b);
+                out.entry(topic.clone()).or_default().push(b);
+            }
+        }
+    }
+    assert!(eng.failure().is_none(), "{:?}", eng.failure());
+    out
+}
+
+/// `emslev run SC` twice in `dir`, every block its own process and every block a thread
+/// (`--transport inproc`): asserts both end without an event and record the same payloads;
+/// the records' paths (processes first) and the runs' JSON.
+pub fn processes_and_threads(dir: &TempDir, sc: &str) -> Vec<(String, serde_json::Value)> {
+    let mut runs = Vec::new();
+    for (name, extra) in [
+        ("procs.mcap", &[][..]),
+        ("threads.mcap", &["--transport", "inproc"][..]),
+    ] {
+        let out = dir.path(name);
+        let mut a = vec![sc, "--out", &out];
+        a.extend_from_slice(extra);
+        let v = run_ok(&a);
+        assert_eq!(
+            v["summary"]["events"].as_array().map(Vec::len),
+            Some(0),
+            "{name}: {v}"
+        );
+        runs.push((out, v));
+    }
+    assert!(
+        payloads(&runs[1].0) == payloads(&runs[0].0),
+        "the threads' record differs from the processes'"
+    );
+    runs
+}
