@@ -7,6 +7,7 @@
 //! downward, modes normalised so that the modal mass is m'·(beam length)/2 for every mode (the
 //! simply supported span's sin(nπx/L) has exactly that).
 
+pub mod bed;
 pub mod timoshenko;
 
 use nalgebra::DMatrix;

@@ -157,6 +157,10 @@ const BASES: &[Base] = &[
     b("emslev analyze standing", "{gw}"),
     b("emslev analyze guideway", "{gw}"),
     b(
+        "emslev analyze bed",
+        "{gw} --set guideway.bed_stiffness_n_m2=1e8 --speed-kmh 100:1000:3 --csv {out:csv}",
+    ),
+    b(
         "emslev analyze irregularity",
         "{gw} --length-m 10 --step-m 1 --csv {out:csv}",
     ),

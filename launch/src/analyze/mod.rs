@@ -250,6 +250,33 @@ pub enum Analyze {
         #[arg(long, default_value_t = 4)]
         speeds: usize,
     },
+    /// An infinite beam of `[guideway]`'s section on a viscoelastic (Kelvin) bed
+    /// (`guideway.bed_stiffness_n_m2`, `bed_damping_n_s_m2`) under a constant moving force: the
+    /// critical speed (4kEI/m'²)^¼, the static deflection Pβ/(2k), and per speed and bed damping
+    /// ratio the steady state in the moving frame: its largest deflection over the static one
+    /// (the dynamic amplification) and where it lies behind the force.
+    Bed {
+        /// Scenario.
+        #[command(flatten)]
+        s: ScenarioArgs,
+        /// Speeds START:END:N [km/h].
+        #[arg(long, value_name = "A:B:N", default_value = "100:1500:15")]
+        speed_kmh: GridRange,
+        /// Bed damping ratios ζ = c/(2√(km')) to tabulate besides the scenario's (comma-separated).
+        #[arg(
+            long,
+            value_delimiter = ',',
+            value_name = "Z,…",
+            allow_negative_numbers = true
+        )]
+        damping_ratio: Vec<f64>,
+        /// The force [N].
+        #[arg(long, default_value_t = 1.0e5)]
+        force_n: f64,
+        /// Write one CSV row per speed and damping ratio.
+        #[arg(long, value_name = "FILE")]
+        csv: Option<OutFile>,
+    },
     /// The rail irregularity of `[irregularity]`: its rms (from the PSD's integral over the
     /// band, and sampled along the track), the band, and the profile as CSV.
     Irregularity {
@@ -329,6 +356,13 @@ pub(crate) fn analyze(what: Analyze) -> Result<()> {
             step_m,
             csv,
         } => irregularity(&load(&a)?, a.json, length_m, step_m, csv),
+        Analyze::Bed {
+            s: a,
+            speed_kmh,
+            damping_ratio,
+            force_n,
+            csv,
+        } => bed(&load(&a)?, a.json, speed_kmh, &damping_ratio, force_n, csv),
         Analyze::Guideway { s: a, speeds } => guideway(&load(&a)?, a.json, speeds.clamp(1, 50)),
         Analyze::Standing { s: a, gain, show } => standing(&a, gain, show),
         Analyze::Locus {

@@ -293,6 +293,139 @@ impl TimoshenkoSide {
     }
 }
 
+/// One row of `analyze bed`: (ζ, v, α, the amplification and the peak's place behind the force;
+/// `None` where no bounded steady state exists).
+type BedRow = (f64, f64, f64, Option<(f64, f64)>);
+
+/// Most rows of `analyze bed` (speeds × damping ratios).
+const MAX_BED_ROWS: usize = 100_000;
+
+/// `emslev analyze bed`.
+pub(super) fn bed(
+    s: &Scenario,
+    json_mode: bool,
+    speeds: GridRange,
+    extra_zeta: &[f64],
+    force_n: f64,
+    csv: Option<OutFile>,
+) -> Result<()> {
+    use emslev_cosim::guideway::bed::Steady;
+    let Some(b) = s.guideway.bed() else {
+        return Err(usage(
+            "analyze bed: the scenario has no bed; give guideway.bed_stiffness_n_m2 (and guideway.bed_damping_n_s_m2), e.g. --set guideway.bed_stiffness_n_m2=2e8",
+        ));
+    };
+    if !(force_n.is_finite() && force_n > 0.0) {
+        return Err(usage(format!("--force-n = {force_n}: must be positive")));
+    }
+    for z in extra_zeta {
+        if !(z.is_finite() && *z >= 0.0) {
+            return Err(usage(format!("--damping-ratio {z}: must be 0 or more")));
+        }
+    }
+    let mut zetas = vec![b.damping_ratio()];
+    zetas.extend(
+        extra_zeta
+            .iter()
+            .copied()
+            .filter(|z| *z != b.damping_ratio()),
+    );
+    if speeds.n * zetas.len() > MAX_BED_ROWS {
+        return Err(usage(format!(
+            "{} speeds × {} damping ratios: at most {MAX_BED_ROWS} rows",
+            speeds.n,
+            zetas.len()
+        )));
+    }
+    let v: Vec<f64> = (0..speeds.n).map(|i| speeds.at(i) / 3.6).collect();
+    if let Some(x) = v.iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
+        return Err(usage(format!(
+            "--speed-kmh: every speed must be 0 or more (got {} km/h)",
+            x * 3.6
+        )));
+    }
+    let (vcr, beta, w0) = (
+        b.critical_speed_m_s(),
+        b.beta_per_m(),
+        b.static_deflection_m(force_n),
+    );
+    // The peak's place behind the force (a symmetric line's peak is under it: no −0.00).
+    let behind = |at: f64| if at.abs() < 1e-6 / beta { 0.0 } else { -at };
+    let rows: Vec<BedRow> = zetas
+        .iter()
+        .flat_map(|&z| {
+            v.iter().map(move |&x| {
+                let st = Steady::new(x / vcr, z, beta);
+                (
+                    z,
+                    x,
+                    x / vcr,
+                    st.map(|st| st.peak()).map(|(d, at)| (d, behind(at))),
+                )
+            })
+        })
+        .collect();
+    if let Some(w) = create_out(csv.as_ref(), "--csv")? {
+        let mut t = Table::new(
+            w,
+            &[
+                "damping_ratio",
+                "speed_kmh",
+                "speed_m_s",
+                "alpha",
+                "amplification",
+                "peak_behind_m",
+            ],
+        )?;
+        for (z, x, a, p) in &rows {
+            let (d, at) = p.unwrap_or((f64::NAN, f64::NAN));
+            t.row([*z, x * 3.6, *x, *a, d, at])?;
+        }
+        t.into_inner()?.finish().map_err(file_err)?;
+    }
+    let value = json!({
+        "bending_stiffness_n_m2": b.ei,
+        "mass_per_m_kg": b.mass_per_m,
+        "bed_stiffness_n_m2": b.stiffness_n_m2,
+        "bed_damping_n_s_m2": b.damping_n_s_m2,
+        "bed_damping_ratio": b.damping_ratio(),
+        "beta_per_m": beta,
+        "characteristic_length_m": 1.0 / beta,
+        "critical_speed_m_s": vcr,
+        "force_n": force_n,
+        "static_deflection_m": w0,
+        "points": rows.iter().map(|(z, x, a, p)| json!({
+            "damping_ratio": z,
+            "speed_m_s": x,
+            "alpha": a,
+            "amplification": p.map(|p| p.0),
+            "peak_behind_m": p.map(|p| p.1),
+        })).collect::<Vec<_>>(),
+    });
+    print(json_mode, &value, || {
+        let mut t = format!(
+            "beam on a Kelvin bed: EI {:.5e} N·m², m' {:.2} kg/m, k {:.4e} N/m², c {:.4e} N·s/m² (ζ {:.4})\n  β = (k/4EI)^¼ {beta:.5} 1/m (length 1/β {:.3} m); critical speed (4kEI/m'²)^¼ {vcr:.2} m/s ({:.0} km/h)\n  static deflection under {force_n} N: Pβ/(2k) = {:.4} mm\n",
+            b.ei, b.mass_per_m, b.stiffness_n_m2, b.damping_n_s_m2, b.damping_ratio(), 1.0 / beta, vcr * 3.6, w0 * 1e3
+        );
+        t += "  steady state of the moving force: largest deflection / static (peak's place behind the force, m)\n  speed km/h   v/v_cr";
+        for z in &zetas {
+            t += &format!("      ζ {z:<8.4}");
+        }
+        t += "\n";
+        for (i, x) in v.iter().enumerate() {
+            t += &format!("  {:>10.1} {:>8.4}", x * 3.6, x / vcr);
+            for j in 0..zetas.len() {
+                t += &match rows[j * v.len() + i].3 {
+                    Some((d, at)) => format!("  {d:>8.4} ({at:>6.2})"),
+                    None => "        unbounded  ".to_string(),
+                };
+            }
+            t += "\n";
+        }
+        t
+    })
+}
+
 /// Most samples `analyze irregularity` takes.
 pub(super) const MAX_PROFILE_SAMPLES: f64 = 1e8;
 

@@ -95,6 +95,11 @@ pub struct GuidewaySection {
     /// Rotary inertia per metre ρI given directly  [kg·m] (needed with
     /// `bending_stiffness_n_m2`).
     pub rotary_inertia_kg_m: Option<f64>,
+    /// A viscoelastic (Kelvin) bed under an infinite beam of this section: its stiffness per
+    /// metre k  [N/m²] (`analyze bed`; docs/GUIDEWAY-MODEL.md, "A beam on a viscoelastic bed").
+    pub bed_stiffness_n_m2: Option<f64>,
+    /// The bed's damping per metre c  [N·s/m²] (default 0).
+    pub bed_damping_n_s_m2: f64,
 }
 
 impl Default for GuidewaySection {
@@ -128,6 +133,8 @@ impl Default for GuidewaySection {
             shear_coefficient: None,
             shear_stiffness_n: None,
             rotary_inertia_kg_m: None,
+            bed_stiffness_n_m2: None,
+            bed_damping_n_s_m2: 0.0,
         }
     }
 }
@@ -209,6 +216,17 @@ impl GuidewaySection {
         Some(crate::guideway::timoshenko::Shear {
             rotary_inertia_kg_m: self.density_kg_m3 * iz,
             ..s
+        })
+    }
+
+    /// The beam on its bed (`bed_stiffness_n_m2` given), Euler–Bernoulli, this section's EI and m'.
+    pub fn bed(&self) -> Option<crate::guideway::bed::Bed> {
+        let (ei, m) = self.beam();
+        Some(crate::guideway::bed::Bed {
+            ei,
+            mass_per_m: m,
+            stiffness_n_m2: self.bed_stiffness_n_m2?,
+            damping_n_s_m2: self.bed_damping_n_s_m2,
         })
     }
 
@@ -371,6 +389,24 @@ impl GuidewaySection {
 
 impl GuidewaySection {
     fn validate_theory(&self) -> Result<(), ConfigError> {
+        if let Some(k) = self.bed_stiffness_n_m2 {
+            finite("guideway.bed_stiffness_n_m2", k)?;
+            if k <= 0.0 {
+                return Err(invalid(
+                    "guideway.bed_stiffness_n_m2",
+                    k,
+                    "must be greater than zero",
+                ));
+            }
+        }
+        finite("guideway.bed_damping_n_s_m2", self.bed_damping_n_s_m2)?;
+        if self.bed_damping_n_s_m2 < 0.0 {
+            return Err(invalid(
+                "guideway.bed_damping_n_s_m2",
+                self.bed_damping_n_s_m2,
+                "must not be negative",
+            ));
+        }
         let nu = self.poisson_ratio;
         finite("guideway.poisson_ratio", nu)?;
         if !(nu > -1.0 && nu <= 0.5) {
