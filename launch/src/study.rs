@@ -1003,8 +1003,7 @@ fn moving_load(
     step_s: f64,
     csv: Option<OutFile>,
 ) -> Result<()> {
-    use emslev_cosim::guideway::{continuous_modes, moving_force};
-    use rayon::prelude::*;
+    use emslev_cosim::guideway::continuous_modes;
     if !(force_n.is_finite() && force_n > 0.0) {
         return Err(usage(format!("--force-n = {force_n}: must be positive")));
     }
@@ -1017,29 +1016,6 @@ fn moving_load(
     let g = &s.guideway;
     let (ei, mp) = g.beam();
     let k = g.spans_per_beam();
-    // Euler–Bernoulli modes, or Timoshenko ones with guideway.theory = "timoshenko".
-    let (eb, tim) = match g.shear() {
-        None => (
-            continuous_modes(k, g.span_m, ei, mp, g.modes * k),
-            Vec::new(),
-        ),
-        Some(sh) => (
-            Vec::new(),
-            emslev_cosim::guideway::timoshenko::continuous_modes(
-                k,
-                g.span_m,
-                ei,
-                mp,
-                &sh,
-                g.modes * k,
-            ),
-        ),
-    };
-    let (mode_count, first_hz) = if tim.is_empty() {
-        (eb.len(), eb.first().map(|m| m.frequency_hz()))
-    } else {
-        (tim.len(), tim.first().map(|m| m.frequency_hz()))
-    };
     let length = g.span_m * k as f64;
     let v: Vec<f64> = (0..speeds.n).map(|i| speeds.at(i) / 3.6).collect();
     for &x in &v {
@@ -1057,17 +1033,36 @@ fn moving_load(
             )));
         }
     }
-    let rows: Vec<_> = v
-        .par_iter()
-        .map(|&x| {
-            let (z, mid) = (g.damping_ratio, g.span_m / 2.0);
-            if tim.is_empty() {
-                moving_force(&eb, mp, z, force_n, x, mid, step_s)
-            } else {
-                moving_force(&tim, mp, z, force_n, x, mid, step_s)
-            }
-        })
-        .collect();
+    // Euler–Bernoulli modes, or Timoshenko ones with guideway.theory = "timoshenko".
+    let (z, mid) = (g.damping_ratio, g.span_m / 2.0);
+    let (rows, mode_count, first_hz) = match g.shear() {
+        None => crossings(
+            &continuous_modes(k, g.span_m, ei, mp, g.modes * k),
+            mp,
+            z,
+            force_n,
+            &v,
+            mid,
+            step_s,
+        ),
+        Some(sh) => crossings(
+            &emslev_cosim::guideway::timoshenko::continuous_modes(
+                k,
+                g.span_m,
+                ei,
+                mp,
+                &sh,
+                g.modes * k,
+            ),
+            mp,
+            z,
+            force_n,
+            &v,
+            mid,
+            step_s,
+        ),
+    };
+    let timoshenko = g.shear().is_some();
     if let Some(w) = csv_out {
         let mut t = Table::new(
             w,
@@ -1102,7 +1097,7 @@ fn moving_load(
         "span_m": g.span_m,
         "spans_per_beam": k,
         "modes": mode_count,
-        "theory": if tim.is_empty() { "euler-bernoulli" } else { "timoshenko" },
+        "theory": if timoshenko { "timoshenko" } else { "euler-bernoulli" },
         "damping_ratio": g.damping_ratio,
         "first_frequency_hz": first_hz,
         "points": rows,
@@ -1113,7 +1108,7 @@ fn moving_load(
             if k == 1 { "a simply supported span".to_string() } else { format!("a continuous beam of {k} spans") },
             g.span_m,
             mode_count,
-            if tim.is_empty() { "" } else { "Timoshenko " },
+            if timoshenko { "Timoshenko " } else { "" },
             g.damping_ratio,
             first_hz.unwrap_or(0.0),
             g.span_m / 2.0
@@ -1139,6 +1134,30 @@ fn moving_load(
         }
         t
     })
+}
+
+/// A constant force crossing `modes` at each speed `v` (in parallel), observed at `x_obs`;
+/// with the number of modes and the first one's frequency  [Hz].
+fn crossings<M: emslev_cosim::guideway::CrossingMode + Sync>(
+    modes: &[M],
+    mass_per_m: f64,
+    zeta: f64,
+    force_n: f64,
+    v: &[f64],
+    x_obs: f64,
+    step_s: f64,
+) -> (Vec<emslev_cosim::guideway::MovingForce>, usize, Option<f64>) {
+    use rayon::prelude::*;
+    let rows = v
+        .par_iter()
+        .map(|&x| {
+            emslev_cosim::guideway::moving_force(modes, mass_per_m, zeta, force_n, x, x_obs, step_s)
+        })
+        .collect();
+    let first = modes
+        .first()
+        .map(|m| m.omega() / (2.0 * std::f64::consts::PI));
+    (rows, modes.len(), first)
 }
 
 /// Most speeds of `study switch`.

@@ -348,22 +348,7 @@ fn mode_at(spans: usize, span_m: f64, ei: f64, mass_per_m: f64, bl: f64) -> Beam
     let total = span_m * spans as f64;
     let n = 400 * spans * (1 + bl.ceil() as usize);
     let h = total / n as f64;
-    let (mut sq, mut peak) = (0.0, 0.0f64);
-    for j in 0..=n {
-        let v = mode.shape(j as f64 * h);
-        let w = if j == 0 || j == n {
-            1.0
-        } else if j % 2 == 1 {
-            4.0
-        } else {
-            2.0
-        };
-        sq += w * v * v;
-        if v.abs() > peak.abs() {
-            peak = v;
-        }
-    }
-    sq *= h / 3.0;
+    let (sq, _, peak) = simpson_squares(n, h, |x| (mode.shape(x), 0.0));
     let scale = (total / 2.0 / sq).sqrt() * peak.signum();
     for c in &mut mode.coefficients {
         for v in c.iter_mut() {
@@ -371,6 +356,28 @@ fn mode_at(spans: usize, span_m: f64, ei: f64, mass_per_m: f64, bl: f64) -> Beam
         }
     }
     mode
+}
+
+/// Simpson's rule over `n` (even) steps of `h` from 0 for ∫a² and ∫b² of `f(x) = (a, b)`, and
+/// the a of largest magnitude met (the shape's sign convention).
+pub(crate) fn simpson_squares(n: usize, h: f64, f: impl Fn(f64) -> (f64, f64)) -> (f64, f64, f64) {
+    let (mut a2, mut b2, mut peak) = (0.0, 0.0, 0.0f64);
+    for j in 0..=n {
+        let (a, b) = f(j as f64 * h);
+        let w = if j == 0 || j == n {
+            1.0
+        } else if j % 2 == 1 {
+            4.0
+        } else {
+            2.0
+        };
+        a2 += w * a * a;
+        b2 += w * b * b;
+        if a.abs() > peak.abs() {
+            peak = a;
+        }
+    }
+    (a2 * (h / 3.0), b2 * (h / 3.0), peak)
 }
 
 /// Speeds at which a single moving load resonates with the first mode: v_i = 2 f₁ L / i

@@ -333,6 +333,19 @@ pub fn continuous_modes(
     shear: &Shear,
     count: usize,
 ) -> Vec<TimoshenkoMode> {
+    let (beam, roots) = continuous_roots(spans, span_m, ei, mass_per_m, shear, count);
+    roots.into_iter().map(|x| mode_at(&beam, x)).collect()
+}
+
+/// The beam and the frequency parameters x of its lowest `count` modes below the cutoff.
+fn continuous_roots(
+    spans: usize,
+    span_m: f64,
+    ei: f64,
+    mass_per_m: f64,
+    shear: &Shear,
+    count: usize,
+) -> (Beam<'_>, Vec<f64>) {
     let spans = spans.clamp(1, super::MAX_SPANS_PER_BEAM);
     let count = count.min(super::MAX_MODES);
     let beam = Beam {
@@ -348,7 +361,22 @@ pub fn continuous_modes(
     // bound.
     let end = (std::f64::consts::PI * (count as f64 / spans as f64 + 2.0)).min(xc);
     let roots = super::scan_roots(|x| beam.det(x), 0.5, end, Some(end * (1.0 - 1e-12)), count);
-    roots.into_iter().map(|x| mode_at(&beam, x)).collect()
+    (beam, roots)
+}
+
+/// How many of the lowest `count` modes of [`continuous_modes`] lie below the cutoff (the
+/// roots alone, no shapes: what a scenario's validation asks).
+pub fn continuous_count(
+    spans: usize,
+    span_m: f64,
+    ei: f64,
+    mass_per_m: f64,
+    shear: &Shear,
+    count: usize,
+) -> usize {
+    continuous_roots(spans, span_m, ei, mass_per_m, shear, count)
+        .1
+        .len()
 }
 
 fn mode_at(beam: &Beam, x: f64) -> TimoshenkoMode {
@@ -380,24 +408,10 @@ fn mode_at(beam: &Beam, x: f64) -> TimoshenkoMode {
     let waves = (-r1).sqrt() * beam.l / std::f64::consts::PI;
     let n = 2 * (200 * beam.spans * (2 + waves.ceil() as usize));
     let h = total / n as f64;
-    let (mut w2, mut psi2, mut peak) = (0.0, 0.0, 0.0f64);
-    for j in 0..=n {
-        let [w, _, psi, _] = mode.at(j as f64 * h);
-        let c = if j == 0 || j == n {
-            1.0
-        } else if j % 2 == 1 {
-            4.0
-        } else {
-            2.0
-        };
-        w2 += c * w * w;
-        psi2 += c * psi * psi;
-        if w.abs() > peak.abs() {
-            peak = w;
-        }
-    }
-    w2 *= h / 3.0;
-    psi2 *= h / 3.0;
+    let (w2, psi2, peak) = super::simpson_squares(n, h, |x| {
+        let [w, _, psi, _] = mode.at(x);
+        (w, psi)
+    });
     let scale2 = total / 2.0 / w2;
     let scale = scale2.sqrt() * if peak < 0.0 { -1.0 } else { 1.0 };
     for c in &mut mode.coefficients {

@@ -351,7 +351,7 @@ impl GuidewaySection {
                 tm::simply_supported_modes(self.span_m, ei, m, sh, n).len()
             }
             GuidewayLayout::Continuous => {
-                tm::continuous_modes(self.spans_per_beam, self.span_m, ei, m, sh, n).len()
+                tm::continuous_count(self.spans_per_beam, self.span_m, ei, m, sh, n)
             }
         };
         let two_pi = 2.0 * std::f64::consts::PI;
