@@ -161,6 +161,10 @@ const BASES: &[Base] = &[
         "{gw} --set guideway.bed_stiffness_n_m2=1e8 --speed-kmh 100:1000:3 --csv {out:csv}",
     ),
     b(
+        "emslev analyze periodic",
+        "{gw} --set guideway.pillar_stiffness_n_m=5e8 --speed-kmh 100:1000:3 --csv {out:csv}",
+    ),
+    b(
         "emslev analyze irregularity",
         "{gw} --length-m 10 --step-m 1 --csv {out:csv}",
     ),

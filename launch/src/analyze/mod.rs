@@ -5,12 +5,14 @@ mod delay;
 mod guidance;
 mod linear;
 mod nonlinear;
+mod periodic;
 mod track;
 
 use delay::*;
 use guidance::*;
 use linear::*;
 use nonlinear::*;
+use periodic::*;
 use track::*;
 
 /// Largest stability map: 16 M cells (each an eigenvalue problem; ~1 GB of output).
@@ -277,6 +279,28 @@ pub enum Analyze {
         #[arg(long, value_name = "FILE")]
         csv: Option<OutFile>,
     },
+    /// The guideway as an infinite line on supports every `guideway.span_m` (rigid, or pillars
+    /// of `guideway.pillar_stiffness_n_m` and `pillar_damping_n_s_m`): its free waves by
+    /// Bloch–Floquet, the pass and stop bands, the critical speeds of a moving load (the load
+    /// line touching a dispersion branch), and per speed the support-passing frequency v/L and
+    /// its harmonics against the bands.
+    Periodic {
+        /// Scenario.
+        #[command(flatten)]
+        s: ScenarioArgs,
+        /// Highest frequency [Hz] (default: the rigid line's third band, βL = 11.5).
+        #[arg(long)]
+        max_hz: Option<f64>,
+        /// Branches μ + 2πn of the critical speeds: n = 0 ..= this.
+        #[arg(long, default_value_t = 3)]
+        harmonics: usize,
+        /// Speeds START:END:N [km/h] for the support-passing table.
+        #[arg(long, value_name = "A:B:N", default_value = "100:1500:8")]
+        speed_kmh: GridRange,
+        /// Write the dispersion (frequency, μ and attenuation of each wave) as CSV.
+        #[arg(long, value_name = "FILE")]
+        csv: Option<OutFile>,
+    },
     /// The rail irregularity of `[irregularity]`: its rms (from the PSD's integral over the
     /// band, and sampled along the track), the band, and the profile as CSV.
     Irregularity {
@@ -363,6 +387,13 @@ pub(crate) fn analyze(what: Analyze) -> Result<()> {
             force_n,
             csv,
         } => bed(&load(&a)?, a.json, speed_kmh, &damping_ratio, force_n, csv),
+        Analyze::Periodic {
+            s: a,
+            max_hz,
+            harmonics,
+            speed_kmh,
+            csv,
+        } => periodic(&load(&a)?, a.json, max_hz, harmonics, speed_kmh, csv),
         Analyze::Guideway { s: a, speeds } => guideway(&load(&a)?, a.json, speeds.clamp(1, 50)),
         Analyze::Standing { s: a, gain, show } => standing(&a, gain, show),
         Analyze::Locus {

@@ -33,6 +33,7 @@ pub(super) fn guideway(s: &Scenario, json_mode: bool, speeds: usize) -> Result<(
         _ => f1,
     };
     let v = critical_speeds(f1_run, l, speeds);
+    let periodic = PeriodicSummary::of(s, None, 3);
     // The thesis's arithmetic, recomputed from its own formulas (§3.1, eqs. 3.1–3.7).
     let sdof_k = 48.0 * ei / l.powi(3);
     let sdof_m = mp * 1.0;
@@ -61,6 +62,7 @@ pub(super) fn guideway(s: &Scenario, json_mode: bool, speeds: usize) -> Result<(
     };
     let value = json!({
         "timoshenko": tim.as_ref().map(|t| t.json(&ss)),
+        "periodic": periodic.json(),
         "theory": match gw.theory {
             emslev_cosim::scenario::GuidewayTheory::EulerBernoulli => "euler-bernoulli",
             emslev_cosim::scenario::GuidewayTheory::Timoshenko => "timoshenko",
@@ -168,7 +170,9 @@ pub(super) fn guideway(s: &Scenario, json_mode: bool, speeds: usize) -> Result<(
         for (i, v) in v.iter().enumerate() {
             t += &format!("  i={} {:.1} m/s ({:.0} km/h)", i + 1, v, v * 3.6);
         }
-        t += "\nthe thesis's arithmetic (§3.1), recomputed from its formulas:\n";
+        t += "\n";
+        t += &periodic.text(speeds);
+        t += "the thesis's arithmetic (§3.1), recomputed from its formulas:\n";
         t += &format!(
             "  SDOF beam: k_eq = 48EI/L³ = {sdof_k:.5e} N/m with M_eq = m' × 1 m = {sdof_m:.1} kg (eq. 3.1, l = 1 m, not a modal mass) → {sdof_f:.2} Hz, {:.2} × the span's first bending frequency {f1:.2} Hz\n",
             sdof_f / f1

@@ -100,6 +100,12 @@ pub struct GuidewaySection {
     pub bed_stiffness_n_m2: Option<f64>,
     /// The bed's damping per metre c  [N·s/m²] (default 0).
     pub bed_damping_n_s_m2: f64,
+    /// Elastic pillars under the supports of the periodic line, stiffness k  [N/m] (default:
+    /// rigid supports). `analyze guideway` and `analyze periodic` read it (docs/GUIDEWAY-MODEL.md,
+    /// "A line on periodic supports"); runs keep rigid supports.
+    pub pillar_stiffness_n_m: Option<f64>,
+    /// The pillars' damping c  [N·s/m] (default 0; needs `pillar_stiffness_n_m`).
+    pub pillar_damping_n_s_m: f64,
 }
 
 impl Default for GuidewaySection {
@@ -135,6 +141,8 @@ impl Default for GuidewaySection {
             rotary_inertia_kg_m: None,
             bed_stiffness_n_m2: None,
             bed_damping_n_s_m2: 0.0,
+            pillar_stiffness_n_m: None,
+            pillar_damping_n_s_m: 0.0,
         }
     }
 }
@@ -228,6 +236,24 @@ impl GuidewaySection {
             stiffness_n_m2: self.bed_stiffness_n_m2?,
             damping_n_s_m2: self.bed_damping_n_s_m2,
         })
+    }
+
+    /// The infinite line of this section on supports every `span_m` (rigid, or the pillars).
+    pub fn periodic_line(&self) -> crate::guideway::periodic::PeriodicLine {
+        use crate::guideway::periodic::{PeriodicLine, Support};
+        let (ei, mass_per_m) = self.beam();
+        PeriodicLine {
+            ei,
+            mass_per_m,
+            span_m: self.span_m,
+            support: match self.pillar_stiffness_n_m {
+                None => Support::Rigid,
+                Some(k) => Support::Pillar {
+                    stiffness_n_m: k,
+                    damping_n_s_m: self.pillar_damping_n_s_m,
+                },
+            },
+        }
     }
 
     /// The lateral modes' damping ratio.
@@ -405,6 +431,31 @@ impl GuidewaySection {
                 "guideway.bed_damping_n_s_m2",
                 self.bed_damping_n_s_m2,
                 "must not be negative",
+            ));
+        }
+        if let Some(k) = self.pillar_stiffness_n_m {
+            finite("guideway.pillar_stiffness_n_m", k)?;
+            if k <= 0.0 {
+                return Err(invalid(
+                    "guideway.pillar_stiffness_n_m",
+                    k,
+                    "must be greater than zero (leave it out for rigid supports)",
+                ));
+            }
+        }
+        finite("guideway.pillar_damping_n_s_m", self.pillar_damping_n_s_m)?;
+        if self.pillar_damping_n_s_m < 0.0 {
+            return Err(invalid(
+                "guideway.pillar_damping_n_s_m",
+                self.pillar_damping_n_s_m,
+                "must not be negative",
+            ));
+        }
+        if self.pillar_damping_n_s_m > 0.0 && self.pillar_stiffness_n_m.is_none() {
+            return Err(invalid(
+                "guideway.pillar_damping_n_s_m",
+                self.pillar_damping_n_s_m,
+                "needs guideway.pillar_stiffness_n_m: rigid supports do not move, so they do not damp",
             ));
         }
         let nu = self.poisson_ratio;
