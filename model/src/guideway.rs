@@ -8,6 +8,7 @@
 //! simply supported span's sin(nπx/L) has exactly that).
 
 pub mod bed;
+pub mod line;
 pub mod periodic;
 pub mod timoshenko;
 
