@@ -507,7 +507,7 @@ fn speed_study(
     let n = s.vehicle.magnets_m.len();
     let f1 =
         emslev_cosim::vehicle::TrackModes::of(&s).omega_rad_s[0] / (2.0 * std::f64::consts::PI);
-    let critical = emslev_cosim::guideway::critical_speeds(f1, s.guideway.span_m, 4);
+    let (critical_what, critical) = emslev_cosim::study::critical_speeds_of(&s);
     let (lo, hi) = (0..speeds.n)
         .map(|i| speeds.at(i))
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
@@ -602,11 +602,15 @@ fn speed_study(
     });
     print(a.json, &value, || {
         let mut t = format!(
-            "vehicle of {n} magnets over {} spans of {} m ({:?}, {} modes; f₁ {:.3} Hz; critical speeds 2f₁L/i: {})\n",
+            "vehicle of {n} magnets over {} spans of {} m ({:?}, {}; f₁ {:.3} Hz; critical speeds {critical_what}: {})\n",
             s.guideway.spans,
             s.guideway.span_m,
             s.guideway.layout,
-            s.guideway.modes,
+            if s.guideway.layout.is_line() {
+                "a moving window of finite elements".to_string()
+            } else {
+                format!("{} modes", s.guideway.modes)
+            },
             f1,
             critical.iter().map(|c| format!("{:.0}", c * 3.6)).collect::<Vec<_>>().join(", ") + " km/h"
         );
@@ -1012,8 +1016,13 @@ fn moving_load(
             "--step-s = {step_s}: must be positive and at most 0.01 s"
         )));
     }
-    let csv_out = create_out(csv.as_ref(), "--csv")?;
     let g = &s.guideway;
+    if g.layout.is_line() {
+        return Err(usage(
+            "study moving-load crosses modal spans; guideway.layout = \"periodic\" or \"bed\" is an endless line: its moving force is `analyze bed` (the steady state) and `analyze periodic` (the critical speeds), and `simulate`, `run` and `study speed` run the vehicle over it",
+        ));
+    }
+    let csv_out = create_out(csv.as_ref(), "--csv")?;
     let (ei, mp) = g.beam();
     let k = g.spans_per_beam();
     let length = g.span_m * k as f64;

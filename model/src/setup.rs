@@ -9,8 +9,8 @@ use crate::guidance::{GuidanceGains, GuidancePair};
 use crate::model::{Model, PlantStep, TrackStep};
 use crate::scenario::{ControllerLaw, LqrTrack, ModelKind, Scenario};
 use crate::vehicle::{
-    GuidewayTrack, Linearisation, ObserverNoise, StandingLoop, StateFeedback, TrackModes, Vehicle,
-    VehicleStep,
+    GuidewayTrack, Linearisation, ObserverNoise, StandingLoop, StateFeedback, Track, TrackModes,
+    Vehicle, VehicleStep,
 };
 
 impl Pid {
@@ -111,6 +111,14 @@ impl TrackModes {
     }
 }
 
+impl Track {
+    /// The track of a scenario (modal spans or an endless line's window) at rest under its
+    /// vehicle's static loads at t = 0.
+    pub fn from_scenario(s: &Scenario) -> Self {
+        Self::new(&s.guideway, &Vehicle::of(s), s.sim.tick_s)
+    }
+}
+
 impl GuidewayTrack {
     /// The track of a scenario at rest under its vehicle's static loads at t = 0.
     pub fn from_scenario(s: &Scenario) -> Self {
@@ -133,10 +141,23 @@ impl VehicleStep {
     }
 }
 
+/// The standing loop is built on modal spans: an endless line (`guideway.layout = "periodic"`
+/// or `"bed"`) has none.
+fn modal_spans(s: &Scenario) -> Result<(), String> {
+    if s.guideway.layout.is_line() {
+        return Err(
+            "the standing loop is linearised over modal spans; guideway.layout = \"periodic\" or \"bed\" is an endless line of finite elements (run it with simulate, run or study speed)"
+                .into(),
+        );
+    }
+    Ok(())
+}
+
 impl StandingLoop {
     /// The loop of a guideway scenario with the vehicle standing at its `entry_m` place, under
     /// its controllers' law (the state feedback's with `controller.law = "lqr"`).
     pub fn of(s: &Scenario) -> Result<Self, String> {
+        modal_spans(s)?;
         let lp = Self::of_laws(s);
         Ok(match StateFeedback::of(s)? {
             Some(f) => lp.with_state_feedback(f),
@@ -165,6 +186,7 @@ impl StateFeedback {
     /// The state feedback's design model for a guideway scenario: its standing loop, on a rigid
     /// rail or over the beams under it (`controller.lqr.track`), linearised.
     pub fn design_model_of(s: &Scenario, track: LqrTrack) -> Result<Linearisation, String> {
+        modal_spans(s)?;
         Self::design_model(&StandingLoop::of_laws(s), track == LqrTrack::Rigid)
     }
 

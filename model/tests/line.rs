@@ -18,6 +18,7 @@ fn thesis_bed(zeta: f64) -> (Line, Bed) {
             mass_per_m: s.mass_per_m_kg,
             supports: None,
             bed: Some((k, c)),
+            beam_damping: (0.0, 0.0),
         },
         Bed {
             ei: s.bending_stiffness_n_m2,

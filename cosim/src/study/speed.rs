@@ -266,6 +266,9 @@ pub fn speed_point(s: &Scenario, speed_m_s: f64) -> Result<SpeedRow, StudyError>
 /// The largest static mid-span deflection of the watched span under the vehicle's static
 /// loads, over every place of the vehicle (its centre moved in steps of 1/400 span)  [m].
 pub fn static_midspan_max(s: &Scenario) -> f64 {
+    if s.guideway.layout.is_line() {
+        return static_midspan_max_line(s);
+    }
     let modes = crate::vehicle::TrackModes::of(s);
     let v = crate::vehicle::Vehicle::of(s);
     let span = s.guideway.span_m;
@@ -296,6 +299,86 @@ pub fn static_midspan_max(s: &Scenario) -> f64 {
     best
 }
 
+/// [`static_midspan_max`] over an endless line: the window's static line under the vehicle
+/// at every place of its centre within one span either side of the watched mid-span, in steps
+/// of 1/400 span.
+fn static_midspan_max_line(s: &Scenario) -> f64 {
+    let Some((line, window)) = s.guideway.line() else {
+        return 0.0;
+    };
+    let v = crate::vehicle::Vehicle::of(s);
+    let span = s.guideway.span_m;
+    let w = s
+        .guideway
+        .watch_span
+        .unwrap_or(s.guideway.spans.div_ceil(2).max(1));
+    let mid = (w as f64 - 0.5) * span;
+    let Ok(mut t) = emslev_model::guideway::line::LineTrack::new(line, window, s.sim.tick_s, mid)
+    else {
+        return 0.0;
+    };
+    let (lo, hi) = (
+        v.offsets_m.iter().copied().fold(f64::INFINITY, f64::min),
+        v.offsets_m
+            .iter()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max),
+    );
+    let (from, to) = (mid - hi - span, mid - lo + span);
+    let steps = 400 * ((to - from) / span).ceil() as usize;
+    let mut best = 0.0f64;
+    let mut loads = Vec::with_capacity(v.magnets());
+    for i in 0..=steps {
+        let c = from + (to - from) * i as f64 / steps as f64;
+        loads.clear();
+        loads.extend(v.offsets_m.iter().zip(&v.loads_n).map(|(a, f)| (c + a, *f)));
+        if t.settle(&loads).is_ok() {
+            best = best.max(t.deflection(mid).0);
+        }
+    }
+    best
+}
+
+/// The critical speeds of the scenario's guideway for a moving load  [m/s], and what they
+/// are: modal spans 2f₁L/i (i = 1 … 4), the periodic line's lowest band that has any (the
+/// load line touching it, fastest four), the bed's (4kEI/m'²)^¼.
+pub fn critical_speeds_of(s: &Scenario) -> (&'static str, Vec<f64>) {
+    use crate::scenario::GuidewayLayout;
+    match s.guideway.layout {
+        GuidewayLayout::Periodic => {
+            let line = s.guideway.periodic_line();
+            let top = line.omega(11.5);
+            let all = line.critical_speeds(top, 3);
+            // The lowest band that has any (sorted band by band, fastest first).
+            let band = all.first().map(|c| c.band);
+            let v: Vec<f64> = all
+                .iter()
+                .filter(|c| Some(c.band) == band)
+                .map(|c| c.speed_m_s)
+                .take(4)
+                .collect();
+            (
+                "the periodic line's lowest band that has any (analyze periodic)",
+                v,
+            )
+        }
+        GuidewayLayout::Bed => (
+            "the bed's (4kEI/m'²)^¼",
+            s.guideway
+                .bed()
+                .map(|b| vec![b.critical_speed_m_s()])
+                .unwrap_or_default(),
+        ),
+        _ => {
+            let f1 = crate::vehicle::TrackModes::of(s).omega_rad_s[0] / std::f64::consts::TAU;
+            (
+                "2f₁L/i",
+                crate::guideway::critical_speeds(f1, s.guideway.span_m, 4),
+            )
+        }
+    }
+}
+
 /// A lightly damped mode of the standing vehicle–guideway loop that the span-passing
 /// excitation meets: a vehicle at speed v crossing spans of length L is forced at v/L and its
 /// harmonics n·v/L, so the mode of damped frequency f resonates near v = f·L/n.
@@ -323,6 +406,10 @@ pub fn passing_resonances(
     harmonics: u32,
     speeds_kmh: (f64, f64),
 ) -> Result<Vec<Resonance>, StudyError> {
+    // The standing loop is modal; an endless line has none to name.
+    if s.guideway.layout.is_line() {
+        return Ok(Vec::new());
+    }
     let eig = crate::vehicle::StandingLoop::of(s)
         .and_then(|lp| lp.eigenvalues())
         .map_err(|e| StudyError::Setup(format!("the standing loop: {e}")))?;

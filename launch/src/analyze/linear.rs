@@ -487,6 +487,8 @@ pub(super) fn standing(
             match s.guideway.layout {
                 emslev_cosim::scenario::GuidewayLayout::SimplySupported => "simply supported spans".to_string(),
                 emslev_cosim::scenario::GuidewayLayout::Continuous => format!("continuous beams of {} spans", s.guideway.spans_per_beam),
+                // StandingLoop::of refused these above.
+                emslev_cosim::scenario::GuidewayLayout::Periodic | emslev_cosim::scenario::GuidewayLayout::Bed => "an endless line".to_string(),
             },
             s.guideway.modes,
             l.dim(),

@@ -22,7 +22,7 @@ pub(super) fn guideway(s: &Scenario, json_mode: bool, speeds: usize) -> Result<(
     // beside it for comparison.
     let k = match gw.layout {
         emslev_cosim::scenario::GuidewayLayout::Continuous => gw.spans_per_beam,
-        emslev_cosim::scenario::GuidewayLayout::SimplySupported => gw.spans_per_beam.max(2),
+        _ => gw.spans_per_beam.max(2),
     };
     let cont = continuous_modes(k, l, ei, mp, n * k);
     let f1 = ss[0];
@@ -74,6 +74,8 @@ pub(super) fn guideway(s: &Scenario, json_mode: bool, speeds: usize) -> Result<(
         "layout": match gw.layout {
             emslev_cosim::scenario::GuidewayLayout::SimplySupported => "simply-supported",
             emslev_cosim::scenario::GuidewayLayout::Continuous => "continuous",
+            emslev_cosim::scenario::GuidewayLayout::Periodic => "periodic",
+            emslev_cosim::scenario::GuidewayLayout::Bed => "bed",
         },
         "simply_supported_hz": ss,
         "continuous": {

@@ -24,6 +24,9 @@ pub struct Line {
     pub supports: Option<(f64, Support)>,
     /// A Kelvin bed (k per metre [N/m²], c per metre [N·s/m²]).
     pub bed: Option<(f64, f64)>,
+    /// The beam's own damping: ratio ζ at circular frequency ω [rad/s], as stiffness-
+    /// proportional damping (2ζ/ω)·K_bending (ζ grows with frequency, as in steel).
+    pub beam_damping: (f64, f64),
 }
 
 /// How the window is laid out.
@@ -284,6 +287,12 @@ impl LineTrack {
         ];
         let len = (nodes - 1) as f64 * he;
         let (bk, bc) = line.bed.unwrap_or((0.0, 0.0));
+        let (zeta, w_ref) = line.beam_damping;
+        let beta_k = if zeta > 0.0 && w_ref > 0.0 {
+            2.0 * zeta / w_ref
+        } else {
+            0.0
+        };
         for e in 0..nodes - 1 {
             // The absorbing layers' damping at the element's middle.
             let mid = (e as f64 + 0.5) * he;
@@ -298,9 +307,10 @@ impl LineTrack {
                 for b in a..4 {
                     let (i, j) = (2 * e + a, 2 * e + b);
                     let mass = he / 420.0 * me[a][b];
-                    k.add(i, j, ei / he.powi(3) * ke[a][b] + bk * mass);
+                    let bend = ei / he.powi(3) * ke[a][b];
+                    k.add(i, j, bend + bk * mass);
                     m.add(i, j, mp * mass);
-                    c.add(i, j, ce * mass);
+                    c.add(i, j, ce * mass + beta_k * bend);
                 }
             }
         }

@@ -12,6 +12,21 @@ pub enum GuidewayLayout {
     SimplySupported,
     /// Continuous beams over `spans_per_beam` equal spans each.
     Continuous,
+    /// An endless line on supports every `span_m` (rigid, or the pillars of
+    /// `pillar_stiffness_n_m`; the bed of `bed_stiffness_n_m2` beneath if given), run as a
+    /// window of finite elements that moves with the vehicle (docs/GUIDEWAY-MODEL.md, "The
+    /// moving window").
+    Periodic,
+    /// An endless line on the Kelvin bed of `bed_stiffness_n_m2` (no point supports), run as
+    /// that moving window.
+    Bed,
+}
+
+impl GuidewayLayout {
+    /// An endless line run as a moving window (not modal spans).
+    pub fn is_line(self) -> bool {
+        matches!(self, Self::Periodic | Self::Bed)
+    }
 }
 
 /// The beam theory of the guideway's spans.
@@ -106,6 +121,12 @@ pub struct GuidewaySection {
     pub pillar_stiffness_n_m: Option<f64>,
     /// The pillars' damping c  [N·s/m] (default 0; needs `pillar_stiffness_n_m`).
     pub pillar_damping_n_s_m: f64,
+    /// The moving window's element length  [m] (`layout = "periodic"` or `"bed"`; default
+    /// span_m/10 on supports, a fifth of the bed's length 1/β on a bed alone).
+    pub element_m: Option<f64>,
+    /// How far the moving window reaches ahead of the vehicle's centre and behind it  [m]
+    /// (default 8 spans on supports, 20/β on a bed alone; its outer 40 % absorbs).
+    pub window_m: Option<f64>,
 }
 
 impl Default for GuidewaySection {
@@ -143,6 +164,8 @@ impl Default for GuidewaySection {
             bed_damping_n_s_m2: 0.0,
             pillar_stiffness_n_m: None,
             pillar_damping_n_s_m: 0.0,
+            element_m: None,
+            window_m: None,
         }
     }
 }
@@ -264,9 +287,57 @@ impl GuidewaySection {
     /// Spans per beam of the layout (1 for simply supported).
     pub fn spans_per_beam(&self) -> usize {
         match self.layout {
-            GuidewayLayout::SimplySupported => 1,
+            GuidewayLayout::SimplySupported | GuidewayLayout::Periodic | GuidewayLayout::Bed => 1,
             GuidewayLayout::Continuous => self.spans_per_beam,
         }
+    }
+
+    /// The endless line and its moving window (`layout = "periodic"` or `"bed"`; `None`
+    /// otherwise).
+    pub fn line(&self) -> Option<(crate::guideway::line::Line, crate::guideway::line::Window)> {
+        use crate::guideway::line::{Line, Window};
+        let bed = self.bed();
+        let supports = match self.layout {
+            GuidewayLayout::Periodic => Some((self.span_m, self.periodic_line().support)),
+            GuidewayLayout::Bed => None,
+            _ => return None,
+        };
+        let (ei, mp) = self.beam();
+        let beta = bed.map(|b| b.beta_per_m());
+        let element = self.element_m.unwrap_or(match (supports, beta) {
+            (Some(_), _) => self.span_m / 10.0,
+            (None, Some(b)) => 0.2 / b,
+            (None, None) => 1.0,
+        });
+        let reach = self.window_m.unwrap_or(match (supports, beta) {
+            (Some(_), _) => 8.0 * self.span_m,
+            (None, Some(b)) => 20.0 / b,
+            (None, None) => 240.0,
+        });
+        // The absorbing layers: four times m'ω_ref, ω_ref the bed's √(k/m') or the span's
+        // first simply supported frequency, whichever is higher.
+        let w_span = crate::guideway::simply_supported_omega(1, self.span_m, ei, mp);
+        let w_bed = bed.map_or(0.0, |b| (b.stiffness_n_m2 / mp).sqrt());
+        let reference = match supports {
+            Some(_) => w_span.max(w_bed),
+            None => w_bed,
+        };
+        Some((
+            Line {
+                ei,
+                mass_per_m: mp,
+                supports,
+                bed: bed.map(|b| (b.stiffness_n_m2, b.damping_n_s_m2)),
+                beam_damping: (self.damping_ratio, reference),
+            },
+            Window {
+                element_m: element,
+                ahead_m: reach,
+                behind_m: reach,
+                absorbing_m: 0.4 * reach,
+                absorbing_n_s_m2: 4.0 * mp * reference,
+            },
+        ))
     }
 
     pub(super) fn validate(&self) -> Result<(), ConfigError> {
@@ -373,7 +444,7 @@ impl GuidewaySection {
     fn validate_below_cutoff(&self) -> Result<(), ConfigError> {
         use crate::guideway::timoshenko as tm;
         let count = |ei: f64, m: f64, sh: &tm::Shear, n: usize| match self.layout {
-            GuidewayLayout::SimplySupported => {
+            GuidewayLayout::SimplySupported | GuidewayLayout::Periodic | GuidewayLayout::Bed => {
                 tm::simply_supported_modes(self.span_m, ei, m, sh, n).len()
             }
             GuidewayLayout::Continuous => {
@@ -414,6 +485,84 @@ impl GuidewaySection {
 }
 
 impl GuidewaySection {
+    fn validate_line(&self) -> Result<(), ConfigError> {
+        for (key, v) in [
+            ("guideway.element_m", self.element_m),
+            ("guideway.window_m", self.window_m),
+        ] {
+            if let Some(v) = v {
+                finite(key, v)?;
+                if v <= 0.0 {
+                    return Err(invalid(key, v, "must be greater than zero"));
+                }
+            }
+        }
+        let layout = match self.layout {
+            GuidewayLayout::Periodic => "periodic",
+            GuidewayLayout::Bed => "bed",
+            _ => {
+                for (key, given) in [
+                    ("guideway.element_m", self.element_m),
+                    ("guideway.window_m", self.window_m),
+                ] {
+                    if let Some(v) = given {
+                        return Err(invalid(
+                            key,
+                            v,
+                            "is the moving window's: it needs guideway.layout = \"periodic\" or \"bed\"",
+                        ));
+                    }
+                }
+                return Ok(());
+            }
+        };
+        let refuse = |key: &str, value: String, what: &str| {
+            ConfigError::Invalid {
+            key: key.into(),
+            value,
+            reason: format!("{what} (guideway.layout = \"{layout}\" is an endless line of Euler–Bernoulli elements, not modal spans)"),
+        }
+        };
+        if self.layout == GuidewayLayout::Bed && self.bed_stiffness_n_m2.is_none() {
+            return Err(refuse(
+                "guideway.bed_stiffness_n_m2",
+                "missing".into(),
+                "is needed: the line lies on the bed",
+            ));
+        }
+        if self.theory == GuidewayTheory::Timoshenko {
+            return Err(refuse(
+                "guideway.theory",
+                "timoshenko".into(),
+                "is not taken by the moving window",
+            ));
+        }
+        if self.lateral_modes > 0 {
+            return Err(refuse(
+                "guideway.lateral_modes",
+                self.lateral_modes.to_string(),
+                "must be 0: the rails' lateral bending is modal",
+            ));
+        }
+        if self.mode_mass_kg.is_some() || self.mode_stiffness_n_m.is_some() {
+            return Err(refuse(
+                "guideway.mode_mass_kg",
+                "given".into(),
+                "sets a span's first mode; the line has no modes",
+            ));
+        }
+        if let Some((line, window)) = self.line() {
+            crate::guideway::line::LineTrack::new(line, window, 1e-4, 0.0).map_err(|e| {
+                ConfigError::Invalid {
+                    key: "guideway.element_m".into(),
+                    value: format!("{}", window.element_m),
+                    reason: e.to_string(),
+                }
+            })?;
+        }
+        Ok(())
+    }
+
     fn validate_theory(&self) -> Result<(), ConfigError> {
         if let Some(k) = self.bed_stiffness_n_m2 {
             finite("guideway.bed_stiffness_n_m2", k)?;
@@ -458,6 +607,7 @@ impl GuidewaySection {
                 "needs guideway.pillar_stiffness_n_m: rigid supports do not move, so they do not damp",
             ));
         }
+        self.validate_line()?;
         let nu = self.poisson_ratio;
         finite("guideway.poisson_ratio", nu)?;
         if !(nu > -1.0 && nu <= 0.5) {

@@ -675,6 +675,19 @@ impl Scenario {
             value,
             reason: reason.into(),
         };
+        if self.model.kind == ModelKind::Guideway && self.guideway.layout.is_line() {
+            let why = "is designed on modal spans; guideway.layout = \"periodic\" or \"bed\" is an endless line of finite elements";
+            if c.law == ControllerLaw::Lqr {
+                return Err(bad("controller.law", "lqr".into(), why));
+            }
+            if c.feedforward != Feedforward::None {
+                return Err(bad(
+                    "controller.feedforward",
+                    "static-deflection".into(),
+                    why,
+                ));
+            }
+        }
         if c.feedforward != Feedforward::None {
             if self.model.kind != ModelKind::Guideway {
                 return Err(bad(

@@ -22,11 +22,13 @@ mod feedforward;
 mod lqr;
 mod modules;
 mod standing;
+mod track;
 
 pub use feedforward::*;
 pub use lqr::*;
 pub use modules::*;
 pub use standing::*;
+pub use track::*;
 
 use crate::guideway::timoshenko::{self, Shear, TimoshenkoMode};
 use crate::guideway::{continuous_modes, BeamMode, ModalStep};
@@ -272,7 +274,10 @@ impl TrackModes {
         let beam_m = g.span_m * k as f64;
         let euler_mass = |n: usize| vec![mpm * beam_m / 2.0; n];
         let (omega, modal_mass, shapes) = match (g.layout, shear) {
-            (GuidewayLayout::SimplySupported, None) => (
+            (
+                GuidewayLayout::SimplySupported | GuidewayLayout::Periodic | GuidewayLayout::Bed,
+                None,
+            ) => (
                 (1..=modes)
                     .map(|n| crate::guideway::simply_supported_omega(n, g.span_m, ei, mpm))
                     .collect::<Vec<_>>(),
@@ -282,7 +287,10 @@ impl TrackModes {
                     numbers: (1..=modes).collect(),
                 },
             ),
-            (GuidewayLayout::SimplySupported, Some(sh)) => {
+            (
+                GuidewayLayout::SimplySupported | GuidewayLayout::Periodic | GuidewayLayout::Bed,
+                Some(sh),
+            ) => {
                 let m = timoshenko::simply_supported_modes(g.span_m, ei, mpm, &sh, modes);
                 (
                     m.iter().map(|m| m.omega_rad_s).collect(),

@@ -17,7 +17,9 @@ use crate::msg::{
 use crate::scenario::{Scenario, VehicleKind};
 use emslev_model::irregularity::PathSampler;
 use emslev_model::lateral_spans::SpanLoad;
-use emslev_model::vehicle::{GuidewayTrack, MagnetSample, RailSample, Vehicle, VehicleStep, ROLL};
+use emslev_model::vehicle::{
+    GuidewayTrack, MagnetSample, RailSample, Track, Vehicle, VehicleStep, ROLL,
+};
 
 fn out_port(spec: &BlockSpec, topic: &str) -> usize {
     spec.outputs
@@ -37,7 +39,7 @@ fn in_port(spec: &BlockSpec, topic: &str) -> usize {
 /// as the plant needs it to place the body before tick 0.
 fn rail_at_start(s: &Scenario) -> Vec<f64> {
     let v = Vehicle::of(s);
-    let mut t = GuidewayTrack::from_scenario(s);
+    let mut t = Track::from_scenario(s);
     let profile = s.irregularity.profile(s.guideway.span_m);
     (0..v.magnets())
         .map(|j| {
@@ -82,7 +84,7 @@ pub struct GuidewayBlock {
     rail: Vec<usize>,
     watch: usize,
     force: Vec<usize>,
-    track: GuidewayTrack,
+    track: Track,
     vehicle: Vehicle,
     paths: Vec<PathSampler>,
     /// Watched span (1-based) and its middle's place  [m].
@@ -114,7 +116,7 @@ impl GuidewayBlock {
                 .map(|j| in_port(spec, &names::magnet(j, "force")))
                 .collect(),
             spec: spec.clone(),
-            track: GuidewayTrack::from_scenario(s),
+            track: Track::from_scenario(s),
             paths,
             watched: (w as u64, (w as f64 - 0.5) * s.guideway.span_m),
             tick_ns: s.tick_ns(),
@@ -126,7 +128,7 @@ impl GuidewayBlock {
     }
 
     /// The track's state (for tests and benchmarks).
-    pub fn track(&self) -> &GuidewayTrack {
+    pub fn track(&self) -> &Track {
         &self.track
     }
 
