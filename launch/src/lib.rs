@@ -17,6 +17,7 @@ pub mod republish;
 pub mod run;
 pub mod simulate;
 pub mod study;
+mod tracks;
 pub mod tune;
 
 pub use analyze::Analyze;

@@ -122,6 +122,26 @@ pub enum Study {
         #[arg(long, value_name = "I/N")]
         shard: Option<String>,
     },
+    /// The same vehicle at the same speeds over each track model (docs/GUIDEWAY-MODEL.md,
+    /// "Which track model"): the thesis's SDOF beam as one mode per span, simply supported and
+    /// continuous Euler–Bernoulli spans, continuous Timoshenko spans, the endless line on
+    /// periodic supports (rigid, or `guideway.pillar_*`) and, with `guideway.bed_stiffness_n_m2`,
+    /// on its bed: per track and speed the worst gap deviation, peak current, the watched
+    /// mid-span's deflection, the ride (acc rms, W_z) and any event, in the tick engine.
+    Tracks {
+        /// Scenario (`model.kind = "guideway"`).
+        #[command(flatten)]
+        s: ScenarioArgs,
+        /// Speeds START:END:N [km/h].
+        #[arg(long, value_name = "A:B:N", default_value = "100:700:4")]
+        speed: GridRange,
+        /// Write one CSV row per track and speed.
+        #[arg(long, value_name = "FILE")]
+        csv: Option<OutFile>,
+        /// Draw the worst gap deviation against speed, a line per track.
+        #[arg(long, value_name = "FILE")]
+        png: Option<OutFile>,
+    },
     /// The lateral guidance pair of `[guidance]` through the curve of `[curve]` at each speed
     /// and radius (its transitions and cant as the file says): the largest lateral gap change,
     /// the coil currents, the passenger's lateral acceleration and jerk, the state at the
@@ -227,6 +247,12 @@ pub(crate) fn study(what: Study) -> Result<()> {
             png,
             shard,
         } => speed_study(&a, speed, csv, png, shard.as_deref()),
+        Study::Tracks {
+            s: a,
+            speed,
+            csv,
+            png,
+        } => crate::tracks::tracks_study(&load(&a)?, a.json, speed, csv, png),
         Study::Switch {
             s: a,
             speed,

@@ -161,6 +161,10 @@ const BASES: &[Base] = &[
         "{gw} --set guideway.bed_stiffness_n_m2=1e8 --speed-kmh 100:1000:3 --csv {out:csv}",
     ),
     b(
+        "emslev study tracks",
+        "{gw} --speed 100:100:1 --set sim.duration_s=0.02 --csv {out:csv} --png {out:png}",
+    ),
+    b(
         "emslev analyze periodic",
         "{gw} --set guideway.pillar_stiffness_n_m=5e8 --speed-kmh 100:1000:3 --csv {out:csv}",
     ),

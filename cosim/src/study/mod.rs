@@ -9,6 +9,7 @@ mod interaction;
 mod speed;
 mod sweep;
 mod switch;
+mod tracks;
 
 pub use basin::*;
 pub use delay::*;
@@ -17,6 +18,7 @@ pub use interaction::*;
 pub use speed::*;
 pub use sweep::*;
 pub use switch::*;
+pub use tracks::*;
 
 use crate::analysis::{hopf_points, spectral_abscissa, AnalysisError, Gains, Linear};
 use crate::model::Model;

@@ -488,3 +488,61 @@ pub fn speed_study_png(
         Ok(())
     })
 }
+
+/// `study tracks`: the worst magnet's largest gap deviation against speed, a line per track
+/// model (runs that ended in an event left out).
+pub fn tracks_png(series: &[(&str, Vec<(f64, f64)>)], out: emslev_sys::Output) -> Result<()> {
+    register_font();
+    let x_hi = series
+        .iter()
+        .flat_map(|s| s.1.iter().map(|p| p.0))
+        .fold(1.0f64, f64::max)
+        * 1.05;
+    let y_hi = series
+        .iter()
+        .flat_map(|s| s.1.iter().map(|p| p.1))
+        .fold(0.1f64, f64::max)
+        * 1.15;
+    let colours = [BLUE, RED, GREEN, MAGENTA, CYAN, BLACK];
+    render(out, (1000, 650), |root| {
+        root.fill(&WHITE).map_err(draw_err)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption("The same vehicle over each track model", ("sans-serif", 22))
+            .margin(15)
+            .x_label_area_size(50)
+            .y_label_area_size(70)
+            .build_cartesian_2d(0.0..x_hi, 0.0..y_hi)
+            .map_err(draw_err)?;
+        chart
+            .configure_mesh()
+            .x_desc("speed  [km/h]")
+            .y_desc("largest |gap − target|, worst magnet  [mm]")
+            .label_style(("sans-serif", 14))
+            .axis_desc_style(("sans-serif", 16))
+            .draw()
+            .map_err(draw_err)?;
+        for (i, (name, pts)) in series.iter().enumerate() {
+            let c = colours[i % colours.len()];
+            chart
+                .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
+                .map_err(draw_err)?
+                .label(*name)
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 15, y)], c.stroke_width(2))
+                });
+            chart
+                .draw_series(pts.iter().map(|p| Circle::new(*p, 3, c.filled())))
+                .map_err(draw_err)?;
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 14))
+            .position(SeriesLabelPosition::UpperLeft)
+            .draw()
+            .map_err(draw_err)?;
+        root.present().map_err(draw_err)?;
+        Ok(())
+    })
+}
