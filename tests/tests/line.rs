@@ -5,8 +5,9 @@
 //! rail under the magnets is Hetényi's static line of their weights, and at speed the rail under
 //! them is the moving-frame steady state of their forces (model/src/guideway/bed.rs, itself
 //! checked against the Fourier integral by quadrature). The record identical as processes, as
-//! threads and in the tick engine; `study speed` over both lines; the combinations a line does
-//! not take refused by key, exit 2.
+//! threads and in the tick engine; `study speed` over both lines; pillars shaking the vehicle at
+//! the support-passing frequency v/L where a bed of the same mean stiffness does not; the
+//! combinations a line does not take refused by key, exit 2.
 
 mod harness;
 use emslev_cosim::guideway::bed::Bed;
@@ -213,4 +214,67 @@ fn what_a_line_does_not_take_is_refused_by_key() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("standing loop"), "{err}");
+}
+
+/// The gap's amplitude at frequency `f` over the last `periods` periods of 1/f0 in a
+/// `simulate --csv` table (columns t_s … gap_m)  [m].
+fn gap_amplitude(csv: &str, f0: f64, periods: f64, f: f64) -> f64 {
+    let rows: Vec<(f64, f64)> = csv
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let c: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+            (c[0], c[7])
+        })
+        .collect();
+    let end = rows.last().unwrap().0;
+    let sel: Vec<(f64, f64)> = rows
+        .into_iter()
+        .filter(|r| r.0 >= end - periods / f0 - 1e-9)
+        .collect();
+    let mean = sel.iter().map(|r| r.1).sum::<f64>() / sel.len() as f64;
+    let w = std::f64::consts::TAU * f;
+    let (c, s) = sel.iter().fold((0.0, 0.0), |(c, s), (t, g)| {
+        (
+            c + (g - mean) * (w * t).cos(),
+            s + (g - mean) * (w * t).sin(),
+        )
+    });
+    2.0 * c.hypot(s) / sel.len() as f64
+}
+
+/// Support passing: a vehicle over pillars every 30 m at 100 m/s is shaken at v/L = 3.33 Hz;
+/// over the same mean stiffness spread as a bed (k/L) it is not (the gap's spectrum of a
+/// smooth rail, after the start).
+#[test]
+fn pillars_shake_the_vehicle_at_the_support_passing_frequency() {
+    let dir = TempDir::new("line-passing");
+    let mut amp = Vec::new();
+    for (name, g) in [
+        (
+            "pillars",
+            "layout = \"periodic\"\npillar_stiffness_n_m = 2e8\n",
+        ),
+        ("bed", "layout = \"bed\"\nbed_stiffness_n_m2 = 6.6667e6\n"),
+    ] {
+        let sc = dir.path(&format!("{name}.toml"));
+        std::fs::write(
+            &sc,
+            format!("[model]\nkind = \"guideway\"\n[vehicle]\nmass_kg = 61200\nmagnets_m = [-7.5, -2.5, 2.5, 7.5]\nspeed_m_s = 100\n[guideway]\n{g}spans = 40\n[controller]\nkp = 40000\nkd = 56000\n[sim]\nduration_s = 2.2\n"),
+        )
+        .unwrap();
+        let csv = dir.path(&format!("{name}.csv"));
+        let o = emslev(&["simulate", &sc, "--engine", "tick", "--csv", &csv]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let text = std::fs::read_to_string(&csv).unwrap();
+        let f0 = 100.0 / 30.0;
+        amp.push((
+            gap_amplitude(&text, f0, 6.0, f0),
+            gap_amplitude(&text, f0, 6.0, 1.5 * f0),
+        ));
+    }
+    let ((p, p_off), (b, _)) = (amp[0], amp[1]);
+    // Measured: 255 µm at v/L on the pillars, 22 µm at 1.5 v/L, 0.7 µm on the bed.
+    assert!(p > 50.0 * b, "pillars {p}, bed {b}");
+    assert!(p > 5.0 * p_off, "pillars at v/L {p}, at 1.5 v/L {p_off}");
 }
