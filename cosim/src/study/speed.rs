@@ -263,49 +263,14 @@ pub fn speed_point(s: &Scenario, speed_m_s: f64) -> Result<SpeedRow, StudyError>
     })
 }
 
-/// The largest static mid-span deflection of the watched span under the vehicle's static
-/// loads, over every place of the vehicle (its centre moved in steps of 1/400 span)  [m].
-pub fn static_midspan_max(s: &Scenario) -> f64 {
-    if s.guideway.layout.is_line() {
-        return static_midspan_max_line(s);
-    }
-    let modes = crate::vehicle::TrackModes::of(s);
-    let v = crate::vehicle::Vehicle::of(s);
-    let span = s.guideway.span_m;
-    let w = s
-        .guideway
-        .watch_span
-        .unwrap_or(s.guideway.spans.div_ceil(2).max(1));
-    let mid = (w as f64 - 0.5) * span;
-    let (lo, hi) = (
-        v.offsets_m.iter().copied().fold(f64::INFINITY, f64::min),
-        v.offsets_m
-            .iter()
-            .copied()
-            .fold(f64::NEG_INFINITY, f64::max),
-    );
-    let beam = modes.beam_m;
-    let b0 = ((mid / beam).floor()) * beam;
-    let (from, to) = (b0 - hi, b0 + beam - lo);
-    let steps = 400 * ((to - from) / span).ceil() as usize;
-    let mut best = 0.0f64;
-    let mut loads = Vec::with_capacity(v.magnets());
-    for i in 0..=steps {
-        let c = from + (to - from) * i as f64 / steps as f64;
-        loads.clear();
-        loads.extend(v.offsets_m.iter().zip(&v.loads_n).map(|(a, f)| (c + a, *f)));
-        best = best.max(modes.static_deflection(&loads, mid));
-    }
-    best
-}
+/// The static deflection at a place under loads (x, F)  [m].
+type StaticAt = dyn FnMut(&[(f64, f64)]) -> f64;
 
-/// [`static_midspan_max`] over an endless line: the window's static line under the vehicle
-/// at every place of its centre within one span either side of the watched mid-span, in steps
-/// of 1/400 span.
-fn static_midspan_max_line(s: &Scenario) -> f64 {
-    let Some((line, window)) = s.guideway.line() else {
-        return 0.0;
-    };
+/// The largest static mid-span deflection of the watched span under the vehicle's static
+/// loads, over every place of the vehicle (its centre moved in steps of 1/400 span: over the
+/// watched beam for modal spans; within a span either side of the watched mid-span for an
+/// endless line, in the static line of its window)  [m].
+pub fn static_midspan_max(s: &Scenario) -> f64 {
     let v = crate::vehicle::Vehicle::of(s);
     let span = s.guideway.span_m;
     let w = s
@@ -313,10 +278,6 @@ fn static_midspan_max_line(s: &Scenario) -> f64 {
         .watch_span
         .unwrap_or(s.guideway.spans.div_ceil(2).max(1));
     let mid = (w as f64 - 0.5) * span;
-    let Ok(mut t) = emslev_model::guideway::line::LineTrack::new(line, window, s.sim.tick_s, mid)
-    else {
-        return 0.0;
-    };
     let (lo, hi) = (
         v.offsets_m.iter().copied().fold(f64::INFINITY, f64::min),
         v.offsets_m
@@ -324,7 +285,34 @@ fn static_midspan_max_line(s: &Scenario) -> f64 {
             .copied()
             .fold(f64::NEG_INFINITY, f64::max),
     );
-    let (from, to) = (mid - hi - span, mid - lo + span);
+    // The static deflection at the mid-span under loads (x, F), and the places to try.
+    let (mut at_mid, from, to): (Box<StaticAt>, f64, f64) = match s.guideway.line() {
+        Some((line, window)) => {
+            let Ok(mut t) =
+                emslev_model::guideway::line::LineTrack::new(line, window, s.sim.tick_s, mid)
+            else {
+                return 0.0;
+            };
+            (
+                Box::new(move |loads| match t.settle(loads) {
+                    Ok(()) => t.deflection(mid).0,
+                    Err(_) => 0.0,
+                }),
+                mid - hi - span,
+                mid - lo + span,
+            )
+        }
+        None => {
+            let modes = crate::vehicle::TrackModes::of(s);
+            let beam = modes.beam_m;
+            let b0 = ((mid / beam).floor()) * beam;
+            (
+                Box::new(move |loads| modes.static_deflection(loads, mid)),
+                b0 - hi,
+                b0 + beam - lo,
+            )
+        }
+    };
     let steps = 400 * ((to - from) / span).ceil() as usize;
     let mut best = 0.0f64;
     let mut loads = Vec::with_capacity(v.magnets());
@@ -332,9 +320,7 @@ fn static_midspan_max_line(s: &Scenario) -> f64 {
         let c = from + (to - from) * i as f64 / steps as f64;
         loads.clear();
         loads.extend(v.offsets_m.iter().zip(&v.loads_n).map(|(a, f)| (c + a, *f)));
-        if t.settle(&loads).is_ok() {
-            best = best.max(t.deflection(mid).0);
-        }
+        best = best.max(at_mid(&loads));
     }
     best
 }

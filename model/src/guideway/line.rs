@@ -198,6 +198,8 @@ pub struct LineTrack {
     /// Constrained dofs (rigid supports' w).
     fixed: Vec<bool>,
     factor: Vec<[f64; 4]>,
+    /// The Cholesky factor of the constrained K (the static line, [`Self::settle`]).
+    static_factor: Vec<[f64; 4]>,
     u: Vec<f64>,
     v: Vec<f64>,
     a: Vec<f64>,
@@ -348,6 +350,7 @@ impl LineTrack {
             k,
             fixed,
             factor: Vec::new(),
+            static_factor: Vec::new(),
             u: vec![0.0; n],
             v: vec![0.0; n],
             a: vec![0.0; n],
@@ -356,21 +359,13 @@ impl LineTrack {
             shifts: 0,
         };
         let h = tick_s;
-        let mut eff = Band::zeros(n);
-        for i in 0..n {
-            for d in 0..4 {
-                if i + d < n {
-                    let j = i + d;
-                    let v = t.k.get(i, j)
-                        + GAMMA / (BETA * h) * t.c.get(i, j)
-                        + t.m.get(i, j) / (BETA * h * h);
-                    eff.add(i, j, if t.fixed[i] || t.fixed[j] { 0.0 } else { v });
-                }
-            }
-            if t.fixed[i] {
-                eff.a[i][0] = 1.0;
-            }
-        }
+        let eff = t.constrained(|i, j| {
+            t.k.get(i, j) + GAMMA / (BETA * h) * t.c.get(i, j) + t.m.get(i, j) / (BETA * h * h)
+        });
+        t.static_factor = t
+            .constrained(|i, j| t.k.get(i, j))
+            .cholesky()
+            .ok_or(WindowError::Singular)?;
         t.factor = eff.cholesky().ok_or(WindowError::Singular)?;
         Ok(t)
     }
@@ -390,31 +385,35 @@ impl LineTrack {
     /// under its vehicle at t = 0.
     pub fn settle(&mut self, loads: &[(f64, f64)]) -> Result<(), WindowError> {
         let n = 2 * self.nodes;
-        let mut ks = Band::zeros(n);
-        for i in 0..n {
-            for d in 0..4 {
-                if i + d < n {
-                    let j = i + d;
-                    let v = if self.fixed[i] || self.fixed[j] {
-                        0.0
-                    } else {
-                        self.k.get(i, j)
-                    };
-                    ks.add(i, j, v);
-                }
-            }
-            if self.fixed[i] {
-                ks.a[i][0] = 1.0;
-            }
-        }
-        let l = ks.cholesky().ok_or(WindowError::Singular)?;
+        let l = &self.static_factor;
         let mut f = vec![0.0; n];
         self.loads_into(loads, &mut f);
-        solve(&l, &mut f);
+        solve(l, &mut f);
         self.u = f;
         self.v.fill(0.0);
         self.a.fill(0.0);
         Ok(())
+    }
+
+    /// The band matrix of `entry(i, j)` with the constrained dofs' rows and columns replaced
+    /// by the identity's.
+    fn constrained(&self, entry: impl Fn(usize, usize) -> f64) -> Band {
+        let n = self.fixed.len();
+        let mut b = Band::zeros(n);
+        for i in 0..n {
+            for j in i..(i + 4).min(n) {
+                let v = if self.fixed[i] || self.fixed[j] {
+                    0.0
+                } else {
+                    entry(i, j)
+                };
+                b.add(i, j, v);
+            }
+            if self.fixed[i] {
+                b.a[i][0] = 1.0;
+            }
+        }
+        b
     }
 
     /// Consistent nodal forces of point loads (x, F down).
