@@ -172,21 +172,7 @@ fn what_a_line_does_not_take_is_refused_by_key() {
         ],
         &["analyze", "guideway"],
     ];
-    for cmd in commands {
-        for (sets, needle) in cases {
-            let mut a: Vec<&str> = cmd.to_vec();
-            for s in sets {
-                a.extend(["--set", s]);
-            }
-            let o = emslev(&a);
-            let err = String::from_utf8_lossy(&o.stderr);
-            assert_eq!(o.status.code(), Some(2), "{a:?}: {err}");
-            assert!(
-                err.contains(needle) && err.lines().count() == 1,
-                "{a:?}: {err}"
-            );
-        }
-    }
+    assert_refused_by_key(&commands, &cases);
     // A constant force crossing modal spans is not the line's (analyze bed / periodic are).
     let o = emslev(&[
         "study",

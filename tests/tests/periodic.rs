@@ -127,19 +127,11 @@ fn bad_pillar_values_are_refused_by_key_in_every_command() {
         ],
         &["study", "moving-load"],
     ];
-    for cmd in commands {
-        for (set, needle) in cases {
-            let mut a: Vec<&str> = cmd.to_vec();
-            a.extend(["--set", set]);
-            let o = emslev(&a);
-            let err = String::from_utf8_lossy(&o.stderr);
-            assert_eq!(o.status.code(), Some(2), "{a:?}: {err}");
-            assert!(
-                err.contains(needle) && err.lines().count() == 1,
-                "{a:?}: {err}"
-            );
-        }
-    }
+    let cases: Vec<(&[&str], &str)> = cases
+        .iter()
+        .map(|(s, n)| (std::slice::from_ref(s), *n))
+        .collect();
+    assert_refused_by_key(&commands, &cases);
     for (args, needle) in [
         (&["analyze", "periodic", "--max-hz", "0"][..], "--max-hz"),
         (&["analyze", "periodic", "--max-hz", "1e6"][..], "--max-hz"),

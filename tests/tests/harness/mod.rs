@@ -65,6 +65,27 @@ pub fn short_run(sc: &str, id: &str, seconds: &str, out: &str) -> Output {
     emslev(&["run", sc, "--run-id", id, "--set", &duration, "--out", out])
 }
 
+/// Runs `emslev CMD --set S …` for every command and every case (the `--set`s, a needle) and
+/// asserts each is refused before it starts: exit 2 and one line of stderr naming the needle
+/// (the key).
+pub fn assert_refused_by_key(commands: &[&[&str]], cases: &[(&[&str], &str)]) {
+    for cmd in commands {
+        for (sets, needle) in cases {
+            let mut a: Vec<&str> = cmd.to_vec();
+            for s in *sets {
+                a.extend(["--set", s]);
+            }
+            let o = emslev(&a);
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(o.status.code(), Some(2), "{a:?}: {err}");
+            assert!(
+                err.contains(needle) && err.lines().count() == 1,
+                "{a:?}: {err}"
+            );
+        }
+    }
+}
+
 /// Runs `emslev ... --json`, asserts success and parses stdout.
 pub fn emslev_json(args: &[&str]) -> serde_json::Value {
     emslev_json_and_stderr(args).0
